@@ -20,8 +20,9 @@ FW_MCU := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -
 # -flto links (avr-gcc 5.4) but makes this image ~1.8 KB larger than -mcall-prologues -mrelax
 # without it (docs/budgets.md), so the UNO build does not use it.
 FW_OPT := -Os -g -ffunction-sections -fdata-sections -mcall-prologues -mrelax -mstrict-X -fno-jump-tables
-# the glue is not speed critical: no inlining there saves ~1 KB
-FW_GLUE_OPT := -fno-inline
+# the glue is not speed critical: no inlining there saves ~1 KB, the two loop/CSE flags ~260 B
+# more (measured with the flag sweep in docs/budgets.md)
+FW_GLUE_OPT := -fno-inline -fno-move-loop-invariants -fno-gcse
 FW_WARN := -Wall -Wextra -Wno-unused-parameter
 FW_INC := -I$(FW_ARDUINO)/cores/arduino -I$(FW_ARDUINO)/variants/standard \
           -I$(FW_ARDUINO)/libraries/Wire/src -I$(FW_ARDUINO)/libraries/Wire/src/utility \
@@ -42,7 +43,7 @@ FW_ARD_OBJ := $(patsubst $(FW_ARDUINO)/%,$(FW_OUT)/arduino/%.o,$(FW_ARD_C) $(FW_
 FW_APP_SRC := $(wildcard $(FW_SRC_DIR)/*.cpp) $(wildcard $(FW_CORE_DIR)/*.cpp)
 FW_HDRS    := $(wildcard $(FW_SRC_DIR)/*.h) $(wildcard $(FW_CORE_DIR)/*.h)
 
-.PHONY: firmware firmware-sd bench-firmware firmware-size
+.PHONY: firmware firmware-sd firmware-qf bench-firmware firmware-size
 firmware: $(FW_OUT)/strapdown.elf $(FW_OUT)/strapdown.hex
 	@$(call FW_CHECK_SIZE,$(FW_OUT)/strapdown.elf,$(FW_FLASH_MAX),$(FW_RAM_MAX))
 
@@ -74,7 +75,7 @@ define FW_VARIANT
 $(FW_OUT)/$(1)/%.o: $(FW_SRC_DIR)/%.cpp $(FW_HDRS)
 	@mkdir -p $$(dir $$@)
 	@echo "  CXX [$(1)] $$(notdir $$<)"
-	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_GLUE_OPT) $(FW_WARN) $(FW_QF_OFF) $(2) $(FW_INC) -c $$< -o $$@
+	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_GLUE_OPT) $(FW_WARN) $(FW_QF_OFF) $(FW_EXTRA_DEFS) $(2) $(FW_INC) -c $$< -o $$@
 $(FW_OUT)/$(1)/core_%.o: $(FW_CORE_DIR)/%.cpp $(FW_HDRS)
 	@mkdir -p $$(dir $$@)
 	@echo "  CXX [$(1)] $$(notdir $$<)"
@@ -87,8 +88,13 @@ FW_QF_WRAP  := -Wl,--wrap=_Z10sd_qf_initP7sd_qf_tPK20sd_fusion_settings_t \
                -Wl,--wrap=_Z22sd_qf_settings_defaultP16sd_qf_settings_t \
                -Wl,--wrap=_Z19sd_qf_settings_packPK16sd_qf_settings_tPh \
                -Wl,--wrap=_Z21sd_qf_settings_unpackP16sd_qf_settings_tPKh
+# extra -D flags for test variants (e.g. the clock-wrap build of the reliability campaign)
+FW_EXTRA_DEFS ?=
 FW_SERIAL_DEFS := -DSD_BACKEND_SDFAT=0
-FW_SD_DEFS     := -DSD_BACKEND_SDFAT=1 -I$(FW_SDFAT_DIR)
+# SdFat configuration (SdFatConfig.h): no dedicated-SPI paths (-318 B), our register-level
+# SPI master and CS pin functions instead of Arduino's SPI library and digitalWrite (~450 B).
+FW_SDFAT_CFG   := -DENABLE_DEDICATED_SPI=0 -DSPI_DRIVER_SELECT=3 -DSD_CHIP_SELECT_MODE=2
+FW_SD_DEFS     := -DSD_BACKEND_SDFAT=1 $(FW_SDFAT_CFG) -I$(FW_SDFAT_DIR)
 $(eval $(call FW_VARIANT,serial,$(FW_SERIAL_DEFS)))
 $(eval $(call FW_VARIANT,sd,$(FW_SD_DEFS)))
 
@@ -106,7 +112,7 @@ FW_SDFAT_SRC := $(shell test -d $(FW_SDFAT_DIR) && find $(FW_SDFAT_DIR) -name '*
 FW_SDFAT_OBJ := $(patsubst $(FW_SDFAT_DIR)/%.cpp,$(FW_OUT)/sdfat/%.o,$(FW_SDFAT_SRC))
 $(FW_OUT)/sdfat/%.o: $(FW_SDFAT_DIR)/%.cpp
 	@mkdir -p $(dir $@)
-	@$(FW_CXX) $(FW_CXXFLAGS) -w $(FW_INC) -I$(FW_SDFAT_DIR) -c $< -o $@
+	@$(FW_CXX) $(FW_CXXFLAGS) -w $(FW_SDFAT_CFG) $(FW_INC) -I$(FW_SDFAT_DIR) -c $< -o $@
 $(FW_OUT)/libsdfat.a: $(FW_SDFAT_OBJ)
 	@rm -f $@
 	@$(FW_AR) rcs $@ $^
@@ -125,3 +131,10 @@ firmware-sd:
 bench-firmware: $(FW_OUT)/strapdown.elf rig
 	-@$(call FW_CHECK_SIZE,$(FW_OUT)/strapdown.elf,$(FW_FLASH_MAX),$(FW_RAM_MAX))
 	$(PY) $(ROOT)/firmware/src/tools/bench_firmware.py --root $(ROOT) --results $(BUILD)/bench/results.json
+
+# ---- quaternion-filter image (issue 7): serial streaming + CF + KF + QF, no SD backend ----
+# The same sources with the qf linked in (no --wrap, SD_FW_QF_OFF unset): fits the UNO only
+# without the SD backend (docs/budgets.md). Own output folder: build/firmware-qf/.
+FW_QF_OUT := $(BUILD)/firmware-qf
+firmware-qf:
+	@$(MAKE) --no-print-directory firmware FW_OUT=$(FW_QF_OUT) FW_QF_OFF= FW_QF_WRAP=

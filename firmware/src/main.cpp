@@ -36,13 +36,7 @@
 #define SD_STACK_LOW_BYTES 64
 
 // ---------------------------------------------------------------- state
-#if SD_BACKEND_SDFAT
-#include "storage_sdfat.h"
-// the one block buffer, built in place: SdFat's cache (idle while the card streams)
-static uint8_t *const g_block = sdcard::shared_buffer();
-#else
 static uint8_t g_block[SD_LOG_BLOCK_SIZE];  // the one block buffer, built in place
-#endif
 static sd_params_t g_params;
 static sd_fusion_t g_fusion;
 static sd_cmd_t g_cmd;
@@ -154,6 +148,7 @@ static void report_sensors() {
 }
 
 static const char k_mpu[] PROGMEM = "mpu";
+static const char k_mpu_missing[] PROGMEM = " mpu missing\n";   // shared reply tail
 static const char k_reset_cause[] PROGMEM = "reset_cause";
 static const char k_mag[] PROGMEM = "mag";
 static const char k_baro[] PROGMEM = "baro";
@@ -372,7 +367,10 @@ static uint16_t slow_sensors(sd_log_record_t &r, uint32_t now_us) {
       int32_t up;
       ok = bmp180::read_up(SD_BARO_OSS, &up) && bmp180::start_temperature();
       if (ok) {
-        sd_bmp180_compensate(&g_s.baro_calib, g_r.baro_ut, up, SD_BARO_OSS, &r.baro_temp_c10, &r.baro_pa);
+        // raw UP / UT into the record (log format minor 1): the host compensates them with
+        // the header's calibration words (datasheet §3.5, sd_bmp180_compensate)
+        r.baro_pa = up;
+        r.baro_temp_c10 = (int16_t)(uint16_t)g_r.baro_ut;
         f |= SD_REC_BARO_FRESH;
         g_s.baro_present = 2;  // 2: at least one valid reading
       }
@@ -588,7 +586,8 @@ static void status_report() {
 
 static void cal_begin(uint8_t kind) {
   if (!g_r.acquiring && !acq_start()) {
-    SAY("err calibrate: mpu missing\n");
+    SAY("err calibrate:");
+    say_P(k_mpu_missing);
     return;
   }
   g_r.cal = kind;
@@ -651,7 +650,10 @@ static void commands_poll() {
         break;
       case SD_CMD_START:
         if (log_start()) SAY("ok start\n");
-        else SAY("err start: mpu missing\n");
+        else {
+          SAY("err start:");
+          say_P(k_mpu_missing);
+        }
         break;
       case SD_CMD_STOP:
         log_stop();
@@ -707,7 +709,7 @@ static void setup() {
   i2c::begin();
   sensors_setup();
   report_sensors();
-  storage::begin(g_params.fw.backend, g_params.fw.sd_cs_pin);
+  storage::begin(g_params.fw.backend, g_params.fw.sd_cs_pin, g_block);
 #if SD_BACKEND_SDFAT
   if ((g_params.fw.backend & SD_BACKEND_SD) && (storage::status() & storage::ST_SD_ABSENT))
     SAY("# sd absent\n");
@@ -741,7 +743,10 @@ static void loop() {
     g_autostart_pending = 0;
     if (!g_r.logging) {
       if (log_start()) SAY("# autostart\n");
-      else SAY("# autostart: mpu missing\n");
+      else {
+        SAY("# autostart:");
+        say_P(k_mpu_missing);
+      }
     }
   }
   led_update();

@@ -1,5 +1,6 @@
-// qf_off: the UNO image is built WITHOUT the quaternion filter (issue 7): its fixed-point
-// code (~9.5 KB) does not fit the 32 KB flash next to the rest (docs/budgets.md).
+// qf_off: the default (serial) and SD images are built WITHOUT the quaternion filter
+// (issue 7): its fixed-point code (6 KB) fits only in the qf image (`make firmware-qf`,
+// serial backend only; docs/budgets.md).
 // firmware.mk links with -Wl,--wrap for sd_qf_init / sd_qf_update and the three settings
 // functions, so the core's calls land here and the filter's code is dropped by
 // --gc-sections. The firmware also clears

@@ -11,14 +11,17 @@ namespace storage {
 static uint8_t g_backends;
 #if SD_BACKEND_SDFAT
 static const uint8_t *g_sd_pending;   // block waiting for the card to leave busy
+static uint8_t *g_buf;                // the caller's block buffer (FAT work at start/stop)
 #endif
 
-void begin(uint8_t backends, uint8_t sd_cs_pin) {
+void begin(uint8_t backends, uint8_t sd_cs_pin, uint8_t *block_buf) {
   g_backends = backends;
 #if SD_BACKEND_SDFAT
+  g_buf = block_buf;
   if (backends & SD_BACKEND_SD) sdcard::begin(sd_cs_pin);
 #else
   (void)sd_cs_pin;
+  (void)block_buf;
 #endif
 }
 
@@ -26,7 +29,7 @@ uint32_t start_run(uint32_t fallback_run) {
 #if SD_BACKEND_SDFAT
   if (g_backends & SD_BACKEND_SD) {
     uint32_t run = 0;
-    if (sdcard::open_next(&run)) return run;
+    if (sdcard::open_next(&run, g_buf)) return run;
   }
 #endif
   return fallback_run;
@@ -77,7 +80,7 @@ void stop_run() {
   uart::flush();                                  // the last block leaves the shared buffer
 #if SD_BACKEND_SDFAT
   while (g_sd_pending) poll();
-  sdcard::close();                                // FAT work: uses the (shared) cache
+  sdcard::close(g_buf);                           // FAT work in the (now idle) block buffer
 #endif
 }
 

@@ -1,7 +1,8 @@
 // storage: where finished 512-byte blocks go. Serial backend (always built): the UART sends
-// the block zero-copy from the caller's buffer. SdFat backend (SD_BACKEND_SDFAT=1, built by
-// `pio run -e uno` / `make firmware-sd`): one preallocated contiguous file per run, written
-// as a streaming multi-block write so the FAT is never touched while logging.
+// the block zero-copy from the caller's buffer. SD backend (SD_BACKEND_SDFAT=1, built by
+// `pio run -e uno` / `make firmware-sd`): SdFat's SdSpiCard driver + the core's sd_fat32, one
+// preallocated contiguous file per run, written as a streaming multi-block write so the FAT
+// is never touched while logging.
 // The caller owns ONE block buffer: after submit() it must not touch it until ready().
 // While it waits, samples accumulate in the MPU-6050 FIFO (docs/firmware.md "buffering").
 #ifndef SD_STORAGE_H
@@ -19,10 +20,13 @@ enum {                       // status bits
   ST_SD_ABSENT = 1,          // no card / init failed (LED code; serial still works)
   ST_SD_ERROR = 2,           // a write failed
   ST_SD_FULL = 4,            // preallocated file full: SD logging stopped, serial goes on
-  ST_SD_LOGGING = 8          // a file is open
+  ST_SD_LOGGING = 8,         // a file is open
+  ST_SD_NOT_FAT32 = 16       // with ST_SD_ERROR: the card holds no usable FAT32 volume
 };
 // backends: SD_BACKEND_* bits from sd_log.h (SD requested, serial requested).
-void begin(uint8_t backends, uint8_t sd_cs_pin);
+// block_buf: the caller's 512-byte block buffer, lent to the SD backend for its FAT work
+// inside start_run() and stop_run() (it is idle then).
+void begin(uint8_t backends, uint8_t sd_cs_pin, uint8_t *block_buf);
 // Opens the run: SD -> next free LOGnnnnn.BIN; returns the run number (file number, or
 // `fallback_run` when there is no SD file).
 uint32_t start_run(uint32_t fallback_run);

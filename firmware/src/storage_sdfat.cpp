@@ -1,85 +1,189 @@
-// storage_sdfat: see storage_sdfat.h. SdFat 2.x API (greiman/SdFat): SdFat32, File32,
-// SdSpiConfig, FatFile::preAllocate / contiguousRange, SdSpiCard streaming writes.
+// storage_sdfat: see storage_sdfat.h. SdFat 2.x (greiman/SdFat) is used for SdSpiCard only:
+// SdSpiConfig(cs, SHARED_SPI, SD_SCK_MHZ(8), &spi driver), begin, readSector, writeStart,
+// writeData, writeStop, isBusy, syncDevice. The file system is the
+// core's sd_fat32.
 #include "storage.h"
 #if SD_BACKEND_SDFAT
 #include <SdFat.h>
-#include <string.h>
+#include <avr/pgmspace.h>
+#include <avr/wdt.h>
+#include "clock.h"
+#include "sd_fat32.h"
 #include "storage_sdfat.h"
+#include "uart.h"
 
-namespace sdcard {
-static SdFat32 g_sd;
-static File32 g_file;
-static uint32_t g_next, g_last, g_written;
-static uint8_t g_status = storage::ST_SD_ABSENT;
+// SdSpiCard's timeouts (init, write busy) use Arduino's millis(). The firmware has no
+// timer0 tick (clock.h), so the core's millis() would stay 0 and a card stuck busy would
+// hang until the watchdog. This one (1.024 ms units, wraps consistently with SdSpiCard's
+// 16-bit differences) also keeps wiring.c and its timer0 interrupt out of the image.
+extern "C" unsigned long millis(void) { return clock::micros() >> 10; }
 
-// 256 MiB per run (~5.8 h at 250 Hz: one 512-byte block per 40 ms); halved until the card
-// has that much contiguous free space.
-static const uint32_t kPreallocBytes = 256UL << 20;
-static const uint32_t kPreallocMinBytes = 1UL << 20;
+#if SPI_DRIVER_SELECT != 3 || SD_CHIP_SELECT_MODE != 2
+#error "build SdFat with -DSPI_DRIVER_SELECT=3 -DSD_CHIP_SELECT_MODE=2 (firmware.mk, platformio.ini)"
+#endif
 
-uint8_t *shared_buffer() { return g_sd.vol()->cacheClear(); }
-
-void begin(uint8_t cs_pin) {
-  g_status = g_sd.begin(SdSpiConfig(cs_pin, DEDICATED_SPI, SD_SCK_MHZ(8))) ? 0 : storage::ST_SD_ABSENT;
+// SdFat's external-driver hooks (SdFatConfig.h: SPI_DRIVER_SELECT 3, SD_CHIP_SELECT_MODE 2):
+// the ATmega328P SPI master by register (datasheet §19.5) and the CS pin by port bit, so
+// neither Arduino's SPI library nor pinMode/digitalWrite (~450 B of flash) is linked.
+// CS pins allowed by sd_params_cs_pin_ok: D8..D10 = PB0..PB2, A0..A3 (14..17) = PC0..PC3.
+static volatile uint8_t *cs_port(SdCsPin_t pin) { return pin >= 14 ? &PORTC : &PORTB; }
+static uint8_t cs_mask(SdCsPin_t pin) { return (uint8_t)(1u << (pin >= 14 ? pin - 14 : pin - 8)); }
+void sdCsInit(SdCsPin_t pin) {
+  volatile uint8_t *port = cs_port(pin);
+  *port |= cs_mask(pin);                     // high (deselected) before it becomes an output
+  *(port - 1) |= cs_mask(pin);               // DDRx sits just below PORTx (datasheet §14.4)
+}
+void sdCsWrite(SdCsPin_t pin, bool level) {
+  volatile uint8_t *port = cs_port(pin);
+  if (level) *port |= cs_mask(pin);
+  else *port &= (uint8_t)~cs_mask(pin);
 }
 
-bool open_next(uint32_t *run_number) {
+namespace {
+class SpiMaster : public SdSpiBaseClass {
+ public:
+  void begin(SdSpiConfig) override {
+    // SS (PB2 = D10) must be an output for master mode even when CS is another pin;
+    // SCK PB5 and MOSI PB3 outputs, MISO PB4 input (datasheet §19.3.2)
+    PORTB |= (uint8_t)(1u << 2);
+    DDRB |= (uint8_t)((1u << 2) | (1u << 3) | (1u << 5));
+    DDRB &= (uint8_t)~(1u << 4);
+  }
+  void activate() override {
+    SPCR = spcr_;
+    SPSR = spsr_;
+  }
+  void deactivate() override { SPCR = 0; }
+  uint8_t receive() override { return xfer(0xFF); }
+  uint8_t receive(uint8_t *buf, size_t n) override {
+    for (size_t i = 0; i < n; i++) buf[i] = xfer(0xFF);
+    return 0;
+  }
+  void send(uint8_t b) override { xfer(b); }
+  void send(const uint8_t *buf, size_t n) override {
+    for (size_t i = 0; i < n; i++) xfer(buf[i]);
+  }
+  // SdSpiCard asks for <= 400 kHz while the card initialises, then for SD_SCK_MHZ(8):
+  // F_CPU / 64 = 250 kHz (SPR1) or F_CPU / 2 = 8 MHz (SPI2X), datasheet Table 19-5
+  void setSckSpeed(uint32_t max_hz) override {
+    const bool fast = max_hz >= F_CPU / 2;
+    spcr_ = (uint8_t)((1u << SPE) | (1u << MSTR) | (fast ? 0u : (1u << SPR1)));   // mode 0
+    spsr_ = fast ? (uint8_t)(1u << SPI2X) : 0;
+  }
+
+ private:
+  static uint8_t xfer(uint8_t b) {
+    SPDR = b;
+    while (!(SPSR & (1u << SPIF))) {
+    }
+    return SPDR;
+  }
+  uint8_t spcr_ = (uint8_t)((1u << SPE) | (1u << MSTR) | (1u << SPR1));   // 250 kHz until set
+  uint8_t spsr_ = 0;
+};
+SpiMaster g_spi;
+}  // namespace
+
+namespace sdcard {
+static SdSpiCard g_card;
+static sd_fat32_t g_vol;
+static uint32_t g_written;              // blocks written into the file
+static uint8_t g_status = storage::ST_SD_ABSENT;
+static int8_t g_fs_error;
+
+// 256 MiB per run (~5.8 h at 250 Hz: one 512-byte block per 40 ms); halved until the card
+// has that much contiguous free space, at least 1 MiB (~80 s).
+static const uint32_t kPreallocSectors = (256UL << 20) / 512;
+static const uint32_t kPreallocMinSectors = (1UL << 20) / 512;
+
+// Sector callbacks of sd_fat32. The free-space scan of a big, full card reads thousands
+// of FAT sectors (~1 ms each): the watchdog (1 s) is petted per sector.
+static bool card_read(void *, uint32_t lba, uint8_t *buf) {
+  wdt_reset();
+  return g_card.readSector(lba, buf);
+}
+static bool card_write(void *, uint32_t lba, const uint8_t *buf) {
+  wdt_reset();
+  // a one-block streaming write (CMD25 + stop token; SD spec §7.2.4) instead of
+  // writeSector (CMD24): the logging path links it anyway, writeSector would be ~130 B more
+  return g_card.writeStart(lba) && g_card.writeData(buf) && g_card.writeStop();
+}
+
+// The card is alone on the SPI bus. With -DENABLE_DEDICATED_SPI=0 (for SdFat and this file)
+// SdSpiCard leaves out its multi-sector read/write paths; the streaming write is the same.
+#if ENABLE_DEDICATED_SPI
+static const uint8_t kSpiMode = DEDICATED_SPI;
+#else
+static const uint8_t kSpiMode = SHARED_SPI;
+#endif
+
+void begin(uint8_t cs_pin) {
+  g_status = g_card.begin(SdSpiConfig(cs_pin, kSpiMode, SD_SCK_MHZ(8), &g_spi)) ? 0 : storage::ST_SD_ABSENT;
+}
+
+bool open_next(uint32_t *run_number, uint8_t *buf) {
   if (g_status & storage::ST_SD_ABSENT) return false;
   g_status = 0;
-  char name[13];
-  for (uint32_t n = 1; n < 100000UL; n++) {
-    uint32_t v = n;                          // "LOGnnnnn.BIN" without printf (flash)
-    memcpy(name, "LOG00000.BIN", 13);
-    for (uint8_t i = 7; v; i--, v /= 10u) name[i] = (char)('0' + v % 10u);
-    if (g_sd.exists(name)) continue;
-    if (!g_file.open(name, O_RDWR | O_CREAT | O_EXCL)) break;
-    for (uint32_t len = kPreallocBytes; len >= kPreallocMinBytes; len >>= 1) {
-      if (g_file.preAllocate(len)) {
-        uint32_t first = 0, last = 0;
-        if (!g_file.contiguousRange(&first, &last)) break;
-        if (!g_sd.card()->writeStart(first)) break;
-        g_next = first;
-        g_last = last;
-        g_written = 0;
-        g_status = storage::ST_SD_LOGGING;
-        *run_number = n;
-        return true;
-      }
+  g_written = 0;
+  int8_t e = sd_fat32_mount(&g_vol, card_read, card_write, 0, buf);
+  if (e == SD_FAT32_OK) e = sd_fat32_create(&g_vol, buf, kPreallocSectors, kPreallocMinSectors);
+  if (e == SD_FAT32_OK) {
+    if (g_card.writeStart(g_vol.first_lba)) {
+      g_status = storage::ST_SD_LOGGING;
+      g_fs_error = 0;
+      *run_number = g_vol.file_number;
+      return true;
     }
-    g_file.close();
-    break;
+    sd_fat32_close(&g_vol, buf, 0);          // keep an empty file, free the preallocation
+    g_card.syncDevice();
+    e = SD_FAT32_E_WRITE;
   }
-  g_status = storage::ST_SD_ERROR;
+  g_fs_error = e;
+  // the volume itself is unusable: "card not FAT32" (format it with the SD Association's
+  // formatter or mkfs.vfat -F 32); other codes: docs/firmware.md "SD backend"
+  if (e <= SD_FAT32_E_NO_SIGNATURE && e >= SD_FAT32_E_GEOMETRY) {
+    g_status = storage::ST_SD_ERROR | storage::ST_SD_NOT_FAT32;
+    uart::print_P(PSTR("# sd card not FAT32\n"));
+  } else {
+    g_status = e == SD_FAT32_E_NO_SPACE ? storage::ST_SD_FULL : storage::ST_SD_ERROR;
+    uart::print_P(PSTR("# sd error "));
+    uart::print_hex8((uint8_t)-e);
+    uart::println();
+  }
   return false;
 }
 
 bool logging() { return (g_status & storage::ST_SD_LOGGING) != 0; }
 
-bool busy() { return g_sd.card()->isBusy(); }
+bool busy() { return g_card.isBusy(); }
 
 void write(const uint8_t *block) {
   if (!logging()) return;
-  if (!g_sd.card()->writeData(block)) {
+  if (!g_card.writeData(block)) {
     g_status = (uint8_t)((g_status & ~storage::ST_SD_LOGGING) | storage::ST_SD_ERROR);
     return;
   }
-  g_written++;
-  if (++g_next > g_last) {                  // preallocated space used up: card full for us
-    g_sd.card()->writeStop();
+  if (++g_written == g_vol.sectors) {        // preallocated space used up: card full for us
+    g_card.writeStop();
     g_status = (uint8_t)((g_status & ~storage::ST_SD_LOGGING) | storage::ST_SD_FULL);
   }
 }
 
-void close() {
-  if (logging()) g_sd.card()->writeStop();
-  if (g_file.isOpen()) {
-    g_file.truncate(g_written * 512UL);     // FAT work only now, after the last block
-    g_file.close();
+void close(uint8_t *buf) {
+  if (logging()) g_card.writeStop();
+  if (g_vol.state == 2) {                    // a file is open: FAT work only now
+    int8_t e = sd_fat32_close(&g_vol, buf, g_written * 512UL);
+    if (!g_card.syncDevice() && !e) e = SD_FAT32_E_WRITE;   // last sector programmed
+    if (e) {
+      g_fs_error = e;
+      g_status |= storage::ST_SD_ERROR;
+    }
   }
   g_status = (uint8_t)(g_status & ~storage::ST_SD_LOGGING);
 }
 
 uint8_t status() { return g_status; }
+int8_t fs_error() { return g_fs_error; }
 uint32_t blocks_written() { return g_written; }
 }  // namespace sdcard
 #endif

@@ -1,24 +1,29 @@
-// storage_sdfat: the thin SdFat adapter (built only with SD_BACKEND_SDFAT=1).
-// One file per run, LOG00001.BIN, LOG00002.BIN ..., preallocated contiguous
-// (FatFile::preAllocate sets the file size, so after a power cut the directory already
-// covers every block that reached the card), then ONE streaming multi-block write
-// (SdSpiCard::writeStart / writeData / writeStop, CMD25): the FAT is not touched while
-// logging. The card's busy state is polled (isBusy) so a 250 ms write stall never blocks
-// the loop; samples wait in the MPU FIFO meanwhile.
+// storage_sdfat: the SD backend (built only with SD_BACKEND_SDFAT=1). SdFat's SPI card
+// driver SdSpiCard (init, sector read/write, streaming CMD25 writes, busy poll) under the
+// core's own FAT32 allocator sd_fat32 (SdFat's FAT layer does not fit the UNO's flash).
+// One file per run, LOG00001.BIN, LOG00002.BIN ... (highest + 1), preallocated as ONE
+// contiguous cluster run (256 MiB, halved down to 1 MiB when the card has no such run);
+// the directory entry holds the full size from the start, so after a power cut every
+// block that reached the card is inside the file. Then ONE streaming multi-block write
+// (writeStart / writeData / writeStop): the FAT is not touched while logging. The card's
+// busy state is polled (isBusy) so a 250 ms write stall never blocks the loop; samples
+// wait in the MPU FIFO meanwhile. At stop: writeStop, size = blocks written, the rest of
+// the preallocation freed (docs/firmware.md "SD backend").
 #ifndef SD_STORAGE_SDFAT_H
 #define SD_STORAGE_SDFAT_H
 #include <stdint.h>
 
 namespace sdcard {
-// SdFat's 512-byte cache doubles as the firmware's block buffer (RAM: docs/firmware.md).
-uint8_t *shared_buffer();
 void begin(uint8_t cs_pin);
-bool open_next(uint32_t *run_number);
+// Mounts the card, creates the next LOGnnnnn.BIN and starts the streaming write. buf: the
+// caller's 512-byte block buffer (idle; used for the FAT work only during this call).
+bool open_next(uint32_t *run_number, uint8_t *buf);
 bool logging();
 bool busy();
 void write(const uint8_t *block);      // caller checked !busy()
-void close();                          // writeStop, truncate to the blocks written, close
+void close(uint8_t *buf);              // writeStop, size = blocks written, free the rest
 uint8_t status();                      // storage::ST_* bits
+int8_t fs_error();                     // last sd_fat32_status_t (0 = none)
 uint32_t blocks_written();
 }
 #endif

@@ -111,6 +111,10 @@ def _load():
         lib.sd_settings_blob_size.restype = ctypes.c_int
         lib.sd_settings_default_blob.argtypes = [ctypes.c_char_p, ctypes.c_size_t]
         lib.sd_settings_default_blob.restype = ctypes.c_int
+        u16p = np.ctypeslib.ndpointer(dtype=np.uint16, flags="C_CONTIGUOUS")
+        i32p = np.ctypeslib.ndpointer(dtype=np.int32, flags="C_CONTIGUOUS")
+        lib.sd_bmp180_batch.argtypes = [u16p, ctypes.c_uint8, ctypes.c_size_t, i32p, i32p, i16p, i32p]
+        lib.sd_bmp180_batch.restype = ctypes.c_int
         _LIB, _LIB_PATH = lib, path
         return lib
 
@@ -139,6 +143,25 @@ def default_settings_blob() -> bytes:
     if got != n:
         raise CoreError(f"sd_settings_default_blob returned {got}, expected {n}")
     return buf.raw
+
+
+def bmp180_compensate(calib_words, oss: int, ut, up) -> tuple:
+    """BMP180 datasheet §3.5 integer compensation, the core's sd_bmp180_compensate (the
+    firmware's code): calib_words = the 11 header words AC1..MD as stored, ut/up raw
+    readings (up already >> (8 - oss)). Returns (temp_c10 int16, pressure_pa int32) arrays."""
+    lib = _load()
+    w = np.ascontiguousarray(np.asarray(calib_words, dtype=np.int64) & 0xFFFF, dtype=np.uint16)
+    if w.shape != (11,):
+        raise CoreError(f"BMP180 calibration must be 11 words, got shape {w.shape}")
+    ut = np.ascontiguousarray(ut, dtype=np.int32).reshape(-1)
+    up = np.ascontiguousarray(up, dtype=np.int32).reshape(-1)
+    if ut.shape != up.shape:
+        raise CoreError("ut and up must have the same length")
+    t = np.zeros(len(ut), np.int16)
+    p = np.zeros(len(ut), np.int32)
+    if lib.sd_bmp180_batch(w, int(oss) & 3, len(ut), ut, up, t, p) != 0:
+        raise CoreError("sd_bmp180_batch rejected its input")
+    return t, p
 
 
 def _inputs(log_or_arrays, settings_blob=None, start=None, stop=None):

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 import zlib
 from typing import List, Optional, Tuple
 
 import numpy as np
 
 from . import logformat as lf
-from .errors import LogFormatError
+from .errors import LogFormatError, UserError
 
 _U32 = np.dtype("<u4")
 # CRC-32 of a whole block (data + its little-endian CRC) is this constant when the CRC is right.
@@ -55,6 +56,8 @@ class IntegrityReport:
     valid_blocks: int = 0                 # valid data blocks used for records
     header_ok: bool = False
     header_offset: Optional[int] = None
+    header_missing: bool = False          # no header block at all (not even a damaged one at offset 0):
+                                          # e.g. a serial capture started after the run began
     bad_blocks: List[Tuple[int, int, str]] = dataclasses.field(default_factory=list)  # (index, offset, reason)
     torn_tail: bool = False               # the file ends inside a block
     torn_tail_bytes: int = 0
@@ -73,6 +76,12 @@ class IntegrityReport:
     status_flags: int = 0                 # OR of block status flags
     stopped_cleanly: bool = False         # last valid block is an END block
     records: int = 0
+    # The first data block of a run has seq 0 (docs/log-format.md §4): a log whose first
+    # valid data block has seq N > 0 lacks the run's first N data blocks (capture started
+    # late, blocks lost or cut off at the start). Not a sequence gap (nothing precedes them).
+    first_seq: Optional[int] = None       # seq of the first valid data block
+    missing_first_blocks: int = 0         # = first_seq when > 0
+    missing_first_samples: int = 0        # samples of the run before the log's first record
 
     @property
     def bad_block_count(self) -> int:
@@ -82,8 +91,8 @@ class IntegrityReport:
     def ok(self) -> bool:
         """True when nothing at all was lost or damaged."""
         return (self.header_ok and not self.bad_blocks and not self.torn_tail and not self.sequence_gaps
-                and not self.sample_gaps and not self.duplicate_blocks and self.lost_samples == 0
-                and self.fifo_overflows == 0 and not self.sequence_reorders)
+                and not self.missing_first_blocks and not self.sample_gaps and not self.duplicate_blocks
+                and self.lost_samples == 0 and self.fifo_overflows == 0 and not self.sequence_reorders)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -94,8 +103,13 @@ class IntegrityReport:
 
     def summary(self) -> str:
         parts = [f"{self.valid_blocks} valid data blocks, {self.records} records"]
-        if not self.header_ok:
-            parts.append("header block missing or damaged")
+        if self.header_missing:
+            parts.append("header block missing")
+        elif not self.header_ok:
+            parts.append("header block damaged")
+        if self.missing_first_blocks:
+            parts.append(f"first {self.missing_first_blocks} data block(s) of the run missing (log starts at "
+                         f"seq {self.first_seq}, sample {self.missing_first_samples})")
         if self.bad_blocks:
             parts.append(f"{len(self.bad_blocks)} bad blocks")
         if self.torn_tail:
@@ -143,6 +157,7 @@ class LogHeader:
     bmp180_calib: dict
     settings: dict
     settings_blob: bytes
+    bmp180_calib_words: tuple = (0,) * 11   # as stored (uint16), for the core's compensation
     crc_ok: bool = True
     offset: int = 0
 
@@ -178,6 +193,7 @@ class LogHeader:
             baro_chip_id=int(h["baro_chip_id"]),
             baro_oss=int(h["baro_oss"]),
             bmp180_calib=lf.decode_bmp180_calib(h["bmp180_calib"]),
+            bmp180_calib_words=tuple(int(x) for x in h["bmp180_calib"]),
             settings=lf.decode_settings(blob),
             settings_blob=blob,
             crc_ok=crc_ok,
@@ -434,6 +450,11 @@ class Log:
             rep.fifo_overflows = int(bl["fifo_overflows"][-1])
             rep.status_flags = int(np.bitwise_or.reduce(bl["status"].astype(np.int64)))
             rep.stopped_cleanly = bool(bl["block_type"][-1] == lf.BLOCK_END)
+            rep.first_seq = int(bl["seq"][0])
+            if rep.first_seq > 0:
+                rep.missing_first_blocks = rep.first_seq
+                rep.missing_first_samples = int(bl["first_sample_index"][0])
+        rep.header_missing = not rep.header_ok and not any(b[2] == REASON_HEADER_CRC for b in rep.bad_blocks)
         if len(sample_index) > 1:
             d = np.diff(sample_index)
             for i in np.flatnonzero(d > 1).tolist():
@@ -610,24 +631,47 @@ class Log:
         offset = h.temp_offset_c if h.crc_ok else 36.53     # MPU-6050 register map §4.18
         return self._cached("t", lambda: self.records["temp"] / scale + offset)
 
+    def _baro(self) -> tuple:
+        """(pressure Pa, temperature degC) as float arrays, held between fresh readings, NaN
+        before the first reading, on error, or when a raw log cannot be compensated here."""
+        def f():
+            fl = self.records["flags"]
+            bad = ((fl & lf.REC_BARO_VALID) == 0) | ((fl & lf.REC_BARO_ERROR) != 0)
+            h = self.header
+            if h is None:           # without the header the baro fields' meaning is unknown
+                nan = np.full(len(self.records), np.nan)
+                return nan, nan.copy()
+            if h.format_version[1] >= lf.MINOR_BARO_RAW:
+                # raw UP / UT (format minor 1): the firmware's own compensation, via the core
+                p = np.full(len(self.records), np.nan)
+                t = np.full(len(self.records), np.nan)
+                ok = ~bad
+                if ok.any():
+                    from . import core
+                    try:
+                        ut = self.records["baro_temp_c10"][ok].astype(np.int32) & 0xFFFF
+                        tc10, pa = core.bmp180_compensate(h.bmp180_calib_words, h.baro_oss, ut,
+                                                          self.records["baro_pa"][ok])
+                        p[ok], t[ok] = pa, tc10 / 10.0
+                    except (UserError, OSError) as exc:   # no C++ compiler: the rest still decodes
+                        warnings.warn(f"barometer left uncompensated (NaN): {exc}")
+                return p, t
+            p = self.records["baro_pa"].astype(np.float64)
+            t = self.records["baro_temp_c10"] / 10.0
+            p[bad] = np.nan
+            t[bad] = np.nan
+            return p, t
+        return self._cached("baro", f)
+
     @property
     def baro_pa(self) -> np.ndarray:
         """Pressure in Pa (held between fresh readings); NaN before the first reading or on error."""
-        def f():
-            p = self.records["baro_pa"].astype(np.float64)
-            fl = self.records["flags"]
-            p[((fl & lf.REC_BARO_VALID) == 0) | ((fl & lf.REC_BARO_ERROR) != 0)] = np.nan
-            return p
-        return self._cached("p", f)
+        return self._baro()[0]
 
     @property
     def baro_temp_c(self) -> np.ndarray:
-        def f():
-            t = self.records["baro_temp_c10"] / 10.0
-            fl = self.records["flags"]
-            t[((fl & lf.REC_BARO_VALID) == 0) | ((fl & lf.REC_BARO_ERROR) != 0)] = np.nan
-            return t
-        return self._cached("bt", f)
+        """BMP180 temperature in degC (held between fresh readings); NaN like baro_pa."""
+        return self._baro()[1]
 
     @property
     def cf_deg(self) -> np.ndarray:

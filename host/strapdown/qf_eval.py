@@ -8,6 +8,7 @@ Runs, on the same quantised raw data of a `strapdown.sim` scenario with ground t
 and prints total orientation RMSE (angle of q_est^-1 q_true) per method.
 
     python -m strapdown.qf_eval [--scenarios random,slow-rotation,...] [--seconds S] [--seed N]
+    python -m strapdown.qf_eval --onboard DIR     # the qf image on the virtual rig (make firmware-qf rig)
 
 The raw data are what the firmware would hand to sd_qf_update: MPU-6050 at 250 Hz
 (+-250 deg/s, +-2 g), HMC5883L at 75 Hz held between readings (gain 1090 LSB/G, 12-bit),
@@ -46,11 +47,11 @@ BLOB_FIELDS = {"enabled": (0, 1), "options": (1, 1), "acc_tau_ms": (2, 2), "mag_
 
 
 def _lib():
-    """Compile sd_qf.cpp + sd_fixed.cpp into a private shared library (cached by content)."""
+    """Compile sd_qf.cpp + sd_fixed.cpp + sd_calib.cpp into a private shared library (cached by content)."""
     global _LIB
     if _LIB is not None:
         return _LIB
-    srcs = [os.path.join(CORE, "sd_qf.cpp"), os.path.join(CORE, "sd_fixed.cpp")]
+    srcs = [os.path.join(CORE, n) for n in ("sd_qf.cpp", "sd_fixed.cpp", "sd_calib.cpp")]
     h = hashlib.sha1()
     for p in srcs + sorted(glob.glob(os.path.join(CORE, "*.h"))):
         with open(p, "rb") as fh:
@@ -234,6 +235,21 @@ def rmse(err_deg, t_s, skip_s=5.0):
     return float(np.sqrt(np.mean(err_deg[m] ** 2)))
 
 
+def _other_filters(raw, qt, t, skip_s) -> dict:
+    """RMSE of VQF, Madgwick (NaN when the package is missing) and the paper's CF / KF (host
+    float) on the same raw data."""
+    res = {}
+    for name, fn in (("vqf", run_vqf), ("madgwick", run_madgwick)):
+        try:
+            res[name] = rmse(angle_err_deg(fn(raw), qt), t, skip_s)
+        except ImportError:
+            res[name] = float("nan")
+    cf, kf = run_paper(raw)
+    res["paper_cf"] = rmse(angle_err_deg(cf, qt), t, skip_s)
+    res["paper_kf"] = rmse(angle_err_deg(kf, qt), t, skip_s)
+    return res
+
+
 def evaluate(raw, skip_s: float = 5.0, blob=None, others: bool = True) -> dict:
     """RMSE (deg) per method on one raw data set; first skip_s seconds excluded (start-up)."""
     t, qt = raw["t_s"], raw["truth_quat"]
@@ -244,15 +260,165 @@ def evaluate(raw, skip_s: float = 5.0, blob=None, others: bool = True) -> dict:
     res["qf_ref"] = rmse(angle_err_deg(qfr, qt), t, skip_s)
     res["qf_fixed_vs_ref"] = rmse(angle_err_deg(qfx, qfr), t, skip_s)
     if others:
-        for name, fn in (("vqf", run_vqf), ("madgwick", run_madgwick)):
-            try:
-                res[name] = rmse(angle_err_deg(fn(raw), qt), t, skip_s)
-            except ImportError:
-                res[name] = float("nan")
-        cf, kf = run_paper(raw)
-        res["paper_cf"] = rmse(angle_err_deg(cf, qt), t, skip_s)
-        res["paper_kf"] = rmse(angle_err_deg(kf, qt), t, skip_s)
+        res.update(_other_filters(raw, qt, t, skip_s))
     return res
+
+
+# ---------------------------------------------------------------------------------------
+# on-board runs (virtual rig): calibration commands, raw data from a log, RMSE of a log
+
+MAG_KIND_CODES = {"none": 0, "hmc5883l": 1, "qmc5883l": 2}      # sd_mag_kind_t (sd_fusion.h)
+
+
+def calibration_commands(meta: dict, lsb_per_dps: float = GYRO_LSB_PER_DPS[0], lsb_per_g: float = 16384.0,
+                         lsb_per_gauss: float = HMC_LSB_PER_GAUSS[0], soft_iron: bool = True) -> list:
+    """`set ...` lines (docs/commands.md) giving the firmware the static calibration of a
+    scenario's true turn-on errors (meta of strapdown.sim.make_scenario), as `make_raw` applies
+    it on the host: gyro bias (eq. 1), accelerometer offset (eq. 3), hard iron (eq. 10) and the
+    inverse soft-iron matrix, all in body axes, rounded to LSB / 4 decimals, and the site's
+    magnetic declination. The defaults are
+    the firmware's default ranges (+-250 deg/s, +-2 g, HMC5883L gain 0 = 1370 LSB/G)."""
+    body = meta["true_errors_body"]
+    lines = []
+    for name, vals, scale in (("gyro_bias", body["gyro_bias_dps"], lsb_per_dps),
+                              ("accel_offset", body["accel_bias_g"], lsb_per_g),
+                              ("mag_hard_iron", body["mag_hard_iron_gauss"], lsb_per_gauss)):
+        for axis, v in zip("xyz", vals):
+            lines.append(f"set {name}_{axis} {int(round(float(v) * scale))}")
+    if soft_iron:
+        mount = np.asarray(meta.get("mount_body_to_mag_chip", meta["mount_body_to_chip"]), float)
+        soft = mount.T @ np.asarray(meta["true_errors_chip"]["mag_matrix"], float) @ mount
+        inv = np.linalg.inv(soft)
+        for i, r in enumerate("xyz"):
+            for j, c in enumerate("xyz"):
+                lines.append(f"set mag_si_{r}{c} {inv[i, j]:.4f}")
+        lines.append("set soft_iron on")
+    dec = float(meta["environment"]["declination_deg"])
+    lines.append(f"set declination_deg {dec:.3f}")
+    return lines
+
+
+def raw_from_log(log, truth_quat=None) -> dict:
+    """The raw dict of `make_raw` from a Strapdown log: the logged raw samples with the
+    calibration of the log header applied as the core's `calibrate` (sd_fusion.cpp) does it
+    (offsets, HMC5883L overflow -4096 = not fresh, soft iron in Q14), so sd_qf_batch sees
+    what the firmware's sd_qf_update saw; VQF / Madgwick / the paper's filters get the same
+    values in physical units. The log must be gap-free (log.segments())."""
+    h = log.header
+    st = h.settings
+    rec = log.records
+    n = len(rec)
+    rate = int(h.sample_rate_hz)
+    acc = rec["accel"].astype(np.int32) - np.asarray(st["accel_offset_lsb"], np.int32)
+    gyr = rec["gyro"].astype(np.int32) - np.asarray(st["gyro_bias_lsb"], np.int32)
+    mag_raw = rec["mag"].astype(np.int32)
+    kind = MAG_KIND_CODES.get(str(h.mag_kind).lower(), int(st["mag_kind"]))
+    fresh = np.asarray(log.mag_fresh, bool).copy()
+    if kind == 1:
+        fresh &= ~np.any(mag_raw == -4096, axis=1)
+    mag = mag_raw - np.asarray(st["mag_hard_iron_lsb"], np.int32)
+    mag = np.clip(mag, -32768, 32767)
+    if int(st["flags"]) & 1:                       # SD_FUSION_FLAG_SOFT_IRON: Q14, round half up
+        m = np.asarray(st["mag_soft_iron_q14"], np.int64).reshape(3, 3)
+        mag = np.clip((mag.astype(np.int64) @ m.T + (1 << 13)) >> 14, -32768, 32767)
+    fresh &= np.any(mag != 0, axis=1)
+    sat16 = lambda x: np.clip(x, -32768, 32767).astype(np.int16)
+    out = {"rate_hz": rate, "t_s": (log.sample_index - log.sample_index[0]) / float(rate),
+           "gyro_lsb": sat16(gyr), "accel_lsb": sat16(acc), "mag_lsb": sat16(mag),
+           "mag_fresh": fresh.astype(np.uint8), "gyro_range": int(st["gyro_range"]),
+           "accel_range": int(st["accel_range"]), "mag_kind": kind, "mag_gain": int(st["mag_gain"]),
+           "declination_deg": float(st["declination_deg"]),
+           "declination_bam16": int(st["declination_bam16"]),
+           "lsb_per_dps": float(h.lsb_per_dps), "lsb_per_g": float(h.lsb_per_g),
+           "lsb_per_gauss": float(h.lsb_per_gauss), "qf_blob": qf_blob_of(log)}
+    if truth_quat is not None:
+        out["truth_quat"] = np.asarray(truth_quat, float)
+    return out
+
+
+def qf_blob_of(log) -> bytes:
+    """The qf settings the firmware ran with (from the fusion settings blob in the header)."""
+    blob = bytes(log.header.settings_blob)
+    return blob[QF_BLOB_OFFSET:QF_BLOB_OFFSET + SETTINGS_SIZE]
+
+
+QF_BLOB_OFFSET = 60        # SD_FUSION_BLOB_QF_OFFSET (sd_fusion.cpp, docs/log-format.md §6)
+ONBOARD_COLUMNS = ("qf_onboard", "qf_ref", "qf_onboard_vs_ref", "vqf", "madgwick", "paper_cf", "paper_kf",
+                   "onboard_cf", "onboard_kf")
+
+
+def evaluate_log(log, truth_quat, skip_s: float = 5.0, others: bool = True) -> dict:
+    """RMSE (deg) of a log's on-board outputs against the truth at its records, plus the
+    qf's double reference, VQF, Madgwick and the paper's host CF/KF on the same logged raw
+    data (`raw_from_log`). Keys: qf_onboard (logged quaternion), qf_replay_equal (1 when
+    sd_qf_batch on the calibrated log input reproduces the logged quaternion bit for bit),
+    qf_ref, qf_onboard_vs_ref, vqf, madgwick, paper_cf, paper_kf (host float), onboard_cf,
+    onboard_kf (the logged CF/KF angles)."""
+    raw = raw_from_log(log, truth_quat)
+    t, qt = raw["t_s"], raw["truth_quat"]
+    q_on = log.records["quat"].astype(float) / 16384.0
+    blob = raw["qf_blob"]
+    _, _, q14 = run_qf(raw, True, blob, with_status=True)
+    qfr = run_qf(raw, False, blob)
+    res = {"qf_onboard": rmse(angle_err_deg(q_on, qt), t, skip_s),
+           "qf_replay_equal": int(np.array_equal(q14, log.records["quat"])),
+           "qf_ref": rmse(angle_err_deg(qfr, qt), t, skip_s),
+           "qf_onboard_vs_ref": rmse(angle_err_deg(q_on, qfr), t, skip_s),
+           "onboard_cf": rmse(angle_err_deg(M.euler_to_quat(log.cf_deg), qt), t, skip_s),
+           "onboard_kf": rmse(angle_err_deg(M.euler_to_quat(log.kf_deg), qt), t, skip_s)}
+    if others:
+        res.update(_other_filters(raw, qt, t, skip_s))
+    return res
+
+
+def table_onboard(results: dict) -> str:
+    lines = ["| scenario | " + " | ".join(ONBOARD_COLUMNS) + " | qf/vqf | qf/madgwick |",
+             "|---" * (len(ONBOARD_COLUMNS) + 3) + "|"]
+    for name, r in results.items():
+        rv = r["qf_onboard"] / r["vqf"] if r.get("vqf") else float("nan")
+        rm = r["qf_onboard"] / r["madgwick"] if r.get("madgwick") else float("nan")
+        lines.append(f"| {name} | " + " | ".join(f"{r.get(c, float('nan')):.3f}" for c in ONBOARD_COLUMNS)
+                     + f" | {rv:.2f} | {rm:.2f} |")
+    return "\n".join(lines)
+
+
+ONBOARD_SCENARIOS = {"slow-rotation": 12.0, "fast-rotation": 10.0, "mag-disturbance": 20.0}
+ONBOARD_CMD_T0_S, ONBOARD_CMD_DT_S = 0.30, 0.01   # after boot (the MPU set-up blocks the RX ring), paced
+
+
+def onboard_run(name: str, seconds: float, out_dir, firmware=None, rig=None, seed: int = 0,
+                skip_s: float = 5.0, timeout_s: float = 300):
+    """Runs scenario `name` with the qf image (build/firmware-qf/strapdown.elf, `make firmware-qf`)
+    on the virtual rig: the scenario's static calibration and declination are sent as `set`
+    commands, then `start`; returns (SimResult, log, truth at the records, evaluate_log dict,
+    replies to the commands)."""
+    import strapdown
+    from . import sim
+    out_dir = str(out_dir)
+    os.makedirs(out_dir, exist_ok=True)
+    sc = sim.make_scenario(name, seconds=seconds, seed=seed)
+    cmds = calibration_commands(sc.meta) + ["start"]
+    uart = os.path.join(out_dir, "uart-in.txt")
+    with open(uart, "w") as fh:
+        fh.write("".join(f"@{ONBOARD_CMD_T0_S + ONBOARD_CMD_DT_S * i:.2f} {c}\n" for i, c in enumerate(cmds)))
+    firmware = firmware or os.path.join(_REPO, "build", "firmware-qf", "strapdown.elf")
+    rig = rig or os.path.join(_REPO, "build", "rig", "strapdown-rig")
+    res = sim.run(sc, seed=seed, out_dir=out_dir, firmware=str(firmware), rig=str(rig), build=False,
+                  progress=False, uart_in=uart, timeout_s=timeout_s)
+    with open(res.serial_path, "rb") as fh:
+        data = fh.read()
+    replies = []
+    for line in data.split(b"\n"):
+        for tag in (b"ok ", b"err "):
+            i = line.rfind(tag)
+            if i >= 0:
+                replies.append(line[i:].decode("ascii", "replace"))
+                break
+    if not res.log_path:
+        raise RuntimeError(f"no log from the rig run in {out_dir} (see report.txt)")
+    log = strapdown.read_log(res.log_path)
+    tr = sim.truth_at(log, res.truth_path, res.rig_report)
+    return res, log, tr, evaluate_log(log, tr["quat_wxyz"], skip_s=skip_s), replies[:len(cmds)]
 
 
 DEFAULT_SCENARIOS = ("random", "slow-rotation", "fast-rotation", "mag-disturbance", "taps")
@@ -279,7 +445,26 @@ def main(argv=None) -> int:
     ap.add_argument("--calibrate-matrix", action="store_true",
                     help="also remove accel/gyro scale and misalignment (6-position calibration)")
     ap.add_argument("--seeds", type=int, default=1, help="pool the RMSE over this many seeds")
+    ap.add_argument("--onboard", metavar="DIR", default=None,
+                    help="run the qf image (make firmware-qf) on the virtual rig on slow-rotation, "
+                         "fast-rotation and mag-disturbance (rig outputs in DIR) and print the "
+                         "RMSE table of the logged on-board outputs")
     a = ap.parse_args(argv)
+    if a.onboard:
+        results = {}
+        for name, secs in ONBOARD_SCENARIOS.items():
+            res, log, tr, ev, _ = onboard_run(name, a.seconds or secs, os.path.join(a.onboard, name), seed=a.seed,
+                                             skip_s=a.skip)
+            ev["stack_free_min_bytes"] = res.rig_report.get("stack_free_min_bytes")
+            ev["lost_samples"] = log.integrity.lost_samples
+            results[name] = ev
+            print(f"{name}: {len(log.records)} records, lost {ev['lost_samples']}, stack never touched "
+                  f"{ev['stack_free_min_bytes']} B, replay bit-exact {ev['qf_replay_equal']}; truth alignment: "
+                  f"{tr['alignment'].get('method')} {tr['alignment'].get('warning', '')}")
+        print("on-board (virtual rig) total orientation RMSE in deg, first %.0f s excluded, seed %d"
+              % (a.skip, a.seed))
+        print(table_onboard(results))
+        return 0
     results = {}
     for name in a.scenarios.split(","):
         per = []

@@ -13,6 +13,14 @@ from strapdown import cli, read_log
 from strapdown import logwriter
 
 
+def _stop(cap):
+    """The capture process is gone (killed if it still runs) and its reader thread joined."""
+    if cap.proc.poll() is None:
+        cap.proc.kill()
+        cap.proc.wait()
+    cap.th.join(timeout=5)
+
+
 def blocks_of(n=30, seed=1):
     rec = logwriter.make_records(n * 10, seed=seed)
     data = logwriter.make_log(rec)
@@ -106,10 +114,7 @@ def test_capture_pty_survives_disconnect(tmp_path):
         os.write(m2, b"\x13garbage" + b"".join(blk[21:]))
         stdout, _ = cap.proc.communicate(timeout=30)
     finally:
-        if cap.proc.poll() is None:
-            cap.proc.kill()
-            cap.proc.wait()
-    cap.th.join(timeout=5)
+        _stop(cap)
     stderr = "".join(cap.err)
     os.close(m2)
     os.close(s2)
@@ -129,3 +134,158 @@ def test_capture_errors(tmp_path, capsys):
     src.write_bytes(b"just text\n")
     assert cli.main(["capture", "--port", str(src), "-o", str(tmp_path / "x.bin")]) == 1
     assert "no log block" in capsys.readouterr().err
+
+
+# ---- issue #6 gaps: missing start, garbage holding the magic, torn block across a reconnect
+
+def feed(cap_path, data, chunk=1):
+    """capture's own parser + writer over `data` in `chunk`-byte reads (a magic split across reads)."""
+    from strapdown.commands._stream import StreamParser
+    from strapdown.commands.capture import Capture
+    cap, parser = Capture(cap_path), StreamParser()
+    for i in range(0, len(data), chunk):
+        for kind, val in parser.feed(data[i:i + chunk]):
+            if kind == "block":
+                cap.block(val)
+    cap.close()
+    return cap
+
+
+def test_capture_started_mid_run_flags_missing_header_and_first_blocks(tmp_path, capsys):
+    blk = blocks_of(10, seed=3)
+    src = tmp_path / "late.bin"
+    src.write_bytes(blk[1][200:] + b"ok\n" + b"".join(blk[4:]))      # the stream starts inside seq 0
+    out = tmp_path / "cap.bin"
+    assert cli.main(["capture", "--port", str(src), "-o", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert "3 missing at the start" in cap.out
+    assert "FIRST DATA BLOCK MISSING" in cap.err and "starts at seq 3" in cap.err
+    assert "no header block" in cap.err
+    assert out.read_bytes() == b"".join(blk[4:])
+    log = read_log(str(out))
+    rep = log.integrity
+    assert rep.header_missing and rep.first_seq == 3 and rep.missing_first_blocks == 3 and not rep.ok
+    assert "header block missing" in rep.summary() and "first 3 data block(s)" in rep.summary()
+    assert cli.main(["verify", str(out), "--no-replay"]) == 1
+    text = capsys.readouterr().out
+    assert "FAIL  blocks" in text and "MISSING" in text
+    assert "FAIL  sequence" in text and "FIRST DATA BLOCK MISSING" in text
+
+
+def test_capture_header_but_first_data_block_torn(tmp_path, capsys):
+    blk = blocks_of(6, seed=4)
+    src = tmp_path / "s.bin"
+    src.write_bytes(blk[0] + blk[1][:300] + b"\n# mpu lost\n" + b"".join(blk[2:]))
+    out = tmp_path / "cap.bin"
+    assert cli.main(["capture", "--port", str(src), "-o", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert "0 lost blocks, 1 missing at the start" in cap.out and "starts at seq 1" in cap.err
+    assert "no header block" not in cap.err
+    log = read_log(str(out))
+    assert log.integrity.header_ok and log.integrity.missing_first_blocks == 1
+    assert len(log.records) == 50
+
+
+def test_capture_garbage_with_magic_overlapping_real_blocks(tmp_path):
+    """False magics (alone, with a plausible block header, with a valid-looking header magic)
+    whose 512-byte window overlaps the next real block, and a magic split across reads."""
+    blk = blocks_of(8, seed=5)
+    fake_data = b"SDLD" + blk[2][4:100]                 # a real block's first bytes: CRC cannot match
+    fake_hdr = b"SDLH\x01\x00" + b"\x00" * 30
+    stream = (b"SDL" + blk[0] + b"SDLD" + blk[1] + fake_data + blk[2] + fake_hdr + blk[3] + b"SDLDSDLH" +
+              blk[4] + blk[5][:511] + blk[6] + b"SD" + blk[7] + b"LD")
+    for chunk in (1, 7, 512, 100000):
+        cap = feed(str(tmp_path / f"c{chunk}.bin"), stream, chunk)
+        got = (tmp_path / f"c{chunk}.bin").read_bytes()
+        assert got == b"".join(blk[:5]) + blk[6] + blk[7], chunk        # block 5 torn: the only loss
+        assert cap.lost_blocks == 1 and cap.missing_first_blocks == 0 and cap.duplicates == 0
+    log = read_log(str(tmp_path / "c1.bin"))
+    assert log.integrity.sequence_gaps == [(3, 1)] and not log.integrity.bad_blocks   # blk[5] = seq 4
+
+
+def test_capture_new_run_after_reset_goes_to_new_file(tmp_path, capsys):
+    a = blocks_of(5, seed=6)
+    rec = logwriter.make_records(30, seed=7)
+    b = logwriter.make_log(rec, run_number=2)
+    b = [b[i:i + 512] for i in range(0, len(b), 512)]
+    src = tmp_path / "s.bin"
+    src.write_bytes(b"".join(a) + b"# strapdown boot\n" + b"".join(b))
+    out = tmp_path / "cap.bin"
+    assert cli.main(["capture", "--port", str(src), "-o", str(out)]) == 0
+    assert "0 missing at the start" in capsys.readouterr().out
+    assert out.read_bytes() == b"".join(a)
+    assert (tmp_path / "cap.run1.bin").read_bytes() == b"".join(b)
+    assert read_log(str(tmp_path / "cap.run1.bin")).header.run_number == 2
+
+
+def test_capture_pty_torn_block_across_reconnect_and_device_reset(tmp_path):
+    """Disconnect mid-block; after the replug the tail of that block arrives first (buffered
+    by the USB bridge) then the run goes on; a second replug follows a board reset (new run).
+    Nothing complete is lost, the torn block is the only gap, the new run gets its own file."""
+    blk = blocks_of(20, seed=8)
+    rec = logwriter.make_records(40, seed=9)
+    run2 = logwriter.make_log(rec, run_number=2)
+    link = str(tmp_path / "ttyFAKE")
+    out = str(tmp_path / "cap.bin")
+    ptys = [new_pty()]
+    point(link, ptys[0][2])
+    cap = Capturing(link, out, "--reconnect-s", "20", "--idle-s", "3", "--baud", "115200")
+    try:
+        cap.wait_for("capture: reading")
+        os.write(ptys[-1][0], b"".join(blk[:11]) + blk[11][:333])
+        cap.wait_for("reading")
+        time.sleep(0.5)
+        for fd in ptys[-1][:2]:
+            os.close(fd)
+        cap.wait_for("disconnected")
+        ptys.append(new_pty())
+        point(link, ptys[-1][2])
+        cap.wait_for("reopened")
+        os.write(ptys[-1][0], blk[11][333:] + b"".join(blk[12:16]))
+        time.sleep(0.5)
+        for fd in ptys[-1][:2]:
+            os.close(fd)
+        t0 = time.monotonic()
+        while sum("reopened" in ln for ln in cap.err) < 1 or sum("disconnected" in ln for ln in cap.err) < 2:
+            if time.monotonic() - t0 > 20:
+                break
+            time.sleep(0.05)
+        ptys.append(new_pty())
+        point(link, ptys[-1][2])
+        while sum("reopened" in ln for ln in cap.err) < 2 and time.monotonic() - t0 < 20:
+            time.sleep(0.05)
+        os.write(ptys[-1][0], b"# strapdown boot\n" + run2)
+        stdout, _ = cap.proc.communicate(timeout=30)
+    finally:
+        _stop(cap)
+    for fd in ptys[-1][:2]:
+        os.close(fd)
+    stderr = "".join(cap.err)
+    assert cap.proc.returncode == 0, stderr
+    assert "2 reconnects" in stdout and "1 lost blocks" in stdout and "0 missing at the start" in stdout, stdout
+    assert open(out, "rb").read() == b"".join(blk[:11]) + b"".join(blk[12:16])
+    assert open(str(tmp_path / "cap.run1.bin"), "rb").read() == run2
+    log = read_log(out)
+    assert log.integrity.sequence_gaps == [(9, 1)] and log.integrity.missing_first_blocks == 0   # blk[11] = seq 10
+
+
+def test_capture_port_never_comes_back_keeps_data(tmp_path):
+    blk = blocks_of(6, seed=10)
+    link = str(tmp_path / "ttyFAKE")
+    out = str(tmp_path / "cap.bin")
+    m, s, p = new_pty()
+    point(link, p)
+    cap = Capturing(link, out, "--reconnect-s", "1", "--baud", "115200")
+    try:
+        cap.wait_for("capture: reading")
+        os.write(m, b"".join(blk[:4]) + blk[4][:100])
+        time.sleep(0.5)
+        os.close(m)
+        os.close(s)
+        os.remove(link)                                        # unplugged for good
+        stdout, _ = cap.proc.communicate(timeout=30)
+    finally:
+        _stop(cap)
+    assert cap.proc.returncode == 0
+    assert "did not come back" in "".join(cap.err)
+    assert open(out, "rb").read() == b"".join(blk[:4])

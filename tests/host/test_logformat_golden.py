@@ -96,8 +96,19 @@ def test_golden_physical_units():
     np.testing.assert_allclose(log.cf_deg[0], np.array(r0["cf"]) * 180 / 32768)
     np.testing.assert_allclose(log.kf_deg[0], np.array(r0["kf"]) * 180 / 32768)
     np.testing.assert_allclose(log.quat[0], np.array(r0["quat"]) / 16384)
-    assert log.baro_pa[0] == r0["baro_pa"]
-    assert log.baro_temp_c[0] == pytest.approx(r0["baro_temp_c10"] / 10)
+    if tuple(EXP["header"]["format_version"]) >= (1, lf.MINOR_BARO_RAW):
+        # raw UP / UT in the file: the reader compensates with the core (datasheet §3.5)
+        core = pytest.importorskip("strapdown.core")
+        ok, why = core.available()
+        if not ok:
+            pytest.skip(why)
+        t10, pa = core.bmp180_compensate(EXP["header"]["bmp180_calib"], EXP["header"]["baro_oss"],
+                                         [r0["baro_temp_c10"] & 0xFFFF], [r0["baro_pa"]])
+        assert log.baro_pa[0] == float(pa[0])
+        assert log.baro_temp_c[0] == pytest.approx(t10[0] / 10)
+    else:
+        assert log.baro_pa[0] == r0["baro_pa"]
+        assert log.baro_temp_c[0] == pytest.approx(r0["baro_temp_c10"] / 10)
 
 
 def test_python_writer_reproduces_the_c_bytes():
@@ -112,7 +123,8 @@ def test_python_writer_reproduces_the_c_bytes():
         accel_lsb_per_g=e["accel_lsb_per_g"], mag_lsb_per_gauss=e["mag_lsb_per_gauss"],
         temp_lsb_per_c100=e["temp_lsb_per_c100"], temp_offset_c100=e["temp_offset_c100"],
         mpu_whoami=e["mpu_whoami"], mag_id=bytes(e["mag_id"]), baro_present=e["baro_present"],
-        baro_chip_id=e["baro_chip_id"], baro_oss=e["baro_oss"], bmp180_calib=e["bmp180_calib"])
+        baro_chip_id=e["baro_chip_id"], baro_oss=e["baro_oss"], bmp180_calib=e["bmp180_calib"],
+        version=tuple(e["format_version"]))
     assert hdr == data[:512]
     recs = np.zeros(len(EXP["records"]), lf.RECORD_DTYPE)
     for i, r in enumerate(EXP["records"]):

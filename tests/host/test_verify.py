@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from strapdown import cli, core, read_log
+from strapdown.commands import verify
+from strapdown.logfile import Log
 
 import hostlog_util as u
 
@@ -188,3 +190,61 @@ def test_samples_lost_before_the_filter_replay_across_the_gap(tmp_path, capsys):
     r = c["replay"]
     assert r["ok"] and r["verified_samples"] == keep.sum() and r["not_replayable_samples"] == 0
     assert r["segments"][1]["mode"] == "continued across the gap"
+
+
+# ---- issue #6: a log missing its header or its first data block (seq 0) is flagged, never silent
+
+def test_missing_first_data_block_fails_sequence(good, tmp_path, capsys):
+    data = open(good, "rb").read()
+    p = tmp_path / "nofirst.bin"
+    p.write_bytes(data[:512] + data[3 * 512:])                  # header kept, seq 0 and 1 cut out
+    rc, rep = run_json(capsys, p)
+    c = checks(rep)
+    assert rc == 1 and not rep["ok"]
+    assert c["blocks"]["ok"]                                      # every present block is fine
+    s = c["sequence"]
+    assert not s["ok"] and s["first_seq"] == 2 and s["missing_first_blocks"] == 2 and s["sequence_gaps"] == []
+    assert "FIRST DATA BLOCK MISSING" in s["detail"] and "seq 2" in s["detail"] and "sample 20" in s["detail"]
+    assert c["samples"]["first_sample_index"] == 20
+    assert cli.main(["verify", str(p), "--no-replay"]) == 1
+    assert "FAIL  sequence" in capsys.readouterr().out
+
+
+def test_missing_header_is_named_missing_not_damaged(good, tmp_path, capsys):
+    data = open(good, "rb").read()
+    p = tmp_path / "nohdr.bin"
+    p.write_bytes(data[512:])
+    rc, rep = run_json(capsys, p)
+    c = checks(rep)
+    assert rc == 1 and not c["blocks"]["ok"] and c["blocks"]["header_missing"]
+    assert "MISSING" in c["blocks"]["detail"] and c["sequence"]["ok"]
+    assert not c["replay"]["ok"] and "header" in c["replay"]["detail"]
+    log = read_log(str(p))
+    assert log.integrity.header_missing and log.integrity.missing_first_blocks == 0
+    # a damaged header is reported as damaged, not missing
+    d = bytearray(data)
+    d[300] ^= 0x01
+    p2 = tmp_path / "badhdr.bin"
+    p2.write_bytes(bytes(d))
+    rc, rep = run_json(capsys, p2)
+    b = checks(rep)["blocks"]
+    assert rc == 1 and not b["ok"] and not b["header_missing"] and "DAMAGED" in b["detail"]
+
+
+def test_log_cut_at_any_byte_of_its_start_is_flagged(good, tmp_path, capsys):
+    """A capture that began at byte o: header gone; the data blocks cut or skipped are
+    counted exactly as missing first blocks, the intact ones all decoded."""
+    data = open(good, "rb").read()
+    for o in (1, 511, 512, 513, 700, 1023, 1024, 1500, 2048 + 17):
+        log = read_log_bytes(data[o:])
+        rep = log.integrity
+        first_whole = -(-o // 512)                              # file block index of the first intact block
+        assert rep.header_missing and not rep.ok, o
+        assert rep.missing_first_blocks == max(first_whole - 1, 0), o
+        assert len(log.records) == 3000 - 10 * max(first_whole - 1, 0), o
+        v = checks(verify.verify_log(log, replay=False))
+        assert not v["blocks"]["ok"] and (v["sequence"]["ok"] == (first_whole <= 1)), o
+
+
+def read_log_bytes(b):
+    return Log.from_bytes(b)

@@ -34,8 +34,15 @@ def test_boot_with_sensor_combination(tmp_path, mag, whoami, baro):
         assert not mag_fresh.any() and np.all(flags & REC_MAG_ERROR)
         assert np.all(log.blocks["status"] & BLK_MAG_MISSING)
     else:
-        rate = {"hmc": 75, "qmc": 100}[mag]
-        assert mag_fresh.sum() == pytest.approx(rate * len(flags) / 250, rel=0.1)
+        if mag == "hmc":                     # triggered at 75 Hz by the firmware
+            assert mag_fresh.sum() == pytest.approx(75 * len(flags) / 250, rel=0.1)
+        else:
+            # QMC5883L free-running at 100 Hz, read when DRDY is set. While a serial block is
+            # in flight (10.24 ms at 500 kbaud, longer than the QMC's 10 ms period) no sample is
+            # processed and the mag is not read, so some conversions are overwritten unread
+            # (the chip's DOR): 75-100 fresh readings per second, never a stale one marked fresh
+            # (docs/firmware.md "Magnetometer").
+            assert 0.70 * 100 * len(flags) / 250 <= mag_fresh.sum() <= 1.1 * 100 * len(flags) / 250
         assert not np.any(flags & REC_MAG_ERROR)
     if baro:
         assert baro_fresh.sum() > 0 and not np.any(flags & REC_BARO_ERROR)

@@ -80,7 +80,9 @@ def test_raw_records_match_ground_truth(paper_run):
     assert np.max(np.abs(rec["mag"][fresh] - mag_lsb[fresh])) <= 0.01 * h.lsb_per_gauss + 2
     baro = log.baro_fresh
     assert baro.sum() > 0
-    assert np.max(np.abs(rec["baro_pa"][baro] - np.asarray(tr["pressure_pa"])[baro])) < 30
+    # raw UP/UT in the log (format minor 1), compensated by the reader with the core
+    assert h.format_version[1] >= 1
+    assert np.max(np.abs(log.baro_pa[baro] - np.asarray(tr["pressure_pa"])[baro])) < 30
 
 
 def test_fused_angles_are_the_cores(paper_run):

@@ -2,7 +2,9 @@
 
 The same campaign code as `strapdown reliability --long` (make reliability), at CI size:
 a few power cuts, the main sensor faults, command-interface abuse and corrupted EEPROM,
-counter wrap (core gtest + host logs), capture under garbage/disconnects. SD campaigns
+counter wrap (core gtest + host logs + the firmware across its micros() wrap, built with
+its clock preset near 2^32 us), capture under garbage/disconnects and logs missing their
+header or first data block. SD campaigns
 need the SdFat firmware (build/firmware/strapdown-sd.elf) and skip without it.
 Every rig run has a wall timeout (strapdown.reliability.rigrun).
 """
@@ -98,6 +100,14 @@ def test_counter_wrap_short(out_dir):
     for r in rows:
         if r.fault.startswith("host"):           # us clock, sample index and block sequence wraps
             assert r.status == framework.PASS, (r.fault, r.note)
+    # the firmware itself across its micros() wrap: a build with the clock preset 5 s before it
+    rig = [r for r in rows if r.fault.startswith("rig: firmware with micros() preset")]
+    assert len(rig) == 1
+    if os.path.exists(RIG) and os.path.exists(FW):
+        assert rig[0].status == framework.PASS, rig[0].note
+        assert rig[0].samples_expected >= 2400 and rig[0].samples_lost == 0 and rig[0].lost_counted == 0
+    else:
+        assert rig[0].status == framework.SKIP
 
 
 @pytest.mark.skipif(not os.path.exists(FW_SD), reason="SD campaigns need build/firmware/strapdown-sd.elf "
@@ -107,7 +117,12 @@ def test_sd_faults_short(out_dir):
 
 
 def test_capture_short(out_dir):
-    _assert_rows(_run("capture", out_dir))
+    rows = _run("capture", out_dir)
+    _assert_rows(rows)
+    cut = [r for r in rows if r.fault.startswith("cut start")]
+    assert len(cut) == 1 and cut[0].status == framework.PASS and cut[0].tries >= 40, cut[0].note
+    stream = [r for r in rows if r.fault.startswith("stream")][0]
+    assert stream.status == framework.PASS and stream.samples_lost == 0, stream.note
 
 
 def test_cli_list_and_bad_campaign(capsys):

@@ -171,3 +171,161 @@ def test_sdfat_creates_file_on_fat32_image(tmp_path, rigin):
     text = subprocess.run(["mtype", "-i", str(img), "::HELLO.TXT"], capture_output=True, text=True,
                           check=True, env={**os.environ, "MTOOLS_SKIP_CHECK": "1"}).stdout
     assert text.splitlines() == [f"strapdown line {i}" for i in range(40)]
+
+
+# ---- the firmware's SD backend (storage_sdfat.cpp: SdSpiCard + sd_fat32) on the rig ----
+# tests/rig/sd_backend_check.cpp links the backend objects of `make firmware-sd` into a
+# small check firmware (the full SD image does not fit the flash yet): two runs of
+# open_next / streamed blocks / close, results as "SDB_* hex" lines.
+FW_BUILD = rt.ROOT / "build" / "firmware"
+SD_CHECK_SRC = Path(__file__).resolve().parent / "sd_backend_check.cpp"
+ARDUINO = Path("/usr/share/arduino/hardware/arduino/avr")
+MT_ENV = {**os.environ, "MTOOLS_SKIP_CHECK": "1"}
+
+
+@pytest.fixture(scope="module")
+def sd_check_elf(tmp_path_factory):
+    if not SDFAT.is_dir():
+        pytest.skip("SdFat not installed in .pio/libdeps/uno/SdFat (PlatformIO registry unreachable "
+                    "here); see DEVELOPERS.md")
+    for tool in ("mkfs.vfat", "fsck.fat", "mcopy", "avr-g++"):
+        if not shutil.which(tool):
+            pytest.skip(f"needs {tool} (dosfstools, mtools, gcc-avr)")
+    objs = [FW_BUILD / "sd" / f for f in ("storage_sdfat.o", "uart.o", "clock.o", "core_sd_fat32.o")]
+    libs = [FW_BUILD / "libsdfat.a", FW_BUILD / "libarduino.a"]
+    r = subprocess.run(["make", "--no-print-directory", "-C", str(rt.ROOT)] + [str(p) for p in objs + libs],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = tmp_path_factory.mktemp("sdcheck")
+    flags = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-DARDUINO=10807", "-DARDUINO_AVR_UNO",
+             "-DARDUINO_ARCH_AVR", "-Os", "-std=gnu++11", "-fno-exceptions", "-fno-threadsafe-statics",
+             "-fno-rtti", "-ffunction-sections", "-fdata-sections", "-DSD_BACKEND_SDFAT=1",
+             f"-I{rt.ROOT / 'firmware' / 'src'}", f"-I{rt.ROOT / 'firmware' / 'lib' / 'strapdown'}",
+             f"-I{ARDUINO / 'cores' / 'arduino'}", f"-I{ARDUINO / 'variants' / 'standard'}"]
+    subprocess.run(["avr-g++", *flags, "-c", str(SD_CHECK_SRC), "-o", str(out / "check.o")], check=True)
+    elf = out / "sd_backend_check.elf"
+    subprocess.run(["avr-g++", "-mmcu=atmega328p", "-Os", "-mrelax", "-Wl,--gc-sections", "-o", str(elf),
+                    str(out / "check.o"), *map(str, objs + libs)], check=True)
+    return elf
+
+
+def fat_image(path, mib=2100, spc=64, fat=32):
+    """Sparse image; 2100 MiB with 32 KiB clusters like a real card (and >= 65525 clusters,
+    which mtools needs to see FAT32)."""
+    img = rt.make_image(path, mib << 20)
+    subprocess.run(["mkfs.vfat", "-F", str(fat), "-s", str(spc), str(img)], check=True, capture_output=True)
+    return img
+
+
+def check_run(tmp_path, rigin, elf, img, *args, name="o", seconds=4):
+    run = rt.run_rig(tmp_path / name, rigin, "--sd-image", img, "--mag", "none", *args,
+                     firmware=elf, seconds=seconds)
+    res = {}
+    for ln in run.lines:
+        p = ln.split()
+        if p and p[0].startswith("SDB_"):
+            res.setdefault(p[0], []).append([int(x, 16) for x in p[1:]])
+    return run, res
+
+
+def fsck_clean(img):
+    r = subprocess.run(["fsck.fat", "-n", str(img)], capture_output=True, text=True)
+    lines = [ln for ln in r.stdout.splitlines() if not ln.startswith("fsck.fat ") and " files, " not in ln]
+    return r.returncode == 0 and not lines, r.stdout
+
+
+def mcopy_out(img, name):
+    r = subprocess.run(["mcopy", "-n", "-i", str(img), f"::/{name}", "-"], capture_output=True, env=MT_ENV)
+    return r.stdout if r.returncode == 0 else None
+
+
+def check_block(run_number, k):
+    b = bytearray((j * 7 + k * 13 + run_number) & 0xFF for j in range(512))
+    b[0:4] = k.to_bytes(4, "little")
+    return bytes(b)
+
+
+def test_sd_backend_logs_two_runs_fsck_clean(tmp_path, rigin, sd_check_elf):
+    img = fat_image(tmp_path / "card.img")
+    other = os.urandom(70000)
+    (tmp_path / "other.bin").write_bytes(other)
+    subprocess.run(["mcopy", "-i", str(img), str(tmp_path / "other.bin"), "::/Some long name.dat"],
+                   check=True, env=MT_ENV)
+    subprocess.run(["mcopy", "-i", str(img), str(tmp_path / "other.bin"), "::/LOG00041.BIN"],
+                   check=True, env=MT_ENV)
+    run, res = check_run(tmp_path, rigin, sd_check_elf, img)
+    assert "SDB_DONE" in run.serial.decode("latin-1"), run.lines
+    assert res["SDB_BEGIN"] == [[0, 0, 0]]
+    assert [o[:2] for o in res["SDB_OPEN"]] == [[1, 42], [1, 43]]     # highest + 1
+    assert res["SDB_WRITTEN"][0][:2] == [300, 8] and res["SDB_WRITTEN"][1][:2] == [5, 8]
+    assert res["SDB_CLOSE"] == [[0, 0, 0], [0, 0, 0]]
+    ok, out = fsck_clean(img)
+    assert ok, out
+    assert mcopy_out(img, "LOG00042.BIN") == b"".join(check_block(42, k) for k in range(300))
+    assert mcopy_out(img, "LOG00043.BIN") == b"".join(check_block(43, k) for k in range(5))
+    assert mcopy_out(img, "Some long name.dat") == other
+    assert mcopy_out(img, "LOG00041.BIN") == other
+
+
+# Timeline of one check run on the 2100 MiB card (SDB_TIME_US): run 1 open_next 0..0.6 s
+# (FAT scan + chain writes), streaming 0.6..0.96 s, close 0.96..1.3 s; run 2 from 1.3 s.
+def test_sd_backend_stall_and_write_error(tmp_path, rigin, sd_check_elf):
+    img = fat_image(tmp_path / "stall.img")
+    run, res = check_run(tmp_path, rigin, sd_check_elf, img, "--fault", "sd-stall@0.7+250", name="s")
+    t_open, t_stream, t_end = res["SDB_TIME_US"][0]
+    assert t_stream < 0.7e6 < t_end                  # the stall hit the streaming phase
+    assert run.report["sd"]["stalls_applied"] == 1
+    assert res["SDB_WRITTEN"][0][:2] == [300, 8]
+    assert mcopy_out(img, "LOG00001.BIN") == b"".join(check_block(1, k) for k in range(300))
+    # a data block answered "write error": logging stops with ST_SD_ERROR, the file keeps
+    # the blocks before it and is closed cleanly
+    img = fat_image(tmp_path / "werr.img")
+    run, res = check_run(tmp_path, rigin, sd_check_elf, img, "--fault", "sd-write-error@0.7", name="w")
+    n, st = res["SDB_WRITTEN"][0][:2]
+    assert 0 < n < 300 and st & 2 and not st & 8
+    ok, out = fsck_clean(img)
+    assert ok, out
+    assert mcopy_out(img, "LOG00001.BIN") == b"".join(check_block(1, k) for k in range(n))
+
+
+FSCK_POWER_CUT_OK = ("fsck.fat ", " files, ", "Free cluster summary", "Auto-correcting", "Leaving filesystem",
+                     "/LOG0000", "Truncating", "cluster chain length", "unused clusters", "Reclaimed",
+                     "FATs differ", "Using first FAT")
+
+
+@pytest.mark.parametrize("cut_s", [0.3, 0.75, 1.1, 1.6])   # create, streaming, close, next create
+def test_sd_backend_power_cut_leaves_a_readable_file(tmp_path, rigin, sd_check_elf, cut_s):
+    img = fat_image(tmp_path / "cut.img")
+    run, res = check_run(tmp_path, rigin, sd_check_elf, img, "--fault", f"power-cut@{cut_s}")
+    assert run.report["end_reason"] == "power_cut"
+    ok, out = fsck_clean(img)
+    if not ok:          # a cut inside the FAT work: lost clusters, size/chain, free count only
+        bad = [ln for ln in out.splitlines() if ln and not any(a in ln for a in FSCK_POWER_CUT_OK)]
+        assert not bad, out
+    data = mcopy_out(img, "LOG00001.BIN")
+    if cut_s < 0.6:
+        assert data is None, "cut inside the first create: no directory entry yet"
+        return
+    good = 0            # the logged blocks form a prefix; nothing else is in the file
+    while good * 512 + 512 <= len(data) and data[good * 512:good * 512 + 512] == check_block(1, good):
+        good += 1
+    if len(data) == 256 << 20:                         # not closed: the full preallocation
+        assert 0 < good <= 300
+    else:                                              # closed
+        assert len(data) == 300 * 512 and good == 300
+    if cut_s > 1.3:
+        assert len(data) == 300 * 512
+
+
+def test_sd_backend_reports_not_fat32_and_absent_card(tmp_path, rigin, sd_check_elf):
+    img = fat_image(tmp_path / "f16.img", mib=64, spc=8, fat=16)
+    run, res = check_run(tmp_path, rigin, sd_check_elf, img, name="f16")
+    assert "# sd card not FAT32" in run.serial.decode("latin-1")
+    ok, n, st = res["SDB_OPEN"][0]
+    assert ok == 0 and st & 0xFF == 0x12 and (st >> 8) == 0x100 - 5   # ERROR | NOT_FAT32, SD_FAT32_E_NOT_FAT32
+    assert run.report["sd"]["blocks_written"] == 0
+    img = rt.make_image(tmp_path / "erased.img", 8 << 20)           # no file system at all
+    run, res = check_run(tmp_path, rigin, sd_check_elf, img, name="erased")
+    assert "# sd card not FAT32" in run.serial.decode("latin-1")
+    run, res = check_run(tmp_path, rigin, sd_check_elf, img, "--fault", "sd-absent", name="absent")
+    assert res["SDB_BEGIN"] == [[1, 0, 0]] and res["SDB_OPEN"][0][:2] == [0, 0]

@@ -1,5 +1,6 @@
 // sd_acq: acquisition bookkeeping (see sd_acq.h, docs/firmware.md).
 #include "sd_acq.h"
+#include "sd_flash.h"
 #include <string.h>
 
 void sd_acq_init(sd_acq_t *a) {
@@ -175,10 +176,10 @@ void sd_acq_static_calibration(const int32_t sum[6], uint32_t n, uint16_t lsb_pe
 // ---- BMP180 ----
 // Conversion times, datasheet §3.3.1 table: temperature 4.5 ms; pressure oss 0..3:
 // 4.5, 7.5, 13.5, 25.5 ms. 0.5 ms margin for the internal oscillator.
-static const uint16_t kBaroConvP_us[4] = {5000, 8000, 14000, 26000};
+static const uint16_t kBaroConvP_us[4] SD_FLASH = {5000, 8000, 14000, 26000};
 static const uint16_t kBaroConvT_us = 5000;
 
-uint32_t sd_acq_baro_conv_us(uint8_t oss) { return kBaroConvP_us[oss & 3]; }
+uint32_t sd_acq_baro_conv_us(uint8_t oss) { return sd_flash_u16(&kBaroConvP_us[oss & 3]); }
 
 void sd_acq_baro_init(sd_acq_baro_t *b, uint8_t oss, uint32_t now_us) {
   b->state = SD_ACQ_BARO_START_T;
@@ -204,7 +205,7 @@ void sd_acq_baro_done(sd_acq_baro_t *b, uint8_t ok, uint32_t now_us) {
       break;
     case SD_ACQ_BARO_READ_T:      // the glue started the pressure conversion right after
       b->state = SD_ACQ_BARO_READ_P;
-      b->due_us = now_us + kBaroConvP_us[b->oss];
+      b->due_us = now_us + sd_flash_u16(&kBaroConvP_us[b->oss & 3]);
       break;
     default:                      // READ_P; the glue started the next temperature conversion
       b->state = SD_ACQ_BARO_READ_T;

@@ -1,17 +1,18 @@
 // sd_calib: see sd_calib.h (datasheet sources there).
 #include "sd_calib.h"
+#include "sd_flash.h"
 #include "sd_fixed.h"
 #include "sd_fusion.h"
 
-static const uint16_t k_gyro_lsb_x10[4] = {1310, 655, 328, 164};
-static const uint16_t k_hmc_lsb_per_gauss[8] = {1370, 1090, 820, 660, 440, 390, 330, 230};
-static const uint16_t k_qmc_lsb_per_gauss[2] = {12000, 3000};
+static const uint16_t k_gyro_lsb_x10[4] SD_FLASH = {1310, 655, 328, 164};
+static const uint16_t k_hmc_lsb_per_gauss[8] SD_FLASH = {1370, 1090, 820, 660, 440, 390, 330, 230};
+static const uint16_t k_qmc_lsb_per_gauss[2] SD_FLASH = {12000, 3000};
 
-uint16_t sd_gyro_lsb_per_dps_x10(uint8_t r) { return r < 4 ? k_gyro_lsb_x10[r] : 0; }
+uint16_t sd_gyro_lsb_per_dps_x10(uint8_t r) { return r < 4 ? sd_flash_u16(&k_gyro_lsb_x10[r]) : 0; }
 uint16_t sd_accel_lsb_per_g(uint8_t r) { return r < 4 ? (uint16_t)(16384u >> r) : 0; }
 uint16_t sd_mag_lsb_per_gauss(uint8_t kind, uint8_t gain) {
-  if (kind == SD_MAG_HMC5883L) return gain < 8 ? k_hmc_lsb_per_gauss[gain] : 0;
-  if (kind == SD_MAG_QMC5883L) return gain < 2 ? k_qmc_lsb_per_gauss[gain] : 0;
+  if (kind == SD_MAG_HMC5883L) return gain < 8 ? sd_flash_u16(&k_hmc_lsb_per_gauss[gain]) : 0;
+  if (kind == SD_MAG_QMC5883L) return gain < 2 ? sd_flash_u16(&k_qmc_lsb_per_gauss[gain]) : 0;
   return 0;
 }
 
@@ -62,15 +63,17 @@ int sd_gyro_delta_scale(uint8_t gyro_range, uint16_t fs, uint8_t taps, uint16_t 
   uint16_t lx10 = sd_gyro_lsb_per_dps_x10(gyro_range);
   if (!lx10 || fs < 50 || fs > 1000 || taps < 1 || taps > SD_MOVMEAN_MAX_TAPS) return -1;
   // K = 2^32 * 10 / (360 * lsb_x10 * fs * taps) bam32 per summed LSB = mant * 2^-s,
-  // mant in [2^15, 2^16); delta = (sum << (16 - s)) * mant >> 16. Init only (64-bit ok).
-  uint64_t den = 360ull * lx10 * fs * taps;
-  uint64_t num = 10ull << 32;
+  // mant in [2^15, 2^16); delta = (sum << (16 - s)) * mant >> 16.
+  // mant = round(10 * 2^(32+s) / den), den = 360 * lsb_x10 * fs * taps = 8 * d2, is the
+  // same as round(10 * 2^(30+s) / (2 * d2)) (half up): sd_udiv_round_shl, a long division
+  // with a 32-bit remainder, no 64-bit code (init only).
+  const uint32_t e = 90ul * taps * lx10 * fs;        // 2 * d2 <= 1.9e9 < 2^31
   uint8_t s = 0;
-  while (s < 40 && ((num << s) + den / 2) / den < 32768ull) ++s;
-  uint64_t m = ((num << s) + den / 2) / den;
-  if (m > 65535ull) { m = (m + 1) >> 1; --s; }
-  if (m > 65535ull || s < 2 || s > 16) return -1;
-  *mant = (uint16_t)m;
+  uint32_t q;
+  while ((q = sd_udiv_round_shl(10u, e, (uint8_t)(30 + s))) < 32768u && s < 40) ++s;
+  if (q > 65535u) { q = (q + 1) >> 1; --s; }
+  if (q > 65535u || s < 2 || s > 16) return -1;
+  *mant = (uint16_t)q;
   *pre_shift = (uint8_t)(16 - s);
   return 0;
 }

@@ -1,22 +1,16 @@
 // sd_cmd: line-based command parser (docs/commands.md). No float: values are decimal
 // fixed point converted with integer arithmetic into the settings' integer units.
-// All text lives in flash on the AVR (progmem + LPM) to spare the UNO's 2 KB of RAM.
+// All text and tables live in flash on the AVR (progmem + LPM) to spare the UNO's 2 KB of
+// RAM. One table row per parameter (field offset, width, kind) and one per kind (decimals,
+// range, scale) drive both `set` (parse, range, store) and `get` (print), instead of
+// per-parameter switch chains (docs/commands.md §3 lists the parameters).
 #include "sd_cmd.h"
 #include <stddef.h>
 #include <string.h>
 #include "sd_log.h"
 
-#if defined(__AVR__)
-#define SD_FLASH __attribute__((__progmem__))
-static inline char flash_char(const char *p) {
-  char x;
-  __asm__ __volatile__("lpm %0, Z" : "=r"(x) : "z"(p));
-  return x;
-}
-#else
-#define SD_FLASH
-static inline char flash_char(const char *p) { return *p; }
-#endif
+#include "sd_flash.h"
+static inline char flash_char(const char *p) { return (char)sd_flash_u8(p); }
 
 namespace {
 // Parameter names, one flash string, space separated; the position is the parameter id.
@@ -33,23 +27,32 @@ enum {
   P_AUTOSTART = P_SOFT_IRON_XX + 9, P_BACKEND, P_STREAM, P_CS_PIN, P_DLPF, P_BAUD, P_COUNT
 };
 
+// Commands; the first four take arguments, their usage texts are k_usage's items (same
+// order); status .. save are the caller's actions SD_CMD_STATUS .. SD_CMD_SAVE (same order).
 const char k_commands[] SD_FLASH =
-    "help status start stop get set save defaults preset calibrate version";
-enum { C_HELP, C_STATUS, C_START, C_STOP, C_GET, C_SET, C_SAVE, C_DEFAULTS, C_PRESET, C_CALIBRATE,
-       C_VERSION, C_COUNT };
+    "get set preset calibrate status start stop save help defaults version";
+enum { C_GET, C_SET, C_PRESET, C_CALIBRATE, C_STATUS, C_START, C_STOP, C_SAVE, C_HELP,
+       C_DEFAULTS, C_VERSION };
+static_assert(SD_CMD_START == SD_CMD_STATUS + 1 && SD_CMD_STOP == SD_CMD_STATUS + 2 &&
+              SD_CMD_SAVE == SD_CMD_STATUS + 3, "actions follow k_commands");
+// Refused while logging: a run has one configuration (recorded in its header), and an
+// EEPROM write (~0.4 s) would stall sampling. `calibrate stop` stays allowed.
+const uint16_t k_locked = (1u << C_SET) | (1u << C_PRESET) | (1u << C_CALIBRATE) |
+                          (1u << C_SAVE) | (1u << C_DEFAULTS);
+const char k_usage[] SD_FLASH =       // ','-separated; help prints it whole
+    " get [NAME], set NAME VALUE, preset paper|recommended, calibrate static|mag|stop";
 const char k_presets[] SD_FLASH = "paper recommended";
 const char k_cal[] SD_FLASH = "static mag stop";
 const char k_backends[] SD_FLASH = "- sd serial both";     // index = SD_BACKEND_*
 const char k_onoff[] SD_FLASH = "off on";
 
-const char k_help[] SD_FLASH =
-    "# help | status | start | stop | version | get [NAME] | set NAME VALUE | save\n"
-    "# defaults | preset paper|recommended | calibrate static|mag|stop\n"
-    "# names: ";
+const char k_help_usage[] SD_FLASH = "\n# usage:";
+const char k_help_names[] SD_FLASH = "\n# names: ";
 const char k_version[] SD_FLASH = "ok version ";
-const char k_version_tail[] SD_FLASH = " log 1.0 params 1";
+const char k_version_tail[] SD_FLASH = " log 1.0 params 1\n";
 const char k_err[] SD_FLASH = "err ";
 const char k_ok[] SD_FLASH = "ok ";
+const char k_hash[] SD_FLASH = "# ";
 const char k_e_unknown_cmd[] SD_FLASH = "unknown command (try help)";
 const char k_e_unknown_par[] SD_FLASH = "unknown parameter";
 const char k_e_bad_value[] SD_FLASH = " bad value";
@@ -57,12 +60,8 @@ const char k_e_range[] SD_FLASH = " out of range";
 const char k_e_too_long[] SD_FLASH = "line too long";
 const char k_e_bad_char[] SD_FLASH = "bad character";
 const char k_e_busy[] SD_FLASH = "busy: stop logging first";
-const char k_e_args[] SD_FLASH = "usage: ";
-const char k_u_set[] SD_FLASH = "set NAME VALUE";
-const char k_u_get[] SD_FLASH = "get [NAME]";
-const char k_u_preset[] SD_FLASH = "preset paper|recommended";
-const char k_u_cal[] SD_FLASH = "calibrate static|mag|stop";
-const char k_u_noarg[] SD_FLASH = "no argument expected";
+const char k_e_usage[] SD_FLASH = "usage:";
+const char k_e_noarg[] SD_FLASH = "no argument expected";
 const char k_defaults[] SD_FLASH = "defaults (not saved)";
 const char k_preset[] SD_FLASH = "preset ";
 
@@ -72,188 +71,158 @@ void putc_(sd_cmd_t *c, char ch) { if (c->put) c->put(c->put_ctx, ch); }
 void write_flash(sd_cmd_t *c, const char *f) {
   for (char ch; (ch = flash_char(f)) != 0; ++f) putc_(c, ch);
 }
+int end_line(sd_cmd_t *c) {
+  putc_(c, '\n');
+  return SD_CMD_DONE;
+}
 
-// Finds `word` (length n) in a space-separated flash list; returns its index or -1.
-int8_t find_word(const char *list, const char *word, uint8_t n) {
+// Finds the NUL-terminated `word` in a space-separated flash list; its index or -1.
+int8_t find_word(const char *list, const char *word) {
   int8_t idx = 0;
-  const char *p = list;
-  for (;;) {
-    uint8_t i = 0;
-    while (i < n && flash_char(p + i) == word[i]) ++i;
-    char end = flash_char(p + i);
-    if (i == n && (end == ' ' || end == 0)) return idx;
-    while (flash_char(p) != ' ' && flash_char(p) != 0) ++p;   // next word
-    if (flash_char(p) == 0) return -1;
-    ++p;
-    ++idx;
+  const char *w = word;                 // 0 once the current list word differs
+  for (;; ++list) {
+    char ch = flash_char(list);
+    if (ch == ' ' || ch == 0) {
+      if (w && *w == 0) return idx;
+      if (ch == 0) return -1;
+      ++idx;
+      w = word;
+    } else if (w && *w == ch) {
+      ++w;
+    } else {
+      w = 0;
+    }
   }
 }
-// Writes word `idx` of a space-separated flash list.
-void write_word(sd_cmd_t *c, const char *list, uint8_t idx) {
-  const char *p = list;
+// Writes item `idx` of a `sep`-separated flash list.
+void write_item(sd_cmd_t *c, const char *list, uint8_t idx, char sep) {
   while (idx) {
-    char ch = flash_char(p++);
+    char ch = flash_char(list++);
     if (ch == 0) return;
-    if (ch == ' ') --idx;
+    if (ch == sep) --idx;
   }
-  for (char ch; (ch = flash_char(p)) != 0 && ch != ' '; ++p) putc_(c, ch);
+  for (char ch; (ch = flash_char(list)) != 0 && ch != sep; ++list) putc_(c, ch);
+}
+void write_word(sd_cmd_t *c, const char *list, uint8_t idx) { write_item(c, list, idx, ' '); }
+
+// Rounded (half away from zero) division by a positive denominator.
+__attribute__((noinline)) int32_t sdiv_round(int32_t num, int32_t den) {
+  const int32_t half = den >> 1;
+  return (num < 0 ? num - half : num + half) / den;   // C division truncates toward zero
 }
 
-struct token_t { const char *s; uint8_t n; };
+// How a parameter's text value maps to its field. The text value v (in 10^-dec units)
+// must be in lo..hi; the field holds round(v * num / den) (get prints round(raw * den / num)),
+// or, for den == 0, the k with v == num << k (MPU-6050 FS_SEL / AFS_SEL, k = 0..3).
+// Combinations and the finer limits (rate divides 1 kHz, pins, baud, taps, kf_r > 0, ...)
+// are sd_params_validate's, applied to every set.
+struct kind_t {
+  int32_t lo, hi;
+  uint16_t num, den;
+  uint8_t dec;
+};
+enum { K_UINT, K_MICRO, K_I16, K_ONOFF, K_GYRO, K_ACCEL, K_SOFT_IRON, K_ALPHA, K_DECL, K_BACKEND };
+const kind_t k_kinds[K_BACKEND] SD_FLASH = {
+    {0, 2147483647L, 1, 1, 0},           // K_UINT: plain unsigned (cmd_set: must fit the field)
+    {0, 2147483647L, 1, 1, 6},           // K_MICRO: Kalman R, Q (micro units, 6 decimals)
+    {-32768, 32767, 1, 1, 0},            // K_I16: calibration offsets in LSB (eqs. 1, 3, 10)
+    {0, 1, 1, 1, 0},                     // K_ONOFF: 0/1 or off/on
+    {250, 2000, 250, 0, 0},              // K_GYRO: 250 << FS_SEL deg/s
+    {2, 16, 2, 0, 0},                    // K_ACCEL: 2 << AFS_SEL g
+    {-19999, 19999, 1024, 625, 4},       // K_SOFT_IRON: q14 entry, v * 16384 / 10000, |x| < 2
+    {0, 99999, 2048, 3125, 5},           // K_ALPHA: q16, v * 65536 / 100000 (eqs. 19-21: 0 <= a < 1)
+    {-180000, 180000, 4096, 22500, 3},   // K_DECL: bam16, mdeg * 32768 / 180000 (+180 wraps to -180)
+};
 
-// Rounded division of a non-negative numerator.
-inline uint32_t div_round(uint32_t num, uint32_t den) { return (num + den / 2) / den; }
-inline int32_t sdiv_round(int32_t num, uint32_t den) {
-  return num < 0 ? -(int32_t)div_round((uint32_t)(-num), den) : (int32_t)div_round((uint32_t)num, den);
-}
-
-// Field access for `set`/`get`: offset in sd_params_t + width, one flash table indexed by
-// the parameter id (replaces a switch: smaller on the UNO).
-struct field_t { void *p; uint8_t width; };
-#define SD_F(m, w) (uint8_t)offsetof(sd_params_t, m), (w)
+// One row per parameter id: byte offset in sd_params_t, kind << 3 | field width (1, 2, 4).
+#define SD_F(m, kind, w) (uint8_t)offsetof(sd_params_t, m), (uint8_t)((kind) << 3 | (w))
+#define SD_F3(m, i, kind) SD_F(m[i], kind, 2), SD_F(m[i + 1], kind, 2), SD_F(m[i + 2], kind, 2)
 const uint8_t k_fields[P_COUNT * 2] SD_FLASH = {
-    SD_F(fusion.sample_rate_hz, 2), SD_F(fusion.gyro_range, 1), SD_F(fusion.accel_range, 1),
-    SD_F(fusion.mag_gain, 1), SD_F(fusion.cf_alpha_q16, 2), SD_F(fusion.kf_r_udeg2, 4),
-    SD_F(fusion.kf_q_angle_udeg2_per_s, 4), SD_F(fusion.kf_q_bias_udps2_per_s, 4),
-    SD_F(fusion.declination_bam16, 2), SD_F(fusion.movmean_taps, 1), SD_F(fusion.flags, 1),
-    SD_F(fusion.gyro_bias_lsb[0], 2), SD_F(fusion.gyro_bias_lsb[1], 2), SD_F(fusion.gyro_bias_lsb[2], 2),
-    SD_F(fusion.accel_offset_lsb[0], 2), SD_F(fusion.accel_offset_lsb[1], 2), SD_F(fusion.accel_offset_lsb[2], 2),
-    SD_F(fusion.mag_hard_iron_lsb[0], 2), SD_F(fusion.mag_hard_iron_lsb[1], 2), SD_F(fusion.mag_hard_iron_lsb[2], 2),
-    SD_F(fusion.mag_soft_iron_q14[0], 2), SD_F(fusion.mag_soft_iron_q14[1], 2), SD_F(fusion.mag_soft_iron_q14[2], 2),
-    SD_F(fusion.mag_soft_iron_q14[3], 2), SD_F(fusion.mag_soft_iron_q14[4], 2), SD_F(fusion.mag_soft_iron_q14[5], 2),
-    SD_F(fusion.mag_soft_iron_q14[6], 2), SD_F(fusion.mag_soft_iron_q14[7], 2), SD_F(fusion.mag_soft_iron_q14[8], 2),
-    SD_F(fw.autostart_s, 2), SD_F(fw.backend, 1), SD_F(fw.stream, 1), SD_F(fw.sd_cs_pin, 1),
-    SD_F(fw.dlpf_cfg, 1), SD_F(fw.serial_baud, 4)};
+    SD_F(fusion.sample_rate_hz, K_UINT, 2), SD_F(fusion.gyro_range, K_GYRO, 1),
+    SD_F(fusion.accel_range, K_ACCEL, 1), SD_F(fusion.mag_gain, K_UINT, 1),
+    SD_F(fusion.cf_alpha_q16, K_ALPHA, 2), SD_F(fusion.kf_r_udeg2, K_MICRO, 4),
+    SD_F(fusion.kf_q_angle_udeg2_per_s, K_MICRO, 4), SD_F(fusion.kf_q_bias_udps2_per_s, K_MICRO, 4),
+    SD_F(fusion.declination_bam16, K_DECL, 2), SD_F(fusion.movmean_taps, K_UINT, 1),
+    SD_F(fusion.flags, K_ONOFF, 1),
+    SD_F3(fusion.gyro_bias_lsb, 0, K_I16), SD_F3(fusion.accel_offset_lsb, 0, K_I16),
+    SD_F3(fusion.mag_hard_iron_lsb, 0, K_I16), SD_F3(fusion.mag_soft_iron_q14, 0, K_SOFT_IRON),
+    SD_F3(fusion.mag_soft_iron_q14, 3, K_SOFT_IRON), SD_F3(fusion.mag_soft_iron_q14, 6, K_SOFT_IRON),
+    SD_F(fw.autostart_s, K_UINT, 2), SD_F(fw.backend, K_BACKEND, 1), SD_F(fw.stream, K_ONOFF, 1),
+    SD_F(fw.sd_cs_pin, K_UINT, 1), SD_F(fw.dlpf_cfg, K_UINT, 1), SD_F(fw.serial_baud, K_UINT, 4)};
+#undef SD_F3
 #undef SD_F
 static_assert(sizeof(sd_params_t) < 256, "k_fields offsets are bytes");
+
+struct field_t {
+  uint8_t *p;
+  uint8_t width, kind;
+  kind_t k;                             // RAM copy of k_kinds[kind] (unused for K_BACKEND)
+};
 field_t field_of(sd_params_t *pr, uint8_t id) {
   field_t f;
   f.p = (uint8_t *)pr + (uint8_t)flash_char((const char *)&k_fields[2 * id]);
-  f.width = (uint8_t)flash_char((const char *)&k_fields[2 * id + 1]);
+  uint8_t wk = (uint8_t)flash_char((const char *)&k_fields[2 * id + 1]);
+  f.width = wk & 7u;
+  f.kind = wk >> 3;
+  if (f.kind < K_BACKEND)
+    for (uint8_t i = 0; i < sizeof(kind_t); ++i)
+      ((char *)&f.k)[i] = flash_char((const char *)&k_kinds[f.kind] + i);
   return f;
 }
-// Unsigned value of a field.
-uint32_t load(field_t f) {
-  if (f.width == 1) return *(const uint8_t *)f.p;
-  if (f.width == 2) return *(const uint16_t *)f.p;
-  return *(const uint32_t *)f.p;
+// Raw field value; 16-bit fields of signed kinds (lo < 0) sign-extended.
+int32_t load(const field_t &f) {
+  if (f.width == 1) return *f.p;
+  if (f.width == 2) return f.k.lo < 0 ? (int32_t) * (const int16_t *)f.p : *(const uint16_t *)f.p;
+  return *(const int32_t *)f.p;
 }
-
-void store(field_t f, uint32_t v) {
-  if (f.width == 1) *(uint8_t *)f.p = (uint8_t)v;
+void store(const field_t &f, uint32_t v) {
+  if (f.width == 1) *f.p = (uint8_t)v;
   else if (f.width == 2) *(uint16_t *)f.p = (uint16_t)v;
   else *(uint32_t *)f.p = v;
 }
 
-// Parses `t` for parameter `id` into the raw field value. 0 ok, -1 bad syntax, -2 out of range.
-int8_t parse_value(uint8_t id, token_t t, uint32_t *out) {
-  char buf[SD_CMD_LINE_MAX + 1];
-  memcpy(buf, t.s, t.n);
-  buf[t.n] = 0;
+enum { V_OK = 0, V_BAD = -1, V_RANGE = -2 };
+// Parses text `s` for field `f` into the raw field value.
+int8_t parse_value(const field_t &f, const char *s, uint32_t *out) {
+  int8_t w;
   int32_t v;
-  if (id == P_BACKEND) {
-    int8_t k = find_word(k_backends, t.s, t.n);
-    if (k < SD_BACKEND_SD) return -1;
-    *out = (uint32_t)k;
-    return 0;
+  if (f.kind == K_BACKEND) {
+    w = find_word(k_backends, s);
+    if (w < SD_BACKEND_SD) return V_BAD;
+    *out = (uint32_t)w;
+    return V_OK;
   }
-  if (id == P_STREAM || id == P_SOFT_IRON) {
-    int8_t k = find_word(k_onoff, t.s, t.n);
-    if (k >= 0) v = k;
-    else if (sd_cmd_parse_decimal(buf, 0, &v) != 0) return -1;
-    if (v < 0 || v > 1) return -2;
-    *out = (uint32_t)v;
-    return 0;
-  }
-  // one parse for every numeric parameter: decimals by unit, then the range per id
-  uint8_t dec = id == P_ALPHA ? 5 : (id >= P_KF_R && id <= P_KF_Q_BIAS) ? 6 : id == P_DECLINATION ? 3 :
-                (id >= P_SOFT_IRON_XX && id < P_SOFT_IRON_XX + 9) ? 4 : 0;
-  if (sd_cmd_parse_decimal(buf, dec, &v) != 0) return -1;
-  switch (id) {
-    case P_ALPHA:                                   // eqs. 19-21: 0 <= alpha < 1, stored * 65536
-      if (v < 0 || v > 99999) return -2;
-      *out = div_round((uint32_t)v * 2048u, 3125u);  // v * 65536 / 100000
-      if (*out > 0xFFFFu) *out = 0xFFFFu;
-      return 0;
-    case P_KF_R: case P_KF_Q: case P_KF_Q_BIAS:     // deg^2 (per s) -> micro units
-      if (v < 0 || (id == P_KF_R && v == 0)) return -2;
-      *out = (uint32_t)v;
-      return 0;
-    case P_DECLINATION: {                           // degrees -> bam16 (32768 = 180 deg)
-      if (v < -180000 || v > 180000) return -2;
-      int32_t bam = sdiv_round(v * 4096, 22500u);   // mdeg * 32768 / 180000
-      *out = (uint16_t)(int16_t)bam;                // +180 deg wraps to -32768 (same angle)
-      return 0;
-    }
-    default: break;
-  }
-  if (id >= P_SOFT_IRON_XX && id < P_SOFT_IRON_XX + 9) {   // q14 matrix entry, |x| < 2
-    if (v < -19999 || v > 19999) return -2;
-    int32_t q = sdiv_round(v * 1024, 625u);                // v * 16384 / 10000
-    if (q > 32767) q = 32767;
-    if (q < -32768) q = -32768;
-    *out = (uint16_t)(int16_t)q;
-    return 0;
-  }
-  if (id >= P_GYRO_BIAS_X && id < P_SOFT_IRON_XX) {      // calibration offsets, LSB
-    if (v < -32768 || v > 32767) return -2;
-    *out = (uint16_t)(int16_t)v;
-    return 0;
-  }
-  switch (id) {
-    case P_RATE: if (v < 0 || v > 65535 || !sd_params_rate_ok((uint16_t)v)) return -2; break;
-    case P_GYRO_RANGE: {
-      int8_t k = v == 250 ? 0 : v == 500 ? 1 : v == 1000 ? 2 : v == 2000 ? 3 : -1;
-      if (k < 0) return -2;
-      v = k;
-      break;
-    }
-    case P_ACCEL_RANGE: {
-      int8_t k = v == 2 ? 0 : v == 4 ? 1 : v == 8 ? 2 : v == 16 ? 3 : -1;
-      if (k < 0) return -2;
-      v = k;
-      break;
-    }
-    case P_MAG_GAIN: if (v < 0 || v > 7) return -2; break;
-    case P_TAPS: if (v < 1 || v > SD_MOVMEAN_MAX_TAPS) return -2; break;
-    case P_AUTOSTART: if (v < 0 || v > 3600) return -2; break;
-    case P_CS_PIN: if (v < 0 || v > 255 || !sd_params_cs_pin_ok((uint8_t)v)) return -2; break;
-    case P_DLPF: if (v < 1 || v > 6) return -2; break;
-    case P_BAUD: if (v < 0 || !sd_params_baud_ok((uint32_t)v)) return -2; break;
-    default: return -1;
+  w = f.kind == K_ONOFF ? find_word(k_onoff, s) : -1;
+  if (w >= 0) v = w;
+  else if (sd_cmd_parse_decimal(s, f.k.dec, &v) != 0) return V_BAD;
+  if (v < f.k.lo || v > f.k.hi) return V_RANGE;
+  if (f.k.den == 0) {                               // v = num << k (v is in lo..hi: 16 bits)
+    uint8_t k = 0;
+    for (uint16_t x = f.k.num; x != (uint16_t)v; x = (uint16_t)(x << 1))
+      if (++k > 3) return V_RANGE;
+    v = k;
+  } else {
+    v = sdiv_round(v * (int32_t)f.k.num, f.k.den);
   }
   *out = (uint32_t)v;
-  return 0;
+  return V_OK;
 }
 
 void write_value(sd_cmd_t *c, uint8_t id) {
-  const sd_fusion_settings_t *s = &c->params->fusion;
-  const sd_fw_settings_t *fw = &c->params->fw;
-  if (id >= P_GYRO_BIAS_X && id < P_SOFT_IRON_XX) {
-    field_t f = field_of(c->params, id);
-    sd_cmd_write_i32(c, *(const int16_t *)f.p);
+  field_t f = field_of(c->params, id);
+  int32_t raw = load(f);
+  if (f.kind == K_BACKEND) {
+    write_word(c, k_backends, raw <= SD_BACKEND_BOTH ? (uint8_t)raw : 0);
     return;
   }
-  if (id >= P_SOFT_IRON_XX && id < P_SOFT_IRON_XX + 9) {
-    int16_t q = s->mag_soft_iron_q14[id - P_SOFT_IRON_XX];
-    sd_cmd_write_fixed(c, sdiv_round((int32_t)q * 625, 1024u), 4);
-    return;
-  }
-  switch (id) {
-    case P_GYRO_RANGE: sd_cmd_write_u32(c, 250u << (s->gyro_range & 3)); break;
-    case P_ACCEL_RANGE: sd_cmd_write_u32(c, 2u << (s->accel_range & 3)); break;
-    case P_ALPHA: sd_cmd_write_fixed(c, (int32_t)(((uint32_t)s->cf_alpha_q16 * 3125u + 1024u) >> 11), 5); break;
-    case P_KF_R: sd_cmd_write_fixed(c, (int32_t)s->kf_r_udeg2, 6); break;
-    case P_KF_Q: sd_cmd_write_fixed(c, (int32_t)s->kf_q_angle_udeg2_per_s, 6); break;
-    case P_KF_Q_BIAS: sd_cmd_write_fixed(c, (int32_t)s->kf_q_bias_udps2_per_s, 6); break;
-    case P_DECLINATION: sd_cmd_write_fixed(c, sdiv_round((int32_t)s->declination_bam16 * 22500, 4096u), 3); break;
-    case P_SOFT_IRON: sd_cmd_write_u32(c, (s->flags & SD_FUSION_FLAG_SOFT_IRON) ? 1 : 0); break;
-    case P_BACKEND: write_word(c, k_backends, fw->backend <= 3 ? fw->backend : 0); break;
-    default: sd_cmd_write_u32(c, load(field_of(c->params, id))); break;   // plain unsigned
-  }
+  if (id == P_SOFT_IRON) raw &= SD_FUSION_FLAG_SOFT_IRON;
+  if (f.k.den == 0) raw = (uint16_t)(f.k.num << (raw & 3));   // <= 2000
+  else raw = sdiv_round(raw * (int32_t)f.k.den, f.k.num);
+  sd_cmd_write_fixed(c, raw, f.k.dec);
 }
 
-void write_name_value(sd_cmd_t *c, uint8_t id) {
+void write_name_value(sd_cmd_t *c, const char *flash_prefix, uint8_t id) {
+  write_flash(c, flash_prefix);
   write_word(c, k_names, id);
   putc_(c, ' ');
   write_value(c, id);
@@ -263,140 +232,124 @@ void write_name_value(sd_cmd_t *c, uint8_t id) {
 int reply_err(sd_cmd_t *c, const char *flash_msg) {
   write_flash(c, k_err);
   write_flash(c, flash_msg);
-  putc_(c, '\n');
-  return SD_CMD_DONE;
+  return end_line(c);
 }
 
-int reply_usage(sd_cmd_t *c, const char *flash_usage) {
-  write_flash(c, k_err);
-  write_flash(c, k_e_args);
-  write_flash(c, flash_usage);
-  putc_(c, '\n');
-  return SD_CMD_DONE;
-}
-
-int cmd_set(sd_cmd_t *c, token_t name, token_t value) {
-  int8_t id = find_word(k_names, name.s, name.n);
+int cmd_set(sd_cmd_t *c, const char *name, const char *value) {
+  int8_t id = find_word(k_names, name);
   if (id < 0) return reply_err(c, k_e_unknown_par);
+  field_t f = field_of(c->params, (uint8_t)id);
   uint32_t raw;
-  int8_t st = parse_value((uint8_t)id, value, &raw);
-  if (st == 0) {
-    field_t f = field_of(c->params, (uint8_t)id);
-    uint8_t old[4];
-    memcpy(old, f.p, f.width);
-    if (id == P_SOFT_IRON) {
-      uint8_t flags = c->params->fusion.flags;
-      raw = raw ? (flags | SD_FUSION_FLAG_SOFT_IRON) : (flags & (uint8_t)~SD_FUSION_FLAG_SOFT_IRON);
-    }
+  int8_t st = parse_value(f, value, &raw);
+  if (st == V_OK) {
+    uint32_t old = (uint32_t)load(f);
+    if (id == P_SOFT_IRON) raw = raw ? (old | SD_FUSION_FLAG_SOFT_IRON) : (old & ~(uint32_t)SD_FUSION_FLAG_SOFT_IRON);
     store(f, raw);
-    if (sd_params_validate(c->params) == SD_PARAMS_OK) {
-      write_flash(c, k_ok);
-      write_name_value(c, (uint8_t)id);
+    // unsigned kinds must fit the field (the signed kinds' lo..hi do), then the whole set must validate
+    if ((f.k.lo < 0 || (uint32_t)load(f) == raw) && sd_params_validate(c->params) == SD_PARAMS_OK) {
+      write_name_value(c, k_ok, (uint8_t)id);
       return SD_CMD_DONE;
     }
-    memcpy(f.p, old, f.width);                     // combination rejected: undo
-    st = -2;
+    store(f, old);                                  // combination rejected: undo
+    st = V_RANGE;
   }
   write_flash(c, k_err);
   write_word(c, k_names, (uint8_t)id);
-  write_flash(c, st == -1 ? k_e_bad_value : k_e_range);
-  putc_(c, '\n');
-  return SD_CMD_DONE;
+  write_flash(c, st == V_BAD ? k_e_bad_value : k_e_range);
+  return end_line(c);
 }
 
-int cmd_get(sd_cmd_t *c, const token_t *tok, uint8_t ntok) {
-  if (ntok > 2) return reply_usage(c, k_u_get);
-  if (ntok == 2) {
-    int8_t id = find_word(k_names, tok[1].s, tok[1].n);
-    if (id < 0) return reply_err(c, k_e_unknown_par);
-    write_flash(c, k_ok);
-    write_name_value(c, (uint8_t)id);
-    return SD_CMD_DONE;
-  }
-  for (uint8_t id = 0; id < P_COUNT; ++id) {
-    putc_(c, '#');
-    putc_(c, ' ');
-    write_name_value(c, id);
-  }
+// "ok <command word>\n"
+int reply_ok_cmd(sd_cmd_t *c, uint8_t cmd) {
   write_flash(c, k_ok);
-  write_word(c, k_commands, C_GET);
-  putc_(c, '\n');
-  return SD_CMD_DONE;
+  write_word(c, k_commands, cmd);
+  return end_line(c);
 }
 
-int run_line(sd_cmd_t *c, const char *line, uint8_t len) {
-  token_t tok[4];
+int run_line(sd_cmd_t *c, char *p) {
+  // split into at most 4 NUL-terminated words (sd_cmd_feed turned tabs into spaces)
+  char *tok[4];
   uint8_t ntok = 0;
-  for (uint8_t i = 0; i < len;) {
-    while (i < len && (line[i] == ' ' || line[i] == '\t')) ++i;
-    if (i >= len) break;
-    uint8_t start = i;
-    while (i < len && line[i] != ' ' && line[i] != '\t') ++i;
-    if (ntok == 4) return reply_err(c, k_u_noarg);
-    tok[ntok].s = line + start;
-    tok[ntok].n = (uint8_t)(i - start);
-    ++ntok;
+  for (;;) {
+    while (*p == ' ') *p++ = 0;
+    if (*p == 0) break;
+    if (ntok == 4) return reply_err(c, k_e_noarg);
+    tok[ntok++] = p;
+    while (*p != ' ' && *p != 0) ++p;
   }
   if (ntok == 0) return SD_CMD_NONE;
-  int8_t cmd = find_word(k_commands, tok[0].s, tok[0].n);
+  int8_t cmd = find_word(k_commands, tok[0]);
   if (cmd < 0) return reply_err(c, k_e_unknown_cmd);
-  bool changes = cmd == C_SET || cmd == C_DEFAULTS || cmd == C_PRESET || cmd == C_SAVE ||
-                 cmd == C_CALIBRATE;
+  int8_t sub = 0;                                   // preset / calibrate word; -1: usage
+  if (cmd == C_GET) sub = ntok <= 2 ? 0 : -1;
+  else if (cmd == C_SET) sub = ntok == 3 ? 0 : -1;
+  else if (cmd <= C_CALIBRATE)
+    sub = ntok == 2 ? find_word(cmd == C_PRESET ? k_presets : k_cal, tok[1]) : -1;
+  else if (ntok != 1) return reply_err(c, k_e_noarg);
+  if (sub < 0) {
+    write_flash(c, k_err);
+    write_flash(c, k_e_usage);
+    write_item(c, k_usage, (uint8_t)cmd, ',');
+    return end_line(c);
+  }
+  if (c->logging && ((k_locked >> cmd) & 1u) && !(cmd == C_CALIBRATE && sub == 2))
+    return reply_err(c, k_e_busy);
+  if (cmd >= C_STATUS && cmd <= C_SAVE) return SD_CMD_STATUS + (cmd - C_STATUS);
   switch (cmd) {
-    case C_GET: return cmd_get(c, tok, ntok);
-    case C_SET:
-      if (ntok != 3) return reply_usage(c, k_u_set);
-      if (c->logging) return reply_err(c, k_e_busy);
-      return cmd_set(c, tok[1], tok[2]);
-    case C_PRESET: {
-      int8_t k = ntok == 2 ? find_word(k_presets, tok[1].s, tok[1].n) : -1;
-      if (k < 0) return reply_usage(c, k_u_preset);
-      if (c->logging) return reply_err(c, k_e_busy);
-      if (k == 0) sd_params_preset_paper(c->params); else sd_params_preset_recommended(c->params);
+    case C_GET:
+      if (ntok == 2) {
+        int8_t id = find_word(k_names, tok[1]);
+        if (id < 0) return reply_err(c, k_e_unknown_par);
+        write_name_value(c, k_ok, (uint8_t)id);
+        return SD_CMD_DONE;
+      }
+      for (uint8_t id = 0; id < P_COUNT; ++id) write_name_value(c, k_hash, id);
+      return reply_ok_cmd(c, C_GET);
+    case C_SET: return cmd_set(c, tok[1], tok[2]);
+    case C_PRESET:
+      if (sub == 0) sd_params_preset_paper(c->params); else sd_params_preset_recommended(c->params);
       write_flash(c, k_ok);
       write_flash(c, k_preset);
-      write_word(c, k_presets, (uint8_t)k);
-      putc_(c, '\n');
-      return SD_CMD_DONE;
-    }
-    case C_CALIBRATE: {
-      int8_t k = ntok == 2 ? find_word(k_cal, tok[1].s, tok[1].n) : -1;
-      if (k < 0) return reply_usage(c, k_u_cal);
-      if (k == 2) return SD_CMD_CAL_STOP;          // allowed while a calibration runs
-      if (c->logging) return reply_err(c, k_e_busy);
-      return k == 0 ? SD_CMD_CAL_STATIC : SD_CMD_CAL_MAG;
-    }
-    default: break;
-  }
-  if (ntok != 1) return reply_err(c, k_u_noarg);
-  if (changes && c->logging) return reply_err(c, k_e_busy);
-  switch (cmd) {
+      write_word(c, k_presets, (uint8_t)sub);
+      return end_line(c);
+    case C_CALIBRATE:                               // k_cal order: static, mag, stop
+      static_assert(SD_CMD_CAL_MAG == SD_CMD_CAL_STATIC + 1 && SD_CMD_CAL_STOP == SD_CMD_CAL_STATIC + 2,
+                    "calibrate actions follow k_cal");
+      return SD_CMD_CAL_STATIC + sub;
     case C_HELP:
-      write_flash(c, k_help);
+      write_flash(c, k_hash);
+      write_flash(c, k_commands);
+      write_flash(c, k_help_usage);
+      write_flash(c, k_usage);
+      write_flash(c, k_help_names);
       write_flash(c, k_names);
       putc_(c, '\n');
-      write_flash(c, k_ok);
-      write_word(c, k_commands, C_HELP);
-      putc_(c, '\n');
-      return SD_CMD_DONE;
+      return reply_ok_cmd(c, C_HELP);
     case C_VERSION:
       write_flash(c, k_version);
       if (c->firmware_version) sd_cmd_write(c, c->firmware_version);
       else putc_(c, '?');
       write_flash(c, k_version_tail);
-      putc_(c, '\n');
       return SD_CMD_DONE;
-    case C_DEFAULTS:
+    default:                                        // C_DEFAULTS
       sd_params_default(c->params);
       write_flash(c, k_ok);
       write_flash(c, k_defaults);
-      putc_(c, '\n');
-      return SD_CMD_DONE;
-    case C_STATUS: return SD_CMD_STATUS;
-    case C_START: return SD_CMD_START;
-    case C_STOP: return SD_CMD_STOP;
-    case C_SAVE: return SD_CMD_SAVE;
-    default: return reply_err(c, k_e_unknown_cmd);
+      return end_line(c);
+  }
+}
+
+// Digits of `mag` with `dec` of them after a decimal point (at least one before it).
+void write_digits(sd_cmd_t *c, uint32_t mag, uint8_t dec) {
+  char buf[10];
+  uint8_t n = 0;
+  do {
+    buf[n++] = (char)('0' + mag % 10u);
+    mag /= 10u;
+  } while (mag || n <= dec);
+  while (n) {
+    putc_(c, buf[--n]);
+    if (n == dec && n) putc_(c, '.');
   }
 }
 }  // namespace
@@ -419,7 +372,7 @@ int sd_cmd_feed(sd_cmd_t *c, uint8_t byte) {
     if (st == ST_BAD_CHAR) return reply_err(c, k_e_bad_char);
     if (!c->params) return SD_CMD_NONE;
     c->line[len] = 0;
-    return run_line(c, c->line, len);
+    return run_line(c, c->line);
   }
   if (c->state != ST_NORMAL) return SD_CMD_NONE;      // discard the rest of a bad line
   if (byte == '\t') byte = ' ';
@@ -441,56 +394,43 @@ int sd_cmd_execute(sd_cmd_t *c, const char *line) {
 
 void sd_cmd_write(sd_cmd_t *c, const char *s) { for (; s && *s; ++s) putc_(c, *s); }
 
-void sd_cmd_write_u32(sd_cmd_t *c, uint32_t v) {
-  char buf[10];
-  uint8_t n = 0;
-  do { buf[n++] = (char)('0' + v % 10u); v /= 10u; } while (v);
-  while (n) putc_(c, buf[--n]);
-}
+void sd_cmd_write_u32(sd_cmd_t *c, uint32_t v) { write_digits(c, v, 0); }
 
-void sd_cmd_write_i32(sd_cmd_t *c, int32_t v) {
-  if (v < 0) { putc_(c, '-'); sd_cmd_write_u32(c, (uint32_t)0 - (uint32_t)v); }
-  else sd_cmd_write_u32(c, (uint32_t)v);
-}
+void sd_cmd_write_i32(sd_cmd_t *c, int32_t v) { sd_cmd_write_fixed(c, v, 0); }
 
 void sd_cmd_write_fixed(sd_cmd_t *c, int32_t v, uint8_t decimals) {
-  uint32_t mag = v < 0 ? (uint32_t)0 - (uint32_t)v : (uint32_t)v;
   if (v < 0) putc_(c, '-');
-  uint32_t scale = 1;
-  for (uint8_t i = 0; i < decimals; ++i) scale *= 10u;
-  sd_cmd_write_u32(c, mag / scale);
-  if (!decimals) return;
-  putc_(c, '.');
-  uint32_t frac = mag % scale;
-  for (uint32_t d = scale / 10u; d; d /= 10u) { putc_(c, (char)('0' + frac / d)); frac %= d; }
+  write_digits(c, v < 0 ? (uint32_t)0 - (uint32_t)v : (uint32_t)v, decimals > 9 ? 9 : decimals);
 }
 
-__attribute__((noinline)) int sd_cmd_parse_decimal(const char *s, uint8_t decimals, int32_t *out) {
+int sd_cmd_parse_decimal(const char *s, uint8_t decimals, int32_t *out) {
   if (!s || !out || decimals > 9) return -1;
-  bool neg = false;
-  if (*s == '+' || *s == '-') neg = *s++ == '-';
+  const bool neg = *s == '-';
+  if (neg || *s == '+') ++s;
   uint32_t v = 0;
-  uint8_t int_digits = 0, frac_digits = 0;
-  const uint32_t limit = neg ? 2147483648UL : 2147483647UL;
-  for (; *s >= '0' && *s <= '9'; ++s, ++int_digits) {
-    uint32_t d = (uint32_t)(*s - '0');
-    if (v > (limit - d) / 10u) return -1;
-    v = v * 10u + d;
-  }
-  if (*s == '.') {
-    ++s;
-    for (; *s >= '0' && *s <= '9'; ++s, ++frac_digits) {
-      if (frac_digits >= decimals) return -1;      // more precision than the unit holds
-      uint32_t d = (uint32_t)(*s - '0');
-      if (v > (limit - d) / 10u) return -1;
-      v = v * 10u + d;
+  bool digits = false, point = false;
+  for (;; ++s) {
+    char ch = *s;
+    if (ch == '.' && !point) {
+      point = true;
+      continue;
     }
+    if (ch == 0) {                                  // end: scale to `decimals` digits
+      if (!digits) return -1;
+      if (!decimals) break;
+      point = true;
+      --s;                                          // stay on the NUL, append a '0'
+      ch = '0';
+    } else if (ch < '0' || ch > '9') {
+      return -1;
+    } else {
+      digits = true;
+    }
+    if (point && decimals-- == 0) return -1;        // more precision than the unit holds
+    if (v > 214748364u) return -1;                  // v * 10 + 9 would pass 2^31
+    v = v * 10u + (uint8_t)(ch - '0');
   }
-  if (*s != 0 || (int_digits == 0 && frac_digits == 0)) return -1;
-  for (; frac_digits < decimals; ++frac_digits) {
-    if (v > limit / 10u) return -1;
-    v *= 10u;
-  }
+  if (v > 2147483647u + neg) return -1;
   *out = neg ? (int32_t)((uint32_t)0 - v) : (int32_t)v;
   return 0;
 }

@@ -1,24 +1,16 @@
 // sd_crc: CRC-32/IEEE (reflected 0xEDB88320), split-table version and bitwise reference.
 #include "sd_crc.h"
 
+// The tables live in flash on the AVR (saves 128 bytes of the UNO's 2 KB RAM), sd_flash.h.
+#include "sd_flash.h"
+#define SD_CRC_FLASH SD_FLASH
+static inline uint32_t crc_table_read(const uint8_t *p) {
 #if defined(__AVR__)
-// Keep the tables in flash (saves 128 bytes of the UNO's 2 KB RAM); read them with LPM.
-#define SD_CRC_FLASH __attribute__((__progmem__))
-static inline uint32_t crc_table_read(const uint8_t *p) {
-  uint32_t v;                          // 4 x LPM with post-increment (as avr-libc pgm_read_dword)
-  __asm__ __volatile__("lpm %A0, Z+\n\t"
-                       "lpm %B0, Z+\n\t"
-                       "lpm %C0, Z+\n\t"
-                       "lpm %D0, Z"
-                       : "=r"(v), "+z"(p));
-  return v;
-}
+  return sd_flash_u32(p);
 #else
-#define SD_CRC_FLASH
-static inline uint32_t crc_table_read(const uint8_t *p) {
   return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
-}
 #endif
+}
 
 // Byte-wise CRC with the 256-entry table split in two 16-entry halves (128 bytes, in
 // flash on AVR): T[x] = T[x & 0x0F] ^ T[x & 0xF0] because the CRC is linear. A shift by

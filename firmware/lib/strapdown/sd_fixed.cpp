@@ -23,10 +23,11 @@ static int32_t sat_round_shift64(int64_t p, uint8_t s) {
 int32_t sd_mul_s32_s16(int32_t a, int16_t b, uint8_t s) { return sat_round_shift64((int64_t)a * b, s); }
 int32_t sd_mul_s32_u16(int32_t a, uint16_t b, uint8_t s) { return sat_round_shift64((int64_t)a * b, s); }
 
-// a*b = hh 2^32 + (lh + hl) 2^16 + ll with 16-bit halves (signed high, unsigned low).
-// Returns H = floor(a*b / 2^32 - frac) pieces: *hi = hh + lh>>16 + hl>>16 and
-// *mid = ll>>16 + (lh & 0xFFFF) + (hl & 0xFFFF) so that a*b = 2^32 hi + 2^16 mid + (ll & 0xFFFF).
-SD_INLINE void mul32_parts(int32_t a, int32_t b, int32_t *hi, uint32_t *mid) {
+// a*b = hh 2^32 + (lh + hl) 2^16 + ll with 16-bit halves (signed high, unsigned low):
+// *hi = hh + lh>>16 + hl>>16 and *mid = ll>>16 + (lh & 0xFFFF) + (hl & 0xFFFF) < 3 * 2^16,
+// so that a*b = 2^32 hi + 2^16 mid + (ll & 0xFFFF). Out of line: only the KF covariance
+// (first seconds of a run) and init code use it.
+SD_NOINLINE static void mul32_parts(int32_t a, int32_t b, int32_t *hi, uint32_t *mid) {
   sd_w32_t A, B;
   A.s = a;
   B.s = b;
@@ -35,7 +36,7 @@ SD_INLINE void mul32_parts(int32_t a, int32_t b, int32_t *hi, uint32_t *mid) {
   int32_t hl = sd_mul16_su(A.h.hi, B.h.lo);
   int32_t hh = sd_mul16_ss(A.h.hi, B.h.hi);
   *hi = hh + (lh >> 16) + (hl >> 16);
-  *mid = (ll >> 16) + (uint16_t)lh + (uint16_t)hl;   // < 3 * 2^16
+  *mid = (ll >> 16) + (uint16_t)lh + (uint16_t)hl;
 }
 
 int32_t sd_mulhi_s32(int32_t a, int32_t b) {
@@ -43,6 +44,19 @@ int32_t sd_mulhi_s32(int32_t a, int32_t b) {
   uint32_t mid;
   mul32_parts(a, b, &hi, &mid);
   return hi + (int32_t)((mid + 0x8000u) >> 16);   // + 2^31 rounding, then / 2^32
+}
+
+int32_t sd_mul_s32_q24(int32_t a, int32_t b) {
+  int32_t hi;
+  uint32_t mid;
+  mul32_parts(a, b, &hi, &mid);
+  // (a*b + 2^23) >> 24 = 256 hi + floor((2^16 mid + low + 2^23) / 2^24) = 256 hi + ((mid + 128) >> 8)
+  if (hi >= (1l << 23)) return INT32_MAX;
+  if (hi < -(1l << 23)) return INT32_MIN;
+  const int32_t base = (int32_t)((uint32_t)hi << 8);
+  const int32_t t = (int32_t)((mid + 128u) >> 8);   // < 768
+  if (base > INT32_MAX - t) return INT32_MAX;
+  return base + t;
 }
 
 int32_t sd_mulhi_su32(int32_t a, uint32_t b) {
@@ -100,23 +114,30 @@ uint16_t sd_recip_norm_q15(uint16_t m) {
   return r;
 }
 
+uint32_t sd_udiv_round_shl(uint32_t n, uint32_t d, uint8_t shift) {
+  // binary long division of n * 2^shift: the bits of n, then `shift` zeros; the remainder
+  // stays below d <= 2^31, so (r << 1) | bit never overflows. Round half up at the end.
+  if (d == 0) return 0xFFFFFFFFul;
+  uint32_t q = 0, r = 0;
+  for (uint8_t i = (uint8_t)(32 + shift); i; --i) {
+    if (q & 0x80000000ul) return 0xFFFFFFFFul;               // quotient >= 2^32
+    r = (r << 1) | (n >> 31);
+    n <<= 1;
+    q <<= 1;
+    if (r >= d) { r -= d; q |= 1u; }
+  }
+  if (r >= d - (d >> 1) && q != 0xFFFFFFFFul) ++q;          // 2 r >= d
+  return q;
+}
+
 int32_t sd_div_q30(int32_t num, int32_t den) {
   if (num == 0) return 0;
   bool neg = (num < 0) != (den < 0);
   if (den == 0) return neg ? -INT32_MAX : INT32_MAX;
   uint32_t n = num < 0 ? (uint32_t)0 - (uint32_t)num : (uint32_t)num;
   uint32_t d = den < 0 ? (uint32_t)0 - (uint32_t)den : (uint32_t)den;
-  uint8_t sh = 0;
-  while (!(d & 0x80000000ul)) { d <<= 1; ++sh; }              // d in [2^31, 2^32)
-  // 1/D with D = d/2^32 in [0.5,1): seed from the 16-bit reciprocal, one Newton step.
-  uint32_t R = (uint32_t)sd_recip_norm_q15((uint16_t)(d >> 16)) << 15;   // Q30, ~[2^30, 2^31]
-  uint64_t e = ((uint64_t)d * R) >> 32;                      // D*R in Q30 (~2^30)
-  uint64_t R2 = ((uint64_t)R * ((1ull << 31) - e)) >> 30;    // R (2 - D R), Q30
-  // num/den * 2^30 = n * R2 * 2^(sh - 32)
-  uint64_t p = (uint64_t)n * R2;                             // <= 2^63
-  uint8_t rs = (uint8_t)(32 - sh);
-  uint64_t q = (p + (1ull << (rs - 1))) >> rs;
-  if (q > (uint64_t)INT32_MAX) q = INT32_MAX;
+  uint32_t q = sd_udiv_round_shl(n, d, 30);                  // exact round(|num/den| 2^30)
+  if (q > (uint32_t)INT32_MAX) q = INT32_MAX;
   return neg ? -(int32_t)q : (int32_t)q;
 }
 
@@ -136,17 +157,20 @@ uint16_t sd_isqrt32(uint32_t x) {
 // sin and cos of x in [0, pi/4] (x_bam16 in [0, 0x2000]): Taylor series to t^7 / t^6 in
 // Horner form (truncation <= 3.6e-6 = 0.12 LSB); t, t^2 in Q16, the factors (1 - ...)
 // in Q15, every product a rounded high word (sd_mulhi_uu16).
+// One out-of-line 16x16 high-word multiply for the sin/cos polynomial: 11 uses, ~400 B of
+// flash saved for ~15 cycles each (flash, not cycles, is what the UNO image lacks).
+SD_NOINLINE static uint16_t mulhi_uu16(uint16_t a, uint16_t b) { return sd_mulhi_uu16(a, b); }
 static void sincos_octant(uint16_t x_bam16, uint16_t *s_q15, uint16_t *c_q15) {
   if (x_bam16 >= 0x2000u) { *s_q15 = *c_q15 = 23170; return; }         // 45 deg
-  uint16_t t = sd_mulhi_uu16((uint16_t)(x_bam16 << 3), 51472u);          // x (pi/4)/8192, Q16
-  uint16_t t2 = sd_mulhi_uu16(t, t);                                     // Q16
-  uint16_t u = (uint16_t)(32768u - (sd_mulhi_uu16(t2, 1560u) >> 1));    // 1 - t2/42
-  u = (uint16_t)(32768u - sd_mulhi_uu16(sd_mulhi_uu16(t2, u), 3277u));  // 1 - t2/20 (.)
-  u = (uint16_t)(32768u - sd_mulhi_uu16(sd_mulhi_uu16(t2, u), 10923u)); // 1 - t2/6 (.)
-  *s_q15 = sd_mulhi_uu16(t, u);
-  uint16_t c = (uint16_t)(32768u - (sd_mulhi_uu16(t2, 2185u) >> 1));   // 1 - t2/30
-  c = (uint16_t)(32768u - sd_mulhi_uu16(sd_mulhi_uu16(t2, c), 5461u));  // 1 - t2/12 (.)
-  c = (uint16_t)(32768u - (sd_mulhi_uu16(t2, c) >> 1));                 // 1 - t2/2 (.)
+  uint16_t t = mulhi_uu16((uint16_t)(x_bam16 << 3), 51472u);          // x (pi/4)/8192, Q16
+  uint16_t t2 = mulhi_uu16(t, t);                                     // Q16
+  uint16_t u = (uint16_t)(32768u - (mulhi_uu16(t2, 1560u) >> 1));    // 1 - t2/42
+  u = (uint16_t)(32768u - mulhi_uu16(mulhi_uu16(t2, u), 3277u));  // 1 - t2/20 (.)
+  u = (uint16_t)(32768u - mulhi_uu16(mulhi_uu16(t2, u), 10923u)); // 1 - t2/6 (.)
+  *s_q15 = mulhi_uu16(t, u);
+  uint16_t c = (uint16_t)(32768u - (mulhi_uu16(t2, 2185u) >> 1));   // 1 - t2/30
+  c = (uint16_t)(32768u - mulhi_uu16(mulhi_uu16(t2, c), 5461u));  // 1 - t2/12 (.)
+  c = (uint16_t)(32768u - (mulhi_uu16(t2, c) >> 1));                 // 1 - t2/2 (.)
   *c_q15 = c;
 }
 

@@ -29,6 +29,19 @@ SD_INLINE int16_t sd_sat16(int32_t x) {
   if (x < INT16_MIN) return INT16_MIN;
   return (int16_t)x;
 }
+#if defined(__GNUC__)
+// the compiler's overflow builtins: the carry/overflow flag directly (smaller on the AVR)
+SD_INLINE int32_t sd_add_sat32(int32_t a, int32_t b) {
+  int32_t r;
+  if (__builtin_add_overflow(a, b, &r)) return a < 0 ? INT32_MIN : INT32_MAX;
+  return r;
+}
+SD_INLINE int32_t sd_sub_sat32(int32_t a, int32_t b) {
+  int32_t r;
+  if (__builtin_sub_overflow(a, b, &r)) return a < 0 ? INT32_MIN : INT32_MAX;
+  return r;
+}
+#else
 SD_INLINE int32_t sd_add_sat32(int32_t a, int32_t b) {
   int32_t r = (int32_t)((uint32_t)a + (uint32_t)b);
   if (((a ^ r) & (b ^ r)) < 0) return a < 0 ? INT32_MIN : INT32_MAX;   // sign overflow
@@ -39,6 +52,7 @@ SD_INLINE int32_t sd_sub_sat32(int32_t a, int32_t b) {
   if (((a ^ b) & (a ^ r)) < 0) return a < 0 ? INT32_MIN : INT32_MAX;
   return r;
 }
+#endif
 SD_INLINE int16_t sd_add_sat16(int16_t a, int16_t b) { return sd_sat16((int32_t)a + b); }
 SD_INLINE int16_t sd_sub_sat16(int16_t a, int16_t b) { return sd_sat16((int32_t)a - b); }
 
@@ -150,6 +164,8 @@ int32_t sd_mul_s32_s16(int32_t a, int16_t b, uint8_t s);
 int32_t sd_mul_s32_u16(int32_t a, uint16_t b, uint8_t s);
 // round(a * b / 2^32): exact "high word" multiply (result always fits int32).
 int32_t sd_mulhi_s32(int32_t a, int32_t b);
+// floor(a * b / 2^24 + 1/2), saturated to int32 (KF bias gain K1 * dt * 256, sd_kf.cpp).
+int32_t sd_mul_s32_q24(int32_t a, int32_t b);
 // round(a * b / 2^32) with b unsigned (a gain in [0, 1) as Q32); |result| <= |a|.
 int32_t sd_mulhi_su32(int32_t a, uint32_t b);
 // round(x / 2^15) as int16 for |x| < 2^30 (the high word of 2 (x + 2^14)).
@@ -165,8 +181,12 @@ int32_t sd_mul_q30(int32_t a, int32_t b);
 // Reciprocal of a normalised Q16 mantissa m in [0.5, 1): returns round(2^31 / m)
 // clamped to 65535, i.e. 1/m in Q15 with 1 <= 1/m <= 2. Exactly rounded.
 uint16_t sd_recip_norm_q15(uint16_t m_q16);
-// num / den in Q30 (2^30 = 1.0), rounded, saturated; den == 0 gives +-INT32_MAX
-// (or 0 for num == 0). Relative error <= 2^-28 (Newton-refined reciprocal).
+// round(n * 2^shift / d) for d <= 2^31 (0 < d), round half up; 0xFFFFFFFF when it does not
+// fit 32 bits or d == 0. Exact (long division, 32-bit remainder); init / slow paths only.
+uint32_t sd_udiv_round_shl(uint32_t n, uint32_t d, uint8_t shift);
+// num / den in Q30 (2^30 = 1.0), exactly rounded (half away from zero), saturated;
+// den == 0 gives +-INT32_MAX (or 0 for num == 0). Used by the KF covariance (first
+// seconds of a run) and at init only: a 30-step long division, no 64-bit code.
 int32_t sd_div_q30(int32_t num, int32_t den);
 
 // ---- square root --------------------------------------------------------------------

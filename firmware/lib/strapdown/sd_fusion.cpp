@@ -9,6 +9,7 @@
 #include "sd_cf.h"
 #include "sd_fixed.h"
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 // ---- settings -----------------------------------------------------------------------
@@ -46,10 +47,13 @@ int sd_fusion_settings_check(const sd_fusion_settings_t *s) {
   return 0;
 }
 
+#define SD_FUSION_BLOB_QF_OFFSET 60   // blob offset of the qf settings
+#if !defined(__AVR__)
 static void put16(uint8_t *p, uint16_t v) { p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); }
 static void put32(uint8_t *p, uint32_t v) { put16(p, (uint16_t)v); put16(p + 2, (uint16_t)(v >> 16)); }
 static uint16_t get16(const uint8_t *p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
 static uint32_t get32(const uint8_t *p) { return get16(p) | ((uint32_t)get16(p + 2) << 16); }
+#endif
 
 // Layout (little-endian, docs/filters.md "Settings blob"):
 //  0 u16 sample_rate_hz   2 u8 gyro_range   3 u8 accel_range  4 u8 mag_kind  5 u8 mag_gain
@@ -60,6 +64,11 @@ static uint32_t get32(const uint8_t *p) { return get16(p) | ((uint32_t)get16(p +
 // 92..95 reserved, written as zero, ignored on unpack (room for added fields).
 void sd_fusion_settings_pack(const sd_fusion_settings_t *s, uint8_t out[SD_FUSION_SETTINGS_SIZE]) {
   memset(out, 0, SD_FUSION_SETTINGS_SIZE);
+#if defined(__AVR__)
+  // AVR: no padding and little-endian, so bytes 0..59 are the struct as it lies in RAM
+  // (offsets asserted below; the rig's header decode checks it end to end). Saves ~250 B.
+  memcpy(out, s, SD_FUSION_BLOB_QF_OFFSET);
+#else
   put16(out + 0, s->sample_rate_hz);
   out[2] = s->gyro_range; out[3] = s->accel_range; out[4] = s->mag_kind; out[5] = s->mag_gain;
   out[6] = s->movmean_taps; out[7] = s->flags;
@@ -74,14 +83,25 @@ void sd_fusion_settings_pack(const sd_fusion_settings_t *s, uint8_t out[SD_FUSIO
     put16(out + 36 + 2 * i, (uint16_t)s->mag_hard_iron_lsb[i]);
   }
   for (int i = 0; i < 9; ++i) put16(out + 42 + 2 * i, (uint16_t)s->mag_soft_iron_q14[i]);
-  sd_qf_settings_pack(&s->qf, out + 60);
+#endif
+  sd_qf_settings_pack(&s->qf, out + SD_FUSION_BLOB_QF_OFFSET);
 }
 typedef char sd_settings_layout_fits[(60 + SD_QF_SETTINGS_SIZE <= SD_FUSION_SETTINGS_SIZE) ? 1 : -1];
 
+#if defined(__AVR__)
+static_assert(offsetof(sd_fusion_settings_t, cf_alpha_q16) == 8 && offsetof(sd_fusion_settings_t, kf_r_udeg2) == 10 &&
+              offsetof(sd_fusion_settings_t, declination_bam16) == 22 &&
+              offsetof(sd_fusion_settings_t, mag_soft_iron_q14) == 42 &&
+              offsetof(sd_fusion_settings_t, qf) == SD_FUSION_BLOB_QF_OFFSET,
+              "AVR settings struct must equal the blob layout");
+#endif
 int sd_fusion_settings_unpack(sd_fusion_settings_t *s, const uint8_t in[SD_FUSION_SETTINGS_SIZE]) {
   if (!s || !in) return SD_FUSION_E_NULL;
   sd_fusion_settings_t t;
   memset(&t, 0, sizeof(t));
+#if defined(__AVR__)
+  memcpy(&t, in, SD_FUSION_BLOB_QF_OFFSET);
+#else
   t.sample_rate_hz = get16(in + 0);
   t.gyro_range = in[2]; t.accel_range = in[3]; t.mag_kind = in[4]; t.mag_gain = in[5];
   t.movmean_taps = in[6]; t.flags = in[7];
@@ -96,7 +116,8 @@ int sd_fusion_settings_unpack(sd_fusion_settings_t *s, const uint8_t in[SD_FUSIO
     t.mag_hard_iron_lsb[i] = (int16_t)get16(in + 36 + 2 * i);
   }
   for (int i = 0; i < 9; ++i) t.mag_soft_iron_q14[i] = (int16_t)get16(in + 42 + 2 * i);
-  sd_qf_settings_unpack(&t.qf, in + 60);
+#endif
+  sd_qf_settings_unpack(&t.qf, in + SD_FUSION_BLOB_QF_OFFSET);
   int rc = sd_fusion_settings_check(&t);
   if (rc) return rc;                          // *s untouched on error
   *s = t;

@@ -3,10 +3,10 @@
 #include "sd_fixed.h"
 
 static int32_t micro_to_q30(uint32_t v_micro, uint16_t per_hz) {
-  // v * 1e-6 / per_hz in Q30, rounded, saturated (init only)
-  uint64_t num = ((uint64_t)v_micro << 30) + 500000ull * per_hz;
-  uint64_t q = num / (1000000ull * per_hz);
-  return q > (uint64_t)INT32_MAX ? INT32_MAX : (int32_t)q;
+  // round(v * 2^30 / (1e6 * per_hz)), saturated (init only); per_hz <= 1000 (settings check)
+  if (per_hz > 2000) per_hz = 2000;                // keeps 1e6 * per_hz <= 2^31
+  const uint32_t q = sd_udiv_round_shl(v_micro, 1000000ul * per_hz, 30);
+  return q > (uint32_t)INT32_MAX ? INT32_MAX : (int32_t)q;
 }
 
 void sd_kf_cov_init(sd_kf_cov_t *c, uint32_t r, uint32_t qa, uint32_t qb, uint16_t fs) {
@@ -19,7 +19,9 @@ void sd_kf_cov_init(sd_kf_cov_t *c, uint32_t r, uint32_t qa, uint32_t qb, uint16
   c->r_q30 = micro_to_q30(r, 1);
   c->qa_q30 = micro_to_q30(qa, fs);
   c->qb_q30 = micro_to_q30(qb, fs);
-  c->dt_q32 = (int32_t)((0x100000000ull + fs / 2) / fs);
+  // round(2^32 / fs) in 32 bits: 2^32 = q fs + r + 1 with q, r of 0xFFFFFFFF / fs
+  const uint32_t dq = 0xFFFFFFFFul / fs, dr = 0xFFFFFFFFul % fs;
+  c->dt_q32 = (int32_t)(dq + (dr + 1u + fs / 2u >= fs ? 1u : 0u));
   c->k0_ref_q30 = c->kb_ref_q30 = 0;
   c->stable_steps = 0;
   c->converged = 0;
@@ -27,7 +29,7 @@ void sd_kf_cov_init(sd_kf_cov_t *c, uint32_t r, uint32_t qa, uint32_t qb, uint16
 
 // |K| (Q30, >= 0) -> mant * 2^-(16 + exp), mant in [2^15, 2^16) (0 for K == 0);
 // gains >= 1 saturate to mant 65535, exp 0 (0.99998). Transient only.
-static void split_gain(int32_t k_q30, uint16_t *mant, uint8_t *exp) {
+__attribute__((noinline)) static void split_gain(int32_t k_q30, uint16_t *mant, uint8_t *exp) {
   if (k_q30 <= 0) { *mant = 0; *exp = 0; return; }
   if (k_q30 >= (1l << 30)) { *mant = 0xFFFFu; *exp = 0; return; }
   uint8_t e = 0;
@@ -48,50 +50,53 @@ SD_INLINE int32_t apply_gain(int32_t y, uint16_t mant, uint8_t exp) {
 }
 
 // |a - ref| <= |ref| / 4096 + 1
-static bool near(int32_t a, int32_t ref) {
+__attribute__((noinline)) static bool near(int32_t a, int32_t ref) {
   uint32_t d = a > ref ? (uint32_t)a - (uint32_t)ref : (uint32_t)ref - (uint32_t)a;
   uint32_t m = ref < 0 ? (uint32_t)0 - (uint32_t)ref : (uint32_t)ref;
   return d <= (m >> 12) + 1;
 }
+
+// The covariance runs only until the gains are stationary (the first seconds of a run):
+// out-of-line saturating helpers keep it small (flash, not cycles, is scarce here).
+__attribute__((noinline)) static int32_t add_sat(int32_t a, int32_t b) { return sd_add_sat32(a, b); }
+__attribute__((noinline)) static int32_t sub_sat(int32_t a, int32_t b) { return sd_sub_sat32(a, b); }
 
 void sd_kf_cov_step(sd_kf_cov_t *c) {
   if (c->converged) return;
   const int32_t dt = c->dt_q32;
   // predict, eq. 29 with F = [1 -dt; 0 1]
   int32_t dtp11 = sd_mulhi_s32(c->p11_q30, dt);
-  int32_t p00 = sd_add_sat32(c->p00_q30, sd_mulhi_s32(dtp11, dt));
-  p00 = sd_sub_sat32(p00, sd_mulhi_s32(c->p01_q30, dt));
-  p00 = sd_sub_sat32(p00, sd_mulhi_s32(c->p01_q30, dt));
-  p00 = sd_add_sat32(p00, c->qa_q30);
-  int32_t p01 = sd_sub_sat32(c->p01_q30, dtp11);
-  int32_t p11 = sd_add_sat32(c->p11_q30, c->qb_q30);
+  int32_t p00 = add_sat(c->p00_q30, sd_mulhi_s32(dtp11, dt));
+  p00 = sub_sat(p00, sd_mulhi_s32(c->p01_q30, dt));
+  p00 = sub_sat(p00, sd_mulhi_s32(c->p01_q30, dt));
+  p00 = add_sat(p00, c->qa_q30);
+  int32_t p01 = sub_sat(c->p01_q30, dtp11);
+  int32_t p11 = add_sat(c->p11_q30, c->qb_q30);
   // gain, eq. 33 (standard form: prior covariance)
-  int32_t s = sd_add_sat32(p00, c->r_q30);
+  int32_t s = add_sat(p00, c->r_q30);
   int32_t k0 = sd_div_q30(p00, s);
   int32_t k1 = sd_div_q30(p01, s);                      // 1/s, Q30
   // posterior, eq. 32
-  int32_t n00 = sd_sub_sat32(p00, sd_mul_q30(k0, p00));
-  int32_t n01 = sd_sub_sat32(p01, sd_mul_q30(k0, p01));
-  int32_t n11 = sd_sub_sat32(p11, sd_mul_q30(k1, p01));
+  int32_t n00 = sub_sat(p00, sd_mul_q30(k0, p00));
+  int32_t n01 = sub_sat(p01, sd_mul_q30(k0, p01));
+  int32_t n11 = sub_sat(p11, sd_mul_q30(k1, p01));
   // bias gain in state units: K1 * dt * 256 (Q30)
-  int64_t kb = ((int64_t)k1 * dt + (1ll << 23)) >> 24;
-  if (kb > INT32_MAX) kb = INT32_MAX;
-  if (kb < INT32_MIN) kb = INT32_MIN;
-  if (near(k0, c->k0_ref_q30) && near((int32_t)kb, c->kb_ref_q30)) {
+  const int32_t kb = sd_mul_s32_q24(k1, dt);
+  if (near(k0, c->k0_ref_q30) && near(kb, c->kb_ref_q30)) {
     if (++c->stable_steps >= SD_KF_STABLE_STEPS) c->converged = 1;
   } else {
     c->stable_steps = 0;
     c->k0_ref_q30 = k0;
-    c->kb_ref_q30 = (int32_t)kb;
+    c->kb_ref_q30 = kb;
   }
   c->p00_q30 = n00;
   c->p01_q30 = n01;
   c->p11_q30 = n11;
   c->k0_q30 = k0;
-  c->kb_q30 = (int32_t)kb;
+  c->kb_q30 = kb;
   split_gain(k0, &c->k0_mant, &c->k0_exp);
   c->kb_neg = kb < 0;
-  split_gain(kb < 0 ? -(int32_t)kb : (int32_t)kb, &c->kb_mant, &c->kb_exp);
+  split_gain(kb < 0 ? -kb : kb, &c->kb_mant, &c->kb_exp);
 }
 
 void sd_kf_axis_init(sd_kf_axis_t *a, int32_t angle) {

@@ -2,6 +2,7 @@
 // All multi-byte fields are written byte by byte, little-endian, so the layout does not
 // depend on the compiler's struct padding or the host's byte order.
 #include "sd_log.h"
+#include <stddef.h>
 #include <string.h>
 #include "sd_crc.h"
 
@@ -46,6 +47,18 @@ enum {
 };
 }  // namespace
 
+#if defined(__AVR__)
+#define SD_LOG_INFO_AT(f, h) (offsetof(sd_log_header_info_t, f) - offsetof(sd_log_header_info_t, firmware_version) == (h) - H_FW_VERSION)
+static_assert(offsetof(sd_log_header_info_t, firmware_version) == 0 && SD_LOG_INFO_AT(run_number, H_RUN) &&
+              SD_LOG_INFO_AT(reset_cause, H_RESET) && SD_LOG_INFO_AT(storage_backend, H_BACKEND) &&
+              offsetof(sd_log_header_info_t, start_uptime_ms) - offsetof(sd_log_header_info_t, start_mcu_time_us) == H_START_MS - H_START_US &&
+              offsetof(sd_log_header_info_t, dlpf_cfg) - offsetof(sd_log_header_info_t, start_mcu_time_us) == H_DLPF - H_START_US &&
+              offsetof(sd_log_header_info_t, mag_lsb_per_gauss) - offsetof(sd_log_header_info_t, gyro_lsb_per_kdps) == H_MAG_SCALE - H_GYRO_SCALE &&
+              offsetof(sd_log_header_info_t, mag_id) - offsetof(sd_log_header_info_t, gyro_lsb_per_kdps) == H_MAG_ID - H_GYRO_SCALE &&
+              offsetof(sd_log_header_info_t, baro_oss) - offsetof(sd_log_header_info_t, gyro_lsb_per_kdps) == H_BARO_OSS - H_GYRO_SCALE,
+              "AVR header info struct must match the header block runs");
+#undef SD_LOG_INFO_AT
+#endif
 int sd_log_build_header(uint8_t *b, const sd_log_header_info_t *in) {
   if (!b || !in) return SD_LOG_ERR_NULL;
   memset(b, 0, SD_LOG_BLOCK_SIZE);
@@ -53,17 +66,27 @@ int sd_log_build_header(uint8_t *b, const sd_log_header_info_t *in) {
   b[H_VER_MAJOR] = SD_LOG_VERSION_MAJOR;
   b[H_VER_MINOR] = SD_LOG_VERSION_MINOR;
   put16(b + H_BLOCK_SIZE, SD_LOG_BLOCK_SIZE);
+  b[H_RECS_PER_BLOCK] = SD_LOG_RECORDS_PER_BLOCK;
+  b[H_REC_SIZE] = SD_LOG_RECORD_SIZE;
+#if defined(__AVR__)
+  // AVR: no padding, little-endian: the info struct lies in four runs exactly as the header
+  // stores it (offsets asserted above); four copies instead of ~25 stores (~200 B flash).
+  const uint8_t *src = (const uint8_t *)in;
+  memcpy(b + H_FW_VERSION, src, H_RECS_PER_BLOCK - H_FW_VERSION);
+  memcpy(b + H_START_US, src + offsetof(sd_log_header_info_t, start_mcu_time_us), H_GYRO_RANGE - H_START_US);
+  memcpy(b + H_GYRO_SCALE, src + offsetof(sd_log_header_info_t, gyro_lsb_per_kdps), H_BARO_OSS + 1 - H_GYRO_SCALE);
+  memcpy(b + H_BMP_CALIB, src + offsetof(sd_log_header_info_t, bmp180_calib), 2 * SD_LOG_BMP180_CALIB_WORDS);
+#else
   memcpy(b + H_FW_VERSION, in->firmware_version, SD_LOG_FW_VERSION_LEN);
   put32(b + H_RUN, in->run_number);
   b[H_RESET] = in->reset_cause;
   b[H_BACKEND] = in->storage_backend;
-  b[H_RECS_PER_BLOCK] = SD_LOG_RECORDS_PER_BLOCK;
-  b[H_REC_SIZE] = SD_LOG_RECORD_SIZE;
   put32(b + H_START_US, in->start_mcu_time_us);
   put32(b + H_START_MS, in->start_uptime_ms);
   put16(b + H_RATE, in->sample_rate_hz);
   b[H_SMPLRT_DIV] = in->smplrt_div;
   b[H_DLPF] = in->dlpf_cfg;
+#endif
   if (in->settings) {
     b[H_GYRO_RANGE] = in->settings->gyro_range;
     b[H_ACCEL_RANGE] = in->settings->accel_range;
@@ -72,6 +95,7 @@ int sd_log_build_header(uint8_t *b, const sd_log_header_info_t *in) {
     sd_fusion_settings_pack(in->settings, b + H_SETTINGS);
     put16(b + H_SETTINGS_SIZE, SD_FUSION_SETTINGS_SIZE);
   }
+#if !defined(__AVR__)
   put32(b + H_GYRO_SCALE, in->gyro_lsb_per_kdps);
   put32(b + H_ACCEL_SCALE, in->accel_lsb_per_g);
   put32(b + H_MAG_SCALE, in->mag_lsb_per_gauss);
@@ -83,6 +107,7 @@ int sd_log_build_header(uint8_t *b, const sd_log_header_info_t *in) {
   b[H_BARO_ID] = in->baro_chip_id;
   b[H_BARO_OSS] = in->baro_oss;
   for (uint8_t i = 0; i < SD_LOG_BMP180_CALIB_WORDS; ++i) put16(b + H_BMP_CALIB + 2 * i, in->bmp180_calib[i]);
+#endif
   write_crc(b);
   return SD_LOG_OK;
 }
@@ -135,20 +160,37 @@ void sd_log_block_begin(uint8_t *b, uint32_t seq, uint32_t first_sample_index, u
   put16(b + B_RUN, run_number);
 }
 
+#if defined(__AVR__)
+static_assert(offsetof(sd_raw_sample_t, mag_lsb) == offsetof(sd_raw_sample_t, gyro_lsb) + 6 &&
+              offsetof(sd_log_record_t, baro_temp_c10) == offsetof(sd_log_record_t, baro_pa) + 4 &&
+              offsetof(sd_fused_t, kf_bam16) == 6 && offsetof(sd_fused_t, quat_q14) == 12 &&
+              sizeof(sd_fused_t) == 20 && R_MAG == R_GYRO + 6 && R_BARO_T == R_BARO_PA + 4 &&
+              R_KF == R_CF + 6 && R_QUAT == R_CF + 12,
+              "AVR record struct runs must match the record layout");
+#endif
 uint8_t sd_log_block_append(uint8_t *b, const sd_log_record_t *rec) {
   uint8_t n = b[B_COUNT];
   if (n >= SD_LOG_RECORDS_PER_BLOCK || !rec) return 0;
   uint8_t *p = b + SD_LOG_BLOCK_HEADER_SIZE + (size_t)n * SD_LOG_RECORD_SIZE;
+#if defined(__AVR__)
+  // AVR (no padding, little-endian): five runs of the struct are the record's bytes
+  memcpy(p + R_ACCEL, rec->raw.accel_lsb, 6);
+  memcpy(p + R_TEMP, &rec->temp_lsb, 2);
+  memcpy(p + R_GYRO, rec->raw.gyro_lsb, 12);                 // gyro[3], mag[3]
+  memcpy(p + R_BARO_PA, &rec->baro_pa, 6);                   // baro_pa, baro_temp_c10
+  memcpy(p + R_CF, &rec->fused, 20);                         // cf[3], kf[3], quat[4]
+#else
   put_i16s(p + R_ACCEL, rec->raw.accel_lsb, 3);
   put16(p + R_TEMP, (uint16_t)rec->temp_lsb);
   put_i16s(p + R_GYRO, rec->raw.gyro_lsb, 3);
   put_i16s(p + R_MAG, rec->raw.mag_lsb, 3);
   put32(p + R_BARO_PA, (uint32_t)rec->baro_pa);
   put16(p + R_BARO_T, (uint16_t)rec->baro_temp_c10);
-  put16(p + R_FLAGS, (uint16_t)(rec->flags | (rec->raw.mag_fresh ? SD_REC_MAG_FRESH : 0)));
   put_i16s(p + R_CF, rec->fused.cf_bam16, 3);
   put_i16s(p + R_KF, rec->fused.kf_bam16, 3);
   put_i16s(p + R_QUAT, rec->fused.quat_q14, 4);
+#endif
+  put16(p + R_FLAGS, (uint16_t)(rec->flags | (rec->raw.mag_fresh ? SD_REC_MAG_FRESH : 0)));
   b[B_COUNT] = (uint8_t)(n + 1);
   return (uint8_t)(n + 1);
 }

@@ -22,7 +22,12 @@
 #define SD_LOG_RECORD_SIZE 48
 #define SD_LOG_RECORDS_PER_BLOCK 10         // 28 + 10 * 48 = 508
 #define SD_LOG_VERSION_MAJOR 1              // incompatible layout change -> host rejects
-#define SD_LOG_VERSION_MINOR 0              // compatible additions (reserved bytes used)
+#define SD_LOG_VERSION_MINOR 1              // compatible additions (reserved bytes used)
+// Minor 1: the record's baro fields carry the BMP180's raw readings (baro_pa = UP, already
+// >> (8 - oss); baro_temp_c10 = UT as uint16); the host applies the datasheet §3.5 integer
+// compensation (sd_bmp180_compensate, the same core code) with the header's calibration.
+// Minor 0 logs hold compensated Pa / 0.1 degC.
+#define SD_LOG_MINOR_BARO_RAW 1
 #define SD_LOG_FW_VERSION_LEN 16            // NUL-padded ASCII
 #define SD_LOG_BMP180_CALIB_WORDS 11        // AC1..AC6, B1, B2, MB, MC, MD (BMP180 datasheet §3.4)
 

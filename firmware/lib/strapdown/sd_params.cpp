@@ -1,18 +1,31 @@
 // sd_params: EEPROM image of the settings (layout in docs/commands.md, "EEPROM image").
 #include "sd_params.h"
+#include <stddef.h>
 #include <string.h>
 #include "sd_crc.h"
 #include "sd_log.h"
 
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
+#error "sd_params copies little-endian fields as they lie in memory"
+#endif
+
 namespace {
-enum {
-  P_MAGIC = 0, P_VERSION = 4, P_SIZE = 6, P_BLOB = 8, P_BACKEND = 104, P_STREAM = 105,
-  P_AUTOSTART = 106, P_CS_PIN = 108, P_DLPF = 109, P_BAUD = 112, P_CRC = 124,
-};
-inline void put16(uint8_t *p, uint16_t v) { p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); }
-inline void put32(uint8_t *p, uint32_t v) { put16(p, (uint16_t)v); put16(p + 2, (uint16_t)(v >> 16)); }
-inline uint16_t get16(const uint8_t *p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
-inline uint32_t get32(const uint8_t *p) { return get16(p) | ((uint32_t)get16(p + 2) << 16); }
+// Image offsets (docs/commands.md "EEPROM image"); the header (bytes 0..7) is two u32 words.
+enum { P_MAGIC = 0, P_VERSION = 4, P_BLOB = 8, P_FW = 104, P_BAUD = 112, P_CRC = 124 };
+const uint32_t k_magic = 0x4D504453UL;   // "SDPM" little-endian
+const uint32_t k_version_size = (uint32_t)SD_PARAMS_VERSION | (uint32_t)SD_PARAMS_IMAGE_SIZE << 16;
+const uint32_t k_version_size_mask = 0xFFFF00FFUL;   // byte 5 is reserved (not checked on load)
+static_assert(SD_PARAMS_MAGIC[0] == 'S' && SD_PARAMS_MAGIC[1] == 'D' && SD_PARAMS_MAGIC[2] == 'P' &&
+              SD_PARAMS_MAGIC[3] == 'M', "k_magic");
+// bytes 104..109 of the image are sd_fw_settings_t's first six bytes as they lie in RAM
+static_assert(offsetof(sd_fw_settings_t, stream) == 1 && offsetof(sd_fw_settings_t, autostart_s) == 2 &&
+              offsetof(sd_fw_settings_t, sd_cs_pin) == 4 && offsetof(sd_fw_settings_t, dlpf_cfg) == 5,
+              "image bytes 104..109");
+uint32_t get32(const uint8_t *p) {
+  uint32_t v;
+  memcpy(&v, p, 4);
+  return v;
+}
 
 void fw_default(sd_fw_settings_t *fw) {
   fw->backend = SD_BACKEND_SD;
@@ -23,25 +36,25 @@ void fw_default(sd_fw_settings_t *fw) {
   fw->serial_baud = 500000UL;             // 250 Hz x 512/10 B = 12.8 kB/s needs > 128 kbaud
 }
 
+// Presets: the defaults' filter settings; what belongs to the board and the site
+// (mag kind, flags, declination, calibration: declination_bam16 .. mag_soft_iron_q14) stays.
 void filter_preset(sd_fusion_settings_t *s, bool recommended) {
   sd_fusion_settings_t d;
   sd_fusion_settings_default(&d);
-  s->sample_rate_hz = d.sample_rate_hz;
-  s->gyro_range = d.gyro_range;
-  s->accel_range = d.accel_range;
-  s->mag_gain = d.mag_gain;
-  s->movmean_taps = d.movmean_taps;
-  s->cf_alpha_q16 = d.cf_alpha_q16;
-  s->kf_r_udeg2 = d.kf_r_udeg2;
-  s->kf_q_angle_udeg2_per_s = d.kf_q_angle_udeg2_per_s;
-  s->kf_q_bias_udps2_per_s = d.kf_q_bias_udps2_per_s;
-  s->qf = d.qf;
-  if (recommended) {
-    // The DLPF (94/98 Hz) already band-limits at 250 Hz: a 4-tap mean adds 6 ms of delay
-    // instead of 18 ms; alpha 0.98 trusts the gyro over the vibrating accelerometer longer.
-    s->movmean_taps = 4;
-    s->cf_alpha_q16 = 64225;              // 0.98 * 65536
-  }
+  d.mag_kind = s->mag_kind;
+  d.flags = s->flags;
+  const size_t from = offsetof(sd_fusion_settings_t, declination_bam16);
+  const size_t to = offsetof(sd_fusion_settings_t, mag_soft_iron_q14) + sizeof(s->mag_soft_iron_q14);
+  static_assert(to - from == sizeof(s->declination_bam16) + sizeof(s->gyro_bias_lsb) +
+                                  sizeof(s->accel_offset_lsb) + sizeof(s->mag_hard_iron_lsb) +
+                                  sizeof(s->mag_soft_iron_q14),
+                "the kept fields are one block (a field added between them would be kept too)");
+  memcpy((uint8_t *)&d + from, (const uint8_t *)s + from, to - from);
+  // Recommended (docs/tuning.md, measured over the rig scenarios with truth): the paper's
+  // CF (alpha 0.95 is the best single value for the eq. 2 prediction in general motion) and
+  // the KF with Q_angle = 0.1 dt instead of 0.001 dt (mean error 3.89 vs 4.54 deg).
+  if (recommended) d.kf_q_angle_udeg2_per_s = 100000ul;
+  *s = d;
 }
 }  // namespace
 
@@ -70,15 +83,11 @@ int sd_params_validate_fw(const sd_fw_settings_t *fw) {
 }
 
 int sd_params_validate_fusion(const sd_fusion_settings_t *s) {
-  if (!s) return SD_PARAMS_INVALID;
-  if (!sd_params_rate_ok(s->sample_rate_hz)) return SD_PARAMS_INVALID;
-  if (s->gyro_range > SD_GYRO_2000DPS || s->accel_range > SD_ACCEL_16G) return SD_PARAMS_INVALID;
-  if (s->mag_kind > SD_MAG_QMC5883L || s->mag_gain > 7) return SD_PARAMS_INVALID;
-  if (s->mag_kind == SD_MAG_QMC5883L && s->mag_gain > 1) return SD_PARAMS_INVALID;
-  if (s->movmean_taps < 1 || s->movmean_taps > SD_MOVMEAN_MAX_TAPS) return SD_PARAMS_INVALID;
-  if (s->flags & ~(uint8_t)SD_FUSION_FLAG_SOFT_IRON) return SD_PARAMS_INVALID;
-  if (s->kf_r_udeg2 == 0) return SD_PARAMS_INVALID;   // R = 0 makes the Kalman gain 1 (no filtering)
-  if (sd_fusion_settings_check(s) != 0) return SD_PARAMS_INVALID;   // the core's own limits
+  // sd_fusion_settings_check (the core's limits) covers the ranges, mag kind and gain of a
+  // present magnetometer, taps 1..16, flags and R > 0 (R = 0: Kalman gain 1, no filtering),
+  // Q; left here: the rate must divide the MPU's 1 kHz, and the gain when no mag is known.
+  if (!s || sd_fusion_settings_check(s) != 0) return SD_PARAMS_INVALID;
+  if (!sd_params_rate_ok(s->sample_rate_hz) || s->mag_gain > 7) return SD_PARAMS_INVALID;
   return SD_PARAMS_OK;
 }
 
@@ -100,40 +109,31 @@ void sd_params_preset_recommended(sd_params_t *p) { filter_preset(&p->fusion, tr
 int sd_params_load(sd_params_t *p, const uint8_t *img) {
   sd_params_default(p);
   if (!img) return SD_PARAMS_BLANK;
-  bool blank = true;
-  for (uint8_t i = 0; i < SD_PARAMS_IMAGE_SIZE; ++i) blank = blank && img[i] == 0xFF;
-  if (blank) return SD_PARAMS_BLANK;
-  if (memcmp(img + P_MAGIC, SD_PARAMS_MAGIC, 4) != 0) return SD_PARAMS_BAD_MAGIC;
-  if (img[P_VERSION] != SD_PARAMS_VERSION || get16(img + P_SIZE) != SD_PARAMS_IMAGE_SIZE)
-    return SD_PARAMS_BAD_VERSION;
+  uint8_t all = 0xFF;
+  for (uint8_t i = 0; i < SD_PARAMS_IMAGE_SIZE; ++i) all &= img[i];
+  if (all == 0xFF) return SD_PARAMS_BLANK;
+  if (get32(img + P_MAGIC) != k_magic) return SD_PARAMS_BAD_MAGIC;
+  if ((get32(img + P_VERSION) & k_version_size_mask) != k_version_size) return SD_PARAMS_BAD_VERSION;
   if (get32(img + P_CRC) != sd_crc32(img, P_CRC)) return SD_PARAMS_BAD_CRC;
-  sd_params_t t;
-  memset(&t, 0, sizeof(t));
-  if (sd_fusion_settings_unpack(&t.fusion, img + P_BLOB) < 0) return SD_PARAMS_INVALID;
-  t.fw.backend = img[P_BACKEND];
-  t.fw.stream = img[P_STREAM];
-  t.fw.autostart_s = get16(img + P_AUTOSTART);
-  t.fw.sd_cs_pin = img[P_CS_PIN];
-  t.fw.dlpf_cfg = img[P_DLPF];
-  t.fw.serial_baud = get32(img + P_BAUD);
-  if (sd_params_validate(&t) != SD_PARAMS_OK) return SD_PARAMS_INVALID;
-  *p = t;
-  return SD_PARAMS_OK;
+  // unpack leaves the defaults on error; any invalid value: defaults again
+  if (sd_fusion_settings_unpack(&p->fusion, img + P_BLOB) == 0) {
+    memcpy(&p->fw, img + P_FW, 6);
+    memcpy(&p->fw.serial_baud, img + P_BAUD, 4);
+    if (sd_params_validate(p) == SD_PARAMS_OK) return SD_PARAMS_OK;
+  }
+  sd_params_default(p);
+  return SD_PARAMS_INVALID;
 }
 
 int sd_params_save(const sd_params_t *p, uint8_t *img) {
   if (!img || sd_params_validate(p) != SD_PARAMS_OK) return SD_PARAMS_INVALID;
   memset(img, 0, SD_PARAMS_IMAGE_SIZE);
-  memcpy(img + P_MAGIC, SD_PARAMS_MAGIC, 4);
-  img[P_VERSION] = SD_PARAMS_VERSION;
-  put16(img + P_SIZE, SD_PARAMS_IMAGE_SIZE);
+  memcpy(img + P_MAGIC, &k_magic, 4);
+  memcpy(img + P_VERSION, &k_version_size, 4);
   sd_fusion_settings_pack(&p->fusion, img + P_BLOB);
-  img[P_BACKEND] = p->fw.backend;
-  img[P_STREAM] = p->fw.stream;
-  put16(img + P_AUTOSTART, p->fw.autostart_s);
-  img[P_CS_PIN] = p->fw.sd_cs_pin;
-  img[P_DLPF] = p->fw.dlpf_cfg;
-  put32(img + P_BAUD, p->fw.serial_baud);
-  put32(img + P_CRC, sd_crc32(img, P_CRC));
+  memcpy(img + P_FW, &p->fw, 6);
+  memcpy(img + P_BAUD, &p->fw.serial_baud, 4);
+  const uint32_t crc = sd_crc32(img, P_CRC);
+  memcpy(img + P_CRC, &crc, 4);
   return SD_PARAMS_OK;
 }

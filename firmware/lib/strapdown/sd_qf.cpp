@@ -1,6 +1,6 @@
 // sd_qf: quaternion orientation filter, fixed point (UNO) + double reference.
 // Algorithm and Q formats: docs/quaternion-filter.md. Per sample:
-//  0. renormalise q, attitude matrix R(q)
+//  0. attitude matrix R(q), renormalise q (on accelerometer turns)
 //  1. (even samples) world-frame accel a_w = R(q) a, two cascaded first-order low-passes
 //     (acc1, acc2); the correction d rotates acc2 onto the vertical, acc1 turns with it,
 //     i.e. the low-pass runs in an almost-inertial frame (idea from VQF, Laidig & Seel 2023)
@@ -9,21 +9,24 @@
 //  3. gyro bias: integral of the corrections R^T d during motion (Mahony et al. 2008) and
 //     a low-pass of the gyro at rest (rest = |gyro - bias| small for rest_time)
 //  4. strapdown integration q <- q (x) (1, h), h = (gyro - bias) dt/2 + R^T d  (eqs. 13-18)
+// Exact alignments at start (first tilt, first heading) use the shared sd_fixed atan2 /
+// sincos; the gains come from sd_div_q30 at init (both already in the UNO image for CF/KF).
 // Constants from datasheets: MPU-6050 PS-MPU-6000A-00 rev 3.4 §6.1 (gyro 131/65.5/32.8/16.4
 // LSB/(deg/s)), §6.2 (accel 16384..2048 LSB/g); HMC5883L datasheet Table 9 (gain
 // 1370..230 LSB/G); QMC5883L datasheet §9.2.3 (12000 LSB/G at 2 G, 3000 at 8 G).
 #include "sd_qf.h"
 #include "sd_fusion.h"
 #include "sd_fixed.h"
+#include "sd_calib.h"
+#include "sd_flash.h"
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
 
 // ---------------------------------------------------------------------------------
 // shared tables and settings
-static const uint16_t k_gyro_lsb_per_10dps[4] = {1310, 655, 328, 164};
-static const uint16_t k_hmc_lsb_per_gauss[8] = {1370, 1090, 820, 660, 440, 390, 330, 230};
-static const uint16_t k_qmc_lsb_per_gauss[2] = {12000, 3000};
+// Sensor scales: the one table in sd_calib (LSB per 10 deg/s, LSB per gauss).
+#define k_gyro_lsb_per_10dps_of(r) sd_gyro_lsb_per_dps_x10(r)
 
 void sd_qf_settings_default(sd_qf_settings_t *qs) {
   memset(qs, 0, sizeof(*qs));
@@ -94,25 +97,22 @@ void sd_qf_settings_unpack(sd_qf_settings_t *qs, const uint8_t in[SD_QF_SETTINGS
 #endif
 
 // Low-pass gain 2^-sh with 2^sh ~ tau * fs (nearest power of two in the log domain).
+// x >= 2^n sqrt(2) <=> x^2 >= 2^(2n + 1): n = (floor(log2 x^2) + 1) / 2.
 static uint8_t qf_tau_shift(uint32_t tau_ms, uint16_t fs_hz) {
   uint32_t x = tau_ms * fs_hz / 1000u;
   if (x > 65535u) x = 65535u;
-  if (x <= 1u) return 0;
-  uint8_t n = 0;
-  while ((x >> (n + 1)) != 0) n++;                       // floor(log2 x)
-  if (x * x >= ((uint32_t)1 << (2 * n + 1))) n++;      // x >= 2^n * sqrt(2)
-  return n;
+  uint8_t l = 0;
+  for (x *= x; x > 1; x >>= 1) l++;
+  return (uint8_t)((l + 1) >> 1);
 }
 
 // Magnetometer scaling 2^mag_shift so that 1 G is 12000..24000 units (0.2..1.3 G fit int16).
 static int qf_mag_lsb_per_gauss(const sd_fusion_settings_t *s) {
-  if (s->mag_kind == SD_MAG_HMC5883L && s->mag_gain < 8) return k_hmc_lsb_per_gauss[s->mag_gain];
-  if (s->mag_kind == SD_MAG_QMC5883L && s->mag_gain < 2) return k_qmc_lsb_per_gauss[s->mag_gain];
-  return 0;
+  return sd_mag_lsb_per_gauss(s->mag_kind, s->mag_gain);   // 0: no magnetometer
 }
 static uint8_t qf_mag_shift(uint16_t lsb_per_gauss) {
   uint8_t sh = 0;
-  while (sh < 8 && ((uint32_t)lsb_per_gauss << (sh + 1)) <= 24000u) sh++;
+  for (; sh < 8 && lsb_per_gauss <= 12000u; sh++) lsb_per_gauss = (uint16_t)(lsb_per_gauss * 2);
   return sh;
 }
 
@@ -132,7 +132,7 @@ static uint32_t qf_bias_max_q16(uint16_t mdps, uint16_t s10) {
 // the heading gain to at least 2^-max(that, 4); motion bias learning waits.
 static uint8_t qf_boost_shift(uint8_t n) {
   uint8_t l = 0;
-  while (l < 8 && ((uint16_t)n + 1) >> (l + 1)) l++;
+  for (uint16_t x = (uint16_t)(n + 1u); x > 1; x >>= 1) l++;   // floor(log2(n + 1)) <= 8
   return l;
 }
 
@@ -148,9 +148,10 @@ static int qf_config_ok(const sd_fusion_settings_t *s) {
 // floor(a * b / 2^16) exactly, with two 16x16->32 multiplies. On AVR the 16-bit halves are
 // passed through an empty asm so that avr-gcc keeps the widening 16x16 patterns
 // (__mulhisi3 / __usmulhisi3) instead of extending to 32 bits and calling __mulsi3.
-// Size (UNO flash, issue 7): the helpers below are called, not inlined (QF_CALL), and
-// repeated sequences share small functions; together ~2.3 KB less flash than the inlined
-// form for ~+900 cycles per sample (bench-qf, still < 12,000). Results are unchanged.
+// Size (UNO flash, issue 7): the helpers below are called, not inlined (QF_CALL), loops run
+// over the axes, the update is split into steps that share one scratch (qf_work_t), and
+// the start-up alignments use sd_fixed's atan2/sincos: 6.1 KB linked instead of 7.8 KB
+// (docs/quaternion-filter.md §"Flash"), cycles within 12,000 (bench-qf).
 #define QF_CALL __attribute__((noinline))
 #if defined(__AVR__)
 #define QF_OPAQUE(x) __asm__("" : "+r"(x))
@@ -250,76 +251,188 @@ static inline int32_t qf_mulhi(int32_t a, int16_t b) { return qf_mulhi_avr(a, b)
 static QF_CALL int32_t qf_mul16(int16_t a, int16_t b) { return qf_mul16_c(a, b); }
 static QF_CALL int32_t qf_mulhi(int32_t a, int16_t b) { return qf_mulhi_c(a, b); }
 #endif
-// floor(a * b / 2^16), b unsigned.
+// floor(a * b / 2^16) for b unsigned: a * (b - 2^16) / 2^16 + a for b >= 2^15 (exact, wraps back
+// into range), so the signed product serves.
 static QF_CALL int32_t qf_mulhi_u(int32_t a, uint16_t b) {
-  int16_t ah = (int16_t)(a >> 16);
-  uint16_t al = (uint16_t)a;
-  QF_OPAQUE(ah); QF_OPAQUE(al); QF_OPAQUE(b);
-  return (int32_t)ah * (int32_t)b + (int32_t)(((uint32_t)al * b) >> 16);
+  int32_t r = qf_mulhi(a, (int16_t)b);
+  return (b & 0x8000u) ? r + a : r;
 }
 static QF_CALL uint32_t qf_mulu16(uint16_t a, uint16_t b) {
   QF_OPAQUE(a); QF_OPAQUE(b);
   return (uint32_t)a * b;
 }
-static QF_CALL int16_t qf_sat16(int32_t x) {
+static inline int16_t qf_sat16_c(int32_t x) {
   return x > 32767 ? (int16_t)32767 : (x < -32768 ? (int16_t)-32768 : (int16_t)x);
 }
-// floor(x / 2^s), 0 <= s <= 31, in byte and nibble steps (AVR shifts one bit per cycle pair).
-static QF_CALL int32_t qf_sar(int32_t x, uint8_t s) {
+// floor(x / 2^s), 0 <= s <= 31: byte steps, then single bits.
+static inline int32_t qf_sar_c(int32_t x, uint8_t s) {
   if (s & 16) x >>= 16;
   if (s & 8) x >>= 8;
-  if (s & 4) x >>= 4;
-  if (s & 2) x >>= 2;
-  if (s & 1) x >>= 1;
+  for (s &= 7; s; s--) x >>= 1;
   return x;
 }
+// max(-lim, min(lim, x)), 0 <= lim < 2^31
+static inline int32_t qf_clamp_c(int32_t x, int32_t lim) {
+  return x > lim ? lim : (x < -lim ? -lim : x);
+}
+#if defined(__AVR__)
+// The same three on the AVR in assembler (avr-gcc ABI as above): ~20 cycles per call less
+// than the compiled shift loops; checked against the C forms by sd_qf_mul_selftest.
+extern "C" int32_t qf_sar_avr(int32_t x, uint8_t s);
+extern "C" int16_t qf_sat16_avr(int32_t x);
+extern "C" int32_t qf_clamp_avr(int32_t x, int32_t lim);
+__asm__(
+  ".section .text.qf_sar_avr,\"ax\",@progbits\n"
+  ".global qf_sar_avr\n"
+  ".type qf_sar_avr, @function\n"
+  "qf_sar_avr:\n\t"                // x r25..r22, s r20 -> r25..r22
+  "sbrs r20, 4\n\t"
+  "rjmp 1f\n\t"
+  "movw r22, r24\n\t"             // >> 16
+  "clr r24\n\t"
+  "sbrc r23, 7\n\t"
+  "com r24\n\t"
+  "mov r25, r24\n"
+  "1:\n\t"
+  "sbrs r20, 3\n\t"
+  "rjmp 2f\n\t"
+  "mov r22, r23\n\t"              // >> 8
+  "mov r23, r24\n\t"
+  "mov r24, r25\n\t"
+  "lsl r25\n\t"
+  "sbc r25, r25\n"
+  "2:\n\t"
+  "andi r20, 7\n\t"
+  "breq 4f\n\t"
+  "cpi r20, 5\n\t"                // 5..7 bits: (x << (8 - s)) >> 8 over 40 bits
+  "brlo 3f\n\t"
+  "mov r21, r25\n\t"
+  "lsl r21\n\t"
+  "sbc r21, r21\n"                 // sign byte above r25
+  "5:\n\t"
+  "lsl r22\n\t"
+  "rol r23\n\t"
+  "rol r24\n\t"
+  "rol r25\n\t"
+  "rol r21\n\t"
+  "inc r20\n\t"
+  "sbrs r20, 3\n\t"
+  "rjmp 5b\n\t"
+  "mov r22, r23\n\t"
+  "mov r23, r24\n\t"
+  "mov r24, r25\n\t"
+  "mov r25, r21\n\t"
+  "ret\n"
+  "3:\n\t"
+  "asr r25\n\t"                   // >> 1, (s & 7) times
+  "ror r24\n\t"
+  "ror r23\n\t"
+  "ror r22\n\t"
+  "dec r20\n\t"
+  "brne 3b\n"
+  "4:\n\t"
+  "ret\n"
+  ".section .text.qf_sat16_avr,\"ax\",@progbits\n"
+  ".global qf_sat16_avr\n"
+  ".type qf_sat16_avr, @function\n"
+  "qf_sat16_avr:\n\t"              // x r25..r22 -> r25:r24
+  "mov r18, r23\n\t"              // in range: bytes 2, 3 = sign of byte 1
+  "lsl r18\n\t"
+  "sbc r18, r18\n\t"
+  "cp r24, r18\n\t"
+  "cpc r25, r18\n\t"
+  "brne 1f\n\t"
+  "movw r24, r22\n\t"
+  "ret\n"
+  "1:\n\t"
+  "ldi r24, 0xFF\n\t"
+  "tst r25\n\t"
+  "ldi r25, 0x7F\n\t"
+  "brpl 2f\n\t"
+  "ldi r24, 0x00\n\t"
+  "ldi r25, 0x80\n"
+  "2:\n\t"
+  "ret\n"
+  ".section .text.qf_clamp_avr,\"ax\",@progbits\n"
+  ".global qf_clamp_avr\n"
+  ".type qf_clamp_avr, @function\n"
+  "qf_clamp_avr:\n\t"              // x r25..r22, lim r21..r18 -> r25..r22
+  "cp r18, r22\n\t"               // lim - x
+  "cpc r19, r23\n\t"
+  "cpc r20, r24\n\t"
+  "cpc r21, r25\n\t"
+  "brge 1f\n\t"                   // x <= lim
+  "movw r22, r18\n\t"
+  "movw r24, r20\n\t"
+  "ret\n"
+  "1:\n\t"
+  "com r21\n\t"                   // lim = -lim
+  "com r20\n\t"
+  "com r19\n\t"
+  "neg r18\n\t"
+  "sbci r19, 0xFF\n\t"
+  "sbci r20, 0xFF\n\t"
+  "sbci r21, 0xFF\n\t"
+  "cp r22, r18\n\t"               // x - (-lim)
+  "cpc r23, r19\n\t"
+  "cpc r24, r20\n\t"
+  "cpc r25, r21\n\t"
+  "brge 2f\n\t"                   // x >= -lim
+  "movw r22, r18\n\t"
+  "movw r24, r20\n"
+  "2:\n\t"
+  "ret\n"
+  ".text\n");
+static inline int32_t qf_clamp(int32_t x, int32_t lim) { return qf_clamp_avr(x, lim); }
+static inline int32_t qf_sar(int32_t x, uint8_t s) { return qf_sar_avr(x, s); }
+static inline int16_t qf_sat16(int32_t x) { return qf_sat16_avr(x); }
+#else
+static QF_CALL int32_t qf_sar(int32_t x, uint8_t s) { return qf_sar_c(x, s); }
+static QF_CALL int16_t qf_sat16(int32_t x) { return qf_sat16_c(x); }
+static QF_CALL int32_t qf_clamp(int32_t x, int32_t lim) { return qf_clamp_c(x, lim); }
+#endif
 // x * 2^s for s >= 0 (no overflow by the callers' ranges), floor(x / 2^-s) for s < 0.
 static QF_CALL int32_t qf_shl(int32_t x, int8_t s) {
   if (s >= 0) return (int32_t)((uint32_t)x << s);
   return qf_sar(x, (uint8_t)(-s));
 }
-static QF_CALL int16_t qf_q30_to_q14(int32_t x) { return (int16_t)((x + 0x8000) >> 16); }
-// Shared compositions (one call site each instead of the inlined sequence).
-static QF_CALL int16_t qf_sat_sar(int32_t x, uint8_t s) { return qf_sat16(qf_sar(x, s)); }
+// out[i] = sat16(floor((x[i] + add) / 2^s)), i < n
+static QF_CALL void qf_narrow(int16_t *out, const int32_t *x, uint8_t n, uint8_t s, int32_t add) {
+  for (uint8_t i = 0; i < n; i++) out[i] = qf_sat16(qf_sar(x[i] + add, s));
+}
 static QF_CALL int32_t qf_mulhi_shl(int32_t a, int16_t b, int8_t s) { return qf_shl(qf_mulhi(a, b), s); }
-static QF_CALL int32_t qf_mulhi_u_shl(int32_t a, uint16_t b, int8_t s) { return qf_shl(qf_mulhi_u(a, b), s); }
 // first-order low-pass step x + (target - x) 2^-sh
 static QF_CALL int32_t qf_lp(int32_t x, int32_t target, uint8_t sh) { return x + qf_sar(target - x, sh); }
-// sum of squares of n int16 (wraps like the written-out unsigned sum)
-static QF_CALL uint32_t qf_sumsq(const int16_t *v, uint8_t n) {
-  uint32_t a = 0;
-  for (uint8_t i = 0; i < n; i++) a += (uint32_t)qf_mul16(v[i], v[i]);
-  return a;
+// a . b over n int16 (wraps like the written-out sum)
+static QF_CALL int32_t qf_dot(const int16_t *a, const int16_t *b, uint8_t n) {
+  int32_t acc = 0;
+  for (uint8_t i = 0; i < n; i++) acc += qf_mul16(a[i], b[i]);
+  return acc;
 }
-// r . v over 3 axes (a row of R times a vector)
-static QF_CALL int32_t qf_dot3(const int16_t *r, const int16_t *v) {
-  return qf_mul16(r[0], v[0]) + qf_mul16(r[1], v[1]) + qf_mul16(r[2], v[2]);
+// sum of squares of n int16
+static uint32_t qf_sumsq(const int16_t *v, uint8_t n) { return (uint32_t)qf_dot(v, v, n); }
+// out = R v (R row-major 3x3 Q14, v int16): world-frame vector, Q14 x units
+static QF_CALL void qf_rot(const int16_t R[9], const int16_t v[3], int32_t out[3]) {
+  for (uint8_t i = 0; i < 3; i++, R += 3) out[i] = qf_dot(R, v, 3);
 }
+// next axis in the cycle x -> y -> z -> x
+static inline uint8_t qf_next3(uint8_t i) { return i == 2 ? 0 : (uint8_t)(i + 1); }
 
-// Normalised ratio num/den = mant * 2^exp with mant in [2^14, 2^15); num, den in (0, 2^31).
-static void qf_ratio(uint32_t num, uint32_t den, int16_t *mant, int8_t *exp) {
-  int8_t e = 0;
-  while (num < den) { if (num < 0x40000000u) num <<= 1; else den >>= 1; e--; }
-  while ((num >> 1) >= den) { if (den < 0x40000000u) den <<= 1; else num >>= 1; e++; }
-  uint16_t m = 0;
-  uint32_t rem = num;
-  for (uint8_t i = 0; i < 15; i++) {
-    m = (uint16_t)(m << 1);
-    if (rem >= den) { rem -= den; m |= 1; }
-    rem <<= 1;
-  }
-  *mant = (int16_t)m;
-  *exp = (int8_t)(e - 14);
+// mant * 2^exp = r * 2^e with mant in [2^14, 2^15) (r >= 2^14)
+static void qf_mant_exp(int32_t r, int8_t e, int16_t *mant, int8_t *exp) {
+  for (; r >= 32768; r >>= 1) e++;
+  *mant = (int16_t)r;
+  *exp = e;
 }
 
 // 1/sqrt(x) = y * 2^-sh, y in [2^15, 2^16): table start + 3 Newton steps, rel. error < 1e-4.
-static const uint16_t k_rsqrt_seed[12] = {61788, 55889, 51411, 47861, 44957, 42525,
+static const uint16_t k_rsqrt_seed[12] SD_FLASH = {61788, 55889, 51411, 47861, 44957, 42525,
                                           40450, 38651, 37073, 35673, 34421, 33292};
-static uint16_t qf_rsqrt(uint32_t x, uint8_t *sh) {
+static QF_CALL uint16_t qf_rsqrt(uint32_t x, uint8_t *sh) {
   uint8_t e = 0;
   while (x < 0x40000000u) { x <<= 2; e += 2; }
   uint16_t f = (uint16_t)(x >> 16);                      // Q16 in [0.25, 1)
-  uint32_t y = k_rsqrt_seed[(f >> 12) - 4];              // Q15 in (1, 2]; Newton in Q14/Q15
+  uint32_t y = sd_flash_u16(&k_rsqrt_seed[(f >> 12) - 4]);              // Q15 in (1, 2]; Newton in Q14/Q15
   for (uint8_t i = 0; i < 3; i++) {
     uint16_t y2 = (uint16_t)(qf_mulu16((uint16_t)y, (uint16_t)y) >> 16);    // Q14
     uint16_t fy2 = (uint16_t)(qf_mulu16(f, y2) >> 16);                      // Q14, ~ 1.0
@@ -331,84 +444,91 @@ static uint16_t qf_rsqrt(uint32_t x, uint8_t *sh) {
   return (uint16_t)y;
 }
 
-// Shortest-arc half-angle quaternion pieces: dw = sqrt(W), da = a / (2 sqrt W), db = b / (2 sqrt W).
-// W, a, b in Q30 with 2^-20 < W <= 1. dw in Q14, da/db in Q30.
-static void qf_arc(int32_t W_q30, int32_t a_q30, int32_t b_q30, int16_t *dw_q14,
-                   int32_t *da_q30, int32_t *db_q30) {
-  uint8_t sh;
-  uint16_t y = qf_rsqrt((uint32_t)W_q30, &sh);           // 1/sqrt(W_q30) = y 2^-sh
-  *dw_q14 = qf_sat16(qf_mulhi_u_shl(W_q30, y, (int8_t)(15 - sh)));
-  *da_q30 = qf_mulhi_u_shl(a_q30, y, (int8_t)(30 - sh));
-  *db_q30 = qf_mulhi_u_shl(b_q30, y, (int8_t)(30 - sh));
-}
-
-// q += (0, d) (x) q16  (left multiply by a small world-frame rotation), d in Q30, q16 Q14.
-// One loop for both products (left: (0, v) (x) q16, right: q16 (x) (0, v)); they differ
-// only in the sign of the cross term. Same integer sums as the written-out form.
-static QF_CALL void qf_add_vq(int32_t q[4], const int16_t q16[4], const int32_t v[3], uint8_t left) {
-  int32_t w = 0;
-  for (uint8_t i = 0; i < 3; i++) {
-    uint8_t i1 = i == 2 ? 0 : i + 1, i2 = i == 0 ? 2 : i - 1;
-    w -= qf_mulhi(v[i], q16[1 + i]);
-    int32_t c = qf_mulhi(v[i1], q16[1 + i2]) - qf_mulhi(v[i2], q16[1 + i1]);
-    q[1 + i] += (qf_mulhi(v[i], q16[0]) + (left ? c : -c)) * 4;   // Q28 -> Q30
-  }
-  q[0] += w * 4;
-}
-static void qf_left_small(int32_t q[4], const int16_t q16[4], const int32_t d[3]) {
-  qf_add_vq(q, q16, d, 1);
-}
-
-// q <- (dw, d) (x) q for a large rotation (initialisation); dw Q14, d Q30.
-static void qf_to_q14(const int32_t q[4], int16_t q16[4]);
-static void qf_left_large(int32_t q[4], int16_t dw_q14, const int32_t d[3]) {
-  int16_t q16[4];
-  qf_to_q14(q, q16);
-  for (uint8_t i = 0; i < 4; i++) q[i] = qf_mulhi(q[i], dw_q14) * 4;
-  qf_left_small(q, q16, d);
-}
-
-// Large alignment (initialisation): q <- (dw, d) (x) q with the shortest-arc pieces of
-// (W, a, b) in d[k], d[k + 1] (k = 0: tilt about world x/y, k = 1: heading about z);
-// W ~ 0 (180 deg) turns about world axis 2k instead.
-static QF_CALL void qf_align(int32_t q[4], int32_t W, int32_t a, int32_t b, uint8_t k) {
-  int16_t dw = 0;
-  int32_t dl[3] = {0, 0, 0};
-  if (W < 1024) dl[2 * k] = (int32_t)1 << 30;
-  else qf_arc(W, a, b, &dw, &dl[k], &dl[k + 1]);
-  qf_left_large(q, dw, dl);
-}
-// (q_i, q_j) <- (-q_j, q_i): two of these make q <- (0, e) (x) q, a 180 deg turn about
-// world x (pairs 0-1, 2-3) or world z (pairs 0-3, 1-2).
-static QF_CALL void qf_turn_pair(int32_t q[4], uint8_t i, uint8_t j) {
-  int32_t t = q[i];
-  q[i] = -q[j];
-  q[j] = t;
-}
 // q16 = q rounded to Q14
+static QF_CALL int16_t qf_q30_to_q14(int32_t x) { return (int16_t)((x + 0x8000) >> 16); }
 static QF_CALL void qf_to_q14(const int32_t q[4], int16_t q16[4]) {
   for (uint8_t i = 0; i < 4; i++) q16[i] = qf_q30_to_q14(q[i]);
 }
 
-// Rotation matrix body->world in Q14 from q16 (Q14): products in Q28, entries
-// R = 2 (xy - wz) etc. = P * 8 / 2^16 (byte shift), diagonal (1 - 2 (yy + zz)) * 4 / 2^16.
-static QF_CALL int16_t qf_r_off(int32_t p) { return qf_sat16((p * 8 + 0x8000) >> 16); }
-static QF_CALL int16_t qf_r_diag(int32_t p) {
-  return (int16_t)(((((int32_t)1 << 28) - 2 * p) * 4 + 0x8000) >> 16);
+// q += (0, v) (x) q16 (left = 1, a small world-frame rotation) or q16 (x) (0, v) (left = 0,
+// body-frame rate); v Q30, q16 Q14, products Q28. The Hamilton product r = a (x) b is
+// r_i = sum_j s_ij a_j b_(i xor j) with s_ij = -1 where bit 4 i + j of 0x428E is set.
+static QF_CALL void qf_add_vq(int32_t q[4], const int16_t q16[4], const int32_t v[3], uint8_t left) {
+  uint16_t sign = 0x428Eu;
+  for (uint8_t i = 0; i < 4; i++) {
+    int32_t acc = 0;
+    for (uint8_t j = 0; j < 4; j++, sign >>= 1) {
+      uint8_t k = (uint8_t)(i ^ j);
+      uint8_t n = left ? j : k;                            // component of (0, v); 0 is the zero
+      if (!n) continue;
+      int32_t t = qf_mulhi(v[n - 1], q16[left ? k : j]);
+      if (sign & 1) acc -= t;
+      else acc += t;
+    }
+    q[i] += acc * 4;                                       // Q28 -> Q30
+  }
 }
-static void qf_dcm(const int16_t q[4], int16_t R[9]) {
-  int32_t xx = qf_mul16(q[1], q[1]), yy = qf_mul16(q[2], q[2]), zz = qf_mul16(q[3], q[3]);
-  int32_t xy = qf_mul16(q[1], q[2]), xz = qf_mul16(q[1], q[3]), yz = qf_mul16(q[2], q[3]);
-  int32_t wx = qf_mul16(q[0], q[1]), wy = qf_mul16(q[0], q[2]), wz = qf_mul16(q[0], q[3]);
-  R[0] = qf_r_diag(yy + zz);
-  R[1] = qf_r_off(xy - wz);
-  R[2] = qf_r_off(xz + wy);
-  R[3] = qf_r_off(xy + wz);
-  R[4] = qf_r_diag(xx + zz);
-  R[5] = qf_r_off(yz - wx);
-  R[6] = qf_r_off(xz - wy);
-  R[7] = qf_r_off(yz + wx);
-  R[8] = qf_r_diag(xx + yy);
+
+// sin and cos (Q15) of a bam32 angle (sd_fixed: bam16 resolution, <= 2 LSB).
+static QF_CALL void qf_sincos32(int32_t a_bam32, int16_t sc[2]) {
+  sd_sincos_bam16((uint16_t)sd_bam32_to_bam16(a_bam32), &sc[0], &sc[1]);
+}
+// Exact alignment (initialisation): q <- (cos a, sin a * u) (x) q for the half-angle
+// a_bam32 and the world-frame unit axis u (Q15), any angle up to 180 deg (a = 90 deg).
+static QF_CALL void qf_turn(int32_t q[4], int32_t a_bam32, const int16_t u[3]) {
+  int16_t sc[2], q16[4];
+  int32_t d[3];
+  qf_sincos32(a_bam32, sc);
+  for (uint8_t i = 0; i < 3; i++) d[i] = qf_mul16(sc[0], u[i]);   // Q30
+  qf_to_q14(q, q16);
+  for (uint8_t i = 0; i < 4; i++) q[i] = qf_mulhi(q[i], sc[1]) * 2;
+  qf_add_vq(q, q16, d, 1);
+}
+
+// Scratch shared by the steps of one update (on the stack of sd_qf_update).
+struct qf_work_t {
+  int16_t q16[4];              // q in Q14 (products)
+  int16_t R[9];                // R(q16), body -> world, Q14
+  int32_t d[3];                // small world-frame correction, Q30 half-angle
+  uint8_t large;               // an exact alignment was applied (q changed a lot)
+};
+
+// 0. q16 = q in Q14, optionally renormalise q (one Newton step on |q|^2:
+// q (1 + (1 - |q|^2) / 2)), and the rotation matrix body->world R(q16) in Q14. With the
+// squares S_i = q_i^2, C_k = q_i1 q_i2 and W_k = q_w q_k (Q28, (k, i1, i2) cyclic):
+// R_kk = 1 - 2 (S_i1 + S_i2), R_i1i2 = 2 (C_k - W_k), R_i2i1 = 2 (C_k + W_k);
+// entries P * 8 / 2^16 rounded (diagonal (2^27 - S_i1 - S_i2) * 8), saturated to int16.
+static QF_CALL int16_t qf_r14(int32_t p) { return qf_sat16((p * 8 + 0x8000) >> 16); }
+static QF_CALL void qf_attitude(sd_qf_t *qf, qf_work_t *w, uint8_t renorm) {
+  int32_t *q = qf->q_q30;
+  int16_t *p = w->q16, *R = w->R;
+  qf_to_q14(q, p);
+  int16_t v[5] = {p[1], p[2], p[3], p[1], p[2]};         // x y z x y: v + k = (q_k, q_i1, q_i2)
+  int32_t T = (int32_t)qf_sumsq(v, 3);                     // x^2 + y^2 + z^2, Q28
+  if (renorm) {
+    int32_t en = qf_clamp(((int32_t)1 << 28) - (T + qf_mul16(p[0], p[0])), (int32_t)1 << 27);  // Q28
+    int16_t e = (int16_t)((en * 8) >> 16);                              // Q15
+    for (uint8_t i = 0; i < 4; i++) q[i] += qf_mul16(p[i], e);         // q e / 2 in Q30
+  }
+  for (uint8_t k = 0; k < 3; k++) {
+    const int16_t *u = v + k;
+    int32_t c = qf_mul16(u[1], u[2]), wk = qf_mul16(p[0], u[0]);
+    uint8_t i1 = qf_next3(k), i2 = qf_next3(i1);
+    R[4 * k] = qf_r14(((int32_t)1 << 27) - T + qf_mul16(u[0], u[0]));
+    R[3 * i1 + i2] = qf_r14(c - wk);
+    R[3 * i2 + i1] = qf_r14(c + wk);
+  }
+}
+
+// During the first 255 samples after tilt initialisation the low-pass shift sh is lowered
+// to max(floor, qf_boost_shift(n)) (running mean start, see qf_boost_shift).
+static QF_CALL uint8_t qf_gain_shift(const sd_qf_t *qf, uint8_t sh, uint8_t floor_sh) {
+  if (qf->init_count < 255) {
+    uint8_t b = qf_boost_shift(qf->init_count);
+    if (b < floor_sh) b = floor_sh;
+    if (b < sh) sh = b;
+  }
+  return sh;
 }
 
 // ---------------------------------------------------------------------------------
@@ -420,19 +540,18 @@ void sd_qf_init(sd_qf_t *qf, const sd_fusion_settings_t *s) {
   const sd_qf_settings_t *qs = &s->qf;
   if (!qf_config_ok(s)) { qf->status = SD_QF_ST_BAD_CONFIG; return; }
   uint16_t fs = s->sample_rate_hz;
-  uint16_t s10 = k_gyro_lsb_per_10dps[s->gyro_range];
-  int16_t m1; int8_t e1; int16_t m2; int8_t e2;
-  // half-angle per Q12 gyro LSB in Q30: pi 2^18 / (36 fs S10)  (pi ~ 355/113)
-  qf_ratio((uint32_t)355 << 18, (uint32_t)113 * 36 * s10, &m1, &e1);
-  qf_ratio((uint32_t)m1 << 16, fs, &m2, &e2);
-  qf->gyro_k_mant = m2;
-  qf->gyro_k_exp = (int8_t)(e1 + e2 - 16 + 16);
+  uint16_t s10 = k_gyro_lsb_per_10dps_of(s->gyro_range);
+  // Gains as mant * 2^(exp - 16) (qf_mulhi_shl), from sd_div_q30 (Q30 quotient, init only).
+  // half-angle per Q12 gyro LSB in Q30: K = pi 2^18 / (36 fs S10) = 355 2^16 / (1017 fs S10)
+  // (pi ~ 355/113, 36 * 113 = 4 * 1017); the quotient is K / 8 in Q30 = K 2^27.
+  uint32_t fs_s10 = qf_mulu16(fs, s10);
+  qf_mant_exp(sd_div_q30((int32_t)355 << 13, (int32_t)(fs_s10 * 1017u)), -27 + 16, &qf->gyro_k_mant,
+              &qf->gyro_k_exp);
   // correction (Q28 half-angle) -> bias Q16 LSB: 36 fs S10 / (pi 2^12) * 2^-sh_bias
+  // = 1017 fs S10 / (355 2^10) 2^-sh_bias; the quotient by 2^12 more is that * 2^18.
   uint8_t sh_bias = qf_tau_shift((uint32_t)qs->bias_tau_s * 1000u, fs);
-  qf_ratio((uint32_t)36 * 113 * s10, (uint32_t)355 * 4096, &m1, &e1);
-  qf_ratio((uint32_t)m1 * fs, 1, &m2, &e2);
-  qf->bias_k_mant = m2;
-  qf->bias_k_exp = (int8_t)(e1 + e2 - sh_bias + 16);
+  qf_mant_exp(sd_div_q30((int32_t)(fs_s10 * 1017u), (int32_t)355 << 22), (int8_t)(-18 + 16 - sh_bias),
+              &qf->bias_k_mant, &qf->bias_k_exp);
   qf->sh_acc = qf_tau_shift(qs->acc_tau_ms, fs / 2);   // updated every 2nd sample
   qf->sh_mag = qf_tau_shift(qs->mag_tau_ms, fs);
   qf->sh_rest = qf_tau_shift(qs->rest_tau_ms, fs);
@@ -443,246 +562,213 @@ void sd_qf_init(sd_qf_t *qf, const sd_fusion_settings_t *s) {
   if (!lpg) qf->status |= SD_QF_ST_NO_MAG;
 }
 
+// 1. inclination (accelerometer turn): world-frame specific force a_w = R a, two cascaded
+// low-passes acc1, acc2; d rotates acc2 onto the vertical (small angle) or the exact
+// shortest arc is applied (start, > 7.1 deg off). Returns the new status.
+static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t range, uint8_t st,
+                                   qf_work_t *w) {
+  // |a| outside [0.5, 1.5) g: |a|^2 in g^2 / 256 (1 g = 2^(14 - range) LSB) outside [64, 576)
+  int32_t a2 = qf_sar((int32_t)(qf_sumsq(a, 3) >> 1), (uint8_t)(19 - 2 * range));
+  uint8_t sat = a2 < 64 || a2 >= 576;
+  for (uint8_t i = 0; i < 3; i++) if ((uint16_t)(a[i] + 31999) >= 63999u) sat = 1;   // |a_i| >= 32000
+  if (sat) return (uint8_t)(st | SD_QF_ST_ACC_SAT);
+  int32_t *s1 = qf->acc1_q14, *s2 = qf->acc2_q14;
+  int32_t aw[3];
+  qf_rot(w->R, a, aw);
+  // gain 1 (shift 0) before the tilt is initialised: acc1 = acc2 = a_w
+  uint8_t sh = (st & SD_QF_ST_TILT_INIT) ? qf_gain_shift(qf, qf->sh_acc, 0) : 0;
+  for (uint8_t i = 0; i < 3; i++) {
+    s1[i] = qf_lp(s1[i], aw[i], sh);
+    s2[i] = qf_lp(s2[i], s1[i], sh);
+  }
+  int16_t v16[3];
+  qf_narrow(v16, s2, 3, (uint8_t)(14 - range), 0);        // 1 g -> 2^14
+  uint32_t h2 = qf_sumsq(v16, 2);
+  uint32_t z2 = (uint32_t)qf_mul16(v16[2], v16[2]);
+  if ((st & SD_QF_ST_TILT_INIT) && s2[2] < 0 && h2 <= (z2 >> 6)) {
+    // within 7.1 deg of vertical: small-angle alignment with |acc2| taken as 1 g,
+    // d = (-vy, vx, 0) / 2 with v = acc2 / g  ->  Q30: acc2 * 2^(1 + range)
+    int32_t *d = w->d;
+    for (uint8_t i = 0; i < 2; i++) d[i] = qf_shl(s2[1 - i], (int8_t)(1 + range));
+    d[0] = -d[0];
+    s2[0] = s2[1] = 0;
+    int16_t u[3];
+    qf_narrow(u, s1, 3, 14, 0);
+    // s1 <- s1 + 2 d x s1 (the filter state turns with the frame; d_z = 0)
+    s1[0] += 2 * qf_mulhi(d[1], u[2]);
+    s1[1] -= 2 * qf_mulhi(d[0], u[2]);
+    s1[2] += 2 * (qf_mulhi(d[0], u[1]) - qf_mulhi(d[1], u[0]));
+    return st;
+  }
+  // exact shortest arc (start, > 7.1 deg off) from acc2 to the vertical (0, 0, -1):
+  // about the horizontal axis u = (-a_y, a_x, 0) / |a_h| = (cos phi, sin phi, 0) by
+  // theta = atan2(|a_h|, -a_z), |a_h| = u . (-a_y, a_x)  (sd_fixed atan2 / sincos).
+  // More than 90 deg off (a_z > 0): first 180 deg about world x, a -> (a_x, -a_y, -a_z)
+  // (the reference's convention: it fixes the heading left before the first mag reading).
+  int32_t ay = s2[1], az = s2[2];                          // (|acc2| >= 0.5 g: not zero)
+  int16_t u[3] = {32767, 0, 0};
+  if (az > 0) {
+    qf_turn(qf->q_q30, (int32_t)1 << 30, u);
+    ay = -ay;
+    az = -az;
+  }
+  sd_sincos_bam16((uint16_t)sd_bam32_to_bam16(sd_atan2_bam32(s2[0], -ay)), &u[1], &u[0]);   // u = (cos, sin, 0)
+  int32_t ah = (qf_mulhi(s2[0], u[1]) - qf_mulhi(ay, u[0])) * 2;
+  qf_turn(qf->q_q30, (int32_t)((uint32_t)sd_atan2_bam32(ah, -az) >> 1), u);
+  memset(s1, 0, 6 * sizeof(int32_t));                     // acc1, acc2 = (0, 0, -1 g)
+  s1[2] = s2[2] = qf_shl(-1, (int8_t)(28 - range));
+  w->large = 1;
+  return (uint8_t)(st | SD_QF_ST_TILT_INIT);
+}
+
+// 2. heading (magnetometer turn, `age` samples since the last reading): disturbance test
+// against the learned reference, then the exact first heading or the heading-only
+// correction d_z. Returns the new status.
+static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_fusion_settings_t *s, const int16_t mag[3],
+                                   uint8_t age, uint8_t st, qf_work_t *w) {
+  if (w->large) qf_attitude(qf, w, 0);                     // tilt just initialised: new R
+  const sd_qf_settings_t *qs = &s->qf;
+  int16_t m[3], mw[3];
+  int32_t t[3];
+  for (uint8_t i = 0; i < 3; i++) m[i] = qf_sat16(qf_shl(mag[i], (int8_t)qf->mag_shift));
+  uint32_t n2u = qf_sumsq(m, 3);
+  int32_t n2 = (int32_t)(n2u >> 2);
+  if (n2 < 65536) return st;
+  qf_rot(w->R, m, t);
+  qf_narrow(mw, t, 3, 14, 8192);
+  uint8_t fresh_ref = !(st & SD_QF_ST_HEAD_INIT);
+  if (!fresh_ref && (qs->options & SD_QF_OPT_MAG_REJECT)) {
+    // disturbed: |m|^2 / ref outside [(1 - p)^2, (1 + p)^2] (Q8; n2 < 2^30, so n2 / 2^14
+    // fits 16 bits) or the vertical component moved by more than dip_th |m|
+    uint16_t r14 = (uint16_t)(qf->mag_ref_n2 >> 14);
+    uint32_t n_q8 = (uint32_t)(uint16_t)(n2 >> 14) << 8;
+    uint16_t p = qf_norm_th_q8(qs->mag_norm_th_pct);
+    int16_t dz = qf_sat16((int32_t)mw[2] - qf->mag_ref_z);
+    uint8_t dist = n_q8 < qf_mulu16(r14, (uint16_t)(qf_mulu16(256 - p, 256 - p) >> 8)) ||
+                   n_q8 > qf_mulu16(r14, (uint16_t)(qf_mulu16(256 + p, 256 + p) >> 8)) ||
+                   (uint32_t)qf_mul16(dz, dz) > qf_mulu16(r14, qf_dip2_q16(qs->mag_dip_th_deg));
+    st &= (uint8_t)~SD_QF_ST_MAG_DIST;
+    if (!dist) {
+      qf->mag_dist_count = 0;
+      qf->mag_ref_n2 = qf_lp(qf->mag_ref_n2, n2, qf->sh_mag_ref);
+      qf->mag_ref_z = (int16_t)qf_lp(qf->mag_ref_z, mw[2], qf->sh_mag_ref);
+    } else {
+      uint16_t cnt = (uint16_t)(qf->mag_dist_count + age);
+      qf->mag_dist_count = cnt < age ? (uint16_t)65535u : cnt;   // saturating
+      if (qf->mag_dist_count < qf_mulu16(qs->mag_reject_max_s, s->sample_rate_hz))
+        return (uint8_t)(st | SD_QF_ST_MAG_DIST);
+      fresh_ref = 1;                                       // disturbed too long: a new field
+      qf->mag_dist_count = 0;
+    }
+  }
+  if (fresh_ref) {
+    qf->mag_ref_n2 = n2;
+    qf->mag_ref_z = mw[2];
+  }
+  // horizontal field rotated by -declination: (hx, hy) should be (+, 0)
+  int16_t dsin = qf->decl_sin_q15, dcos = qf->decl_cos_q15;
+  int16_t hxy[2];
+  t[0] = qf_mul16(mw[0], dcos) + qf_mul16(mw[1], dsin);
+  t[1] = qf_mul16(mw[1], dcos) - qf_mul16(mw[0], dsin);
+  qf_narrow(hxy, t, 2, 15, 0);
+  uint32_t h2 = qf_sumsq(hxy, 2);
+  if (h2 < n2u / 64u) return st;                           // (n2u >= 2^18: h2 = 0 included)
+  if (!(st & SD_QF_ST_HEAD_INIT)) {                        // exact: rotate by -e about z
+    int16_t u[3] = {0, 0, 32767};
+    qf_turn(qf->q_q30, -(sd_atan2_bam32(hxy[1], hxy[0]) >> 1), u);
+    w->large = 1;
+    return (uint8_t)(st | SD_QF_ST_HEAD_INIT);
+  }
+  uint8_t sh;
+  uint16_t y = qf_rsqrt(h2, &sh);                          // 1/|h| = y 2^-sh
+  int16_t se[2];                                           // sin e, cos e  Q15
+  for (uint8_t i = 0; i < 2; i++)
+    se[i] = qf_sat16(qf_shl(qf_mulhi_u((int32_t)hxy[1 - i] * 65536, y), (int8_t)(15 - sh)));
+  int16_t e = se[1] > 0 ? se[0] : (se[0] < 0 ? (int16_t)-32767 : (int16_t)32767);
+  uint8_t shm = qf_gain_shift(qf, qf->sh_mag, 4);
+  w->d[2] = qf_shl(qf_mul16(e, (int16_t)-age), (int8_t)(14 - shm));   // theta/2, theta = -k age e
+  return st;
+}
+
+// 3. corrections in body axes (eb = R^T d, Q28), gyro bias (motion integral, rest
+// low-pass), 4. strapdown integration q += q (x) (0, h), h = (gyro - bias) dt/2 + eb
+// (eqs. 13-18). Returns the new status.
+static QF_CALL uint8_t qf_gyro_step(sd_qf_t *qf, const sd_fusion_settings_t *s, const int16_t g[3],
+                                    uint8_t st, uint8_t opt, qf_work_t *w) {
+  const sd_qf_settings_t *qs = &s->qf;
+  int32_t eb[3] = {0, 0, 0};
+  int32_t *bias = qf->bias_q16;
+  if (!w->large)
+    for (uint8_t i = 0; i < 3; i++) {
+      int32_t di = w->d[i];
+      const int16_t *r = w->R + 3 * i;
+      if (di) for (uint8_t j = 0; j < 3; j++) eb[j] += qf_mulhi(di, r[j]);
+    }
+  uint8_t motion = (opt & SD_QF_OPT_MOTION_BIAS) && qf->init_count == 255;
+  // rest: |gyro - bias| * 10000 < rest_th_mdps * S10 on every axis (no division)
+  uint16_t s10 = k_gyro_lsb_per_10dps_of(s->gyro_range);
+  uint32_t th = qf_mulu16(qs->rest_th_mdps, s10);
+  uint8_t still = 1;
+  for (uint8_t i = 0; i < 3; i++) {
+    if (motion) bias[i] -= qf_mulhi_shl(eb[i], qf->bias_k_mant, qf->bias_k_exp);
+    int16_t dev = qf_sat16((int32_t)g[i] - qf_q30_to_q14(bias[i]));   // gyro - round(bias), LSB
+    if (qf_mulu16((uint16_t)(dev < 0 ? -dev : dev), 10000) >= th) still = 0;
+  }
+  if (!still) qf->rest_count = 0;
+  else if (qf->rest_count < 65535u) qf->rest_count++;
+  uint8_t rest = qf_mulu16(qf->rest_count, 1000) >= qf_mulu16(qs->rest_time_ms, s->sample_rate_hz) &&
+                 (opt & SD_QF_OPT_REST_BIAS);
+  if (rest) st |= SD_QF_ST_REST;
+  int32_t bmax = (int32_t)qf_bias_max_q16(qs->bias_max_mdps, s10);
+  for (uint8_t i = 0; i < 3; i++) {
+    int32_t g16 = (int32_t)g[i] * 65536;
+    if (rest) bias[i] = qf_lp(bias[i], g16, qf->sh_rest);
+    bias[i] = qf_clamp(bias[i], bmax);
+    int32_t r_q12 = qf_sar(g16, 4) - qf_sar(bias[i], 4);
+    eb[i] = qf_mulhi_shl(r_q12, qf->gyro_k_mant, qf->gyro_k_exp) + eb[i] * 4;  // h, Q30 half-angle
+  }
+  if (w->large) qf_to_q14(qf->q_q30, w->q16);
+  qf_add_vq(qf->q_q30, w->q16, eb, 0);                     // q += q (x) (0, h)
+  return st;
+}
 
 void sd_qf_update(sd_qf_t *qf, const sd_fusion_settings_t *s, const sd_raw_sample_t *c,
                   int16_t quat_q14[4]) {
   if (!s->qf.enabled || (qf->status & SD_QF_ST_BAD_CONFIG)) {
-    quat_q14[0] = quat_q14[1] = quat_q14[2] = quat_q14[3] = 0;
+    memset(quat_q14, 0, 4 * sizeof(int16_t));
     return;
   }
-  int32_t *q = qf->q_q30;
-  int16_t q16[4], R[9];
+  qf_work_t w;
+  memset(&w, 0, sizeof(w));
   uint8_t st = qf->status & (uint8_t)~(SD_QF_ST_ACC_SAT | SD_QF_ST_REST);
-  const uint8_t range = s->accel_range;
-  const sd_qf_settings_t *qs = &s->qf;
-  uint8_t opt = qs->options;
+  uint8_t opt = s->qf.options;
   if (st & SD_QF_ST_NO_MAG) opt &= (uint8_t)~(SD_QF_OPT_MAG | SD_QF_OPT_MAG_REJECT);
-
-  // 0. renormalise (one Newton step on |q|^2: q (1 + (1 - |q|^2) / 2)), attitude matrix
-  qf_to_q14(q, q16);
-  {
-    int32_t n2 = (int32_t)qf_sumsq(q16, 4);                              // Q28
-    int32_t en = ((int32_t)1 << 28) - n2;                                // (1 - |q|^2) Q28
-    if (en > ((int32_t)1 << 27)) en = (int32_t)1 << 27;
-    if (en < -((int32_t)1 << 27)) en = -((int32_t)1 << 27);
-    int16_t e = (int16_t)((en * 8) >> 16);                              // Q15
-    if (e) for (uint8_t i = 0; i < 4; i++) q[i] += qf_mul16(q16[i], e);   // q e / 2 in Q30
-  }
-  qf_dcm(q16, R);
-
-  int32_t d[3] = {0, 0, 0};      // small world-frame correction (Q30 half-angle)
-  uint8_t large = 0;
-
   // The accelerometer is used on even samples, the magnetometer on odd ones (a reading
   // that arrives on an even sample waits one sample): halves the worst-case cycles.
+  // q is renormalised on the accelerometer turns (the norm error of one first-order
+  // step is ~|h|^2 / 2 < 1e-4 at 400 deg/s).
   uint8_t acc_turn = !(st & SD_QF_ST_TILT_INIT) || !(st & SD_QF_ST_PHASE);
-
-  // 1. inclination from the low-passed world-frame specific force
-  if (acc_turn) {
-    const int16_t *a = c->accel_lsb;
-    uint32_t a2 = qf_sumsq(a, 3);
-    uint32_t g2 = (uint32_t)1 << (28 - 2 * range);        // (lsb per g)^2
-    uint8_t sat = a2 > g2 * 2 + g2 / 4 || a2 < g2 / 4;   // |a| outside [0.5, 1.5] g
-    for (uint8_t i = 0; i < 3; i++) if (a[i] >= 32000 || a[i] <= -32000) sat = 1;
-    if (sat) {
-      st |= SD_QF_ST_ACC_SAT;
-    } else {
-      int32_t aw[3];
-      for (uint8_t i = 0; i < 3; i++)
-        aw[i] = qf_dot3(R + 3 * i, a);
-      int32_t *s1 = qf->acc1_q14, *s2 = qf->acc2_q14;
-      if (!(st & SD_QF_ST_TILT_INIT)) {
-        for (uint8_t i = 0; i < 3; i++) s1[i] = s2[i] = aw[i];
-      } else {
-        uint8_t sh = qf->sh_acc;
-        if (qf->init_count < 255) { uint8_t b = qf_boost_shift(qf->init_count); if (b < sh) sh = b; }
-        for (uint8_t i = 0; i < 3; i++) {
-          s1[i] = qf_lp(s1[i], aw[i], sh);
-          s2[i] = qf_lp(s2[i], s1[i], sh);
-        }
-      }
-      uint8_t sh_a = (uint8_t)(14 - range);               // 1 g -> 2^14
-      int16_t v16[3];
-      for (uint8_t i = 0; i < 3; i++) v16[i] = qf_sat_sar(s2[i], sh_a);
-      uint32_t h2 = qf_sumsq(v16, 2);
-      uint32_t z2 = (uint32_t)qf_mul16(v16[2], v16[2]);
-      if ((st & SD_QF_ST_TILT_INIT) && s2[2] < 0 && h2 <= (z2 >> 6)) {
-        // within 7.1 deg of vertical: small-angle alignment with |acc2| taken as 1 g,
-        // d = (-vy, vx, 0) / 2 with v = acc2 / g  ->  Q30: acc2 * 2^(1 + range)
-        d[0] = -s2[1] * (2 << range);
-        d[1] = s2[0] * (2 << range);
-        s2[0] = s2[1] = 0;
-        int16_t s1x = qf_sat_sar(s1[0], 14), s1y = qf_sat_sar(s1[1], 14);
-        int16_t s1z = qf_sat_sar(s1[2], 14);
-        // s1 <- s1 + 2 d x s1 (the filter state turns with the frame)
-        s1[0] += 2 * qf_mulhi(d[1], s1z);
-        s1[1] -= 2 * qf_mulhi(d[0], s1z);
-        s1[2] += 2 * (qf_mulhi(d[0], s1y) - qf_mulhi(d[1], s1x));
-      } else if (h2 + z2 > 0) {
-        uint8_t sh;
-        uint16_t y = qf_rsqrt(h2 + z2, &sh);
-        int8_t ex = (int8_t)(32 + range - sh);
-        int32_t vx = qf_mulhi_u_shl(s2[0], y, ex);
-        int32_t vy = qf_mulhi_u_shl(s2[1], y, ex);
-        int32_t vz = qf_mulhi_u_shl(s2[2], y, ex);
-        {                                                  // large: exact shortest arc
-          if (vz > 0) {            // more than 90 deg off: turn 180 deg about world x first
-            qf_turn_pair(q, 0, 1); qf_turn_pair(q, 2, 3);
-            vy = -vy; vz = -vz;    // so that (1 - vz) / 2 >= 1/2 stays well conditioned
-          }
-          qf_align(q, ((int32_t)1 << 29) - (vz >> 1), -vy, vx, 0);   // W = (1 - vz) / 2, Q30
-          int32_t g = -((int32_t)1 << (28 - range));
-          s1[0] = s1[1] = s2[0] = s2[1] = 0;
-          s1[2] = s2[2] = g;
-          st |= SD_QF_ST_TILT_INIT;
-          large = 1;
-        }
-      }
-    }
-  }
-
-  // 2. heading from the magnetometer (held between 75 Hz readings: gain x age)
-  if (opt & SD_QF_OPT_MAG) {
-    uint8_t age = qf->mag_age & 0x7F, pending = (qf->mag_age & 0x80) || c->mag_fresh;
-    if (age < 127) age++;
-    qf->mag_age = (uint8_t)(age | (pending ? 0x80 : 0));
-    if (pending && (st & SD_QF_ST_TILT_INIT) && (!(st & SD_QF_ST_HEAD_INIT) || !acc_turn)) {
-      if (large) {                                         // tilt just initialised: new R
-        qf_to_q14(q, q16);
-        qf_dcm(q16, R);
-      }
-      int16_t m[3];
-      uint32_t n2u = 0;
-      for (uint8_t i = 0; i < 3; i++) {
-        m[i] = qf_sat16(qf_shl(c->mag_lsb[i], (int8_t)qf->mag_shift));
-        n2u += (uint32_t)qf_mul16(m[i], m[i]);
-      }
-      int32_t n2 = (int32_t)(n2u >> 2);
+  qf_attitude(qf, &w, acc_turn);
+  if (acc_turn) st = qf_acc_step(qf, c->accel_lsb, s->accel_range, st, &w);
+  if (opt & SD_QF_OPT_MAG) {       // held between 75 Hz readings: gain x age
+    uint8_t a = qf->mag_age;                               // bit 7: a reading is pending
+    if ((a & 0x7F) != 127) a++;
+    if (c->mag_fresh) a |= 0x80;
+    qf->mag_age = a;
+    if ((a & 0x80) && (st & SD_QF_ST_TILT_INIT) && (!(st & SD_QF_ST_HEAD_INIT) || !acc_turn)) {
       qf->mag_age = 0;
-      if (n2 >= 65536) {
-        int16_t mw[3];
-        for (uint8_t i = 0; i < 3; i++)
-          mw[i] = qf_sat_sar(qf_dot3(R + 3 * i, m) + 8192, 14);
-        uint8_t use = 1;
-        if (!(st & SD_QF_ST_HEAD_INIT)) {
-          qf->mag_ref_n2 = n2;
-          qf->mag_ref_z = mw[2];
-        } else if (opt & SD_QF_OPT_MAG_REJECT) {
-          int32_t ref = qf->mag_ref_n2;
-          uint16_t r14 = (uint16_t)(ref >> 14), n14 = (uint16_t)(n2 >> 14);   // n2 < 2^30
-          uint16_t p = qf_norm_th_q8(qs->mag_norm_th_pct);
-          uint16_t lo = (uint16_t)(qf_mulu16(256 - p, 256 - p) >> 8);
-          uint16_t hi = (uint16_t)(qf_mulu16(256 + p, 256 + p) >> 8);
-          int16_t dz = qf_sat16((int32_t)mw[2] - qf->mag_ref_z);
-          uint32_t dz2 = (uint32_t)qf_mul16(dz, dz);
-          uint32_t th2 = qf_mulu16(r14, qf_dip2_q16(qs->mag_dip_th_deg));
-          uint32_t n_q8 = (uint32_t)n14 << 8;
-          uint8_t dist = n_q8 < qf_mulu16(r14, lo) || n_q8 > qf_mulu16(r14, hi) || dz2 > th2;
-          if (dist) {
-            uint32_t cnt = (uint32_t)qf->mag_dist_count + age;
-            qf->mag_dist_count = (uint16_t)(cnt > 65535u ? 65535u : cnt);
-            if (qf->mag_dist_count >= qf_mulu16(qs->mag_reject_max_s, s->sample_rate_hz)) {
-              qf->mag_ref_n2 = n2;                         // a new field: accept it
-              qf->mag_ref_z = mw[2];
-              qf->mag_dist_count = 0;
-              st &= (uint8_t)~SD_QF_ST_MAG_DIST;
-            } else {
-              st |= SD_QF_ST_MAG_DIST;
-              use = 0;
-            }
-          } else {
-            qf->mag_dist_count = 0;
-            st &= (uint8_t)~SD_QF_ST_MAG_DIST;
-            qf->mag_ref_n2 = qf_lp(ref, n2, qf->sh_mag_ref);
-            qf->mag_ref_z = (int16_t)qf_lp(qf->mag_ref_z, mw[2], qf->sh_mag_ref);
-          }
-        }
-        // horizontal field rotated by -declination: (hx, hy) should be (+, 0)
-        int16_t dsin = qf->decl_sin_q15, dcos = qf->decl_cos_q15;
-        int16_t hxy[2];
-        hxy[0] = qf_sat_sar(qf_mul16(mw[0], dcos) + qf_mul16(mw[1], dsin), 15);
-        hxy[1] = qf_sat_sar(qf_mul16(mw[1], dcos) - qf_mul16(mw[0], dsin), 15);
-        int16_t hx16 = hxy[0], hy16 = hxy[1];
-        uint32_t h2 = qf_sumsq(hxy, 2);
-        if (use && h2 >= n2u / 64u && h2 > 0) {
-          uint8_t sh;
-          uint16_t y = qf_rsqrt(h2, &sh);
-          int16_t sin_e = qf_sat16(qf_mulhi_u_shl((int32_t)hy16 * 65536, y, (int8_t)(15 - sh)));  // Q15
-          int16_t cos_e = qf_sat16(qf_mulhi_u_shl((int32_t)hx16 * 65536, y, (int8_t)(15 - sh)));
-          if (!(st & SD_QF_ST_HEAD_INIT)) {                  // exact: rotate by -e
-            if (cos_e < 0) {       // more than 90 deg off: turn 180 deg about world z first
-              qf_turn_pair(q, 0, 3); qf_turn_pair(q, 1, 2);
-              cos_e = (int16_t)-cos_e; sin_e = (int16_t)-sin_e;
-            }
-            qf_align(q, ((int32_t)32768 + cos_e) << 14, 0, -((int32_t)sin_e * 32768), 1);
-            st |= SD_QF_ST_HEAD_INIT;
-            large = 1;
-          } else {
-            int32_t e = cos_e > 0 ? sin_e : (sin_e >= 0 ? 32767 : -32767);
-            uint8_t shm = qf->sh_mag;
-            if (qf->init_count < 255) {
-              uint8_t b = qf_boost_shift(qf->init_count);
-              if (b < 4) b = 4;
-              if (b < shm) shm = b;
-            }
-            d[2] = -qf_shl(e * age, (int8_t)(14 - shm));   // theta/2, theta = -k age e
-          }
-        }
-      }
+      st = qf_mag_step(qf, s, c->mag_lsb, (uint8_t)(a & 0x7F), st, &w);
     }
   }
-
-  // 3. corrections in body axes (R^T d, Q28), gyro bias (motion integral, rest low-pass)
-  int32_t eb[3] = {0, 0, 0};
-  if (!large && (d[0] | d[1] | d[2])) {
-    for (uint8_t j = 0; j < 3; j++) {
-      eb[j] = qf_mulhi(d[0], R[j]) + qf_mulhi(d[1], R[3 + j]);
-      if (d[2]) eb[j] += qf_mulhi(d[2], R[6 + j]);
-    }
-    if ((opt & SD_QF_OPT_MOTION_BIAS) && qf->init_count == 255)
-      for (uint8_t j = 0; j < 3; j++)
-        qf->bias_q16[j] -= qf_mulhi_shl(eb[j], qf->bias_k_mant, qf->bias_k_exp);
+  st = qf_gyro_step(qf, s, c->gyro_lsb, st, opt, &w);
+  if (st & SD_QF_ST_TILT_INIT) {
+    if (qf->init_count < 255) qf->init_count++;
+    st ^= SD_QF_ST_PHASE;
   }
-  {
-    // rest: |gyro - bias| * 10000 < rest_th_mdps * S10 on every axis (no division)
-    uint16_t s10 = k_gyro_lsb_per_10dps[s->gyro_range];
-    uint32_t th = qf_mulu16(qs->rest_th_mdps, s10);
-    uint8_t still = 1;
-    for (uint8_t i = 0; i < 3; i++) {
-      int32_t dev = (int32_t)c->gyro_lsb[i] - ((qf->bias_q16[i] + 0x8000) >> 16);
-      if (dev < 0) dev = -dev;
-      if (dev > 32767 || qf_mulu16((uint16_t)dev, 10000) >= th) still = 0;
-    }
-    if (still) { if (qf->rest_count < 65535u) qf->rest_count++; }
-    else qf->rest_count = 0;
-    if (qf_mulu16(qf->rest_count, 1000) >= qf_mulu16(qs->rest_time_ms, s->sample_rate_hz) &&
-        (opt & SD_QF_OPT_REST_BIAS)) {
-      st |= SD_QF_ST_REST;
-      for (uint8_t i = 0; i < 3; i++)
-        qf->bias_q16[i] = qf_lp(qf->bias_q16[i], (int32_t)c->gyro_lsb[i] * 65536, qf->sh_rest);
-    }
-    int32_t bmax = (int32_t)qf_bias_max_q16(qs->bias_max_mdps, s10);
-    for (uint8_t i = 0; i < 3; i++) {
-      if (qf->bias_q16[i] > bmax) qf->bias_q16[i] = bmax;
-      if (qf->bias_q16[i] < -bmax) qf->bias_q16[i] = -bmax;
-    }
-  }
-
-  // 4. strapdown integration of gyro + corrections: q += q (x) (0, h)   (eqs. 13-18)
-  if (large) qf_to_q14(q, q16);
-  {
-    int32_t h[3];
-    for (uint8_t i = 0; i < 3; i++) {
-      int32_t r_q12 = qf_sar((int32_t)c->gyro_lsb[i] * 65536, 4) - qf_sar(qf->bias_q16[i], 4);
-      h[i] = qf_mulhi_shl(r_q12, qf->gyro_k_mant, qf->gyro_k_exp) + eb[i] * 4;  // Q30 half-angle
-    }
-    qf_add_vq(q, q16, h, 0);                                // q += q (x) (0, h)
-  }
-  if ((st & SD_QF_ST_TILT_INIT) && qf->init_count < 255) qf->init_count++;
-  if (st & SD_QF_ST_TILT_INIT) st ^= SD_QF_ST_PHASE;
   qf->status = st;
-  int8_t sign = q[0] < 0 ? -1 : 1;
-  for (uint8_t i = 0; i < 4; i++) quat_q14[i] = (int16_t)(sign * qf_q30_to_q14(q[i]));
+  qf_to_q14(qf->q_q30, quat_q14);
+  if (qf->q_q30[0] < 0)
+    for (uint8_t i = 0; i < 4; i++) quat_q14[i] = (int16_t)-quat_q14[i];
 }
 
 // ---------------------------------------------------------------------------------
@@ -694,15 +780,15 @@ void sd_qf_ref_init(sd_qf_ref_t *f, const sd_fusion_settings_t *s) {
   const sd_qf_settings_t *qs = &s->qf;
   if (!qf_config_ok(s)) { f->status = SD_QF_ST_BAD_CONFIG; return; }
   uint16_t fs = s->sample_rate_hz;
-  double sens = k_gyro_lsb_per_10dps[s->gyro_range] / 10.0;
+  double sens = k_gyro_lsb_per_10dps_of(s->gyro_range) / 10.0;
   f->gyro_k = M_PI / (360.0 * fs * sens);
   f->bias_k = ldexp(1.0, -qf_tau_shift((uint32_t)qs->bias_tau_s * 1000u, fs));
   f->k_acc = ldexp(1.0, -qf_tau_shift(qs->acc_tau_ms, fs / 2));
   f->k_mag = ldexp(1.0, -qf_tau_shift(qs->mag_tau_ms, fs));
   f->k_rest = ldexp(1.0, -qf_tau_shift(qs->rest_tau_ms, fs));
   f->k_mag_ref = ldexp(1.0, -qf_tau_shift((uint32_t)qs->mag_ref_tau_s * 1000u, fs));
-  f->rest_th_lsb = qs->rest_th_mdps * (k_gyro_lsb_per_10dps[s->gyro_range] / 10000.0);
-  f->bias_max_lsb = qf_bias_max_q16(qs->bias_max_mdps, k_gyro_lsb_per_10dps[s->gyro_range]) / 65536.0;
+  f->rest_th_lsb = qs->rest_th_mdps * (k_gyro_lsb_per_10dps_of(s->gyro_range) / 10000.0);
+  f->bias_max_lsb = qf_bias_max_q16(qs->bias_max_mdps, k_gyro_lsb_per_10dps_of(s->gyro_range)) / 65536.0;
   f->mag_reject_max = (uint32_t)qs->mag_reject_max_s * fs;
   double p = qf_norm_th_q8(qs->mag_norm_th_pct) / 256.0;
   f->mag_norm_th = p;
@@ -935,6 +1021,12 @@ int sd_qf_mul_selftest(uint16_t n) {
       if (qf_mulhi(ea[i], eb[j]) != qf_mulhi_c(ea[i], eb[j])) bad++;
       if (qf_mul16((int16_t)ea[i], eb[j]) != qf_mul16_c((int16_t)ea[i], eb[j])) bad++;
     }
+  for (uint8_t i = 0; i < sizeof(ea) / sizeof(ea[0]); i++) {
+    if (qf_sat16(ea[i]) != qf_sat16_c(ea[i])) bad++;
+    for (uint8_t sh = 0; sh < 32; sh++) if (qf_sar(ea[i], sh) != qf_sar_c(ea[i], sh)) bad++;
+    for (uint8_t j = 0; j < sizeof(ea) / sizeof(ea[0]); j++)
+      if (ea[j] >= 0 && qf_clamp(ea[i], ea[j]) != qf_clamp_c(ea[i], ea[j])) bad++;
+  }
   uint32_t x = 12345;
   for (uint16_t k = 0; k < n; k++) {
     x = x * 1664525ul + 1013904223ul;
@@ -946,6 +1038,11 @@ int sd_qf_mul_selftest(uint16_t n) {
     if (k & 1) a >>= (uint8_t)((k >> 1) & 31);
     if (qf_mulhi(a, b) != qf_mulhi_c(a, b)) bad++;
     if (qf_mul16((int16_t)a, b) != qf_mul16_c((int16_t)a, b)) bad++;
+    if (qf_sar(a, (uint8_t)(k & 31)) != qf_sar_c(a, (uint8_t)(k & 31))) bad++;
+    if (qf_sat16(a) != qf_sat16_c(a)) bad++;
+    int32_t lim = (int32_t)(x >> 1);                        // 0 <= lim < 2^31
+    if (k & 2) lim >>= (uint8_t)(k & 31);
+    if (qf_clamp(a, lim) != qf_clamp_c(a, lim)) bad++;
   }
   return bad;
 }

@@ -117,8 +117,9 @@ int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, uint16_t sam
                 int16_t *quat_q14, double *quat, uint8_t *status);
 int sd_qf_default_blob(uint8_t *out, size_t len);
 int sd_qf_state_size(void);
-// AVR: number of mismatches between the hardware-multiplier asm and the portable C
-// multiplies over n pseudo-random operands (+ edge cases); 0 expected (0 on the host).
+// AVR: number of mismatches between the assembler helpers (hardware-multiplier multiplies,
+// variable shift, saturation, clamp) and their portable C forms over n pseudo-random
+// operands (+ edge cases); 0 expected (0 on the host).
 int sd_qf_mul_selftest(uint16_t n);
 #ifdef __cplusplus
 }

@@ -1,5 +1,6 @@
 // sd_replay: batch entry points for the host's ctypes binding (sd_replay.h).
 #include "sd_replay.h"
+#include "sd_acq.h"
 #include "sd_fusion.h"
 
 static int load_settings(const uint8_t *blob, size_t len, sd_fusion_settings_t *s) {
@@ -69,4 +70,16 @@ extern "C" int sd_settings_default_blob(uint8_t *out, size_t len) {
   sd_fusion_settings_default(&s);
   sd_fusion_settings_pack(&s, out);
   return SD_FUSION_SETTINGS_SIZE;
+}
+
+extern "C" int sd_bmp180_batch(const uint16_t *calib11, uint8_t oss, size_t n, const int32_t *ut,
+                               const int32_t *up, int16_t *temp_c10, int32_t *pressure_pa) {
+  if (n && (!calib11 || !ut || !up || !temp_c10 || !pressure_pa)) return -1;
+  sd_bmp180_calib_t c;
+  const uint16_t *w = calib11;
+  c.ac1 = (int16_t)w[0]; c.ac2 = (int16_t)w[1]; c.ac3 = (int16_t)w[2];
+  c.ac4 = w[3]; c.ac5 = w[4]; c.ac6 = w[5];
+  c.b1 = (int16_t)w[6]; c.b2 = (int16_t)w[7]; c.mb = (int16_t)w[8]; c.mc = (int16_t)w[9]; c.md = (int16_t)w[10];
+  for (size_t i = 0; i < n; ++i) sd_bmp180_compensate(&c, ut[i], up[i], oss, &temp_c10[i], &pressure_pa[i]);
+  return 0;
 }

@@ -19,6 +19,11 @@ int sd_replay_ref(const uint8_t *settings_blob, size_t blob_len, size_t n,
                   const uint8_t *mag_fresh,
                   double *cf_deg, double *kf_deg, double *quat);
 int sd_settings_blob_size(void);    // SD_FUSION_SETTINGS_SIZE
+// BMP180 datasheet §3.5 integer compensation (sd_bmp180_compensate) over n raw readings:
+// calib = the 11 header words AC1..MD as stored (uint16), ut/up raw, oss 0..3. Writes
+// 0.1 degC and Pa. Returns 0, or -1 for a null pointer.
+int sd_bmp180_batch(const uint16_t *calib11, uint8_t oss, size_t n, const int32_t *ut,
+                    const int32_t *up, int16_t *temp_c10, int32_t *pressure_pa);
 // Writes the default (paper) settings blob; returns its size.
 int sd_settings_default_blob(uint8_t *out, size_t len);
 #ifdef __cplusplus

@@ -93,9 +93,12 @@ def main():
     ap.add_argument("--root", required=True)
     ap.add_argument("--results", required=True)
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds of the 250 Hz run")
+    ap.add_argument("--elf", default=None, help="firmware image (default build/firmware/strapdown.elf)")
+    ap.add_argument("--prefix", default="", help="prefix of every merged key and of the run folder, "
+                    "e.g. qf_ for build/firmware-qf/strapdown.elf (no SD stall figure then)")
     args = ap.parse_args()
     root = os.path.abspath(args.root)
-    elf = os.path.join(root, "build", "firmware", "strapdown.elf")
+    elf = os.path.abspath(args.elf) if args.elf else os.path.join(root, "build", "firmware", "strapdown.elf")
     sd_elf = os.path.join(root, "build", "firmware", "strapdown-sd.elf")
     sys.path.insert(0, os.path.join(root, "host"))
     from strapdown.benchresults import merge
@@ -103,7 +106,7 @@ def main():
     res_all = {}
     flash, ram = size_of(elf)
     res_all.update(flash_bytes=flash, static_ram_bytes=ram)
-    tmp = os.path.join(root, "build", "bench", "firmware-runs")     # rig outputs, overwritten
+    tmp = os.path.join(root, "build", "bench", args.prefix + "firmware-runs")   # rig outputs, overwritten
     os.makedirs(tmp, exist_ok=True)
 
     # -- 250 Hz paper scenario: load, stages, stack
@@ -148,8 +151,10 @@ def main():
             break
     res_all["max_lossless_rate_hz"] = best
 
-    # -- SD stall tolerance
-    if os.path.isfile(sd_elf):
+    # -- SD stall tolerance (default image only)
+    if args.prefix:
+        pass
+    elif os.path.isfile(sd_elf):
         res_all["sd_stall_tolerance_ms"] = None
         res_all["sd_stall_tolerance_source"] = "sd build present but not measured by this script"
     else:
@@ -157,6 +162,7 @@ def main():
         period_ms = 1000.0 / 250
         res_all["sd_stall_tolerance_ms"] = round((FIFO_PACKETS - RECORDS_PER_BLOCK) * period_ms)
         res_all["sd_stall_tolerance_source"] = "fifo_design (no SdFat build here)"
+    res_all = {args.prefix + k: v for k, v in res_all.items()}
     merge(args.results, res_all)
     print(json.dumps(res_all, indent=1))
     return 0

@@ -7,6 +7,11 @@ flushed immediately, so an interrupted capture keeps everything received. A disc
 (USB unplugged, board reset) is survived by reopening the port until --reconnect-s
 expires. Repeated header blocks are dropped; a different header (a new run) starts a
 new file FILE stem + '.runN' + suffix. PORT may be a serial device, a pty or a file.
+
+Never silent about what is missing: blocks lost between received ones (sequence gaps),
+a file whose first data block is not seq 0 (the run's first blocks were not received:
+capture started late, or they were torn by a disconnect) and a file without a header
+block are counted in the summary and warned about on stderr.
 """
 from __future__ import annotations
 
@@ -48,12 +53,16 @@ class Capture:
         self.last_seq = None
         self.files = []
         self.blocks_before_header = 0
+        self.missing_first_blocks = 0           # sum over files of the first data block's seq
+        self.file_first_seq = {}                # file -> seq of its first data block
+        self.file_header = {}                   # file -> a header block was written to it
 
     def _open(self, path):
         if self.fh:
             self.fh.close()
         self.fh = open(path, "wb")
         self.files.append(path)
+        self.file_header[path] = False
 
     def block(self, b):
         if b[:4] == MAGIC_HEADER:
@@ -67,6 +76,7 @@ class Capture:
             elif self.fh is None:
                 self._open(self.output)
             self.header = b
+            self.file_header[self.files[-1]] = True
         else:
             if self.fh is None:
                 self._open(self.output)
@@ -80,10 +90,27 @@ class Capture:
                 gap = (s - self.last_seq - 1) & 0xFFFFFFFF
                 if gap < (1 << 31):
                     self.lost_blocks += gap
+            elif self.files[-1] not in self.file_first_seq:
+                # first data block of this file: a run's first data block has seq 0
+                self.file_first_seq[self.files[-1]] = s
+                self.missing_first_blocks += s
             self.last_seq = s
             self.data_blocks += 1
         self.fh.write(b)
         self.fh.flush()
+
+    def warnings(self):
+        """Human-readable problems of the written files (missing start, missing header)."""
+        out = []
+        for f in self.files:
+            s0 = self.file_first_seq.get(f)
+            if s0:
+                out.append(f"FIRST DATA BLOCK MISSING in {f}: it starts at seq {s0}, the run's first {s0} "
+                           "data block(s) were not received")
+            if not self.file_header.get(f) and s0 is not None:
+                out.append(f"no header block in {f} (capture started mid-run); restart logging on the "
+                           "device to get one")
+        return out
 
     def close(self):
         if self.fh:
@@ -112,6 +139,7 @@ def run(args) -> int:
     last_data = t0
     reconnects = 0
     lines = 0
+    garbage_before = 0                                   # garbage counted by parsers before a reconnect
     try:
         if args.start:
             reader.write(b"start\n")
@@ -133,7 +161,8 @@ def run(args) -> int:
                     break
                 reconnects += 1
                 print(f"capture: {args.port} reopened", file=sys.stderr, flush=True)
-                parser = StreamParser()                  # a partial block before the cut is lost
+                garbage_before += parser.garbage_bytes + len(parser.buf)   # a partial block before the cut
+                parser = StreamParser()                                  # is lost (counted as garbage)
                 continue
             if data:
                 last_data = time.monotonic()
@@ -162,11 +191,11 @@ def run(args) -> int:
     el = time.monotonic() - t0
     files = ", ".join(cap.files) or "(nothing written)"
     print(f"capture: {cap.data_blocks} data blocks{' + header' if cap.header else ''} in {el:.1f} s -> "
-          f"{files}; {cap.lost_blocks} lost blocks, {cap.duplicates} duplicates, "
-          f"{parser.garbage_bytes} garbage bytes, {lines} text lines, {reconnects} reconnects")
-    if cap.header is None and cap.data_blocks:
-        print("capture: warning: no header block received (capture started mid-run); "
-              "restart logging on the device to get one", file=sys.stderr)
+          f"{files}; {cap.lost_blocks} lost blocks, {cap.missing_first_blocks} missing at the start, "
+          f"{cap.duplicates} duplicates, {garbage_before + parser.garbage_bytes} garbage bytes, {lines} text lines, "
+          f"{reconnects} reconnects")
+    for w in cap.warnings():
+        print(f"capture: warning: {w}", file=sys.stderr)
     if not cap.data_blocks and cap.header is None:
         raise UserError(f"no log block received from {args.port}")
     return 0

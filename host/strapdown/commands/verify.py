@@ -1,8 +1,10 @@
 """strapdown verify LOG: integrity checks and bit-exact replay of the onboard filters.
 
 Checks (each PASS/FAIL; exit 1 if any fails):
-  blocks       per-block CRC, magic and fields (bad blocks located by index and offset)
-  sequence     data-block sequence numbers continuous, no duplicates
+  blocks       header block present and intact; per-block CRC, magic and fields (bad
+               blocks located by index and offset)
+  sequence     data-block sequence numbers continuous, no duplicates, and the log starts
+               with the run's first data block (seq 0)
   samples      sample-index continuity (missing ranges listed)
   timestamps   MCU microsecond timestamps monotonic across the 32-bit wrap; the true
                sample rate and the timing jitter from a fit of time vs sample index
@@ -100,9 +102,15 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
     torn = hget(integ, "torn_tail", None)
     erased = hget(integ, "trailing_erased_blocks", hget(integ, "trailing_erased", 0))
     header_ok = bool(hget(integ, "header_ok", log.header is not None))
+    header_missing = bool(hget(integ, "header_missing", False))
     total = hget(integ, "total_blocks", 0) or 0
-    detail = (f"header {'ok' if header_ok else 'MISSING or damaged'}, {hget(integ, 'valid_blocks', '?')} valid "
-              f"data blocks in {total} block slots")
+    if header_ok:
+        htxt = "header ok"
+    elif header_missing:
+        htxt = "header MISSING (no header block in the log: capture started late or its start was cut off)"
+    else:
+        htxt = "header DAMAGED (header block CRC mismatch)"
+    detail = f"{htxt}, {hget(integ, 'valid_blocks', '?')} valid data blocks in {total} block slots"
     if bad_list:
         where = ", ".join(f"#{b['index']}@{b['offset']} {b['reason']}" for b in bad_list[:8])
         detail += f"; {len(bad_list)} bad: {where}" + (" ..." if len(bad_list) > 8 else "")
@@ -111,20 +119,28 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
     if erased:
         detail += f"; {erased} trailing erased block(s) (normal end of a pre-allocated file)"
     checks.append(_check("blocks", header_ok and not bad_list and not torn, detail, bad_blocks=bad_list,
-                         torn_tail=torn, trailing_erased_blocks=erased))
+                         torn_tail=torn, trailing_erased_blocks=erased, header_ok=header_ok,
+                         header_missing=header_missing))
 
     seq_gaps = list(hget(integ, "sequence_gaps", []) or [])
     dups = hget(integ, "duplicated_blocks", hget(integ, "duplicate_blocks", [])) or []
     dups = list(dups) if not isinstance(dups, (int, np.integer)) else ([None] * int(dups))
     reorders = list(hget(integ, "sequence_reorders", []) or [])
+    first_seq = hget(integ, "first_seq", None)
+    head_missing = int(hget(integ, "missing_first_blocks", 0) or 0)
     seq_detail = f"{len(seq_gaps)} sequence gap(s), {len(dups)} duplicated block(s)"
     if seq_gaps:
         seq_detail += " (" + ", ".join(f"{g[1]} missing after seq {g[0]}" for g in seq_gaps[:5]) + ")"
     if reorders:
         seq_detail += f", {len(reorders)} out-of-order step(s)"
-    checks.append(_check("sequence", not seq_gaps and not dups and not reorders, seq_detail,
+    if head_missing:
+        seq_detail = (f"FIRST DATA BLOCK MISSING: the log starts at seq {first_seq}, sample "
+                      f"{hget(integ, 'missing_first_samples', '?')} ({head_missing} data block(s) of the run "
+                      f"before it are not in the log); " + seq_detail)
+    checks.append(_check("sequence", not seq_gaps and not dups and not reorders and not head_missing, seq_detail,
                          sequence_gaps=[list(map(int, g)) if not isinstance(g, dict) else g
-                                        for g in seq_gaps], duplicated_blocks=len(dups)))
+                                        for g in seq_gaps], duplicated_blocks=len(dups),
+                         first_seq=first_seq, missing_first_blocks=head_missing))
 
     idx = np.asarray(log.sample_index, dtype=np.int64)
     n = len(idx)

@@ -1,17 +1,27 @@
 """`capture` under a stream of garbage, gaps and disconnects (campaign `capture`).
 
-Two parts:
+Three parts:
 * stream: the capture machinery (`commands._stream.StreamParser` + `commands.capture.Capture`,
-  the very objects `strapdown capture` uses) fed in random chunk sizes with garbage, text
-  lines, torn blocks, omitted blocks (gaps) and disconnects (the parser is restarted, as
-  capture does after reopening the port). Many seeded tries, in process.
+  the very objects `strapdown capture` uses) fed in random chunk sizes with garbage (text
+  lines, random bytes, false block magics), torn blocks, omitted blocks (gaps) and
+  disconnects, between blocks or mid-block, with or without the rest of the torn block
+  arriving after the reconnect (the parser is restarted, as capture does after reopening
+  the port). Many seeded tries, in process.
 * pty: the real `strapdown capture --port LINK` process reading a pseudo-terminal through a
   symlink; mid-stream the pty is closed (disconnect) and a new one appears at the link
   (the board re-enumerated), so capture must reopen the port and carry on.
 
+* cut start: logs and serial streams whose header block and/or first data blocks (seq 0,
+  1, ...) are missing: removed, damaged, or cut off at any byte (a capture started late).
+  `read_log`, `strapdown verify` and `capture` must each flag the missing header
+  (`header_missing`, verify `blocks` FAIL) and the missing first data blocks (reader
+  `missing_first_blocks`, verify `sequence` FAIL, capture's warning and count) with the
+  exact number of blocks, and still recover every intact block.
+
 Expected: every block whose 512 bytes arrived inside one connection is in the output file
 (read back with strapdown.read_log), no other block is, and omitted blocks are reported
-as lost (capture's count and the reader's sequence gaps), never silently.
+as lost (capture's count and the reader's sequence gaps; blocks missing before the first
+received one as a missing start), never silently.
 """
 from __future__ import annotations
 
@@ -65,9 +75,12 @@ def build_stream(rng, blocks):
             continue
         if k > 0 and rng.random() < 0.06:            # disconnect, maybe in the middle of this block
             if rng.random() < 0.5:
-                cur += blk[:int(rng.integers(1, 511))]
+                cut = int(rng.integers(1, 511))
+                cur += blk[:cut]
                 segments.append(bytes(cur))
                 cur = bytearray()
+                if rng.random() < 0.5:                # the rest of the torn block arrives after the
+                    cur += blk[cut:]                  # reconnect (buffered by the OS/USB bridge)
                 continue
             segments.append(bytes(cur))
             cur = bytearray()
@@ -100,7 +113,7 @@ def stream_tries(ctx, tries: int) -> Row:
     from ..commands.capture import Capture
     rng = np.random.default_rng(ctx.seed + 101)
     wd = ctx.workdir("capture-stream")
-    exp_t = rec_t = foreign_t = omitted_t = counted_t = head_unreported = 0
+    exp_t = rec_t = foreign_t = omitted_t = counted_t = head_tries = head_reported = 0
     fails: List[str] = []
     for t in range(tries):
         blocks, _ = _source_log(ctx.seed + t, int(rng.integers(50, 400)))
@@ -140,24 +153,174 @@ def stream_tries(ctx, tries: int) -> Row:
             if k in delivered:
                 break
             head_missing += 1
+        # the reader and capture must both report them (first data block seq != 0)
+        head_cap = cap.missing_first_blocks
+        head_rd = integ.missing_first_blocks if integ is not None else 0
         if head_missing:
-            head_unreported += 1
+            head_tries += 1
+            if head_cap == head_missing and head_rd == head_missing and \
+                    any("FIRST DATA BLOCK MISSING" in w for w in cap.warnings()):
+                head_reported += 1
         if rec != exp or foreign or cap.lost_blocks != not_delivered - tail_missing - head_missing \
-                or gaps != cap.lost_blocks:
+                or gaps != cap.lost_blocks or head_cap != head_missing or head_rd != head_missing:
             if len(fails) < 5:
                 fails.append(f"try {t}: expected {exp} recovered {rec} foreign {foreign} "
                              f"capture lost {cap.lost_blocks} vs not delivered {not_delivered} "
-                             f"(tail {tail_missing}) reader gaps {gaps}")
+                             f"(tail {tail_missing}, head {head_missing}) reader gaps {gaps}; missing first "
+                             f"blocks: capture {head_cap}, reader {head_rd}")
     ok = not fails
     return Row(campaign=NAME, fault="stream: garbage, text, torn blocks, gaps, disconnects (in process)",
                tries=tries, samples_expected=exp_t, samples_recovered=rec_t, samples_lost=exp_t - rec_t,
                lost_counted=None, recoveries=f"{tries}/{tries}" if ok else f"{tries - len(fails)}+/{tries}",
-               claim="no complete block lost; gaps counted", status=PASS if ok else FAIL,
-               note=(f"{omitted_t} blocks not delivered whole, capture counted {counted_t} lost "
-                     f"(a missing final block cannot be seen as a gap); {foreign_t} foreign/bad blocks in output; "
-                     f"{head_unreported} tries lost the first data block(s) (seq 0) without capture or "
-                     f"read_log reporting it (the first data block of a run has seq 0: both could flag it)"
+               claim="no complete block lost; gaps and a missing first block counted", status=PASS if ok else FAIL,
+               note=(f"{omitted_t} blocks not delivered whole, capture counted {counted_t} lost between received "
+                     f"blocks (a missing final block cannot be seen as a gap); {foreign_t} foreign/bad blocks in "
+                     f"output; {head_tries} tries lost the first data block(s) (seq 0): capture and read_log "
+                     f"reported the exact number in {head_reported}"
                      + ("; " + " | ".join(fails) if fails else "")))
+
+
+def _feed_capture(path, data: bytes, rng=None):
+    """capture's own objects over `data` (random chunking): returns the Capture."""
+    from ..commands._stream import StreamParser
+    from ..commands.capture import Capture
+    cap = Capture(path)
+    parser = StreamParser()
+    pos = 0
+    while pos < len(data):
+        n = int(rng.integers(1, 1500)) if rng is not None else len(data)
+        for kind, val in parser.feed(data[pos:pos + n]):
+            if kind == "block":
+                cap.block(val)
+        pos += n
+    cap.close()
+    return cap
+
+
+def _verify_cli(path):
+    """`strapdown verify --json --no-replay PATH` in process: (exit code, report)."""
+    import contextlib
+    import io
+    import json
+    from .. import cli
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
+        rc = cli.main(["verify", path, "--json", "--no-replay"])
+    try:
+        return rc, json.loads(buf.getvalue())
+    except ValueError:
+        return rc, None
+
+
+def cut_start_case(rng, blocks, serial: bool):
+    """One damaged start: (bytes, expected header_missing, expected missing_first_blocks,
+    intact data blocks, label)."""
+    kind = str(rng.choice(["no-header", "drop-first", "no-header+drop-first", "front-cut", "damage-first"]))
+    data_blocks = blocks[1:]
+    sep = (lambda: b"# status\n" if rng.random() < 0.5 else b"ok\n") if serial else (lambda: b"")
+    k = int(rng.integers(1, 4))
+    hdr_missing, head, keep_hdr, keep, damaged = False, 0, True, list(range(len(data_blocks))), None
+    if kind == "no-header":
+        hdr_missing, keep_hdr = True, False
+    elif kind == "drop-first":
+        head, keep = k, keep[k:]
+    elif kind == "no-header+drop-first":
+        hdr_missing, keep_hdr, head, keep = True, False, k, keep[k:]
+    elif kind == "damage-first":
+        head, damaged = 1, 0
+    parts = [blocks[0] + sep()] if keep_hdr else []
+    for i in keep:
+        b = data_blocks[i]
+        if i == damaged:
+            b = bytearray(b)
+            b[int(rng.integers(28, 508))] ^= 0x40                 # CRC fails: the block is bad
+            b = bytes(b)
+        parts.append(b + sep())
+    data = b"".join(parts)
+    intact = [i for i in keep if i != damaged]
+    if kind == "front-cut":
+        # the stream starts at any byte inside the header or the first data blocks
+        o = int(rng.integers(1, 4 * 512))
+        starts = np.cumsum([0] + [len(p) for p in parts])
+        data = data[o:]
+        hdr_missing = True
+        first_whole = int(np.searchsorted(starts, o, side="left"))   # part index of the first whole block
+        head = max(first_whole - 1, 0)                                # parts[0] is the header
+        intact = [i for i in keep if i + 1 >= first_whole]
+    return data, hdr_missing, head, intact, kind
+
+
+def cut_start_tries(ctx, tries: int) -> Row:
+    from ..errors import LogFormatError
+    from ..logfile import Log
+    from ..commands import verify
+    rng = np.random.default_rng(ctx.seed + 303)
+    wd = ctx.workdir("capture-cut-start")
+    exp_t = rec_t = 0
+    kinds = {}
+    fails: List[str] = []
+    for t in range(tries):
+        blocks, _ = _source_log(ctx.seed + 2000 + t, int(rng.integers(60, 200)))
+        serial = bool(rng.random() < 0.5)
+        data, hdr_missing, head, intact, kind = cut_start_case(rng, blocks, serial)
+        kinds[kind] = kinds.get(kind, 0) + 1
+        want = [blocks[1 + i] for i in intact]
+        exp = sum(int(b[16]) for b in want)
+        path = os.path.join(wd, f"cut-{t % 4}.bin")
+        with open(path, "wb") as fh:
+            fh.write(data)
+        why = []
+        try:
+            log = Log.open(path)
+        except LogFormatError as exc:
+            why.append(f"read_log refused it: {exc}")
+            log = None
+        rec = 0
+        if log is not None:
+            got_first = set(log.blocks["first_sample_index"].tolist())
+            rec = sum(int(b[16]) for b in want
+                      if int.from_bytes(b[8:12], "little") in got_first)
+            integ = log.integrity
+            if integ.header_missing != hdr_missing:
+                why.append(f"reader header_missing {integ.header_missing}, expected {hdr_missing}")
+            if integ.missing_first_blocks != head:
+                why.append(f"reader missing_first_blocks {integ.missing_first_blocks}, expected {head}")
+            if integ.ok:
+                why.append("reader says ok")
+            rep = verify.verify_log(log, replay=False)
+            c = {x["name"]: x for x in rep["checks"]}
+            if rep["ok"] or (head and (c["sequence"]["ok"] or c["sequence"]["missing_first_blocks"] != head
+                                       or "FIRST DATA BLOCK MISSING" not in c["sequence"]["detail"])) \
+                    or (hdr_missing and (c["blocks"]["ok"] or "MISSING" not in c["blocks"]["detail"])):
+                why.append(f"verify: ok {rep['ok']}, blocks {c['blocks']['detail'][:80]}, "
+                           f"sequence {c['sequence']['detail'][:80]}")
+            if t % 5 == 0:                            # the command itself, exit code and JSON
+                rc, jrep = _verify_cli(path)
+                if rc != 1 or not jrep or jrep["ok"]:
+                    why.append(f"`strapdown verify` exit {rc}")
+        cap = _feed_capture(os.path.join(wd, f"cap-{t % 4}.bin"), data, rng)
+        warns = " ".join(cap.warnings())
+        if cap.missing_first_blocks != head or (head and "FIRST DATA BLOCK MISSING" not in warns):
+            why.append(f"capture missing_first_blocks {cap.missing_first_blocks}, expected {head}")
+        if hdr_missing and cap.data_blocks and "no header block" not in warns:
+            why.append("capture did not warn about the missing header")
+        if rec != exp:
+            why.append(f"{exp - rec} intact samples not recovered")
+        exp_t += exp
+        rec_t += rec
+        if why and len(fails) < 5:
+            fails.append(f"try {t} ({kind}, {'serial' if serial else 'SD'}): " + "; ".join(why))
+        elif why:
+            fails.append("")
+    ok = not fails
+    return Row(campaign=NAME, fault="cut start: header and/or first data block(s) missing, damaged or cut at "
+                                    "any byte (read_log, verify, capture)",
+               tries=tries, samples_expected=exp_t, samples_recovered=rec_t, samples_lost=exp_t - rec_t,
+               recoveries=f"{tries - len(fails)}/{tries} flagged exactly",
+               claim="missing header and missing seq 0 flagged (exact count) by all three; intact blocks kept",
+               status=PASS if ok else FAIL,
+               note=("cases: " + ", ".join(f"{k} {v}" for k, v in sorted(kinds.items()))
+                     + (f"; {len(fails)} failing: " + " | ".join(f for f in fails if f) if fails else "")))
 
 
 def _raw(fd):
@@ -337,7 +500,7 @@ def run(ctx) -> List[Row]:
         from ..commands import capture  # noqa: F401
     except ImportError as exc:
         raise Skip(f"capture or logwriter not available ({exc})")
-    rows = [stream_tries(ctx, ctx.pick(60, 1000, 5000))]
+    rows = [stream_tries(ctx, ctx.pick(60, 1000, 5000)), cut_start_tries(ctx, ctx.pick(40, 400, 2000))]
     try:
         rows.append(pty_tries(ctx, ctx.pick(1, 4, 10)))
     except Skip as exc:

@@ -98,10 +98,15 @@ def _ensure_built(target: str, artefact: Path, sources: Sequence[Path], root: Pa
     if not build:
         raise SimError(f"{rel} {why}; run `make {target}` first (or pass the file explicitly)")
     _say(f"{rel} {why}: running `make {target}`")
+    # output captured (the caller's sys.stderr may be a pytest capture without a file descriptor)
     proc = subprocess.run(["make", "--no-print-directory", "-C", str(root), target],
-                          stdout=sys.stderr, stderr=sys.stderr)
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if proc.stdout:
+        sys.stderr.write(proc.stdout)          # visible, as if make had written there itself
+        sys.stderr.flush()
     if proc.returncode != 0 or not artefact.is_file():
-        raise SimError(f"`make {target}` failed (exit {proc.returncode}); see the output above")
+        tail = "\n".join((proc.stdout or "").strip().splitlines()[-15:])
+        raise SimError(f"`make {target}` failed (exit {proc.returncode}):\n{tail}")
     return artefact
 
 

@@ -175,7 +175,98 @@ TEST_F(Cmd, HelpAndVersion) {
   std::string h = reply("help");
   EXPECT_NE(h.find("calibrate static|mag|stop"), std::string::npos);
   EXPECT_EQ(h.substr(h.size() - 8), "ok help\n");
+  // every command and every parameter name (in `get` order) is listed on '#' lines
+  for (const char *w : {"help", "status", "start", "stop", "version", "get [NAME]", "set NAME VALUE",
+                        "save", "defaults", "preset paper|recommended"})
+    EXPECT_NE(h.find(w), std::string::npos) << w;
+  std::string names, all = reply("get");
+  for (size_t pos = 0; (pos = all.find("# ", pos)) != std::string::npos; pos += 2)
+    names += (names.empty() ? "" : " ") + all.substr(pos + 2, all.find(' ', pos + 2) - pos - 2);
+  EXPECT_NE(h.find("# names: " + names + "\n"), std::string::npos) << h;
+  for (size_t pos = 0; pos < h.size() - 8; pos = h.find('\n', pos) + 1) EXPECT_EQ(h.substr(pos, 2), "# ");
   EXPECT_EQ(reply("version"), "ok version fw-test log 1.0 params 1\n");
+}
+
+TEST_F(Cmd, EveryReplyTextOfTheDocs) {
+  // docs/commands.md §2: the exact final lines
+  EXPECT_EQ(reply("set alpha"), "err usage: set NAME VALUE\n");
+  EXPECT_EQ(reply("get a b"), "err usage: get [NAME]\n");
+  EXPECT_EQ(reply("preset fast"), "err usage: preset paper|recommended\n");
+  EXPECT_EQ(reply("preset"), "err usage: preset paper|recommended\n");
+  EXPECT_EQ(reply("calibrate"), "err usage: calibrate static|mag|stop\n");
+  EXPECT_EQ(reply("calibrate static now"), "err usage: calibrate static|mag|stop\n");
+  EXPECT_EQ(reply("save now"), "err no argument expected\n");
+  EXPECT_EQ(reply("get a b c d e"), "err no argument expected\n");      // more than 4 words
+  EXPECT_EQ(reply("frobnicate"), "err unknown command (try help)\n");
+  EXPECT_EQ(reply("set nothing 1"), "err unknown parameter\n");
+  EXPECT_EQ(reply("get nothing"), "err unknown parameter\n");
+  EXPECT_EQ(reply("set backend tape"), "err backend bad value\n");
+  EXPECT_EQ(reply("set kf_r 0"), "err kf_r out of range\n");          // R > 0 (sd_params_validate)
+  EXPECT_EQ(reply("defaults"), "ok defaults (not saved)\n");
+  cmd.logging = 1;
+  EXPECT_EQ(reply("save"), "err busy: stop logging first\n");
+  EXPECT_EQ(reply("calibrate stop"), "");                               // allowed: ends a calibration
+  EXPECT_EQ(run("calibrate stop"), SD_CMD_CAL_STOP);
+  EXPECT_EQ(reply("help").substr(0, 2), "# ");                         // read-only commands work
+  EXPECT_EQ(reply("version"), "ok version fw-test log 1.0 params 1\n");
+}
+
+TEST_F(Cmd, ValuesThatWouldWrapTheFieldAreOutOfRange) {
+  // 266 = 0x10A would store as 10 in a byte field, 65786 = 0x100FA as 250 in a 16-bit one
+  sd_params_t before = params;
+  for (const char *nv : {"sd_cs_pin 266", "taps 266", "dlpf 258", "mag_gain 256", "rate_hz 65786",
+                         "autostart_s 65541", "stream 257", "baud -500000", "soft_iron 257"}) {
+    std::string r = reply(std::string("set ") + nv);
+    std::string name(nv, strchr(nv, ' '));
+    EXPECT_EQ(r, "err " + name + " out of range\n") << nv;
+    EXPECT_TRUE(params_equal(params, before)) << nv;
+  }
+}
+
+TEST_F(Cmd, GetPrintsEveryKindInItsUnits) {
+  reply("set mag_si_zz -1.9999");
+  reply("set soft_iron 1");
+  reply("set stream on");
+  reply("set backend serial");
+  reply("set accel_range_g 16");
+  reply("set declination_deg 179.99");
+  reply("set accel_offset_z -32768");
+  reply("set kf_q_bias 1");
+  EXPECT_EQ(reply("get mag_si_zz"), "ok mag_si_zz -1.9999\n");
+  EXPECT_EQ(params.fusion.mag_soft_iron_q14[8], -32766);              // round(-1.9999 * 16384)
+  EXPECT_EQ(reply("get mag_si_xx"), "ok mag_si_xx 1.0000\n");         // identity
+  EXPECT_EQ(reply("get soft_iron"), "ok soft_iron 1\n");
+  EXPECT_EQ(reply("set soft_iron off"), "ok soft_iron 0\n");
+  EXPECT_EQ(params.fusion.flags & SD_FUSION_FLAG_SOFT_IRON, 0);
+  EXPECT_EQ(reply("get stream"), "ok stream 1\n");
+  EXPECT_EQ(reply("get backend"), "ok backend serial\n");
+  EXPECT_EQ(reply("get accel_range_g"), "ok accel_range_g 16\n");
+  EXPECT_EQ(params.fusion.accel_range, SD_ACCEL_16G);
+  EXPECT_EQ(reply("get declination_deg"), "ok declination_deg 179.989\n");   // 0.0055 deg steps
+  EXPECT_EQ(reply("get accel_offset_z"), "ok accel_offset_z -32768\n");
+  EXPECT_EQ(reply("get kf_q_bias"), "ok kf_q_bias 1.000000\n");
+  EXPECT_EQ(reply("get sd_cs_pin"), "ok sd_cs_pin 10\n");
+  EXPECT_EQ(reply("get dlpf"), "ok dlpf 2\n");
+  EXPECT_EQ(reply("get autostart_s"), "ok autostart_s 5\n");
+  EXPECT_EQ(reply("set rate_hz +0500"), "ok rate_hz 500\n");
+  EXPECT_EQ(reply("set gyro_range_dps 1000."), "ok gyro_range_dps 1000\n");
+}
+
+TEST(CmdWrite, NumberFormats) {
+  std::string out;
+  sd_cmd_t c;
+  sd_cmd_init(&c, nullptr, put, &out, nullptr);
+  sd_cmd_write_u32(&c, 4294967295u); out += '|';
+  sd_cmd_write_u32(&c, 0); out += '|';
+  sd_cmd_write_i32(&c, INT32_MIN); out += '|';
+  sd_cmd_write_i32(&c, -7); out += '|';
+  sd_cmd_write_fixed(&c, -5, 3); out += '|';
+  sd_cmd_write_fixed(&c, 123456, 2); out += '|';
+  sd_cmd_write_fixed(&c, 0, 4); out += '|';
+  sd_cmd_write_fixed(&c, 95000, 5); out += '|';
+  sd_cmd_write_fixed(&c, INT32_MAX, 9); out += '|';
+  sd_cmd_write(&c, "ram");
+  EXPECT_EQ(out, "4294967295|0|-2147483648|-7|-0.005|1234.56|0.0000|0.95000|2.147483647|ram");
 }
 
 TEST_F(Cmd, LineBufferIsBoundedAndResyncsOnNewline) {

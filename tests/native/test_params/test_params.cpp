@@ -57,6 +57,38 @@ TEST(Params, SaveLoadRoundTrip) {
   EXPECT_EQ(q.fusion.gyro_bias_lsb[1], -37);
 }
 
+TEST(Params, ImageLayoutIsTheDocumentedOne) {
+  // docs/commands.md §4, byte by byte (little-endian), for a non-default parameter set
+  sd_params_t p = custom();
+  p.fw.stream = 1;
+  p.fw.dlpf_cfg = 5;
+  uint8_t img[SD_PARAMS_IMAGE_SIZE], blob[SD_FUSION_SETTINGS_SIZE];
+  ASSERT_EQ(sd_params_save(&p, img), SD_PARAMS_OK);
+  const uint8_t head[8] = {'S', 'D', 'P', 'M', SD_PARAMS_VERSION, 0, SD_PARAMS_IMAGE_SIZE, 0};
+  EXPECT_EQ(0, memcmp(img, head, 8));
+  sd_fusion_settings_pack(&p.fusion, blob);
+  EXPECT_EQ(0, memcmp(img + 8, blob, SD_FUSION_SETTINGS_SIZE));
+  const uint8_t fw[20] = {SD_BACKEND_BOTH, 1, 30, 0, 9, 5, 0, 0, 0x40, 0x42, 0x0F, 0x00,   // 1000000 baud
+                          0, 0, 0, 0, 0, 0, 0, 0};
+  EXPECT_EQ(0, memcmp(img + 104, fw, sizeof fw));
+  const uint32_t crc = sd_crc32(img, SD_PARAMS_IMAGE_SIZE - 4);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(img[124 + i], (uint8_t)(crc >> (8 * i))) << i;
+}
+
+TEST(Params, ReservedHeaderByteIsIgnoredOnLoad) {
+  // byte 5 is reserved: written 0, not checked (an image of a later minor revision loads)
+  sd_params_t p = custom(), q;
+  uint8_t img[SD_PARAMS_IMAGE_SIZE];
+  ASSERT_EQ(sd_params_save(&p, img), SD_PARAMS_OK);
+  img[5] = 0x5A;
+  fix_crc(img);
+  EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_OK);
+  EXPECT_TRUE(same(p, q));
+  img[6] = 64;                                         // another image size: another version
+  fix_crc(img);
+  EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_BAD_VERSION);
+}
+
 TEST(Params, BlankEepromGivesDefaults) {
   uint8_t img[SD_PARAMS_IMAGE_SIZE];
   memset(img, 0xFF, sizeof img);
@@ -147,6 +179,46 @@ TEST(Params, PresetsChangeFiltersButKeepCalibrationAndFirmwareSettings) {
   EXPECT_EQ(p.fusion.cf_alpha_q16, 62259);
   EXPECT_EQ(p.fusion.movmean_taps, 10);
   EXPECT_EQ(p.fusion.gyro_bias_lsb[1], -37);
+}
+
+TEST(Params, PresetResetsEveryFilterSettingAndKeepsEveryBoardSetting) {
+  sd_params_t p, d;
+  sd_params_default(&d);
+  sd_params_default(&p);
+  // filter settings away from the defaults ...
+  p.fusion.sample_rate_hz = 500; p.fusion.gyro_range = 3; p.fusion.accel_range = 2; p.fusion.mag_gain = 1;
+  p.fusion.movmean_taps = 3; p.fusion.cf_alpha_q16 = 1000; p.fusion.kf_r_udeg2 = 7;
+  p.fusion.kf_q_angle_udeg2_per_s = 8; p.fusion.kf_q_bias_udps2_per_s = 9; p.fusion.qf.enabled = !d.fusion.qf.enabled;
+  // ... and board / site settings
+  p.fusion.mag_kind = SD_MAG_QMC5883L; p.fusion.flags = SD_FUSION_FLAG_SOFT_IRON; p.fusion.declination_bam16 = -3546;
+  for (int i = 0; i < 3; ++i) {
+    p.fusion.gyro_bias_lsb[i] = (int16_t)(10 + i);
+    p.fusion.accel_offset_lsb[i] = (int16_t)(20 + i);
+    p.fusion.mag_hard_iron_lsb[i] = (int16_t)(30 + i);
+  }
+  for (int i = 0; i < 9; ++i) p.fusion.mag_soft_iron_q14[i] = (int16_t)(100 * i - 400);
+  p.fw.autostart_s = 0;
+  sd_params_t kept = p;
+  sd_params_preset_paper(&p);
+  sd_fusion_settings_t want = d.fusion;                // the defaults with the board settings
+  want.mag_kind = kept.fusion.mag_kind;
+  want.flags = kept.fusion.flags;
+  want.declination_bam16 = kept.fusion.declination_bam16;
+  memcpy(want.gyro_bias_lsb, kept.fusion.gyro_bias_lsb, sizeof want.gyro_bias_lsb);
+  memcpy(want.accel_offset_lsb, kept.fusion.accel_offset_lsb, sizeof want.accel_offset_lsb);
+  memcpy(want.mag_hard_iron_lsb, kept.fusion.mag_hard_iron_lsb, sizeof want.mag_hard_iron_lsb);
+  memcpy(want.mag_soft_iron_q14, kept.fusion.mag_soft_iron_q14, sizeof want.mag_soft_iron_q14);
+  uint8_t a[SD_FUSION_SETTINGS_SIZE], b[SD_FUSION_SETTINGS_SIZE];
+  sd_fusion_settings_pack(&p.fusion, a);
+  sd_fusion_settings_pack(&want, b);
+  EXPECT_EQ(0, memcmp(a, b, sizeof a));
+  EXPECT_EQ(p.fw.autostart_s, 0);
+  EXPECT_EQ(sd_params_validate(&p), SD_PARAMS_OK);
+  sd_params_preset_recommended(&p);
+  want.kf_q_angle_udeg2_per_s = 100000;                // Q_angle 0.1 dt (docs/tuning.md)
+  sd_fusion_settings_pack(&p.fusion, a);
+  sd_fusion_settings_pack(&want, b);
+  EXPECT_EQ(0, memcmp(a, b, sizeof a));
 }
 
 TEST(Params, RandomImagesNeverLoadInvalidParams) {
