@@ -29,7 +29,7 @@ FW_INC := -I$(FW_ARDUINO)/cores/arduino -I$(FW_ARDUINO)/variants/standard \
           -I$(FW_ARDUINO)/libraries/SPI/src -I$(FW_ARDUINO)/libraries/EEPROM/src -I$(FW_CORE_DIR)
 FW_CFLAGS   := $(FW_MCU) $(FW_OPT) -std=gnu11
 FW_CXXFLAGS := $(FW_MCU) $(FW_OPT) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -fno-rtti
-FW_LDFLAGS  = $(FW_MCU) -Os -mrelax -Wl,--gc-sections $(FW_QF_WRAP)
+FW_LDFLAGS  = $(FW_MCU) -Os -mrelax -Wl,--gc-sections
 
 # Arduino core (+ SPI for SD) as an archive: only the objects referenced are linked
 # (the firmware has its own UART driver, so HardwareSerial is never pulled in). WString.cpp
@@ -75,19 +75,16 @@ define FW_VARIANT
 $(FW_OUT)/$(1)/%.o: $(FW_SRC_DIR)/%.cpp $(FW_HDRS)
 	@mkdir -p $$(dir $$@)
 	@echo "  CXX [$(1)] $$(notdir $$<)"
-	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_GLUE_OPT) $(FW_WARN) $(FW_QF_OFF) $(FW_EXTRA_DEFS) $(2) $(FW_INC) -c $$< -o $$@
+	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_GLUE_OPT) $(FW_WARN) $(FW_QF_OFF) $(FW_QF_CORE) $(FW_EXTRA_DEFS) $(2) $(FW_INC) -c $$< -o $$@
 $(FW_OUT)/$(1)/core_%.o: $(FW_CORE_DIR)/%.cpp $(FW_HDRS)
 	@mkdir -p $$(dir $$@)
 	@echo "  CXX [$(1)] $$(notdir $$<)"
-	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_WARN) -Werror $(2) -I$(FW_CORE_DIR) -c $$< -o $$@
+	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_WARN) -Werror $(FW_QF_CORE) $(2) -I$(FW_CORE_DIR) -c $$< -o $$@
 endef
-# Quaternion filter (issue 7) off on the UNO: it does not fit the flash (see src/qf_off.cpp).
+# Quaternion filter (issue 7) off in the default and SD images: the core is built without it
+# (SD_FUSION_QF=0, sd_fusion.h: no filter code, no filter state); the qf image clears both.
 FW_QF_OFF   := -DSD_FW_QF_OFF=1
-FW_QF_WRAP  := -Wl,--wrap=_Z10sd_qf_initP7sd_qf_tPK20sd_fusion_settings_t \
-               -Wl,--wrap=_Z12sd_qf_updateP7sd_qf_tPK20sd_fusion_settings_tPK15sd_raw_sample_tPi \
-               -Wl,--wrap=_Z22sd_qf_settings_defaultP16sd_qf_settings_t \
-               -Wl,--wrap=_Z19sd_qf_settings_packPK16sd_qf_settings_tPh \
-               -Wl,--wrap=_Z21sd_qf_settings_unpackP16sd_qf_settings_tPKh
+FW_QF_CORE  := -DSD_FUSION_QF=0
 # extra -D flags for test variants (e.g. the clock-wrap build of the reliability campaign)
 FW_EXTRA_DEFS ?=
 FW_SERIAL_DEFS := -DSD_BACKEND_SDFAT=0
@@ -133,8 +130,8 @@ bench-firmware: $(FW_OUT)/strapdown.elf rig
 	$(PY) $(ROOT)/firmware/src/tools/bench_firmware.py --root $(ROOT) --results $(BUILD)/bench/results.json
 
 # ---- quaternion-filter image (issue 7): serial streaming + CF + KF + QF, no SD backend ----
-# The same sources with the qf linked in (no --wrap, SD_FW_QF_OFF unset): fits the UNO only
+# The same sources with the qf built in (SD_FUSION_QF and SD_FW_QF_OFF unset): fits the UNO only
 # without the SD backend (docs/budgets.md). Own output folder: build/firmware-qf/.
 FW_QF_OUT := $(BUILD)/firmware-qf
 firmware-qf:
-	@$(MAKE) --no-print-directory firmware FW_OUT=$(FW_QF_OUT) FW_QF_OFF= FW_QF_WRAP=
+	@$(MAKE) --no-print-directory firmware FW_OUT=$(FW_QF_OUT) FW_QF_OFF= FW_QF_CORE=

@@ -162,14 +162,22 @@ void sd_fusion_init(sd_fusion_t *f, const sd_fusion_settings_t *s) {
   f->cf_gain_q16 = g > 65535ul ? (uint16_t)65535u : (uint16_t)g;
   sd_kf_cov_init(&f->kf_cov, st->kf_r_udeg2, st->kf_q_angle_udeg2_per_s, st->kf_q_bias_udps2_per_s,
                  st->sample_rate_hz);
+#if SD_FUSION_QF
   sd_qf_init(&f->qf, st);
+#else
+  f->settings.qf.enabled = 0;                            // not in this build (sd_fusion.h)
+#endif
 }
 
 void sd_fusion_step(sd_fusion_t *f, const sd_raw_sample_t *in, sd_fused_t *out) {
   const sd_fusion_settings_t *s = &f->settings;
   sd_raw_sample_t cal;
   uint8_t mag_fresh = calibrate(s, in, &cal);
+#if SD_FUSION_QF
   sd_qf_update(&f->qf, s, &cal, out->quat_q14);          // issue 7 hook, before the mean
+#else
+  out->quat_q14[0] = out->quat_q14[1] = out->quat_q14[2] = out->quat_q14[3] = 0;
+#endif
 
   sd_movmean3_push(&f->accel_mm, cal.accel_lsb);         // §3.1
   sd_movmean3_push(&f->gyro_mm, cal.gyro_lsb);

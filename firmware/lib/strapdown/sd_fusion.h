@@ -58,9 +58,18 @@ enum {
   SD_FUSION_ST_HEADING = 2,         // a magnetometer heading has been measured
   SD_FUSION_ST_BAD_SETTINGS = 4     // sd_fusion_init got invalid settings: defaults used
 };
+// SD_FUSION_QF = 0 builds the fusion without the quaternion filter (the UNO images that
+// have no flash for it, firmware.mk): no filter state (80 B of RAM), quaternion output zero,
+// and the run's settings say "qf disabled" (settings.qf.enabled = 0), so the header blob
+// tells the host's replay the same. Default 1: host, tests, the qf image.
+#ifndef SD_FUSION_QF
+#define SD_FUSION_QF 1
+#endif
 struct sd_fusion_t {
   sd_fusion_settings_t settings;
+#if SD_FUSION_QF
   sd_qf_t qf;
+#endif
   sd_movmean3_t accel_mm;           // moving mean of calibrated accel (paper §3.1)
   sd_movmean3_t gyro_mm;            // moving mean of calibrated gyro
   sd_kf_cov_t kf_cov;               // shared KF covariance/gains (sd_kf.h)
