@@ -75,15 +75,15 @@ define FW_VARIANT
 $(FW_OUT)/$(1)/%.o: $(FW_SRC_DIR)/%.cpp $(FW_HDRS)
 	@mkdir -p $$(dir $$@)
 	@echo "  CXX [$(1)] $$(notdir $$<)"
-	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_GLUE_OPT) $(FW_WARN) $(FW_QF_OFF) $(FW_QF_CORE) $(FW_EXTRA_DEFS) $(2) $(FW_INC) -c $$< -o $$@
+	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_GLUE_OPT) $(FW_WARN) $(FW_QF_CORE) $(FW_EXTRA_DEFS) $(2) $(FW_INC) -c $$< -o $$@
 $(FW_OUT)/$(1)/core_%.o: $(FW_CORE_DIR)/%.cpp $(FW_HDRS)
 	@mkdir -p $$(dir $$@)
 	@echo "  CXX [$(1)] $$(notdir $$<)"
 	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_WARN) -Werror $(FW_QF_CORE) $(2) -I$(FW_CORE_DIR) -c $$< -o $$@
 endef
 # Quaternion filter (issue 7) off in the default and SD images: the core is built without it
-# (SD_FUSION_QF=0, sd_fusion.h: no filter code, no filter state); the qf image clears both.
-FW_QF_OFF   := -DSD_FW_QF_OFF=1
+# (SD_FUSION_QF=0, sd_fusion.h: no filter code, no filter state, the run settings say
+# "qf disabled"); the qf image clears it.
 FW_QF_CORE  := -DSD_FUSION_QF=0
 # extra -D flags for test variants (e.g. the clock-wrap build of the reliability campaign)
 FW_EXTRA_DEFS ?=
@@ -130,8 +130,8 @@ bench-firmware: $(FW_OUT)/strapdown.elf rig
 	$(PY) $(ROOT)/firmware/src/tools/bench_firmware.py --root $(ROOT) --results $(BUILD)/bench/results.json
 
 # ---- quaternion-filter image (issue 7): serial streaming + CF + KF + QF, no SD backend ----
-# The same sources with the qf built in (SD_FUSION_QF and SD_FW_QF_OFF unset): fits the UNO only
+# The same sources with the qf built in (SD_FUSION_QF unset): fits the UNO only
 # without the SD backend (docs/budgets.md). Own output folder: build/firmware-qf/.
 FW_QF_OUT := $(BUILD)/firmware-qf
 firmware-qf:
-	@$(MAKE) --no-print-directory firmware FW_OUT=$(FW_QF_OUT) FW_QF_OFF= FW_QF_CORE=
+	@$(MAKE) --no-print-directory firmware FW_OUT=$(FW_QF_OUT) FW_QF_CORE=

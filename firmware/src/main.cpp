@@ -283,9 +283,6 @@ static bool acq_start() {
   *run = g_params.fusion;
   run->mag_kind = g_s.mag_kind;                // the detected part decides the mag scale
   run->sample_rate_hz = g_s.mpu_cfg.rate_hz;
-#if SD_FW_QF_OFF
-  run->qf.enabled = 0;                         // not in this image (SD_FUSION_QF=0, sd_fusion.h)
-#endif
   sd_fusion_init(&g_fusion, run);
   sd_acq_init(&g_acq);
   g_r.period_us = (uint16_t)(1000000UL / g_s.mpu_cfg.rate_hz);

@@ -157,7 +157,6 @@ class LogHeader:
     bmp180_calib: dict
     settings: dict
     settings_blob: bytes
-    bmp180_calib_words: tuple = (0,) * 11   # as stored (uint16), for the core's compensation
     crc_ok: bool = True
     offset: int = 0
 
@@ -193,7 +192,6 @@ class LogHeader:
             baro_chip_id=int(h["baro_chip_id"]),
             baro_oss=int(h["baro_oss"]),
             bmp180_calib=lf.decode_bmp180_calib(h["bmp180_calib"]),
-            bmp180_calib_words=tuple(int(x) for x in h["bmp180_calib"]),
             settings=lf.decode_settings(blob),
             settings_blob=blob,
             crc_ok=crc_ok,
@@ -650,8 +648,8 @@ class Log:
                     from . import core
                     try:
                         ut = self.records["baro_temp_c10"][ok].astype(np.int32) & 0xFFFF
-                        tc10, pa = core.bmp180_compensate(h.bmp180_calib_words, h.baro_oss, ut,
-                                                          self.records["baro_pa"][ok])
+                        words = [h.bmp180_calib[n] for n in lf.BMP180_CALIB_NAMES]   # core masks to uint16
+                        tc10, pa = core.bmp180_compensate(words, h.baro_oss, ut, self.records["baro_pa"][ok])
                         p[ok], t[ok] = pa, tc10 / 10.0
                     except (UserError, OSError) as exc:   # no C++ compiler: the rest still decodes
                         warnings.warn(f"barometer left uncompensated (NaN): {exc}")

@@ -4,13 +4,7 @@
 // The tables live in flash on the AVR (saves 128 bytes of the UNO's 2 KB RAM), sd_flash.h.
 #include "sd_flash.h"
 #define SD_CRC_FLASH SD_FLASH
-static inline uint32_t crc_table_read(const uint8_t *p) {
-#if defined(__AVR__)
-  return sd_flash_u32(p);
-#else
-  return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
-#endif
-}
+static inline uint32_t crc_table_read(const uint8_t *p) { return sd_flash_u32(p); }   // 4-aligned entry
 
 // Byte-wise CRC with the 256-entry table split in two 16-entry halves (128 bytes, in
 // flash on AVR): T[x] = T[x & 0x0F] ^ T[x & 0xF0] because the CRC is linear. A shift by

@@ -25,8 +25,7 @@
 
 // ---------------------------------------------------------------------------------
 // shared tables and settings
-// Sensor scales: the one table in sd_calib (LSB per 10 deg/s, LSB per gauss).
-#define k_gyro_lsb_per_10dps_of(r) sd_gyro_lsb_per_dps_x10(r)
+// Sensor scales (LSB per 10 deg/s, LSB per gauss): the one table in sd_calib.
 
 void sd_qf_settings_default(sd_qf_settings_t *qs) {
   memset(qs, 0, sizeof(*qs));
@@ -540,7 +539,7 @@ void sd_qf_init(sd_qf_t *qf, const sd_fusion_settings_t *s) {
   const sd_qf_settings_t *qs = &s->qf;
   if (!qf_config_ok(s)) { qf->status = SD_QF_ST_BAD_CONFIG; return; }
   uint16_t fs = s->sample_rate_hz;
-  uint16_t s10 = k_gyro_lsb_per_10dps_of(s->gyro_range);
+  uint16_t s10 = sd_gyro_lsb_per_dps_x10(s->gyro_range);
   // Gains as mant * 2^(exp - 16) (qf_mulhi_shl), from sd_div_q30 (Q30 quotient, init only).
   // half-angle per Q12 gyro LSB in Q30: K = pi 2^18 / (36 fs S10) = 355 2^16 / (1017 fs S10)
   // (pi ~ 355/113, 36 * 113 = 4 * 1017); the quotient is K / 8 in Q30 = K 2^27.
@@ -706,7 +705,7 @@ static QF_CALL uint8_t qf_gyro_step(sd_qf_t *qf, const sd_fusion_settings_t *s, 
     }
   uint8_t motion = (opt & SD_QF_OPT_MOTION_BIAS) && qf->init_count == 255;
   // rest: |gyro - bias| * 10000 < rest_th_mdps * S10 on every axis (no division)
-  uint16_t s10 = k_gyro_lsb_per_10dps_of(s->gyro_range);
+  uint16_t s10 = sd_gyro_lsb_per_dps_x10(s->gyro_range);
   uint32_t th = qf_mulu16(qs->rest_th_mdps, s10);
   uint8_t still = 1;
   for (uint8_t i = 0; i < 3; i++) {
@@ -780,15 +779,15 @@ void sd_qf_ref_init(sd_qf_ref_t *f, const sd_fusion_settings_t *s) {
   const sd_qf_settings_t *qs = &s->qf;
   if (!qf_config_ok(s)) { f->status = SD_QF_ST_BAD_CONFIG; return; }
   uint16_t fs = s->sample_rate_hz;
-  double sens = k_gyro_lsb_per_10dps_of(s->gyro_range) / 10.0;
+  double sens = sd_gyro_lsb_per_dps_x10(s->gyro_range) / 10.0;
   f->gyro_k = M_PI / (360.0 * fs * sens);
   f->bias_k = ldexp(1.0, -qf_tau_shift((uint32_t)qs->bias_tau_s * 1000u, fs));
   f->k_acc = ldexp(1.0, -qf_tau_shift(qs->acc_tau_ms, fs / 2));
   f->k_mag = ldexp(1.0, -qf_tau_shift(qs->mag_tau_ms, fs));
   f->k_rest = ldexp(1.0, -qf_tau_shift(qs->rest_tau_ms, fs));
   f->k_mag_ref = ldexp(1.0, -qf_tau_shift((uint32_t)qs->mag_ref_tau_s * 1000u, fs));
-  f->rest_th_lsb = qs->rest_th_mdps * (k_gyro_lsb_per_10dps_of(s->gyro_range) / 10000.0);
-  f->bias_max_lsb = qf_bias_max_q16(qs->bias_max_mdps, k_gyro_lsb_per_10dps_of(s->gyro_range)) / 65536.0;
+  f->rest_th_lsb = qs->rest_th_mdps * (sd_gyro_lsb_per_dps_x10(s->gyro_range) / 10000.0);
+  f->bias_max_lsb = qf_bias_max_q16(qs->bias_max_mdps, sd_gyro_lsb_per_dps_x10(s->gyro_range)) / 65536.0;
   f->mag_reject_max = (uint32_t)qs->mag_reject_max_s * fs;
   double p = qf_norm_th_q8(qs->mag_norm_th_pct) / 256.0;
   f->mag_norm_th = p;
