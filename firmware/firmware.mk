@@ -15,21 +15,29 @@ FW_RAM_MAX_SD := 1792
 
 FW_CC  := avr-gcc
 FW_CXX := avr-g++
-FW_AR  := avr-ar
+# gcc-ar: the archives hold LTO objects (it passes the LTO plugin to ar)
+FW_AR  := avr-gcc-ar
 FW_MCU := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR
-# -flto links (avr-gcc 5.4) but makes this image ~1.8 KB larger than -mcall-prologues -mrelax
-# without it (docs/budgets.md), so the UNO build does not use it.
-FW_OPT := -Os -g -ffunction-sections -fdata-sections -mcall-prologues -mrelax -mstrict-X -fno-jump-tables
-# the glue is not speed critical: no inlining there saves ~1 KB, the two loop/CSE flags ~260 B
-# more (measured with the flag sweep in docs/budgets.md)
-FW_GLUE_OPT := -fno-inline -fno-move-loop-invariants -fno-gcse
+# Link-time optimisation over the whole image (firmware, core, Arduino core, SdFat): 780 B
+# smaller than per-object -Os here (docs/budgets.md). The target options given at compile time
+# (-mcall-prologues -mstrict-X -fno-jump-tables) are carried into the LTO objects; -mrelax
+# must also be on the link line, since it is what makes the driver pass --relax to ld.
+FW_LTO := -flto -fno-fat-lto-objects
+# Size options for the whole image, from the flag sweep in docs/budgets.md: no inlining of
+# "small" functions and no interprocedural SRA (-350 B on the SD image), two loop/CSE
+# passes off (-60 B). The hot paths keep their explicit inlines (SD_INLINE in the core).
+FW_SIZE_OPT := -fno-inline-small-functions -fno-ipa-sra -fno-move-loop-invariants -fno-gcse
+FW_OPT := -Os -g -ffunction-sections -fdata-sections -mcall-prologues -mrelax -mstrict-X -fno-jump-tables \
+          $(FW_LTO) $(FW_SIZE_OPT)
+# the glue is not speed critical: no inlining at all there
+FW_GLUE_OPT := -fno-inline
 FW_WARN := -Wall -Wextra -Wno-unused-parameter
 FW_INC := -I$(FW_ARDUINO)/cores/arduino -I$(FW_ARDUINO)/variants/standard \
           -I$(FW_ARDUINO)/libraries/Wire/src -I$(FW_ARDUINO)/libraries/Wire/src/utility \
           -I$(FW_ARDUINO)/libraries/SPI/src -I$(FW_ARDUINO)/libraries/EEPROM/src -I$(FW_CORE_DIR)
 FW_CFLAGS   := $(FW_MCU) $(FW_OPT) -std=gnu11
 FW_CXXFLAGS := $(FW_MCU) $(FW_OPT) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -fno-rtti
-FW_LDFLAGS  = $(FW_MCU) -Os -mrelax -Wl,--gc-sections
+FW_LDFLAGS  = $(FW_MCU) -Os $(FW_LTO) -mrelax -Wl,--gc-sections
 
 # Arduino core (+ SPI for SD) as an archive: only the objects referenced are linked
 # (the firmware has its own UART driver, so HardwareSerial is never pulled in). WString.cpp
@@ -47,13 +55,13 @@ FW_HDRS    := $(wildcard $(FW_SRC_DIR)/*.h) $(wildcard $(FW_CORE_DIR)/*.h)
 firmware: $(FW_OUT)/strapdown.elf $(FW_OUT)/strapdown.hex
 	@$(call FW_CHECK_SIZE,$(FW_OUT)/strapdown.elf,$(FW_FLASH_MAX),$(FW_RAM_MAX))
 
-$(FW_OUT)/arduino/%.c.o: $(FW_ARDUINO)/%.c
+$(FW_OUT)/arduino/%.c.o: $(FW_ARDUINO)/%.c $(FW_OUT)/flags.txt
 	@mkdir -p $(dir $@)
 	@$(FW_CC) $(FW_CFLAGS) -w $(FW_INC) -c $< -o $@
-$(FW_OUT)/arduino/%.cpp.o: $(FW_ARDUINO)/%.cpp
+$(FW_OUT)/arduino/%.cpp.o: $(FW_ARDUINO)/%.cpp $(FW_OUT)/flags.txt
 	@mkdir -p $(dir $@)
 	@$(FW_CXX) $(FW_CXXFLAGS) -w $(FW_INC) -c $< -o $@
-$(FW_OUT)/arduino/%.S.o: $(FW_ARDUINO)/%.S
+$(FW_OUT)/arduino/%.S.o: $(FW_ARDUINO)/%.S $(FW_OUT)/flags.txt
 	@mkdir -p $(dir $@)
 	@$(FW_CC) $(FW_MCU) -x assembler-with-cpp $(FW_INC) -c $< -o $@
 $(FW_OUT)/libarduino.a: $(FW_ARD_OBJ)
@@ -70,13 +78,23 @@ FW_CHECK_SIZE = set -e; sz=$$(avr-size -A $(1)); \
   if [ $$flash -gt $(2) ]; then echo "ERROR: flash over $(2) B (32 KB minus the 512 B Optiboot; docs/budgets.md)"; exit 1; fi; \
   if [ $$ram -gt $(3) ]; then echo "ERROR: static RAM over the $(3) B budget"; exit 1; fi
 
+# Every object depends on a stamp of the flags it was built with, so a changed flag (or
+# FW_EXTRA_DEFS, FW_QF_CORE, a make variable on the command line) rebuilds instead of
+# linking objects built with other options.
+FW_FLAGS_SIG = $(FW_CXXFLAGS) | $(FW_GLUE_OPT) | $(FW_QF_CORE) | $(FW_EXTRA_DEFS) | $(FW_SDFAT_CFG) | $(FW_LDFLAGS)
+$(FW_OUT)/flags.txt: FORCE
+	@mkdir -p $(dir $@)
+	@echo '$(FW_FLAGS_SIG)' | cmp -s - $@ || echo '$(FW_FLAGS_SIG)' > $@
+.PHONY: FORCE
+FORCE:
+
 # One translation unit list, compiled per variant (serial only / SdFat + serial).
 define FW_VARIANT
-$(FW_OUT)/$(1)/%.o: $(FW_SRC_DIR)/%.cpp $(FW_HDRS)
+$(FW_OUT)/$(1)/%.o: $(FW_SRC_DIR)/%.cpp $(FW_HDRS) $(FW_OUT)/flags.txt
 	@mkdir -p $$(dir $$@)
 	@echo "  CXX [$(1)] $$(notdir $$<)"
 	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_GLUE_OPT) $(FW_WARN) $(FW_QF_CORE) $(FW_EXTRA_DEFS) $(2) $(FW_INC) -c $$< -o $$@
-$(FW_OUT)/$(1)/core_%.o: $(FW_CORE_DIR)/%.cpp $(FW_HDRS)
+$(FW_OUT)/$(1)/core_%.o: $(FW_CORE_DIR)/%.cpp $(FW_HDRS) $(FW_OUT)/flags.txt
 	@mkdir -p $$(dir $$@)
 	@echo "  CXX [$(1)] $$(notdir $$<)"
 	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_WARN) -Werror $(FW_QF_CORE) $(2) -I$(FW_CORE_DIR) -c $$< -o $$@
@@ -98,7 +116,7 @@ $(eval $(call FW_VARIANT,sd,$(FW_SD_DEFS)))
 FW_OBJS = $(patsubst $(FW_SRC_DIR)/%.cpp,$(FW_OUT)/$(1)/%.o,$(wildcard $(FW_SRC_DIR)/*.cpp)) \
           $(patsubst $(FW_CORE_DIR)/%.cpp,$(FW_OUT)/$(1)/core_%.o,$(wildcard $(FW_CORE_DIR)/*.cpp))
 
-$(FW_OUT)/strapdown.elf: $(call FW_OBJS,serial) $(FW_OUT)/libarduino.a
+$(FW_OUT)/strapdown.elf: $(call FW_OBJS,serial) $(FW_OUT)/libarduino.a $(FW_OUT)/flags.txt
 	@echo "  LD  $(notdir $@)"
 	@$(FW_CXX) $(FW_LDFLAGS) -o $@ $(call FW_OBJS,serial) $(FW_OUT)/libarduino.a -lm
 %.hex: %.elf
@@ -107,13 +125,13 @@ $(FW_OUT)/strapdown.elf: $(call FW_OBJS,serial) $(FW_OUT)/libarduino.a
 # ---- SdFat variant (only where the git-ignored SdFat copy exists) ----
 FW_SDFAT_SRC := $(shell test -d $(FW_SDFAT_DIR) && find $(FW_SDFAT_DIR) -name '*.cpp')
 FW_SDFAT_OBJ := $(patsubst $(FW_SDFAT_DIR)/%.cpp,$(FW_OUT)/sdfat/%.o,$(FW_SDFAT_SRC))
-$(FW_OUT)/sdfat/%.o: $(FW_SDFAT_DIR)/%.cpp
+$(FW_OUT)/sdfat/%.o: $(FW_SDFAT_DIR)/%.cpp $(FW_OUT)/flags.txt
 	@mkdir -p $(dir $@)
 	@$(FW_CXX) $(FW_CXXFLAGS) -w $(FW_SDFAT_CFG) $(FW_INC) -I$(FW_SDFAT_DIR) -c $< -o $@
 $(FW_OUT)/libsdfat.a: $(FW_SDFAT_OBJ)
 	@rm -f $@
 	@$(FW_AR) rcs $@ $^
-$(FW_OUT)/strapdown-sd.elf: $(call FW_OBJS,sd) $(FW_OUT)/libsdfat.a $(FW_OUT)/libarduino.a
+$(FW_OUT)/strapdown-sd.elf: $(call FW_OBJS,sd) $(FW_OUT)/libsdfat.a $(FW_OUT)/libarduino.a $(FW_OUT)/flags.txt
 	@echo "  LD  $(notdir $@)"
 	@$(FW_CXX) $(FW_LDFLAGS) -o $@ $(call FW_OBJS,sd) $(FW_OUT)/libsdfat.a $(FW_OUT)/libarduino.a -lm
 

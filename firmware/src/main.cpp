@@ -91,7 +91,7 @@ struct run_t {
 };
 static run_t g_r;
 static uint32_t g_boot_count;
-static const char kFirmwareVersion[] = SD_FIRMWARE_VERSION;   // RAM string (sd_cmd `version`)
+static const char kFirmwareVersion[] PROGMEM = SD_FIRMWARE_VERSION;   // flash (sd_cmd `version` too)
 static uint8_t g_params_status;
 
 // ---------------------------------------------------------------- small helpers
@@ -235,7 +235,7 @@ static void block_flush(uint8_t type) {
 
 static void header_send() {
   sd_log_header_info_t h;                      // every field is set below
-  strncpy(h.firmware_version, kFirmwareVersion, SD_LOG_FW_VERSION_LEN);
+  strncpy_P(h.firmware_version, kFirmwareVersion, SD_LOG_FW_VERSION_LEN);
   h.run_number = g_r.run_number;
   h.reset_cause = sysinfo::reset_cause();
   h.storage_backend = storage::active_backends();
@@ -514,8 +514,16 @@ static bool log_start() {
   if (g_r.logging) return true;
   if (g_r.acquiring) acq_stop();
   storage_wait();
-  if (!acq_start()) return false;
+  // the file first: its FAT work (the preallocation's chain, up to ~1 s on a card with
+  // small clusters) must not run while the FIFO fills (85 samples = 340 ms at 250 Hz)
+  // `backend` and `sd_cs_pin` take effect here like every other setting; the card is
+  // initialised again, so one inserted (or replaced) after boot is used
+  storage::begin(g_params.fw.backend, g_params.fw.sd_cs_pin, g_block);
   g_r.run_number = storage::start_run(g_boot_count);
+  if (!acq_start()) {
+    storage::stop_run();                       // an empty file; the preallocation freed
+    return false;
+  }
   g_r.seq = 0;
   g_r.stack_min = 0xFFFF;
   header_send();                               // samples wait in the FIFO meanwhile
@@ -694,7 +702,7 @@ static void setup() {
   g_boot_count = eeprom_read_dword((const uint32_t *)SD_EEPROM_BOOT_COUNT_ADDR) + 1u;  // erased: 0
   eeprom_update_dword((uint32_t *)SD_EEPROM_BOOT_COUNT_ADDR, g_boot_count);
   SAY("# strapdown ");
-  uart::print(kFirmwareVersion);
+  uart::print_P(kFirmwareVersion);
   kv(k_reset_cause, sysinfo::reset_cause());
   uart::println();
   if (g_params_status != SD_PARAMS_OK) {

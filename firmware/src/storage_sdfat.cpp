@@ -53,7 +53,11 @@ class SpiMaster : public SdSpiBaseClass {
     SPCR = spcr_;
     SPSR = spsr_;
   }
-  void deactivate() override { SPCR = 0; }
+  // The SPI stays enabled (as Arduino's SPI.endTransaction leaves it): after a failed
+  // writeData SdSpiCard has stopped SPI but still thinks a write is open, and its next
+  // command first waits for the card (writeStop -> waitReady) without reactivating. With
+  // SPE cleared SPIF never sets and xfer() would spin until the watchdog.
+  void deactivate() override {}
   uint8_t receive() override { return xfer(0xFF); }
   uint8_t receive(uint8_t *buf, size_t n) override {
     for (size_t i = 0; i < n; i++) buf[i] = xfer(0xFF);
@@ -117,8 +121,14 @@ static const uint8_t kSpiMode = DEDICATED_SPI;
 static const uint8_t kSpiMode = SHARED_SPI;
 #endif
 
+// Without a card SdSpiCard::begin retries CMD0 for SD_INIT_TIMEOUT (2 s, SdCardInfo.h),
+// longer than the 1 s watchdog that is running when `start` re-initialises the card.
+// begin is bounded by SdSpiCard's own millis() timeouts, so the watchdog is off meanwhile
+// (a 4 s watchdog period instead did not hold on the virtual rig's simavr watchdog).
 void begin(uint8_t cs_pin) {
+  wdt_disable();
   g_status = g_card.begin(SdSpiConfig(cs_pin, kSpiMode, SD_SCK_MHZ(8), &g_spi)) ? 0 : storage::ST_SD_ABSENT;
+  wdt_enable(WDTO_1S);
 }
 
 bool open_next(uint32_t *run_number, uint8_t *buf) {

@@ -237,6 +237,17 @@ def _is_erased(chunk: np.ndarray) -> bool:
     return len(chunk) > 0 and (not chunk.any() or bool((chunk == 0xFF).all()))
 
 
+def _erased_rows(slots: np.ndarray, chunk_rows: int = 8192) -> np.ndarray:
+    """Per 512-byte slot: all 0x00 or all 0xFF. In chunks: a preallocated SD file is
+    256 MiB, almost all of it erased, and must not take a Python loop per slot."""
+    out = np.zeros(len(slots), bool)
+    for i in range(0, len(slots), chunk_rows):
+        c = slots[i:i + chunk_rows]
+        lo, hi = c.min(axis=1), c.max(axis=1)
+        out[i:i + chunk_rows] = (hi == 0) | (lo == 0xFF)
+    return out
+
+
 class Log:
     """A decoded Strapdown log; see docs/architecture.md §4. Open with `Log.open(path)`."""
 
@@ -290,14 +301,11 @@ class Log:
         covered[cand[ok]] = True
         needs_scan = False
         if n_full and not covered.all():
-            unexplained = ~covered
-            unexplained_idx = np.flatnonzero(unexplained)
+            unexplained_idx = np.flatnonzero(~covered)
             # Erased slots need no search; anything else (garbage, a bad CRC that may be a
             # torn block followed by a shifted one) is searched byte by byte.
-            for i in unexplained_idx.tolist():
-                if not _is_erased(slots[i]):
-                    needs_scan = True
-                    break
+            needs_scan = not _erased_rows(slots[unexplained_idx] if len(unexplained_idx) < n_full
+                                          else slots).all()
         tail = buf[n_full * lf.BLOCK_SIZE:]
         if len(tail) and not _is_erased(tail) and n_full:
             needs_scan = True
@@ -502,9 +510,17 @@ class Log:
         for a, b in gaps:
             at_end = b == size and a >= last_valid_end
             if a % lf.BLOCK_SIZE == 0 and (b % lf.BLOCK_SIZE == 0 or b == size):
-                # Aligned region: judge slot by slot.
+                # Aligned region: judge slot by slot, except an erased end (the unused
+                # part of a preallocated file), counted at once.
                 o = a
                 erased_run = 0
+                tail0 = buf[a + (b - a) // lf.BLOCK_SIZE * lf.BLOCK_SIZE:b]
+                if at_end and (len(tail0) == 0 or _is_erased(tail0)):
+                    n = (b - a) // lf.BLOCK_SIZE
+                    er = _erased_rows(buf[a:a + n * lf.BLOCK_SIZE].reshape(n, lf.BLOCK_SIZE))
+                    keep = int(np.flatnonzero(~er)[-1]) + 1 if (~er).any() else 0
+                    rep.trailing_erased_blocks += n - keep
+                    b = a + keep * lf.BLOCK_SIZE      # an erased partial slot after it: ignored
                 while o + lf.BLOCK_SIZE <= b:
                     s = buf[o:o + lf.BLOCK_SIZE]
                     if _is_erased(s):

@@ -6,6 +6,7 @@
 #include <avr/interrupt.h>
 #include <avr/pgmspace.h>
 #include <avr/sleep.h>
+#include <avr/wdt.h>
 #include <string.h>
 #include "clock.h"
 #include "storage.h"
@@ -65,6 +66,7 @@ int main() {
   uart::begin(500000);
   sei();
   sdcard::begin(10);
+  wdt_disable();        // begin leaves the firmware's 1 s watchdog on; this check sleeps at the end
   kv(PSTR("SDB_BEGIN"), sdcard::status(), 0, 0);
   run(CHECK_BLOCKS);
   run(5);

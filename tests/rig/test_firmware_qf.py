@@ -86,7 +86,8 @@ def test_image_fits_the_uno(qf_image):
 
 def test_image_has_the_filter(qf_image):
     syms = subprocess.run(["avr-nm", "-C", str(QF_ELF)], capture_output=True, text=True).stdout
-    assert "sd_qf_update" in syms and "__wrap_" not in syms
+    # the filter's steps are linked (LTO may inline sd_qf_update itself); no stubs
+    assert "qf_gyro_step" in syms and "qf_acc_step" in syms and "__wrap_" not in syms
 
 
 def test_lossless_and_counts_every_sample(onboard):

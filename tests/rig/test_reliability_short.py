@@ -75,9 +75,12 @@ def test_campaign_list_and_report_render(out_dir):
 def test_power_cut_short(out_dir):
     rows = _run("power-cut", out_dir)
     serial = [r for r in rows if "serial" in r.fault][0]
-    assert serial.tries >= 5 and serial.samples_expected > 0
+    sd = [r for r in rows if "SD logging" in r.fault][0]
+    assert serial.samples_expected > 0
     if not os.path.exists(FW_SD):
-        assert any(r.status == framework.SKIP for r in rows)
+        assert sd.status == framework.SKIP and serial.tries >= 5
+    else:                                 # the cut instants are shared by serial and SD
+        assert serial.tries + sd.tries >= 6 and sd.samples_expected > 0
     _assert_rows(rows)
 
 

@@ -285,7 +285,10 @@ def test_sd_backend_stall_and_write_error(tmp_path, rigin, sd_check_elf):
     assert 0 < n < 300 and st & 2 and not st & 8
     ok, out = fsck_clean(img)
     assert ok, out
-    assert mcopy_out(img, "LOG00001.BIN") == b"".join(check_block(1, k) for k in range(n))
+    got = mcopy_out(img, "LOG00001.BIN")
+    assert got is not None and len(got) == 512 * n, (None if got is None else len(got), n, res)
+    bad = [k for k in range(n) if got[512 * k:512 * k + 512] != check_block(1, k)]
+    assert not bad, f"{len(bad)} of {n} blocks differ, first {bad[:5]}"
 
 
 FSCK_POWER_CUT_OK = ("fsck.fat ", " files, ", "Free cluster summary", "Auto-correcting", "Leaving filesystem",

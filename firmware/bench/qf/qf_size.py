@@ -70,7 +70,9 @@ def measure(flags: str, core: str, out: str, cxx: str = "avr-g++") -> tuple[int,
     stub = os.path.join(out, "qf_size_main.cpp")
     with open(stub, "w") as fh:
         fh.write(STUB)
-    fl = shlex.split(flags)
+    # per-object sections are only visible without LTO (the map names ltrans objects
+    # otherwise); the LTO figure is the qf image minus the serial image (docs/budgets.md)
+    fl = [f for f in shlex.split(flags) if not f.startswith(("-flto", "-fno-fat-lto"))]
     objs = []
     for src in (os.path.join(core, "sd_qf.cpp"), os.path.join(core, "sd_fixed.cpp"),
                 os.path.join(core, "sd_calib.cpp"), stub):

@@ -49,7 +49,10 @@ const char k_onoff[] SD_FLASH = "off on";
 const char k_help_usage[] SD_FLASH = "\n# usage:";
 const char k_help_names[] SD_FLASH = "\n# names: ";
 const char k_version[] SD_FLASH = "ok version ";
-const char k_version_tail[] SD_FLASH = " log 1.0 params 1\n";
+#define SD_CMD_STR_(x) #x
+#define SD_CMD_STR(x) SD_CMD_STR_(x)
+const char k_version_tail[] SD_FLASH = " log " SD_CMD_STR(SD_LOG_VERSION_MAJOR) "." SD_CMD_STR(
+    SD_LOG_VERSION_MINOR) " params " SD_CMD_STR(SD_PARAMS_VERSION) "\n";
 const char k_err[] SD_FLASH = "err ";
 const char k_ok[] SD_FLASH = "ok ";
 const char k_hash[] SD_FLASH = "# ";
@@ -327,7 +330,7 @@ int run_line(sd_cmd_t *c, char *p) {
       return reply_ok_cmd(c, C_HELP);
     case C_VERSION:
       write_flash(c, k_version);
-      if (c->firmware_version) sd_cmd_write(c, c->firmware_version);
+      if (c->firmware_version) write_flash(c, c->firmware_version);
       else putc_(c, '?');
       write_flash(c, k_version_tail);
       return SD_CMD_DONE;

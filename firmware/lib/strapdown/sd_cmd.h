@@ -30,7 +30,7 @@ struct sd_cmd_t {
   sd_params_t *params;                    // edited in place by set/defaults/preset (RAM copy)
   sd_cmd_put_fn put;                      // reply output (one char at a time)
   void *put_ctx;
-  const char *firmware_version;           // RAM string for `version` (may be 0)
+  const char *firmware_version;           // SD_FLASH string for `version` (may be 0; sd_flash.h)
   uint8_t logging;                        // set by the caller: 1 while logging (set/save refused)
   uint8_t len;                            // characters in line
   uint8_t state;                          // internal: 0 normal, 1 too long, 2 bad character

@@ -210,14 +210,19 @@ static int8_t scan_dir(sd_fat32_t *v) {
 }
 
 // Longest free run, stopping at `want` clusters: first from the hint in v->first_cluster to
-// the end, then (not found) over the whole FAT. Start -> v->first_cluster, length -> *len.
+// the end, then (not found, and the hint was not 2) over the whole FAT. Start ->
+// v->first_cluster, length -> *len. A FAT sector is loaded once and its entries walked in
+// the buffer: a big card's FAT is thousands of sectors.
 static int8_t find_run(sd_fat32_t *v, uint32_t want, uint32_t *len) {
   uint32_t c = v->first_cluster, best = 0;
   if (c < 2 || c > v->max_cluster) c = 2;
-  for (uint8_t pass = 2; pass--; c = 2) {
-    for (uint32_t run = 0; c <= v->max_cluster; c++) {
-      const uint8_t *p = fat_entry(v, c);
-      if (!p) return SD_FAT32_E_READ;
+  for (uint8_t pass = c == 2 ? 1 : 2; pass--; c = 2) {
+    const uint8_t *p = 0;
+    for (uint32_t run = 0; c <= v->max_cluster; c++, p += 4) {
+      if (!p || !((uint8_t)c & 127u)) {
+        p = fat_entry(v, c);
+        if (!p) return SD_FAT32_E_READ;
+      }
       run = (p[0] | p[1] | p[2] | (p[3] & 0x0F)) ? 0 : run + 1;   // 28-bit entry 0 = free
       if (run > best) {
         best = run;

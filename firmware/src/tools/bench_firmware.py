@@ -88,6 +88,64 @@ def lossless(log, rate_hz, seconds, t0):
             and len(log.records) >= expected - 3 * RECORDS_PER_BLOCK - 5)
 
 
+def sd_run(root, sd_elf, out_dir, scenario, seconds, lines, faults=()):
+    sys.path.insert(0, os.path.join(root, "host"))
+    from strapdown.sim.runner import make_sd_image
+    os.makedirs(out_dir, exist_ok=True)
+    img = make_sd_image(os.path.join(out_dir, "card.img"))
+    return run_rig(root, sd_elf, out_dir, scenario, seconds, uart_lines=lines, sd_image=img,
+                   faults=list(faults))
+
+
+def sd_bench(root, sd_elf, tmp, seconds=20.0):
+    """The SD product image: flash/RAM, load and stack over a 20 s paper run logged to a
+    card image (FAT32, 32 KiB clusters), and the longest card stall that loses nothing,
+    found by a sweep and bisection to 5 ms (one stall of N ms at 2 s into a 4 s run)."""
+    out = {}
+    flash, ram = size_of(sd_elf)
+    out.update(sd_flash_bytes=flash, sd_static_ram_bytes=ram)
+    res, log = sd_run(root, sd_elf, os.path.join(tmp, "sd250"), "paper", seconds,
+                      ["@0.05 start", "@%g stop" % (seconds - 0.6)])
+    rec = pins(os.path.join(res.out_dir, "pins.bin"))
+    t0 = log.header.start_mcu_time_us / 1e6 + 0.5
+    t1 = seconds - 0.7
+    out.update(sd_cpu_load_250hz=round(high_fraction(rec, 6, t0, t1), 4),
+               sd_stack_free_min_bytes=res.rig_report.get("stack_free_min_bytes"),
+               sd_lost_samples_250hz=int(log.integrity.lost_samples),
+               sd_fw_cycles_per_sample_storage=round(high_cycles(rec, 5, t0, t1) / (250 * (t1 - t0))))
+    print("SD image %d B flash, %d B RAM: 250 Hz to the card, CPU load %.1f %%, stack never touched %s B, "
+          "lost %d" % (flash, ram, 100 * out["sd_cpu_load_250hz"], out["sd_stack_free_min_bytes"],
+                       out["sd_lost_samples_250hz"]))
+
+    def clean(ms):
+        r, lg = sd_run(root, sd_elf, os.path.join(tmp, "sdstall"), "static", 4.0,
+                       ["@0.05 start", "@3.4 stop"], faults=["sd-stall@2.0+%d" % ms])
+        i = lg.integrity if lg is not None else None
+        ok = (i is not None and r.rig_report["sd"]["stalls_applied"] == 1 and i.lost_samples == 0
+              and i.fifo_overflows == 0 and not i.sample_gaps)
+        print("  SD stall %4d ms: %s" % (ms, "no loss" if ok else "LOSS (lost %s, overflows %s)" % (
+            i.lost_samples if i else "-", i.fifo_overflows if i else "-")))
+        return ok
+
+    good, bad = 0, None
+    for ms in (100, 250, 300, 350, 400, 500, 750, 1000):
+        if clean(ms):
+            good = ms
+        else:
+            bad = ms
+            break
+    while bad is not None and bad - good > 5:
+        mid = (good + bad) // 2
+        if clean(mid):
+            good = mid
+        else:
+            bad = mid
+    out["sd_stall_tolerance_ms"] = good
+    out["sd_stall_tolerance_source"] = "measured on the SD image (sweep + bisection to 5 ms)"
+    print("SD stall tolerance: %d ms without loss (first loss at %s ms)" % (good, bad))
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--root", required=True)
@@ -151,12 +209,11 @@ def main():
             break
     res_all["max_lossless_rate_hz"] = best
 
-    # -- SD stall tolerance (default image only)
+    # -- SD image (SdFat present): its own figures and the measured stall tolerance
     if args.prefix:
         pass
     elif os.path.isfile(sd_elf):
-        res_all["sd_stall_tolerance_ms"] = None
-        res_all["sd_stall_tolerance_source"] = "sd build present but not measured by this script"
+        res_all.update(sd_bench(root, sd_elf, tmp))
     else:
         # design figure: the FIFO holds 85 samples; one block (10 samples) may already wait
         period_ms = 1000.0 / 250

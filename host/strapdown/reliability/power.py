@@ -126,19 +126,23 @@ def _sd_log(image: str, dst: str):
     return _extract_sd_log(image, dst)
 
 
-def _image_blocks(image: str):
-    """Every valid data block on the raw card image (aligned slots: SD sectors)."""
+def _image_blocks(image: str, headers: bool = False):
+    """Every valid data block (and header block with `headers`) on the raw card image
+    (aligned slots: SD sectors). Only the regions of the sparse image that hold data are
+    read (a card image is 2.5 GiB)."""
     import zlib
-    buf = np.memmap(image, np.uint8, "r")
-    n = len(buf) // 512
-    slots = buf[:n * 512].reshape(n, 512)
-    cand = np.flatnonzero((slots[:, 0] == 0x53) & (slots[:, 1] == 0x44) & (slots[:, 2] == 0x4C)
-                          & (slots[:, 3] == 0x44))
+    from ..sim.runner import sd_image_data
     out = []
-    for i in cand.tolist():
-        blk = bytes(slots[i])
-        if zlib.crc32(blk[:508]) == int.from_bytes(blk[508:], "little"):
-            out.append(blk)
+    for _, data in sd_image_data(image):
+        buf = np.frombuffer(data, np.uint8)
+        n = len(buf) // 512
+        slots = buf[:n * 512].reshape(n, 512)
+        cand = np.flatnonzero((slots[:, 0] == 0x53) & (slots[:, 1] == 0x44) & (slots[:, 2] == 0x4C)
+                              & ((slots[:, 3] == 0x44) | (headers & (slots[:, 3] == 0x48))))
+        for i in cand.tolist():
+            blk = bytes(slots[i])
+            if zlib.crc32(blk[:508]) == int.from_bytes(blk[508:], "little"):
+                out.append(blk)
     return out
 
 
@@ -195,7 +199,7 @@ def sd_cuts(ctx, tries: int) -> Row:
         got, by_idx, _, err = _verify_recovered(data) if data else (set(), {}, None, None)
         corrupt = sum(1 for k, v in by_idx.items() if base_recs.get(k) != v)
         if exp_idx - got:
-            raw_got, raw_by, _, _ = _verify_recovered(open(img, "rb").read())
+            raw_got, raw_by, _, _ = _verify_recovered(b"".join(_image_blocks(img, headers=True)))
             if exp_idx <= raw_got:
                 raw_only += 1
             if len(notes) < 3:

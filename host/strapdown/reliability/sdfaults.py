@@ -52,14 +52,14 @@ def clean_image(ctx) -> str:
     from ..sim.runner import make_sd_image
     p = os.path.join(ctx.workdir("sd"), "clean.img")
     if not os.path.exists(p):
-        make_sd_image(Path(p), 64)
+        make_sd_image(Path(p))
     return p
 
 
 def image_copy(ctx, tag) -> str:
     p = os.path.join(ctx.workdir("sd"), f"{tag}.img")
-    shutil.copyfile(clean_image(ctx), p)
-    return p
+    from ..sim.runner import copy_sd_image
+    return copy_sd_image(clean_image(ctx), p)
 
 
 def sd_log_stats(image, out_dir):
@@ -166,7 +166,10 @@ def run(ctx) -> List[Row]:
         # card capacity ends 40 blocks (400 samples, 1.6 s) into the log file
         full_blocks = (first_lba or 8192) + 40
         faults = [f.format(full=full_blocks) for f in faults]
-        o = one(ctx, "sd-" + label.replace(" ", "-"), t_fault + 2.0, faults, fw, ee)
+        # without a card, boot and `start` each wait SdSpiCard's 2 s init timeout
+        # (docs/firmware.md "SD backend"): that row runs 4 s longer
+        extra_s = 4.0 if label == "card absent at boot" else 0.0
+        o = one(ctx, "sd-" + label.replace(" ", "-"), t_fault + 2.0 + extra_s, faults, fw, ee)
         why = list(o["why"])
         s = o["serial"]
         if label == "card absent at boot" and not rigrun.lines_with(o["r"].serial, "sd absent", "sd error"):

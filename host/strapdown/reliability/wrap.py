@@ -297,9 +297,11 @@ def check_wrap_run(log, report: dict, start_us: int, mpu_ppm: float, rate_hz: fl
         why.append(f"{n} records but rate x duration = {fit * dur_s:.1f}")
     pulses = ((report.get("stages") or {}).get("mpu_int") or {}).get("pulses")
     fig["mpu_pulses"] = pulses
-    if pulses is not None and not (0 <= pulses - n <= 12):
-        why.append(f"{n} records logged but the MPU signalled {pulses} samples (at most one unsent block "
-                   "+ FIFO backlog may differ)")
+    # not yet in a complete block at the end: the open block (<= 9 records), the block the
+    # run's end cut on the wire (10) and the FIFO backlog (a few): the firmware tests' 24
+    if pulses is not None and not (0 <= pulses - n <= 24):
+        why.append(f"{n} records logged but the MPU signalled {pulses} samples (at most the open block, "
+                   "the block on the wire and the FIFO backlog may differ)")
     lost = int(log.integrity.lost_samples)
     fig["lost_counted"] = lost
     if log.integrity.missing_samples or lost or log.integrity.fifo_overflows:

@@ -203,6 +203,7 @@ def extract_logs(serial_path, out_dir) -> List[str]:
 
 def _extract_sd_log(image: Path, out_dir: str) -> Optional[str]:
     """Copy the newest LOG*.BIN from a FAT image with mtools (no root), if any."""
+    image = Path(image)
     if not shutil.which("mdir") or not image.is_file():
         return None
     try:
@@ -222,8 +223,15 @@ def _extract_sd_log(image: Path, out_dir: str) -> Optional[str]:
 extract_sd_log = _extract_sd_log          # public name (reliability campaigns use it)
 
 
-def make_sd_image(path: Path, size_mb: int = 64) -> Path:
-    """A FAT32 image made with mkfs.vfat (dosfstools), as a user would format a card."""
+def make_sd_image(path: Path, size_mb: int = 2560, cluster_kib: int = 32) -> Path:
+    """A FAT32 card image made with mkfs.vfat (dosfstools), as a user's card is formatted.
+
+    The default is what the SD Association's formatter gives an SDHC card: FAT32 with
+    32 KiB clusters (so the firmware's 256 MiB preallocation is 8,192 clusters, 64 FAT
+    sectors per copy). FAT32 needs >= 65,525 clusters, hence 2.5 GiB; the file is sparse
+    (~1 MB on disk). Small cluster sizes are allowed (tests of the allocator), but make
+    the run start slow: the FAT chain of the preallocation is written at `start`.
+    """
     with open(path, "wb") as fh:
         fh.truncate(size_mb * 1024 * 1024)
     mkfs = (shutil.which("mkfs.vfat") or shutil.which("mkfs.fat")
@@ -231,10 +239,42 @@ def make_sd_image(path: Path, size_mb: int = 64) -> Path:
     if mkfs is None:
         _say(f"warning: mkfs.vfat (dosfstools) not found: {path} stays unformatted")
         return path
-    r = subprocess.run([mkfs, "-F", "32", "-n", "STRAPDOWN", str(path)], capture_output=True, text=True)
+    r = subprocess.run([mkfs, "-F", "32", "-s", str(cluster_kib * 2), "-n", "STRAPDOWN", str(path)],
+                       capture_output=True, text=True)
     if r.returncode != 0:
         raise SimError(f"mkfs.vfat failed on {path}: {r.stderr.strip() or r.stdout.strip()}")
     return path
+
+
+def sd_image_data(path):
+    """(offset, bytes) of the regions of a sparse card image that hold data (SEEK_DATA /
+    SEEK_HOLE; the whole file where the file system cannot tell), 512-aligned."""
+    with open(path, "rb") as fh:
+        fd = fh.fileno()
+        size = os.fstat(fd).st_size
+        off = 0
+        while off < size:
+            try:
+                start = os.lseek(fd, off, os.SEEK_DATA)
+                end = os.lseek(fd, start, os.SEEK_HOLE)
+            except OSError:                  # ENXIO: no data after off
+                return
+            except AttributeError:           # pragma: no cover - no SEEK_DATA here
+                start, end = off, size
+            start -= start % 512
+            end = min(size, end + (-end) % 512)
+            fh.seek(start)
+            yield start, fh.read(end - start)
+            off = end
+
+
+def copy_sd_image(src, dst) -> str:
+    """Copy a (sparse) card image keeping its holes: a 2.5 GiB image stays ~1 MB."""
+    try:
+        subprocess.run(["cp", "--sparse=always", str(src), str(dst)], check=True, capture_output=True)
+    except (OSError, subprocess.CalledProcessError):
+        shutil.copyfile(src, dst)
+    return str(dst)
 
 
 # ---------------------------------------------------------------------------
