@@ -1,6 +1,7 @@
 // Rig check firmware of the SD backend (firmware/src/storage_sdfat.cpp: SdFat's SdSpiCard
 // under the core's sd_fat32), built and run by tests/rig/test_rig_sd.py from the objects of
-// `make firmware-sd` (the full SD image does not fit the flash yet, this one does).
+// `make firmware-sd`, so the adapter is tested apart from the firmware's loop
+// (tests/rig/test_firmware_sd.py runs the whole SD image).
 // Two runs like the firmware's: open_next, N blocks streamed with the busy poll, close.
 // Prints "KEY values" lines (hex) for the test, then stops with cli; sleep.
 #include <avr/interrupt.h>

@@ -50,6 +50,20 @@ def read(res):
     return strapdown.read_log(res.log_path)
 
 
+def assert_lossless_run(log, end_s, rate_hz, start_max_s):
+    """Every block valid, no gap, nothing lost, indices 0, 1, 2 ..., and the sample count =
+    rate x (end - start time) within the documented tail (TAIL_RECORDS_MAX)."""
+    integ = log.integrity
+    assert integ.bad_blocks == [] and integ.sequence_gaps == []
+    assert integ.lost_samples == 0 and integ.fifo_overflows == 0 and integ.sample_gaps == []
+    si = log.sample_index
+    assert si[0] == 0 and np.all(np.diff(si) == 1)
+    t0 = log.header.start_mcu_time_us / 1e6
+    assert 0.05 < t0 < start_max_s
+    expected = rate_hz * (end_s - t0)
+    assert expected - TAIL_RECORDS_MAX <= len(si) <= expected + 1
+
+
 def text_lines(res):
     data = Path(res.serial_path).read_bytes()
     out = []

@@ -16,7 +16,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from test_firmware_helpers import FW_SD_ELF, SDFAT_DIR, TAIL_RECORDS_MAX, read, run
+from test_firmware_helpers import FW_SD_ELF, SDFAT_DIR, assert_lossless_run, read, run
 
 RATE_HZ = 250
 # `start` at 0.05 s, then the file (mount, directory scan, the preallocation's FAT chain:
@@ -105,16 +105,8 @@ def test_one_fsck_clean_file_per_run_that_is_the_whole_log(sd_static):
 def test_sd_run_is_lossless_and_counts_every_sample(sd_static):
     res, _ = sd_static
     log = read(res)
-    integ = log.integrity
-    assert integ.bad_blocks == [] and integ.sequence_gaps == []
-    assert integ.lost_samples == 0 and integ.fifo_overflows == 0 and integ.sample_gaps == []
-    si = log.sample_index
-    assert si[0] == 0 and np.all(np.diff(si) == 1)
-    t0 = log.header.start_mcu_time_us / 1e6
-    assert 0.05 < t0 < SD_START_OFFSET_MAX_S
     # `stop` at 3.4 s flushes the open block: every sample up to it is in the file
-    expected = RATE_HZ * (3.4 - t0)
-    assert expected - TAIL_RECORDS_MAX <= len(si) <= expected + 1
+    assert_lossless_run(log, 3.4, RATE_HZ, SD_START_OFFSET_MAX_S)
     assert res.rig_report["sd"]["write_errors"] == 0
 
 
@@ -193,3 +185,27 @@ def test_power_cut_keeps_every_block_that_reached_the_card(tmp_path):
     assert 0 < integ.valid_blocks <= written
     ok, why = _verify(log)
     assert ok, why
+
+
+def test_after_a_power_cut_the_logger_starts_the_next_file_by_itself(tmp_path):
+    # battery operation: run 1 ends by a power cut; on the next power-up the firmware
+    # autostarts (autostart_s 5 s, default) into LOG00002.BIN with the reset cause in its
+    # header, and LOG00001.BIN still holds every block of run 1
+    res1, img = _sd_run(tmp_path, "before", "static", 2.5, [(0.05, "start")])
+    res2 = run(tmp_path, "after", "static", seconds=8.0, firmware=FW_SD_ELF, sd_image=str(img),
+               start="autostart")
+    assert _files(img) == ["LOG00001.BIN", "LOG00002.BIN"]
+    ok, out = _fsck_clean(img)
+    assert ok, out
+    first = _file(img, "LOG00001.BIN", tmp_path / "1.bin")
+    second = _file(img, "LOG00002.BIN", tmp_path / "2.bin")
+    assert first.header.run_number == 1 and second.header.run_number == 2
+    assert second.header.reset_cause_names == ["power-on"]
+    t0 = second.header.start_mcu_time_us / 1e6
+    assert 5.0 <= t0 < 5.0 + SD_START_OFFSET_MAX_S             # autostart after 5 s
+    for log in (first, second):
+        assert log.integrity.lost_samples == 0 and log.integrity.sample_gaps == []
+        assert log.integrity.bad_blocks == []
+        ok, why = _verify(log)
+        assert ok, why
+    assert len(first.records) > 250 and len(second.records) > 500

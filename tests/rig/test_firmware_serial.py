@@ -4,7 +4,7 @@ sample count, raw records against the rig's ground truth, fused angles against t
 import numpy as np
 import pytest
 
-from test_firmware_helpers import (START_OFFSET_MAX_S, TAIL_RECORDS_MAX, read, realtime_or_xfail, run,
+from test_firmware_helpers import (START_OFFSET_MAX_S, assert_lossless_run, read, realtime_or_xfail, run,
                             text_lines)
 
 RATE_HZ = 250
@@ -38,17 +38,8 @@ def test_header_describes_the_run(static_run):
 def test_static_run_is_lossless_and_counts_every_sample(static_run):
     log = read(static_run)
     realtime_or_xfail(static_run)
-    integ = log.integrity
-    assert integ.bad_blocks == [] and integ.sequence_gaps == []
-    assert integ.lost_samples == 0 and integ.fifo_overflows == 0
-    assert integ.sample_gaps == []
-    si = log.sample_index
-    assert si[0] == 0 and np.all(np.diff(si) == 1)
     # sample count = rate x logged duration (start offset and held-back tail documented)
-    t0 = log.header.start_mcu_time_us / 1e6
-    assert 0.05 < t0 < START_OFFSET_MAX_S
-    expected = RATE_HZ * (4.0 - t0)
-    assert expected - TAIL_RECORDS_MAX <= len(si) <= expected + 1
+    assert_lossless_run(log, 4.0, RATE_HZ, START_OFFSET_MAX_S)
     # the rig's MPU produced exactly these samples (sensor clock pacing)
     assert static_run.rig_report["mpu"]["measured_rate_hz"] == pytest.approx(RATE_HZ, rel=1e-6)
 

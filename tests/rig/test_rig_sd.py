@@ -175,7 +175,8 @@ def test_sdfat_creates_file_on_fat32_image(tmp_path, rigin):
 
 # ---- the firmware's SD backend (storage_sdfat.cpp: SdSpiCard + sd_fat32) on the rig ----
 # tests/rig/sd_backend_check.cpp links the backend objects of `make firmware-sd` into a
-# small check firmware (the full SD image does not fit the flash yet): two runs of
+# small check firmware (the adapter apart from the firmware loop; the whole SD image is
+# tests/rig/test_firmware_sd.py): two runs of
 # open_next / streamed blocks / close, results as "SDB_* hex" lines.
 FW_BUILD = rt.ROOT / "build" / "firmware"
 SD_CHECK_SRC = Path(__file__).resolve().parent / "sd_backend_check.cpp"
