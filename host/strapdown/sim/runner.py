@@ -246,9 +246,11 @@ def make_sd_image(path: Path, size_mb: int = 2560, cluster_kib: int = 32) -> Pat
     return path
 
 
-def sd_image_data(path):
-    """(offset, bytes) of the regions of a sparse card image that hold data (SEEK_DATA /
-    SEEK_HOLE; the whole file where the file system cannot tell), 512-aligned."""
+def sd_image_data(path, chunk_bytes: int = 64 << 20):
+    """(offset, bytes) pieces of a (sparse) card image that hold data, 512-aligned, at
+    most `chunk_bytes` each. Holes are skipped with SEEK_DATA / SEEK_HOLE; where the file
+    system cannot tell, the whole file is read (in pieces)."""
+    import errno
     with open(path, "rb") as fh:
         fd = fh.fileno()
         size = os.fstat(fd).st_size
@@ -257,14 +259,19 @@ def sd_image_data(path):
             try:
                 start = os.lseek(fd, off, os.SEEK_DATA)
                 end = os.lseek(fd, start, os.SEEK_HOLE)
-            except OSError:                  # ENXIO: no data after off
-                return
-            except AttributeError:           # pragma: no cover - no SEEK_DATA here
+            except OSError as exc:
+                if exc.errno == errno.ENXIO:     # no data after off
+                    return
+                start, end = off, size
+            except AttributeError:               # pragma: no cover - no SEEK_DATA here
                 start, end = off, size
             start -= start % 512
             end = min(size, end + (-end) % 512)
             fh.seek(start)
-            yield start, fh.read(end - start)
+            while start < end:
+                n = min(chunk_bytes, end - start)
+                yield start, fh.read(n)
+                start += n
             off = end
 
 
