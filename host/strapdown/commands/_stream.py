@@ -38,10 +38,20 @@ class StreamParser:
         self.garbage_bytes = 0
 
     def _find_magic(self, start):
-        p1 = self.buf.find(MAGIC_HEADER, start)
-        p2 = self.buf.find(MAGIC_DATA, start)
-        c = [p for p in (p1, p2) if p >= 0]
-        return min(c) if c else -1
+        """First complete block magic at or after start, -1 if none. One search for the
+        common prefix "SDL": searching for each magic separately scanned the whole buffer
+        for the header magic at every block, quadratic in a stream fed at once (a 71.6-min
+        run's 55 MB took ~2 h; now ~1 s)."""
+        buf = self.buf
+        prefix = MAGIC_DATA[:3]
+        tails = (MAGIC_DATA[3], MAGIC_HEADER[3])
+        while True:
+            p = buf.find(prefix, start)
+            if p < 0 or p + 3 >= len(buf):
+                return -1
+            if buf[p + 3] in tails:
+                return p
+            start = p + 1
 
     def _text(self, chunk: bytes, events):
         """Bytes known to be outside blocks: complete lines become 'line' events (only
