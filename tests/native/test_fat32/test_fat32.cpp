@@ -110,25 +110,25 @@ struct Disk {
   Disk &operator=(const Disk &) = delete;
 };
 
-bool dev_read(void *ctx, uint32_t lba, uint8_t *buf) {
-  Disk *d = static_cast<Disk *>(ctx);
-  d->reads++;
+// One device call of `kind` (1 read, 2 write): counts it, injects the failure at call
+// fail_at, refuses sectors beyond the image.
+static bool dev_admit(Disk *d, uint32_t lba, int kind) {
+  (kind == 1 ? d->reads : d->writes)++;
   if (d->calls++ == d->fail_at) {
-    d->failed = 1;
+    d->failed = kind;
     return false;
   }
-  if ((uint64_t)lba * 512 + 512 > d->size) return false;
-  return d->get((uint64_t)lba * 512, buf, 512);
+  return (uint64_t)lba * 512 + 512 <= d->size;
+}
+
+bool dev_read(void *ctx, uint32_t lba, uint8_t *buf) {
+  Disk *d = static_cast<Disk *>(ctx);
+  return dev_admit(d, lba, 1) && d->get((uint64_t)lba * 512, buf, 512);
 }
 
 bool dev_write(void *ctx, uint32_t lba, const uint8_t *buf) {
   Disk *d = static_cast<Disk *>(ctx);
-  d->writes++;
-  if (d->calls++ == d->fail_at) {
-    d->failed = 2;
-    return false;
-  }
-  if ((uint64_t)lba * 512 + 512 > d->size) return false;
+  if (!dev_admit(d, lba, 2)) return false;
   if (d->journal_on) d->journal.emplace_back(lba, d->sector(lba));
   return d->put((uint64_t)lba * 512, buf, 512);
 }
