@@ -9,7 +9,6 @@ crash, no watchdog reset) and keeps streaming on serial.
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
