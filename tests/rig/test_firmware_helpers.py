@@ -1,5 +1,6 @@
 """Shared helpers of the firmware rig tests (tests/rig/test_firmware_*.py; no tests here)."""
 import os
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +63,13 @@ def assert_lossless_run(log, end_s, rate_hz, start_max_s):
     assert 0.05 < t0 < start_max_s
     expected = rate_hz * (end_s - t0)
     assert expected - TAIL_RECORDS_MAX <= len(si) <= expected + 1
+
+
+def fsck_clean(img):
+    """fsck.fat -n exits 0 and reports nothing but its banner and the file count."""
+    r = subprocess.run(["fsck.fat", "-n", str(img)], capture_output=True, text=True)
+    lines = [ln for ln in r.stdout.splitlines() if not ln.startswith("fsck.fat ") and " files, " not in ln]
+    return r.returncode == 0 and not lines, r.stdout
 
 
 def text_lines(res):

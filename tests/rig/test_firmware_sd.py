@@ -16,7 +16,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from test_firmware_helpers import FW_SD_ELF, SDFAT_DIR, assert_lossless_run, read, run
+from test_firmware_helpers import FW_SD_ELF, SDFAT_DIR, assert_lossless_run, fsck_clean, read, run
 
 RATE_HZ = 250
 # `start` at 0.05 s, then the file (mount, directory scan, the preallocation's FAT chain:
@@ -54,11 +54,6 @@ def _files(img):
     return sorted(l.strip().lstrip(":/") for l in out.splitlines() if l.strip().upper().endswith(".BIN"))
 
 
-def _fsck_clean(img):
-    p = subprocess.run(["fsck.fat", "-n", str(img)], capture_output=True, text=True)
-    return p.returncode == 0, p.stdout + p.stderr
-
-
 def _file(img, name, dst):
     subprocess.run(["mcopy", "-o", "-i", str(img), f"::{name}", str(dst)], check=True, capture_output=True)
     import strapdown
@@ -88,7 +83,7 @@ def sd_paper_both(tmp_path_factory):
 def test_one_fsck_clean_file_per_run_that_is_the_whole_log(sd_static):
     res, img = sd_static
     assert _files(img) == ["LOG00001.BIN"]
-    ok, out = _fsck_clean(img)
+    ok, out = fsck_clean(img)
     assert ok, out
     log = read(res)
     h = log.header
@@ -152,7 +147,7 @@ def test_a_250ms_card_stall_loses_nothing(tmp_path):
     integ = log.integrity
     assert integ.lost_samples == 0 and integ.fifo_overflows == 0 and integ.sample_gaps == []
     assert integ.bad_blocks == [] and integ.sequence_gaps == []
-    ok, out = _fsck_clean(img)
+    ok, out = fsck_clean(img)
     assert ok, out
 
 
@@ -160,7 +155,7 @@ def test_each_run_gets_the_next_file(tmp_path):
     res, img = _sd_run(tmp_path, "runs", "static", 4.0,
                        [(0.05, "start"), (1.5, "stop"), (2.0, "start"), (3.4, "stop")])
     assert _files(img) == ["LOG00001.BIN", "LOG00002.BIN"]
-    ok, out = _fsck_clean(img)
+    ok, out = fsck_clean(img)
     assert ok, out
     for k, name in enumerate(("LOG00001.BIN", "LOG00002.BIN"), start=1):
         log = _file(img, name, tmp_path / name)
@@ -174,7 +169,7 @@ def test_power_cut_keeps_every_block_that_reached_the_card(tmp_path):
     # no `stop`: the rig ends mid-run, as a battery dying would. The directory entry
     # already holds the preallocated size; the blocks written are all readable.
     res, img = _sd_run(tmp_path, "cut", "static", 3.0, [(0.05, "start")])
-    ok, out = _fsck_clean(img)
+    ok, out = fsck_clean(img)
     assert ok, out
     log = read(res)
     integ = log.integrity
@@ -195,7 +190,7 @@ def test_after_a_power_cut_the_logger_starts_the_next_file_by_itself(tmp_path):
     res2 = run(tmp_path, "after", "static", seconds=8.0, firmware=FW_SD_ELF, sd_image=str(img),
                start="autostart")
     assert _files(img) == ["LOG00001.BIN", "LOG00002.BIN"]
-    ok, out = _fsck_clean(img)
+    ok, out = fsck_clean(img)
     assert ok, out
     first = _file(img, "LOG00001.BIN", tmp_path / "1.bin")
     second = _file(img, "LOG00002.BIN", tmp_path / "2.bin")

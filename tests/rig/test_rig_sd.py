@@ -10,6 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "rig"))
 import rigtools as rt  # noqa: E402
+from test_firmware_helpers import fsck_clean  # noqa: E402
 
 BLOCKS = (100, 200, 201, 202, 203)
 
@@ -227,12 +228,6 @@ def check_run(tmp_path, rigin, elf, img, *args, name="o", seconds=4):
         if p and p[0].startswith("SDB_"):
             res.setdefault(p[0], []).append([int(x, 16) for x in p[1:]])
     return run, res
-
-
-def fsck_clean(img):
-    r = subprocess.run(["fsck.fat", "-n", str(img)], capture_output=True, text=True)
-    lines = [ln for ln in r.stdout.splitlines() if not ln.startswith("fsck.fat ") and " files, " not in ln]
-    return r.returncode == 0 and not lines, r.stdout
 
 
 def mcopy_out(img, name):
