@@ -57,11 +57,25 @@ void json_str(FILE *f, const char *s)
 
 /* simavr's raw sleep callback usleep()s to keep wall time in step with simulated
  * time; the rig runs as fast as it can, so a sleep just accounts the cycles. */
+/* Sleep is also binned per 100 ms of simulated time ("sleep_cycles_per_100ms" in the
+ * report): the CPU load of any window (1 - sleep / cycles) is then exact to the cycle,
+ * ISR entry and exit included, unlike the D6 pin, which the firmware raises a few
+ * instructions into each handler. */
+#define SLEEP_BIN_CYCLES (RIG_F_CPU_HZ / 10u)
+static uint32_t *sleep_bins;
+static size_t sleep_n_bins;
 static void rig_sleep(avr_t *avr, avr_cycle_count_t how_long)
 {
-    (void)avr;
-    sleep_cycles += how_long + 1;
+    uint64_t c = avr->cycle, left = (uint64_t)how_long + 1;
+    sleep_cycles += left;
     sleep_calls++;
+    while (left && sleep_bins) {
+        size_t b = (size_t)(c / SLEEP_BIN_CYCLES);
+        if (b >= sleep_n_bins) break;
+        uint64_t room = (uint64_t)(b + 1) * SLEEP_BIN_CYCLES - c, n = left < room ? left : room;
+        sleep_bins[b] += (uint32_t)n;
+        c += n; left -= n;
+    }
 }
 
 /* ---- timer registry (see rig.h) ---- */
@@ -203,6 +217,28 @@ static void usage(FILE *f)
         "see rig/README.md\n");
 }
 
+/* Development aid: RIG_PROFILE=FILE samples the program counter every 61 cycles while the
+ * CPU runs (not while it sleeps), from RIG_PROFILE_FROM_S simulated seconds on, and writes
+ * "byte_address count" lines to FILE at the end (rig/profile.py maps them to
+ * functions). Off by default: no timer is registered. */
+static struct { uint32_t *hist; uint64_t from; } prof;
+#define PROF_PERIOD 61
+static avr_cycle_count_t prof_tick(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)param;
+    if (avr->cycle >= prof.from && avr->state == cpu_Running && avr->pc < 0x8000)
+        prof.hist[avr->pc >> 1]++;
+    return when + PROF_PERIOD;
+}
+static void prof_write(const char *path)
+{
+    FILE *f = fopen(path, "w");
+    if (!f) return;
+    for (uint32_t i = 0; i < 0x4000; i++)
+        if (prof.hist[i]) fprintf(f, "%u %u\n", (unsigned)(i << 1), (unsigned)prof.hist[i]);
+    fclose(f);
+}
+
 int main(int argc, char **argv)
 {
     const char *fw_path = NULL, *in_path = NULL, *out_dir = NULL, *sd_path = NULL,
@@ -336,6 +372,8 @@ int main(int argc, char **argv)
     if (faults_apply(&R, err, sizeof err)) die(err);
 
     uint64_t end_cycle = (uint64_t)llround(seconds * RIG_F_CPU_HZ);
+    sleep_n_bins = (size_t)(end_cycle / SLEEP_BIN_CYCLES) + 1;
+    sleep_bins = calloc(sleep_n_bins, sizeof *sleep_bins);
     uint64_t cut = faults_power_cut_cycle();
     int power_cut = cut < end_cycle;
     if (power_cut) end_cycle = cut;
@@ -346,6 +384,13 @@ int main(int argc, char **argv)
     uint64_t next_progress = RIG_F_CPU_HZ;
     int state = cpu_Running;
     avr_t *avr = R.avr;
+    const char *prof_path = getenv("RIG_PROFILE");
+    if (prof_path) {
+        prof.hist = calloc(0x4000, sizeof *prof.hist);
+        const char *from = getenv("RIG_PROFILE_FROM_S");
+        prof.from = (uint64_t)llround((from ? atof(from) : 0.0) * RIG_F_CPU_HZ);
+        if (prof.hist) avr_cycle_timer_register(avr, PROF_PERIOD, prof_tick, NULL);
+    }
     while (avr->cycle < end_cycle) {
         state = avr_run(avr);
         if (state == cpu_Done || state == cpu_Crashed) break;
@@ -359,6 +404,7 @@ int main(int argc, char **argv)
     double wall = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
     double cpu = (double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec);
     uint64_t run_cycles = avr->cycle;
+    if (prof.hist) prof_write(prof_path);
     if (power_cut && run_cycles >= cut) faults_note_applied("power-cut", NULL);
 
     /* stack high-water: free RAM painted 0xA5 from _end / __bss_end upwards at boot */
@@ -414,6 +460,11 @@ int main(int argc, char **argv)
                    "  \"stack_paint_found\": %s,\n", paint_base, ramend, untouched, untouched ? "true" : "false");
     else
         fprintf(f, "  \"stack_free_min_bytes\": null,\n  \"stack_paint_found\": false,\n");
+    fprintf(f, "  \"sleep_bin_cycles\": %u,\n  \"sleep_cycles_per_100ms\": [", (unsigned)SLEEP_BIN_CYCLES);
+    size_t used_bins = (size_t)((run_cycles + SLEEP_BIN_CYCLES - 1) / SLEEP_BIN_CYCLES);
+    for (size_t i = 0; sleep_bins && i < used_bins && i < sleep_n_bins; i++)
+        fprintf(f, "%s%u", i ? ", " : "", (unsigned)sleep_bins[i]);
+    fprintf(f, "],\n");
     fprintf(f, "  \"stages\": ");  pins_report(f, run_cycles);
     fprintf(f, ",\n  \"i2c\": ");  i2c_report(f);
     fprintf(f, ",\n  \"mpu\": ");  mpu6050_report(f);

@@ -27,6 +27,16 @@
 #define LED_ON()   MARK_ON(SD_PIN_LED)
 #define LED_OFF()  MARK_OFF(SD_PIN_LED)
 
+// Wake-up flag of the main loop's idle sleep: bit 0 of GPIOR0 (bit-addressable I/O, so
+// setting it is one SBI that changes no register or flag). Set by every interrupt after
+// which the loop has work: data ready (INT0), a received byte, the housekeeping tick, the
+// end of a block on the UART. Other interrupts (each UART byte, the TWI) send the CPU
+// straight back to sleep after a 2-instruction check.
+#define SD_WAKE_BIT 0
+#define WAKE_SET()   (GPIOR0 |= (uint8_t)(1u << SD_WAKE_BIT))
+#define WAKE_CLEAR() (GPIOR0 &= (uint8_t)~(1u << SD_WAKE_BIT))
+#define WAKE_PENDING() ((GPIOR0 & (1u << SD_WAKE_BIT)) != 0)
+
 // Interrupt handlers count as busy time: raise D6 on entry, restore its state on exit.
 #define ISR_BUSY_ENTER() uint8_t busy_was_ = PORTD & (uint8_t)(1u << SD_PIN_MARK_BUSY); BUSY_ON()
 #define ISR_BUSY_EXIT()  do { if (!busy_was_) BUSY_OFF(); } while (0)

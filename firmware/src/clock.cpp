@@ -24,7 +24,6 @@
 namespace clock {
 volatile uint16_t g_overflows = SD_CLOCK_START_OVERFLOWS;
 }
-static volatile uint8_t g_tick;
 
 ISR(TIMER1_OVF_vect) {
   ISR_BUSY_ENTER();
@@ -33,11 +32,11 @@ ISR(TIMER1_OVF_vect) {
 }
 
 // Housekeeping tick every 4096 ticks (16.4 ms): only wakes the loop from idle sleep so
-// LED codes, retries and timeouts advance while no sample arrives.
+// LED codes, retries, timeouts and SD polling advance while no sample arrives.
 ISR(TIMER1_COMPA_vect) {
   ISR_BUSY_ENTER();
   OCR1A += 4096u;
-  g_tick = 1;
+  WAKE_SET();
   ISR_BUSY_EXIT();
 }
 
@@ -54,12 +53,6 @@ void begin() {
 #endif
   TIFR1 = (uint8_t)((1u << TOV1) | (1u << OCF1A));
   TIMSK1 = (uint8_t)((1u << TOIE1) | (1u << OCIE1A));
-}
-
-bool take_tick() {
-  if (!g_tick) return false;
-  g_tick = 0;
-  return true;
 }
 
 uint32_t micros() {

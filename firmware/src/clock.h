@@ -10,9 +10,9 @@
 
 namespace clock {
 extern volatile uint16_t g_overflows;   // Timer1 overflows (clock.cpp)
-void begin();            // Timer1 normal mode, clk/64; overflow + housekeeping tick interrupts
+void begin();            // Timer1 normal mode, clk/64; overflow + housekeeping tick (16.4 ms,
+                         // wakes the loop: board.h WAKE_SET) interrupts
 uint32_t micros();
-bool take_tick();        // true once per 16.4 ms housekeeping tick (then cleared)
 // micros() for interrupt handlers (interrupts already off): inline, so the handler does
 // not have to save every call-clobbered register.
 __attribute__((always_inline)) static inline uint32_t micros_in_isr() {

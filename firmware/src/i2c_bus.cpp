@@ -1,19 +1,26 @@
-// i2c_bus: see i2c_bus.h. A polled TWI master (ATmega328P datasheet §22.6-22.7, status codes
+// i2c_bus: see i2c_bus.h. A TWI master (ATmega328P datasheet §22.6-22.7, status codes
 // Tables 22-2/22-3). Deviation from "Wire + setWireTimeout" (docs/firmware.md "I2C"): the
 // Wire library (TwoWire + twi.c, ~2 KB flash, 160 B RAM) does not fit next to the core on
 // the UNO; this driver keeps what was asked of it: 400 kHz, a timeout on every wait of
-// every transfer, and bus recovery when a slave holds SDA low. Like Wire, it blocks.
+// every transfer, and bus recovery when a slave holds SDA low. Like Wire, a transfer
+// blocks its caller, but the CPU sleeps (idle mode) while each byte is on the bus: the TWI
+// interrupt wakes it when TWINT sets, Timer1 compare B when the wait times out.
 #include "i2c_bus.h"
+#include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/sleep.h>
 #include <util/delay.h>
 #include <util/twi.h>
+#include "board.h"
 
 namespace i2c {
 stats_t stats;
 
-// One byte at 400 kHz is 22.5 us (360 cycles); a wait loop pass is ~6 cycles: 1000 passes
-// (~0.4 ms) means the bus is stuck, not slow.
-static const uint16_t kWaitPasses = 1000;
+// One byte at 400 kHz is 22.5 us (360 cycles): no TWINT within 100 Timer1 ticks (400 us,
+// clock.h: 4 us per tick) means the bus is stuck, not slow.
+static const uint16_t kTimeoutTicks = 100;
+// The STOP bit clears within one SCL period; a poll pass is ~6 cycles.
+static const uint16_t kStopPasses = 1000;
 
 // A4 = PC4 = SDA, A5 = PC5 = SCL (datasheet §1.1.3).
 #define SDA_BIT 4
@@ -26,18 +33,71 @@ static void setup_twi() {
   TWCR = (uint8_t)(1u << TWEN);
 }
 
-void begin() { setup_twi(); }
+void begin() {
+  setup_twi();
+  set_sleep_mode(SLEEP_MODE_IDLE);           // the only sleep mode the firmware uses
+  TIMSK1 |= (uint8_t)(1u << OCIE1B);         // after clock::begin(): the timeout wake-up
+}
 
-// Waits for TWINT; returns the status code, or 0 on timeout.
-static uint8_t wait_int() {
-  for (uint16_t i = 0; i < kWaitPasses; i++)
-    if (TWCR & (1u << TWINT)) return (uint8_t)(TWSR & 0xF8u);
-  return 0;
+// TWINT set: only wakes go(). TWIE off (TWINT stays set: it is cleared by writing a one;
+// datasheet §22.9.2), or the level-triggered TWI interrupt would re-enter at once. It runs
+// once per byte on the bus, so it is written by hand (no instruction here changes SREG):
+// ~20 cycles instead of ~40. D6 (busy) is raised for its duration when it was low.
+ISR(TWI_vect, ISR_NAKED) {
+  asm volatile(
+      "sbic %[portd], %[busy]\n\t"
+      "rjmp 1f\n\t"
+      "sbi %[portd], %[busy]\n\t"
+      "push r24\n\t"
+      "ldi r24, %[twen]\n\t"
+      "sts %[twcr], r24\n\t"
+      "pop r24\n\t"
+      "cbi %[portd], %[busy]\n\t"
+      "reti\n\t"
+      "1:\n\t"
+      "push r24\n\t"
+      "ldi r24, %[twen]\n\t"
+      "sts %[twcr], r24\n\t"
+      "pop r24\n\t"
+      "reti\n\t" ::[portd] "I"(_SFR_IO_ADDR(PORTD)),
+      [busy] "I"(SD_PIN_MARK_BUSY), [twen] "n"(1 << TWEN), [twcr] "n"(_SFR_MEM_ADDR(TWCR)));
+}
+
+// Wakes go() when a wait times out (OCIE1B stays on: between transfers it fires once per
+// Timer1 period, 262 ms, and costs a RETI).
+EMPTY_INTERRUPT(TIMER1_COMPB_vect);
+
+// Starts one TWI step (control bits `ctl` | TWINT | TWEN | TWIE) and sleeps until TWINT;
+// returns the status code, or 0 on timeout. The stage markers stay as they are; D6 (busy)
+// is low while the CPU sleeps. Timer1's 16-bit registers are only touched with interrupts
+// off (the INT0 handler reads TCNT1: shared TEMP register, datasheet §16.3).
+static uint8_t go(uint8_t ctl) {
+  cli();
+  const uint16_t t0 = TCNT1;
+  OCR1B = (uint16_t)(t0 + kTimeoutTicks);
+  TWCR = (uint8_t)(ctl | (1u << TWINT) | (1u << TWEN) | (1u << TWIE));
+  for (;;) {
+    if (TWCR & (1u << TWINT)) break;
+    if ((uint16_t)(TCNT1 - t0) >= kTimeoutTicks) {
+      TWCR = (uint8_t)(1u << TWEN);          // TWIE off
+      sei();
+      return 0;
+    }
+    BUSY_OFF();
+    sleep_enable();
+    sei();                                   // SEI + SLEEP: no wake-up is missed
+    sleep_cpu();
+    sleep_disable();
+    BUSY_ON();
+    cli();
+  }
+  sei();
+  return (uint8_t)(TWSR & 0xF8u);
 }
 
 static void stop() {
   TWCR = (uint8_t)((1u << TWINT) | (1u << TWEN) | (1u << TWSTO));
-  for (uint16_t i = 0; i < kWaitPasses && (TWCR & (1u << TWSTO)); i++) {
+  for (uint16_t i = 0; i < kStopPasses && (TWCR & (1u << TWSTO)); i++) {
   }
 }
 
@@ -53,18 +113,15 @@ static bool fail(uint8_t status) {
 }
 
 static uint8_t start(uint8_t sla) {
-  TWCR = (uint8_t)((1u << TWINT) | (1u << TWEN) | (1u << TWSTA));
-  uint8_t st = wait_int();
+  uint8_t st = go((uint8_t)(1u << TWSTA));
   if (st != TW_START && st != TW_REP_START) return st ? st : 0;
   TWDR = sla;
-  TWCR = (uint8_t)((1u << TWINT) | (1u << TWEN));
-  return wait_int();
+  return go(0);
 }
 
 static uint8_t send(uint8_t b) {
   TWDR = b;
-  TWCR = (uint8_t)((1u << TWINT) | (1u << TWEN));
-  return wait_int();
+  return go(0);
 }
 
 bool write_regs(uint8_t addr, uint8_t reg, const uint8_t *values, uint8_t n) {
@@ -87,8 +144,7 @@ bool read_regs(uint8_t addr, uint8_t reg, uint8_t *out, uint8_t n) {
   if (st != TW_MR_SLA_ACK) return fail(st);
   for (uint8_t i = 0; i < n; i++) {
     const bool last = (uint8_t)(i + 1u) == n;
-    TWCR = (uint8_t)((1u << TWINT) | (1u << TWEN) | (last ? 0u : (1u << TWEA)));
-    st = wait_int();
+    st = go(last ? 0u : (uint8_t)(1u << TWEA));
     if (st != (last ? TW_MR_DATA_NACK : TW_MR_DATA_ACK)) return fail(st);
     out[i] = TWDR;
   }

@@ -1,6 +1,7 @@
-// i2c_bus: every GY-87 transfer goes through here: a polled TWI master at 400 kHz with a
-// timeout on every wait and bus recovery when a slave holds SDA low (see i2c_bus.cpp for
-// why this is not the Wire library).
+// i2c_bus: every GY-87 transfer goes through here: a TWI master at 400 kHz (the CPU
+// sleeps while bytes are on the bus) with a timeout on every wait and bus recovery when a
+// slave holds SDA low (see i2c_bus.cpp for why this is not the Wire library). Call with
+// interrupts enabled: each wait sleeps until an interrupt.
 #ifndef SD_I2C_BUS_H
 #define SD_I2C_BUS_H
 #include <stdint.h>

@@ -105,6 +105,7 @@ ISR(INT0_vect) {
   ISR_BUSY_ENTER();
   g_drdy_us = clock::micros();
   g_drdy_count++;
+  WAKE_SET();
   ISR_BUSY_EXIT();
 }
 
@@ -726,14 +727,6 @@ static void setup() {
   g_r.stack_min = 0xFFFF;
 }
 
-// Why the loop should run now. Anything else that woke the CPU (a UART byte sent from
-// the block, a timer overflow) goes straight back to sleep: ~1 us instead of a loop pass.
-static bool work_pending() {
-  if (g_r.acquiring && (g_drdy_count != g_r.last_drdy_seen || !g_r.int_ok) && storage::ready()) return true;
-  if (uart::rx_available()) return true;
-  return clock::take_tick();                   // LED, retries, timeouts, SD polling
-}
-
 static void loop() {
   const uint32_t t0 = clock::micros();
   wdt_reset();
@@ -763,19 +756,22 @@ static void loop() {
     g_r.busy_us = 0;
     g_r.busy_window_start_us = t1;
   }
-  // wait for the next data-ready edge (or any interrupt: UART, timer0 tick) in idle sleep
-  set_sleep_mode(SLEEP_MODE_IDLE);
-  BUSY_OFF();
+  // Idle sleep until an interrupt that brings work (board.h WAKE_SET: data ready, a
+  // received byte, the 16.4 ms tick, a block sent); without data-ready edges the FIFO is
+  // polled (no sleep). D6 is low only across the SLEEP instruction itself, so the wake-up
+  // checks after the other interrupts (each UART byte) count as busy too.
   for (;;) {
     cli();
-    if (work_pending()) break;
+    if (WAKE_PENDING() || (g_r.acquiring && !g_r.int_ok)) break;
     sleep_enable();
+    BUSY_OFF();
     sei();                                     // SEI + SLEEP: no wake-up is missed
     sleep_cpu();
+    BUSY_ON();
     sleep_disable();
   }
+  WAKE_CLEAR();                                // before the pass: a later interrupt wakes the next
   sei();
-  BUSY_ON();
 }
 
 int main() {

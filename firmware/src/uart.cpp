@@ -6,30 +6,73 @@
 #include "board.h"
 
 namespace {
-const uint8_t *volatile tx_ptr;
-volatile uint16_t tx_left;
-volatile int16_t tx_char = -1;     // one text byte waiting for the UDRE interrupt
+// Transmit: the next byte's address lives in GPIOR1 (low) / GPIOR2 (high), which the
+// handler reads with IN/OUT (1 cycle each); tx_end is one past the last byte. A transfer
+// is in flight while UDRIE0 is set (the handler clears it after the last byte).
+const uint8_t *volatile tx_end;
+volatile uint8_t tx_text;          // the one text byte of put()
 const uint8_t kRxSize = 32;       // power of two
 volatile uint8_t rx_buf[kRxSize];
 volatile uint8_t rx_head, rx_tail;
 volatile uint8_t rx_skip;          // the ring overflowed: dropping up to the line's end
 }
 
+static void tx_begin(const uint8_t *p, const uint8_t *end) {
+  cli();
+  GPIOR1 = (uint8_t)(uint16_t)p;
+  GPIOR2 = (uint8_t)((uint16_t)p >> 8);
+  tx_end = end;
+  UCSR0B |= (uint8_t)(1u << UDRIE0);
+  sei();
+}
+
+static inline bool tx_busy() { return (UCSR0B & (1u << UDRIE0)) != 0; }
+
 // Everything leaves through the data-register-empty interrupt (simavr, like the part,
-// raises it as soon as UDRIE is set while UDR is free).
-ISR(USART_UDRE_vect) {
-  ISR_BUSY_ENTER();
-  if (tx_left) {
-    const uint8_t *p = tx_ptr;
-    UDR0 = *p;
-    tx_ptr = p + 1;
-    tx_left = (uint16_t)(tx_left - 1u);
-  } else if (tx_char >= 0) {
-    UDR0 = (uint8_t)tx_char;
-    tx_char = -1;
-  }
-  if (!tx_left && tx_char < 0) UCSR0B &= (uint8_t)~(1u << UDRIE0);
-  ISR_BUSY_EXIT();
+// raises it as soon as UDRIE is set while UDR is free). It runs once per byte (~51 bytes
+// per sample at 250 Hz), so it is written by hand: ~52 cycles instead of the compiler's
+// ~90 (9 registers saved). D6 (busy) is raised for its duration like every handler
+// (ISR_BUSY_ENTER/EXIT in C; here the T flag of the saved SREG remembers to lower it).
+ISR(USART_UDRE_vect, ISR_NAKED) {
+  asm volatile(
+      "push r24\n\t"
+      "in r24, __SREG__\n\t"
+      "push r24\n\t"
+      "clt\n\t"
+      "sbis %[portd], %[busy]\n\t"
+      "set\n\t"                       // D6 was low: lower it again at the end
+      "sbi %[portd], %[busy]\n\t"
+      "push r30\n\t"
+      "push r31\n\t"
+      "in r30, %[plo]\n\t"
+      "in r31, %[phi]\n\t"
+      "ld r24, Z+\n\t"
+      "sts %[udr], r24\n\t"
+      "out %[plo], r30\n\t"
+      "out %[phi], r31\n\t"
+      "lds r24, %[end]\n\t"
+      "cp r30, r24\n\t"
+      "lds r24, %[end]+1\n\t"
+      "cpc r31, r24\n\t"
+      "brne 1f\n\t"
+      "lds r24, %[ucsrb]\n\t"         // the last byte: UDRIE0 off
+      "andi r24, %[no_udrie]\n\t"
+      "sts %[ucsrb], r24\n\t"
+      "sbi %[gpior0], %[wake]\n\t"     // storage is ready again: wake the loop
+      "1:\n\t"
+      "brtc 2f\n\t"
+      "cbi %[portd], %[busy]\n\t"
+      "2:\n\t"
+      "pop r31\n\t"
+      "pop r30\n\t"
+      "pop r24\n\t"
+      "out __SREG__, r24\n\t"
+      "pop r24\n\t"
+      "reti\n\t" ::[portd] "I"(_SFR_IO_ADDR(PORTD)),
+      [busy] "I"(SD_PIN_MARK_BUSY), [plo] "I"(_SFR_IO_ADDR(GPIOR1)), [phi] "I"(_SFR_IO_ADDR(GPIOR2)),
+      [udr] "n"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)),
+      [no_udrie] "n"(0xFF & ~(1 << UDRIE0)), [end] "i"(&tx_end),
+      [gpior0] "I"(_SFR_IO_ADDR(GPIOR0)), [wake] "I"(SD_WAKE_BIT));
 }
 
 // A full ring drops input. The damaged line (the one that lost bytes; lines whose ends were
@@ -39,6 +82,7 @@ ISR(USART_UDRE_vect) {
 // drained (a byte of a new line arriving before that merges that line into the damaged one).
 ISR(USART_RX_vect) {
   ISR_BUSY_ENTER();
+  WAKE_SET();
   uint8_t c = UDR0;
   if (c == uart::RX_LINE_DAMAGED) c = 1;   // a received NUL stays a bad character (sd_cmd)
   const bool eol = c == '\n' || c == '\r';
@@ -71,34 +115,25 @@ void begin(uint32_t baud) {
   UCSR0A = (uint8_t)(1u << U2X0);
   UCSR0C = (uint8_t)((1u << UCSZ01) | (1u << UCSZ00));
   UCSR0B = (uint8_t)((1u << RXEN0) | (1u << TXEN0) | (1u << RXCIE0));
-  tx_left = 0;
 }
 
 void send_block(const uint8_t *p, uint16_t n) {
-  while (tx_left || tx_char >= 0) {
-  }
+  flush();
   if (n == 0) return;
-  cli();
-  tx_ptr = p;
-  tx_left = n;
-  UCSR0B |= (uint8_t)(1u << UDRIE0);
-  sei();
+  tx_begin(p, p + n);
 }
 
-bool block_busy() { return tx_left != 0; }
+bool block_busy() { return tx_busy(); }
 
 void flush() {
-  while (tx_left || tx_char >= 0) {
+  while (tx_busy()) {
   }
 }
 
 void put(char c) {
-  while (tx_left || tx_char >= 0) {   // text only between blocks
-  }
-  cli();
-  tx_char = (uint8_t)c;
-  UCSR0B |= (uint8_t)(1u << UDRIE0);
-  sei();
+  flush();                          // text only between blocks
+  tx_text = (uint8_t)c;
+  tx_begin((const uint8_t *)&tx_text, (const uint8_t *)&tx_text + 1);
 }
 
 void print(const char *s) {

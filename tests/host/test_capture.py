@@ -279,7 +279,12 @@ def test_capture_port_never_comes_back_keeps_data(tmp_path):
     try:
         cap.wait_for("capture: reading")
         os.write(m, b"".join(blk[:4]) + blk[4][:100])
-        time.sleep(0.5)
+        # unplug only after the capture has taken the four whole blocks (a fixed pause
+        # lost them on a loaded machine: the pty's buffer goes with its close)
+        t0 = time.monotonic()
+        while (not os.path.exists(out) or os.path.getsize(out) < 4 * len(blk[0])) and time.monotonic() - t0 < 20:
+            time.sleep(0.05)
+        time.sleep(0.2)                                        # the torn tail read too, normally
         os.close(m)
         os.close(s)
         os.remove(link)                                        # unplugged for good

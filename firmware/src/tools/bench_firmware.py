@@ -62,6 +62,39 @@ def high_cycles(rec, pin, t0_s, t1_s):
     return high_fraction(rec, pin, t0_s, t1_s) * (t1_s - t0_s) * F_CPU
 
 
+def high_and_busy_cycles(rec, pin, t0_s, t1_s, busy_pin=6):
+    """Cycles in [t0, t1] with both `pin` (a stage marker) and D6 (busy) high: the CPU
+    cycles of the stage, without the time the CPU slept inside it (I2C waits)."""
+    c0, c1 = int(t0_s * F_CPU), int(t1_s * F_CPU)
+    r = rec[(rec["pin"] == pin) | (rec["pin"] == busy_pin)]
+    level = {pin: 0, busy_pin: 0}
+    last, both = c0, 0
+    for c, p, lvl in zip(r["c"], r["pin"], r["lvl"]):
+        c = int(c)
+        if c >= c1:
+            break
+        if c > c0:
+            if level[pin] and level[busy_pin]:
+                both += c - max(last, c0)
+            last = c
+        level[int(p)] = int(lvl)
+    if level[pin] and level[busy_pin]:
+        both += c1 - max(last, c0)
+    return both
+
+
+# After each start the Kalman filter's covariance recursion runs every sample until the
+# gain has converged (~7 s at 250 Hz, docs/filters.md section 7): a transient, reported
+# apart from the steady state that a long field run spends its time in.
+KF_TRANSIENT_S = 8.0
+
+
+def awake_fraction(report, t0_s, t1_s):
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "..", "host"))
+    from strapdown.sim.runner import cpu_load
+    return cpu_load(report, t0_s, t1_s)
+
+
 def run_rig(root, elf, out_dir, scenario, seconds, uart_lines=None, **opts):
     sys.path.insert(0, os.path.join(root, "host"))
     import strapdown
@@ -107,15 +140,18 @@ def sd_bench(root, sd_elf, tmp, seconds=20.0):
     res, log = sd_run(root, sd_elf, os.path.join(tmp, "sd250"), "paper", seconds,
                       ["@0.05 start", "@%g stop" % (seconds - 0.6)])
     rec = pins(os.path.join(res.out_dir, "pins.bin"))
-    t0 = log.header.start_mcu_time_us / 1e6 + 0.5
+    t_start = log.header.start_mcu_time_us / 1e6
     t1 = seconds - 0.7
-    out.update(sd_cpu_load_250hz=round(high_fraction(rec, 6, t0, t1), 4),
+    t0 = t_start + 0.5
+    out.update(sd_cpu_load_250hz=round(awake_fraction(res.rig_report, t_start + KF_TRANSIENT_S, t1), 4),
+               sd_cpu_load_250hz_kf_transient=round(awake_fraction(res.rig_report, t0, t_start + 7.0), 4),
                sd_stack_free_min_bytes=res.rig_report.get("stack_free_min_bytes"),
                sd_lost_samples_250hz=int(log.integrity.lost_samples),
                sd_fw_cycles_per_sample_storage=round(high_cycles(rec, 5, t0, t1) / (250 * (t1 - t0))))
-    print("SD image %d B flash, %d B RAM: 250 Hz to the card, CPU load %.1f %%, stack never touched %s B, "
-          "lost %d" % (flash, ram, 100 * out["sd_cpu_load_250hz"], out["sd_stack_free_min_bytes"],
-                       out["sd_lost_samples_250hz"]))
+    print("SD image %d B flash, %d B RAM: 250 Hz to the card, CPU load %.1f %% (KF transient %.1f %%), "
+          "stack never touched %s B, lost %d" % (
+              flash, ram, 100 * out["sd_cpu_load_250hz"], 100 * out["sd_cpu_load_250hz_kf_transient"],
+              out["sd_stack_free_min_bytes"], out["sd_lost_samples_250hz"]))
 
     def clean(ms):
         r, lg = sd_run(root, sd_elf, os.path.join(tmp, "sdstall"), "static", 4.0,
@@ -171,26 +207,37 @@ def main():
     res, log = run_rig(root, elf, os.path.join(tmp, "r250"), "paper", args.seconds)
     rep = res.rig_report
     rec = pins(os.path.join(res.out_dir, "pins.bin"))
-    t0 = log.header.start_mcu_time_us / 1e6 + 0.5          # steady state: skip boot and start
+    t_start = log.header.start_mcu_time_us / 1e6
+    t0 = t_start + KF_TRANSIENT_S                          # steady state: after the KF transient
     t1 = args.seconds
     n_samples = 250 * (t1 - t0)
-    load = high_fraction(rec, 6, t0, t1)
-    stages = {name: high_cycles(rec, pin, t0, t1) / n_samples
-              for name, pin in (("acquire", 3), ("fusion", 4), ("storage", 5), ("busy", 6))}
+    load = awake_fraction(rep, t0, t1)
+    load_transient = awake_fraction(rep, t_start + 0.5, t_start + 7.0)
+    wall = {name: high_cycles(rec, pin, t0, t1) / n_samples
+            for name, pin in (("acquire", 3), ("fusion", 4), ("storage", 5))}
+    cpu = {name: high_and_busy_cycles(rec, pin, t0, t1) / n_samples
+           for name, pin in (("acquire", 3), ("fusion", 4), ("storage", 5))}
+    cpu["loop"] = load * F_CPU / 250
     res_all.update(
         cpu_load_250hz=round(load, 4),
+        cpu_load_250hz_kf_transient=round(load_transient, 4),
+        cpu_load_250hz_d6_pin=round(high_fraction(rec, 6, t0, t1), 4),
         stack_free_min_bytes=rep.get("stack_free_min_bytes"),
-        fw_cycles_per_sample_acquire=round(stages["acquire"]),
-        fw_cycles_per_sample_fusion=round(stages["fusion"]),
-        fw_cycles_per_sample_storage=round(stages["storage"]),
-        fw_cycles_per_sample_total=round(stages["busy"]),
+        fw_cycles_per_sample_acquire=round(cpu["acquire"]),
+        fw_cycles_per_sample_acquire_wall=round(wall["acquire"]),
+        fw_cycles_per_sample_fusion=round(cpu["fusion"]),
+        fw_cycles_per_sample_storage=round(cpu["storage"]),
+        fw_cycles_per_sample_total=round(cpu["loop"]),
         fw_lost_samples_250hz=int(log.integrity.lost_samples),
         fw_bench_seconds=args.seconds,
     )
-    print("250 Hz, %.0f s simulated: CPU load %.1f %%, stack never touched %s B, lost %d"
-          % (args.seconds, 100 * load, rep.get("stack_free_min_bytes"), log.integrity.lost_samples))
-    print("cycles per sample: acquire %d, fusion %d, storage %d, whole loop %d (budget at 25 %%: %d)"
-          % (stages["acquire"], stages["fusion"], stages["storage"], stages["busy"], 0.25 * F_CPU / 250))
+    print("250 Hz, %.0f s simulated: CPU load %.1f %% after the KF transient (%.1f %% during its first 7 s), "
+          "stack never touched %s B, lost %d"
+          % (args.seconds, 100 * load, 100 * load_transient, rep.get("stack_free_min_bytes"),
+             log.integrity.lost_samples))
+    print("CPU cycles per sample (steady state): acquire %d (wall %d: the CPU sleeps while bytes are on "
+          "the I2C bus), fusion %d, storage %d, whole loop incl. interrupts %d (budget at 25 %%: %d)"
+          % (cpu["acquire"], wall["acquire"], cpu["fusion"], cpu["storage"], cpu["loop"], 0.25 * F_CPU / 250))
 
     # -- highest lossless rate (rates dividing 1 kHz, serial at 1 Mbaud)
     best = 0

@@ -525,6 +525,24 @@ def _find(d, *keys, default=None):
 STAGES = (("acquire", "D3"), ("fusion", "D4"), ("storage", "D5"), ("busy", "D6"))
 
 
+def cpu_load(rig_report: dict, t0_s: float, t1_s: float) -> Optional[float]:
+    """CPU load of the firmware over [t0_s, t1_s] of simulated time: 1 - sleep / cycles
+    over the whole 100 ms bins inside the window, from the rig's sleep_cycles_per_100ms.
+    Exact to the cycle (interrupt entry and exit included, which the D6 pin misses by a
+    few instructions each). None when the report has no bins or the window no whole bin."""
+    bins = rig_report.get("sleep_cycles_per_100ms")
+    width = rig_report.get("sleep_bin_cycles")
+    f_cpu = rig_report.get("f_cpu_hz") or 16_000_000
+    if not bins or not width:
+        return None
+    per_s = f_cpu / float(width)
+    b0 = int(-(-t0_s * per_s // 1))                  # first whole bin
+    b1 = min(int(t1_s * per_s), len(bins))           # one past the last whole bin
+    if b1 <= b0:
+        return None
+    return 1.0 - float(sum(bins[b0:b1])) / ((b1 - b0) * width)
+
+
 def _stage_stats(rig_report: dict) -> dict:
     pins = _find(rig_report, "pins", "markers", "stages", default={}) or {}
     out = {}

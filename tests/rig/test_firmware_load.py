@@ -1,0 +1,71 @@
+"""CPU load of the serial image at 250 Hz on the virtual rig (docs/budgets.md). Cycle
+counts from simavr are deterministic, so the budgets here are exact regressions guards,
+not timings: the load is 1 - sleep / cycles from the rig's own sleep accounting."""
+import pytest
+
+from test_firmware_helpers import assert_lossless_run, read, run
+
+RATE_HZ = 250
+SECONDS = 11.0
+KF_TRANSIENT_S = 8.0          # the covariance recursion runs ~7 s after each start
+STEADY_LOAD_CEILING = 0.33    # measured 0.317 (make bench-firmware); the issue's goal is 0.25
+TRANSIENT_LOAD_CEILING = 0.49  # measured 0.469 over the first 7 s after the start
+
+
+@pytest.fixture(scope="module")
+def load_run(tmp_path_factory):
+    return run(tmp_path_factory.mktemp("fw"), "paper", "paper", seconds=SECONDS)
+
+
+def _window_loads(res):
+    from strapdown.sim.runner import cpu_load
+    t_start = read(res).header.start_mcu_time_us / 1e6
+    steady = cpu_load(res.rig_report, t_start + KF_TRANSIENT_S, SECONDS)
+    transient = cpu_load(res.rig_report, t_start + 0.5, t_start + 7.0)
+    return steady, transient
+
+
+def test_run_is_lossless_and_the_bus_clean(load_run):
+    assert_lossless_run(read(load_run), SECONDS, RATE_HZ, 0.3)
+    i2c = load_run.rig_report["i2c"]
+    assert i2c["starts_blocked_sda_low"] == 0 and i2c["arbitration_lost"] == 0
+
+
+def test_steady_state_load_within_its_ceiling(load_run):
+    steady, transient = _window_loads(load_run)
+    assert steady is not None and transient is not None
+    assert steady <= STEADY_LOAD_CEILING, steady
+    assert transient <= TRANSIENT_LOAD_CEILING, transient
+    assert transient > steady            # the KF covariance steps are real work
+
+
+def test_busy_pin_does_not_hide_running_time(load_run):
+    # D6 is low only across SLEEP (and a few instructions of each handler's entry and exit):
+    # over the whole run it must agree with the simulator's own count of awake cycles
+    rep = load_run.rig_report
+    awake = 1.0 - rep["sleep_fraction"]
+    assert abs(rep["cpu_load"] - awake) < 0.04, (rep["cpu_load"], awake)
+
+
+@pytest.mark.xfail(strict=True, reason="issue #4 budget not met: steady-state load 31.7 % > 25 % "
+                                        "(docs/budgets.md 'Why the CPU and rate goals are not met')")
+def test_issue_goal_of_25_percent(load_run):
+    steady, _ = _window_loads(load_run)
+    assert steady <= 0.25
+
+
+def test_profile_maps_running_cycles_to_functions(tmp_path, monkeypatch):
+    # the development profiler (rig/README.md "Profiling"): only running cycles are sampled
+    import subprocess
+    import sys
+    from test_firmware_helpers import FW_ELF, ROOT
+    prof = tmp_path / "prof.txt"
+    monkeypatch.setenv("RIG_PROFILE", str(prof))
+    monkeypatch.setenv("RIG_PROFILE_FROM_S", "0.5")
+    res = run(tmp_path, "prof", "static", seconds=1.5)
+    out = subprocess.run([sys.executable, str(ROOT / "rig" / "profile.py"), str(FW_ELF), str(prof)],
+                         capture_output=True, text=True, check=True).stdout
+    total = int(out.strip().splitlines()[-1].split()[0])
+    awake = 1.0 - res.rig_report["sleep_fraction"]         # of the whole 1.5 s
+    assert "sd_fusion_step" in out or "process_packet" in out
+    assert 0 < total <= awake * 1.5 * 16e6
