@@ -81,7 +81,7 @@ FW_CHECK_SIZE = set -e; sz=$$(avr-size -A $(1)); \
 # Every object depends on a stamp of the flags it was built with, so a changed flag (or
 # FW_EXTRA_DEFS, FW_QF_CORE, a make variable on the command line) rebuilds instead of
 # linking objects built with other options.
-FW_FLAGS_SIG = $(FW_CXXFLAGS) | $(FW_GLUE_OPT) | $(FW_QF_CORE) | $(FW_EXTRA_DEFS) | $(FW_SDFAT_CFG) | $(FW_LDFLAGS)
+FW_FLAGS_SIG = $(FW_CXXFLAGS) | $(FW_GLUE_OPT) | $(FW_QF_CORE) | $(FW_CRC_DEFS) | $(FW_EXTRA_DEFS) | $(FW_SDFAT_CFG) | $(FW_LDFLAGS)
 $(FW_OUT)/flags.txt: FORCE
 	@mkdir -p $(dir $@)
 	@echo '$(FW_FLAGS_SIG)' | cmp -s - $@ || echo '$(FW_FLAGS_SIG)' > $@
@@ -105,7 +105,10 @@ endef
 FW_QF_CORE  := -DSD_FUSION_QF=0
 # extra -D flags for test variants (e.g. the clock-wrap build of the reliability campaign)
 FW_EXTRA_DEFS ?=
-FW_SERIAL_DEFS := -DSD_BACKEND_SDFAT=0
+# The full 256-entry CRC table (sd_crc.h: 1 KB of flash, ~1.5k cycles per sample less) where
+# the flash allows: the serial image; the qf and SD images keep the 128-byte split tables.
+FW_CRC_DEFS := -DSD_CRC_TABLE256=1
+FW_SERIAL_DEFS := -DSD_BACKEND_SDFAT=0 $(FW_CRC_DEFS)
 # SdFat configuration (SdFatConfig.h): no dedicated-SPI paths (-318 B), our register-level
 # SPI master and CS pin functions instead of Arduino's SPI library and digitalWrite (~450 B).
 FW_SDFAT_CFG   := -DENABLE_DEDICATED_SPI=0 -DSPI_DRIVER_SELECT=3 -DSD_CHIP_SELECT_MODE=2
@@ -152,4 +155,4 @@ bench-firmware: $(FW_OUT)/strapdown.elf rig
 # without the SD backend (docs/budgets.md). Own output folder: build/firmware-qf/.
 FW_QF_OUT := $(BUILD)/firmware-qf
 firmware-qf:
-	@$(MAKE) --no-print-directory firmware FW_OUT=$(FW_QF_OUT) FW_QF_CORE=
+	@$(MAKE) --no-print-directory firmware FW_OUT=$(FW_QF_OUT) FW_QF_CORE= FW_CRC_DEFS=

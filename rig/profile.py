@@ -11,6 +11,7 @@ samples in the profiled window) to print cycles per sample.
 import argparse
 import bisect
 import collections
+import re
 import subprocess
 import sys
 
@@ -28,6 +29,20 @@ def functions(elf):
     return sorted(syms)
 
 
+def name_of(syms, starts, pc):
+    i = bisect.bisect_right(starts, pc) - 1
+    return syms[i][2] if i >= 0 and pc < syms[i][0] + max(syms[i][1], 2) else "?"
+
+
+def call_returns(elf):
+    """Addresses right after every call instruction (where a return address points)."""
+    out = subprocess.run(["avr-objdump", "-d", elf], capture_output=True, text=True, check=True).stdout
+    rets = set()
+    for m in re.finditer(r"^\s+([0-9a-f]+):\s+(?:[0-9a-f]{2} ){2,4}\s*(call|rcall|icall)\b", out, re.M):
+        rets.add(int(m.group(1), 16) + (4 if m.group(2) == "call" else 2))
+    return rets
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("elf")
@@ -37,9 +52,12 @@ def main(argv=None):
     a = ap.parse_args(argv)
     syms = functions(a.elf)
     starts = [s[0] for s in syms]
-    per_fn, total = collections.Counter(), 0
+    per_fn, total, deepest = collections.Counter(), 0, None
     with open(a.profile) as f:
         for line in f:
+            if line.startswith("#"):
+                deepest = line.strip()
+                continue
             pc, n = (int(x) for x in line.split())
             total += n
             i = bisect.bisect_right(starts, pc) - 1
@@ -51,6 +69,17 @@ def main(argv=None):
     for name, n in per_fn.most_common(a.top):
         print("%9.0f  %5.1f %%  %s" % (n * PERIOD_CYCLES / a.per, 100.0 * n / total, name))
     print("%9.0f  total cycles (running, not sleeping)" % (total * PERIOD_CYCLES / a.per))
+    if deepest:
+        # "# deepest sp S pc P above B..": the lowest stack pointer sampled and the bytes
+        # above it; return addresses found there (word addresses after a call) name the chain
+        parts = deepest.split()
+        sp, pc, above = int(parts[3], 16), int(parts[5], 16), [int(x, 16) for x in parts[7:]]
+        print("deepest stack sampled: SP 0x%04x in %s" % (sp, name_of(syms, starts, pc)))
+        rets = call_returns(a.elf)
+        for i in range(len(above) - 1):
+            ret = ((above[i] << 8) | above[i + 1]) * 2
+            if ret in rets:
+                print("  SP+%-3d return into %s" % (i + 1, name_of(syms, starts, ret)))
     return 0
 
 

@@ -217,17 +217,26 @@ static void usage(FILE *f)
         "see rig/README.md\n");
 }
 
-/* Development aid: RIG_PROFILE=FILE samples the program counter every 61 cycles while the
+/* Development aid: RIG_PROFILE=FILE samples the program counter (and notes the deepest
+ * stack pointer with the stack above it) every 61 cycles while the
  * CPU runs (not while it sleeps), from RIG_PROFILE_FROM_S simulated seconds on, and writes
  * "byte_address count" lines to FILE at the end (rig/profile.py maps them to
  * functions). Off by default: no timer is registered. */
 static struct { uint32_t *hist; uint64_t from; } prof;
 #define PROF_PERIOD 61
+static struct { uint16_t sp; uint32_t pc; uint8_t above[96]; } prof_deep = { 0xFFFF, 0, {0} };
 static avr_cycle_count_t prof_tick(avr_t *avr, avr_cycle_count_t when, void *param)
 {
     (void)param;
-    if (avr->cycle >= prof.from && avr->state == cpu_Running && avr->pc < 0x8000)
+    if (avr->cycle >= prof.from && avr->state == cpu_Running && avr->pc < 0x8000) {
         prof.hist[avr->pc >> 1]++;
+        uint16_t sp = (uint16_t)(avr->data[0x5D] | (avr->data[0x5E] << 8));
+        if (sp < prof_deep.sp) {             /* the deepest stack seen: PC and the bytes above */
+            prof_deep.sp = sp; prof_deep.pc = avr->pc;
+            for (int i = 0; i < 96; i++)
+                prof_deep.above[i] = sp + 1 + i <= avr->ramend ? avr->data[sp + 1 + i] : 0;
+        }
+    }
     return when + PROF_PERIOD;
 }
 static void prof_write(const char *path)
@@ -236,6 +245,9 @@ static void prof_write(const char *path)
     if (!f) return;
     for (uint32_t i = 0; i < 0x4000; i++)
         if (prof.hist[i]) fprintf(f, "%u %u\n", (unsigned)(i << 1), (unsigned)prof.hist[i]);
+    fprintf(f, "# deepest sp 0x%04x pc 0x%05x above", (unsigned)prof_deep.sp, (unsigned)prof_deep.pc);
+    for (int i = 0; i < 96; i++) fprintf(f, " %02x", prof_deep.above[i]);
+    fprintf(f, "\n");
     fclose(f);
 }
 

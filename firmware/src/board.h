@@ -37,9 +37,13 @@
 #define WAKE_CLEAR() (GPIOR0 &= (uint8_t)~(1u << SD_WAKE_BIT))
 #define WAKE_PENDING() ((GPIOR0 & (1u << SD_WAKE_BIT)) != 0)
 
-// Interrupt handlers count as busy time: raise D6 on entry, restore its state on exit.
-#define ISR_BUSY_ENTER() uint8_t busy_was_ = PORTD & (uint8_t)(1u << SD_PIN_MARK_BUSY); BUSY_ON()
-#define ISR_BUSY_EXIT()  do { if (!busy_was_) BUSY_OFF(); } while (0)
+// Interrupt handlers count as busy time: they raise D6 on entry and leave it high. A handler
+// either interrupts running code (D6 high already) or wakes the CPU from one of the two
+// idle waits (main loop, i2c go()), which lower D6 only right before SLEEP and raise it
+// again right after it: the CPU runs from the handler's entry to the next SLEEP, so D6 stays
+// high for exactly that time and no handler has to restore it.
+#define ISR_BUSY_ENTER() BUSY_ON()
+#define ISR_BUSY_EXIT()  do { } while (0)
 
 #define SD_FIRMWARE_VERSION "strapdown-0.1.0"
 

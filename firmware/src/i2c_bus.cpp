@@ -35,26 +35,21 @@ static void setup_twi() {
 
 void begin() {
   setup_twi();
-  set_sleep_mode(SLEEP_MODE_IDLE);           // the only sleep mode the firmware uses
+  // Idle is the only sleep mode the firmware uses, and SLEEP appears only in the two wait
+  // loops (here and the main loop's): the sleep-enable bit is set once and left set.
+  set_sleep_mode(SLEEP_MODE_IDLE);
+  sleep_enable();
   TIMSK1 |= (uint8_t)(1u << OCIE1B);         // after clock::begin(): the timeout wake-up
 }
 
 // TWINT set: only wakes go(). TWIE off (TWINT stays set: it is cleared by writing a one;
 // datasheet §22.9.2), or the level-triggered TWI interrupt would re-enter at once. It runs
 // once per byte on the bus, so it is written by hand (no instruction here changes SREG):
-// ~20 cycles instead of ~40. D6 (busy) is raised for its duration when it was low.
+// ~20 cycles (interrupt entry included) instead of ~45. D6 (busy) is raised like in every
+// handler (board.h).
 ISR(TWI_vect, ISR_NAKED) {
   asm volatile(
-      "sbic %[portd], %[busy]\n\t"
-      "rjmp 1f\n\t"
       "sbi %[portd], %[busy]\n\t"
-      "push r24\n\t"
-      "ldi r24, %[twen]\n\t"
-      "sts %[twcr], r24\n\t"
-      "pop r24\n\t"
-      "cbi %[portd], %[busy]\n\t"
-      "reti\n\t"
-      "1:\n\t"
       "push r24\n\t"
       "ldi r24, %[twen]\n\t"
       "sts %[twcr], r24\n\t"
@@ -76,20 +71,17 @@ static uint8_t go(uint8_t ctl) {
   const uint16_t t0 = TCNT1;
   OCR1B = (uint16_t)(t0 + kTimeoutTicks);
   TWCR = (uint8_t)(ctl | (1u << TWINT) | (1u << TWEN) | (1u << TWIE));
-  for (;;) {
-    if (TWCR & (1u << TWINT)) break;
-    if ((uint16_t)(TCNT1 - t0) >= kTimeoutTicks) {
+  while (!(TWCR & (1u << TWINT))) {         // (a byte takes 360 cycles: never set yet here)
+    BUSY_OFF();
+    sei();                                   // SEI + SLEEP: no wake-up is missed
+    sleep_cpu();
+    BUSY_ON();
+    cli();
+    if (!(TWCR & (1u << TWINT)) && (uint16_t)(TCNT1 - t0) >= kTimeoutTicks) {
       TWCR = (uint8_t)(1u << TWEN);          // TWIE off
       sei();
       return 0;
     }
-    BUSY_OFF();
-    sleep_enable();
-    sei();                                   // SEI + SLEEP: no wake-up is missed
-    sleep_cpu();
-    sleep_disable();
-    BUSY_ON();
-    cli();
   }
   sei();
   return (uint8_t)(TWSR & 0xF8u);

@@ -65,6 +65,10 @@ struct run_t {
   uint8_t cal;               // CAL_*
   uint8_t int_ok;            // data-ready edges seen
   uint8_t mag_due;
+  uint8_t temp_due;
+  uint8_t slow_ticks;        // samples since the slow sensors were last read
+  uint8_t slow_now;          // the next record gets the slow readings just taken
+  uint16_t slow_flags;       // their record flags
   uint8_t blk_open;          // g_block holds a begun data block
   uint8_t blk_status;        // SD_BLK_* collected while the current block fills
   uint16_t period_us;
@@ -101,11 +105,22 @@ static void say_P(const char *s) { uart::print_P(s); }
 static void cmd_put(void *, char c) { uart::put(c); }
 static void say_u32(uint32_t v) { sd_cmd_write_u32(&g_cmd, v); }
 
+// Samples are read and processed kAcqBatch at a time: one FIFO count read, one loop pass
+// and one wake-up per batch instead of per sample (docs/firmware.md "Acquisition"). At 250 Hz
+// that is 12 ms of latency, nothing compared with the FIFO's 340 ms; the records keep their
+// own sample indices and times. 3, not more: the slow sensors are read once per batch,
+// with its newest sample, and 83 batches a second still take every 75 Hz HMC5883L reading.
+static const uint8_t kAcqBatch = 3;
+static volatile uint8_t g_drdy_batch_left = kAcqBatch;
+
 ISR(INT0_vect) {
   ISR_BUSY_ENTER();
-  g_drdy_us = clock::micros();
+  g_drdy_us = clock::micros_in_isr();            // inline: the handler saves few registers
   g_drdy_count++;
-  WAKE_SET();
+  if (--g_drdy_batch_left == 0) {                // every kAcqBatch-th edge wakes the loop
+    g_drdy_batch_left = kAcqBatch;
+    WAKE_SET();
+  }
   ISR_BUSY_EXIT();
 }
 
@@ -291,6 +306,9 @@ static bool acq_start() {
   g_r.mag_spacing_us = mag::min_spacing_us(g_s.mag_kind);
   sd_acq_divider_init(&g_r.temp_div, SD_TEMP_RATE_HZ, g_s.mpu_cfg.rate_hz);
   g_r.mag_due = 1;
+  g_r.temp_due = 1;
+  g_r.slow_ticks = 0;
+  g_r.slow_now = 0;
   g_r.blk_status = 0;
   g_r.samples = 0;
   EIMSK &= (uint8_t)~(1u << INT0);
@@ -329,15 +347,18 @@ static void cal_feed(const sd_log_record_t &r) {
   }
 }
 
-// Reads the slow sensors that are due with this sample and fills the held fields.
-// Reads the slow sensors that are due with this sample into the held fields of r;
-// returns the record flags they set.
-static uint16_t slow_sensors(sd_log_record_t &r, uint32_t now_us) {
+// Reads the slow sensors that became due over the last `ticks` samples into the held
+// fields of r (once per batch, with its newest sample: their readings are taken now, so
+// they belong to the newest record); returns the flags of these readings.
+static uint16_t slow_sensors(sd_log_record_t &r, uint32_t now_us, uint8_t ticks) {
   uint16_t f = 0;
   r.raw.mag_fresh = 0;
+  for (; ticks; ticks--) {                     // dividers on the sample clock
+    if (sd_acq_divider_tick(&g_r.mag_div)) g_r.mag_due = 1;
+    if (sd_acq_divider_tick(&g_r.temp_div)) g_r.temp_due = 1;
+  }
   // magnetometer: due on its rate on the sample clock; the HMC needs its conversion time
   // between trigger and read (a FIFO backlog is processed faster than real time)
-  if (sd_acq_divider_tick(&g_r.mag_div)) g_r.mag_due = 1;
   if (g_s.mag_h.present && g_r.mag_due && (uint32_t)(now_us - g_r.last_mag_us) >= g_r.mag_spacing_us) {
     uint8_t ovf = 0;
     const mag::result_t res = mag::read(g_s.mag_kind, r.raw.mag_lsb, &ovf);
@@ -350,9 +371,11 @@ static uint16_t slow_sensors(sd_log_record_t &r, uint32_t now_us) {
     if (res != mag::READ_NOT_READY && sd_acq_health_result(&g_s.mag_h, res == mag::READ_OK, now_us))
       sensor_event(k_mag, false);
   }
-  if (!g_s.mag_h.present) f |= SD_REC_MAG_ERROR;
   // MPU temperature at SD_TEMP_RATE_HZ (held between reads)
-  if (sd_acq_divider_tick(&g_r.temp_div)) mpu::read_temp(&r.temp_lsb);
+  if (g_r.temp_due) {
+    mpu::read_temp(&r.temp_lsb);
+    g_r.temp_due = 0;
+  }
   // barometer: one non-blocking step of the conversion sequence
   const sd_acq_baro_action_t a = g_s.baro_h.present ? sd_acq_baro_poll(&g_r.baro, now_us) : SD_ACQ_BARO_NONE;
   if (a != SD_ACQ_BARO_NONE) {
@@ -376,15 +399,28 @@ static uint16_t slow_sensors(sd_log_record_t &r, uint32_t now_us) {
     sd_acq_baro_done(&g_r.baro, ok, now_us);
     if (sd_acq_health_result(&g_s.baro_h, ok, now_us)) sensor_event(k_baro, false);
   }
+  return f;
+}
+
+// Sensor state flags of every record (as of its processing).
+static uint16_t slow_state_flags() {
+  uint16_t f = 0;
+  if (!g_s.mag_h.present) f |= SD_REC_MAG_ERROR;
   if (g_s.baro_present == 2) f |= SD_REC_BARO_VALID;
   if (!g_s.baro_h.present) f |= SD_REC_BARO_ERROR;
   return f;
 }
 
+// The slow sensors' readings of a batch go to its newest record (acquire reads them just
+// before that record: slow_now); every other record holds the previous values.
 static void process_packet(const uint8_t *pkt, uint32_t index, uint32_t t_us, uint8_t after_gap) {
   sd_log_record_t &r = g_r.rec;
   mpu::unpack(pkt, r.raw.accel_lsb, r.raw.gyro_lsb);
-  uint16_t f = slow_sensors(r, clock::micros()) | sd_log_sample_flags(&r.raw, g_s.mag_kind);
+  uint16_t f = 0;
+  if (g_r.slow_now) f = g_r.slow_flags;
+  else r.raw.mag_fresh = 0;
+  g_r.slow_now = 0;
+  f |= slow_state_flags() | sd_log_sample_flags(&r.raw, g_s.mag_kind);
   if (r.raw.mag_fresh) f |= SD_REC_MAG_FRESH;
   if (after_gap) f |= SD_REC_AFTER_GAP;
   if (g_r.cal) f |= SD_REC_CALIBRATING;
@@ -417,9 +453,14 @@ static void acquire() {
   if (!storage::ready()) return;              // block buffer in flight: samples wait in the FIFO
   const uint32_t now = clock::micros();
   uint32_t drdy_us;
-  // without data-ready edges fall back to polling the FIFO once per sample period
+  // a batch of data-ready edges, or, without them, polling the FIFO once per sample
+  // period (the INT line dead) or per batch (edges missing: a stalled MPU is noticed)
   const uint32_t before = drdy_snapshot(&drdy_us);
-  if (before == g_r.last_drdy_seen && (uint32_t)(now - g_r.last_fifo_poll_us) < g_r.period_us) return;
+  const uint32_t since_poll_us = now - g_r.last_fifo_poll_us;
+  if (g_r.int_ok ? (uint32_t)(before - g_r.last_drdy_seen) < kAcqBatch &&
+                       since_poll_us < (uint32_t)kAcqBatch * g_r.period_us
+                 : since_poll_us < g_r.period_us)
+    return;
   g_r.last_fifo_poll_us = now;
   ACQ_ON();
   uint16_t bytes = 0;
@@ -460,6 +501,12 @@ static void acquire() {
         // sample time from the latest data-ready edge (sensor clock) and the nominal period
         const uint32_t t_us = newest_us - (uint32_t)(newest_index - index) * g_r.period_us;
         g_r.last_sample_us = t_us;
+        g_r.slow_ticks++;
+        if ((uint8_t)(i + 1u) == k && n == k) {          // the batch's last (newest) packet
+          g_r.slow_flags = slow_sensors(g_r.rec, clock::micros(), g_r.slow_ticks);
+          g_r.slow_ticks = 0;
+          g_r.slow_now = 1;
+        }
         process_packet(buf + i * SD_ACQ_PACKET_BYTES, index, t_us, after_gap);
         ACQ_ON();
         after_gap = 0;
@@ -760,16 +807,19 @@ static void loop() {
   // received byte, the 16.4 ms tick, a block sent); without data-ready edges the FIFO is
   // polled (no sleep). D6 is low only across the SLEEP instruction itself, so the wake-up
   // checks after the other interrupts (each UART byte) count as busy too.
-  for (;;) {
-    cli();
-    if (WAKE_PENDING() || (g_r.acquiring && !g_r.int_ok)) break;
-    sleep_enable();
-    BUSY_OFF();
-    sei();                                     // SEI + SLEEP: no wake-up is missed
-    sleep_cpu();
-    BUSY_ON();
-    sleep_disable();
+  // This check runs after every UART byte (51 per sample): kept to a few instructions,
+  // with the sleep-enable bit set once at boot (i2c::begin).
+  if (!(g_r.acquiring && !g_r.int_ok)) {
+    for (;;) {
+      cli();
+      if (WAKE_PENDING()) break;
+      BUSY_OFF();
+      sei();                                   // SEI + SLEEP: no wake-up is missed
+      sleep_cpu();
+      BUSY_ON();
+    }
   }
+  cli();
   WAKE_CLEAR();                                // before the pass: a later interrupt wakes the next
   sei();
 }

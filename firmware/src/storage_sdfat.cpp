@@ -59,13 +59,34 @@ class SpiMaster : public SdSpiBaseClass {
   // SPE cleared SPIF never sets and xfer() would spin until the watchdog.
   void deactivate() override {}
   uint8_t receive() override { return xfer(0xFF); }
+  // Block transfers keep the shift register busy: the next byte is fetched while the
+  // current one shifts (16 cycles at 8 MHz), so a 512-byte block costs ~18 cycles a byte
+  // instead of ~45 for a call per byte. SPIF is cleared by the SPSR read that saw it set
+  // followed by the SPDR access (datasheet §19.5.2).
   uint8_t receive(uint8_t *buf, size_t n) override {
-    for (size_t i = 0; i < n; i++) buf[i] = xfer(0xFF);
+    if (n == 0) return 0;
+    SPDR = 0xFF;
+    for (size_t i = 1; i < n; i++) {
+      wait_spif();
+      const uint8_t b = SPDR;
+      SPDR = 0xFF;
+      buf[i - 1] = b;
+    }
+    wait_spif();
+    buf[n - 1] = SPDR;
     return 0;
   }
   void send(uint8_t b) override { xfer(b); }
   void send(const uint8_t *buf, size_t n) override {
-    for (size_t i = 0; i < n; i++) xfer(buf[i]);
+    if (n == 0) return;
+    SPDR = buf[0];
+    for (size_t i = 1; i < n; i++) {
+      const uint8_t b = buf[i];
+      wait_spif();
+      SPDR = b;
+    }
+    wait_spif();
+    (void)SPDR;
   }
   // SdSpiCard asks for <= 400 kHz while the card initialises, then for SD_SCK_MHZ(8):
   // F_CPU / 64 = 250 kHz (SPR1) or F_CPU / 2 = 8 MHz (SPI2X), datasheet Table 19-5
@@ -76,6 +97,10 @@ class SpiMaster : public SdSpiBaseClass {
   }
 
  private:
+  static inline void wait_spif() {
+    while (!(SPSR & (1u << SPIF))) {
+    }
+  }
   static uint8_t xfer(uint8_t b) {
     SPDR = b;
     while (!(SPSR & (1u << SPIF))) {

@@ -30,18 +30,15 @@ static inline bool tx_busy() { return (UCSR0B & (1u << UDRIE0)) != 0; }
 
 // Everything leaves through the data-register-empty interrupt (simavr, like the part,
 // raises it as soon as UDRIE is set while UDR is free). It runs once per byte (~51 bytes
-// per sample at 250 Hz), so it is written by hand: ~52 cycles instead of the compiler's
-// ~90 (9 registers saved). D6 (busy) is raised for its duration like every handler
-// (ISR_BUSY_ENTER/EXIT in C; here the T flag of the saved SREG remembers to lower it).
+// per sample at 250 Hz), so it is written by hand: ~48 cycles, interrupt entry included,
+// instead of the compiler's ~90 (9 registers saved). D6 (busy) is raised like in every
+// handler (board.h).
 ISR(USART_UDRE_vect, ISR_NAKED) {
   asm volatile(
+      "sbi %[portd], %[busy]\n\t"
       "push r24\n\t"
       "in r24, __SREG__\n\t"
       "push r24\n\t"
-      "clt\n\t"
-      "sbis %[portd], %[busy]\n\t"
-      "set\n\t"                       // D6 was low: lower it again at the end
-      "sbi %[portd], %[busy]\n\t"
       "push r30\n\t"
       "push r31\n\t"
       "in r30, %[plo]\n\t"
@@ -60,9 +57,6 @@ ISR(USART_UDRE_vect, ISR_NAKED) {
       "sts %[ucsrb], r24\n\t"
       "sbi %[gpior0], %[wake]\n\t"     // storage is ready again: wake the loop
       "1:\n\t"
-      "brtc 2f\n\t"
-      "cbi %[portd], %[busy]\n\t"
-      "2:\n\t"
       "pop r31\n\t"
       "pop r30\n\t"
       "pop r24\n\t"

@@ -56,3 +56,8 @@ def test_sd_and_quaternion_switches_match():
     qf_off = _mk_var("FW_QF_CORE")
     assert set(qf_off) <= uno and set(qf_off) <= set(_flags(cp, "env:uno_serial"))
     assert not set(qf_off) & set(_flags(cp, "env:uno_qf"))
+    # the full CRC table only where firmware.mk puts it (the serial image; not SD, not qf)
+    crc = _mk_var("FW_CRC_DEFS")
+    assert crc == ["-DSD_CRC_TABLE256=1"]
+    assert set(crc) <= set(_flags(cp, "env:uno_serial"))
+    assert not set(crc) & (uno | set(_flags(cp, "env:uno_qf")))

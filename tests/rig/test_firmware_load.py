@@ -8,8 +8,8 @@ from test_firmware_helpers import assert_lossless_run, read, run
 RATE_HZ = 250
 SECONDS = 11.0
 KF_TRANSIENT_S = 8.0          # the covariance recursion runs ~7 s after each start
-STEADY_LOAD_CEILING = 0.33    # measured 0.317 (make bench-firmware); the issue's goal is 0.25
-TRANSIENT_LOAD_CEILING = 0.49  # measured 0.469 over the first 7 s after the start
+STEADY_LOAD_BUDGET = 0.25     # issue #4; measured 0.246 (make bench-firmware)
+TRANSIENT_LOAD_CEILING = 0.42  # measured 0.394 over the first 7 s after the start
 
 
 @pytest.fixture(scope="module")
@@ -31,10 +31,20 @@ def test_run_is_lossless_and_the_bus_clean(load_run):
     assert i2c["starts_blocked_sda_low"] == 0 and i2c["arbitration_lost"] == 0
 
 
-def test_steady_state_load_within_its_ceiling(load_run):
+def test_steady_state_takes_every_magnetometer_reading(load_run):
+    # the batches (3 samples, 83 a second) read the slow sensors once each: in steady
+    # state that is every one of the HMC5883L's 75 Hz readings
+    log = read(load_run)
+    t = log.sample_index / RATE_HZ + log.header.start_mcu_time_us / 1e6
+    steady = t >= log.header.start_mcu_time_us / 1e6 + KF_TRANSIENT_S
+    rate = log.mag_fresh[steady].sum() / (steady.sum() / RATE_HZ)
+    assert 73 <= rate <= 77, rate
+
+
+def test_steady_state_load_within_the_budget(load_run):
     steady, transient = _window_loads(load_run)
     assert steady is not None and transient is not None
-    assert steady <= STEADY_LOAD_CEILING, steady
+    assert steady <= STEADY_LOAD_BUDGET, steady
     assert transient <= TRANSIENT_LOAD_CEILING, transient
     assert transient > steady            # the KF covariance steps are real work
 
@@ -45,13 +55,6 @@ def test_busy_pin_does_not_hide_running_time(load_run):
     rep = load_run.rig_report
     awake = 1.0 - rep["sleep_fraction"]
     assert abs(rep["cpu_load"] - awake) < 0.04, (rep["cpu_load"], awake)
-
-
-@pytest.mark.xfail(strict=True, reason="issue #4 budget not met: steady-state load 31.7 % > 25 % "
-                                        "(docs/budgets.md 'Why the CPU and rate goals are not met')")
-def test_issue_goal_of_25_percent(load_run):
-    steady, _ = _window_loads(load_run)
-    assert steady <= 0.25
 
 
 def test_profile_maps_running_cycles_to_functions(tmp_path, monkeypatch):
@@ -65,7 +68,9 @@ def test_profile_maps_running_cycles_to_functions(tmp_path, monkeypatch):
     res = run(tmp_path, "prof", "static", seconds=1.5)
     out = subprocess.run([sys.executable, str(ROOT / "rig" / "profile.py"), str(FW_ELF), str(prof)],
                          capture_output=True, text=True, check=True).stdout
-    total = int(out.strip().splitlines()[-1].split()[0])
+    total = int(next(l for l in out.splitlines() if "total cycles" in l).split()[0])
     awake = 1.0 - res.rig_report["sleep_fraction"]         # of the whole 1.5 s
     assert "sd_fusion_step" in out or "process_packet" in out
     assert 0 < total <= awake * 1.5 * 16e6
+    # the deepest stack sampled, with the call chain found above it
+    assert "deepest stack sampled: SP 0x" in out and "return into" in out

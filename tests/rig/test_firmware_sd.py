@@ -204,3 +204,16 @@ def test_after_a_power_cut_the_logger_starts_the_next_file_by_itself(tmp_path):
         ok, why = _verify(log)
         assert ok, why
     assert len(first.records) > 250 and len(second.records) > 500
+
+
+def test_sd_image_load_within_the_budget(tmp_path):
+    # issue #4: whole-loop CPU load <= 25 % at 250 Hz, steady state (after the KF's ~7 s
+    # covariance transient), the product image logging to the card (default backend sd);
+    # 1 - sleep / cycles from the rig (strapdown.sim.runner.cpu_load). Measured 0.246.
+    from strapdown.sim.runner import cpu_load
+    res, img = _sd_run(tmp_path, "load", "paper", 11.5, [(0.05, "start"), (11.2, "stop")])
+    log = _file(img, "LOG00001.BIN", tmp_path / "load.bin")
+    assert log.integrity.lost_samples == 0 and log.integrity.fifo_overflows == 0
+    t0 = log.header.start_mcu_time_us / 1e6
+    steady = cpu_load(res.rig_report, t0 + 8.0, 11.1)
+    assert steady is not None and steady <= 0.25, steady

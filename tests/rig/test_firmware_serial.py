@@ -65,7 +65,11 @@ def test_raw_records_match_ground_truth(paper_run):
     assert np.max(np.abs(rec["accel"] - acc_lsb)) <= 2.0
     assert np.max(np.abs(rec["gyro"] - gyr_lsb)) <= 2.0
     fresh = log.mag_fresh
-    assert 70 <= fresh.sum() / (len(rec) / RATE_HZ) <= 80      # HMC5883L at 75 Hz
+    # HMC5883L at 75 Hz. The slow sensors are read once per batch of 3 samples (docs/firmware.md
+    # "Acquisition"): in these first seconds (the KF transient) a batch that waited for a
+    # UART block can span two magnetometer periods and take one reading; from ~8 s on every
+    # reading is taken (tests/rig/test_firmware_load.py checks 75 Hz there)
+    assert 65 <= fresh.sum() / (len(rec) / RATE_HZ) <= 80
     mag_lsb = np.asarray(tr["mag_gauss"]) * h.lsb_per_gauss
     # a magnetometer sample is taken up to one MPU period before/after its record
     assert np.max(np.abs(rec["mag"][fresh] - mag_lsb[fresh])) <= 0.01 * h.lsb_per_gauss + 2

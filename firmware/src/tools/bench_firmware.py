@@ -18,6 +18,7 @@ import numpy as np
 F_CPU = 16_000_000
 FIFO_PACKETS = 85            # 1024-byte MPU-6050 FIFO / 12-byte accel+gyro packets
 RECORDS_PER_BLOCK = 10
+ACQ_BATCH = 3                # samples per acquisition batch (main.cpp kAcqBatch)
 
 
 def size_of(elf):
@@ -262,9 +263,10 @@ def main():
     elif os.path.isfile(sd_elf):
         res_all.update(sd_bench(root, sd_elf, tmp))
     else:
-        # design figure: the FIFO holds 85 samples; one block (10 samples) may already wait
+        # design figure: the FIFO holds 85 samples; one block (10 samples) and a batch may
+        # already wait
         period_ms = 1000.0 / 250
-        res_all["sd_stall_tolerance_ms"] = round((FIFO_PACKETS - RECORDS_PER_BLOCK) * period_ms)
+        res_all["sd_stall_tolerance_ms"] = round((FIFO_PACKETS - RECORDS_PER_BLOCK - ACQ_BATCH) * period_ms)
         res_all["sd_stall_tolerance_source"] = "fifo_design (no SdFat build here)"
     res_all = {args.prefix + k: v for k, v in res_all.items()}
     merge(args.results, res_all)

@@ -30,6 +30,25 @@ TEST(Crc32, MatchesBitwiseReferenceOnRandomData) {
   }
 }
 
+TEST(Crc32, BothTableImplementationsEqualTheReference) {
+  // the firmware picks one by flash (SD_CRC_TABLE256): each must give the reference CRC,
+  // also when a message is fed in pieces
+  std::mt19937 rng(4321);
+  for (int n = 0; n < 300; ++n) {
+    std::vector<uint8_t> buf(rng() % 1100);
+    for (auto &b : buf) b = (uint8_t)rng();
+    const size_t split = buf.empty() ? 0 : rng() % (buf.size() + 1);
+    const uint32_t ref = sd_crc32_ref(buf.data(), buf.size());
+    uint32_t a = sd_crc32_update_split(sd_crc32_begin(), buf.data(), split);
+    a = sd_crc32_update_split(a, buf.data() + split, buf.size() - split);
+    uint32_t b = sd_crc32_update_table256(sd_crc32_begin(), buf.data(), split);
+    b = sd_crc32_update_table256(b, buf.data() + split, buf.size() - split);
+    EXPECT_EQ(sd_crc32_end(a), ref);
+    EXPECT_EQ(sd_crc32_end(b), ref);
+  }
+  EXPECT_EQ(sd_crc32_update_table256(0x1234u, nullptr, 5), 0x1234u);
+}
+
 TEST(Crc32, IncrementalEqualsOneShotForEverySplit) {
   std::mt19937 rng(99);
   std::vector<uint8_t> buf(508);
