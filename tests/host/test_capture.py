@@ -52,6 +52,13 @@ class Capturing:
                                    daemon=True)
         self.th.start()
 
+    def finish(self, timeout=30):
+        """Waits for the process; returns its stdout. stderr stays with the reader thread
+        (communicate() would race it for the last lines, e.g. "did not come back")."""
+        self.proc.wait(timeout=timeout)          # (its stdout is a short summary: no pipe stall)
+        self.th.join(timeout=timeout)
+        return self.proc.stdout.read()
+
     def wait_for(self, text, timeout=30):
         t0 = time.monotonic()
         while time.monotonic() - t0 < timeout:
@@ -112,7 +119,7 @@ def test_capture_pty_survives_disconnect(tmp_path):
         point(link, p2)                                        # the device comes back (udev link)
         cap.wait_for("reopened")
         os.write(m2, b"\x13garbage" + b"".join(blk[21:]))
-        stdout, _ = cap.proc.communicate(timeout=30)
+        stdout = cap.finish(30)
     finally:
         _stop(cap)
     stderr = "".join(cap.err)
@@ -255,7 +262,7 @@ def test_capture_pty_torn_block_across_reconnect_and_device_reset(tmp_path):
         while sum("reopened" in ln for ln in cap.err) < 2 and time.monotonic() - t0 < 20:
             time.sleep(0.05)
         os.write(ptys[-1][0], b"# strapdown boot\n" + run2)
-        stdout, _ = cap.proc.communicate(timeout=30)
+        stdout = cap.finish(30)
     finally:
         _stop(cap)
     for fd in ptys[-1][:2]:
@@ -288,7 +295,7 @@ def test_capture_port_never_comes_back_keeps_data(tmp_path):
         os.close(m)
         os.close(s)
         os.remove(link)                                        # unplugged for good
-        stdout, _ = cap.proc.communicate(timeout=30)
+        stdout = cap.finish(30)
     finally:
         _stop(cap)
     assert cap.proc.returncode == 0

@@ -13,10 +13,8 @@ import struct
 import time
 import zlib
 
-BLOCK_SIZE = 512
-CRC_OFFSET = 508
-MAGIC_HEADER = b"SDLH"
-MAGIC_DATA = b"SDLD"
+from ..logformat import BLOCK_SIZE, CRC_OFFSET, MAGIC_DATA, MAGIC_HEADER  # the one layout
+
 MAX_LINE = 1024
 
 
