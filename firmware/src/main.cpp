@@ -66,7 +66,7 @@ struct run_t {
   uint8_t int_ok;            // data-ready edges seen
   uint8_t mag_due;
   uint8_t temp_due;
-  uint8_t slow_ticks;        // samples since the slow sensors were last read
+  uint8_t slow_ticks;        // samples since the slow sensors were last read; 0xFF: none yet
   uint8_t slow_now;          // the next record gets the slow readings just taken
   uint16_t slow_flags;       // their record flags
   uint8_t blk_open;          // g_block holds a begun data block
@@ -307,7 +307,7 @@ static bool acq_start() {
   sd_acq_divider_init(&g_r.temp_div, SD_TEMP_RATE_HZ, g_s.mpu_cfg.rate_hz);
   g_r.mag_due = 1;
   g_r.temp_due = 1;
-  g_r.slow_ticks = 0;
+  g_r.slow_ticks = 0xFF;                       // the run's first record gets a reading too
   g_r.slow_now = 0;
   g_r.blk_status = 0;
   g_r.samples = 0;
@@ -501,8 +501,11 @@ static void acquire() {
         // sample time from the latest data-ready edge (sensor clock) and the nominal period
         const uint32_t t_us = newest_us - (uint32_t)(newest_index - index) * g_r.period_us;
         g_r.last_sample_us = t_us;
-        g_r.slow_ticks++;
-        if ((uint8_t)(i + 1u) == k && n == k) {          // the batch's last (newest) packet
+        // the batch's last (newest) packet, and the run's first: its held values are
+        // then real readings, not those of an earlier run
+        const bool first = g_r.slow_ticks == 0xFFu;
+        g_r.slow_ticks = first ? (uint8_t)1u : (uint8_t)(g_r.slow_ticks + 1u);
+        if (first || ((uint8_t)(i + 1u) == k && n == k)) {
           g_r.slow_flags = slow_sensors(g_r.rec, clock::micros(), g_r.slow_ticks);
           g_r.slow_ticks = 0;
           g_r.slow_now = 1;

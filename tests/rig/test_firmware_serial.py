@@ -65,6 +65,9 @@ def test_raw_records_match_ground_truth(paper_run):
     assert np.max(np.abs(rec["accel"] - acc_lsb)) <= 2.0
     assert np.max(np.abs(rec["gyro"] - gyr_lsb)) <= 2.0
     fresh = log.mag_fresh
+    # the run's first record carries a real reading (held values are never from an earlier
+    # run or zero: the host's float filters start their heading from them)
+    assert fresh[0] and np.any(rec["mag"][0] != 0)
     # HMC5883L at 75 Hz. The slow sensors are read once per batch of 3 samples (docs/firmware.md
     # "Acquisition"): in these first seconds (the KF transient) a batch that waited for a
     # UART block can span two magnetometer periods and take one reading; from ~8 s on every
