@@ -7,7 +7,6 @@ from test_firmware_helpers import assert_lossless_run, read, run
 
 RATE_HZ = 250
 SECONDS = 11.0
-KF_TRANSIENT_S = 8.0          # the covariance recursion runs ~7 s after each start
 STEADY_LOAD_BUDGET = 0.25     # issue #4; measured 0.246 (make bench-firmware)
 TRANSIENT_LOAD_CEILING = 0.42  # measured 0.394 over the first 7 s after the start
 
@@ -18,11 +17,8 @@ def load_run(tmp_path_factory):
 
 
 def _window_loads(res):
-    from strapdown.sim.runner import cpu_load
-    t_start = read(res).header.start_mcu_time_us / 1e6
-    steady = cpu_load(res.rig_report, t_start + KF_TRANSIENT_S, SECONDS)
-    transient = cpu_load(res.rig_report, t_start + 0.5, t_start + 7.0)
-    return steady, transient
+    from strapdown.sim.runner import run_loads
+    return run_loads(res.rig_report, read(res).header.start_mcu_time_us / 1e6, SECONDS)
 
 
 def test_run_is_lossless_and_the_bus_clean(load_run):
@@ -34,6 +30,7 @@ def test_run_is_lossless_and_the_bus_clean(load_run):
 def test_steady_state_takes_every_magnetometer_reading(load_run):
     # the batches (3 samples, 83 a second) read the slow sensors once each: in steady
     # state that is every one of the HMC5883L's 75 Hz readings
+    from strapdown.sim.runner import KF_TRANSIENT_S
     log = read(load_run)
     t = log.sample_index / RATE_HZ + log.header.start_mcu_time_us / 1e6
     steady = t >= log.header.start_mcu_time_us / 1e6 + KF_TRANSIENT_S

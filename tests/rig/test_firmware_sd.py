@@ -210,10 +210,9 @@ def test_sd_image_load_within_the_budget(tmp_path):
     # issue #4: whole-loop CPU load <= 25 % at 250 Hz, steady state (after the KF's ~7 s
     # covariance transient), the product image logging to the card (default backend sd);
     # 1 - sleep / cycles from the rig (strapdown.sim.runner.cpu_load). Measured 0.246.
-    from strapdown.sim.runner import cpu_load
+    from strapdown.sim.runner import run_loads
     res, img = _sd_run(tmp_path, "load", "paper", 11.5, [(0.05, "start"), (11.2, "stop")])
     log = _file(img, "LOG00001.BIN", tmp_path / "load.bin")
     assert log.integrity.lost_samples == 0 and log.integrity.fifo_overflows == 0
-    t0 = log.header.start_mcu_time_us / 1e6
-    steady = cpu_load(res.rig_report, t0 + 8.0, 11.1)
+    steady, _ = run_loads(res.rig_report, log.header.start_mcu_time_us / 1e6, 11.1)
     assert steady is not None and steady <= 0.25, steady

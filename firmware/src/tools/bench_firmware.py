@@ -84,18 +84,6 @@ def high_and_busy_cycles(rec, pin, t0_s, t1_s, busy_pin=6):
     return both
 
 
-# After each start the Kalman filter's covariance recursion runs every sample until the
-# gain has converged (~7 s at 250 Hz, docs/filters.md section 7): a transient, reported
-# apart from the steady state that a long field run spends its time in.
-KF_TRANSIENT_S = 8.0
-
-
-def awake_fraction(report, t0_s, t1_s):
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "..", "host"))
-    from strapdown.sim.runner import cpu_load
-    return cpu_load(report, t0_s, t1_s)
-
-
 def run_rig(root, elf, out_dir, scenario, seconds, uart_lines=None, **opts):
     sys.path.insert(0, os.path.join(root, "host"))
     import strapdown
@@ -141,11 +129,13 @@ def sd_bench(root, sd_elf, tmp, seconds=20.0):
     res, log = sd_run(root, sd_elf, os.path.join(tmp, "sd250"), "paper", seconds,
                       ["@0.05 start", "@%g stop" % (seconds - 0.6)])
     rec = pins(os.path.join(res.out_dir, "pins.bin"))
+    from strapdown.sim.runner import run_loads             # (host path: sd_run)
     t_start = log.header.start_mcu_time_us / 1e6
     t1 = seconds - 0.7
     t0 = t_start + 0.5
-    out.update(sd_cpu_load_250hz=round(awake_fraction(res.rig_report, t_start + KF_TRANSIENT_S, t1), 4),
-               sd_cpu_load_250hz_kf_transient=round(awake_fraction(res.rig_report, t0, t_start + 7.0), 4),
+    steady, transient = run_loads(res.rig_report, t_start, t1)
+    out.update(sd_cpu_load_250hz=round(steady, 4),
+               sd_cpu_load_250hz_kf_transient=round(transient, 4),
                sd_stack_free_min_bytes=res.rig_report.get("stack_free_min_bytes"),
                sd_lost_samples_250hz=int(log.integrity.lost_samples),
                sd_fw_cycles_per_sample_storage=round(high_cycles(rec, 5, t0, t1) / (250 * (t1 - t0))))
@@ -208,12 +198,12 @@ def main():
     res, log = run_rig(root, elf, os.path.join(tmp, "r250"), "paper", args.seconds)
     rep = res.rig_report
     rec = pins(os.path.join(res.out_dir, "pins.bin"))
+    from strapdown.sim.runner import KF_TRANSIENT_S, run_loads   # (host path: run_rig)
     t_start = log.header.start_mcu_time_us / 1e6
     t0 = t_start + KF_TRANSIENT_S                          # steady state: after the KF transient
     t1 = args.seconds
     n_samples = 250 * (t1 - t0)
-    load = awake_fraction(rep, t0, t1)
-    load_transient = awake_fraction(rep, t_start + 0.5, t_start + 7.0)
+    load, load_transient = run_loads(rep, t_start, t1)
     wall = {name: high_cycles(rec, pin, t0, t1) / n_samples
             for name, pin in (("acquire", 3), ("fusion", 4), ("storage", 5))}
     cpu = {name: high_and_busy_cycles(rec, pin, t0, t1) / n_samples

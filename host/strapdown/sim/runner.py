@@ -543,6 +543,21 @@ def cpu_load(rig_report: dict, t0_s: float, t1_s: float) -> Optional[float]:
     return 1.0 - float(sum(bins[b0:b1])) / ((b1 - b0) * width)
 
 
+# After each `start` the Kalman filter's covariance recursion runs every sample until its
+# gain has converged (~7 s at 250 Hz, docs/filters.md section 7): the load is reported for
+# that transient (0.5-7 s after the start) and for the steady state after it (from 8 s).
+KF_TRANSIENT_S = 8.0
+TRANSIENT_WINDOW_S = (0.5, 7.0)
+
+
+def run_loads(rig_report: dict, start_s: float, end_s: float) -> tuple:
+    """(steady, transient) CPU load of a run whose logging started at start_s (the log
+    header's start time) and that ends at end_s, both in simulated seconds (cpu_load)."""
+    steady = cpu_load(rig_report, start_s + KF_TRANSIENT_S, end_s)
+    transient = cpu_load(rig_report, start_s + TRANSIENT_WINDOW_S[0], start_s + TRANSIENT_WINDOW_S[1])
+    return steady, transient
+
+
 def _stage_stats(rig_report: dict) -> dict:
     pins = _find(rig_report, "pins", "markers", "stages", default={}) or {}
     out = {}
