@@ -60,9 +60,7 @@ def main(argv=None):
                 continue
             pc, n = (int(x) for x in line.split())
             total += n
-            i = bisect.bisect_right(starts, pc) - 1
-            inside = i >= 0 and pc < syms[i][0] + max(syms[i][1], 2)
-            per_fn[syms[i][2] if inside else "?"] += n
+            per_fn[name_of(syms, starts, pc)] += n
     if not total:
         print("empty profile", file=sys.stderr)
         return 1

@@ -56,11 +56,10 @@ void json_str(FILE *f, const char *s)
 }
 
 /* simavr's raw sleep callback usleep()s to keep wall time in step with simulated
- * time; the rig runs as fast as it can, so a sleep just accounts the cycles. */
-/* Sleep is also binned per 100 ms of simulated time ("sleep_cycles_per_100ms" in the
- * report): the CPU load of any window (1 - sleep / cycles) is then exact to the cycle,
- * ISR entry and exit included, unlike the D6 pin, which the firmware raises a few
- * instructions into each handler. */
+ * time; the rig runs as fast as it can, so a sleep just accounts the cycles, also binned
+ * per 100 ms of simulated time ("sleep_cycles_per_100ms" in the report): the CPU load of
+ * any window (1 - sleep / cycles) is then exact to the cycle, ISR entry and exit included,
+ * unlike the D6 pin, which the firmware raises a few instructions into each handler. */
 #define SLEEP_BIN_CYCLES (RIG_F_CPU_HZ / 10u)
 static uint32_t *sleep_bins;
 static size_t sleep_n_bins;
@@ -222,19 +221,25 @@ static void usage(FILE *f)
  * CPU runs (not while it sleeps), from RIG_PROFILE_FROM_S simulated seconds on, and writes
  * "byte_address count" lines to FILE at the end (rig/profile.py maps them to
  * functions). Off by default: no timer is registered. */
-static struct { uint32_t *hist; uint64_t from; } prof;
 #define PROF_PERIOD 61
-static struct { uint16_t sp; uint32_t pc; uint8_t above[96]; } prof_deep = { 0xFFFF, 0, {0} };
+#define PROF_ABOVE 96
+static struct {
+    uint32_t *hist;
+    uint64_t from;
+    uint16_t deep_sp;                  /* the deepest stack seen: SP, PC and the bytes above */
+    uint32_t deep_pc;
+    uint8_t above[PROF_ABOVE];
+} prof = { NULL, 0, 0xFFFF, 0, {0} };
 static avr_cycle_count_t prof_tick(avr_t *avr, avr_cycle_count_t when, void *param)
 {
     (void)param;
     if (avr->cycle >= prof.from && avr->state == cpu_Running && avr->pc < 0x8000) {
         prof.hist[avr->pc >> 1]++;
-        uint16_t sp = (uint16_t)(avr->data[0x5D] | (avr->data[0x5E] << 8));
-        if (sp < prof_deep.sp) {             /* the deepest stack seen: PC and the bytes above */
-            prof_deep.sp = sp; prof_deep.pc = avr->pc;
-            for (int i = 0; i < 96; i++)
-                prof_deep.above[i] = sp + 1 + i <= avr->ramend ? avr->data[sp + 1 + i] : 0;
+        uint16_t sp = (uint16_t)(avr->data[R_SPL] | (avr->data[R_SPH] << 8));
+        if (sp < prof.deep_sp) {
+            prof.deep_sp = sp; prof.deep_pc = avr->pc;
+            for (int i = 0; i < PROF_ABOVE; i++)
+                prof.above[i] = sp + 1 + i <= avr->ramend ? avr->data[sp + 1 + i] : 0;
         }
     }
     return when + PROF_PERIOD;
@@ -245,8 +250,8 @@ static void prof_write(const char *path)
     if (!f) return;
     for (uint32_t i = 0; i < 0x4000; i++)
         if (prof.hist[i]) fprintf(f, "%u %u\n", (unsigned)(i << 1), (unsigned)prof.hist[i]);
-    fprintf(f, "# deepest sp 0x%04x pc 0x%05x above", (unsigned)prof_deep.sp, (unsigned)prof_deep.pc);
-    for (int i = 0; i < 96; i++) fprintf(f, " %02x", prof_deep.above[i]);
+    fprintf(f, "# deepest sp 0x%04x pc 0x%05x above", (unsigned)prof.deep_sp, (unsigned)prof.deep_pc);
+    for (int i = 0; i < PROF_ABOVE; i++) fprintf(f, " %02x", prof.above[i]);
     fprintf(f, "\n");
     fclose(f);
 }

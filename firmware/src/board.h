@@ -41,9 +41,8 @@
 // either interrupts running code (D6 high already) or wakes the CPU from one of the two
 // idle waits (main loop, i2c go()), which lower D6 only right before SLEEP and raise it
 // again right after it: the CPU runs from the handler's entry to the next SLEEP, so D6 stays
-// high for exactly that time and no handler has to restore it.
+// high for exactly that time and no handler has to restore it (there is no exit macro).
 #define ISR_BUSY_ENTER() BUSY_ON()
-#define ISR_BUSY_EXIT()  do { } while (0)
 
 #define SD_FIRMWARE_VERSION "strapdown-0.1.0"
 

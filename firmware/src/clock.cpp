@@ -28,7 +28,6 @@ volatile uint16_t g_overflows = SD_CLOCK_START_OVERFLOWS;
 ISR(TIMER1_OVF_vect) {
   ISR_BUSY_ENTER();
   clock::g_overflows++;
-  ISR_BUSY_EXIT();
 }
 
 // Housekeeping tick every 4096 ticks (16.4 ms): only wakes the loop from idle sleep so
@@ -37,7 +36,6 @@ ISR(TIMER1_COMPA_vect) {
   ISR_BUSY_ENTER();
   OCR1A += 4096u;
   WAKE_SET();
-  ISR_BUSY_EXIT();
 }
 
 namespace clock {

@@ -121,7 +121,6 @@ ISR(INT0_vect) {
     g_drdy_batch_left = kAcqBatch;
     WAKE_SET();
   }
-  ISR_BUSY_EXIT();
 }
 
 static uint32_t drdy_snapshot(uint32_t *t_us) {

@@ -82,7 +82,7 @@ ISR(USART_RX_vect) {
   const bool eol = c == '\n' || c == '\r';
   if (rx_skip) {
     if (!eol) rx_skip = 1;
-    if (rx_skip == 2 || !eol) goto done;   // (2: an empty line dropped)
+    if (rx_skip == 2 || !eol) return;      // (2: an empty line dropped)
     c = uart::RX_LINE_DAMAGED;             // the damaged line ends: store its marker
   }
   {
@@ -95,8 +95,6 @@ ISR(USART_RX_vect) {
       rx_skip = eol ? 2 : 1;               // (a marker is an eol too)
     }
   }
-done:
-  ISR_BUSY_EXIT();
 }
 
 namespace uart {
