@@ -1,0 +1,223 @@
+// console: see console.h. Replies and parameters: docs/commands.md.
+#include "console.h"
+#include <avr/pgmspace.h>
+#include <string.h>
+
+#include "acquisition.h"
+#include "clock.h"
+#include "i2c_bus.h"
+#include "logger.h"
+#include "sd_calib.h"
+#include "sd_cmd.h"
+#include "settings.h"
+#include "storage.h"
+#include "sysinfo.h"
+#include "uart.h"
+
+#define SD_STATIC_CAL_S 60                  // paper §3.1: 60 s at rest
+#define SD_MAG_CAL_MAX_S 180
+
+static sd_cmd_t g_cmd;
+static uint32_t g_autostart_us;
+static uint8_t g_autostart_pending;
+static uint32_t g_cal_start_us;
+
+// ---------------------------------------------------------------- small helpers
+static void say_P(const char *s) { uart::print_P(s); }
+#define SAY(s) say_P(PSTR(s))
+
+static void cmd_put(void *, char c) { uart::put(c); }
+static void say_u32(uint32_t v) { sd_cmd_write_u32(&g_cmd, v); }
+
+static void kv(const char *name_P, uint32_t v) {
+  uart::put(' ');
+  say_P(name_P);
+  uart::put(' ');
+  say_u32(v);
+}
+#define KV(name, v) kv(PSTR(name), (v))
+
+static const char k_mpu_missing[] PROGMEM = " mpu missing\n";   // shared reply tail
+static const char k_reset_cause[] PROGMEM = "reset_cause";
+
+void console::begin() {
+  sd_cmd_init(&g_cmd, &settings::params, cmd_put, 0, sysinfo::kFirmwareVersion);  // also the number printer
+  uart::begin(settings::params.fw.serial_baud);
+}
+
+void console::banner() {
+  SAY("# strapdown ");
+  uart::print_P(sysinfo::kFirmwareVersion);
+  kv(k_reset_cause, sysinfo::reset_cause());
+  uart::println();
+  if (settings::load_status != SD_PARAMS_OK) {
+    // sd_params_status_t: 1 blank, 2 bad magic, 3 other version, 4 bad CRC, 5 invalid
+    SAY("# warning eeprom params");
+    KV("status", settings::load_status);
+    SAY(" using defaults\n");
+  }
+}
+
+// "# sensors mpu 0x68 mag 1 baro 1": WHO_AM_I (0 = missing; 0x70/0x72/0x98 = clone),
+// sd_mag_kind_t (0 none, 1 HMC5883L, 2 QMC5883L), BMP180 present.
+void console::report_sensors() {
+  const acq::sensors_t &s = acq::sensors;
+  SAY("# sensors mpu 0x");
+  uart::print_hex8(s.whoami);
+  KV("mag", s.mag_h.present ? s.mag_kind : 0);
+  KV("baro", s.baro_h.present);
+  uart::println();
+}
+
+// `status` lines (docs/commands.md, docs/firmware.md).
+static void status_report() {
+  console::report_sensors();
+  SAY("#");
+  KV("logging", logger::st.logging);
+  KV("run", logger::st.run_number);
+  KV("rate_hz", acq::sensors.mpu_cfg.rate_hz);
+  KV("samples", acq::st.samples);
+  KV("blocks", logger::st.blocks_out);
+  KV("lost", acq::fifo.lost_samples);
+  KV("overflows", acq::fifo.overflows);
+  uart::println();
+  SAY("#");
+#if SD_BACKEND_SDFAT
+  KV("sd_status", storage::status());        // storage::ST_* bits
+  KV("sd_blocks", storage::sd_blocks_written());
+#endif
+  KV("i2c_errors", i2c::stats.errors);
+  KV("i2c_recoveries", i2c::stats.recoveries);
+  uart::println();
+  SAY("#");
+  KV("ram_free", sysinfo::stack_free_now());
+  KV("ram_untouched", sysinfo::stack_untouched());
+  KV("load_permille", sysinfo::load_permille());
+  kv(k_reset_cause, sysinfo::reset_cause());
+  uart::println();
+}
+
+// ---------------------------------------------------------------- calibration
+static void cal_begin(uint8_t kind) {
+  if (!acq::st.acquiring && !acq::start(logger::block)) {
+    SAY("err calibrate:");
+    say_P(k_mpu_missing);
+    return;
+  }
+  acq::cal_sums_t &c = acq::cal;
+  c.kind = kind;
+  c.n = 0;
+  g_cal_start_us = clock::micros();
+  memset(c.sum, 0, sizeof(c.sum));
+  for (uint8_t i = 0; i < 3; i++) {
+    c.mag_min[i] = 32767;
+    c.mag_max[i] = -32768;
+  }
+  if (kind == acq::CAL_STATIC) SAY("# keep still 60 s\n");
+  else SAY("# rotate 360 deg about each axis, then calibrate stop\n");
+}
+
+// Ends a calibration and applies it to the RAM parameters (`save` stores them).
+static void cal_end(bool abort) {
+  acq::cal_sums_t &c = acq::cal;
+  const uint8_t kind = c.kind;
+  c.kind = acq::CAL_NONE;
+  if (!logger::st.logging) acq::stop();
+  if (abort || c.n == 0) {
+    SAY("err calibrate: aborted\n");
+    return;
+  }
+  sd_fusion_settings_t &s = settings::params.fusion;
+  if (kind == acq::CAL_STATIC)
+    sd_acq_static_calibration(c.sum, c.n, sd_accel_lsb_per_g(s.accel_range),
+                              s.gyro_bias_lsb, s.accel_offset_lsb);
+  else
+    sd_hard_iron_from_minmax(c.mag_min, c.mag_max, s.mag_hard_iron_lsb);   // eq. 10
+  // applied from the next run start on (a run keeps the settings its header records)
+  SAY("# calibrate samples ");
+  say_u32(c.n);
+  if (kind == acq::CAL_STATIC) SAY("\nok calibrate static\n");
+  else SAY("\nok calibrate mag\n");
+}
+
+// ---------------------------------------------------------------- commands
+static bool start_run() {
+  const bool ok = logger::start();
+  g_cmd.logging = logger::st.logging;
+  return ok;
+}
+
+void console::poll_commands() {
+  int c;
+  uint8_t budget = 32;                           // bounded work per loop pass (one ring)
+  while (budget-- && (c = uart::read()) >= 0) {
+    int act = SD_CMD_NONE;
+    if (c == uart::RX_LINE_DAMAGED) {            // RX overrun: never act on that line
+      g_cmd.len = 0;
+      g_cmd.state = 0;
+      SAY("err input overrun\n");
+    } else {
+      act = sd_cmd_feed(&g_cmd, (uint8_t)c);
+    }
+    switch (act) {
+      case SD_CMD_STATUS:
+        status_report();
+        SAY("ok status\n");
+        break;
+      case SD_CMD_START:
+        if (start_run()) SAY("ok start\n");
+        else {
+          SAY("err start:");
+          say_P(k_mpu_missing);
+        }
+        break;
+      case SD_CMD_STOP:
+        logger::stop();
+        g_cmd.logging = 0;
+        SAY("ok stop\n");
+        break;
+      case SD_CMD_SAVE:
+        logger::wait_idle();                     // the EEPROM image is staged in the block buffer
+        if (settings::save(logger::block)) SAY("ok save\n");
+        else SAY("err save: invalid\n");
+        break;
+      case SD_CMD_CAL_STATIC:
+        cal_begin(acq::CAL_STATIC);
+        break;
+      case SD_CMD_CAL_MAG:
+        cal_begin(acq::CAL_MAG);
+        break;
+      case SD_CMD_CAL_STOP:
+        if (acq::cal.kind) cal_end(false);
+        else SAY("err calibrate: idle\n");
+        break;
+      default:
+        break;
+    }
+  }
+}
+
+// ---------------------------------------------------------------- timers
+void console::autostart_arm() {
+  g_autostart_pending = settings::params.fw.autostart_s != 0;
+  g_autostart_us = clock::micros() + (uint32_t)settings::params.fw.autostart_s * 1000000UL;
+}
+
+void console::poll_timers() {
+  const uint8_t kind = acq::cal.kind;
+  if (kind) {
+    const uint32_t el = clock::micros() - g_cal_start_us;
+    if (kind == acq::CAL_STATIC && el >= SD_STATIC_CAL_S * 1000000UL) cal_end(false);
+    else if (kind == acq::CAL_MAG && el >= SD_MAG_CAL_MAX_S * 1000000UL) cal_end(false);
+  }
+  if (g_autostart_pending && sd_acq_due(clock::micros(), g_autostart_us)) {
+    g_autostart_pending = 0;
+    if (!logger::st.logging) {
+      if (start_run()) SAY("# autostart\n");
+      else {
+        SAY("# autostart:");
+        say_P(k_mpu_missing);
+      }
+    }
+  }
+}
