@@ -1,43 +1,31 @@
-# Offline firmware build (Debian gcc-avr 5.4 + arduino-core-avr), included by the top Makefile.
+# Offline firmware build, included by the top Makefile. The AVR options (toolchain, MCU,
+# Arduino core, SdFat, optimisation, warnings) are firmware/avr.mk's, shared with the benches
+# and the rig and kept in step with platformio.ini (tests/host/test_build_config.py).
 # Targets: firmware (serial backend, what CI builds), firmware-sd (SdFat + serial; needs the
-# git-ignored .pio/libdeps/uno/SdFat copy), bench-firmware (budgets on the virtual rig).
-# Flags follow PlatformIO's [env:uno] (docs/firmware.md).
-FW_ARDUINO   ?= /usr/share/arduino/hardware/arduino/avr
+# git-ignored .pio/libdeps/uno/SdFat copy), firmware-qf, bench-firmware (budgets on the rig).
+include $(dir $(lastword $(MAKEFILE_LIST)))avr.mk
+FW_ARDUINO   := $(AVR_ARDUINO)
 FW_SRC_DIR   := $(ROOT)/firmware/src
 FW_CORE_DIR  := $(ROOT)/firmware/lib/strapdown
 FW_OUT       := $(BUILD)/firmware
-FW_SDFAT_DIR := $(ROOT)/.pio/libdeps/uno/SdFat/src
+FW_SDFAT_DIR := $(AVR_SDFAT_DIR)
 # Flash: 32768 - 512 B Optiboot. RAM budget: 2048 B minus >= 256 B kept free for the stack
 # goal and minus the stack the loop needs (measured, docs/budgets.md).
 FW_FLASH_MAX := 32256
 FW_RAM_MAX   := 1700
 FW_RAM_MAX_SD := 1792
 
-FW_CC  := avr-gcc
-FW_CXX := avr-g++
+FW_CC  := $(AVR_CC)
+FW_CXX := $(AVR_CXX)
 # gcc-ar: the archives hold LTO objects (it passes the LTO plugin to ar)
-FW_AR  := avr-gcc-ar
-FW_MCU := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR
-# Link-time optimisation over the whole image (firmware, core, Arduino core, SdFat): 780 B
-# smaller than per-object -Os here (docs/budgets.md). The target options given at compile time
-# (-mcall-prologues -mstrict-X -fno-jump-tables) are carried into the LTO objects; -mrelax
-# must also be on the link line, since it is what makes the driver pass --relax to ld.
-FW_LTO := -flto -fno-fat-lto-objects
-# Size options for the whole image, from the flag sweep in docs/budgets.md: no inlining of
-# "small" functions and no interprocedural SRA (-350 B on the SD image), two loop/CSE
-# passes off (-60 B). The hot paths keep their explicit inlines (SD_INLINE in the core).
-FW_SIZE_OPT := -fno-inline-small-functions -fno-ipa-sra -fno-move-loop-invariants -fno-gcse
-FW_OPT := -Os -g -ffunction-sections -fdata-sections -mcall-prologues -mrelax -mstrict-X -fno-jump-tables \
-          $(FW_LTO) $(FW_SIZE_OPT)
-# the glue is not speed critical: no inlining at all there
-FW_GLUE_OPT := -fno-inline
-FW_WARN := -Wall -Wextra -Wno-unused-parameter
-FW_INC := -I$(FW_ARDUINO)/cores/arduino -I$(FW_ARDUINO)/variants/standard \
-          -I$(FW_ARDUINO)/libraries/Wire/src -I$(FW_ARDUINO)/libraries/Wire/src/utility \
-          -I$(FW_ARDUINO)/libraries/SPI/src -I$(FW_ARDUINO)/libraries/EEPROM/src -I$(FW_CORE_DIR)
-FW_CFLAGS   := $(FW_MCU) $(FW_OPT) -std=gnu11
-FW_CXXFLAGS := $(FW_MCU) $(FW_OPT) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -fno-rtti
-FW_LDFLAGS  = $(FW_MCU) -Os $(FW_LTO) -mrelax -Wl,--gc-sections
+FW_AR  := $(AVR_AR)
+FW_MCU := $(AVR_MCU) $(AVR_ARDUINO_DEFS)
+FW_GLUE_OPT := $(AVR_GLUE_OPT)
+FW_WARN := $(AVR_WARN)
+FW_INC := $(AVR_ARDUINO_INC) -I$(FW_CORE_DIR)
+FW_CFLAGS   := $(FW_MCU) $(AVR_OPT) $(AVR_C_STD)
+FW_CXXFLAGS := $(FW_MCU) $(AVR_OPT) $(AVR_CXX_STD)
+FW_LDFLAGS  = $(AVR_LDFLAGS)
 
 # Arduino core (+ SPI for SD) as an archive: only the objects referenced are linked
 # (the firmware has its own UART driver, so HardwareSerial is never pulled in). WString.cpp
@@ -70,7 +58,7 @@ $(FW_OUT)/libarduino.a: $(FW_ARD_OBJ)
 
 # avr-size on every build; fails over the flash limit or the stated static-RAM budget.
 # $(1) elf, $(2) flash max, $(3) static RAM max
-FW_CHECK_SIZE = set -e; sz=$$(avr-size -A $(1)); \
+FW_CHECK_SIZE = set -e; sz=$$($(AVR_SIZE) -A $(1)); \
   text=$$(echo "$$sz" | awk '$$1==".text"{print $$2}'); data=$$(echo "$$sz" | awk '$$1==".data"{print $$2}'); \
   bss=$$(echo "$$sz" | awk '$$1==".bss"{print $$2}'); noinit=$$(echo "$$sz" | awk '$$1==".noinit"{print $$2}'); \
   flash=$$((text + data)); ram=$$((data + bss + $${noinit:-0})); \
@@ -97,9 +85,9 @@ $(FW_OUT)/$(1)/%.o: $(FW_SRC_DIR)/%.cpp $(FW_HDRS) $(FW_OUT)/flags.txt
 $(FW_OUT)/$(1)/core_%.o: $(FW_CORE_DIR)/%.cpp $(FW_HDRS) $(FW_OUT)/flags.txt
 	@mkdir -p $$(dir $$@)
 	@echo "  CXX [$(1)] $$(notdir $$<)"
-	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_WARN) -Werror $(FW_QF_CORE) $(2) -I$(FW_CORE_DIR) -c $$< -o $$@
+	@$(FW_CXX) $(FW_CXXFLAGS) $(FW_WARN) $(AVR_CORE_WERROR) $(FW_QF_CORE) $(2) -I$(FW_CORE_DIR) -c $$< -o $$@
 endef
-# Quaternion filter (issue 7) off in the default and SD images: the core is built without it
+# Quaternion filter off in the default and SD images: the core is built without it
 # (SD_FUSION_QF=0, sd_fusion.h: no filter code, no filter state, the run settings say
 # "qf disabled"); the qf image clears it.
 FW_QF_CORE  := -DSD_FUSION_QF=0
@@ -109,9 +97,8 @@ FW_EXTRA_DEFS ?=
 # the flash allows: the serial image; the qf and SD images keep the 128-byte split tables.
 FW_CRC_DEFS := -DSD_CRC_TABLE256=1
 FW_SERIAL_DEFS := -DSD_BACKEND_SDFAT=0 $(FW_CRC_DEFS)
-# SdFat configuration (SdFatConfig.h): no dedicated-SPI paths (-318 B), our register-level
-# SPI master and CS pin functions instead of Arduino's SPI library and digitalWrite (~450 B).
-FW_SDFAT_CFG   := -DENABLE_DEDICATED_SPI=0 -DSPI_DRIVER_SELECT=3 -DSD_CHIP_SELECT_MODE=2
+# SdFat configuration (SdFatConfig.h options, avr.mk)
+FW_SDFAT_CFG   := $(AVR_SDFAT_DEFS)
 FW_SD_DEFS     := -DSD_BACKEND_SDFAT=1 $(FW_SDFAT_CFG) -I$(FW_SDFAT_DIR)
 $(eval $(call FW_VARIANT,serial,$(FW_SERIAL_DEFS)))
 $(eval $(call FW_VARIANT,sd,$(FW_SD_DEFS)))
@@ -123,7 +110,7 @@ $(FW_OUT)/strapdown.elf: $(call FW_OBJS,serial) $(FW_OUT)/libarduino.a $(FW_OUT)
 	@echo "  LD  $(notdir $@)"
 	@$(FW_CXX) $(FW_LDFLAGS) -o $@ $(call FW_OBJS,serial) $(FW_OUT)/libarduino.a -lm
 %.hex: %.elf
-	@avr-objcopy -O ihex -R .eeprom $< $@
+	@$(AVR_OBJCOPY) -O ihex -R .eeprom $< $@
 
 # ---- SdFat variant (only where the git-ignored SdFat copy exists) ----
 FW_SDFAT_SRC := $(shell test -d $(FW_SDFAT_DIR) && find $(FW_SDFAT_DIR) -name '*.cpp')
@@ -150,7 +137,7 @@ bench-firmware: $(FW_OUT)/strapdown.elf rig
 	-@$(call FW_CHECK_SIZE,$(FW_OUT)/strapdown.elf,$(FW_FLASH_MAX),$(FW_RAM_MAX))
 	$(PY) $(ROOT)/firmware/src/tools/bench_firmware.py --root $(ROOT) --results $(BUILD)/bench/results.json
 
-# ---- quaternion-filter image (issue 7): serial streaming + CF + KF + QF, no SD backend ----
+# ---- quaternion-filter image: serial streaming + CF + KF + QF, no SD backend ----
 # The same sources with the qf built in (SD_FUSION_QF unset): fits the UNO only
 # without the SD backend (docs/budgets.md). Own output folder: build/firmware-qf/.
 FW_QF_OUT := $(BUILD)/firmware-qf

@@ -1,6 +1,8 @@
 # Virtual rig (rig/): simavr ATmega328P + simulated GY-87 + SD card, its probe firmware,
 # and (when SdFat is present) an SdFat check firmware. Included by the top-level Makefile
 # (ROOT, BUILD, PY available). Target `rig` builds everything the rig tests need.
+# AVR options of the probe and SdFat check firmware: firmware/avr.mk.
+include $(dir $(lastword $(MAKEFILE_LIST)))../firmware/avr.mk
 RIG_BUILD   := $(BUILD)/rig
 RIG_BIN     := $(RIG_BUILD)/strapdown-rig
 RIG_SRCS    := $(wildcard $(ROOT)/rig/*.c)
@@ -9,12 +11,12 @@ RIG_CFLAGS  := -std=c11 -O2 -g -Wall -Wextra -Wno-unused-parameter -D_GNU_SOURCE
 RIG_LIBS    := -lsimavr -lelf -lm
 PROBE_ELF   := $(RIG_BUILD)/probe.elf
 PROBE_SRCS  := $(wildcard $(ROOT)/rig/probe/*.c)
-PROBE_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -std=gnu11 -Wall -Wextra
+PROBE_CFLAGS := $(AVR_MCU) -Os $(AVR_C_STD) $(AVR_WARN)
 PROBE_WDT_ELF := $(RIG_BUILD)/probe_wdt.elf
 
 # SdFat check firmware (optional: SdFat comes from PlatformIO, see DEVELOPERS.md)
-RIG_SDFAT_DIR := $(ROOT)/.pio/libdeps/uno/SdFat
-RIG_ARDUINO   := /usr/share/arduino/hardware/arduino/avr
+RIG_SDFAT_DIR := $(AVR_SDFAT_ROOT)
+RIG_ARDUINO   := $(AVR_ARDUINO)
 RIG_SDFAT_ELF := $(RIG_BUILD)/sdfat_check.elf
 RIG_SDFAT_OBJ := $(RIG_BUILD)/sdfat-obj
 ifneq ($(wildcard $(RIG_SDFAT_DIR)/src/SdFat.h),)
@@ -27,10 +29,8 @@ RIG_SDFAT_SRCS := $(ROOT)/rig/fatcheck/sdfat_check.cpp \
   $(RIG_ARDUINO)/libraries/SPI/src/SPI.cpp \
   $(shell find $(RIG_SDFAT_DIR)/src -name '*.cpp' 2>/dev/null)
 RIG_SDFAT_OBJS := $(patsubst %,$(RIG_SDFAT_OBJ)%.o,$(RIG_SDFAT_SRCS))
-RIG_SDFAT_FLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -DARDUINO=10807 -DARDUINO_AVR_UNO \
-  -DARDUINO_ARCH_AVR -Os -ffunction-sections -fdata-sections \
-  -I$(RIG_ARDUINO)/cores/arduino -I$(RIG_ARDUINO)/variants/standard \
-  -I$(RIG_ARDUINO)/libraries/SPI/src -I$(RIG_SDFAT_DIR)/src
+# SdFat's default configuration here (the rig's card model is checked against stock SdFat)
+RIG_SDFAT_FLAGS := $(AVR_MCU) $(AVR_ARDUINO_DEFS) $(AVR_PLAIN_OPT) $(AVR_ARDUINO_INC) -I$(AVR_SDFAT_DIR)
 
 .PHONY: rig rig-probe
 rig: $(RIG_BIN) $(PROBE_ELF) $(PROBE_WDT_ELF) $(RIG_SDFAT_TARGET)
@@ -42,24 +42,24 @@ $(RIG_BIN): $(RIG_SRCS) $(RIG_HDRS) $(ROOT)/rig/rig.mk
 
 $(PROBE_ELF): $(PROBE_SRCS) $(ROOT)/rig/rig.mk
 	@mkdir -p $(RIG_BUILD)
-	avr-gcc $(PROBE_CFLAGS) -o $@ $(PROBE_SRCS)
-	@avr-size $@ | tail -1
+	$(AVR_CC) $(PROBE_CFLAGS) -o $@ $(PROBE_SRCS)
+	@$(AVR_SIZE) $@ | tail -1
 
 $(PROBE_WDT_ELF): $(ROOT)/rig/probe/wdt/probe_wdt.c $(ROOT)/rig/rig.mk
 	@mkdir -p $(RIG_BUILD)
-	avr-gcc $(PROBE_CFLAGS) -o $@ $<
+	$(AVR_CC) $(PROBE_CFLAGS) -o $@ $<
 
 $(RIG_SDFAT_OBJ)/%.c.o: /%.c
 	@mkdir -p $(dir $@)
-	@avr-gcc $(RIG_SDFAT_FLAGS) -std=gnu11 -c $< -o $@
+	@$(AVR_CC) $(RIG_SDFAT_FLAGS) $(AVR_C_STD) -c $< -o $@
 
 $(RIG_SDFAT_OBJ)/%.cpp.o: /%.cpp
 	@mkdir -p $(dir $@)
-	@avr-g++ $(RIG_SDFAT_FLAGS) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -fno-rtti -c $< -o $@
+	@$(AVR_CXX) $(RIG_SDFAT_FLAGS) $(AVR_CXX_STD) -c $< -o $@
 
 $(RIG_SDFAT_ELF): $(RIG_SDFAT_OBJS)
-	avr-gcc -mmcu=atmega328p -Os -Wl,--gc-sections -o $@ $^
-	@avr-size $@ | tail -1
+	$(AVR_CC) $(AVR_PLAIN_LDFLAGS) -o $@ $^
+	@$(AVR_SIZE) $@ | tail -1
 
 # Rig speed benchmark (simulated s per wall / CPU s) -> build/bench/results.json
 .PHONY: bench-rig

@@ -1,8 +1,8 @@
-"""Evaluation of the onboard quaternion filter (issue 7, firmware/lib/strapdown/sd_qf.cpp).
+"""Evaluation of the onboard quaternion filter (firmware/lib/strapdown/sd_qf.cpp).
 
 Runs, on the same quantised raw data of a `strapdown.sim` scenario with ground truth:
-  * the qf in fixed point (bit-exact with the UNO) and its double reference, through a
-    small shared library compiled from the core sources (entry `sd_qf_batch`),
+  * the qf in fixed point (bit-exact with the UNO) and its double reference, through the
+    core's replay library (strapdown.core; entry `sd_qf_batch`, sd_replay.h),
   * VQF (online `vqf.VQF`, Laidig & Seel 2023) and Madgwick (`ahrs.filters.Madgwick`),
   * the paper's complementary and Kalman filters (host float versions, strapdown.methods),
 and prints total orientation RMSE (angle of q_est^-1 q_true) per method.
@@ -20,12 +20,8 @@ from __future__ import annotations
 
 import argparse
 import ctypes
-import glob
-import hashlib
 import os
-import subprocess
 import sys
-import tempfile
 
 import numpy as np
 
@@ -47,25 +43,12 @@ BLOB_FIELDS = {"enabled": (0, 1), "options": (1, 1), "acc_tau_ms": (2, 2), "mag_
 
 
 def _lib():
-    """Compile sd_qf.cpp + sd_fixed.cpp + sd_calib.cpp into a private shared library (cached by content)."""
+    """The core's replay library (strapdown.core: every core source, one binding); entry sd_qf_batch."""
     global _LIB
     if _LIB is not None:
         return _LIB
-    srcs = [os.path.join(CORE, n) for n in ("sd_qf.cpp", "sd_fixed.cpp", "sd_calib.cpp")]
-    h = hashlib.sha1()
-    for p in srcs + sorted(glob.glob(os.path.join(CORE, "*.h"))):
-        with open(p, "rb") as fh:
-            h.update(fh.read())
-    out_dir = os.path.join(_REPO, "build", "qf")
-    if not os.access(_REPO, os.W_OK):
-        out_dir = os.path.join(tempfile.gettempdir(), "strapdown-qf")
-    os.makedirs(out_dir, exist_ok=True)
-    so = os.path.join(out_dir, f"libsdqf-{h.hexdigest()[:10]}.so")
-    if not os.path.exists(so):
-        tmp = so + f".{os.getpid()}.tmp"
-        cmd = ["g++", "-O2", "-shared", "-fPIC", "-std=gnu++11", "-I", CORE, "-o", tmp] + srcs
-        subprocess.run(cmd, check=True, capture_output=True)
-        os.replace(tmp, so)
+    from . import core
+    so = core.library_path()
     lib = ctypes.CDLL(so)
     P = ctypes.POINTER
     lib.sd_qf_batch.restype = ctypes.c_int

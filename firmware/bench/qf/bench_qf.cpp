@@ -1,12 +1,13 @@
-// AVR cycle benchmark of the quaternion filter (sd_qf, issue 7): one sd_qf_update per
+// AVR cycle benchmark of the quaternion filter (sd_qf): one sd_qf_update per
 // sample on a synthetic steady motion (noisy near-level board turning slowly, mag fresh
 // every 3rd-4th sample as at 75 Hz / 250 Hz), fixed point and the double reference
 // compiled for AVR (avr-gcc: double == float). Regions are marked by writes to GPIOR0/1
 // that firmware/bench/qf/qf_harness.c timestamps with avr->cycle.
 #include <avr/io.h>
 #include <string.h>
-#include "sd_fusion.h"
 #include "sd_qf.h"
+#include "sd_qf_kit.h"
+#include "sd_qf_ref.h"
 
 #define START(id) do { GPIOR1 = (id); asm volatile("" ::: "memory"); GPIOR0 = 1; asm volatile("" ::: "memory"); } while (0)
 #define STOP() do { asm volatile("" ::: "memory"); GPIOR0 = 2; } while (0)
@@ -26,7 +27,8 @@ static void make_sample(sd_raw_sample_t *s, uint16_t k) {
   s->mag_fresh = (uint8_t)((k * 3u) % 10u < 3u);      // 75 of 250 samples
 }
 
-static sd_fusion_settings_t set;
+static sd_qf_settings_t qs;
+static sd_qf_sensor_t sn;
 static sd_qf_t qfx;
 static sd_qf_ref_t qfr;
 volatile int16_t sink16;
@@ -37,23 +39,23 @@ enum { N = 640, WARM = 400 };   // ids: 1 fixed init-phase, 2 fixed steady, 3 re
 
 int main(void) {
   for (uint8_t i = 0; i < 32; ++i) { START(63); STOP(); }
-  memset(&set, 0, sizeof(set));
-  set.sample_rate_hz = 250; set.gyro_range = 0; set.accel_range = 0;
-  set.mag_kind = SD_MAG_HMC5883L; set.mag_gain = 1; set.declination_bam16 = -3546;
-  sd_qf_settings_default(&set.qf);
-  sd_qf_init(&qfx, &set);
-  sd_qf_ref_init(&qfr, &set);
+  // 250 Hz, +-250 deg/s (131 LSB/(deg/s)), +-2 g (2^14 LSB/g), HMC5883L gain 1 (1090 LSB/G)
+  sn.sample_rate_hz = 250; sn.gyro_lsb_per_dps_x10 = 1310; sn.accel_lsb_per_g_log2 = 14;
+  sn.mag_lsb_per_gauss = 1090; sn.declination_bam16 = -3546;
+  sd_qf_settings_default(&qs);
+  sd_qf_init(&qfx, &qs, &sn);
+  sd_qf_ref_init(&qfr, &qs, &sn);
   sd_raw_sample_t s;
   int16_t q14[4];
   double qd[4];
   for (uint16_t k = 0; k < N; ++k) {
     make_sample(&s, k);
     uint8_t id = k < 8 ? 1 : (k >= WARM ? (s.mag_fresh ? 4 : 2) : 0);
-    if (id) { START(id); sd_qf_update(&qfx, &set, &s, q14); STOP(); }
-    else sd_qf_update(&qfx, &set, &s, q14);
+    if (id) { START(id); sd_qf_update(&qfx, &qs, &sn, &s, q14); STOP(); }
+    else sd_qf_update(&qfx, &qs, &sn, &s, q14);
     sink16 = q14[0];
-    if (k >= WARM) { START(3); sd_qf_ref_update(&qfr, &set, &s, qd); STOP(); }
-    else sd_qf_ref_update(&qfr, &set, &s, qd);
+    if (k >= WARM) { START(3); sd_qf_ref_update(&qfr, &qs, &sn, &s, qd); STOP(); }
+    else sd_qf_ref_update(&qfr, &qs, &sn, &s, qd);
     sinkf = (float)qd[0];
   }
   GPIOR2 = qfx.status;

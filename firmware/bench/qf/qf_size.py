@@ -1,12 +1,13 @@
-"""Flash taken by the quaternion filter's fixed-point part in the UNO image (issue 7).
+"""Flash taken by the quaternion filter's fixed-point part in the UNO image.
 
-Compiles firmware/lib/strapdown/sd_qf.cpp, sd_fixed.cpp and sd_calib.cpp with the firmware's compiler
-flags, links them (--gc-sections) with a stub main that calls what the firmware calls
-(sd_qf_settings_default/pack/unpack, sd_qf_init, sd_qf_update), and sums the sections the
-linker kept from sd_qf.o (code + tables) using the linker map. The host/bench-only entry
-points (sd_qf_batch, sd_qf_mul_selftest, the double reference) are not referenced, so they
-are not counted; the sd_fixed functions the filter calls (atan2, sincos, div_q30) are
-shared with CF/KF in the firmware and are not counted either.
+Compiles firmware/lib/strapdown/sd_qf.cpp, its arithmetic kit sd_qf_kit.cpp and sd_fixed.cpp
+with the firmware's compiler flags, links them (--gc-sections) with a stub main that calls
+what the firmware calls (sd_qf_settings_default/pack/unpack, sd_qf_init, sd_qf_update), and
+sums the sections the linker kept from sd_qf.o and sd_qf_kit.o (code + tables) using the
+linker map. The host/bench-only entry points (sd_qf_batch in sd_replay, sd_qf_mul_selftest,
+the double reference sd_qf_ref) are not referenced, so they are not counted; the sd_fixed
+functions the filter calls (atan2, sincos, div_q30) are shared with CF/KF in the firmware
+and are not counted either.
 
     python firmware/bench/qf/qf_size.py --flags "$(FW_CXXFLAGS)" --core firmware/lib/strapdown \
         --out build/bench/qf/size [--json OUT.json]
@@ -22,20 +23,20 @@ import subprocess
 import sys
 
 STUB = r"""
-#include "sd_fusion.h"
 #include "sd_qf.h"
-static sd_fusion_settings_t set;
+static sd_qf_settings_t qs;
+static sd_qf_sensor_t sn;
 static sd_qf_t qf;
 static sd_raw_sample_t smp;
 static uint8_t blob[SD_QF_SETTINGS_SIZE];
 volatile int16_t sink;
 int main() {
-  sd_qf_settings_default(&set.qf);
-  sd_qf_settings_pack(&set.qf, blob);
-  sd_qf_settings_unpack(&set.qf, blob);
-  sd_qf_init(&qf, &set);
+  sd_qf_settings_default(&qs);
+  sd_qf_settings_pack(&qs, blob);
+  sd_qf_settings_unpack(&qs, blob);
+  sd_qf_init(&qf, &qs, &sn);
   int16_t q[4];
-  for (;;) { sd_qf_update(&qf, &set, &smp, q); sink = q[0]; }
+  for (;;) { sd_qf_update(&qf, &qs, &sn, &smp, q); sink = q[0]; }
 }
 """
 
@@ -74,8 +75,8 @@ def measure(flags: str, core: str, out: str, cxx: str = "avr-g++") -> tuple[int,
     # otherwise); the LTO figure is the qf image minus the serial image (docs/budgets.md)
     fl = [f for f in shlex.split(flags) if not f.startswith(("-flto", "-fno-fat-lto"))]
     objs = []
-    for src in (os.path.join(core, "sd_qf.cpp"), os.path.join(core, "sd_fixed.cpp"),
-                os.path.join(core, "sd_calib.cpp"), stub):
+    for src in (os.path.join(core, "sd_qf.cpp"), os.path.join(core, "sd_qf_kit.cpp"),
+                os.path.join(core, "sd_fixed.cpp"), stub):
         obj = os.path.join(out, os.path.basename(src)[:-4] + ".o")
         subprocess.run([cxx, *fl, "-I" + core, "-c", src, "-o", obj], check=True)
         objs.append(obj)
@@ -84,7 +85,8 @@ def measure(flags: str, core: str, out: str, cxx: str = "avr-g++") -> tuple[int,
     subprocess.run([cxx, *mcu, "-Os", "-mrelax", "-Wl,--gc-sections", "-Wl,-Map," + mp, "-o", elf, *objs],
                    check=True)
     with open(mp) as fh:
-        rows = kept_sections(fh.read(), "sd_qf.o")
+        text = fh.read()
+    rows = kept_sections(text, "sd_qf.o") + kept_sections(text, "sd_qf_kit.o")
     return sum(s for s, _ in rows), sorted(rows, reverse=True)
 
 

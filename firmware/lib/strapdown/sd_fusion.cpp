@@ -1,5 +1,5 @@
 // sd_fusion: the per-sample fusion step (docs/filters.md; paper §3.1 - §3.1.4).
-// calibrate (eqs. 1, 3, 10) -> qf hook -> moving mean (§3.1) -> accel roll/pitch
+// calibrate (eqs. 1, 3, 10) -> quaternion filter (sd_qf) -> moving mean (§3.1) -> accel roll/pitch
 // (eqs. 4-5/19-20) + tilt-compensated heading (eqs. 7-9, when the magnetometer is fresh;
 // held otherwise) -> complementary filter (eqs. 19-21) -> Kalman filter (eqs. 22-33)
 // -> bam16 outputs (docs/architecture.md rounding rule).
@@ -145,6 +145,16 @@ static uint8_t calibrate(const sd_fusion_settings_t *s, const sd_raw_sample_t *i
   return fresh;
 }
 
+// ---- the quaternion filter's sensor configuration ---------------------------------
+void sd_fusion_qf_sensor(const sd_fusion_settings_t *s, sd_qf_sensor_t *out) {
+  out->sample_rate_hz = s->sample_rate_hz;
+  out->gyro_lsb_per_dps_x10 = sd_gyro_lsb_per_dps_x10(s->gyro_range);   // 0: invalid range
+  out->mag_lsb_per_gauss = sd_mag_lsb_per_gauss(s->mag_kind, s->mag_gain);   // 0: none
+  out->declination_bam16 = s->declination_bam16;
+  // 1 g = 16384 >> AFS_SEL LSB (sd_accel_lsb_per_g); 0 (invalid) for another range
+  out->accel_lsb_per_g_log2 = s->accel_range <= SD_ACCEL_16G ? (uint8_t)(14 - s->accel_range) : 0;
+}
+
 // ---- fixed-point step ---------------------------------------------------------------
 void sd_fusion_init(sd_fusion_t *f, const sd_fusion_settings_t *s) {
   // `s` may point at f->settings (re-init in place): settings are the first member, so
@@ -163,7 +173,8 @@ void sd_fusion_init(sd_fusion_t *f, const sd_fusion_settings_t *s) {
   sd_kf_cov_init(&f->kf_cov, st->kf_r_udeg2, st->kf_q_angle_udeg2_per_s, st->kf_q_bias_udps2_per_s,
                  st->sample_rate_hz);
 #if SD_FUSION_QF
-  sd_qf_init(&f->qf, st);
+  sd_fusion_qf_sensor(st, &f->qf_sensor);
+  sd_qf_init(&f->qf, &st->qf, &f->qf_sensor);
 #else
   f->settings.qf.enabled = 0;                            // not in this build (sd_fusion.h)
 #endif
@@ -174,7 +185,7 @@ void sd_fusion_step(sd_fusion_t *f, const sd_raw_sample_t *in, sd_fused_t *out) 
   sd_raw_sample_t cal;
   uint8_t mag_fresh = calibrate(s, in, &cal);
 #if SD_FUSION_QF
-  sd_qf_update(&f->qf, s, &cal, out->quat_q14);          // issue 7 hook, before the mean
+  sd_qf_update(&f->qf, &s->qf, &f->qf_sensor, &cal, out->quat_q14);   // before the mean
 #else
   out->quat_q14[0] = out->quat_q14[1] = out->quat_q14[2] = out->quat_q14[3] = 0;
 #endif
@@ -236,14 +247,23 @@ void sd_fusion_ref_init(sd_fusion_ref_t *f, const sd_fusion_settings_t *s) {
   if (!ok) f->status = SD_FUSION_ST_BAD_SETTINGS;
   sd_movmean3_ref_init(&f->accel_mm, f->settings.movmean_taps);
   sd_movmean3_ref_init(&f->gyro_mm, f->settings.movmean_taps);
-  sd_qf_ref_init(&f->qf, &f->settings);
+#if SD_FUSION_QF
+  sd_fusion_qf_sensor(&f->settings, &f->qf_sensor);
+  sd_qf_ref_init(&f->qf, &f->settings.qf, &f->qf_sensor);
+#else
+  f->settings.qf.enabled = 0;                            // not in this build (sd_fusion.h)
+#endif
 }
 
 void sd_fusion_ref_step(sd_fusion_ref_t *f, const sd_raw_sample_t *in, sd_fused_ref_t *out) {
   const sd_fusion_settings_t *s = &f->settings;
   sd_raw_sample_t cal;
   uint8_t mag_fresh = calibrate(s, in, &cal);            // validity rules shared
-  sd_qf_ref_update(&f->qf, s, &cal, out->quat);          // issue 7 reference hook
+#if SD_FUSION_QF
+  sd_qf_ref_update(&f->qf, &s->qf, &f->qf_sensor, &cal, out->quat);
+#else
+  out->quat[0] = out->quat[1] = out->quat[2] = out->quat[3] = 0.0;
+#endif
 
   double a[3], g[3], m[3], am[3], gm[3];
   for (int i = 0; i < 3; ++i) {

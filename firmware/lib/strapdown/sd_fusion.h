@@ -6,16 +6,15 @@
 #ifndef SD_FUSION_H
 #define SD_FUSION_H
 #include <stdint.h>
-#include "sd_qf.h"
-#include "sd_movmean.h"
 #include "sd_kf.h"
+#include "sd_movmean.h"
+#include "sd_qf.h"
+#include "sd_qf_ref.h"
+#include "sd_sensor.h"
 
 #define SD_FUSION_SETTINGS_SIZE 96   // packed little-endian bytes (log header, EEPROM)
 #define SD_MOVMEAN_MAX_TAPS 16
 
-enum sd_gyro_range_t { SD_GYRO_250DPS = 0, SD_GYRO_500DPS = 1, SD_GYRO_1000DPS = 2, SD_GYRO_2000DPS = 3 };
-enum sd_accel_range_t { SD_ACCEL_2G = 0, SD_ACCEL_4G = 1, SD_ACCEL_8G = 2, SD_ACCEL_16G = 3 };
-enum sd_mag_kind_t { SD_MAG_NONE = 0, SD_MAG_HMC5883L = 1, SD_MAG_QMC5883L = 2 };
 enum { SD_FUSION_FLAG_SOFT_IRON = 1 };
 
 struct sd_fusion_settings_t {
@@ -35,14 +34,7 @@ struct sd_fusion_settings_t {
   int16_t  accel_offset_lsb[3];     // subtracted from raw accel (eq. 3)
   int16_t  mag_hard_iron_lsb[3];    // subtracted from raw mag (eq. 10)
   int16_t  mag_soft_iron_q14[9];    // row-major 3x3, 16384 = 1.0, used when FLAG_SOFT_IRON
-  sd_qf_settings_t qf;              // quaternion filter (issue 7), SD_QF_SETTINGS_SIZE bytes packed
-};
-
-struct sd_raw_sample_t {            // one MPU sample as read, after axis mapping
-  int16_t accel_lsb[3];
-  int16_t gyro_lsb[3];
-  int16_t mag_lsb[3];               // x, y, z in magnetometer LSB (gain from settings)
-  uint8_t mag_fresh;                // 1 if a new magnetometer reading arrived with this sample
+  sd_qf_settings_t qf;              // quaternion filter tuning, SD_QF_SETTINGS_SIZE bytes packed
 };
 
 struct sd_fused_t {
@@ -59,7 +51,8 @@ enum {
   SD_FUSION_ST_BAD_SETTINGS = 4     // sd_fusion_init got invalid settings: defaults used
 };
 // SD_FUSION_QF = 0 builds the fusion without the quaternion filter (the UNO images that
-// have no flash for it, firmware.mk): no filter state (80 B of RAM), quaternion output zero,
+// have no flash for it, firmware.mk): no filter state (89 B of RAM), quaternion output zero
+// (the reference's too),
 // and the run's settings say "qf disabled" (settings.qf.enabled = 0), so the header blob
 // tells the host's replay the same. Default 1: host, tests, the qf image.
 #ifndef SD_FUSION_QF
@@ -69,6 +62,7 @@ struct sd_fusion_t {
   sd_fusion_settings_t settings;
 #if SD_FUSION_QF
   sd_qf_t qf;
+  sd_qf_sensor_t qf_sensor;         // the filter's rate and scales (from the settings at init)
 #endif
   sd_movmean3_t accel_mm;           // moving mean of calibrated accel (paper §3.1)
   sd_movmean3_t gyro_mm;            // moving mean of calibrated gyro
@@ -90,7 +84,10 @@ struct sd_fused_ref_t {
 };
 struct sd_fusion_ref_t {
   sd_fusion_settings_t settings;
+#if SD_FUSION_QF
   sd_qf_ref_t qf;
+  sd_qf_sensor_t qf_sensor;
+#endif
   sd_movmean3_ref_t accel_mm, gyro_mm;
   sd_kf_ref_t kf[3];
   double cf_deg[3];
@@ -115,5 +112,8 @@ void sd_fusion_init(sd_fusion_t *f, const sd_fusion_settings_t *s);
 void sd_fusion_step(sd_fusion_t *f, const sd_raw_sample_t *in, sd_fused_t *out);
 
 void sd_fusion_ref_init(sd_fusion_ref_t *f, const sd_fusion_settings_t *s);
+// The quaternion filter's rate and scales for these settings (the sd_sensor scales of
+// the ranges and the magnetometer; the declination).
+void sd_fusion_qf_sensor(const sd_fusion_settings_t *s, sd_qf_sensor_t *out);
 void sd_fusion_ref_step(sd_fusion_ref_t *f, const sd_raw_sample_t *in, sd_fused_ref_t *out);
 #endif

@@ -1,4 +1,8 @@
-// sd_qf: quaternion orientation filter (issue 7; the paper's future work, §5).
+// sd_qf: quaternion orientation filter (the paper's future work, §5), fixed point for the
+// UNO. The double reference is sd_qf_ref, the arithmetic sd_qf_kit, the host's batch entry
+// sd_qf_batch in sd_replay. The filter reads only its own settings: the tuning
+// (sd_qf_settings_t, packed in the fusion settings blob) and the sensor rate and scales
+// (sd_qf_sensor_t, which the caller derives from the fusion settings: sd_fusion_qf_sensor).
 // Design: docs/quaternion-filter.md. Ideas taken from VQF (Laidig & Seel 2023, Information
 // Fusion 91:187-204): strapdown gyro integration, inclination correction from acceleration
 // low-pass filtered in an almost-inertial frame, heading-only magnetometer correction,
@@ -8,13 +12,10 @@
 // Frames: world NED, body x forward / y right / z down; q maps body -> NED (w, x, y, z).
 #ifndef SD_QF_H
 #define SD_QF_H
-#include <stddef.h>
 #include <stdint.h>
+#include "sd_sensor.h"
 
 #define SD_QF_SETTINGS_SIZE 32  // bytes of the packed settings inside the fusion settings blob
-
-struct sd_fusion_settings_t;
-struct sd_raw_sample_t;
 
 enum {
   SD_QF_OPT_REST_BIAS   = 1,   // gyro bias estimation at rest
@@ -53,6 +54,16 @@ struct sd_qf_settings_t {
   uint8_t  reserved[SD_QF_SETTINGS_SIZE - 22];
 };
 
+// The sensors as the filter sees them: sample rate and scales (set at init, read on every
+// update; 9 bytes on the AVR).
+struct sd_qf_sensor_t {
+  uint16_t sample_rate_hz;     // 25..1000
+  uint16_t gyro_lsb_per_dps_x10;   // 1310 .. 164 (sd_sensor); 0: invalid
+  uint16_t mag_lsb_per_gauss;  // 0: no magnetometer (heading from the gyro only)
+  int16_t  declination_bam16;  // magnetic declination (heading reference = true north)
+  uint8_t  accel_lsb_per_g_log2;   // 1 g = 2^n LSB, 11..14 (the MPU-6050's ranges: 14 - AFS_SEL)
+};
+
 // Fixed-point state (the UNO). Units in names; see docs/quaternion-filter.md §Q formats.
 struct sd_qf_t {
   int32_t q_q30[4];            // body->NED quaternion, 2^30 = 1.0
@@ -74,54 +85,22 @@ struct sd_qf_t {
   uint8_t status;              // SD_QF_ST_*
 };
 
-// Double reference with the same algorithm (same shifts, thresholds, decisions).
-struct sd_qf_ref_t {
-  double q[4];
-  double bias_lsb[3];
-  double acc1[3], acc2[3];     // world-frame accel, g
-  double mag_ref_n2, mag_ref_z;
-  double decl_cos, decl_sin;
-  double gyro_k;               // half-angle rad per (LSB)
-  double k_acc, k_mag, k_rest, k_mag_ref, bias_k;
-  double rest_th_lsb, bias_max_lsb, mag_scale;
-  double lsb_per_g, mag_norm_th, mag_dip_th;
-  uint32_t rest_count, mag_dist_count, mag_reject_max, mag_age, init_count, mag_pending;
-  uint8_t status, options;
-};
-
 void sd_qf_settings_default(sd_qf_settings_t *qs);
 void sd_qf_settings_pack(const sd_qf_settings_t *qs, uint8_t out[SD_QF_SETTINGS_SIZE]);
 void sd_qf_settings_unpack(sd_qf_settings_t *qs, const uint8_t in[SD_QF_SETTINGS_SIZE]);
-// `s` is the whole fusion settings (ranges, gains, sample rate); `calibrated` holds the
-// sample after bias/offset/hard-/soft-iron correction, before the moving mean.
-void sd_qf_init(sd_qf_t *qf, const sd_fusion_settings_t *s);
-void sd_qf_update(sd_qf_t *qf, const sd_fusion_settings_t *s,
+// `calibrated` holds the sample after bias/offset/hard-/soft-iron correction, before the
+// moving mean. quat_q14: body->NED, w >= 0, zero while disabled / bad configuration.
+void sd_qf_init(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn);
+void sd_qf_update(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn,
                   const sd_raw_sample_t *calibrated, int16_t quat_q14[4]);
 
-void sd_qf_ref_init(sd_qf_ref_t *qf, const sd_fusion_settings_t *s);
-// quat: unit quaternion (w >= 0), zero while disabled / bad configuration.
-void sd_qf_ref_update(sd_qf_ref_t *qf, const sd_fusion_settings_t *s,
-                      const sd_raw_sample_t *calibrated, double quat[4]);
-
-// Host/test batch entry (ctypes): runs the filter over n samples with a settings blob of
-// SD_QF_SETTINGS_SIZE bytes and the sensor configuration given explicitly.
-// fixed != 0: fixed point, writes quat_q14 (n x 4); fixed == 0: reference, writes quat (n x 4).
-// status (n, may be null) receives the status byte. Returns 0, or -1 on null pointers / bad blob size.
-#ifdef __cplusplus
-extern "C" {
-#endif
-int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, uint16_t sample_rate_hz,
-                uint8_t gyro_range, uint8_t accel_range, uint8_t mag_kind, uint8_t mag_gain,
-                int16_t declination_bam16, size_t n, const int16_t *accel_lsb,
-                const int16_t *gyro_lsb, const int16_t *mag_lsb, const uint8_t *mag_fresh,
-                int16_t *quat_q14, double *quat, uint8_t *status);
-int sd_qf_default_blob(uint8_t *out, size_t len);
-int sd_qf_state_size(void);
-// AVR: number of mismatches between the assembler helpers (hardware-multiplier multiplies,
-// variable shift, saturation, clamp) and their portable C forms over n pseudo-random
-// operands (+ edge cases); 0 expected (0 on the host).
-int sd_qf_mul_selftest(uint16_t n);
-#ifdef __cplusplus
-}
-#endif
+// The rules that turn the settings into gains and thresholds, shared by the fixed point
+// and the reference (one rule, two number types).
+int sd_qf_sensor_ok(const sd_qf_sensor_t *sn);                 // rate and scales supported
+uint8_t sd_qf_tau_shift(uint32_t tau_ms, uint16_t fs_hz);      // gain 2^-sh, 2^sh ~ tau fs
+uint8_t sd_qf_mag_shift(uint16_t lsb_per_gauss);               // mag LSB << sh: 1 G ~ 2^14
+uint16_t sd_qf_norm_th_q8(uint8_t pct);                        // disturbance: norm fraction, Q8
+uint16_t sd_qf_dip2_q16(uint8_t deg);                          // disturbance: dip^2, rad^2 2^16
+uint32_t sd_qf_bias_max_q16(uint16_t mdps, uint16_t s10);      // bias clamp, gyro LSB 2^16
+uint8_t sd_qf_boost_shift(uint8_t n);                          // start-up gain shift
 #endif

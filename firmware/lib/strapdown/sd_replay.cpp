@@ -2,6 +2,9 @@
 #include "sd_replay.h"
 #include "sd_acq.h"
 #include "sd_fusion.h"
+#include "sd_qf.h"
+#include "sd_qf_ref.h"
+#include <string.h>
 
 static int load_settings(const uint8_t *blob, size_t len, sd_fusion_settings_t *s) {
   if (!blob) return SD_FUSION_E_NULL;
@@ -81,5 +84,58 @@ extern "C" int sd_bmp180_batch(const uint16_t *calib11, uint8_t oss, size_t n, c
   c.ac4 = w[3]; c.ac5 = w[4]; c.ac6 = w[5];
   c.b1 = (int16_t)w[6]; c.b2 = (int16_t)w[7]; c.mb = (int16_t)w[8]; c.mc = (int16_t)w[9]; c.md = (int16_t)w[10];
   for (size_t i = 0; i < n; ++i) sd_bmp180_compensate(&c, ut[i], up[i], oss, &temp_c10[i], &pressure_pa[i]);
+  return 0;
+}
+
+// ---- the quaternion filter alone (host evaluation, tests) ---------------------------
+extern "C" int sd_qf_default_blob(uint8_t *out, size_t len) {
+  if (!out || len < SD_QF_SETTINGS_SIZE) return -1;
+  sd_qf_settings_t qs;
+  sd_qf_settings_default(&qs);
+  sd_qf_settings_pack(&qs, out);
+  return SD_QF_SETTINGS_SIZE;
+}
+
+extern "C" int sd_qf_state_size(void) { return (int)sizeof(sd_qf_t); }
+
+extern "C" int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, uint16_t sample_rate_hz,
+                uint8_t gyro_range, uint8_t accel_range, uint8_t mag_kind, uint8_t mag_gain,
+                int16_t declination_bam16, size_t n, const int16_t *accel_lsb,
+                const int16_t *gyro_lsb, const int16_t *mag_lsb, const uint8_t *mag_fresh,
+                int16_t *quat_q14, double *quat, uint8_t *status) {
+  if (!qf_blob || blob_len != SD_QF_SETTINGS_SIZE || (n && (!accel_lsb || !gyro_lsb || !mag_lsb || !mag_fresh)))
+    return -1;
+  if (fixed ? !quat_q14 : !quat) return -1;
+  sd_fusion_settings_t s;
+  memset(&s, 0, sizeof(s));
+  s.sample_rate_hz = sample_rate_hz;
+  s.gyro_range = gyro_range;
+  s.accel_range = accel_range;
+  s.mag_kind = mag_kind;
+  s.mag_gain = mag_gain;
+  s.declination_bam16 = declination_bam16;
+  sd_qf_settings_unpack(&s.qf, qf_blob);
+  sd_qf_sensor_t sn;
+  sd_fusion_qf_sensor(&s, &sn);
+  sd_qf_t fx;
+  sd_qf_ref_t fr;
+  if (fixed) sd_qf_init(&fx, &s.qf, &sn);
+  else sd_qf_ref_init(&fr, &s.qf, &sn);
+  for (size_t k = 0; k < n; k++) {
+    sd_raw_sample_t c;
+    for (int i = 0; i < 3; i++) {
+      c.accel_lsb[i] = accel_lsb[3 * k + i];
+      c.gyro_lsb[i] = gyro_lsb[3 * k + i];
+      c.mag_lsb[i] = mag_lsb[3 * k + i];
+    }
+    c.mag_fresh = mag_fresh[k];
+    if (fixed) {
+      sd_qf_update(&fx, &s.qf, &sn, &c, quat_q14 + 4 * k);
+      if (status) status[k] = fx.status;
+    } else {
+      sd_qf_ref_update(&fr, &s.qf, &sn, &c, quat + 4 * k);
+      if (status) status[k] = fr.status;
+    }
+  }
   return 0;
 }

@@ -1,4 +1,4 @@
-// Native tests of sd_qf (issue 7): quaternion filter, fixed point vs its double reference
+// Native tests of sd_qf: quaternion filter, fixed point vs its double reference
 // and vs ground truth on synthetic motions (slow rotation, fast rotation, magnetic
 // disturbance, taps/saturation, gyro bias, start in any orientation). The synthetic
 // sensor follows the MPU-6050 / HMC5883L models (noise per datasheet, 250 Hz, mag 75 Hz
@@ -9,6 +9,7 @@
 #include <vector>
 #include "sd_fusion.h"
 #include "sd_qf.h"
+#include "sd_qf_ref.h"
 
 namespace {
 
@@ -142,6 +143,13 @@ sd_fusion_settings_t settings(int16_t decl_bam16 = 0) {
   return s;
 }
 
+// The filter's sensor configuration for fusion settings, as sd_fusion_init derives it.
+sd_qf_sensor_t sensor_of(const sd_fusion_settings_t &s) {
+  sd_qf_sensor_t sn;
+  sd_fusion_qf_sensor(&s, &sn);
+  return sn;
+}
+
 struct Result {
   std::vector<double> fixed_err, ref_err, fixed_vs_ref, tilt_err;
   std::vector<uint8_t> status;
@@ -150,14 +158,15 @@ struct Result {
 Result run_filters(const SimRun &run, const sd_fusion_settings_t &s) {
   sd_qf_t fx;
   sd_qf_ref_t fr;
-  sd_qf_init(&fx, &s);
-  sd_qf_ref_init(&fr, &s);
+  const sd_qf_sensor_t sn = sensor_of(s);
+  sd_qf_init(&fx, &s.qf, &sn);
+  sd_qf_ref_init(&fr, &s.qf, &sn);
   Result r;
   for (size_t k = 0; k < run.raw.size(); k++) {
     int16_t q14[4];
     double qd[4], qf[4];
-    sd_qf_update(&fx, &s, &run.raw[k], q14);
-    sd_qf_ref_update(&fr, &s, &run.raw[k], qd);
+    sd_qf_update(&fx, &s.qf, &sn, &run.raw[k], q14);
+    sd_qf_ref_update(&fr, &s.qf, &sn, &run.raw[k], qd);
     for (int i = 0; i < 4; i++) qf[i] = q14[i] / 16384.0;
     r.fixed_err.push_back(angle_deg(run.truth[k], qf));
     r.ref_err.push_back(angle_deg(run.truth[k], qd));
@@ -209,20 +218,22 @@ TEST(Qf, DisabledAndBadConfigGiveZeroQuaternion) {
   sd_fusion_settings_t s = settings();
   s.qf.enabled = 0;
   sd_qf_t fx;
-  sd_qf_init(&fx, &s);
+  sd_qf_sensor_t sn = sensor_of(s);
+  sd_qf_init(&fx, &s.qf, &sn);
   int16_t q14[4] = {1, 1, 1, 1};
-  sd_qf_update(&fx, &s, &run.raw[0], q14);
+  sd_qf_update(&fx, &s.qf, &sn, &run.raw[0], q14);
   for (int i = 0; i < 4; i++) EXPECT_EQ(q14[i], 0);
   s = settings();
   s.sample_rate_hz = 10;               // out of range: flagged, output zero, no crash
-  sd_qf_init(&fx, &s);
+  sn = sensor_of(s);
+  sd_qf_init(&fx, &s.qf, &sn);
   EXPECT_TRUE(fx.status & SD_QF_ST_BAD_CONFIG);
-  sd_qf_update(&fx, &s, &run.raw[0], q14);
+  sd_qf_update(&fx, &s.qf, &sn, &run.raw[0], q14);
   for (int i = 0; i < 4; i++) EXPECT_EQ(q14[i], 0);
   sd_qf_ref_t fr;
   double qd[4];
-  sd_qf_ref_init(&fr, &s);
-  sd_qf_ref_update(&fr, &s, &run.raw[0], qd);
+  sd_qf_ref_init(&fr, &s.qf, &sn);
+  sd_qf_ref_update(&fr, &s.qf, &sn, &run.raw[0], qd);
   for (int i = 0; i < 4; i++) EXPECT_EQ(qd[i], 0.0);
 }
 
@@ -344,9 +355,10 @@ TEST(Qf, DeclinationRotatesHeading) {
   int16_t decl = (int16_t)std::lround(-20.0 / 180.0 * 32768);
   sd_fusion_settings_t s = settings(decl);
   sd_qf_t fx;
-  sd_qf_init(&fx, &s);
+  const sd_qf_sensor_t sn = sensor_of(s);
+  sd_qf_init(&fx, &s.qf, &sn);
   int16_t q14[4];
-  for (const sd_raw_sample_t &r : run.raw) sd_qf_update(&fx, &s, &r, q14);
+  for (const sd_raw_sample_t &r : run.raw) sd_qf_update(&fx, &s.qf, &sn, &r, q14);
   Quat want = euler_quat(0, 0, -20);
   double qf[4] = {q14[0] / 16384.0, q14[1] / 16384.0, q14[2] / 16384.0, q14[3] / 16384.0};
   EXPECT_LT(angle_deg(want, qf), 0.5);
