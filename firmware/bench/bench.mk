@@ -9,7 +9,7 @@ CORE_DIR       := $(ROOT)/firmware/lib/strapdown
 # SD images; make bench-qf measures the filter): of sd_qf only the settings functions of
 # the fusion settings blob are used (the filter code is not linked on the AVR).
 BENCH_CORE_SRCS := $(addprefix $(CORE_DIR)/,sd_fixed.cpp sd_calib.cpp sd_movmean.cpp \
-                   sd_attitude.cpp sd_cf.cpp sd_kf.cpp sd_quat.cpp sd_fusion.cpp sd_qf.cpp sd_qf_kit.cpp)
+                   sd_attitude.cpp sd_cf.cpp sd_kf.cpp sd_fusion.cpp sd_qf.cpp sd_qf_kit.cpp sd_sensor.cpp)
 BENCH_DEFS     := -DSD_FUSION_QF=0
 BENCH_ELF      := $(BENCH_DIR)/bench_core.elf
 BENCH_SIM      := $(BENCH_DIR)/bench-core-sim

@@ -291,10 +291,7 @@ void acq::poll() {
   // a batch of data-ready edges, or, without them, polling the FIFO once per sample
   // period (the INT line dead) or per batch (edges missing: a stalled MPU is noticed)
   const uint32_t before = drdy_snapshot(&drdy_us);
-  const uint32_t since_poll_us = now - st.last_fifo_poll_us;
-  if (st.int_ok ? (uint32_t)(before - st.last_drdy_seen) < kBatch &&
-                      since_poll_us < (uint32_t)kBatch * st.period_us
-                : since_poll_us < st.period_us)
+  if (!sd_acq_poll_due(st.int_ok, before - st.last_drdy_seen, now - st.last_fifo_poll_us, st.period_us, kBatch))
     return;
   st.last_fifo_poll_us = now;
   ACQ_ON();
@@ -302,12 +299,9 @@ void acq::poll() {
   bool ok = mpu::read_fifo_count(&bytes);
   const uint32_t produced = drdy_snapshot(&drdy_us);
   st.last_drdy_seen = produced;
-  if (produced == 0 && bytes >= 4 * SD_ACQ_PACKET_BYTES) st.int_ok = 0;   // INT line dead
-  // Sample indices are (re)anchored only from a FIFO count that no data-ready edge
-  // straddled: then the count and the edge counter describe the same instant.
-  const bool ambiguous = st.int_ok && !fifo.synced && before != produced;
-  const sd_acq_action_t act =
-      ok && !ambiguous ? sd_acq_on_fifo_count(&fifo, bytes, 0, produced, st.int_ok) : SD_ACQ_NONE;
+  if (sd_acq_int_dead(produced, bytes)) st.int_ok = 0;
+  // indices (re)anchored only from a count no data-ready edge straddled (sd_acq)
+  const sd_acq_action_t act = ok ? sd_acq_on_fifo_poll(&fifo, bytes, before, produced, st.int_ok) : SD_ACQ_NONE;
   if (act == SD_ACQ_READ) {
     sd_acq_health_result(&sensors.mpu_h, 1, now);
     const uint8_t ev = sd_acq_take_events(&fifo);
@@ -320,10 +314,9 @@ void acq::poll() {
       fifo.events |= SD_ACQ_EV_LOST;           // keep the gap mark for the next record
       return;
     }
+    sd_acq_stamp_t stamp;                      // the sample times of this drain
+    sd_acq_stamp(&fifo, &stamp, st.int_ok, produced, drdy_us, now);
     uint16_t n = fifo.pending;
-    // newest packet in the FIFO: the latest data-ready edge, or "now" without the INT line
-    const uint32_t newest_index = st.int_ok ? produced - 1u : fifo.next_index + n - 1u;
-    const uint32_t newest_us = st.int_ok ? drdy_us : now;
     const uint16_t room = sink::room();
     if (n > room) n = room;
     uint8_t buf[2 * SD_ACQ_PACKET_BYTES];
@@ -332,8 +325,7 @@ void acq::poll() {
       ok = mpu::read_fifo(buf, k);
       for (uint8_t i = 0; ok && i < k; i++) {
         const uint32_t index = sd_acq_take(&fifo);
-        // sample time from the latest data-ready edge (sensor clock) and the nominal period
-        const uint32_t t_us = newest_us - (uint32_t)(newest_index - index) * st.period_us;
+        const uint32_t t_us = sd_acq_sample_us(&stamp, index, st.period_us);
         st.last_sample_us = t_us;
         // the batch's last (newest) packet, and the run's first: its held values are
         // then real readings, not those of an earlier run

@@ -10,6 +10,7 @@
 #include <stdint.h>
 #include "mpu6050.h"
 #include "sd_acq.h"
+#include "sd_bmp180.h"
 #include "sd_fusion.h"
 #include "sd_log.h"
 

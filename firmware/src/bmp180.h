@@ -1,9 +1,10 @@
-// bmp180: BMP180 barometer I/O (Bosch BST-BMP180-DS000-09). The conversion sequencing and
-// the integer compensation are portable (sd_acq); this file only moves bytes.
-#ifndef SD_BMP180_H
-#define SD_BMP180_H
+// bmp180: BMP180 barometer I/O (Bosch BST-BMP180-DS000-09). The conversion sequencing
+// (sd_acq) and the calibration words and integer compensation (sd_bmp180) are portable;
+// this file only moves bytes.
+#ifndef SD_BMP180_DRIVER_H
+#define SD_BMP180_DRIVER_H
 #include <stdint.h>
-#include "sd_acq.h"
+#include "sd_bmp180.h"
 
 namespace bmp180 {
 // Chip id (0x55) and the calibration; returns false if absent or calibration invalid.

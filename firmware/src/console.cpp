@@ -129,8 +129,7 @@ static void cal_end(bool abort) {
   }
   sd_fusion_settings_t &s = settings::params.fusion;
   if (kind == acq::CAL_STATIC)
-    sd_acq_static_calibration(c.sum, c.n, sd_accel_lsb_per_g(s.accel_range),
-                              s.gyro_bias_lsb, s.accel_offset_lsb);
+    sd_calib_static(c.sum, c.n, sd_accel_lsb_per_g(s.accel_range), s.gyro_bias_lsb, s.accel_offset_lsb);
   else
     sd_hard_iron_from_minmax(c.mag_min, c.mag_max, s.mag_hard_iron_lsb);   // eq. 10
   // applied from the next run start on (a run keeps the settings its header records)

@@ -6,7 +6,7 @@
 #include "acquisition.h"
 #include "board.h"
 #include "clock.h"
-#include "sd_calib.h"
+#include "sd_sensor.h"
 #include "settings.h"
 #include "storage.h"
 #include "sysinfo.h"
@@ -103,7 +103,7 @@ static void header_send() {
   h.baro_present = s.baro_h.present;
   h.baro_chip_id = s.baro_chip_id;
   h.baro_oss = SD_BARO_OSS;
-  // AC1..MD: sd_bmp180_calib_t is the 11 words in register order (sd_acq.h)
+  // AC1..MD: sd_bmp180_calib_t is the 11 words in register order (sd_bmp180.h)
   memcpy(h.bmp180_calib, &s.baro_calib, sizeof(h.bmp180_calib));
   h.settings = &acq::fusion.settings;
   sd_log_build_header(block, &h);

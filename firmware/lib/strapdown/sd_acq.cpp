@@ -1,7 +1,6 @@
 // sd_acq: acquisition bookkeeping (see sd_acq.h, docs/firmware.md).
 #include "sd_acq.h"
 #include "sd_flash.h"
-#include <string.h>
 
 void sd_acq_init(sd_acq_t *a) {
   a->next_index = 0;
@@ -86,6 +85,32 @@ uint8_t sd_acq_take_events(sd_acq_t *a) {
   return e;
 }
 
+uint8_t sd_acq_poll_due(uint8_t int_ok, uint32_t edges_since_poll, uint32_t since_poll_us,
+                        uint16_t period_us, uint8_t batch) {
+  if (!int_ok) return since_poll_us >= period_us;
+  return edges_since_poll >= batch || since_poll_us >= (uint32_t)batch * period_us;
+}
+
+uint8_t sd_acq_int_dead(uint32_t produced, uint16_t fifo_bytes) {
+  return produced == 0 && fifo_bytes >= 4 * SD_ACQ_PACKET_BYTES;
+}
+
+sd_acq_action_t sd_acq_on_fifo_poll(sd_acq_t *a, uint16_t fifo_bytes, uint32_t produced_before,
+                                    uint32_t produced_after, uint8_t produced_valid) {
+  if (produced_valid && !a->synced && produced_before != produced_after) return SD_ACQ_NONE;
+  return sd_acq_on_fifo_count(a, fifo_bytes, 0, produced_after, produced_valid);
+}
+
+void sd_acq_stamp(const sd_acq_t *a, sd_acq_stamp_t *s, uint8_t int_ok, uint32_t produced,
+                  uint32_t edge_us, uint32_t now_us) {
+  s->newest_index = int_ok ? produced - 1u : a->next_index + a->pending - 1u;
+  s->newest_us = int_ok ? edge_us : now_us;
+}
+
+uint32_t sd_acq_sample_us(const sd_acq_stamp_t *s, uint32_t index, uint16_t period_us) {
+  return s->newest_us - (uint32_t)(s->newest_index - index) * period_us;
+}
+
 void sd_acq_divider_init(sd_acq_divider_t *d, uint16_t slow_hz, uint16_t sample_hz) {
   d->slow_hz = slow_hz;
   d->sample_hz = sample_hz ? sample_hz : 1;
@@ -146,33 +171,6 @@ void sd_acq_health_found(sd_acq_health_t *h) {
   h->fails = 0;
 }
 
-// Mean rounded half away from zero; a mean of int16 values is an int16. Not inlined: six
-// copies of a 32-bit signed division cost ~250 bytes of AVR flash.
-__attribute__((noinline)) static int16_t mean_round(int32_t sum, uint32_t n) {
-  const int32_t h = (int32_t)(n >> 1);
-  return (int16_t)((sum >= 0 ? sum + h : sum - h) / (int32_t)n);
-}
-
-void sd_acq_static_calibration(const int32_t sum[6], uint32_t n, uint16_t lsb_per_g,
-                               int16_t gyro_bias_lsb[3], int16_t accel_offset_lsb[3]) {
-  if (n == 0) return;
-  uint8_t down = 0;
-  int32_t best = -1;
-  for (uint8_t i = 0; i < 3; i++) {
-    gyro_bias_lsb[i] = mean_round(sum[3 + i], n);
-    const int16_t m = mean_round(sum[i], n);
-    accel_offset_lsb[i] = m;
-    const int32_t mag = m < 0 ? -(int32_t)m : m;
-    if (mag > best) {
-      best = mag;
-      down = i;
-    }
-  }
-  const int32_t off = accel_offset_lsb[down] < 0 ? accel_offset_lsb[down] + (int32_t)lsb_per_g
-                                                 : accel_offset_lsb[down] - (int32_t)lsb_per_g;
-  accel_offset_lsb[down] = (int16_t)off;
-}
-
 // ---- BMP180 ----
 // Conversion times, datasheet §3.3.1 table: temperature 4.5 ms; pressure oss 0..3:
 // 4.5, 7.5, 13.5, 25.5 ms. 0.5 ms margin for the internal oscillator.
@@ -212,75 +210,4 @@ void sd_acq_baro_done(sd_acq_baro_t *b, uint8_t ok, uint32_t now_us) {
       b->due_us = now_us + kBaroConvT_us;
       break;
   }
-}
-
-int sd_bmp180_parse_calib(sd_bmp180_calib_t *c, const uint8_t raw[22]) {
-  // AC1..MD are 11 big-endian words in struct order (no padding: 11 x 16 bit)
-  uint16_t w[11];
-  for (uint8_t i = 0; i < 11; i++) {
-    w[i] = (uint16_t)(((uint16_t)raw[2 * i] << 8) | raw[2 * i + 1]);
-    if (w[i] == 0x0000u || w[i] == 0xFFFFu) return -1;
-  }
-  memcpy(c, w, sizeof(w));
-  return 0;
-}
-
-// (a * b) >> sh with an arithmetic shift, as the datasheet's "/ 2^n" steps are coded in
-// Bosch's reference driver. Not inlined (9 uses).
-__attribute__((noinline)) static int32_t mul_shr(int32_t a, int32_t b, uint8_t sh) {
-  return (a * b) >> sh;
-}
-
-// Datasheet §3.5 "Calculating pressure and temperature", integer version.
-void sd_bmp180_compensate(const sd_bmp180_calib_t *c, int32_t ut, int32_t up, uint8_t oss,
-                          int16_t *temp_c10, int32_t *pressure_pa) {
-  oss &= 3;
-  int32_t x1 = mul_shr(ut - (int32_t)c->ac6, (int32_t)c->ac5, 15);
-  const int32_t den = x1 + (int32_t)c->md;
-  int32_t x2 = den != 0 ? ((int32_t)c->mc * 2048) / den : 0;
-  const int32_t b5 = x1 + x2;
-  *temp_c10 = (int16_t)((b5 + 8) >> 4);
-  const int32_t b6 = b5 - 4000;
-  const int32_t b6sq = mul_shr(b6, b6, 12);
-  x1 = mul_shr(c->b2, b6sq, 11);
-  x2 = mul_shr(c->ac2, b6, 11);
-  int32_t x3 = x1 + x2;
-  const int32_t b3 = ((((int32_t)c->ac1 * 4 + x3) << oss) + 2) / 4;
-  x1 = mul_shr(c->ac3, b6, 13);
-  x2 = mul_shr(c->b1, b6sq, 16);
-  x3 = ((x1 + x2) + 2) >> 2;
-  const uint32_t b4 = ((uint32_t)c->ac4 * (uint32_t)(x3 + 32768)) >> 15;
-  const uint32_t b7 = ((uint32_t)up - (uint32_t)b3) * (uint32_t)(50000u >> oss);
-  int32_t p;
-  if (b4 == 0) p = 0;
-  else if (b7 < 0x80000000u) p = (int32_t)((b7 * 2u) / b4);
-  else p = (int32_t)((b7 / b4) * 2u);
-  x1 = mul_shr(p >> 8, p >> 8, 0);
-  x1 = mul_shr(x1, 3038, 16);
-  x2 = mul_shr(-7357, p, 16);
-  *pressure_pa = p + ((x1 + x2 + 3791) >> 4);
-}
-
-void sd_bmp180_compensate_ref(const sd_bmp180_calib_t *c, double ut, double up, uint8_t oss,
-                              double *temp_c, double *pressure_pa) {
-  oss &= 3;
-  double x1 = (ut - c->ac6) * c->ac5 / 32768.0;
-  double x2 = c->mc * 2048.0 / (x1 + c->md);
-  const double b5 = x1 + x2;
-  *temp_c = b5 / 16.0 / 10.0;
-  const double b6 = b5 - 4000.0;
-  x1 = c->b2 * (b6 * b6 / 4096.0) / 2048.0;
-  x2 = c->ac2 * b6 / 2048.0;
-  double x3 = x1 + x2;
-  const double b3 = ((c->ac1 * 4.0 + x3) * (double)(1 << oss) + 2.0) / 4.0;
-  x1 = c->ac3 * b6 / 8192.0;
-  x2 = c->b1 * (b6 * b6 / 4096.0) / 65536.0;
-  x3 = (x1 + x2 + 2.0) / 4.0;
-  const double b4 = c->ac4 * (x3 + 32768.0) / 32768.0;
-  const double b7 = (up - b3) * (50000.0 / (double)(1 << oss));
-  double p = b7 * 2.0 / b4;
-  x1 = (p / 256.0) * (p / 256.0);
-  x1 = x1 * 3038.0 / 65536.0;
-  x2 = -7357.0 * p / 65536.0;
-  *pressure_pa = p + (x1 + x2 + 3791.0) / 16.0;
 }

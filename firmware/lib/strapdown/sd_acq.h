@@ -2,7 +2,8 @@
 // No I/O here: the Arduino glue reads the sensors and feeds the numbers in, so every
 // decision (how many FIFO packets to read, which sample index they get, how many samples
 // were lost, when the magnetometer / barometer / a failed sensor is due) is testable on
-// the host with fakes (tests/native/test_acq).
+// the host with fakes (tests/native/test_acq). The BMP180's own arithmetic (calibration
+// words, compensation) is sd_bmp180; the static calibration is sd_calib.
 //
 // Sample indices count MPU-6050 sample-clock ticks (1 kHz / (1 + SMPLRT_DIV), register map
 // rev 4.2 §4.2), never loop iterations: the firmware counts data-ready edges on D2
@@ -65,6 +66,34 @@ uint32_t sd_acq_outage(sd_acq_t *a, uint32_t last_us, uint32_t restart_us, uint1
 uint32_t sd_acq_take(sd_acq_t *a);
 uint8_t sd_acq_take_events(sd_acq_t *a);
 
+// ---- one FIFO poll of the glue: when, which indices, which times ----
+// The FIFO is polled (FIFO_COUNT read) when it is due: with the data-ready line, once
+// `batch` edges arrived since the last poll or `batch` sample periods passed without
+// them (a stalled MPU is noticed); without the line, once per sample period.
+uint8_t sd_acq_poll_due(uint8_t int_ok, uint32_t edges_since_poll, uint32_t since_poll_us,
+                        uint16_t period_us, uint8_t batch);
+// The data-ready line is taken as dead when no edge was ever counted although the FIFO
+// holds 4 packets or more (the glue then polls once per period and stamps with its clock).
+uint8_t sd_acq_int_dead(uint32_t produced, uint16_t fifo_bytes);
+// sd_acq_on_fifo_count for a FIFO_COUNT read between two snapshots of the data-ready
+// counter (produced_before, produced_after; overflow is not read). Sample indices are
+// (re)anchored only from a count that no data-ready edge straddled: while not synced and
+// the snapshots differ, the count and the counter may describe different instants, so
+// nothing happens (SD_ACQ_NONE) and the next poll tries again.
+sd_acq_action_t sd_acq_on_fifo_poll(sd_acq_t *a, uint16_t fifo_bytes, uint32_t produced_before,
+                                    uint32_t produced_after, uint8_t produced_valid);
+// Time of every packet of one drain (call right after an SD_ACQ_READ, before any
+// sd_acq_take): the newest packet in the FIFO was sampled at the latest data-ready edge
+// (edge_us; its index produced - 1), or without the line at now_us (its index the last
+// pending one); older packets one nominal period apart on the sensor clock.
+struct sd_acq_stamp_t {
+  uint32_t newest_index;
+  uint32_t newest_us;
+};
+void sd_acq_stamp(const sd_acq_t *a, sd_acq_stamp_t *s, uint8_t int_ok, uint32_t produced,
+                  uint32_t edge_us, uint32_t now_us);
+uint32_t sd_acq_sample_us(const sd_acq_stamp_t *s, uint32_t index, uint16_t period_us);
+
 // ---- rate divider: "every k-th sample" for non-integer k (Bresenham, sensor clock) ----
 // due every time the sum of slow_hz over samples passes sample_hz: 75 Hz magnetometer on a
 // 250 Hz sample clock -> due on 3 or 4 sample intervals, exactly 75 per 250 samples.
@@ -102,14 +131,6 @@ uint8_t sd_acq_health_result(sd_acq_health_t *h, uint8_t ok, uint32_t now_us);
 uint8_t sd_acq_health_retry_due(sd_acq_health_t *h, uint32_t now_us);
 void sd_acq_health_found(sd_acq_health_t *h);
 
-// ---- static calibration (paper §3.1: 60 s at rest on a level surface) ----
-// sum[0..2]: accel LSB sums, sum[3..5]: gyro LSB sums over n samples (the order of
-// sd_raw_sample_t). Gyro bias = mean;
-// accelerometer offset = mean, minus 1 g (lsb_per_g) on the axis that points down (the
-// axis with the largest mean magnitude, sign kept). Means rounded half away from zero.
-void sd_acq_static_calibration(const int32_t sum[6], uint32_t n, uint16_t lsb_per_g,
-                               int16_t gyro_bias_lsb[3], int16_t accel_offset_lsb[3]);
-
 // ---- BMP180 conversion sequencer (datasheet BST-BMP180-DS000-09 §3.3) ----
 // Temperature and pressure conversions interleaved, one step per call, never waiting:
 // START_T -> (4.5 ms) -> READ_T + START_P -> (oss conversion time) -> READ_P + START_T ...
@@ -130,21 +151,4 @@ sd_acq_baro_action_t sd_acq_baro_poll(sd_acq_baro_t *b, uint32_t now_us);
 void sd_acq_baro_done(sd_acq_baro_t *b, uint8_t ok, uint32_t now_us);
 uint32_t sd_acq_baro_conv_us(uint8_t oss);   // pressure conversion time + margin
 
-struct sd_bmp180_calib_t {       // E2PROM 0xAA..0xBF (datasheet §3.4), big endian on the bus;
-                                 // 11 x 16 bit in register order (sd_bmp180_parse_calib relies on it)
-  int16_t ac1, ac2, ac3;
-  uint16_t ac4, ac5, ac6;
-  int16_t b1, b2, mb, mc, md;
-};
-static_assert(sizeof(sd_bmp180_calib_t) == 22, "BMP180 calibration: 11 words, no padding");
-// Parses the 22 calibration bytes; returns 0, or -1 if a word is 0x0000 or 0xFFFF
-// (datasheet §3.4: bus/communication error).
-int sd_bmp180_parse_calib(sd_bmp180_calib_t *c, const uint8_t raw[22]);
-// Datasheet §3.5 integer algorithm. ut: uncompensated temperature, up: uncompensated
-// pressure (already shifted right by 8 - oss). Outputs 0.1 degC and Pa.
-void sd_bmp180_compensate(const sd_bmp180_calib_t *c, int32_t ut, int32_t up, uint8_t oss,
-                          int16_t *temp_c10, int32_t *pressure_pa);
-// Double reference of the same formulas (datasheet §3.5 as real arithmetic).
-void sd_bmp180_compensate_ref(const sd_bmp180_calib_t *c, double ut, double up, uint8_t oss,
-                              double *temp_c, double *pressure_pa);
 #endif

@@ -1,20 +1,7 @@
-// sd_calib: see sd_calib.h (datasheet sources there).
+// sd_calib: see sd_calib.h.
 #include "sd_calib.h"
-#include "sd_flash.h"
 #include "sd_fixed.h"
-#include "sd_fusion.h"
-
-static const uint16_t k_gyro_lsb_x10[4] SD_FLASH = {1310, 655, 328, 164};
-static const uint16_t k_hmc_lsb_per_gauss[8] SD_FLASH = {1370, 1090, 820, 660, 440, 390, 330, 230};
-static const uint16_t k_qmc_lsb_per_gauss[2] SD_FLASH = {12000, 3000};
-
-uint16_t sd_gyro_lsb_per_dps_x10(uint8_t r) { return r < 4 ? sd_flash_u16(&k_gyro_lsb_x10[r]) : 0; }
-uint16_t sd_accel_lsb_per_g(uint8_t r) { return r < 4 ? (uint16_t)(16384u >> r) : 0; }
-uint16_t sd_mag_lsb_per_gauss(uint8_t kind, uint8_t gain) {
-  if (kind == SD_MAG_HMC5883L) return gain < 8 ? sd_flash_u16(&k_hmc_lsb_per_gauss[gain]) : 0;
-  if (kind == SD_MAG_QMC5883L) return gain < 2 ? sd_flash_u16(&k_qmc_lsb_per_gauss[gain]) : 0;
-  return 0;
-}
+#include "sd_movmean.h"
 
 void sd_calib_offset3(const int16_t raw[3], const int16_t off[3], int16_t out[3]) {
   for (uint8_t i = 0; i < 3; ++i) {
@@ -36,6 +23,33 @@ void sd_calib_soft_iron(const int16_t m[3], const int16_t s[9], int16_t out[3]) 
 
 void sd_hard_iron_from_minmax(const int16_t mn[3], const int16_t mx[3], int16_t out[3]) {
   for (uint8_t i = 0; i < 3; ++i) out[i] = (int16_t)(((int32_t)mn[i] + mx[i] + 1) >> 1);
+}
+
+// Mean rounded half away from zero; a mean of int16 values is an int16. Not inlined: six
+// copies of a 32-bit signed division cost ~250 bytes of AVR flash.
+__attribute__((noinline)) static int16_t mean_round(int32_t sum, uint32_t n) {
+  const int32_t h = (int32_t)(n >> 1);
+  return (int16_t)((sum >= 0 ? sum + h : sum - h) / (int32_t)n);
+}
+
+void sd_calib_static(const int32_t sum[6], uint32_t n, uint16_t lsb_per_g,
+                     int16_t gyro_bias_lsb[3], int16_t accel_offset_lsb[3]) {
+  if (n == 0) return;
+  uint8_t down = 0;
+  int32_t best = -1;
+  for (uint8_t i = 0; i < 3; i++) {
+    gyro_bias_lsb[i] = mean_round(sum[3 + i], n);
+    const int16_t m = mean_round(sum[i], n);
+    accel_offset_lsb[i] = m;
+    const int32_t mag = m < 0 ? -(int32_t)m : m;
+    if (mag > best) {
+      best = mag;
+      down = i;
+    }
+  }
+  const int32_t off = accel_offset_lsb[down] < 0 ? accel_offset_lsb[down] + (int32_t)lsb_per_g
+                                                 : accel_offset_lsb[down] - (int32_t)lsb_per_g;
+  accel_offset_lsb[down] = (int16_t)off;
 }
 
 int32_t sd_gyro_mdps(int16_t lsb, uint8_t r) {

@@ -1,21 +1,11 @@
-// sd_calib: sensor scaling and calibration (paper eqs. 1, 3, 6, 10; datasheets).
-// Scale factors (LSB per unit) come from the datasheets:
-//   MPU-6050 (Product Specification rev 3.4, §6.1/6.2): gyro FS_SEL 0..3 = 131, 65.5,
-//     32.8, 16.4 LSB/(deg/s); accel AFS_SEL 0..3 = 16384, 8192, 4096, 2048 LSB/g.
-//   HMC5883L (datasheet Table 9, CRB GN 0..7): 1370, 1090, 820, 660, 440, 390, 330,
-//     230 LSB/gauss for +-0.88 .. +-8.1 Ga. It is a 12-bit ADC (-2048..2047, -4096 =
-//     overflow). The paper's Table 1 pairs +-8 gauss with 1370 LSB/gauss and calls it
-//     8-bit: 1370 belongs to +-0.88 Ga, +-8.1 Ga is 230 LSB/Ga.
-//   QMC5883L (datasheet §9.2.2, RNG): 12000 LSB/G at +-2 G, 3000 LSB/G at +-8 G.
+// sd_calib: sensor calibration and scaling to units (paper eqs. 1, 3, 6, 10 and §3.1's
+// static calibration); the scale factors are sd_sensor's table.
 // Corrections subtract in raw LSB with saturation (never wrap).
 #ifndef SD_CALIB_H
 #define SD_CALIB_H
 #include <stdint.h>
 #include "sd_fixed.h"
-
-uint16_t sd_gyro_lsb_per_dps_x10(uint8_t gyro_range);   // 1310, 655, 328, 164; 0 if invalid
-uint16_t sd_accel_lsb_per_g(uint8_t accel_range);       // 16384 .. 2048; 0 if invalid
-uint16_t sd_mag_lsb_per_gauss(uint8_t mag_kind, uint8_t mag_gain);  // 0 if none/invalid
+#include "sd_sensor.h"
 
 // raw - offset per axis, saturated to int16 (gyro bias eq. 1, accel offset eq. 3,
 // magnetometer hard iron eq. 10).
@@ -25,6 +15,14 @@ void sd_calib_soft_iron(const int16_t m_lsb[3], const int16_t s_q14[9], int16_t 
 // Hard-iron offset from the min/max seen while rotating the sensor (eq. 10),
 // (max + min) / 2 rounded half up.
 void sd_hard_iron_from_minmax(const int16_t min_lsb[3], const int16_t max_lsb[3], int16_t out_lsb[3]);
+
+// Static calibration (paper §3.1: 60 s at rest on a level surface).
+// sum[0..2]: accel LSB sums, sum[3..5]: gyro LSB sums over n samples (the order of
+// sd_raw_sample_t). Gyro bias = mean;
+// accelerometer offset = mean, minus 1 g (lsb_per_g) on the axis that points down (the
+// axis with the largest mean magnitude, sign kept). Means rounded half away from zero.
+void sd_calib_static(const int32_t sum[6], uint32_t n, uint16_t lsb_per_g,
+                     int16_t gyro_bias_lsb[3], int16_t accel_offset_lsb[3]);
 
 // Physical units in integers (rounded half up, saturated):
 int32_t sd_gyro_mdps(int16_t lsb, uint8_t gyro_range);        // milli-deg/s (+-0.5 + 1e-6 rel.)

@@ -13,7 +13,6 @@
 #include "sd_sensor.h"
 
 #define SD_FUSION_SETTINGS_SIZE 96   // packed little-endian bytes (log header, EEPROM)
-#define SD_MOVMEAN_MAX_TAPS 16
 
 enum { SD_FUSION_FLAG_SOFT_IRON = 1 };
 

@@ -263,35 +263,3 @@ uint16_t sd_log_sample_flags(const sd_raw_sample_t *raw, uint8_t mag_kind) {
   if (raw->mag_fresh) f |= SD_REC_MAG_FRESH;
   return f;
 }
-
-uint32_t sd_log_gyro_lsb_per_kdps(uint8_t gyro_range) {
-  // MPU-6050 product spec Table 6.1: 131, 65.5, 32.8, 16.4 LSB/(deg/s).
-  switch (gyro_range) {
-    case SD_GYRO_250DPS: return 131000UL;
-    case SD_GYRO_500DPS: return 65500UL;
-    case SD_GYRO_1000DPS: return 32800UL;
-    case SD_GYRO_2000DPS: return 16400UL;
-    default: return 0;
-  }
-}
-
-uint32_t sd_log_accel_lsb_per_g(uint8_t accel_range) {
-  // MPU-6050 product spec Table 6.2: 16384, 8192, 4096, 2048 LSB/g.
-  return accel_range <= SD_ACCEL_16G ? (16384UL >> accel_range) : 0;
-}
-
-uint32_t sd_log_mag_lsb_per_gauss(uint8_t mag_kind, uint8_t mag_gain) {
-  if (mag_kind == SD_MAG_HMC5883L) {
-    // HMC5883L datasheet Table 9 (gain by GN2..GN0).
-    switch (mag_gain) {
-      case 0: return 1370; case 1: return 1090; case 2: return 820; case 3: return 660;
-      case 4: return 440;  case 5: return 390;  case 6: return 330; case 7: return 230;
-      default: return 0;
-    }
-  }
-  if (mag_kind == SD_MAG_QMC5883L) {
-    // QMC5883L datasheet §9.2.3 (RNG): 12000 LSB/G at 2 G, 3000 LSB/G at 8 G.
-    return mag_gain == 0 ? 12000UL : (mag_gain == 1 ? 3000UL : 0);
-  }
-  return 0;
-}

@@ -160,9 +160,4 @@ int sd_log_record_unpack(const uint8_t block[SD_LOG_BLOCK_SIZE], uint8_t i, sd_l
 // Flags a record gets from its raw data alone (saturation, HMC -4096 overflow); the
 // firmware ORs these into rec.flags. `mag_kind` is sd_mag_kind_t.
 uint16_t sd_log_sample_flags(const sd_raw_sample_t *raw, uint8_t mag_kind);
-// Scale factors for the header from the MPU/mag range codes (MPU-6050 register map §4.4/4.5,
-// HMC5883L datasheet Table 9, QMC5883L datasheet §9.2.3). 0 for an invalid code.
-uint32_t sd_log_gyro_lsb_per_kdps(uint8_t gyro_range);
-uint32_t sd_log_accel_lsb_per_g(uint8_t accel_range);
-uint32_t sd_log_mag_lsb_per_gauss(uint8_t mag_kind, uint8_t mag_gain);
 #endif

@@ -7,9 +7,7 @@
 #define SD_MOVMEAN_H
 #include <stdint.h>
 
-#ifndef SD_MOVMEAN_MAX_TAPS
-#define SD_MOVMEAN_MAX_TAPS 16
-#endif
+#define SD_MOVMEAN_MAX_TAPS 16     // taps of the moving mean, 1..16 (the settings' movmean_taps)
 
 struct sd_movmean3_t {
   int16_t hist[SD_MOVMEAN_MAX_TAPS][3];

@@ -1,9 +1,10 @@
 // sd_replay: batch entry points for the host's ctypes binding (sd_replay.h).
 #include "sd_replay.h"
-#include "sd_acq.h"
+#include "sd_bmp180.h"
 #include "sd_fusion.h"
 #include "sd_qf.h"
 #include "sd_qf_ref.h"
+#include "sd_sensor.h"
 #include <string.h>
 
 static int load_settings(const uint8_t *blob, size_t len, sd_fusion_settings_t *s) {
@@ -73,6 +74,13 @@ extern "C" int sd_settings_default_blob(uint8_t *out, size_t len) {
   sd_fusion_settings_default(&s);
   sd_fusion_settings_pack(&s, out);
   return SD_FUSION_SETTINGS_SIZE;
+}
+
+static bool code_ok(int c) { return c >= 0 && c <= 255; }
+extern "C" int sd_scale_gyro_lsb_per_dps_x10(int r) { return code_ok(r) ? sd_gyro_lsb_per_dps_x10((uint8_t)r) : 0; }
+extern "C" int sd_scale_accel_lsb_per_g(int r) { return code_ok(r) ? sd_accel_lsb_per_g((uint8_t)r) : 0; }
+extern "C" int sd_scale_mag_lsb_per_gauss(int kind, int gain) {
+  return code_ok(kind) && code_ok(gain) ? sd_mag_lsb_per_gauss((uint8_t)kind, (uint8_t)gain) : 0;
 }
 
 extern "C" int sd_bmp180_batch(const uint16_t *calib11, uint8_t oss, size_t n, const int32_t *ut,

@@ -27,6 +27,14 @@ int sd_bmp180_batch(const uint16_t *calib11, uint8_t oss, size_t n, const int32_
 // Writes the default (paper) settings blob; returns its size.
 int sd_settings_default_blob(uint8_t *out, size_t len);
 
+// The core's one scale table (sd_sensor.h; MPU-6050 and HMC5883L/QMC5883L datasheets):
+// gyro LSB per 0.1 deg/s by FS_SEL (1310, 655, 328, 164), accel LSB per g by AFS_SEL
+// (16384 .. 2048), magnetometer LSB per gauss by sd_mag_kind_t and gain code. 0 for a code
+// outside the table.
+int sd_scale_gyro_lsb_per_dps_x10(int gyro_range);
+int sd_scale_accel_lsb_per_g(int accel_range);
+int sd_scale_mag_lsb_per_gauss(int mag_kind, int mag_gain);
+
 // The quaternion filter alone (sd_qf, sd_qf_ref).
 // Host/test batch entry (ctypes): runs the filter over n samples with a settings blob of
 // SD_QF_SETTINGS_SIZE bytes and the sensor configuration given explicitly.

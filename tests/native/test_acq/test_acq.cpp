@@ -190,6 +190,117 @@ TEST(Acq, IndexCounterWrapsWithoutFalseLoss) {
   EXPECT_EQ(h.given, h.truth);
 }
 
+// ---- the glue's FIFO poll: due, dead INT line, re-anchoring, sample times ----
+
+TEST(Poll, DueOnABatchOfEdgesOrAfterABatchOfPeriods) {
+  const uint16_t period = 4000;                       // 250 Hz
+  EXPECT_FALSE(sd_acq_poll_due(1, 2, 11999, period, 3));
+  EXPECT_TRUE(sd_acq_poll_due(1, 3, 0, period, 3));   // the 3rd edge since the last poll
+  EXPECT_TRUE(sd_acq_poll_due(1, 7, 0, period, 3));   // a backlog of edges
+  EXPECT_TRUE(sd_acq_poll_due(1, 0, 12000, period, 3));   // edges missing: a stalled MPU is noticed
+  // without the INT line: once per period, whatever the (frozen) edge count says
+  EXPECT_FALSE(sd_acq_poll_due(0, 100, 3999, period, 3));
+  EXPECT_TRUE(sd_acq_poll_due(0, 0, 4000, period, 3));
+}
+
+TEST(Poll, IntLineDeadOnlyWithoutAnyEdgeAndFourPackets) {
+  EXPECT_FALSE(sd_acq_int_dead(0, 3 * SD_ACQ_PACKET_BYTES));
+  EXPECT_TRUE(sd_acq_int_dead(0, 4 * SD_ACQ_PACKET_BYTES));
+  EXPECT_FALSE(sd_acq_int_dead(1, 40 * SD_ACQ_PACKET_BYTES));   // edges were seen: the line works
+}
+
+TEST(Poll, NoAnchorFromACountThatAnEdgeStraddled) {
+  // first poll of a run: an edge between the two counter snapshots -> the FIFO count may
+  // describe either instant; nothing is anchored, the next poll does it
+  sd_acq_t a;
+  sd_acq_init(&a);
+  EXPECT_EQ(sd_acq_on_fifo_poll(&a, 3 * SD_ACQ_PACKET_BYTES, 3, 4, 1), SD_ACQ_NONE);
+  EXPECT_EQ(a.started, 0);
+  EXPECT_EQ(a.pending, 0);
+  // a quiet poll anchors: 4 edges, 4 packets -> indices 0..3
+  ASSERT_EQ(sd_acq_on_fifo_poll(&a, 4 * SD_ACQ_PACKET_BYTES, 4, 4, 1), SD_ACQ_READ);
+  EXPECT_EQ(a.next_index, 0u);
+  EXPECT_EQ(a.pending, 4);
+  for (uint32_t i = 0; i < 4; i++) EXPECT_EQ(sd_acq_take(&a), i);
+  // once synced, a straddled count is read (the +-1 race is tolerated by on_fifo_count)
+  ASSERT_EQ(sd_acq_on_fifo_poll(&a, 2 * SD_ACQ_PACKET_BYTES, 6, 7, 1), SD_ACQ_READ);
+  EXPECT_EQ(a.lost_samples, 0u);
+  EXPECT_EQ(sd_acq_take(&a), 4u);
+  // after a FIFO reset the indices are re-anchored: again only from a quiet poll
+  sd_acq_fifo_was_reset(&a);
+  EXPECT_EQ(sd_acq_on_fifo_poll(&a, SD_ACQ_PACKET_BYTES, 20, 21, 1), SD_ACQ_NONE);
+  EXPECT_EQ(a.lost_samples, 0u);
+  ASSERT_EQ(sd_acq_on_fifo_poll(&a, 2 * SD_ACQ_PACKET_BYTES, 22, 22, 1), SD_ACQ_READ);
+  EXPECT_EQ(a.next_index, 20u);                      // oldest in the FIFO = 22 - 2
+  EXPECT_EQ(a.lost_samples, 15u);                    // 5..19 gone with the reset
+}
+
+TEST(Poll, WithoutTheIntLineTheSnapshotsDoNotMatter) {
+  sd_acq_t a;
+  sd_acq_init(&a);
+  ASSERT_EQ(sd_acq_on_fifo_poll(&a, 2 * SD_ACQ_PACKET_BYTES, 0, 5, 0), SD_ACQ_READ);
+  EXPECT_EQ(a.next_index, 0u);
+}
+
+TEST(Poll, PollsWithTheRaceNeverMisAnchor) {
+  // the firmware's sequence against the fake MPU, an edge landing between the FIFO count
+  // read and the second snapshot on every poll where k % 3 == 0: the indices given are
+  // always the true ones
+  FakeMpu mpu;
+  sd_acq_t a;
+  sd_acq_init(&a);
+  uint32_t last_seen = 0, reads = 0;
+  for (uint32_t k = 0; k < 3000; k++) {
+    mpu.tick();
+    const uint32_t before = mpu.produced;
+    const uint16_t bytes = (uint16_t)mpu.fifo_bytes;
+    if (k % 3 == 0) mpu.tick();                      // an edge straddles the count read
+    const uint32_t after = mpu.produced;
+    if (!sd_acq_poll_due(1, before - last_seen, 0, 4000, 1)) continue;
+    last_seen = after;
+    const sd_acq_action_t act = sd_acq_on_fifo_poll(&a, bytes, before, after, 1);
+    if (act != SD_ACQ_READ) continue;
+    const uint16_t n = a.pending;
+    for (uint16_t i = 0; i < n; i++) {
+      ASSERT_EQ(sd_acq_take(&a), mpu.pop()) << k;
+      reads++;
+    }
+  }
+  EXPECT_EQ(a.lost_samples, 0u);
+  EXPECT_GT(reads, 3900u);
+}
+
+TEST(Stamp, TimesFromTheLatestEdgeOnTheSensorClock) {
+  sd_acq_t a;
+  sd_acq_init(&a);
+  ASSERT_EQ(sd_acq_on_fifo_poll(&a, 3 * SD_ACQ_PACKET_BYTES, 3, 3, 1), SD_ACQ_READ);
+  sd_acq_stamp_t s;
+  sd_acq_stamp(&a, &s, 1, 3, 1000000u, 1003000u);   // newest (index 2) at the latest edge
+  EXPECT_EQ(s.newest_index, 2u);
+  EXPECT_EQ(sd_acq_sample_us(&s, 2, 4000), 1000000u);
+  EXPECT_EQ(sd_acq_sample_us(&s, 0, 4000), 992000u);  // two periods older
+  // across the 32-bit wrap of the MCU clock
+  sd_acq_stamp(&a, &s, 1, 3, 3000u, 0);
+  EXPECT_EQ(sd_acq_sample_us(&s, 0, 4000), (uint32_t)(3000u - 8000u));
+}
+
+TEST(Stamp, WithoutTheIntLineTheNewestPendingPacketIsNow) {
+  sd_acq_t a;
+  sd_acq_init(&a);
+  a.started = 1;
+  a.synced = 1;
+  a.next_index = 100;
+  ASSERT_EQ(sd_acq_on_fifo_poll(&a, 5 * SD_ACQ_PACKET_BYTES, 0, 0, 0), SD_ACQ_READ);
+  sd_acq_stamp_t s;
+  sd_acq_stamp(&a, &s, 0, 0, 777u, 50000u);          // the edge time is ignored
+  EXPECT_EQ(s.newest_index, 104u);
+  EXPECT_EQ(s.newest_us, 50000u);
+  EXPECT_EQ(sd_acq_sample_us(&s, 100, 4000), 34000u);
+  // the stamp is taken before the drain: taking packets does not move it
+  for (int i = 0; i < 5; i++) sd_acq_take(&a);
+  EXPECT_EQ(sd_acq_sample_us(&s, 104, 4000), 50000u);
+}
+
 TEST(Divider, MagnetometerAt75HzOn250HzClock) {
   sd_acq_divider_t d;
   sd_acq_divider_init(&d, 75, 250);
@@ -322,91 +433,6 @@ TEST(Baro, SequenceInterleavesWithoutWaiting) {
   EXPECT_EQ(sd_acq_baro_poll(&b, 32000 + 5000), SD_ACQ_BARO_READ_T);
   sd_acq_baro_done(&b, 0, 37000);                                    // bus error: restart
   EXPECT_EQ(sd_acq_baro_poll(&b, 37000 + 5000), SD_ACQ_BARO_START_T);
-}
-
-// Datasheet BST-BMP180-DS000-09 §3.5 worked example.
-static const uint8_t kDatasheetCalib[22] = {
-    0x01, 0x98,   // AC1 408
-    0xFF, 0xB8,   // AC2 -72
-    0xC7, 0xD1,   // AC3 -14383
-    0x7F, 0xE5,   // AC4 32741
-    0x7F, 0xF5,   // AC5 32757
-    0x5A, 0x71,   // AC6 23153
-    0x18, 0x2E,   // B1 6190
-    0x00, 0x04,   // B2 4
-    0x80, 0x00,   // MB -32768
-    0xDD, 0xF9,   // MC -8711
-    0x0B, 0x34};  // MD 2868
-
-TEST(Bmp180, DatasheetWorkedExample) {
-  sd_bmp180_calib_t c;
-  ASSERT_EQ(sd_bmp180_parse_calib(&c, kDatasheetCalib), 0);
-  EXPECT_EQ(c.ac1, 408);
-  EXPECT_EQ(c.ac3, -14383);
-  EXPECT_EQ(c.ac4, 32741u);
-  EXPECT_EQ(c.mc, -8711);
-  int16_t t = 0;
-  int32_t p = 0;
-  sd_bmp180_compensate(&c, 27898, 23843, 0, &t, &p);
-  EXPECT_EQ(t, 150);      // 15.0 degC
-  EXPECT_EQ(p, 69964);    // Pa
-}
-
-TEST(Bmp180, IntegerMatchesReferenceWithinBound) {
-  sd_bmp180_calib_t c;
-  ASSERT_EQ(sd_bmp180_parse_calib(&c, kDatasheetCalib), 0);
-  // physically meaningful inputs for this calibration: about -10..+60 degC and
-  // 30..110 kPa (outside, the formulas approach their pole at X1 + MD = 0)
-  double max_dp = 0, max_dt = 0;
-  int checked = 0;
-  for (uint8_t oss = 0; oss < 4; oss++) {
-    for (int32_t ut = 25000; ut <= 36000; ut += 500) {
-      for (int32_t up0 = 8000; up0 <= 40000; up0 += 700) {
-        const int32_t up = up0 << oss;
-        int16_t t;
-        int32_t p;
-        double tr, pr;
-        sd_bmp180_compensate(&c, ut, up, oss, &t, &p);
-        sd_bmp180_compensate_ref(&c, ut, up, oss, &tr, &pr);
-        if (pr < 30000.0 || pr > 110000.0 || tr < -10.0 || tr > 60.0) continue;
-        checked++;
-        max_dt = std::max(max_dt, std::fabs(t / 10.0 - tr));
-        max_dp = std::max(max_dp, std::fabs((double)p - pr));
-      }
-    }
-  }
-  EXPECT_GT(checked, 1000);
-  EXPECT_LE(max_dt, 0.1);   // 0.1 degC: one LSB of the integer output
-  EXPECT_LE(max_dp, 8.0);   // Pa: truncations of the datasheet integer algorithm
-}
-
-TEST(Bmp180, RejectsBlankCalibration) {
-  uint8_t raw[22];
-  for (auto &b : raw) b = 0xFF;
-  sd_bmp180_calib_t c;
-  EXPECT_EQ(sd_bmp180_parse_calib(&c, raw), -1);
-  for (auto &b : raw) b = 0x00;
-  EXPECT_EQ(sd_bmp180_parse_calib(&c, raw), -1);
-}
-
-TEST(StaticCal, GravityRemovedOnTheDownAxisOnly) {
-  // 1000 samples: gyro bias (5, -3, 1), accel at rest z up with offsets (40, -25, 16384+30)
-  const uint32_t n = 1000;
-  const int32_t sum[6] = {40 * 1000, -25 * 1000, (16384 + 30) * 1000, 5 * 1000, -3 * 1000, 1000 + 400};
-  int16_t bias[3], off[3];
-  sd_acq_static_calibration(sum, n, 16384, bias, off);
-  EXPECT_EQ(bias[0], 5);
-  EXPECT_EQ(bias[1], -3);
-  EXPECT_EQ(bias[2], 1);     // 1.4 rounds to 1
-  EXPECT_EQ(off[0], 40);
-  EXPECT_EQ(off[1], -25);
-  EXPECT_EQ(off[2], 30);
-  // upside down on the x axis: -1 g on x
-  const int32_t sum2[6] = {(-16384 - 12) * 1000, 7 * 1000, -9 * 1000, 0, 0, 0};
-  sd_acq_static_calibration(sum2, n, 16384, bias, off);
-  EXPECT_EQ(off[0], -12);
-  EXPECT_EQ(off[1], 7);
-  EXPECT_EQ(off[2], -9);
 }
 
 }  // namespace

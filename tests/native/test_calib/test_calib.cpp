@@ -1,28 +1,11 @@
-// Sensor scaling and calibration (sd_calib): datasheet scale factors for every range
-// and gain, integer unit conversions against the double reference, saturation.
+// Sensor calibration and scaling (sd_calib): integer unit conversions against the double
+// reference, saturation, static calibration (the scale table itself: test_sensor).
 #include <gtest/gtest.h>
 #include <math.h>
 #include <random>
 #include "sd_calib.h"
 #include "sd_fusion.h"
-
-TEST(Calib, DatasheetScaleFactors) {
-  const double gyro[4] = {131, 65.5, 32.8, 16.4};                 // MPU-6050 FS_SEL 0..3
-  for (int r = 0; r < 4; ++r) EXPECT_DOUBLE_EQ(sd_gyro_lsb_per_dps_x10((uint8_t)r) / 10.0, gyro[r]);
-  const uint16_t accel[4] = {16384, 8192, 4096, 2048};            // AFS_SEL 0..3
-  for (int r = 0; r < 4; ++r) EXPECT_EQ(sd_accel_lsb_per_g((uint8_t)r), accel[r]);
-  const uint16_t hmc[8] = {1370, 1090, 820, 660, 440, 390, 330, 230};   // HMC5883L Table 9
-  for (int g = 0; g < 8; ++g) EXPECT_EQ(sd_mag_lsb_per_gauss(SD_MAG_HMC5883L, (uint8_t)g), hmc[g]);
-  EXPECT_EQ(sd_mag_lsb_per_gauss(SD_MAG_QMC5883L, 0), 12000);
-  EXPECT_EQ(sd_mag_lsb_per_gauss(SD_MAG_QMC5883L, 1), 3000);
-  // invalid selections give 0, never garbage
-  EXPECT_EQ(sd_gyro_lsb_per_dps_x10(4), 0);
-  EXPECT_EQ(sd_accel_lsb_per_g(4), 0);
-  EXPECT_EQ(sd_mag_lsb_per_gauss(SD_MAG_HMC5883L, 8), 0);
-  EXPECT_EQ(sd_mag_lsb_per_gauss(SD_MAG_QMC5883L, 2), 0);
-  EXPECT_EQ(sd_mag_lsb_per_gauss(SD_MAG_NONE, 0), 0);
-  EXPECT_EQ(sd_mag_lsb_per_gauss(7, 0), 0);
-}
+#include "sd_movmean.h"
 
 TEST(Calib, UnitConversionsMatchReference) {
   for (int lsb = -32768; lsb < 32768; lsb += 13) {
@@ -115,6 +98,26 @@ TEST(Calib, GyroIncrementScaleEveryRangeRateTaps) {
   EXPECT_EQ(sd_gyro_delta_scale(4, 250, 10, &m, &p), -1);
   EXPECT_EQ(sd_gyro_delta_scale(0, 250, 0, &m, &p), -1);
   EXPECT_EQ(sd_gyro_delta_scale(0, 250, 17, &m, &p), -1);
+}
+
+TEST(StaticCal, GravityRemovedOnTheDownAxisOnly) {
+  // 1000 samples: gyro bias (5, -3, 1), accel at rest z up with offsets (40, -25, 16384+30)
+  const uint32_t n = 1000;
+  const int32_t sum[6] = {40 * 1000, -25 * 1000, (16384 + 30) * 1000, 5 * 1000, -3 * 1000, 1000 + 400};
+  int16_t bias[3], off[3];
+  sd_calib_static(sum, n, 16384, bias, off);
+  EXPECT_EQ(bias[0], 5);
+  EXPECT_EQ(bias[1], -3);
+  EXPECT_EQ(bias[2], 1);     // 1.4 rounds to 1
+  EXPECT_EQ(off[0], 40);
+  EXPECT_EQ(off[1], -25);
+  EXPECT_EQ(off[2], 30);
+  // upside down on the x axis: -1 g on x
+  const int32_t sum2[6] = {(-16384 - 12) * 1000, 7 * 1000, -9 * 1000, 0, 0, 0};
+  sd_calib_static(sum2, n, 16384, bias, off);
+  EXPECT_EQ(off[0], -12);
+  EXPECT_EQ(off[1], 7);
+  EXPECT_EQ(off[2], -9);
 }
 
 int main(int argc, char **argv) {

@@ -47,9 +47,10 @@ sd_log_header_info_t golden_info(const sd_fusion_settings_t *s) {
   strncpy(h.firmware_version, "strapdown-1.0.0", SD_LOG_FW_VERSION_LEN);
   h.run_number = 42; h.reset_cause = SD_RESET_WATCHDOG | SD_RESET_POWER_ON; h.storage_backend = SD_BACKEND_BOTH;
   h.start_mcu_time_us = 4294900000UL; h.start_uptime_ms = 5123; h.sample_rate_hz = 250; h.smplrt_div = 3;
-  h.dlpf_cfg = 2; h.gyro_lsb_per_kdps = sd_log_gyro_lsb_per_kdps(s->gyro_range);
-  h.accel_lsb_per_g = sd_log_accel_lsb_per_g(s->accel_range);
-  h.mag_lsb_per_gauss = sd_log_mag_lsb_per_gauss(s->mag_kind, s->mag_gain);
+  // the header's scales from the one table (sd_sensor), as the firmware's logger fills them
+  h.dlpf_cfg = 2; h.gyro_lsb_per_kdps = (uint32_t)sd_gyro_lsb_per_dps_x10(s->gyro_range) * 100u;
+  h.accel_lsb_per_g = sd_accel_lsb_per_g(s->accel_range);
+  h.mag_lsb_per_gauss = sd_mag_lsb_per_gauss(s->mag_kind, s->mag_gain);
   h.temp_lsb_per_c100 = 34000; h.temp_offset_c100 = 3653; h.mpu_whoami = 0x70;
   h.mag_id[0] = 'H'; h.mag_id[1] = '4'; h.mag_id[2] = '3';
   h.baro_present = 1; h.baro_chip_id = 0x55; h.baro_oss = 3;
@@ -325,20 +326,6 @@ TEST(LogFlags, SaturationAndHmcOverflow) {
   uint16_t f = sd_log_sample_flags(&raw, SD_MAG_HMC5883L);
   EXPECT_EQ(f, SD_REC_ACCEL_SAT | SD_REC_GYRO_SAT | SD_REC_MAG_OVERFLOW | SD_REC_MAG_FRESH);
   EXPECT_FALSE(sd_log_sample_flags(&raw, SD_MAG_QMC5883L) & SD_REC_MAG_OVERFLOW);   // -4096 is valid on the QMC
-}
-
-TEST(LogScale, DatasheetFactors) {
-  EXPECT_EQ(sd_log_gyro_lsb_per_kdps(SD_GYRO_250DPS), 131000u);
-  EXPECT_EQ(sd_log_gyro_lsb_per_kdps(SD_GYRO_2000DPS), 16400u);
-  EXPECT_EQ(sd_log_gyro_lsb_per_kdps(9), 0u);
-  EXPECT_EQ(sd_log_accel_lsb_per_g(SD_ACCEL_2G), 16384u);
-  EXPECT_EQ(sd_log_accel_lsb_per_g(SD_ACCEL_16G), 2048u);
-  EXPECT_EQ(sd_log_accel_lsb_per_g(4), 0u);
-  EXPECT_EQ(sd_log_mag_lsb_per_gauss(SD_MAG_HMC5883L, 0), 1370u);   // the paper's factor (§4.1)
-  EXPECT_EQ(sd_log_mag_lsb_per_gauss(SD_MAG_HMC5883L, 7), 230u);
-  EXPECT_EQ(sd_log_mag_lsb_per_gauss(SD_MAG_QMC5883L, 0), 12000u);
-  EXPECT_EQ(sd_log_mag_lsb_per_gauss(SD_MAG_QMC5883L, 2), 0u);
-  EXPECT_EQ(sd_log_mag_lsb_per_gauss(SD_MAG_NONE, 0), 0u);
 }
 
 TEST(LogGolden, CheckedInFilesMatchTheBuilderByteForByte) {
