@@ -9,7 +9,8 @@ STRAPDOWN := $(VENV)/bin/strapdown
 JOBS  ?= $(shell nproc)
 export PATH := $(VENV)/bin:$(PATH)
 
-.PHONY: all setup test test-native test-py demo bench firmware rig reliability clean help
+.PHONY: all setup test test-native test-native-asan test-py test-wheel demo bench firmware rig \
+        reliability format lint clean help
 all: firmware rig
 
 help:
@@ -18,13 +19,23 @@ help:
 	@echo "make firmware     offline firmware image, prints flash / static RAM"
 	@echo "make bench        cycle, load and host benchmarks -> build/bench/results.json"
 	@echo "make reliability  long fault campaigns -> docs/reliability.md"
+	@echo "make test-wheel   sdist -> wheel -> fresh venv outside the checkout, no compiler: verify logs"
+	@echo "make lint         ruff check + ruff format --check + clang-format --dry-run"
+	@echo "make format       ruff format + clang-format -i (the whole tree)"
 
 # ---- setup ---------------------------------------------------------------
 SETUP_STAMP := $(BUILD)/.setup-stamp
-setup: $(SETUP_STAMP)
-$(SETUP_STAMP): .ci/setup.sh host/pyproject.toml
+setup: $(SETUP_STAMP) $(CORE_LIB)
+$(SETUP_STAMP): .ci/setup.sh host/pyproject.toml host/setup.py tools/pyproject.toml
 	bash .ci/setup.sh
 	@mkdir -p $(BUILD) && touch $@
+
+# The core compiled into the editable package (host/setup.py), rebuilt when a core source
+# changes; strapdown.core refuses a library older than the sources.
+CORE_LIB  := $(ROOT)/host/strapdown/_strapdown_core.so
+CORE_SRCS := $(wildcard $(ROOT)/firmware/lib/strapdown/*.cpp $(ROOT)/firmware/lib/strapdown/*.h)
+$(CORE_LIB): $(CORE_SRCS) host/setup.py | $(SETUP_STAMP)
+	cd host && $(PY) setup.py -q build_ext --inplace --force
 
 # ---- component makefiles (each owns its targets) -------------------------
 -include firmware/firmware.mk
@@ -39,26 +50,59 @@ test-native: setup
 	cmake --build $(NATIVE_BUILD) -j $(JOBS)
 	cd $(NATIVE_BUILD) && ctest --output-on-failure -j $(JOBS)
 
-test-py: setup firmware rig
-	$(PY) -m pytest -q tests/host tests/rig
+# the same tests with the sanitizers: any undefined behaviour or memory error aborts
+NATIVE_ASAN_BUILD := $(BUILD)/native-asan
+test-native-asan: setup
+	cmake -S tests/native -B $(NATIVE_ASAN_BUILD) -DCMAKE_BUILD_TYPE=Debug -DSD_SANITIZE=ON >/dev/null
+	cmake --build $(NATIVE_ASAN_BUILD) -j $(JOBS)
+	cd $(NATIVE_ASAN_BUILD) && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
+	  UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 ctest --output-on-failure -j $(JOBS)
 
-test: test-native test-py
+# -ra: every skip and failure summarised; tests/conftest.py fails the run on a skip whose
+# reason is not on its allow-list and prints the skip list at the end.
+# the SD image too when SdFat is present (its tests skip, with the reason, only without it)
+FW_SD_IF_SDFAT := $(if $(wildcard $(ROOT)/.pio/libdeps/uno/SdFat/src/SdFat.h),firmware-sd)
+test-py: setup firmware rig $(FW_SD_IF_SDFAT)
+	STRAPDOWN_STRICT_SKIPS=1 $(PY) -m pytest -q -ra tests/host tests/rig
+
+# The package as a user installs it (.ci/check-wheel.sh), on the golden log and a rig log.
+WHEEL_RIG := $(BUILD)/wheel/rig
+test-wheel: setup firmware rig
+	$(STRAPDOWN) sim paper --seconds 4 --no-progress -o $(WHEEL_RIG) >/dev/null
+	nice bash .ci/check-wheel.sh $(WHEEL_RIG)/log.bin
+
+test: test-native test-native-asan test-py test-wheel
+
+# ---- house habits: one style for Python (ruff, host/pyproject.toml) and C/C++ (.clang-format)
+CXX_FILES = $(shell git ls-files 'firmware/*.cpp' 'firmware/*.h' 'rig/*.c' 'rig/*.h' 'rig/*.cpp' \
+              'tests/native/*.cpp' 'tests/native/*.h' 'tests/rig/*.cpp')
+lint: setup
+	$(VENV)/bin/ruff check --config host/pyproject.toml host tools tests
+	$(VENV)/bin/ruff format --config host/pyproject.toml --check host tools tests
+	clang-format --dry-run --Werror $(CXX_FILES)
+
+format: setup
+	$(VENV)/bin/ruff format --config host/pyproject.toml host tools tests
+	clang-format -i $(CXX_FILES)
 
 # ---- main job --------------------------------------------------------------
 DEMO_DIR := $(BUILD)/demo
 demo: setup firmware rig
 	$(STRAPDOWN) demo -o $(DEMO_DIR)
 
+# Goals not met yet are figures beside the measured ones (docs/budgets.md), not xfails.
+BENCH_GOALS := fusion_step_goal_cycles=3000 stack_free_goal_bytes=256
 bench: setup
 	@rm -f $(BUILD)/bench/results.json
 	$(MAKE) --no-print-directory bench-core bench-qf bench-rig bench-firmware bench-host
+	$(PY) -m strapdown_tools.benchresults $(BUILD)/bench/results.json $(BENCH_GOALS)
 	@echo "== build/bench/results.json"; cat $(BUILD)/bench/results.json; echo
 
 bench-host: setup firmware rig
-	$(PY) -m strapdown.bench --results $(BUILD)/bench/results.json
+	$(PY) -m strapdown_tools.bench --results $(BUILD)/bench/results.json
 
 reliability: setup firmware rig
-	$(STRAPDOWN) reliability --long --report docs/reliability.md -o $(BUILD)/reliability
+	$(PY) -m strapdown_tools.reliability --long --report docs/reliability.md -o $(BUILD)/reliability
 
 clean:
 	rm -rf $(BUILD)

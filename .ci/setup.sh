@@ -3,7 +3,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 APT_PKGS="gcc-avr avr-libc binutils-avr arduino-core-avr simavr libsimavr-dev libelf-dev \
-cmake g++ make libgtest-dev pkg-config mtools dosfstools python3 python3-venv python3-pip"
+cmake g++ make libgtest-dev pkg-config mtools dosfstools python3 python3-venv python3-pip \
+clang-format"
 missing=""
 for p in $APT_PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
@@ -18,11 +19,14 @@ if [ ! -x .venv/bin/python ]; then
   echo "setup: creating .venv"
   python3 -m venv .venv
 fi
-if ! .venv/bin/python -c "import strapdown, pytest, hypothesis, vqf, ahrs, imufusion" 2>/dev/null \
-   || [ host/pyproject.toml -nt .venv/.strapdown-installed ]; then
-  echo "setup: installing the host package with its test and analysis extras"
-  .venv/bin/pip install -q --upgrade pip
-  .venv/bin/pip install -q -e "host[test,analysis]"
+if ! .venv/bin/python -c "import strapdown, strapdown_tools, pytest, hypothesis, vqf, ahrs, imufusion, ruff, pandas" 2>/dev/null \
+   || [ host/pyproject.toml -nt .venv/.strapdown-installed ] || [ host/setup.py -nt .venv/.strapdown-installed ] \
+   || [ tools/pyproject.toml -nt .venv/.strapdown-installed ]; then
+  echo "setup: installing the host package (editable, core compiled in) with its test, analysis,"
+  echo "       dev and pandas extras, and the developer tools (tools/)"
+  .venv/bin/pip install -q --upgrade pip "setuptools>=70.1"
+  .venv/bin/pip install -q -e "host[test,analysis,dev,pandas]"
+  .venv/bin/pip install -q --no-deps --no-build-isolation -e tools
   touch .venv/.strapdown-installed
 fi
 echo "setup: ok"

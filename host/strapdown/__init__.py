@@ -1,8 +1,11 @@
 """Strapdown host tool: decode, verify, analyse and simulate GY-87 logs."""
-__version__ = "0.1.0"
+
+from ._version import __version__
+from .logfile import Log
+
+__all__ = ["Log", "__version__", "read_log"]
 
 
-def read_log(path, **kwargs):
+def read_log(path, **kwargs) -> Log:
     """Open a Strapdown log (SD file or serial capture); see strapdown.logfile.Log."""
-    from .logfile import Log
     return Log.open(path, **kwargs)

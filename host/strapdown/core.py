@@ -1,12 +1,13 @@
-"""ctypes binding of the portable core's batch replay (firmware/lib/strapdown/sd_replay.h).
+"""The one binding of the portable core (firmware/lib/strapdown): batch replay of the onboard
+fusion (sd_replay.h), the quaternion filter (sd_qf.h) and BMP180 compensation, through ctypes.
 
-The shared library is compiled from the core's own sources (firmware/lib/strapdown/*.cpp)
-with the system C++ compiler, so the host replays exactly the code the UNO runs
-(docs/architecture.md §1, §4). It is built into build/host/ of the repository checkout
-(or $XDG_CACHE_HOME/strapdown when the package is used outside a checkout; set
-STRAPDOWN_CORE_SRC to the core's directory then) and rebuilt whenever a core source is
-newer than the library.
+The core is compiled into the package when it is built (host/setup.py): the library
+strapdown/_strapdown_core.{so,dylib,dll} sits beside this file, so the host replays exactly
+the code the UNO runs (docs/architecture.md §1, §4) with no compiler and no checkout at run
+time. For core development, STRAPDOWN_CORE_SRC=DIR builds DIR/*.cpp with the system C++
+compiler instead (cached in $XDG_CACHE_HOME/strapdown, rebuilt when a source is newer).
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -15,6 +16,7 @@ import hashlib
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import threading
 
@@ -23,70 +25,134 @@ import numpy as np
 from .errors import UserError
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
-_REPO = os.path.abspath(os.path.join(_HERE, "..", ".."))
+_CHECKOUT_CORE = os.path.abspath(os.path.join(_HERE, "..", "..", "firmware", "lib", "strapdown"))
+LIB_NAME = "_strapdown_core"  # host/setup.py LIB_NAME
 _LOCK = threading.Lock()
 _LIB = None
 _LIB_PATH = None
 
 
 class CoreError(UserError):
-    """The core library could not be built or loaded, or a replay call failed."""
+    """The core library could not be found, built or loaded, or a core call failed."""
+
+
+def _lib_filename() -> str:
+    return LIB_NAME + {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+
+
+def packaged_library() -> str:
+    """Path of the library built into the package (it may be missing in a broken install)."""
+    return os.path.join(_HERE, _lib_filename())
 
 
 def core_source_dir() -> str:
+    """The core sources a developer build uses: STRAPDOWN_CORE_SRC, else the checkout's."""
     env = os.environ.get("STRAPDOWN_CORE_SRC")
-    if env:
-        return os.path.abspath(env)
-    return os.path.join(_REPO, "firmware", "lib", "strapdown")
-
-
-def _build_dir() -> str:
-    if os.path.isdir(os.path.join(_REPO, "firmware", "lib", "strapdown")) and \
-            os.access(_REPO, os.W_OK):
-        return os.path.join(_REPO, "build", "host")
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "strapdown")
+    return os.path.abspath(env) if env else _CHECKOUT_CORE
 
 
 def _sources(src_dir):
-    cpp = sorted(glob.glob(os.path.join(src_dir, "*.cpp")))
-    hdr = sorted(glob.glob(os.path.join(src_dir, "*.h")))
-    return cpp, hdr
+    return sorted(glob.glob(os.path.join(src_dir, "*.cpp"))), sorted(glob.glob(os.path.join(src_dir, "*.h")))
 
 
-def library_path(build: bool = True) -> str:
-    """Path of the compiled core library, (re)building it when a source is newer."""
-    src = core_source_dir()
-    cpp, hdr = _sources(src)
+def _newest_source(src_dir) -> float:
+    cpp, hdr = _sources(src_dir)
+    return max((os.path.getmtime(p) for p in cpp + hdr), default=0.0)
+
+
+def _developer_build(src: str, build: bool) -> str:
+    """STRAPDOWN_CORE_SRC: compile src/*.cpp with the system C++ compiler (cached by path)."""
+    cpp, _ = _sources(src)
     if not cpp or not os.path.exists(os.path.join(src, "sd_replay.h")):
-        raise CoreError(f"core sources not found in {src} (set STRAPDOWN_CORE_SRC to "
-                        "firmware/lib/strapdown of a Strapdown checkout)")
+        raise CoreError(
+            f"core sources not found in {src} (STRAPDOWN_CORE_SRC must name firmware/lib/strapdown of a checkout)"
+        )
     tag = hashlib.sha1(src.encode()).hexdigest()[:8]
-    out_dir = _build_dir()
-    lib = os.path.join(out_dir, f"libstrapdown_core-{tag}.so")
-    newest = max(os.path.getmtime(p) for p in cpp + hdr)
-    if os.path.exists(lib) and os.path.getmtime(lib) >= newest:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    out_dir = os.path.join(base, "strapdown")
+    lib = os.path.join(out_dir, f"{LIB_NAME}-{tag}{os.path.splitext(_lib_filename())[1]}")
+    if os.path.exists(lib) and os.path.getmtime(lib) >= _newest_source(src):
         return lib
     if not build:
         raise CoreError(f"core library {lib} is missing or out of date")
     cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or shutil.which("clang++")
     if not cxx:
-        raise CoreError("no C++ compiler found (install g++) to build the core replay library")
+        raise CoreError("no C++ compiler found (install g++) to build the core from STRAPDOWN_CORE_SRC")
     os.makedirs(out_dir, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".core-", suffix=".so", dir=out_dir)
     os.close(fd)
-    cmd = [cxx, "-O2", "-shared", "-fPIC", "-std=gnu++11", "-I", src, "-o", tmp] + cpp
+    cmd = [cxx, "-O2", "-shared", "-fPIC", "-std=c++11", "-fno-exceptions", "-ffp-contract=off", "-I", src]
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        proc = subprocess.run([*cmd, "-o", tmp, *cpp], capture_output=True, text=True)
     except OSError as exc:
         os.unlink(tmp)
         raise CoreError(f"cannot run the C++ compiler {cxx}: {exc}") from exc
     if proc.returncode != 0:
         os.unlink(tmp)
-        first = (proc.stderr.strip().splitlines() or ["(no output)"])
-        err = next((ln for ln in first if "error" in ln), first[0])
-        raise CoreError(f"building the core replay library failed: {err}")
-    os.replace(tmp, lib)          # atomic: parallel test processes never see a half file
+        lines = proc.stderr.strip().splitlines() or ["(no output)"]
+        err = next((ln for ln in lines if "error" in ln), lines[0])
+        raise CoreError(f"building the core library failed: {err}")
+    os.replace(tmp, lib)  # atomic: parallel processes never see a half file
+    return lib
+
+
+def library_path(build: bool = True) -> str:
+    """Path of the core library: the packaged one, or a developer build (STRAPDOWN_CORE_SRC).
+
+    In an editable install of a checkout the packaged library is checked against the core
+    sources beside it: a stale one is an error, never silently older code."""
+    if os.environ.get("STRAPDOWN_CORE_SRC"):
+        return _developer_build(core_source_dir(), build)
+    lib = packaged_library()
+    if not os.path.exists(lib):
+        raise CoreError(
+            f"the core library {lib} is missing: the package was installed without its compiled "
+            "core (reinstall it from a wheel, or `pip install` the sdist with a C++ compiler)"
+        )
+    if os.path.isdir(_CHECKOUT_CORE) and os.path.getmtime(lib) < _newest_source(_CHECKOUT_CORE):
+        raise CoreError(
+            f"the core library {lib} is older than the sources in {_CHECKOUT_CORE}: rebuild it with "
+            "`make setup` (or `python setup.py build_ext --inplace` in host/)"
+        )
+    return lib
+
+
+def _signatures() -> dict:
+    i16p = np.ctypeslib.ndpointer(dtype=np.int16, flags="C_CONTIGUOUS")
+    u8p = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
+    u16p = np.ctypeslib.ndpointer(dtype=np.uint16, flags="C_CONTIGUOUS")
+    i32p = np.ctypeslib.ndpointer(dtype=np.int32, flags="C_CONTIGUOUS")
+    f64p = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+    c_int, c_size, c_u8, c_u16, c_i16 = ctypes.c_int, ctypes.c_size_t, ctypes.c_uint8, ctypes.c_uint16, ctypes.c_int16
+    blob = ctypes.c_char_p
+    signatures = {  # name: (argtypes, restype), as declared in sd_replay.h and sd_qf.h
+        "sd_replay_fixed": ([blob, c_size, c_size, i16p, i16p, i16p, u8p, i16p, i16p, i16p], c_int),
+        "sd_replay_ref": ([blob, c_size, c_size, i16p, i16p, i16p, u8p, f64p, f64p, f64p], c_int),
+        "sd_settings_blob_size": ([], c_int),
+        "sd_settings_default_blob": ([ctypes.c_char_p, c_size], c_int),
+        "sd_bmp180_batch": ([u16p, c_u8, c_size, i32p, i32p, i16p, i32p], c_int),
+        "sd_qf_batch": (
+            [c_int, blob, c_size, c_u16, c_u8, c_u8, c_u8, c_u8, c_i16, c_size,
+             i16p, i16p, i16p, u8p, i16p, f64p, u8p],
+            c_int,
+        ),
+        "sd_qf_default_blob": ([ctypes.c_char_p, c_size], c_int),
+        "sd_qf_state_size": ([], c_int),
+    }
+    return signatures
+
+
+_SIGNATURES = _signatures()
+BOUND_FUNCTIONS = tuple(_SIGNATURES)  # checked against the headers' extern "C" API by a test
+
+
+def _bind(lib):
+    for name, (argtypes, restype) in _SIGNATURES.items():
+        try:
+            fn = getattr(lib, name)
+        except AttributeError as exc:
+            raise CoreError(f"the core library does not export {name}: {exc}") from exc
+        fn.argtypes, fn.restype = argtypes, restype
     return lib
 
 
@@ -96,40 +162,21 @@ def _load():
         path = library_path()
         if _LIB is not None and _LIB_PATH == path:
             return _LIB
-        lib = ctypes.CDLL(path)
-        i16p = np.ctypeslib.ndpointer(dtype=np.int16, flags="C_CONTIGUOUS")
-        u8p = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
-        f64p = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
-        blob = ctypes.c_char_p
-        lib.sd_replay_fixed.argtypes = [blob, ctypes.c_size_t, ctypes.c_size_t, i16p, i16p, i16p,
-                                        u8p, i16p, i16p, i16p]
-        lib.sd_replay_fixed.restype = ctypes.c_int
-        lib.sd_replay_ref.argtypes = [blob, ctypes.c_size_t, ctypes.c_size_t, i16p, i16p, i16p,
-                                      u8p, f64p, f64p, f64p]
-        lib.sd_replay_ref.restype = ctypes.c_int
-        lib.sd_settings_blob_size.argtypes = []
-        lib.sd_settings_blob_size.restype = ctypes.c_int
-        lib.sd_settings_default_blob.argtypes = [ctypes.c_char_p, ctypes.c_size_t]
-        lib.sd_settings_default_blob.restype = ctypes.c_int
-        u16p = np.ctypeslib.ndpointer(dtype=np.uint16, flags="C_CONTIGUOUS")
-        i32p = np.ctypeslib.ndpointer(dtype=np.int32, flags="C_CONTIGUOUS")
-        lib.sd_bmp180_batch.argtypes = [u16p, ctypes.c_uint8, ctypes.c_size_t, i32p, i32p, i16p, i32p]
-        lib.sd_bmp180_batch.restype = ctypes.c_int
-        _LIB, _LIB_PATH = lib, path
-        return lib
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError as exc:
+            raise CoreError(f"cannot load the core library {path}: {exc}") from exc
+        _LIB, _LIB_PATH = _bind(lib), path
+        return _LIB
 
 
 def available() -> tuple:
-    """(True, '') when the core library builds and loads, else (False, reason)."""
+    """(True, '') when the core library loads, else (False, reason)."""
     try:
         _load()
         return True, ""
     except UserError as exc:
         return False, str(exc)
-    except OSError as exc:
-        return False, f"cannot load the core library: {exc}"
-
-
 def settings_blob_size() -> int:
     return int(_load().sd_settings_blob_size())
 
@@ -231,3 +278,53 @@ def replay_ref(log_or_arrays, settings_blob=None, start=None, stop=None) -> dict
 def bam16_to_deg(x):
     """int16 binary angle (32768 = 180 deg) to degrees (docs/architecture.md §1)."""
     return np.asarray(x, dtype=np.float64) * (180.0 / 32768.0)
+
+
+# ---- quaternion filter (sd_qf.h) ------------------------------------------------------
+
+
+def qf_state_size() -> int:
+    """sizeof(sd_qf_t) on this platform (the AVR figure is in docs/budgets.md)."""
+    return int(_load().sd_qf_state_size())
+
+
+def qf_default_blob() -> bytes:
+    """The core's default quaternion-filter settings blob (sd_qf_settings_pack)."""
+    lib = _load()
+    buf = ctypes.create_string_buffer(64)
+    n = lib.sd_qf_default_blob(buf, len(buf))
+    if not 0 < n <= len(buf):
+        raise CoreError(f"sd_qf_default_blob returned {n}")
+    return buf.raw[:n]
+
+
+def qf_batch(raw: dict, fixed: bool = True, blob: bytes = None) -> tuple:
+    """Run the core's quaternion filter (sd_qf_batch) from a fresh start over raw LSB arrays:
+    raw has accel_lsb, gyro_lsb, mag_lsb (n x 3), mag_fresh (n), rate_hz and optionally
+    gyro_range, accel_range, mag_kind, mag_gain, declination_bam16. fixed: fixed point
+    (bit-exact with the UNO), else the double reference. Returns (quat (n x 4) float,
+    status (n) uint8, quat_q14 (n x 4) int16, zero for the reference)."""
+    lib = _load()
+    blob = qf_default_blob() if blob is None else bytes(blob)
+    acc = np.ascontiguousarray(raw["accel_lsb"], dtype=np.int16)
+    gyr = np.ascontiguousarray(raw["gyro_lsb"], dtype=np.int16)
+    mag = np.ascontiguousarray(raw["mag_lsb"], dtype=np.int16)
+    fresh = np.ascontiguousarray(raw["mag_fresh"], dtype=np.uint8)
+    n = len(gyr)
+    for name, a in (("accel_lsb", acc), ("gyro_lsb", gyr), ("mag_lsb", mag)):
+        if a.shape != (n, 3):
+            raise CoreError(f"{name} must be an n x 3 array, got shape {a.shape}")
+    if fresh.shape != (n,):
+        raise CoreError(f"mag_fresh must have {n} entries, got shape {fresh.shape}")
+    q14 = np.zeros((n, 4), dtype=np.int16)
+    qd = np.zeros((n, 4), dtype=np.float64)
+    st = np.zeros(n, dtype=np.uint8)
+    rc = lib.sd_qf_batch(
+        1 if fixed else 0, blob, len(blob), int(raw["rate_hz"]), int(raw.get("gyro_range", 0)),
+        int(raw.get("accel_range", 0)), int(raw.get("mag_kind", 1)), int(raw.get("mag_gain", 1)),
+        int(raw.get("declination_bam16", 0)), n, acc, gyr, mag, fresh, q14, qd, st,
+    )  # fmt: skip
+    if rc != 0:
+        raise CoreError(f"sd_qf_batch rejected its input (error {rc}: bad settings blob?)")
+    q = q14.astype(np.float64) / 16384.0 if fixed else qd
+    return q, st, q14

@@ -8,7 +8,6 @@ import pytest
 from strapdown import core
 from strapdown import logformat as lf
 
-pytestmark = pytest.mark.skipif(not core.available()[0], reason=f"core library: {core.available()[1]}")
 
 
 def test_default_blob_matches_the_paper():
