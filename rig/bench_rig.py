@@ -30,7 +30,7 @@ def main(argv):
         out.update(rig_probe_speed_ratio_cpu=r["speed_ratio_cpu"])
     try:
         sys.path.insert(0, str(rt.ROOT / "host"))
-        from strapdown.benchresults import merge
+        from strapdown_tools.benchresults import merge
         merge(str(results), out)
     except ImportError:
         results.parent.mkdir(parents=True, exist_ok=True)

@@ -9,6 +9,8 @@ import os
 import numpy as np
 
 from . import analysis, methods
+from .commands import analyze
+from .commands._common import calibrated, scales, settings_of
 
 AX_COLORS = ("tab:red", "c", "tab:blue")
 NAMES_RPY = ("roll", "pitch", "heading")
@@ -44,8 +46,6 @@ def _unwrap_deg(x):
 def plot_all(log, out_dir, truth_path=None, rep=None):
     """Writes fig03..fig11 (and fig12 with truth) into out_dir; returns the paths.
     `rep` may be a precomputed strapdown.commands.analyze.compute() result."""
-    from .commands import analyze
-    from .commands._common import calibrated, settings_of
     plt = _plt()
     os.makedirs(out_dir, exist_ok=True)
     if rep is None:
@@ -65,7 +65,6 @@ def plot_all(log, out_dir, truth_path=None, rep=None):
     fresh = np.asarray(log.mag_fresh, bool)[a:b]
     raw = np.asarray(log.records["mag"], float)[a:b][fresh if fresh.any() else slice(None)]
     s = settings_of(log)
-    from .commands._common import scales
     lpm = scales(log)[2]
     hi = np.asarray(s.get("mag_hard_iron_lsb", [0, 0, 0]), float)
     src = "logged calibration"

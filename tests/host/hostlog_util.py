@@ -1,12 +1,12 @@
 """Test fixtures of the host-command tests: logs of a known motion whose fused values come
-from the core (strapdown.bench.synthetic_motion / write_synthetic_log), with a truth.npz
+from the core (strapdown_tools.bench.synthetic_motion / write_synthetic_log), with a truth.npz
 in strapdown.sim's format and a rig-report.json stating the sample timing."""
 import json
 import os
 
 import numpy as np
 
-from strapdown import bench
+from strapdown_tools import bench
 
 
 def write_truth(dirname, truth, rate_hz=250):

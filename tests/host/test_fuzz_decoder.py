@@ -5,9 +5,7 @@ decoder inputs; a failing input found there is saved under build/reliability/fuz
 import numpy as np
 import pytest
 
-from strapdown.reliability import fuzz, mutate
-
-pytest.importorskip("strapdown.logwriter")
+from strapdown_tools.reliability import fuzz, mutate
 
 
 @pytest.fixture(scope="module")

@@ -1,10 +1,12 @@
 """Accuracy of the onboard quaternion filter (issue 7) against ground truth, VQF and
-Madgwick on the same quantised raw data (strapdown.qf_eval), and the fixed-point
+Madgwick on the same quantised raw data (strapdown_tools.qf_eval), and the fixed-point
 filter against its double reference. Deterministic: scenarios are seeded."""
 import numpy as np
 import pytest
 
-qf_eval = pytest.importorskip("strapdown.qf_eval")
+from strapdown import core
+from strapdown_tools import qf_eval
+
 pytest.importorskip("vqf")
 pytest.importorskip("ahrs")
 
@@ -53,7 +55,7 @@ def test_magnetic_disturbance_is_rejected_where_others_fail(results):
 def test_bad_input_is_an_error_not_a_crash():
     raw = {"rate_hz": 250, "gyro_lsb": np.zeros((3, 3)), "accel_lsb": np.zeros((3, 3)),
            "mag_lsb": np.zeros((3, 3)), "mag_fresh": np.zeros(3)}
-    with pytest.raises(ValueError):
+    with pytest.raises(core.CoreError, match="rejected"):
         qf_eval.run_qf(raw, True, blob=b"\x01" * 5)
     q = qf_eval.run_qf(raw, True)          # all-zero sensors: no NaN, a defined quaternion
     assert np.all(np.isfinite(q))

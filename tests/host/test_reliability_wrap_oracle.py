@@ -1,4 +1,4 @@
-"""The oracle of the rig's clock-wrap run (strapdown.reliability.wrap.check_wrap_run) on
+"""The oracle of the rig's clock-wrap run (strapdown_tools.reliability.wrap.check_wrap_run) on
 synthetic logs: a clean log across the 2^32 us wrap passes; a timestamp glitch, a log that
 does not cross the wrap, a lost block, or a rate that does not match the MPU clock fail."""
 import zlib
@@ -8,7 +8,7 @@ import numpy as np
 from strapdown import logformat as lf
 from strapdown import logwriter
 from strapdown.logfile import Log
-from strapdown.reliability import wrap
+from strapdown_tools.reliability import wrap
 
 PPM = 100.0
 RATE = 250.0 * (1 + PPM * 1e-6)

@@ -5,7 +5,7 @@
 Per scenario: lossless 250 Hz logging, the logged quaternion is non-zero and unit-norm, the host
 replays it (and CF/KF) bit-exactly and `strapdown verify` passes, and its total orientation RMSE
 against the rig's truth stays under the bound measured here, compared with VQF / Madgwick run in
-float on the same logged raw data (strapdown.qf_eval). The firmware gets the static calibration
+float on the same logged raw data (strapdown_tools.qf_eval). The firmware gets the static calibration
 of the scenario's true turn-on errors over serial before `start` (as the logger's calibration
 would give it). simavr is cycle-exact, so the figures are deterministic.
 
@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from test_firmware_helpers import RIG_BIN, ROOT, TAIL_RECORDS_MAX
+from strapdown import core
 
 QF_ELF = ROOT / "build" / "firmware-qf" / "strapdown.elf"
 RATE_HZ = 250
@@ -52,7 +53,7 @@ def qf_image():
 
 def qf_run(out, name):
     """One on-board run of scenario `name`: (SimResult, log, truth, qf_eval figures, seconds)."""
-    from strapdown import qf_eval
+    from strapdown_tools import qf_eval
     seconds = SCENARIOS[name][0]
     res, log, tr, ev, replies = qf_eval.onboard_run(name, seconds, out / name, firmware=QF_ELF, rig=RIG_BIN,
                                                     seed=0, skip_s=SKIP_S, timeout_s=300)
@@ -126,7 +127,6 @@ def test_quaternion_is_nonzero_and_unit(onboard):
 
 
 def test_host_replay_is_bit_exact_and_verify_passes(onboard):
-    core = pytest.importorskip("strapdown.core")
     _, log, _, ev, _, name = onboard
     fixed = core.replay_fixed(log)
     np.testing.assert_array_equal(fixed["quat_q14"], log.records["quat"])
@@ -166,7 +166,7 @@ def test_stack_headroom(onboard, record_property):
     record_property("stack_free_min_bytes", free)
     # the paint never reached: the stack did not run into .bss (a crash would show above)
     assert free > 0, rep
-    if free < STACK_FREE_MIN_B:
-        pytest.xfail(f"qf image: only {free} B of stack never touched (< {STACK_FREE_MIN_B} B floor, "
-                     f"goal 256 B; default image 184 B): the qf's call chain on the fusion path, "
-                     f"see docs/quaternion-filter.md 'On the UNO (virtual rig)'")
+    # the floor of this image; the 256 B goal is a figure of make bench and docs/budgets.md
+    assert free >= STACK_FREE_MIN_B, (
+        f"qf image: only {free} B of stack never touched (< {STACK_FREE_MIN_B} B floor): the qf's "
+        "call chain on the fusion path, see docs/quaternion-filter.md 'On the UNO (virtual rig)'")

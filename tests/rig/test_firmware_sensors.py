@@ -100,7 +100,7 @@ def test_mpu_outage_is_counted_flagged_and_short(tmp_path, name, fault, max_lost
     """The samples the sensor clock produced while the MPU was gone are counted as lost
     (sample index advanced, lost counter, AFTER_GAP flag), the block spanning the outage
     names the MPU, and retries come soon (first after 20 ms, back-off to 500 ms)."""
-    from strapdown.reliability.rigrun import SILENT_TOLERANCE, silent_loss
+    from strapdown_tools.reliability.rigrun import SILENT_TOLERANCE, silent_loss
     res = run(tmp_path, name, "static", seconds=3.0, faults=[fault])
     log = read(res)
     lost = log.integrity.lost_samples

@@ -1,24 +1,26 @@
-"""Short reliability campaigns on the virtual rig (issue #6), part of `make test`.
+"""Short reliability campaigns on the virtual rig, part of `make test`.
 
-The same campaign code as `strapdown reliability --long` (make reliability), at CI size:
+The same campaign code as `python -m strapdown_tools.reliability --long` (make reliability), at CI size:
 a few power cuts, the main sensor faults, command-interface abuse and corrupted EEPROM,
 counter wrap (core gtest + host logs + the firmware across its micros() wrap, built with
 its clock preset near 2^32 us), capture under garbage/disconnects and logs missing their
 header or first data block. SD campaigns
 need the SdFat firmware (build/firmware/strapdown-sd.elf) and skip without it.
-Every rig run has a wall timeout (strapdown.reliability.rigrun).
+Every rig run has a wall timeout (strapdown_tools.reliability.rigrun).
 """
 import os
 
 import pytest
 
-from strapdown import reliability
-from strapdown.reliability import framework
+from strapdown_tools import reliability
+from strapdown_tools.reliability import framework, report
+from strapdown_tools.reliability.__main__ import main as reliability_main
 
 ROOT = framework.repo_root()
 RIG = os.path.join(ROOT, "build", "rig", "strapdown-rig")
 FW = os.path.join(ROOT, "build", "firmware", "strapdown.elf")
 FW_SD = os.path.join(ROOT, "build", "firmware", "strapdown-sd.elf")
+SDFAT = os.path.join(ROOT, ".pio", "libdeps", "uno", "SdFat")
 
 needs_rig = pytest.mark.skipif(not (os.path.exists(RIG) and os.path.exists(FW)),
                                reason="build/rig/strapdown-rig or build/firmware/strapdown.elf absent "
@@ -36,23 +38,12 @@ def _run(name, out_dir):
     return rows
 
 
-# Firmware findings of this campaign that the firmware owner has been told about (final
-# report of the reliability engineer, 2026-12-13). A row listed here that fails makes its
-# test xfail with the finding as the reason instead of failing `make test`; any other
-# failing row fails the test. When the firmware is fixed the row passes and the test
-# passes too (remove the entry then). docs/reliability.md shows these rows as FAIL.
-KNOWN_FIRMWARE = {
-}
-
-
 def _assert_rows(rows):
+    """Every failing row fails the test (a firmware finding is a FAIL row in
+    docs/reliability.md and a failing test until fixed)."""
     failed = [r for r in rows if r.status == framework.FAIL]
-    unknown = [r for r in failed if (r.campaign, r.fault) not in KNOWN_FIRMWARE]
-    assert not unknown, "\n".join(f"{r.campaign} / {r.fault}: lost {r.samples_lost} of {r.samples_expected}, "
-                                  f"counted {r.lost_counted}; {r.note}" for r in unknown)
-    if failed:
-        pytest.xfail("; ".join(f"{r.fault}: {KNOWN_FIRMWARE[(r.campaign, r.fault)]} [{r.note[:200]}]"
-                               for r in failed))
+    assert not failed, "\n".join(f"{r.campaign} / {r.fault}: lost {r.samples_lost} of {r.samples_expected}, "
+                                  f"counted {r.lost_counted}; {r.note}" for r in failed)
 
 
 def test_campaign_list_and_report_render(out_dir):
@@ -60,14 +51,13 @@ def test_campaign_list_and_report_render(out_dir):
     for n in ("fuzz-decoder", "fuzz-verify", "capture", "counter-wrap", "commands", "power-cut",
               "sd-faults", "sensor-faults"):
         assert n in names
-    from strapdown.reliability import report
     import datetime
     rows = [framework.Row(campaign="x", fault="y | z", tries=3, samples_expected=10, samples_lost=0,
                           status=framework.PASS), framework.Row(campaign="x", fault="w", status=framework.SKIP,
                                                                 note="because")]
-    text = report.render(rows, command="strapdown reliability --short", level="short",
+    text = report.render(rows, command="python -m strapdown_tools.reliability --short", level="short",
                          started=datetime.datetime(2026, 1, 1), wall_s=1.0, root=ROOT)
-    assert "strapdown reliability --short" in text and "2026-01-01" in text
+    assert "python -m strapdown_tools.reliability --short" in text and "2026-01-01" in text
     assert "y \\| z" in text and "SKIP x / w: because" in text
 
 
@@ -113,8 +103,8 @@ def test_counter_wrap_short(out_dir):
         assert rig[0].status == framework.SKIP
 
 
-@pytest.mark.skipif(not os.path.exists(FW_SD), reason="SD campaigns need build/firmware/strapdown-sd.elf "
-                                                      "(SdFat, make firmware-sd)")
+@pytest.mark.skipif(not os.path.exists(FW_SD) and not os.path.isdir(SDFAT),
+                    reason="SdFat not installed in .pio/libdeps/uno/SdFat: no SD image for the SD campaigns")
 def test_sd_faults_short(out_dir):
     _assert_rows(_run("sd-faults", out_dir))
 
@@ -129,10 +119,9 @@ def test_capture_short(out_dir):
 
 
 def test_cli_list_and_bad_campaign(capsys):
-    from strapdown import cli
-    assert cli.main(["reliability", "--list"]) == 0
+    assert reliability_main(["--list"]) == 0
     out = capsys.readouterr().out
     assert "power-cut" in out and "fuzz-decoder" in out
-    assert cli.main(["reliability", "--only", "nosuch", "-o", "/tmp/unused-reliability"]) != 0
+    assert reliability_main(["--only", "nosuch", "-o", "/tmp/unused-reliability"]) != 0
     err = capsys.readouterr().err
     assert "unknown campaign" in err and "nosuch" in err

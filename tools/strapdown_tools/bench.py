@@ -1,4 +1,4 @@
-"""Host benchmarks (make bench-host): python -m strapdown.bench --results FILE
+"""Host benchmarks (make bench-host): python -m strapdown_tools.bench --results FILE
 
 Builds a 1-hour 250 Hz log (900,000 samples) with strapdown.logwriter whose fused values
 come from the core replay (so the bit-exact check is real), then measures, in the same
@@ -11,11 +11,19 @@ Wall-clock figures: a benchmark, never a test.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
 
 import numpy as np
+
+from strapdown import core, logwriter, methods, read_log, sim
+from strapdown import logformat as lf
+from strapdown.commands import analyze
+from strapdown.commands.verify import verify_log
+
+from .benchresults import merge
 
 
 def synthetic_motion(seconds, rate_hz=250, seed=5, amp_deg=(20.0, 10.0, 30.0), freq_hz=(0.05, 0.031, 0.02),
@@ -23,8 +31,6 @@ def synthetic_motion(seconds, rate_hz=250, seed=5, amp_deg=(20.0, 10.0, 30.0), f
     """A known smooth motion (ZYX Euler angles, body FRD -> NED) and the ideal sensor values
     in raw LSB at the paper's ranges (+-250 deg/s, +-2 g, HMC5883L gain 0), plus noise.
     Returns (arrays for the core replay, truth dict with t_s, euler_deg, quat_wxyz, ...)."""
-    from . import logformat as lf
-    from . import methods
     n = int(round(seconds * rate_hz))
     rng = np.random.default_rng(seed)
     t = np.arange(n + 1) / rate_hz
@@ -37,7 +43,6 @@ def synthetic_motion(seconds, rate_hz=250, seed=5, amp_deg=(20.0, 10.0, 30.0), f
     ang = 2 * np.arctan2(np.linalg.norm(dq[:, 1:], axis=1), dq[:, 0])
     axis = dq[:, 1:] / np.maximum(np.linalg.norm(dq[:, 1:], axis=1, keepdims=True), 1e-15)
     w_dps = axis * (ang * rate_hz)[:, None] * methods.R2D
-    g = methods.G_MPS2
     f_g = np.einsum("nji,j->ni", r[:n], np.array([0.0, 0.0, -1.0]))
     m_ned = np.array([0.183, 0.0, -0.138])                 # 0.229 G, inclination -37 deg
     m_g = np.einsum("nji,j->ni", r[:n], m_ned)
@@ -65,8 +70,6 @@ def write_synthetic_log(path, arrays, settings_blob=None, rate_hz=250, sample_in
                         t0_us=0):
     """Records from raw arrays with fused values from the core (bit-exact as the firmware
     would log them), written with strapdown.logwriter. Returns the records array."""
-    from . import core, logwriter
-    from . import logformat as lf
     blob = settings_blob if settings_blob is not None else core.default_settings_blob()
     n = len(arrays["accel"])
     if fused is None:
@@ -88,8 +91,6 @@ def write_synthetic_log(path, arrays, settings_blob=None, rate_hz=250, sample_in
 def calibrated_blob(meta, base_blob=None, lsb_per_dps=131.0, lsb_per_g=16384.0, lsb_per_gauss=1370.0):
     """Settings blob with an ideal calibration (the scenario's true gyro bias, accel bias and
     hard iron in body axes, paper §3.1 / eq. 10) and the site's declination (§4.2)."""
-    from . import core
-    from . import logformat as lf
     s = lf.decode_settings(base_blob if base_blob is not None else core.default_settings_blob())
     e = meta.get("true_errors_body", {})
     if "gyro_bias_dps" in e:
@@ -108,8 +109,6 @@ def scenario_log(name, out_dir, seconds=None, seed=1, rate_hz=250, calibrate=Tru
     approximation (Scenario.imu_samples) replayed through the core, plus truth.npz and a
     rig-report.json stating the exact sample timing (sample j at j / rate_hz). For filter
     tuning and tests when the firmware/rig are not built; the rig is the reference."""
-    import json
-    from . import sim
     sc = sim.make_scenario(name, seconds=seconds, seed=seed)
     imu = sc.imu_samples(rate_hz=rate_hz, mag_lsb_per_gauss=1370.0)
     arrays = {"accel": imu["accel_lsb"], "gyro": imu["gyro_lsb"], "mag": imu["mag_lsb"],
@@ -121,7 +120,7 @@ def scenario_log(name, out_dir, seconds=None, seed=1, rate_hz=250, calibrate=Tru
     _, truth_path = sc.write(out_dir)
     with open(os.path.join(out_dir, "rig-report.json"), "w") as fh:
         json.dump({"mpu": {"first_sample_s": 0.0, "sample_period_s": 1.0 / rate_hz},
-                   "note": "no rig: strapdown.bench.scenario_log"}, fh)
+                   "note": "no rig: strapdown_tools.bench.scenario_log"}, fh)
     return log_path, truth_path
 
 
@@ -137,21 +136,18 @@ TUNING_SCENARIOS = ("paper", "random", "riser", "taps")
 def tuning_report(out_md, workdir, use_rig=False, scenarios=TUNING_SCENARIOS, seed=1):
     """RMSE of the float CF/KF over a grid of constants (analyze --sweep) on strapdown.sim
     scenarios; writes the Markdown tables of docs/tuning.md. use_rig: logs from the
-    firmware in the virtual rig (strapdown.sim.run), else strapdown.bench.scenario_log."""
-    from . import read_log
-    from .commands import analyze
+    firmware in the virtual rig (strapdown.sim.run), else strapdown_tools.bench.scenario_log."""
     parts = []
     summary = {}
     for name in scenarios:
         d = os.path.join(workdir, name)
         if use_rig:
-            from . import sim
             res = sim.run(name, seed=seed, out_dir=d)
             log_path, truth_path = res.log_path, res.truth_path
             src = "firmware in the virtual rig (strapdown.sim.run)"
         else:
             log_path, truth_path = scenario_log(name, d, seed=seed)
-            src = "strapdown.bench.scenario_log (scenario samples replayed through the core; ideal calibration)"
+            src = "strapdown_tools.bench.scenario_log (scenario samples replayed through the core; ideal calibration)"
         rep = analyze.compute(read_log(log_path), truth_path, external=False, sweep=True)
         parts.append(f"### `{name}` (seed {seed}; {src})\n\n" + analyze.sweep_markdown(rep["sweep"]) + "\n")
         summary[name] = {(r["filter"], r.get("alpha"), r.get("r_deg2"), r.get("q_angle_per_s")): r["mean"]
@@ -179,7 +175,7 @@ def _best(fn, repeat=3):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m strapdown.bench", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m strapdown_tools.bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--results", help="merge figures into this flat JSON (build/bench/results.json)")
     ap.add_argument("--seconds", type=float, default=3600.0, help="log length (default 1 h)")
@@ -191,8 +187,6 @@ def main(argv=None):
     if args.tuning:
         print(tuning_report(args.tuning, args.workdir or "build/tuning", use_rig=args.tuning_rig))
         return 0
-    from . import read_log
-    from .commands.verify import verify_log
     wd = args.workdir or os.path.join(os.path.dirname(os.path.abspath(args.results or "build/bench/x")))
     os.makedirs(wd, exist_ok=True)
     path = os.path.join(wd, f"bench-{int(args.seconds)}s.bin")
@@ -227,7 +221,6 @@ def main(argv=None):
     print(f"read_log decode {res['decode_mb_per_s']:8.1f} MB/s")
     print(f"verify (1 h)    {res['verify_1h_seconds']:8.3f} s   replay: {replay['detail']}")
     if args.results:
-        from .benchresults import merge
         merge(args.results, res)
     os.remove(path)
     return 0

@@ -33,9 +33,9 @@ def _parse_value(text: str):
 
 
 if __name__ == "__main__":
-    # python -m strapdown.benchresults RESULTS.json key=value ... | --from FILE.json
+    # python -m strapdown_tools.benchresults RESULTS.json key=value ... | --from FILE.json
     if len(sys.argv) < 3:
-        print("usage: python -m strapdown.benchresults RESULTS.json key=value ... | --from FILE.json",
+        print("usage: python -m strapdown_tools.benchresults RESULTS.json key=value ... | --from FILE.json",
               file=sys.stderr)
         sys.exit(2)
     target, rest = sys.argv[1], sys.argv[2:]

@@ -1,14 +1,14 @@
-"""Evaluation of the onboard quaternion filter (issue 7, firmware/lib/strapdown/sd_qf.cpp).
+"""Evaluation of the onboard quaternion filter (firmware/lib/strapdown/sd_qf.cpp).
 
 Runs, on the same quantised raw data of a `strapdown.sim` scenario with ground truth:
-  * the qf in fixed point (bit-exact with the UNO) and its double reference, through a
-    small shared library compiled from the core sources (entry `sd_qf_batch`),
+  * the qf in fixed point (bit-exact with the UNO) and its double reference, through the
+    core's binding (strapdown.core.qf_batch, entry `sd_qf_batch`),
   * VQF (online `vqf.VQF`, Laidig & Seel 2023) and Madgwick (`ahrs.filters.Madgwick`),
   * the paper's complementary and Kalman filters (host float versions, strapdown.methods),
 and prints total orientation RMSE (angle of q_est^-1 q_true) per method.
 
-    python -m strapdown.qf_eval [--scenarios random,slow-rotation,...] [--seconds S] [--seed N]
-    python -m strapdown.qf_eval --onboard DIR     # the qf image on the virtual rig (make firmware-qf rig)
+    python -m strapdown_tools.qf_eval [--scenarios random,slow-rotation,...] [--seconds S] [--seed N]
+    python -m strapdown_tools.qf_eval --onboard DIR     # the qf image on the virtual rig (make firmware-qf rig)
 
 The raw data are what the firmware would hand to sd_qf_update: MPU-6050 at 250 Hz
 (+-250 deg/s, +-2 g), HMC5883L at 75 Hz held between readings (gain 1090 LSB/G, 12-bit),
@@ -19,25 +19,21 @@ drift (temperature, Gauss-Markov) is left in.
 from __future__ import annotations
 
 import argparse
-import ctypes
-import glob
-import hashlib
 import os
-import subprocess
 import sys
-import tempfile
 
 import numpy as np
 
-from . import methods as M
+import strapdown
+from strapdown import core, sim
+from strapdown import methods as M
+from strapdown.sim import make_scenario
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 _REPO = os.path.abspath(os.path.join(_HERE, "..", ".."))
-CORE = os.path.join(_REPO, "firmware", "lib", "strapdown")
-SETTINGS_SIZE = 32
+SETTINGS_SIZE = 32                                  # SD_QF_SETTINGS_SIZE (sd_qf.h)
 GYRO_LSB_PER_DPS = (131.0, 65.5, 32.8, 16.4)       # MPU-6050 PS §6.1
 HMC_LSB_PER_GAUSS = (1370, 1090, 820, 660, 440, 390, 330, 230)   # HMC5883L Table 9
-_LIB = None
 
 # qf settings blob layout (sd_qf_settings_pack): name -> (offset, bytes)
 BLOB_FIELDS = {"enabled": (0, 1), "options": (1, 1), "acc_tau_ms": (2, 2), "mag_tau_ms": (4, 2),
@@ -46,44 +42,9 @@ BLOB_FIELDS = {"enabled": (0, 1), "options": (1, 1), "acc_tau_ms": (2, 2), "mag_
                "mag_dip_th_deg": (17, 1), "mag_reject_max_s": (18, 2), "mag_ref_tau_s": (20, 2)}
 
 
-def _lib():
-    """Compile sd_qf.cpp + sd_fixed.cpp + sd_calib.cpp into a private shared library (cached by content)."""
-    global _LIB
-    if _LIB is not None:
-        return _LIB
-    srcs = [os.path.join(CORE, n) for n in ("sd_qf.cpp", "sd_fixed.cpp", "sd_calib.cpp")]
-    h = hashlib.sha1()
-    for p in srcs + sorted(glob.glob(os.path.join(CORE, "*.h"))):
-        with open(p, "rb") as fh:
-            h.update(fh.read())
-    out_dir = os.path.join(_REPO, "build", "qf")
-    if not os.access(_REPO, os.W_OK):
-        out_dir = os.path.join(tempfile.gettempdir(), "strapdown-qf")
-    os.makedirs(out_dir, exist_ok=True)
-    so = os.path.join(out_dir, f"libsdqf-{h.hexdigest()[:10]}.so")
-    if not os.path.exists(so):
-        tmp = so + f".{os.getpid()}.tmp"
-        cmd = ["g++", "-O2", "-shared", "-fPIC", "-std=gnu++11", "-I", CORE, "-o", tmp] + srcs
-        subprocess.run(cmd, check=True, capture_output=True)
-        os.replace(tmp, so)
-    lib = ctypes.CDLL(so)
-    P = ctypes.POINTER
-    lib.sd_qf_batch.restype = ctypes.c_int
-    lib.sd_qf_batch.argtypes = [ctypes.c_int, P(ctypes.c_uint8), ctypes.c_size_t, ctypes.c_uint16,
-                                ctypes.c_uint8, ctypes.c_uint8, ctypes.c_uint8, ctypes.c_uint8,
-                                ctypes.c_int16, ctypes.c_size_t, P(ctypes.c_int16), P(ctypes.c_int16),
-                                P(ctypes.c_int16), P(ctypes.c_uint8), P(ctypes.c_int16),
-                                P(ctypes.c_double), P(ctypes.c_uint8)]
-    lib.sd_qf_default_blob.restype = ctypes.c_int
-    lib.sd_qf_state_size.restype = ctypes.c_int
-    _LIB = lib
-    return lib
-
-
 def default_blob(**overrides) -> bytes:
-    buf = (ctypes.c_uint8 * SETTINGS_SIZE)()
-    _lib().sd_qf_default_blob(buf, SETTINGS_SIZE)
-    b = bytearray(buf)
+    """The core's default qf settings blob with fields of BLOB_FIELDS overridden."""
+    b = bytearray(core.qf_default_blob())
     for k, v in overrides.items():
         off, size = BLOB_FIELDS[k]
         b[off:off + size] = int(v).to_bytes(size, "little")
@@ -91,30 +52,9 @@ def default_blob(**overrides) -> bytes:
 
 
 def run_qf(raw: dict, fixed: bool = True, blob: bytes = None, with_status: bool = False):
-    """Runs sd_qf over raw LSB arrays; returns (n, 4) float quaternions (and status)."""
-    lib = _lib()
-    blob = default_blob() if blob is None else blob
-    n = len(raw["gyro_lsb"])
-    acc = np.ascontiguousarray(raw["accel_lsb"], dtype=np.int16)
-    gyr = np.ascontiguousarray(raw["gyro_lsb"], dtype=np.int16)
-    mag = np.ascontiguousarray(raw["mag_lsb"], dtype=np.int16)
-    fresh = np.ascontiguousarray(raw["mag_fresh"], dtype=np.uint8)
-    q14 = np.zeros((n, 4), dtype=np.int16)
-    qd = np.zeros((n, 4), dtype=np.float64)
-    st = np.zeros(n, dtype=np.uint8)
-    P = ctypes.POINTER
-    bl = (ctypes.c_uint8 * SETTINGS_SIZE).from_buffer_copy(blob)
-    rc = lib.sd_qf_batch(1 if fixed else 0, bl, len(blob), int(raw["rate_hz"]),
-                         int(raw.get("gyro_range", 0)), int(raw.get("accel_range", 0)),
-                         int(raw.get("mag_kind", 1)), int(raw.get("mag_gain", 1)),
-                         int(raw.get("declination_bam16", 0)), n,
-                         acc.ctypes.data_as(P(ctypes.c_int16)), gyr.ctypes.data_as(P(ctypes.c_int16)),
-                         mag.ctypes.data_as(P(ctypes.c_int16)), fresh.ctypes.data_as(P(ctypes.c_uint8)),
-                         q14.ctypes.data_as(P(ctypes.c_int16)), qd.ctypes.data_as(P(ctypes.c_double)),
-                         st.ctypes.data_as(P(ctypes.c_uint8)))
-    if rc != 0:
-        raise ValueError(f"sd_qf_batch failed ({rc})")
-    q = q14.astype(float) / 16384.0 if fixed else qd
+    """Runs sd_qf (strapdown.core.qf_batch) over raw LSB arrays; returns (n, 4) float
+    quaternions (and status, quat_q14)."""
+    q, st, q14 = core.qf_batch(raw, fixed=fixed, blob=default_blob() if blob is None else blob)
     return (q, st, q14) if with_status else q
 
 
@@ -172,7 +112,6 @@ def make_raw(sc, rate_hz: int = 250, mag_rate_hz: float = 75.0, gyro_range: int 
 
 
 def scenario_raw(name: str, seconds=None, seed: int = 0, **kw) -> dict:
-    from .sim import make_scenario
     opts = {k: kw.pop(k) for k in list(kw) if k in ("peak_dps", "mag_disturbance", "taps", "errors",
                                                      "environment", "heading_deg", "roll_deg", "pitch_deg")}
     sc = make_scenario(name, seconds=seconds, seed=seed, mount="identity", **opts)
@@ -307,7 +246,6 @@ def raw_from_log(log, truth_quat=None) -> dict:
     h = log.header
     st = h.settings
     rec = log.records
-    n = len(rec)
     rate = int(h.sample_rate_hz)
     acc = rec["accel"].astype(np.int32) - np.asarray(st["accel_offset_lsb"], np.int32)
     gyr = rec["gyro"].astype(np.int32) - np.asarray(st["gyro_bias_lsb"], np.int32)
@@ -392,8 +330,6 @@ def onboard_run(name: str, seconds: float, out_dir, firmware=None, rig=None, see
     on the virtual rig: the scenario's static calibration and declination are sent as `set`
     commands, then `start`; returns (SimResult, log, truth at the records, evaluate_log dict,
     replies to the commands)."""
-    import strapdown
-    from . import sim
     out_dir = str(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     sc = sim.make_scenario(name, seconds=seconds, seed=seed)
@@ -436,7 +372,7 @@ def table(results: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m strapdown.qf_eval", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m strapdown_tools.qf_eval", description=__doc__.split("\n")[0])
     ap.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS))
     ap.add_argument("--seconds", type=float, default=None)
     ap.add_argument("--seed", type=int, default=0)

@@ -8,7 +8,12 @@ import os
 import shutil
 import time
 
+from .. import plots, sim
 from ..errors import UserError
+from . import analyze
+from ._common import open_log, write_json
+from .calibrate import device_settings, mag_from_log, static_from_log
+from .verify import verify_log
 
 NAME = "demo"
 HELP = "rig runs the firmware through the paper scenario; verify, analyze, plot -> DIR/report.md"
@@ -34,9 +39,6 @@ def _calibration_runs(out, seed, log):
     rest (`static` scenario) -> gyro bias and accelerometer offsets; turns of 360 deg about
     z, x, y (`mag-cal`) -> hard iron, eq. 10 (the paper saw no soft iron, so none is fitted).
     Returns the calibration dict and the log paths."""
-    from .. import sim
-    from .calibrate import mag_from_log, static_from_log
-    from ._common import open_log
     cal, logs = {}, {}
     for name in ("static", "mag-cal"):
         log(f"demo: calibration run '{name}' in the virtual rig ...")
@@ -63,10 +65,6 @@ def _verify_md(rep):
 
 
 def run(args) -> int:
-    from . import analyze
-    from .verify import verify_log
-    from ._common import open_log, write_json
-    from .. import plots
     out = args.output
     os.makedirs(out, exist_ok=True)
     t0 = time.monotonic()
@@ -76,7 +74,6 @@ def run(args) -> int:
             raise UserError("--log needs --truth")
         log_path, truth_path = args.log, args.truth
     else:
-        from .. import sim
         sim_dir = os.path.join(out, "sim")
         uart_in = None
         cal = None
@@ -88,7 +85,6 @@ def run(args) -> int:
             if dec is None:
                 dec = float(sim.make_scenario(args.scenario, seconds=1, seed=args.seed)
                             .meta.get("environment", {}).get("declination_deg", 0.0))
-            from .calibrate import device_settings
             lines = [f"set {n} {v}" for n, v in device_settings(cal)] + [f"set declination_deg {dec:.3f}", "start"]
             os.makedirs(sim_dir, exist_ok=True)
             uart_in = os.path.join(sim_dir, "uart-in.txt")

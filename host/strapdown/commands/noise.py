@@ -14,8 +14,8 @@ import numpy as np
 
 from .. import analysis, methods
 from ..errors import UserError
-from ._common import calibrated, filter_params, open_log, rate_hz, write_json
 from ..plots import save_figure
+from ._common import calibrated, filter_params, open_log, rate_hz, write_json
 
 NAME = "noise"
 HELP = "Allan deviation of the rest segment; the Kalman R and Q it implies"

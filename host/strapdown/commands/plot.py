@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 
+from .. import plots
 from ..errors import UserError
 from ._common import open_log
 
@@ -24,7 +25,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from .. import plots
     log = open_log(args.log)
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise UserError(f"{args.output} exists and is not a directory")

@@ -5,7 +5,10 @@ import argparse
 import json
 import sys
 
+from .. import sim
 from ..errors import UserError
+from ..sim.runner import SimError
+from ..sim.scenarios import SCENARIOS
 
 NAME = "sim"
 HELP = "run the firmware in the virtual rig on a motion scenario with ground truth"
@@ -18,7 +21,6 @@ rebuilt with `make firmware` / `make rig` in the open. `--list` shows the scenar
 
 
 def _scenario_help():
-    from ..sim.scenarios import SCENARIOS
     return "; ".join(f"{n} ({s.default_seconds:g} s)" for n, s in SCENARIOS.items())
 
 
@@ -88,8 +90,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from .. import sim
-    from ..sim.runner import SimError
     if args.list:
         for n, s in sim.SCENARIOS.items():
             print(f"{n:<16} {s.default_seconds:5g} s  {s.description}")

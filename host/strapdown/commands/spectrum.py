@@ -9,8 +9,8 @@ import numpy as np
 
 from .. import analysis, methods
 from ..errors import UserError
-from ._common import calibrated, fitted_rate_hz, open_log, write_json
 from ..plots import save_figure
+from ._common import calibrated, fitted_rate_hz, open_log, write_json
 
 NAME = "spectrum"
 HELP = "power spectral density of angles and NED accelerations, dominant frequencies"

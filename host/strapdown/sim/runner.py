@@ -8,10 +8,13 @@ firmware wrote one there), report.txt (human summary), rig-stderr.txt.
 """
 from __future__ import annotations
 
+import errno
+import glob
 import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -21,8 +24,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional, Sequence
 
+import numpy as np
+from tqdm import tqdm
+
+from ..commands._stream import StreamParser
 from ..errors import UserError
+from ..logfile import Log
 from .scenarios import Scenario, make_scenario
+from .truth import truth_at
 
 BLOCK_SIZE = 512
 MAGICS = (b"SDLH", b"SDLD")      # sd_log.h: header / data block magic
@@ -166,10 +175,6 @@ def scan_blocks(data: bytes):
 def _stream_events(data: bytes):
     """('block', bytes) / ('line', str) events of a serial stream: the host capture's
     parser (strapdown.commands._stream) when present, else scan_blocks."""
-    try:
-        from ..commands._stream import StreamParser
-    except ImportError:
-        return [("block", b) for _, b in scan_blocks(data)]
     return StreamParser().feed(data)
 
 
@@ -250,7 +255,6 @@ def sd_image_data(path, chunk_bytes: int = 64 << 20):
     """(offset, bytes) pieces of a (sparse) card image that hold data, 512-aligned, at
     most `chunk_bytes` each. Holes are skipped with SEEK_DATA / SEEK_HOLE; where the file
     system cannot tell, the whole file is read (in pieces)."""
-    import errno
     with open(path, "rb") as fh:
         fd = fh.fileno()
         size = os.fstat(fd).st_size
@@ -356,13 +360,9 @@ def _run_rig(cmd: List[str], sim_seconds: float, out_dir: str, progress, timeout
     th.start()
     bar = None
     if progress:
-        try:
-            from tqdm import tqdm
-            bar = tqdm(total=round(sim_seconds, 1), unit="sim s", desc="rig", file=sys.stderr,
-                       bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s "
-                                  "[{elapsed}<{remaining}]", leave=False)
-        except ImportError:            # pragma: no cover - tqdm is a dependency
-            bar = None
+        bar = tqdm(total=round(sim_seconds, 1), unit="sim s", desc="rig", file=sys.stderr,
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s "
+                              "[{elapsed}<{remaining}]", leave=False)
     try:
         while True:
             try:
@@ -393,7 +393,7 @@ def _run_rig(cmd: List[str], sim_seconds: float, out_dir: str, progress, timeout
 def _children_cpu_s() -> float:
     """User + system CPU time of finished children (the rig), robust to a busy machine."""
     try:
-        import resource
+        import resource  # POSIX only: the rig runs on Linux, the package imports anywhere
         ru = resource.getrusage(resource.RUSAGE_CHILDREN)
         return ru.ru_utime + ru.ru_stime
     except (ImportError, OSError):     # pragma: no cover - not on POSIX
@@ -445,7 +445,6 @@ def run(scenario, seconds: Optional[float] = None, seed: int = 0, out_dir="build
     else:
         opts["sd"] = "none"
     sim_s = float(rig_seconds if rig_seconds is not None else sc.seconds)
-    import glob
     for stale in ("serial.bin", "rig-report.json", "pins.bin", "log.bin", "log-*.bin", "sd-log.bin",
                   "report.txt", "sim-summary.json", "serial-text.txt"):
         for p in glob.glob(os.path.join(out_dir, stale)):     # outputs of an earlier run
@@ -485,7 +484,6 @@ def run(scenario, seconds: Optional[float] = None, seed: int = 0, out_dir="build
 
 def _exit_text(rc: int) -> str:
     if rc < 0:
-        import signal
         try:
             name = signal.Signals(-rc).name
         except ValueError:
@@ -583,9 +581,8 @@ def _log_figures(log_path: Optional[str]) -> dict:
         return {"blocks": 0, "records": 0, "note": "no complete log block captured"}
     size = os.path.getsize(log_path)
     try:
-        import strapdown
-        log = strapdown.read_log(log_path)
-    except Exception as exc:          # reader missing or failed: count blocks ourselves
+        log = Log.open(log_path)
+    except (UserError, OSError, ValueError) as exc:     # a damaged log: count blocks ourselves
         n = size // BLOCK_SIZE
         return {"blocks": n, "records_estimate": max(0, n - 1) * 10,
                 "note": f"strapdown.read_log unavailable ({type(exc).__name__}: {exc})"}
@@ -594,10 +591,7 @@ def _log_figures(log_path: Optional[str]) -> dict:
     for attr in ("lost_samples", "fifo_overflows", "bad_blocks", "sequence_gaps", "missing_samples"):
         v = getattr(integ, attr, None)
         if v is not None and not callable(v):
-            try:
-                fig[attr] = v if isinstance(v, (int, float)) else (len(v) if hasattr(v, "__len__") else str(v))
-            except Exception:
-                pass
+            fig[attr] = v if isinstance(v, (int, float)) else (len(v) if hasattr(v, "__len__") else str(v))
     if len(log.sample_index):
         si = log.sample_index
         fig["sample_index_first"] = int(si[0])
@@ -612,10 +606,7 @@ def _truth_check(log_path: Optional[str], sc: Scenario, rig_report: dict) -> dic
     if not log_path:
         return {}
     try:
-        import numpy as np
-        import strapdown
-        from .truth import truth_at
-        log = strapdown.read_log(log_path)
+        log = Log.open(log_path)
         if not len(log.records):
             return {}
         tr = truth_at(log, sc, rig_report)
@@ -629,7 +620,7 @@ def _truth_check(log_path: Optional[str], sc: Scenario, rig_report: dict) -> dic
                 "accel_minus_truth_std_g": np.round(da.std(0), 5).tolist(),
                 "true_gyro_bias_body_dps": np.round(sc.meta["true_errors_body"]["gyro_bias_dps"], 4).tolist(),
                 "true_accel_bias_body_g": np.round(sc.meta["true_errors_body"]["accel_bias_g"], 5).tolist()}
-    except Exception as exc:          # the summary must not fail on a reader problem
+    except (UserError, OSError, ValueError) as exc:     # the summary must not fail on a damaged log
         return {"error": f"{type(exc).__name__}: {exc}"}
 
 

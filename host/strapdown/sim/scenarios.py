@@ -12,10 +12,20 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
-from . import rigfile
-from .sensors import (MOUNTS, Environment, SensorErrors, _rng_streams, apply_errors, realize)
-from .trajectory import (Sines, SmoothStep, Sum, Trajectory, Translation, euler_to_quat,
-                         qnormalize, qrot, qrot_inv, quat_to_euler_deg)
+from . import rigfile, truth
+from .sensors import MOUNTS, Environment, SensorErrors, _rng_streams, apply_errors, realize
+from .trajectory import (
+    Sines,
+    SmoothStep,
+    Sum,
+    Trajectory,
+    Translation,
+    euler_to_quat,
+    qnormalize,
+    qrot,
+    qrot_inv,
+    quat_to_euler_deg,
+)
 
 GENERATOR_VERSION = 1
 MAX_SEQUENCE_DPS = 200.0         # time-compressed sequences stay inside the +-250 deg/s range
@@ -101,8 +111,7 @@ class Scenario:
         return rigfile.write_rigin(path, self.rows, self.row_rate_hz)
 
     def write_truth(self, path) -> str:
-        from .truth import write_truth
-        return write_truth(path, self)
+        return truth.write_truth(path, self)
 
     def write(self, out_dir) -> tuple:
         """DIR/scenario.rigin and DIR/truth.npz."""

@@ -109,7 +109,7 @@ class SensorErrors:
     temp_noise_c: float = 0.0
 
     @classmethod
-    def ideal(cls) -> "SensorErrors":
+    def ideal(cls) -> SensorErrors:
         """Every error zero: rows carry the true physical values."""
         kw = {}
         for f in fields(cls):
@@ -121,7 +121,7 @@ class SensorErrors:
         return cls(**kw)
 
     @classmethod
-    def from_spec(cls, spec) -> "SensorErrors":
+    def from_spec(cls, spec) -> SensorErrors:
         if isinstance(spec, SensorErrors):
             return spec
         if spec is None or spec == "datasheet":

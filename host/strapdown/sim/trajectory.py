@@ -26,8 +26,17 @@ from typing import List, Sequence, Tuple
 
 import numpy as np
 
-from ..quat import (axis_angle_quat, qconj, qmul, qnormalize, qrot, qrot_inv,  # noqa: F401 (re-exported)
-                    quat_angle_deg, quat_to_dcm, quat_to_euler_deg)
+from ..quat import (  # noqa: F401 (re-exported)
+    axis_angle_quat,
+    qconj,
+    qmul,
+    qnormalize,
+    qrot,
+    qrot_inv,
+    quat_angle_deg,
+    quat_to_dcm,
+    quat_to_euler_deg,
+)
 
 # ---------------------------------------------------------------------------
 # quaternion helpers: strapdown.quat, plus Euler -> quaternion for trajectories
@@ -70,7 +79,7 @@ class Profile:
     def __call__(self, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
-    def __add__(self, other: "Profile") -> "Profile":
+    def __add__(self, other: Profile) -> Profile:
         return Sum([self, other])
 
 

@@ -195,7 +195,7 @@ def estimate_offset(log_gyro_dps: np.ndarray, sample_index: np.ndarray, period_s
 def _attr(obj, name):
     try:
         v = getattr(obj, name, None)
-    except Exception:               # a lazily computed view that cannot be built
+    except (UserError, ValueError, ArithmeticError):     # a lazily computed view that cannot be built
         return None
     return None if callable(v) else v
 

@@ -1,7 +1,7 @@
 """Reliability campaigns of issue #6 (power cuts, SD and sensor faults, counter wrap,
 command-interface abuse, host fuzzing) and the generator of docs/reliability.md.
 
-    from strapdown import reliability
+    from strapdown_tools import reliability
     rows = reliability.run(level="short", only=["fuzz-decoder"], out_dir="build/reliability")
 
 Each campaign module defines NAME, DESCRIPTION and `run(ctx) -> list[Row]`.

@@ -1,14 +1,20 @@
-"""`strapdown reliability`: run the fault campaigns of issue #6 and write the results table."""
+"""python -m strapdown_tools.reliability: run the fault campaigns and write the results table
+(`make reliability` runs --long into docs/reliability.md; tests/rig/test_reliability_short.py
+runs the short size)."""
+
 from __future__ import annotations
 
+import argparse
 import datetime
 import os
 import sys
 import time
 
-from ..errors import UserError
+import strapdown_tools.reliability as reliability
+from strapdown.errors import UserError
+from strapdown_tools.reliability import framework, report
 
-NAME = "reliability"
+PROG = "python -m strapdown_tools.reliability"
 HELP = "run fault campaigns (power cut, SD, sensors, wrap, commands, fuzzing) -> results table"
 DESCRIPTION = (HELP + ". --short is what `make test` runs (minutes), --long what `make reliability` "
                "runs (about an hour). Writes DIR/results.json and, with --report, a Markdown table.")
@@ -41,8 +47,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from .. import reliability
-    from ..reliability import framework, report
 
     if args.list:
         for name, mod in reliability.campaigns():
@@ -65,11 +69,10 @@ def run(args) -> int:
                                seed=args.seed, jobs=args.jobs, log=log, firmware=args.firmware,
                                firmware_sd=args.firmware_sd, ctx_out=ctxs)
     except ValueError as exc:
-        raise UserError(str(exc))
+        raise UserError(str(exc)) from None
     fw_used = ctxs[0].firmware_used if ctxs else {}
     wall = time.monotonic() - t0
-    argv = " ".join(["strapdown", NAME] + sys.argv[2:]) if sys.argv[1:2] == [NAME] else \
-        f"strapdown reliability --{args.level}" + (f" --only {' '.join(args.only)}" if args.only else "") \
+    argv = f"{PROG} --{args.level}" + (f" --only {' '.join(args.only)}" if args.only else "") \
         + (f" --report {args.report}" if args.report else "") + f" -o {args.out}"
     framework.write_json(os.path.join(args.out, "results.json"), {
         "command": argv, "level": args.level, "started_utc": started.isoformat(),
@@ -93,3 +96,18 @@ def run(args) -> int:
           f"{n_fail} fail, {sum(r.status == framework.SKIP for r in rows)} skipped; {wall:.0f} s"
           + (f"; report {args.report}" if args.report else ""))
     return 1 if n_fail else 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION)
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except UserError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -25,17 +25,27 @@ received one as a missing start), never silently.
 """
 from __future__ import annotations
 
+import contextlib
+import io
+import json
 import os
 import pty
+import select
 import subprocess
 import sys
 import termios
-import threading
 import time
 import tty
 from typing import List
 
 import numpy as np
+
+from strapdown import cli, logwriter, read_log
+from strapdown.commands import verify
+from strapdown.commands._stream import StreamParser
+from strapdown.commands.capture import Capture
+from strapdown.errors import LogFormatError
+from strapdown.logfile import Log
 
 from .framework import FAIL, PASS, Row, Skip
 
@@ -47,7 +57,6 @@ GARBAGE = (b"ok start\n", b"# sensor mag lost\n", b"err unknown command (try hel
 
 
 def _source_log(seed: int, n_samples: int):
-    from .. import logwriter
     recs = logwriter.make_records(n_samples, seed=seed)
     data = logwriter.make_log(recs, end=True)
     blocks = [data[i:i + 512] for i in range(0, len(data), 512)]
@@ -92,12 +101,11 @@ def build_stream(rng, blocks):
 
 def _check_output(path, blocks, delivered):
     """(expected_samples, recovered_samples, foreign_blocks)."""
-    from .. import read_log
     with open(path, "rb") as fh:
         out = fh.read()
     got = [out[i:i + 512] for i in range(0, len(out), 512)]
     want = [blocks[k] for k in sorted(delivered)]
-    want_set, got_set = set(want), set(got)
+    got_set = set(got)
     foreign = sum(1 for g in got if g not in set(blocks))
     exp = sum(int(b[16]) for b in want if b[:4] == b"SDLD")
     rec = sum(int(b[16]) for b in want if b[:4] == b"SDLD" and b in got_set)
@@ -109,8 +117,6 @@ def _check_output(path, blocks, delivered):
 
 
 def stream_tries(ctx, tries: int) -> Row:
-    from ..commands._stream import StreamParser
-    from ..commands.capture import Capture
     rng = np.random.default_rng(ctx.seed + 101)
     wd = ctx.workdir("capture-stream")
     exp_t = rec_t = foreign_t = omitted_t = counted_t = head_tries = head_reported = 0
@@ -182,8 +188,6 @@ def stream_tries(ctx, tries: int) -> Row:
 
 def _feed_capture(path, data: bytes, rng=None):
     """capture's own objects over `data` (random chunking): returns the Capture."""
-    from ..commands._stream import StreamParser
-    from ..commands.capture import Capture
     cap = Capture(path)
     parser = StreamParser()
     pos = 0
@@ -199,10 +203,6 @@ def _feed_capture(path, data: bytes, rng=None):
 
 def _verify_cli(path):
     """`strapdown verify --json --no-replay PATH` in process: (exit code, report)."""
-    import contextlib
-    import io
-    import json
-    from .. import cli
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
         rc = cli.main(["verify", path, "--json", "--no-replay"])
@@ -251,9 +251,6 @@ def cut_start_case(rng, blocks, serial: bool):
 
 
 def cut_start_tries(ctx, tries: int) -> Row:
-    from ..errors import LogFormatError
-    from ..logfile import Log
-    from ..commands import verify
     rng = np.random.default_rng(ctx.seed + 303)
     wd = ctx.workdir("capture-cut-start")
     exp_t = rec_t = 0
@@ -332,7 +329,6 @@ def _raw(fd):
 
 def _write(fd, data: bytes, timeout: float = 5.0) -> bool:
     """Write everything or give up after `timeout` (never blocks forever)."""
-    import select
     t0 = time.monotonic()
     view = memoryview(data)
     while view:
@@ -466,10 +462,6 @@ def _wait_blocks(path, n, timeout):
 
 
 def pty_tries(ctx, tries: int) -> Row:
-    try:
-        import serial  # noqa: F401
-    except ImportError:
-        raise Skip("pyserial missing")
     rng = np.random.default_rng(ctx.seed + 202)
     wd = ctx.workdir("capture-pty")
     exp_t = rec_t = foreign_t = 0
@@ -495,11 +487,6 @@ def pty_tries(ctx, tries: int) -> Row:
 
 
 def run(ctx) -> List[Row]:
-    try:
-        from .. import logwriter  # noqa: F401
-        from ..commands import capture  # noqa: F401
-    except ImportError as exc:
-        raise Skip(f"capture or logwriter not available ({exc})")
     rows = [stream_tries(ctx, ctx.pick(60, 1000, 5000)), cut_start_tries(ctx, ctx.pick(40, 400, 2000))]
     try:
         rows.append(pty_tries(ctx, ctx.pick(1, 4, 10)))

@@ -10,13 +10,12 @@ no EEPROM warning and still has the provisioned settings). Corrupted EEPROM imag
 from __future__ import annotations
 
 import os
-import shutil
 from typing import List
 
 import numpy as np
 
 from . import rigrun
-from .framework import FAIL, PASS, Row
+from .framework import FAIL, PASS, SKIP, Row, Skip
 from .wrap import run_gtest
 
 NAME = "commands"
@@ -32,7 +31,7 @@ def abuse_script(rng, t0: float, n_lines: int):
     """uart-in lines (rig format '@t text') and the number of replies expected."""
     lines, expect = [], 0
     t = t0
-    for k in range(n_lines):
+    for _ in range(n_lines):
         t += 0.008
         r = rng.random()
         if r < 0.35:
@@ -198,7 +197,6 @@ def run(ctx) -> List[Row]:
         rows.append(rig_abuse(ctx, ctx.pick(1, 3, 6)))
         rows.append(rig_eeprom(ctx))
     except Exception as exc:  # noqa: BLE001 - Skip included
-        from .framework import Skip, SKIP
         if isinstance(exc, Skip):
             rows.append(Row(campaign=NAME, fault="on the firmware (rig)", status=SKIP, note=str(exc)))
         else:

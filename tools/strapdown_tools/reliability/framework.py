@@ -10,6 +10,7 @@ and every fuzz case works on a bounded input.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import shutil
@@ -114,7 +115,6 @@ class Context:
             if os.path.abspath(fw) != os.path.abspath(snap):
                 shutil.copyfile(fw, snap)
             self._snapshots.add(snap)
-            import hashlib
             with open(snap, "rb") as fh:
                 self.firmware_used[os.path.basename(snap)] = (fw, hashlib.sha1(fh.read()).hexdigest()[:12],
                                                               os.path.getmtime(fw))
@@ -128,8 +128,8 @@ def run_bounded(cmd: Sequence[str], timeout_s: float, cwd=None, input_bytes=None
     """
     t0 = time.monotonic()
     try:
-        p = subprocess.run(list(cmd), cwd=cwd, input=input_bytes, stdout=subprocess.PIPE,
-                           stderr=subprocess.PIPE, timeout=timeout_s)
+        p = subprocess.run(list(cmd), cwd=cwd, input=input_bytes, capture_output=True,
+                           timeout=timeout_s)
         return p.returncode, p.stdout, p.stderr, time.monotonic() - t0
     except subprocess.TimeoutExpired as exc:
         return None, exc.stdout or b"", exc.stderr or b"", time.monotonic() - t0

@@ -3,7 +3,7 @@ on mutated and truncated logs (campaign rows `fuzz-decoder`, `fuzz-verify`).
 
 Valid base logs come from `strapdown.logwriter` (SD file with an erased preallocated
 tail, serial capture with text between blocks, a run with lost samples, a tiny run,
-counters near their wrap). Each case applies 1-3 seeded mutations (strapdown.reliability.
+counters near their wrap). Each case applies 1-3 seeded mutations (strapdown_tools.reliability.
 mutate) and checks three oracles:
 
 * no unhandled exception: only `LogFormatError` ("not a Strapdown log") is allowed, and
@@ -18,6 +18,8 @@ in size (mutate.MAX_GROWTH) and in time (SIGALRM, CASE_TIMEOUT_S).
 """
 from __future__ import annotations
 
+import json
+import multiprocessing as mp
 import os
 import signal
 import time
@@ -26,8 +28,13 @@ from typing import Dict, List
 
 import numpy as np
 
+from strapdown import core, logwriter
+from strapdown.commands import verify as verify_cmd
+from strapdown.errors import LogFormatError, UserError
+from strapdown.logfile import Log
+
 from . import mutate as mu
-from .framework import FAIL, PASS, Row, Skip
+from .framework import FAIL, PASS, Row
 
 NAMES = ("fuzz-decoder", "fuzz-verify")
 DESCRIPTIONS = {
@@ -53,10 +60,6 @@ def _alarm(signum, frame):  # pragma: no cover - only on a hang
 
 def base_logs(seed: int = 6) -> List[tuple]:
     """[(name, bytes)] of valid logs built with strapdown.logwriter."""
-    try:
-        from .. import logwriter
-    except ImportError as exc:
-        raise Skip(f"strapdown.logwriter not available ({exc})")
     return logwriter_bases(logwriter, seed)
 
 
@@ -90,18 +93,11 @@ def logwriter_bases(logwriter, seed):
 
 
 def _replay_into(recs, logwriter):
-    try:
-        from .. import core
-        ok, _ = core.available()
-        if not ok:
-            return
-        blob = logwriter.default_settings_blob()
-        fresh = (recs["flags"] & 1).astype(np.uint8)
-        r = core.replay_fixed({"accel": recs["accel"], "gyro": recs["gyro"], "mag": recs["mag"],
-                               "mag_fresh": fresh}, settings_blob=blob)
-        recs["cf"], recs["kf"], recs["quat"] = r["cf_bam16"], r["kf_bam16"], r["quat_q14"]
-    except Exception:  # noqa: BLE001 - fused values stay random; verify then reports a mismatch
-        return
+    blob = logwriter.default_settings_blob()
+    fresh = (recs["flags"] & 1).astype(np.uint8)
+    r = core.replay_fixed({"accel": recs["accel"], "gyro": recs["gyro"], "mag": recs["mag"],
+                           "mag_fresh": fresh}, settings_blob=blob)
+    recs["cf"], recs["kf"], recs["quat"] = r["cf_bam16"], r["kf_bam16"], r["quat_q14"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -112,7 +108,6 @@ class Base:
     """A base log decoded once: its blocks and its records by sample index."""
 
     def __init__(self, name: str, data: bytes):
-        from ..logfile import Log
         self.name, self.data = name, data
         log = Log.from_bytes(data, name=name)
         rep = log.integrity
@@ -134,8 +129,6 @@ class Base:
 
 def check_decoder(base: Base, data: bytes, forged: bool) -> Dict:
     """Runs the reader on one mutated input. Returns a dict of findings."""
-    from ..errors import LogFormatError
-    from ..logfile import Log
     res = {"unhandled": None, "format_error": False, "corrupted": 0, "expected": 0, "recovered": 0}
     header_intact = data.find(base.header) >= 0
     intact = mu.intact_blocks(base.blocks, data)
@@ -156,11 +149,11 @@ def check_decoder(base: Base, data: bytes, forged: bool) -> Dict:
             raise AssertionError(f"{len(recs)} records but {len(sidx)} sample indices")
         _ = log.blocks["offset"]
         if log.header is not None:
-            log.accel_mps2, log.gyro_dps, log.cf_deg, log.kf_deg, log.quat, log.mag_fresh
+            _ = log.accel_mps2, log.gyro_dps, log.cf_deg, log.kf_deg, log.quat, log.mag_fresh
             try:
-                log.time_s
+                _ = log.time_s
             except (ValueError, ZeroDivisionError, FloatingPointError) as exc:
-                raise AssertionError(f"time_s raised {type(exc).__name__}: {exc}")
+                raise AssertionError(f"time_s raised {type(exc).__name__}: {exc}") from exc
         log.segments()
     except LogFormatError:
         res["format_error"] = True
@@ -192,9 +185,6 @@ def check_decoder(base: Base, data: bytes, forged: bool) -> Dict:
 
 
 def check_verify(base: Base, data: bytes, forged: bool, replay: bool = True) -> Dict:
-    from ..commands import verify as verify_cmd
-    from ..errors import LogFormatError, UserError
-    from ..logfile import Log
     res = {"unhandled": None, "format_error": False, "corrupted": 0, "expected": 0, "recovered": 0,
            "verify_ok": None}
     try:
@@ -204,7 +194,6 @@ def check_verify(base: Base, data: bytes, forged: bool, replay: bool = True) -> 
         rep = verify_cmd.verify_log(log, replay=replay)
         if not isinstance(rep, dict) or "ok" not in rep:
             raise AssertionError("verify_log returned no report")
-        import json
         json.dumps(rep, default=str)
         res["verify_ok"] = bool(rep["ok"])
     except (LogFormatError, UserError):
@@ -221,17 +210,11 @@ def check_verify(base: Base, data: bytes, forged: bool, replay: bool = True) -> 
 
 
 def _pin_core():
-    """Load the core replay library once and keep using it in this process: strapdown.core
-    re-checks the sources on every call and rebuilds when one is newer, which in a shared
-    working tree can happen mid-campaign and would look like a hung case."""
-    try:
-        from .. import core
-        ok, _ = core.available()
-        if ok and getattr(core, "_LIB_PATH", None):
-            path = core._LIB_PATH
-            core.library_path = lambda build=True: path
-    except Exception:  # noqa: BLE001 - verify then reports the core as unavailable
-        pass
+    """Keep using the core library this process loaded first: strapdown.core checks the
+    library against the checkout's sources on every call, and a core edit mid-campaign would
+    turn every later case into a CoreError."""
+    path = core.library_path()
+    core.library_path = lambda build=True: path
 
 
 def fuzz_chunk(target: str, seed: int, n_cases: int, fail_dir: str, time_budget_s: float = 0.0,
@@ -330,7 +313,6 @@ def run_fuzz(target: str, n_cases: int, seed: int, fail_dir: str, jobs: int = 1,
              time_budget_s: float = 0.0) -> Dict:
     if jobs <= 1 or n_cases < 2000:
         return _merge([fuzz_chunk(target, seed, n_cases, fail_dir, time_budget_s)])
-    import multiprocessing as mp
     per = (n_cases + jobs - 1) // jobs
     args = [(target, seed * 1000 + j, per, fail_dir, time_budget_s) for j in range(jobs)]
     with mp.get_context("fork").Pool(jobs) as pool:
@@ -394,7 +376,7 @@ KNOWN_ISSUES = {
 }
 
 
-def known_issue(base: "Base", data: bytes, res: Dict):
+def known_issue(base: Base, data: bytes, res: Dict):
     """Name of the known issue that explains a failing case, or None."""
     if res.get("corrupted"):
         return None
@@ -406,7 +388,6 @@ def known_issue(base: "Base", data: bytes, res: Dict):
     if res.get("unhandled"):
         return None
     n_full = len(data) // mu.BLOCK
-    from ..logfile import Log
     try:
         log = Log.from_bytes(data)
         have = set((np.asarray(log.sample_index, np.int64) % _U32).tolist())

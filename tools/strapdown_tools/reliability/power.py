@@ -13,29 +13,31 @@ opened).
 """
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
+import zlib
 from typing import List
 
 import numpy as np
 
+from strapdown.commands import verify
+from strapdown.logfile import Log
+from strapdown.sim.runner import _extract_sd_log, scan_blocks, sd_image_data
+
 from . import rigrun
 from .framework import FAIL, PASS, SKIP, Row, Skip
+from .sdfaults import ensure_sd_firmware, image_copy
 
 NAME = "power-cut"
 DESCRIPTION = "power cut at >= 200 instants over serial capture and SD logging: nothing completed is lost"
 
 
 def _blocks(data: bytes):
-    from ..sim.runner import scan_blocks
     return list(scan_blocks(data))
 
 
 def _verify_recovered(data: bytes):
     """(recovered sample set, records by index, replay ok/None, unhandled)."""
-    from ..commands import verify
-    from ..logfile import Log
     try:
         log = Log.from_bytes(data, name="cut")
     except Exception as exc:  # noqa: BLE001
@@ -122,7 +124,6 @@ def _mounts(image: str):
 
 
 def _sd_log(image: str, dst: str):
-    from ..sim.runner import _extract_sd_log
     return _extract_sd_log(image, dst)
 
 
@@ -130,8 +131,6 @@ def _image_blocks(image: str, headers: bool = False):
     """Every valid data block (and header block with `headers`) on the raw card image
     (aligned slots: SD sectors). Only the regions of the sparse image that hold data are
     read (a card image is 2.5 GiB)."""
-    import zlib
-    from ..sim.runner import sd_image_data
     out = []
     for _, data in sd_image_data(image):
         buf = np.frombuffer(data, np.uint8)
@@ -155,7 +154,6 @@ def _samples_of(blocks):
 
 
 def sd_cuts(ctx, tries: int) -> Row:
-    from .sdfaults import ensure_sd_firmware, image_copy
     fw = ensure_sd_firmware(ctx)
     ee = rigrun.provision_eeprom(ctx, sd=True)
     span = ctx.pick(3.0, 4.0, 5.0)
@@ -221,7 +219,6 @@ def sd_cuts(ctx, tries: int) -> Row:
 
 
 def run(ctx) -> List[Row]:
-    from .sdfaults import ensure_sd_firmware
     n = ctx.pick(6, 40, 200)
     try:
         ensure_sd_firmware(ctx)

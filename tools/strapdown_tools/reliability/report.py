@@ -4,8 +4,9 @@ from __future__ import annotations
 import datetime
 import os
 import platform
+import re
 import subprocess
-from typing import Iterable, List
+from typing import List
 
 from .framework import FAIL, PASS, SKIP, Row
 
@@ -45,7 +46,6 @@ DIAGNOSES = [
 
 
 def diagnose(note: str) -> List[str]:
-    import re
     return [text for rx, text in DIAGNOSES if re.search(rx, note or "")]
 
 
@@ -83,7 +83,7 @@ def render(rows: List[Row], *, command: str, level: str, started: datetime.datet
     out.append(f"* Campaign size: **{level}**" + (f" ({level_note})" if level_note else ""))
     out.append(f"* Source revision: {git_revision(root)}; host {platform.machine()} "
                f"Python {platform.python_version()}")
-    for name, (src, sha, mtime) in sorted((firmware_used or {}).items()):
+    for _name, (src, sha, mtime) in sorted((firmware_used or {}).items()):
         built = datetime.datetime.fromtimestamp(mtime, datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
         rel = os.path.relpath(src, root) if os.path.isabs(src) and src.startswith(root) else src
         out.append(f"* Firmware under test: `{rel}` (sha1 {sha}, built {built} UTC)")
@@ -119,10 +119,10 @@ def render(rows: List[Row], *, command: str, level: str, started: datetime.datet
                 out.append(f"  {body}")
         out.append("")
     out.append("## Reproduce\n")
-    out.append("* `make reliability` = `strapdown reliability --long --report docs/reliability.md -o build/reliability` "
+    out.append("* `make reliability` = `python -m strapdown_tools.reliability --long --report docs/reliability.md -o build/reliability` "
                "(about an hour on 2 cores); `--medium` about 15-25 min; `--short` is what `make test` runs "
                "(tests/rig/test_reliability_short.py, tests/host/test_fuzz_*.py).")
-    out.append("* `--only NAME ...` runs single campaigns (`strapdown reliability --list`); `--seed N` changes every "
+    out.append("* `--only NAME ...` runs single campaigns (`python -m strapdown_tools.reliability --list`); `--seed N` changes every "
                "random choice; every rig run keeps its outputs under `-o DIR/runs/`, fuzz inputs that failed are "
                "saved under `DIR/fuzz-failures/`, all rows as JSON in `DIR/results.json`.")
     out.append("* SD campaigns need the SdFat firmware (`make firmware-sd`, only where `.pio/libdeps/uno/SdFat` exists).\n")

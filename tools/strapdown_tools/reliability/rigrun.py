@@ -13,6 +13,10 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from strapdown import sim
+from strapdown.commands._stream import StreamParser
+from strapdown.logfile import Log
+
 from .framework import Context, Skip
 
 RATE_HZ = 250
@@ -21,7 +25,6 @@ _SCEN_CACHE: Dict[tuple, object] = {}
 
 
 def scenario(seconds: float, seed: int = 6, name: str = "static"):
-    from .. import sim
     key = (name, round(seconds, 3), seed)
     if key not in _SCEN_CACHE:
         _SCEN_CACHE[key] = sim.make_scenario(name, seconds=seconds, seed=seed)
@@ -44,7 +47,6 @@ def run(ctx: Context, tag: str, seconds: float, faults: Sequence[str] = (), *, s
         eeprom: Optional[str] = None, uart_lines: Sequence[str] = (), timeout_s: Optional[float] = None,
         scenario_name: str = "static", extra: Optional[dict] = None, firmware: Optional[str] = None,
         sd_image: Optional[str] = None) -> RunOut:
-    from .. import sim
     fw = firmware or ctx.require_rig(sd=sd)
     out = ctx.workdir("runs", tag)
     for f in os.listdir(out):
@@ -86,7 +88,6 @@ def _read(path) -> bytes:
 
 def text_lines(serial: bytes) -> List[str]:
     """Printable lines between blocks (replies, messages) in stream order."""
-    from ..commands._stream import StreamParser
     p = StreamParser()
     ev = p.feed(serial) + p.feed(b"\n")
     return [v for k, v in ev if k == "line"]
@@ -137,7 +138,6 @@ class LogStats:
 
 
 def log_stats(data_or_path) -> LogStats:
-    from ..logfile import Log
     if data_or_path is None:
         return LogStats()
     if isinstance(data_or_path, (bytes, bytearray)):

@@ -14,8 +14,12 @@ import sys
 from pathlib import Path
 from typing import List
 
+import numpy as np
+
+from strapdown.sim.runner import _extract_sd_log, copy_sd_image, make_sd_image
+
 from . import rigrun
-from .framework import FAIL, PASS, SKIP, Row, Skip
+from .framework import FAIL, PASS, Row, Skip
 
 NAME = "sd-faults"
 DESCRIPTION = "SD stall sweep 10 ms-1 s, card absent/removed/full, write errors"
@@ -48,7 +52,6 @@ def ensure_sd_firmware(ctx) -> str:
 
 
 def clean_image(ctx) -> str:
-    from ..sim.runner import make_sd_image
     p = os.path.join(ctx.workdir("sd"), "clean.img")
     if not os.path.exists(p):
         make_sd_image(Path(p))
@@ -57,12 +60,10 @@ def clean_image(ctx) -> str:
 
 def image_copy(ctx, tag) -> str:
     p = os.path.join(ctx.workdir("sd"), f"{tag}.img")
-    from ..sim.runner import copy_sd_image
     return copy_sd_image(clean_image(ctx), p)
 
 
 def sd_log_stats(image, out_dir):
-    from ..sim.runner import _extract_sd_log
     lp = _extract_sd_log(Path(image), out_dir)
     return rigrun.log_stats(lp) if lp else rigrun.LogStats(), lp
 
@@ -99,7 +100,6 @@ def one(ctx, tag, seconds, faults, fw, ee, sd=True, image=True):
 
 def _first_log_lba(image: str):
     """Card block of the log's header block on a raw image (None when absent)."""
-    import numpy as np
     if not os.path.exists(image):
         return None
     buf = np.memmap(image, np.uint8, "r")

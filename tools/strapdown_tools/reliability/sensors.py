@@ -167,7 +167,7 @@ def run(ctx) -> List[Row]:
     for label, faults, opts, sensor, dur in cases:
         tries = reps if isinstance(dur, float) else 1
         agg = {"exp": 0, "rec": 0, "lost": 0, "cnt": 0, "ok": 0, "rs": [], "why": []}
-        for i in range(tries):
+        for _ in range(tries):
             r = one_case(ctx, label, faults, opts, sensor, dur, k, ee, fw)
             k += 1
             agg["exp"] += r["expected"]

@@ -25,16 +25,24 @@ counters near 2^32), not on the rig. The FIFO-overflow counter saturates (gtest)
 """
 from __future__ import annotations
 
+import contextlib
 import glob
+import hashlib
+import io
 import os
 import re
-import subprocess
+import shutil
+import struct
 from typing import List
 
 import numpy as np
 
+from strapdown import cli, logwriter
+from strapdown.commands import verify
+from strapdown.logfile import Log
+
 from . import rigrun
-from .framework import FAIL, PASS, SKIP, Row, run_bounded
+from .framework import FAIL, PASS, SKIP, Row, Skip, run_bounded
 
 NAME = "counter-wrap"
 DESCRIPTION = "32-bit us clock, sample index and every other counter started near their wrap"
@@ -94,9 +102,6 @@ def run_gtest(ctx, name, campaign, fault, claim) -> Row:
 
 
 def host_wrap(ctx) -> List[Row]:
-    from .. import logwriter
-    from ..commands import verify
-    from ..logfile import Log
     rows = []
     n = 400
     recs = logwriter.make_records(n, seed=ctx.seed)
@@ -133,7 +138,6 @@ def host_wrap(ctx) -> List[Row]:
                         note="; ".join(dict.fromkeys(why))[:500] + (
                             " (2^32 samples = 198 days at 250 Hz, 49.7 days at 1 kHz)" if "index" in label and why else "")))
     # the data-block sequence number (uint32) wrapping: blocks built one by one
-    from .. import logformat as lf
     exp = rec = 0
     why = []
     for start in ((1 << 32) - 1, (1 << 32) - 3, (1 << 32) - 20):
@@ -172,7 +176,6 @@ def rig_wrap(ctx) -> Row:
     speed = float(probe.report.get("speed_ratio") or 0.0) if probe.ok else 0.0
     budget_s = 45 * 60
     if speed <= 0 or seconds / speed > budget_s:
-        from .framework import Skip
         raise Skip(f"needs {seconds:.0f} s of simulated time: {seconds / max(speed, 1e-9) / 60:.0f} min at the "
                    f"rig speed measured now ({speed:.2f} sim s per wall s), over the {budget_s // 60} min budget; "
                    "the clock-preset row (-DSD_CLOCK_START_US) covers the wrap in seconds")
@@ -209,8 +212,6 @@ def build_wrap_firmware(ctx, start_us: int = PRESET_START_US) -> str:
     """The clock-preset firmware in its own folder (build/firmware-wrap), built with the
     normal firmware rules (firmware/firmware.mk FW_EXTRA_DEFS). Raises Skip without the
     AVR toolchain, RuntimeError when the build fails."""
-    import shutil
-    from .framework import Skip
     if not shutil.which("avr-g++") or not shutil.which("make"):
         raise Skip("avr-g++ / make not installed: cannot build the clock-preset firmware")
     out = os.path.join(ctx.build, "firmware-wrap")
@@ -235,7 +236,6 @@ def build_wrap_firmware(ctx, start_us: int = PRESET_START_US) -> str:
 def _preset_eeprom(ctx, run_number: int) -> str:
     """The campaigns' provisioned EEPROM with the boot counter set so that this boot's
     run number (= boot count, serial backend) is `run_number`."""
-    import struct
     src = rigrun.provision_eeprom(ctx)
     dst = os.path.join(ctx.workdir("eeprom"), f"provisioned-run-{run_number:08x}.bin")
     data = bytearray(open(src, "rb").read())
@@ -248,7 +248,6 @@ def _preset_eeprom(ctx, run_number: int) -> str:
 def check_wrap_run(log, report: dict, start_us: int, mpu_ppm: float, rate_hz: float = 250.0,
                    baseline=None, replay: bool = True, run_number: int = PRESET_RUN_NUMBER) -> dict:
     """Oracles of the clock-preset run: returns {"why": [...], figures...} (no reason = PASS)."""
-    from ..commands import verify
     why = []
     fig = {}
     bl = log.blocks
@@ -345,9 +344,6 @@ def check_wrap_run(log, report: dict, start_us: int, mpu_ppm: float, rate_hz: fl
 
 def _verify_command(path) -> int:
     """`strapdown verify PATH` (with the bit-exact replay) in process: its exit code."""
-    import contextlib
-    import io
-    from .. import cli
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         return cli.main(["verify", path])
 
@@ -363,8 +359,6 @@ def rig_wrap_preset(ctx) -> Row:
     except RuntimeError as exc:
         return Row(campaign=NAME, fault=fault, tries=1, status=FAIL, claim=claim, note=str(exc)[:500])
     # a snapshot, as require_rig() does for the normal firmware (a rebuild cannot interfere)
-    import hashlib
-    import shutil
     snap = os.path.join(ctx.workdir("firmware"), "strapdown-wrap.elf")
     shutil.copyfile(elf, snap)
     with open(snap, "rb") as fh:
@@ -393,7 +387,6 @@ def rig_wrap_preset(ctx) -> Row:
         cap = os.path.join(r.out_dir, "serial-whole-blocks.bin")
         with open(cap, "wb") as fh:
             fh.write(data[:len(data) - torn])
-        from ..logfile import Log
         log = Log.open(cap)
     res = check_wrap_run(log, r.report, PRESET_START_US, PRESET_MPU_PPM, baseline=base)
     why = res["why"]
@@ -432,7 +425,6 @@ def run(ctx) -> List[Row]:
         rows += host_wrap(ctx)
     except ImportError as exc:
         rows.append(Row(campaign=NAME, fault="host: wrap in logs", status=SKIP, note=str(exc)))
-    from .framework import Skip
     try:
         rows.append(rig_wrap_preset(ctx))
     except Skip as exc:
@@ -442,7 +434,6 @@ def run(ctx) -> List[Row]:
         try:
             rows.append(rig_wrap(ctx))
         except Exception as exc:  # noqa: BLE001
-            from .framework import Skip
             if not isinstance(exc, Skip):
                 raise
             rows.append(Row(campaign=NAME, fault="rig: firmware logs across its micros() wrap", status=SKIP,
