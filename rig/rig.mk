@@ -12,7 +12,7 @@ PROBE_SRCS  := $(wildcard $(ROOT)/rig/probe/*.c)
 PROBE_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -std=gnu11 -Wall -Wextra
 PROBE_WDT_ELF := $(RIG_BUILD)/probe_wdt.elf
 
-# SdFat check firmware (optional: SdFat comes from PlatformIO, see DEVELOPERS.md)
+# SdFat check firmware (optional: SdFat comes from PlatformIO, see docs/firmware.md "SD backend")
 RIG_SDFAT_DIR := $(ROOT)/.pio/libdeps/uno/SdFat
 RIG_ARDUINO   := /usr/share/arduino/hardware/arduino/avr
 RIG_SDFAT_ELF := $(RIG_BUILD)/sdfat_check.elf

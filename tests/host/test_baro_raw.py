@@ -5,23 +5,15 @@ import pytest
 
 from strapdown import logformat as lf
 from strapdown.logfile import Log
+from strapdown import core
 from strapdown import logwriter as lw
-
-core = pytest.importorskip("strapdown.core")
 
 # BMP180 datasheet §3.5 worked example: calibration, UT, UP (oss 0) -> 15.0 degC, 69964 Pa
 CALIB = (408, -72, -14383, 32741, 32757, 23153, 6190, 4, -32768, -8711, 2868)
 UT, UP = 27898, 23843
 
 
-def _ok():
-    ok, why = core.available()
-    if not ok:
-        pytest.skip(why)
-
-
 def test_core_batch_reproduces_the_datasheet_example():
-    _ok()
     t, p = core.bmp180_compensate(CALIB, 0, [UT], [UP])
     assert int(t[0]) == 150 and int(p[0]) == 69964
 
@@ -36,7 +28,6 @@ def _log(minor, pa, t10, flags):
 
 
 def test_reader_compensates_raw_minor1_logs():
-    _ok()
     ut_as_i16 = np.int16(np.uint16(UT).view(np.int16))
     log = _log(1, UP, ut_as_i16, lf.REC_BARO_VALID | lf.REC_BARO_FRESH)
     assert log.header.format_version == (1, 1)
@@ -45,7 +36,6 @@ def test_reader_compensates_raw_minor1_logs():
 
 
 def test_ut_above_32767_is_read_unsigned():
-    _ok()
     ut = 40000                                      # a hot sensor: UT > int16 range
     t_ref, p_ref = core.bmp180_compensate(CALIB, 0, [ut], [UP])
     log = _log(1, UP, np.uint16(ut).view(np.int16), lf.REC_BARO_VALID)

@@ -2,13 +2,11 @@
 import json
 
 import numpy as np
-import pytest
 
-from strapdown import cli, core
+from strapdown import cli
 
 import hostlog_util as u
 
-pytestmark = pytest.mark.skipif(not core.available()[0], reason="core library unavailable")
 
 
 def test_static_recovers_gyro_bias_and_accel_offsets(tmp_path, capsys):

@@ -1,13 +1,11 @@
 """strapdown demo --log/--truth: the report pipeline without the rig."""
 import json
 
-import pytest
 
-from strapdown import cli, core
+from strapdown import cli
 
 import hostlog_util as u
 
-pytestmark = pytest.mark.skipif(not core.available()[0], reason="core library unavailable")
 
 
 def test_demo_report_from_log(tmp_path, capsys):

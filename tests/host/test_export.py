@@ -4,11 +4,10 @@ import csv
 import numpy as np
 import pytest
 
-from strapdown import cli, core, read_log
+from strapdown import cli, read_log
 
 import hostlog_util as u
 
-pytestmark = pytest.mark.skipif(not core.available()[0], reason="core library unavailable")
 
 
 @pytest.fixture(scope="module")

@@ -2,12 +2,9 @@
 one is named and reproducible without the fuzzer. Each builds its input from a clean
 log made with strapdown.logwriter."""
 import numpy as np
-import pytest
 
-from strapdown import logformat as lf
-
-logwriter = pytest.importorskip("strapdown.logwriter")
-from strapdown.logfile import Log  # noqa: E402
+from strapdown import logwriter
+from strapdown.logfile import Log
 
 
 def _log(n=60, **kw):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import strapdown
+from strapdown import core
 from strapdown import logformat as lf
 from strapdown import logwriter
 
@@ -98,10 +99,6 @@ def test_golden_physical_units():
     np.testing.assert_allclose(log.quat[0], np.array(r0["quat"]) / 16384)
     if tuple(EXP["header"]["format_version"]) >= (1, lf.MINOR_BARO_RAW):
         # raw UP / UT in the file: the reader compensates with the core (datasheet §3.5)
-        core = pytest.importorskip("strapdown.core")
-        ok, why = core.available()
-        if not ok:
-            pytest.skip(why)
         t10, pa = core.bmp180_compensate(EXP["header"]["bmp180_calib"], EXP["header"]["baro_oss"],
                                          [r0["baro_temp_c10"] & 0xFFFF], [r0["baro_pa"]])
         assert log.baro_pa[0] == float(pa[0])
@@ -150,11 +147,7 @@ def test_python_writer_reproduces_the_c_bytes():
 
 def test_settings_blob_decoder_matches_the_core_pack():
     """The field order of logformat.SETTINGS_DTYPE is the core's sd_fusion_settings_pack."""
-    core = pytest.importorskip("strapdown.core")
-    try:
-        blob = core.default_settings_blob()
-    except Exception as exc:  # the shared library may not build in every environment
-        pytest.skip(f"core library unavailable: {exc}")
+    blob = core.default_settings_blob()
     s = lf.decode_settings(blob)
     assert s["sample_rate_hz"] == 250 and s["movmean_taps"] == 10
     assert s["cf_alpha_q16"] == 62259 and s["kf_r_udeg2"] == 30000

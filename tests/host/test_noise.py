@@ -4,11 +4,10 @@ import json
 import numpy as np
 import pytest
 
-from strapdown import cli, core
+from strapdown import cli
 
 import hostlog_util as u
 
-pytestmark = pytest.mark.skipif(not core.available()[0], reason="core library unavailable")
 
 
 def test_noise_reports_known_arw_and_kalman_constants(tmp_path, capsys):

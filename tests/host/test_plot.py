@@ -3,11 +3,10 @@ import os
 
 import pytest
 
-from strapdown import cli, core
+from strapdown import cli
 
 import hostlog_util as u
 
-pytestmark = pytest.mark.skipif(not core.available()[0], reason="core library unavailable")
 
 
 @pytest.fixture(scope="module")

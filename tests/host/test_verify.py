@@ -12,7 +12,6 @@ from strapdown.logfile import Log
 
 import hostlog_util as u
 
-pytestmark = pytest.mark.skipif(not core.available()[0], reason=f"core library: {core.available()[1]}")
 
 
 @pytest.fixture(scope="module")

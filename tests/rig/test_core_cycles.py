@@ -3,7 +3,8 @@
 Runs the core bench (`make bench-core` builds it: firmware/bench/) and checks
 * the AVR fixed-point outputs are bit-exact with the host build of the same core,
 * the measured cycles stay under the regression ceiling recorded in docs/filters.md,
-* the issue-2 goal of <= 3,000 cycles per fusion step (xfail until it is met).
+The goal of <= 3,000 cycles per fusion step is not met yet: it is a figure of `make bench`
+(fusion_step_goal_cycles beside fusion_step_cycles_fixed) and of docs/budgets.md, not a test.
 simavr cycle counts are deterministic, so asserting them is allowed (no wall clock).
 """
 import json
@@ -17,7 +18,6 @@ ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 BUILD = os.path.join(ROOT, "build", "bench")
 SIM = os.path.join(BUILD, "bench-core-sim")
 ELF = os.path.join(BUILD, "bench_core.elf")
-GOAL_CYCLES = 3000            # issue 2: goal for the fixed-point fusion step
 CEILING_CYCLES = 9200         # regression ceiling: measured 8,398 (docs/filters.md)
 CEILING_NOMAG_CYCLES = 7000   # mag not fresh: measured 6,384 (no heading, no pitch sin/cos)
 
@@ -68,8 +68,3 @@ def test_step_without_fresh_mag_skips_heading_work(cycles):
     assert cycles["fusion_step_nomag_fresh_cycles_fixed"] <= CEILING_NOMAG_CYCLES
     assert cycles["fusion_step_nomag_fresh_cycles_fixed"] < cycles["fusion_step_cycles_fixed"]
 
-
-@pytest.mark.xfail(strict=False, reason="issue-2 goal of 3,000 cycles not reached yet "
-                   "(measured 8,398; see docs/filters.md section 7)")
-def test_fusion_step_meets_issue_goal(cycles):
-    assert cycles["fusion_step_cycles_fixed"] <= GOAL_CYCLES

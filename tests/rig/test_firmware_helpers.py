@@ -86,9 +86,9 @@ def text_lines(res):
     return out
 
 
-def realtime_or_xfail(res):
-    """xfail (with the measured figure) when the storage stage is too slow for 250 Hz."""
+def assert_realtime(res):
+    """The storage stage keeps up with 250 Hz (simavr cycles: deterministic)."""
     st = res.rig_report["stages"]["storage"]
-    if st["pulses"] and st["mean_pulse_cycles"] > STORAGE_STAGE_REALTIME_MAX_CYCLES:
-        pytest.xfail("storage stage %.1f ms per block (sd_crc32 on the AVR): the 250 Hz loop "
-                     "falls behind; see docs/budgets.md" % (st["mean_pulse_cycles"] / 16e3))
+    assert st["mean_pulse_cycles"] <= STORAGE_STAGE_REALTIME_MAX_CYCLES or not st["pulses"], (
+        "storage stage %.1f ms per block (sd_crc32 on the AVR): the 250 Hz loop falls behind; "
+        "see docs/budgets.md" % (st["mean_pulse_cycles"] / 16e3))

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from test_firmware_helpers import FW_SD_ELF, SDFAT_DIR, assert_lossless_run, fsck_clean, read, run
+from strapdown import core
 
 RATE_HZ = 250
 # `start` at 0.05 s, then the file (mount, directory scan, the preallocation's FAT chain:
@@ -26,7 +27,7 @@ SD_START_OFFSET_MAX_S = 1.0
 
 def _need_sd_build():
     if not SDFAT_DIR.is_dir():
-        pytest.skip(f"SdFat not installed ({SDFAT_DIR} absent; see DEVELOPERS.md)")
+        pytest.skip(f"SdFat not installed ({SDFAT_DIR} absent; see docs/firmware.md)")
     if not FW_SD_ELF.is_file():
         pytest.skip(f"{FW_SD_ELF} missing: run `make firmware-sd`")
     for tool in ("mkfs.vfat", "fsck.fat", "mcopy", "mdir"):
@@ -127,11 +128,6 @@ def test_sd_raw_records_match_ground_truth_and_fusion_replays(sd_paper_both):
     rec = log.records
     assert np.max(np.abs(rec["accel"] - np.asarray(tr["specific_force_g"]) * h.lsb_per_g)) <= 2.0
     assert np.max(np.abs(rec["gyro"] - np.asarray(tr["rate_dps"]) * h.lsb_per_dps)) <= 2.0
-    core = pytest.importorskip("strapdown.core")
-    try:
-        core.available()
-    except Exception as exc:          # pragma: no cover - host toolchain missing
-        pytest.skip(f"strapdown.core not available: {exc}")
     fixed = core.replay_fixed(log)
     np.testing.assert_array_equal(fixed["cf_bam16"], rec["cf"])
     np.testing.assert_array_equal(fixed["kf_bam16"], rec["kf"])

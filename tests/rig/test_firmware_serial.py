@@ -4,8 +4,9 @@ sample count, raw records against the rig's ground truth, fused angles against t
 import numpy as np
 import pytest
 
-from test_firmware_helpers import (START_OFFSET_MAX_S, assert_lossless_run, read, realtime_or_xfail, run,
+from test_firmware_helpers import (START_OFFSET_MAX_S, assert_lossless_run, read, assert_realtime, run,
                             text_lines)
+from strapdown import core
 
 RATE_HZ = 250
 
@@ -37,7 +38,7 @@ def test_header_describes_the_run(static_run):
 
 def test_static_run_is_lossless_and_counts_every_sample(static_run):
     log = read(static_run)
-    realtime_or_xfail(static_run)
+    assert_realtime(static_run)
     # sample count = rate x logged duration (start offset and held-back tail documented)
     assert_lossless_run(log, 4.0, RATE_HZ, START_OFFSET_MAX_S)
     # the rig's MPU produced exactly these samples (sensor clock pacing)
@@ -84,11 +85,6 @@ def test_raw_records_match_ground_truth(paper_run):
 
 
 def test_fused_angles_are_the_cores(paper_run):
-    core = pytest.importorskip("strapdown.core")
-    try:
-        core.available()
-    except Exception as exc:          # pragma: no cover - host toolchain missing
-        pytest.skip(f"strapdown.core not available: {exc}")
     log = read(paper_run)
     assert log.integrity.sample_gaps == [], "replay needs a gap-free run"
     fixed = core.replay_fixed(log)

@@ -157,7 +157,7 @@ SDFAT_ELF = rt.BUILD / "sdfat_check.elf"      # rig/fatcheck/sdfat_check.cpp, bu
 
 
 @pytest.mark.skipif(not SDFAT.is_dir(), reason="SdFat not installed in .pio/libdeps/uno/SdFat "
-                    "(PlatformIO registry unreachable here); see DEVELOPERS.md")
+                    "(PlatformIO registry unreachable here); see docs/firmware.md")
 @pytest.mark.skipif(not shutil.which("mkfs.vfat") or not shutil.which("mtype"),
                     reason="needs dosfstools (mkfs.vfat) and mtools (mtype)")
 def test_sdfat_creates_file_on_fat32_image(tmp_path, rigin):
@@ -189,7 +189,7 @@ MT_ENV = {**os.environ, "MTOOLS_SKIP_CHECK": "1"}
 def sd_check_elf(tmp_path_factory):
     if not SDFAT.is_dir():
         pytest.skip("SdFat not installed in .pio/libdeps/uno/SdFat (PlatformIO registry unreachable "
-                    "here); see DEVELOPERS.md")
+                    "here); see docs/firmware.md")
     for tool in ("mkfs.vfat", "fsck.fat", "mcopy", "avr-g++"):
         if not shutil.which(tool):
             pytest.skip(f"needs {tool} (dosfstools, mtools, gcc-avr)")

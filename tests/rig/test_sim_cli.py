@@ -140,8 +140,8 @@ def test_missing_firmware_is_a_clear_error(tmp_path):
 FW_SD = Path(os.environ.get("STRAPDOWN_FIRMWARE_SD") or ROOT / "build" / "firmware" / "strapdown-sd.elf")
 
 
-@pytest.mark.skipif(not FW_SD.is_file(),
-                    reason="build/firmware/strapdown-sd.elf absent (`make firmware-sd`, needs SdFat in .pio/libdeps/uno)")
+@pytest.mark.skipif(not FW_SD.is_file() and not (ROOT / ".pio" / "libdeps" / "uno" / "SdFat").is_dir(),
+                    reason="SdFat not installed in .pio/libdeps/uno/SdFat: no SD image (make firmware-sd)")
 def test_sd_run_takes_the_log_off_the_fat_image(tmp_path):
     res = sim.run("static", seconds=4, seed=3, out_dir=tmp_path, firmware=FW_SD, rig=RIG, sd=True, progress=False)
     assert res.returncode == 0

@@ -329,12 +329,17 @@ TEST(Fusion, KalmanRemovesConstantGyroBias) {
 }
 
 TEST(Fusion, SaturatedInputGivesNoOverflow) {
+  // Full-scale square waves on every axis with extreme calibration values: the sanitizer
+  // build (make test-native-asan) aborts on any signed overflow or out-of-bounds access;
+  // both builds check that two runs from a fresh init agree sample by sample (no state
+  // read before it is written) and that the quaternion stays a unit quaternion or zero.
   sd_fusion_settings_t st = paper();
   st.accel_offset_lsb[0] = -32768;
   st.gyro_bias_lsb[2] = 32767;
-  sd_fusion_t f;
-  sd_fusion_init(&f, &st);
-  sd_fused_t o;
+  sd_fusion_t f1, f2;
+  sd_fusion_init(&f1, &st);
+  sd_fusion_init(&f2, &st);
+  int nonzero_quat = 0;
   for (int i = 0; i < 3000; ++i) {
     sd_raw_sample_t in;
     for (int k = 0; k < 3; ++k) {
@@ -343,9 +348,24 @@ TEST(Fusion, SaturatedInputGivesNoOverflow) {
       in.mag_lsb[k] = (int16_t)(i & 4 ? 32767 : -32768);
     }
     in.mag_fresh = 1;
-    sd_fusion_step(&f, &in, &o);                   // must not crash / trap under UBSan
+    sd_fused_t o1, o2;
+    sd_fusion_step(&f1, &in, &o1);
+    sd_fusion_step(&f2, &in, &o2);
+    for (int k = 0; k < 3; ++k) {
+      ASSERT_EQ(o1.cf_bam16[k], o2.cf_bam16[k]) << "sample " << i;
+      ASSERT_EQ(o1.kf_bam16[k], o2.kf_bam16[k]) << "sample " << i;
+    }
+    double n2 = 0;
+    for (int k = 0; k < 4; ++k) {
+      ASSERT_EQ(o1.quat_q14[k], o2.quat_q14[k]) << "sample " << i;
+      n2 += (double)o1.quat_q14[k] * o1.quat_q14[k];
+    }
+    if (n2 > 0) {
+      ++nonzero_quat;
+      EXPECT_NEAR(sqrt(n2) / 16384.0, 1.0, 0.02) << "sample " << i;
+    }
   }
-  SUCCEED();
+  RecordProperty("nonzero_quat_samples", nonzero_quat);
 }
 
 TEST(Replay, BatchMatchesStepByStepAndValidates) {
