@@ -143,7 +143,7 @@ def test_capture_errors(tmp_path, capsys):
     assert "no log block" in capsys.readouterr().err
 
 
-# ---- issue #6 gaps: missing start, garbage holding the magic, torn block across a reconnect
+# ---- gaps: missing start, garbage holding the magic, torn block across a reconnect
 
 def feed(cap_path, data, chunk=1):
     """capture's own parser + writer over `data` in `chunk`-byte reads (a magic split across reads)."""

@@ -1,4 +1,4 @@
-"""Short CI version of the host fuzz campaign (issue #6): the log decoder and `verify`
+"""Short CI version of the host fuzz campaign: the log decoder and `verify`
 on seeded mutated/truncated logs. The long campaign (`make reliability`) runs >= 1,000,000
 decoder inputs; a failing input found there is saved under build/reliability/fuzz-failures/.
 """

@@ -1,4 +1,4 @@
-"""Minimal inputs for the decoder failures the fuzz campaign found (issue #6), so each
+"""Minimal inputs for the decoder failures the fuzz campaign found, so each
 one is named and reproducible without the fuzzer. Each builds its input from a clean
 log made with strapdown.logwriter."""
 import numpy as np
@@ -15,8 +15,8 @@ def _samples(log):
     return set(log.sample_index.tolist())
 
 
-# Reader issues (strapdown/logfile.py) the fuzz campaign found on 2026-12-13 and the
-# log-format engineer fixed the same morning; kept as regression tests.
+# Reader failures (strapdown/logfile.py) the fuzz campaign found, fixed in the reader;
+# kept as regression tests.
 
 
 def test_damaged_header_does_not_discard_intact_data_blocks():

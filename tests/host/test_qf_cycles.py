@@ -1,4 +1,4 @@
-"""Cycle budget of the quaternion filter on the ATmega328P (issue 7): builds the AVR bench
+"""Cycle budget of the quaternion filter on the ATmega328P: builds the AVR bench
 (firmware/bench/qf) and runs it under simavr. simavr cycle counts are deterministic, so the
 budget is asserted: <= 12,000 cycles per sample in steady state (mean and worst case), and
 the hardware-multiplier / shift asm must give exactly the portable C results. The flash of

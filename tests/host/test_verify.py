@@ -191,7 +191,7 @@ def test_samples_lost_before_the_filter_replay_across_the_gap(tmp_path, capsys):
     assert r["segments"][1]["mode"] == "continued across the gap"
 
 
-# ---- issue #6: a log missing its header or its first data block (seq 0) is flagged, never silent
+# ---- a log missing its header or its first data block (seq 0) is flagged, never silent
 
 def test_missing_first_data_block_fails_sequence(good, tmp_path, capsys):
     data = open(good, "rb").read()

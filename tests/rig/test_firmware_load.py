@@ -7,7 +7,7 @@ from test_firmware_helpers import assert_lossless_run, read, run
 
 RATE_HZ = 250
 SECONDS = 11.0
-STEADY_LOAD_BUDGET = 0.25     # issue #4; measured 0.246 (make bench-firmware)
+STEADY_LOAD_BUDGET = 0.25     # the load budget; measured 0.246 (make bench-firmware)
 TRANSIENT_LOAD_CEILING = 0.42  # measured 0.394 over the first 7 s after the start
 
 

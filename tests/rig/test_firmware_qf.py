@@ -1,4 +1,4 @@
-"""The quaternion filter ON BOARD (issue 7): the qf image (`make firmware-qf`: serial streaming
+"""The quaternion filter ON BOARD: the qf image (`make firmware-qf`: serial streaming
 + CF + KF + QF) on the virtual rig, on three scenarios with ground truth (docs/quaternion-filter.md
 "On the UNO (virtual rig)").
 

@@ -2,7 +2,7 @@
 SdSpiCard under the core's sd_fat32) on the virtual rig, with a card image formatted like
 a user's card (strapdown.sim.make_sd_image: FAT32, 32 KiB clusters, 2.5 GiB sparse).
 
-What a user relies on when they pull the card (issue 4, docs/firmware.md "SD backend"):
+What a user relies on when they pull the card (docs/firmware.md "SD backend"):
 one LOGnnnnn.BIN per run, fsck-clean, lossless at 250 Hz through a 250 ms card stall, the
 same bytes as the serial stream, raw data equal to the rig's ground truth, fusion that
 replays bit-exactly, and every block that reached the card readable after a power cut.
@@ -203,7 +203,7 @@ def test_after_a_power_cut_the_logger_starts_the_next_file_by_itself(tmp_path):
 
 
 def test_sd_image_load_within_the_budget(tmp_path):
-    # issue #4: whole-loop CPU load <= 25 % at 250 Hz, steady state (after the KF's ~7 s
+    # the budget: whole-loop CPU load <= 25 % at 250 Hz, steady state (after the KF's ~7 s
     # covariance transient), the product image logging to the card (default backend sd);
     # 1 - sleep / cycles from the rig (strapdown.sim.runner.cpu_load). Measured 0.246.
     from strapdown.sim.runner import run_loads

@@ -87,7 +87,7 @@ def test_baro_nack_burst_is_flagged_and_recovered(tmp_path):
     assert log.integrity.lost_samples == 0
 
 
-# ---- MPU outages (issue #4/#6): never drop silently --------------------------------
+# ---- MPU outages: never drop silently --------------------------------
 REC_AFTER_GAP, BLK_MPU_MISSING = 1 << 8, 1
 
 

@@ -77,8 +77,8 @@ enum { SD_RESET_POWER_ON = 1, SD_RESET_EXTERNAL = 2, SD_RESET_BROWN_OUT = 4, SD_
 struct sd_log_record_t {
   sd_raw_sample_t raw;                      // accel, gyro, mag in sensor LSB (after axis mapping)
   int16_t temp_lsb;                         // MPU-6050 TEMP_OUT raw (degC = lsb/340 + 36.53)
-  int32_t baro_pa;                          // BMP180 compensated pressure, Pa (held when not fresh)
-  int16_t baro_temp_c10;                    // BMP180 compensated temperature, 0.1 degC
+  int32_t baro_pa;                          // BMP180 raw UP >> (8 - oss) (minor 1; held when not fresh)
+  int16_t baro_temp_c10;                    // BMP180 raw UT as uint16 (minor 1); the host compensates
   uint16_t flags;                           // SD_REC_*
   sd_fused_t fused;                         // CF, KF angles (bam16), quaternion (q14)
 };

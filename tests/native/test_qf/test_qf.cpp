@@ -1,4 +1,4 @@
-// Native tests of sd_qf (issue 7): quaternion filter, fixed point vs its double reference
+// Native tests of sd_qf: quaternion filter, fixed point vs its double reference
 // and vs ground truth on synthetic motions (slow rotation, fast rotation, magnetic
 // disturbance, taps/saturation, gyro bias, start in any orientation). The synthetic
 // sensor follows the MPU-6050 / HMC5883L models (noise per datasheet, 250 Hz, mag 75 Hz

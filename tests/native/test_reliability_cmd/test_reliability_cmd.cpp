@@ -1,4 +1,4 @@
-// Reliability campaign (issue #6), command interface and EEPROM at the core level:
+// Reliability campaign, command interface and EEPROM at the core level:
 // random bytes, over-long lines and invalid values fed to sd_cmd must give one clear
 // reply per line, never corrupt the parameters and never leave an invalid EEPROM image;
 // a corrupted EEPROM image must load as the defaults with a non-OK status (the firmware

@@ -1,4 +1,4 @@
-// Reliability campaign (issue #6), counter wrap at the core level: every counter the
+// Reliability campaign, counter wrap at the core level: every counter the
 // acquisition and log code keeps is started near its wrap (or saturation) point and
 // driven across it. The 32-bit microsecond clock wraps after 2^32 us = 71.6 min, the
 // uint32 sample index after 198 days at 250 Hz, uint16 counters after 65536 events.

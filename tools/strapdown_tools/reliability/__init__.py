@@ -1,4 +1,4 @@
-"""Reliability campaigns of issue #6 (power cuts, SD and sensor faults, counter wrap,
+"""Reliability campaigns (power cuts, SD and sensor faults, counter wrap,
 command-interface abuse, host fuzzing) and the generator of docs/reliability.md.
 
     from strapdown_tools import reliability
@@ -22,7 +22,7 @@ LEVEL_NOTES = {
     "medium": "REDUCED size, not the long campaign: 50,000 decoder + 5,000 verify fuzz inputs, "
               "40 power cuts, every sensor fault x2, SD stall sweep of 8 values; the long campaign "
               "(`make reliability`) runs 1,000,000 + 100,000 inputs and 200 power cuts",
-    "long": "full size of issue #6: 1,000,000 decoder + 100,000 verify fuzz inputs, 200 power cuts, "
+    "long": "full size: 1,000,000 decoder + 100,000 verify fuzz inputs, 200 power cuts, "
             "every sensor fault x4, SD stall sweep of 13 values x3",
 }
 

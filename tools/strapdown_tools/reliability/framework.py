@@ -74,7 +74,7 @@ class Context:
     def pick(self, short, medium, long):
         return {"short": short, "medium": medium, "long": long}[self.level]
 
-    # ---- locations of the parts other engineers build -------------------
+    # ---- locations of the parts the firmware and rig builds make -------------------
     @property
     def build(self):
         return os.path.join(self.root, "build")

@@ -363,7 +363,7 @@ def run_fuzz_verify(ctx) -> List[Row]:
 
 
 # ---------------------------------------------------------------------------------------
-# known decoder issues (found by this campaign; reported to the reader's owner). A case
+# known decoder issues (found by this campaign, to be fixed in the log reader). A case
 # is attributed to one only when it matches the issue's exact precondition, so a new kind
 # of failure is never hidden behind them.
 

@@ -25,21 +25,21 @@ DIAGNOSES = [
     (r"sample index not continuous across the wrap",
      "strapdown.logfile computes sample_index as the block's uint32 first_sample_index + position "
      "without unwrapping at 2^32, so the index (and time_s) jumps back by 2^32; reached only after "
-     "198 days at 250 Hz. Owner: log reader (unwrap like mcu_time_us)."),
+     "198 days at 250 Hz. To fix in: the log reader (unwrap like mcu_time_us)."),
     (r"reorders \[\(4294967295, 0\)\]",
      "the reader compares uint32 block sequence numbers without modular arithmetic (seq 0 after "
-     "0xFFFFFFFF is taken as a reorder); reached after 5.4 years at 250 Hz. Owner: log reader."),
+     "0xFFFFFFFF is taken as a reorder); reached after 5.4 years at 250 Hz. To fix in: the log reader."),
     (r"RX overrun",
      "while a 512-byte block goes out on the UART the firmware reads at most 16 command bytes per "
      "loop pass into a 32-byte RX buffer; the rest is dropped (counted in the UART's overrun "
      "counter, not told to sd_cmd), so lines merge and a dropped line end turns the next good "
-     "command into an error. Settings were never changed by it. Owner: firmware (on an overrun, "
+     "command into an error. Settings were never changed by it. To fix in: the firmware (on an overrun, "
      "discard the current line and reply `err input overrun`; or a larger RX buffer)."),
     (r"without a sample index \(silent loss",
      "after an MPU outage (NACK burst, unplug, SDA stuck low) the firmware drops the MPU, retries "
      "after 500 ms, re-initialises it and resumes the sample index without adding the outage's "
      "samples to the lost counter: the MCU timestamps of the blocks show the gap (~0.6 s = the "
-     "500 ms retry period + the failed reads) but lost_samples does not. Owner: firmware (count "
+     "500 ms retry period + the failed reads) but lost_samples does not. To fix in: the firmware (count "
      "the outage from the MCU clock or the data-ready edges; retry the MPU sooner than 500 ms so "
      "a 50 ms bus fault fits in the 340 ms FIFO)."),
 ]
@@ -76,7 +76,7 @@ def render(rows: List[Row], *, command: str, level: str, started: datetime.datet
     n_fail = sum(r.status == FAIL for r in rows)
     n_skip = sum(r.status == SKIP for r in rows)
     out = []
-    out.append("# Reliability campaigns (issue #6)\n")
+    out.append("# Reliability campaigns\n")
     out.append("<!-- GENERATED FILE: do not edit by hand; rerun the command below. -->\n")
     out.append(f"* Produced by: `{command}`")
     out.append(f"* Date (UTC): {started.strftime('%Y-%m-%d %H:%M:%S')}; wall time {wall_s:.0f} s")
