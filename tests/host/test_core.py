@@ -1,12 +1,17 @@
-"""strapdown.core: building and binding the core's replay library."""
+"""strapdown.core: the core library built into the package, and its one binding."""
+import importlib.util
 import os
+import pathlib
 import shutil
+import subprocess
 
 import numpy as np
 import pytest
 
 from strapdown import core
 from strapdown import logformat as lf
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 
@@ -62,3 +67,62 @@ def test_missing_sources_give_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("STRAPDOWN_CORE_SRC", str(tmp_path))
     with pytest.raises(core.CoreError, match="core sources not found"):
         core.library_path()
+
+
+def _setup_module():
+    """host/setup.py as a module (its setup() call is guarded by __name__ == '__main__')."""
+    spec = importlib.util.spec_from_file_location("strapdown_setup", ROOT / "host" / "setup.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_library_exports_every_function_the_binding_uses():
+    """MSVC exports only what setup.py lists (the headers' extern "C" functions)."""
+    setup = _setup_module()
+    exported = set(setup.c_api_names(setup.core_dir()))
+    assert set(core.BOUND_FUNCTIONS) <= exported, set(core.BOUND_FUNCTIONS) - exported
+    assert setup.LIB_NAME == core.LIB_NAME
+
+
+def test_the_packaged_library_is_used_without_a_compiler(monkeypatch):
+    monkeypatch.delenv("STRAPDOWN_CORE_SRC", raising=False)
+    monkeypatch.setenv("PATH", "/nonexistent")
+    assert core.library_path() == core.packaged_library()
+    assert core.packaged_library().startswith(os.path.dirname(core.__file__))
+
+
+def test_a_stale_packaged_library_is_an_error(tmp_path, monkeypatch):
+    monkeypatch.delenv("STRAPDOWN_CORE_SRC", raising=False)
+    src = tmp_path / "core"
+    src.mkdir()
+    (src / "sd_cf.cpp").write_text("// newer than the library\n")
+    t = os.path.getmtime(core.packaged_library()) + 100
+    os.utime(src / "sd_cf.cpp", (t, t))
+    monkeypatch.setattr(core, "_CHECKOUT_CORE", str(src))
+    with pytest.raises(core.CoreError, match="older than the sources"):
+        core.library_path()
+
+
+def test_the_core_is_strict_cxx11():
+    """No GNU extension outside the guarded AVR / __GNUC__ paths (the wheel is built by
+    MSVC on Windows): g++ -std=c++11 -pedantic-errors accepts every core source."""
+    cpp = sorted(str(p) for p in (ROOT / "firmware" / "lib" / "strapdown").glob("*.cpp"))
+    r = subprocess.run(["g++", "-std=c++11", "-pedantic-errors", "-Wvla", "-fsyntax-only", *cpp],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
+def test_qf_batch_is_deterministic_and_checks_shapes():
+    n = 500
+    raw = {"rate_hz": 250, "accel_lsb": np.tile([0, 0, -16384], (n, 1)), "gyro_lsb": np.zeros((n, 3)),
+           "mag_lsb": np.tile([250, 0, -190], (n, 1)), "mag_fresh": np.ones(n)}
+    q1, st1, q14 = core.qf_batch(raw)
+    q2, st2, _ = core.qf_batch(raw)
+    assert np.array_equal(q1, q2) and np.array_equal(st1, st2) and q14.dtype == np.int16
+    assert abs(np.linalg.norm(q1[-1]) - 1) < 0.01
+    qr, _, _ = core.qf_batch(raw, fixed=False)
+    assert np.max(np.abs(qr[-1] - q1[-1])) < 0.01
+    assert len(core.qf_default_blob()) == 32 and core.qf_state_size() > 0
+    with pytest.raises(core.CoreError, match="n x 3"):
+        core.qf_batch(dict(raw, gyro_lsb=np.zeros((n, 2))))
