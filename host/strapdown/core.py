@@ -123,7 +123,13 @@ def _signatures() -> dict:
     u16p = np.ctypeslib.ndpointer(dtype=np.uint16, flags="C_CONTIGUOUS")
     i32p = np.ctypeslib.ndpointer(dtype=np.int32, flags="C_CONTIGUOUS")
     f64p = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
-    c_int, c_size, c_u8, c_u16, c_i16 = ctypes.c_int, ctypes.c_size_t, ctypes.c_uint8, ctypes.c_uint16, ctypes.c_int16
+    c_int, c_size, c_u8, c_u16, c_i16 = (
+        ctypes.c_int,
+        ctypes.c_size_t,
+        ctypes.c_uint8,
+        ctypes.c_uint16,
+        ctypes.c_int16,
+    )
     blob = ctypes.c_char_p
     signatures = {  # name: (argtypes, restype), as declared in sd_replay.h and sd_qf.h
         "sd_replay_fixed": ([blob, c_size, c_size, i16p, i16p, i16p, u8p, i16p, i16p, i16p], c_int),
@@ -132,8 +138,25 @@ def _signatures() -> dict:
         "sd_settings_default_blob": ([ctypes.c_char_p, c_size], c_int),
         "sd_bmp180_batch": ([u16p, c_u8, c_size, i32p, i32p, i16p, i32p], c_int),
         "sd_qf_batch": (
-            [c_int, blob, c_size, c_u16, c_u8, c_u8, c_u8, c_u8, c_i16, c_size,
-             i16p, i16p, i16p, u8p, i16p, f64p, u8p],
+            [
+                c_int,
+                blob,
+                c_size,
+                c_u16,
+                c_u8,
+                c_u8,
+                c_u8,
+                c_u8,
+                c_i16,
+                c_size,
+                i16p,
+                i16p,
+                i16p,
+                u8p,
+                i16p,
+                f64p,
+                u8p,
+            ],
             c_int,
         ),
         "sd_qf_default_blob": ([ctypes.c_char_p, c_size], c_int),
@@ -177,6 +200,8 @@ def available() -> tuple:
         return True, ""
     except UserError as exc:
         return False, str(exc)
+
+
 def settings_blob_size() -> int:
     return int(_load().sd_settings_blob_size())
 

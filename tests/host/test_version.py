@@ -25,7 +25,9 @@ def test_package_metadata_and_cli_read_the_one_source(capsys):
 def test_pyproject_does_not_type_the_version_again():
     meta = tomllib.loads((ROOT / "host" / "pyproject.toml").read_text())
     assert "version" not in meta["project"] and "version" in meta["project"]["dynamic"]
-    assert meta["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "strapdown._version.__version__"}
+    assert meta["tool"]["setuptools"]["dynamic"]["version"] == {
+        "attr": "strapdown._version.__version__"
+    }
 
 
 def test_firmware_version_string_matches():
