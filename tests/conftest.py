@@ -61,7 +61,10 @@ def pytest_sessionfinish(session, exitstatus):
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
+@pytest.hookimpl(wrapper=True, tryfirst=True)
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    """After pytest's own summaries (outermost wrapper): the skip list ends the report."""
+    result = yield
     tr = terminalreporter
     tr.section(f"skip list ({len(_SKIPS)})")
     for nodeid, reason, ok in _SKIPS:
@@ -78,3 +81,4 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
         tr.write_line(
             f"{len(bad)} skip(s) not on the allow-list (tests/conftest.py ALLOWED_SKIPS): {verdict}"
         )
+    return result

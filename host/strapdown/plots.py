@@ -16,10 +16,15 @@ AX_COLORS = ("tab:red", "c", "tab:blue")
 NAMES_RPY = ("roll", "pitch", "heading")
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot with the file-only Agg backend. Imported on first use, not at the top:
+    matplotlib costs ~0.4 s to import, which every `strapdown` call would pay, and the
+    backend must be chosen before pyplot is imported."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -31,7 +36,7 @@ def save_figure(fig, path, dpi=100):
     """Lays out, writes and closes a figure (every command's PNG goes through here)."""
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
-    _plt().close(fig)
+    pyplot().close(fig)
 
 
 def _save(fig, path, files):
@@ -46,7 +51,7 @@ def _unwrap_deg(x):
 def plot_all(log, out_dir, truth_path=None, rep=None):
     """Writes fig03..fig11 (and fig12 with truth) into out_dir; returns the paths.
     `rep` may be a precomputed strapdown.commands.analyze.compute() result."""
-    plt = _plt()
+    plt = pyplot()
     os.makedirs(out_dir, exist_ok=True)
     if rep is None:
         rep = analyze.compute(log, truth_path, external=False)

@@ -137,7 +137,7 @@ def physical(raw):
 
 
 def run_vqf(raw):
-    import vqf
+    import vqf  # analysis extra: the evaluation reports NaN for it when missing
     gyr, acc, mag = physical(raw)
     f = vqf.VQF(1.0 / raw["rate_hz"])
     out = f.updateBatch(np.ascontiguousarray(gyr * M.D2R), np.ascontiguousarray(acc),
@@ -147,7 +147,7 @@ def run_vqf(raw):
 
 
 def run_madgwick(raw):
-    import ahrs
+    import ahrs  # analysis extra: the evaluation reports NaN for it when missing
     gyr, acc, mag = physical(raw)
     # ahrs' Madgwick MARG takes the gravity direction (-specific force), NED earth frame
     # (the same sign convention strapdown.methods.external_methods checks in its tests)

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import analysis, methods
 from ..errors import UserError
-from ..plots import save_figure
+from ..plots import pyplot, save_figure
 from ._common import calibrated, filter_params, open_log, rate_hz, write_json
 
 NAME = "noise"
@@ -85,9 +85,7 @@ def noise_report(log, start_s=None, stop_s=None):
 
 
 def plot_allan(rep, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, axs = plt.subplots(1, 2, figsize=(11, 4.2))
     t = rep["taus_s"]
     for i, (ax, c) in enumerate(zip("xyz", ("tab:red", "tab:cyan", "tab:blue"))):

@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import analysis, methods
 from ..errors import UserError
-from ..plots import save_figure
+from ..plots import pyplot, save_figure
 from ._common import calibrated, fitted_rate_hz, open_log, write_json
 
 NAME = "spectrum"
@@ -53,9 +53,7 @@ def spectrum_report(log, nperseg=None, peaks=3, fmin=0.05, angles="kf"):
 
 
 def plot_spectrum(rep, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, axs = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     f = rep["freqs_hz"]
     for k, c in zip(("roll_deg", "pitch_deg", "heading_deg"), ("tab:red", "tab:cyan", "tab:blue")):
