@@ -49,10 +49,12 @@ for c in cc c++ gcc g++ clang clang++ ld; do
 done
 cp "$ROOT/tests/data/golden_v1.bin" "$WORK/golden.bin"
 cp "$RIG_LOG" "$WORK/rig.bin"
+cp "$ROOT/tests/data/golden_v1.replay.json" "$ROOT/.ci/wheel_smoke.py" "$WORK/"
 run() { (cd "$WORK" && env -i HOME="$WORK" LANG=C.UTF-8 PATH="$NOCC_PATH" "$@"); }
 
 echo "== strapdown in the fresh environment (no compiler, no checkout)"
 run strapdown --version
+run python wheel_smoke.py golden.bin golden_v1.replay.json     # what cibuildwheel runs per platform
 run python - <<'EOF'
 import os, sys
 import strapdown.core as core

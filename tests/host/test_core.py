@@ -1,5 +1,6 @@
 """strapdown.core: the core library built into the package, and its one binding."""
 import importlib.util
+import json
 import os
 import pathlib
 import shutil
@@ -126,3 +127,17 @@ def test_qf_batch_is_deterministic_and_checks_shapes():
     assert len(core.qf_default_blob()) == 32 and core.qf_state_size() > 0
     with pytest.raises(core.CoreError, match="n x 3"):
         core.qf_batch(dict(raw, gyro_lsb=np.zeros((n, 2))))
+
+
+def test_the_wheel_smoke_expectations_are_current():
+    """tests/data/golden_v1.replay.json (what every platform's wheel must reproduce) is what
+    this core computes; regenerate with `python .ci/wheel_smoke.py --write ...`."""
+    spec = importlib.util.spec_from_file_location("wheel_smoke", ROOT / ".ci" / "wheel_smoke.py")
+    smoke = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(smoke)
+    got = smoke.observe(str(ROOT / "tests" / "data" / "golden_v1.bin"))
+    got.pop("core_library")
+    expected = json.loads((ROOT / "tests" / "data" / "golden_v1.replay.json").read_text())
+    assert got == expected
+    assert expected["checks"]["blocks"] and expected["checks"]["replay"] is False   # a test vector
+    assert any(p is not None for p in expected["baro_pa"])
