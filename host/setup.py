@@ -25,7 +25,7 @@ LIB_NAME = "_strapdown_core"  # strapdown.core.LIB_NAME
 # MSVC has no __attribute__ and hides M_PI; the core keeps GCC attributes for the AVR.
 MSVC_COMPAT = "#pragma once\n#define __attribute__(x)\n"
 UNIX_FLAGS = ["-std=c++11", "-O2", "-fno-exceptions", "-fno-rtti", "-ffp-contract=off"]
-MSVC_FLAGS = ["/std:c++14", "/O2", "/EHs-c-", "/utf-8", "/D_USE_MATH_DEFINES"]
+MSVC_FLAGS = ["/std:c++14", "/O2", "/EHs-c-", "/utf-8", "/D_USE_MATH_DEFINES", "/D_CRT_SECURE_NO_WARNINGS"]
 
 
 def core_dir() -> str:
