@@ -14,7 +14,7 @@ PROBE_SRCS  := $(wildcard $(ROOT)/rig/probe/*.c)
 PROBE_CFLAGS := $(AVR_MCU) -Os $(AVR_C_STD) $(AVR_WARN)
 PROBE_WDT_ELF := $(RIG_BUILD)/probe_wdt.elf
 
-# SdFat check firmware (optional: SdFat comes from PlatformIO, see DEVELOPERS.md)
+# SdFat check firmware (optional: SdFat comes from PlatformIO, see docs/firmware.md "SD backend")
 RIG_SDFAT_DIR := $(AVR_SDFAT_ROOT)
 RIG_ARDUINO   := $(AVR_ARDUINO)
 RIG_SDFAT_ELF := $(RIG_BUILD)/sdfat_check.elf

@@ -36,5 +36,5 @@ bench-core: $(BENCH_ELF) $(BENCH_SIM)
 	@fx=$$((16#$$($(AVR_NM) -S -C $(BENCH_ELF) | awk '$$4=="fx"{print $$2}'))); \
 	 fr=$$((16#$$($(AVR_NM) -S -C $(BENCH_ELF) | awk '$$4=="fr"{print $$2}'))); \
 	 echo "sd_fusion_t on AVR: $$fx bytes, sd_fusion_ref_t: $$fr bytes"; \
-	 $(PY) -m strapdown.benchresults $(BUILD)/bench/results.json --from $(BENCH_JSON); \
-	 $(PY) -m strapdown.benchresults $(BUILD)/bench/results.json fusion_state_bytes_avr=$$fx fusion_ref_state_bytes_avr=$$fr
+	 $(PY) -m strapdown_tools.benchresults $(BUILD)/bench/results.json --from $(BENCH_JSON); \
+	 $(PY) -m strapdown_tools.benchresults $(BUILD)/bench/results.json fusion_state_bytes_avr=$$fx fusion_ref_state_bytes_avr=$$fr

@@ -1,13 +1,11 @@
-"""Short CI version of the host fuzz campaign (issue #6): the log decoder and `verify`
+"""Short CI version of the host fuzz campaign: the log decoder and `verify`
 on seeded mutated/truncated logs. The long campaign (`make reliability`) runs >= 1,000,000
 decoder inputs; a failing input found there is saved under build/reliability/fuzz-failures/.
 """
 import numpy as np
 import pytest
 
-from strapdown.reliability import fuzz, mutate
-
-pytest.importorskip("strapdown.logwriter")
+from strapdown_tools.reliability import fuzz, mutate
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,7 @@
 SdSpiCard under the core's sd_fat32) on the virtual rig, with a card image formatted like
 a user's card (strapdown.sim.make_sd_image: FAT32, 32 KiB clusters, 2.5 GiB sparse).
 
-What a user relies on when they pull the card (issue 4, docs/firmware.md "SD backend"):
+What a user relies on when they pull the card (docs/firmware.md "SD backend"):
 one LOGnnnnn.BIN per run, fsck-clean, lossless at 250 Hz through a 250 ms card stall, the
 same bytes as the serial stream, raw data equal to the rig's ground truth, fusion that
 replays bit-exactly, and every block that reached the card readable after a power cut.
@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from test_firmware_helpers import FW_SD_ELF, SDFAT_DIR, assert_lossless_run, fsck_clean, read, run
+from strapdown import core
 
 RATE_HZ = 250
 # `start` at 0.05 s, then the file (mount, directory scan, the preallocation's FAT chain:
@@ -26,7 +27,7 @@ SD_START_OFFSET_MAX_S = 1.0
 
 def _need_sd_build():
     if not SDFAT_DIR.is_dir():
-        pytest.skip(f"SdFat not installed ({SDFAT_DIR} absent; see DEVELOPERS.md)")
+        pytest.skip(f"SdFat not installed ({SDFAT_DIR} absent; see docs/firmware.md)")
     if not FW_SD_ELF.is_file():
         pytest.skip(f"{FW_SD_ELF} missing: run `make firmware-sd`")
     for tool in ("mkfs.vfat", "fsck.fat", "mcopy", "mdir"):
@@ -127,11 +128,6 @@ def test_sd_raw_records_match_ground_truth_and_fusion_replays(sd_paper_both):
     rec = log.records
     assert np.max(np.abs(rec["accel"] - np.asarray(tr["specific_force_g"]) * h.lsb_per_g)) <= 2.0
     assert np.max(np.abs(rec["gyro"] - np.asarray(tr["rate_dps"]) * h.lsb_per_dps)) <= 2.0
-    core = pytest.importorskip("strapdown.core")
-    try:
-        core.available()
-    except Exception as exc:          # pragma: no cover - host toolchain missing
-        pytest.skip(f"strapdown.core not available: {exc}")
     fixed = core.replay_fixed(log)
     np.testing.assert_array_equal(fixed["cf_bam16"], rec["cf"])
     np.testing.assert_array_equal(fixed["kf_bam16"], rec["kf"])
@@ -207,7 +203,7 @@ def test_after_a_power_cut_the_logger_starts_the_next_file_by_itself(tmp_path):
 
 
 def test_sd_image_load_within_the_budget(tmp_path):
-    # issue #4: whole-loop CPU load <= 25 % at 250 Hz, steady state (after the KF's ~7 s
+    # the budget: whole-loop CPU load <= 25 % at 250 Hz, steady state (after the KF's ~7 s
     # covariance transient), the product image logging to the card (default backend sd);
     # 1 - sleep / cycles from the rig (strapdown.sim.runner.cpu_load). Measured 0.246.
     from strapdown.sim.runner import run_loads

@@ -38,9 +38,9 @@ bench-qf: $(QF_BENCH_ELF) $(QF_BENCH_SIM) $(QF_SIZE_JSON) bench-firmware-qf
 	$(QF_BENCH_SIM) $(QF_BENCH_ELF) --json $(QF_BENCH_JSON)
 	@st=$$($(AVR_NM) -S -C $(QF_BENCH_ELF) | awk '$$4=="qfx"{print ("0x"$$2)+0}'); \
 	 echo "sd_qf_t on AVR: $$st bytes"; \
-	 $(PY) -m strapdown.benchresults $(BUILD)/bench/results.json --from $(QF_BENCH_JSON); \
-	 $(PY) -m strapdown.benchresults $(BUILD)/bench/results.json quat_state_bytes_avr=$$st; \
-	 $(PY) -m strapdown.benchresults $(BUILD)/bench/results.json --from $(QF_SIZE_JSON)
+	 $(PY) -m strapdown_tools.benchresults $(BUILD)/bench/results.json --from $(QF_BENCH_JSON); \
+	 $(PY) -m strapdown_tools.benchresults $(BUILD)/bench/results.json quat_state_bytes_avr=$$st; \
+	 $(PY) -m strapdown_tools.benchresults $(BUILD)/bench/results.json --from $(QF_SIZE_JSON)
 
 # The qf image ON BOARD (make firmware-qf, firmware.mk) on the virtual rig: CPU load, cycles per
 # stage, stack, flash, lossless rates, with firmware/src/tools/bench_firmware.py; keys qf_*

@@ -186,7 +186,7 @@ def main():
     elf = os.path.abspath(args.elf) if args.elf else os.path.join(root, "build", "firmware", "strapdown.elf")
     sd_elf = os.path.join(root, "build", "firmware", "strapdown-sd.elf")
     sys.path.insert(0, os.path.join(root, "host"))
-    from strapdown.benchresults import merge
+    from strapdown_tools.benchresults import merge
 
     res_all = {}
     flash, ram = size_of(elf)
