@@ -1,0 +1,68 @@
+"""strapdown evaluate DATASET_DIR: every recording of a folder (directories with
+scenario.rigin + truth.npz) through the qf firmware image on the virtual rig, then the total
+orientation RMSE of the on-board qf, its double reference, VQF, Madgwick and the paper's
+CF / KF (paper and recommended presets), per recording and mean, with the standing error
+after the last motion and the qf's rest detection (strapdown.evaluate).
+
+`--no-rig` samples the rows on the host instead (the core's fixed-point qf through its
+binding; seconds instead of minutes). `--convert FORMAT:SRC` converts public recordings
+(repoimu, imu_dataset) into DATASET_DIR first (strapdown.sim.recordings)."""
+from __future__ import annotations
+
+import os
+
+from ..errors import UserError
+
+NAME = "evaluate"
+HELP = "orientation RMSE of every method over a folder of recordings with a reference"
+DESCRIPTION = __doc__
+
+
+def add_arguments(p):
+    p.add_argument("dataset", metavar="DATASET_DIR", help="folder of recordings (searched recursively)")
+    p.add_argument("--no-rig", action="store_true",
+                   help="sample the rows on the host and run the core directly (no simavr)")
+    p.add_argument("-o", "--out", default="build/evaluate", help="rig outputs, evaluation.json/.md (default build/evaluate)")
+    p.add_argument("--limit", type=int, help="only the first N recordings")
+    p.add_argument("--skip", type=float, default=None, help="start-up seconds excluded (default 2)")
+    p.add_argument("--convert", metavar="FORMAT:SRC",
+                   help="first convert the recordings under SRC (FORMAT repoimu or imu_dataset) into DATASET_DIR, "
+                        "then stop")
+    p.add_argument("--firmware", help="qf image (default build/firmware-qf/strapdown.elf)")
+    p.add_argument("--json", action="store_true", help="print the JSON instead of the tables")
+
+
+def run(args) -> int:
+    from .. import evaluate as E
+    if args.convert:
+        from ..sim import recordings as R
+        fmt, _, src = args.convert.partition(":")
+        if not src:
+            raise UserError("--convert needs FORMAT:SRC, e.g. repoimu:/data/repoIMU_dataset")
+        if not os.path.isdir(src):
+            raise UserError(f"{src}: no such directory")
+        try:
+            out = R.convert_folder(fmt, src, args.dataset)
+        except R.RecordingError as exc:
+            raise UserError(str(exc)) from None
+        print(f"converted {len(out)} recordings into {args.dataset}")
+        return 0
+    if not os.path.isdir(args.dataset):
+        raise UserError(f"{args.dataset}: no such directory")
+    skip = E.SKIP_S if args.skip is None else args.skip
+    try:
+        ev = E.evaluate_dataset(args.dataset, rig=not args.no_rig, out_dir=args.out, limit=args.limit,
+                                skip_s=skip, firmware=args.firmware,
+                                log=(lambda s: None) if args.json else print)
+    except E.EvaluateError as exc:
+        raise UserError(str(exc)) from None
+    jp, mp = E.write_outputs(ev, args.out)
+    if args.json:
+        import json
+        with open(jp) as fh:
+            print(fh.read())
+        return 0
+    print()
+    print(E.markdown(ev))
+    print(f"\nwritten: {jp}, {mp}")
+    return 0

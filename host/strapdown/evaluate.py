@@ -1,0 +1,375 @@
+"""Evaluation of every orientation method on a folder of recordings with a reference
+(`strapdown evaluate DATASET_DIR`, docs/quaternion-filter.md "Evaluation on recorded data").
+
+Owns: finding the recordings of a folder (each a directory with scenario.rigin + truth.npz,
+as `strapdown.sim.recordings` and `strapdown sim` write them), running each through the qf
+firmware image on the virtual rig (or, without the rig, sampling the rows on the host the
+way the rig's parts do), and the figures per method: total orientation RMSE (angle of
+q_est^-1 q_true), inclination RMSE, the standing error after the last motion, and the
+fraction of true rest in which the qf detects rest.
+
+Methods (the same logged / sampled raw data for all): the on-board qf (the logged
+quaternion; without the rig the fixed-point core through its ctypes binding, which is
+bit-exact with the firmware), its double reference, VQF (Laidig & Seel 2023), Madgwick
+(ahrs), the paper's CF / KF on board (logged angles; without the rig the core's float
+host versions, strapdown.methods) with the paper preset, and the CF / KF with the
+`preset recommended` values on the host.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from . import methods as M
+from . import qf_eval as Q
+from .sim import rigfile
+from .sim.scenarios import Scenario
+from .sim.truth import interpolate, read_truth
+
+SKIP_S = 2.0                    # start-up excluded from every figure (filters converging)
+REST_RATE_DPS = 2.0             # true rest: |rate| below this ...
+REST_MIN_S = 1.0                # ... for at least this long
+STAND_MIN_S = 1.0               # the standing error: the last true rest of at least this long
+RECOMMENDED_KF_Q = 0.1          # `preset recommended` (docs/commands.md §3): kf_q 0.1, else the paper's
+CMD_T0_S, CMD_DT_S = Q.ONBOARD_CMD_T0_S, Q.ONBOARD_CMD_DT_S
+GYRO_LSB_PER_DPS = {250: 131.0, 500: 65.5, 1000: 32.8, 2000: 16.4}      # MPU-6050 PS §6.1
+ACCEL_RANGE_CODE = {2: 0, 4: 1, 8: 2, 16: 3}
+GYRO_RANGE_CODE = {250: 0, 500: 1, 1000: 2, 2000: 3}
+HMC_GAIN0_LSB_PER_GAUSS = 1370.0                                       # HMC5883L Table 9, gain 0
+METHODS = ("qf_onboard", "qf_ref", "vqf", "madgwick", "cf_onboard", "kf_onboard", "cf_recommended",
+           "kf_recommended")
+LABELS = {"qf_onboard": "on-board qf", "qf_ref": "qf double ref", "vqf": "VQF", "madgwick": "Madgwick",
+          "cf_onboard": "CF paper", "kf_onboard": "KF paper", "cf_recommended": "CF recommended",
+          "kf_recommended": "KF recommended"}
+
+
+class EvaluateError(Exception):
+    pass
+
+
+# ---------------------------------------------------------------------------
+# recordings of a folder
+
+
+def find_recordings(dataset_dir) -> List[str]:
+    """Every directory under dataset_dir (itself included) holding scenario.rigin + truth.npz."""
+    out = []
+    for root, dirs, files in os.walk(dataset_dir, followlinks=True):
+        dirs.sort()
+        if "scenario.rigin" in files and "truth.npz" in files:
+            out.append(root)
+    return sorted(out)
+
+
+def load_recording(rec_dir) -> Scenario:
+    """A Scenario rebuilt from a recording directory (rows + truth + meta)."""
+    rate, rows = rigfile.read_rigin(os.path.join(rec_dir, "scenario.rigin"))
+    tr = read_truth(os.path.join(rec_dir, "truth.npz"))
+    meta = dict(tr.meta)
+    n = min(len(rows), len(tr["t_s"]))
+    z = np.zeros(n)
+    get = lambda k, shape: np.asarray(tr[k])[:n] if k in tr else (np.zeros((n, 3)) if shape == 3 else z)
+    name = meta.get("scenario") or os.path.basename(os.path.normpath(rec_dir))
+    return Scenario(name, int(meta.get("seed", 0)), int(rate), np.asarray(tr["t_s"])[:n],
+                    np.asarray(tr["quat_wxyz"])[:n], np.asarray(tr["euler_deg"])[:n], get("rate_dps", 3),
+                    get("accel_ned_mps2", 3), get("specific_force_g", 3), get("mag_gauss", 3),
+                    get("mag_disturbance_gauss", 3), get("temp_c", 1), get("pressure_pa", 1),
+                    get("altitude_m", 1), np.asarray(rows[:n]), meta)
+
+
+def recording_commands(meta: dict) -> List[str]:
+    """The firmware settings a recording needs (ranges, static gyro calibration); a
+    simulated scenario gets its calibration like `make demo` (qf_eval.calibration_commands)."""
+    rec = meta.get("recording")
+    if rec:
+        return list(rec.get("commands", []))
+    if "true_errors_chip" in meta:
+        return Q.calibration_commands(meta)
+    return []
+
+
+def _settings(cmds: List[str]) -> dict:
+    s = {"gyro_range_dps": 250, "accel_range_g": 2, "gyro_bias": [0, 0, 0]}
+    for c in cmds:
+        p = c.split()
+        if len(p) == 3 and p[0] == "set":
+            if p[1] in ("gyro_range_dps", "accel_range_g"):
+                s[p[1]] = int(p[2])
+            elif p[1].startswith("gyro_bias_"):
+                s["gyro_bias"]["xyz".index(p[1][-1])] = int(p[2])
+            elif p[1].startswith(("accel_offset_", "mag_hard_iron_", "mag_si_", "soft_iron", "declination")):
+                s.setdefault("unsupported_host", []).append(p[1])
+    return s
+
+
+# ---------------------------------------------------------------------------
+# host sampling (no rig): what the firmware would see
+
+
+def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: float = 75.0) -> dict:
+    """The raw dict of qf_eval.make_raw from a recording's rows: the MPU-6050 at rate_hz and
+    the HMC5883L at mag_rate_hz (held, gain 0, 12 bit, -4096 on overflow = not fresh)
+    sampled by linear interpolation of the rows as the rig's parts do, quantised, axes
+    chip -> body, the commands' gyro bias subtracted (as the core's calibrate does). An
+    approximation of the rig (sample instants, the MPU's rate error and the boot delay
+    differ): the rig is the reference."""
+    s = _settings(cmds)
+    g_sens = GYRO_LSB_PER_DPS[s["gyro_range_dps"]]
+    a_sens = 16384.0 / (s["accel_range_g"] // 2)
+    smp = sc.imu_samples(rate_hz=rate_hz, mag_rate_hz=mag_rate_hz, gyro_lsb_per_dps=g_sens,
+                         accel_lsb_per_g=a_sens, mag_lsb_per_gauss=HMC_GAIN0_LSB_PER_GAUSS)
+    gyro = smp["gyro_lsb"].astype(np.int32) - np.asarray(s["gyro_bias"], np.int32)
+    mag = smp["mag_lsb"].astype(np.int32)
+    fresh = np.asarray(smp["mag_fresh"], bool) & ~np.any(mag == -4096, axis=1)
+    t = smp["t_s"]
+    tr = interpolate(sc, t)
+    sat = lambda x: np.clip(x, -32768, 32767).astype(np.int16)
+    return {"rate_hz": rate_hz, "t_s": t, "gyro_lsb": sat(gyro), "accel_lsb": sat(smp["accel_lsb"]),
+            "mag_lsb": sat(mag), "mag_fresh": fresh.astype(np.uint8),
+            "gyro_range": GYRO_RANGE_CODE[s["gyro_range_dps"]], "accel_range": ACCEL_RANGE_CODE[s["accel_range_g"]],
+            "mag_kind": 1, "mag_gain": 0, "declination_deg": 0.0, "declination_bam16": 0,
+            "lsb_per_dps": g_sens, "lsb_per_g": a_sens, "lsb_per_gauss": HMC_GAIN0_LSB_PER_GAUSS,
+            "truth_quat": tr["quat_wxyz"], "truth_rate_dps": tr["rate_dps"]}
+
+
+# ---------------------------------------------------------------------------
+# figures
+
+
+def rest_mask(t_s, rate_dps, min_s: float = REST_MIN_S, th_dps: float = REST_RATE_DPS) -> np.ndarray:
+    """True rest: |rate| < th_dps for at least min_s."""
+    still = np.linalg.norm(np.nan_to_num(np.asarray(rate_dps, float), nan=1e9), axis=1) < th_dps
+    out = np.zeros(len(still), bool)
+    i, n = 0, len(still)
+    while i < n:
+        if still[i]:
+            j = i
+            while j < n and still[j]:
+                j += 1
+            if t_s[j - 1] - t_s[i] >= min_s:
+                out[i:j] = True
+            i = j
+        else:
+            i += 1
+    return out
+
+
+def inclination_err_deg(q_est, q_true):
+    """Angle between the estimated and the true vertical in the body frame."""
+    from .quat import qrot_inv
+    z = np.array([0.0, 0.0, 1.0])
+    q_est = np.asarray(q_est, float)
+    a = qrot_inv(q_est / np.linalg.norm(q_est, axis=1, keepdims=True), z)
+    b = qrot_inv(np.asarray(q_true, float), z)
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1, 1)))
+
+
+def figures(q_est, q_true, t_s, rest, skip_s: float = SKIP_S) -> dict:
+    """RMSE (total, inclination), the standing error after the last motion (mean total error
+    over the last true rest that follows motion; NaN when the recording does not end at rest)."""
+    q_est = np.asarray(q_est, float)
+    ok = (t_s >= skip_s) & np.all(np.isfinite(q_true), 1) & (np.linalg.norm(q_est, axis=1) > 0.5)
+    if not ok.any():
+        return {"rmse_deg": float("nan"), "incl_rmse_deg": float("nan"), "end_standing_deg": float("nan")}
+    e = Q.angle_err_deg(q_est[ok], q_true[ok])
+    ei = inclination_err_deg(q_est[ok], q_true[ok])
+    out = {"rmse_deg": float(np.sqrt(np.mean(e ** 2))), "incl_rmse_deg": float(np.sqrt(np.mean(ei ** 2))),
+           "max_deg": float(e.max())}
+    r = rest[ok]
+    stand = float("nan")
+    if r.any() and (~r).any():
+        last_move = np.flatnonzero(~r)[-1]
+        tail = np.flatnonzero(r)
+        tail = tail[tail > last_move]
+        if len(tail):
+            stand = float(np.mean(e[tail]))
+    out["end_standing_deg"] = stand
+    return out
+
+
+def _method_quats(raw: dict, log=None) -> Dict[str, np.ndarray]:
+    blob = raw.get("qf_blob")
+    out = {}
+    q_fx, st, _ = Q.run_qf(raw, True, blob, with_status=True)
+    out["qf_onboard"] = (log.records["quat"].astype(float) / 16384.0) if log is not None else q_fx
+    out["qf_ref"] = Q.run_qf(raw, False, blob)
+    out["_qf_status"] = st
+    for name, fn in (("vqf", Q.run_vqf), ("madgwick", Q.run_madgwick)):
+        try:
+            out[name] = fn(raw)
+        except ImportError:
+            pass
+    gyr, acc, mag = Q.physical(raw)
+    dt = 1.0 / raw["rate_hz"]
+    if log is not None:
+        out["cf_onboard"] = M.euler_to_quat(log.cf_deg)
+        out["kf_onboard"] = M.euler_to_quat(log.kf_deg)
+    else:
+        p = M.paper_methods(acc, gyr, mag, dt, raw["declination_deg"], only={"cf", "kf"})
+        out["cf_onboard"], out["kf_onboard"] = M.euler_to_quat(p["cf"]), M.euler_to_quat(p["kf"])
+    r = M.paper_methods(acc, gyr, mag, dt, raw["declination_deg"], only={"cf", "kf"},
+                        q_angle_per_s=RECOMMENDED_KF_Q)
+    out["cf_recommended"], out["kf_recommended"] = M.euler_to_quat(r["cf"]), M.euler_to_quat(r["kf"])
+    return out
+
+
+def evaluate_raw(raw: dict, log=None, skip_s: float = SKIP_S) -> dict:
+    """Figures per method on one raw data set (host sampling or a rig log's raw samples)."""
+    t, qt = raw["t_s"], raw["truth_quat"]
+    rest = rest_mask(t, raw["truth_rate_dps"])
+    qs = _method_quats(raw, log)
+    st = qs.pop("_qf_status")
+    res = {"seconds": float(t[-1] - t[0]) if len(t) else 0.0, "rest_true_fraction": float(rest.mean()),
+           "methods": {}}
+    for name in METHODS:
+        if name in qs:
+            res["methods"][name] = figures(qs[name], qt, t, rest, skip_s)
+    rest_det = (st & 4) != 0                      # SD_QF_ST_REST
+    res["qf_rest_detected_fraction"] = float(rest_det[rest].mean()) if rest.any() else float("nan")
+    res["qf_accel_ignored_moving_fraction"] = float(((st & 16) != 0)[~rest].mean()) if (~rest).any() else float("nan")
+    if log is not None:
+        _, _, q14 = Q.run_qf(raw, True, raw.get("qf_blob"), with_status=True)
+        res["qf_replay_equal"] = int(np.array_equal(q14, log.records["quat"]))
+        qfr = qs["qf_ref"]
+        res["qf_onboard_vs_ref_rmse_deg"] = float(np.sqrt(np.mean(Q.angle_err_deg(qs["qf_onboard"], qfr) ** 2)))
+    return res
+
+
+# ---------------------------------------------------------------------------
+# one recording
+
+
+def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, rig_bin=None,
+                       skip_s: float = SKIP_S, timeout_s: float = 1800) -> dict:
+    """Figures of one recording; with `rig` the qf image runs it in the virtual rig
+    (outputs in out_dir) and the logged outputs are evaluated."""
+    sc = load_recording(rec_dir)
+    cmds = recording_commands(sc.meta)
+    t0 = time.time()
+    if not rig:
+        raw = host_raw(sc, cmds)
+        res = evaluate_raw(raw, None, skip_s)
+        res.update({"mode": "host", "wall_s": time.time() - t0})
+    else:
+        import strapdown
+        from . import sim
+        out_dir = str(out_dir or os.path.join("build", "evaluate", sc.name))
+        os.makedirs(out_dir, exist_ok=True)
+        uart = os.path.join(out_dir, "uart-in.txt")
+        lines = cmds + ["start"]
+        with open(uart, "w") as fh:
+            fh.write("".join(f"@{CMD_T0_S + CMD_DT_S * i:.2f} {c}\n" for i, c in enumerate(lines)))
+        firmware = firmware or os.path.join(Q._REPO, "build", "firmware-qf", "strapdown.elf")
+        rig_bin = rig_bin or os.path.join(Q._REPO, "build", "rig", "strapdown-rig")
+        if not os.path.isfile(firmware):
+            raise EvaluateError(f"no qf firmware image at {firmware} (make firmware-qf)")
+        sim_res = sim.run(sc, out_dir=out_dir, firmware=str(firmware), rig=str(rig_bin), build=False,
+                          progress=False, uart_in=uart, timeout_s=timeout_s)
+        if not sim_res.log_path:
+            raise EvaluateError(f"{sc.name}: no log from the rig run (see {out_dir}/report.txt)")
+        log = strapdown.read_log(sim_res.log_path)
+        if len(log.segments()) != 1:
+            raise EvaluateError(f"{sc.name}: the log has sample-index gaps ({len(log.segments())} segments)")
+        tr = sim.truth_at(log, sim_res.truth_path, sim_res.rig_report)
+        raw = Q.raw_from_log(log, tr["quat_wxyz"])
+        raw["truth_rate_dps"] = tr["rate_dps"]
+        res = evaluate_raw(raw, log, skip_s)
+        res.update({"mode": "rig", "wall_s": time.time() - t0, "lost_samples": int(log.integrity.lost_samples),
+                    "records": int(len(log.records)), "alignment": tr["alignment"].get("method"),
+                    "rig_out": out_dir})
+        ang = np.asarray(log.header.settings.get("gyro_range", 0))
+        res["gyro_range_code"] = int(ang)
+    res["name"] = sc.name
+    res["dir"] = str(rec_dir)
+    res["commands"] = cmds
+    rec = sc.meta.get("recording", {})
+    res["source"] = rec.get("source", sc.meta.get("generator", ""))
+    res["peak_rate_dps"] = sc.meta.get("peak_rate_dps")
+    res["peak_specific_force_g"] = sc.meta.get("peak_specific_force_g")
+    return res
+
+
+def evaluate_dataset(dataset_dir, rig: bool = True, out_dir="build/evaluate", limit: Optional[int] = None,
+                     skip_s: float = SKIP_S, log=print, **kw) -> dict:
+    dirs = find_recordings(dataset_dir)
+    if not dirs:
+        raise EvaluateError(f"no recordings (directories with scenario.rigin + truth.npz) under {dataset_dir}")
+    if limit:
+        dirs = dirs[:limit]
+    results = {}
+    for d in dirs:
+        rel = os.path.relpath(d, dataset_dir)
+        rel = os.path.basename(os.path.normpath(dataset_dir)) if rel == "." else rel
+        r = evaluate_recording(d, rig=rig, out_dir=os.path.join(out_dir, rel), skip_s=skip_s, **kw)
+        results[rel] = r
+        qf = r["methods"].get("qf_onboard", {}).get("rmse_deg", float("nan"))
+        vq = r["methods"].get("vqf", {}).get("rmse_deg", float("nan"))
+        log(f"{rel}: {r['seconds']:.1f} s, qf {qf:.2f} deg, VQF {vq:.2f} deg ({r['mode']}, {r['wall_s']:.1f} s wall)")
+    return {"dataset": str(dataset_dir), "mode": "rig" if rig else "host", "skip_s": skip_s,
+            "recordings": results, "mean": mean_table(results)}
+
+
+def mean_table(results: dict) -> dict:
+    out = {}
+    for m in METHODS:
+        for k in ("rmse_deg", "incl_rmse_deg", "end_standing_deg"):
+            v = [r["methods"][m][k] for r in results.values() if m in r["methods"]]
+            v = [x for x in v if np.isfinite(x)]
+            out.setdefault(m, {})[k] = float(np.mean(v)) if v else float("nan")
+    v = [r["qf_rest_detected_fraction"] for r in results.values() if np.isfinite(r["qf_rest_detected_fraction"])]
+    out["qf_rest_detected_fraction"] = float(np.mean(v)) if v else float("nan")
+    return out
+
+
+# ---------------------------------------------------------------------------
+# output
+
+
+def _f(x, nd=2):
+    return "-" if x is None or not np.isfinite(x) else f"{x:.{nd}f}"
+
+
+def markdown(ev: dict) -> str:
+    """Two tables: total RMSE per method (per recording and mean), then the qf's standing
+    error after the motion, rest detection and the inclination RMSE beside VQF's."""
+    cols = [m for m in METHODS if any(m in r["methods"] for r in ev["recordings"].values())]
+    lines = [f"Total orientation RMSE (deg), first {ev['skip_s']:g} s excluded; mode: {ev['mode']}", "",
+             "| recording | s | " + " | ".join(LABELS[c] for c in cols) + " |",
+             "|---|---:|" + "---:|" * len(cols)]
+    for name, r in ev["recordings"].items():
+        lines.append(f"| {name} | {r['seconds']:.0f} | " + " | ".join(
+            _f(r["methods"].get(c, {}).get("rmse_deg")) for c in cols) + " |")
+    mean = ev["mean"]
+    lines.append(f"| **mean of {len(ev['recordings'])}** | | " + " | ".join(
+        f"**{_f(mean[c]['rmse_deg'])}**" for c in cols) + " |")
+    lines += ["", "Inclination RMSE (deg), standing error after the last motion (deg), rest detection:", "",
+              "| recording | qf incl | VQF incl | qf end | VQF end | Madgwick end | true rest | qf rest detected |"
+              " qf accel ignored (moving) |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, r in ev["recordings"].items():
+        m = r["methods"]
+        g = lambda k, f: m.get(k, {}).get(f)
+        lines.append(f"| {name} | {_f(g('qf_onboard', 'incl_rmse_deg'))} | {_f(g('vqf', 'incl_rmse_deg'))} | "
+                     f"{_f(g('qf_onboard', 'end_standing_deg'))} | {_f(g('vqf', 'end_standing_deg'))} | "
+                     f"{_f(g('madgwick', 'end_standing_deg'))} | {_f(r['rest_true_fraction'])} | "
+                     f"{_f(r['qf_rest_detected_fraction'])} | {_f(r.get('qf_accel_ignored_moving_fraction'))} |")
+    lines.append(f"| **mean** | {_f(mean['qf_onboard']['incl_rmse_deg'])} | {_f(mean.get('vqf', {}).get('incl_rmse_deg'))} | "
+                 f"{_f(mean['qf_onboard']['end_standing_deg'])} | {_f(mean.get('vqf', {}).get('end_standing_deg'))} | "
+                 f"{_f(mean.get('madgwick', {}).get('end_standing_deg'))} | | {_f(mean['qf_rest_detected_fraction'])} | |")
+    return "\n".join(lines)
+
+
+def write_outputs(ev: dict, out_dir) -> tuple:
+    os.makedirs(out_dir, exist_ok=True)
+    jp = os.path.join(out_dir, "evaluation.json")
+    mp = os.path.join(out_dir, "evaluation.md")
+    with open(jp, "w") as fh:
+        json.dump(ev, fh, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    with open(mp, "w") as fh:
+        fh.write(markdown(ev) + "\n")
+    return jp, mp
