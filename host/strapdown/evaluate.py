@@ -33,6 +33,9 @@ from .sim.truth import interpolate, read_truth
 SKIP_S = 2.0                    # start-up excluded from every figure (filters converging)
 REST_RATE_DPS = 2.0             # true rest: |rate| below this ...
 REST_MIN_S = 1.0                # ... for at least this long
+REST_ACC_G = 0.05               # ... and the accelerometer within this of 1 g
+REST_ACC_STD_G = 0.01           # ... and still (0.5 s moving standard deviation of its magnitude)
+REST_GYRO_STD_DPS = 0.5         # ... and the gyro still (0.5 s moving standard deviation per axis)
 STAND_MIN_S = 1.0               # the standing error: the last true rest of at least this long
 RECOMMENDED_KF_Q = 0.1          # `preset recommended` (docs/commands.md §3): kf_q 0.1, else the paper's
 CMD_T0_S, CMD_DT_S = Q.ONBOARD_CMD_T0_S, Q.ONBOARD_CMD_DT_S
@@ -110,7 +113,11 @@ def _settings(cmds: List[str]) -> dict:
 # host sampling (no rig): what the firmware would see
 
 
-def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: float = 75.0) -> dict:
+HOST_T0_S = 0.46                # the rig's first record after the settings and `start` (0.44-0.48 s)
+
+
+def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: float = 75.0,
+             t0_s: float = HOST_T0_S) -> dict:
     """The raw dict of qf_eval.make_raw from a recording's rows: the MPU-6050 at rate_hz and
     the HMC5883L at mag_rate_hz (held, gain 0, 12 bit, -4096 on overflow = not fresh)
     sampled by linear interpolation of the rows as the rig's parts do, quantised, axes
@@ -120,13 +127,13 @@ def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: flo
     s = _settings(cmds)
     g_sens = GYRO_LSB_PER_DPS[s["gyro_range_dps"]]
     a_sens = 16384.0 / (s["accel_range_g"] // 2)
-    smp = sc.imu_samples(rate_hz=rate_hz, mag_rate_hz=mag_rate_hz, gyro_lsb_per_dps=g_sens,
+    smp = sc.imu_samples(rate_hz=rate_hz, mag_rate_hz=mag_rate_hz, t0_s=t0_s, gyro_lsb_per_dps=g_sens,
                          accel_lsb_per_g=a_sens, mag_lsb_per_gauss=HMC_GAIN0_LSB_PER_GAUSS)
     gyro = smp["gyro_lsb"].astype(np.int32) - np.asarray(s["gyro_bias"], np.int32)
     mag = smp["mag_lsb"].astype(np.int32)
     fresh = np.asarray(smp["mag_fresh"], bool) & ~np.any(mag == -4096, axis=1)
-    t = smp["t_s"]
-    tr = interpolate(sc, t)
+    tr = interpolate(sc, smp["t_s"])
+    t = smp["t_s"] - t0_s                            # time since the first record, as in a log
     sat = lambda x: np.clip(x, -32768, 32767).astype(np.int16)
     return {"rate_hz": rate_hz, "t_s": t, "gyro_lsb": sat(gyro), "accel_lsb": sat(smp["accel_lsb"]),
             "mag_lsb": sat(mag), "mag_fresh": fresh.astype(np.uint8),
@@ -140,9 +147,30 @@ def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: flo
 # figures
 
 
-def rest_mask(t_s, rate_dps, min_s: float = REST_MIN_S, th_dps: float = REST_RATE_DPS) -> np.ndarray:
-    """True rest: |rate| < th_dps for at least min_s."""
+def _moving_std(x, n):
+    """Centred moving standard deviation over n samples (fewer at the ends)."""
+    k = np.ones(n)
+    c = np.convolve(np.ones(len(x)), k, mode="same")
+    m = np.convolve(x, k, mode="same") / c
+    return np.sqrt(np.maximum(np.convolve(x * x, k, mode="same") / c - m * m, 0.0))
+
+
+def rest_mask(t_s, rate_dps, accel_g=None, gyro_dps=None, min_s: float = REST_MIN_S,
+              th_dps: float = REST_RATE_DPS) -> np.ndarray:
+    """True rest: the reference rate below th_dps and, when the sensors are given (a slow
+    reference misses short moves, and one without positions cannot tell a straight move
+    from rest), the accelerometer's magnitude within REST_ACC_G of 1 g with a 0.5 s moving
+    standard deviation below REST_ACC_STD_G and the gyro's 0.5 s moving standard deviation
+    below REST_GYRO_STD_DPS on every axis; all for at least min_s."""
     still = np.linalg.norm(np.nan_to_num(np.asarray(rate_dps, float), nan=1e9), axis=1) < th_dps
+    n = max(3, int(round(0.5 / np.median(np.diff(t_s))))) if len(t_s) > 2 else 3
+    if accel_g is not None and len(t_s) > 2:
+        an = np.linalg.norm(np.asarray(accel_g, float), axis=1)
+        still &= (np.abs(an - 1.0) < REST_ACC_G) & (_moving_std(an, n) < REST_ACC_STD_G)
+    if gyro_dps is not None and len(t_s) > 2:
+        g = np.asarray(gyro_dps, float)
+        for i in range(3):
+            still &= _moving_std(g[:, i], n) < REST_GYRO_STD_DPS
     out = np.zeros(len(still), bool)
     i, n = 0, len(still)
     while i < n:
@@ -192,6 +220,31 @@ def figures(q_est, q_true, t_s, rest, skip_s: float = SKIP_S) -> dict:
     return out
 
 
+MADGWICK_INIT_SAMPLES = 10      # Madgwick starts from the accelerometer/magnetometer attitude of these
+
+
+def run_madgwick(raw: dict) -> np.ndarray:
+    """Madgwick's MARG filter (ahrs, default gain) started from the attitude of the mean of the
+    first MADGWICK_INIT_SAMPLES samples (the paper's eq. 7-9 / TRIAD). ahrs' own start
+    (`ecompass` of the first sample) with the gravity-direction input that its update needs
+    (qf_eval.run_madgwick) starts upside down and takes minutes to recover on short
+    recordings."""
+    import ahrs
+    gyr, acc, mag = Q.physical(raw)
+    k = min(MADGWICK_INIT_SAMPLES, len(acc))
+    e0 = M.accel_mag_euler_deg(acc[:k].mean(0)[None], mag[:k].mean(0)[None], raw["declination_deg"])
+    q = M.euler_to_quat(e0)[0]
+    f = ahrs.filters.Madgwick(frequency=float(raw["rate_hz"]))
+    g, a, m = gyr * M.D2R, -acc, mag * 1e5
+    dec = Q._qz(raw["declination_deg"] * M.D2R)
+    q = M.quat_mul(dec * np.array([1.0, -1.0, -1.0, -1.0]), q)      # the filter's frame: magnetic north
+    out = np.empty((len(g), 4))
+    for i in range(len(g)):
+        q = f.updateMARG(q, g[i], a[i], m[i])
+        out[i] = q
+    return M.quat_mul(dec, out)
+
+
 def _method_quats(raw: dict, log=None) -> Dict[str, np.ndarray]:
     blob = raw.get("qf_blob")
     out = {}
@@ -199,7 +252,7 @@ def _method_quats(raw: dict, log=None) -> Dict[str, np.ndarray]:
     out["qf_onboard"] = (log.records["quat"].astype(float) / 16384.0) if log is not None else q_fx
     out["qf_ref"] = Q.run_qf(raw, False, blob)
     out["_qf_status"] = st
-    for name, fn in (("vqf", Q.run_vqf), ("madgwick", Q.run_madgwick)):
+    for name, fn in (("vqf", Q.run_vqf), ("madgwick", run_madgwick)):
         try:
             out[name] = fn(raw)
         except ImportError:
@@ -221,7 +274,8 @@ def _method_quats(raw: dict, log=None) -> Dict[str, np.ndarray]:
 def evaluate_raw(raw: dict, log=None, skip_s: float = SKIP_S) -> dict:
     """Figures per method on one raw data set (host sampling or a rig log's raw samples)."""
     t, qt = raw["t_s"], raw["truth_quat"]
-    rest = rest_mask(t, raw["truth_rate_dps"])
+    rest = rest_mask(t, raw["truth_rate_dps"], raw["accel_lsb"].astype(float) / raw["lsb_per_g"],
+                     raw["gyro_lsb"].astype(float) / raw["lsb_per_dps"])
     qs = _method_quats(raw, log)
     st = qs.pop("_qf_status")
     res = {"seconds": float(t[-1] - t[0]) if len(t) else 0.0, "rest_true_fraction": float(rest.mean()),

@@ -6,7 +6,7 @@ after the last motion and the qf's rest detection (strapdown.evaluate).
 
 `--no-rig` samples the rows on the host instead (the core's fixed-point qf through its
 binding; seconds instead of minutes). `--convert FORMAT:SRC` converts public recordings
-(repoimu, imu_dataset) into DATASET_DIR first (strapdown.sim.recordings)."""
+(repoimu, imu_dataset, excerpt) into DATASET_DIR first (strapdown.sim.recordings)."""
 from __future__ import annotations
 
 import os
@@ -26,7 +26,7 @@ def add_arguments(p):
     p.add_argument("--limit", type=int, help="only the first N recordings")
     p.add_argument("--skip", type=float, default=None, help="start-up seconds excluded (default 2)")
     p.add_argument("--convert", metavar="FORMAT:SRC",
-                   help="first convert the recordings under SRC (FORMAT repoimu or imu_dataset) into DATASET_DIR, "
+                   help="first convert the recordings under SRC (FORMAT repoimu, imu_dataset or excerpt: the .npz excerpts of tests/data/recordings) into DATASET_DIR, "
                         "then stop")
     p.add_argument("--firmware", help="qf image (default build/firmware-qf/strapdown.elf)")
     p.add_argument("--json", action="store_true", help="print the JSON instead of the tables")

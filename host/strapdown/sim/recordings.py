@@ -286,6 +286,7 @@ def _align(rec: dict) -> dict:
     # smooth the reference rate over ~0.1 s (robot: 15 Hz, the finite differences are noisy)
     k = max(1, int(round(0.1 / max(np.median(np.diff(tm)), 1e-3))))
     if k > 1:
+        k |= 1                                           # odd: centred, no delay
         ker = np.ones(k) / k
         w_ref = np.stack([np.convolve(w_ref[:, i], ker, mode="same") for i in range(3)], -1)
     wn_ref = np.linalg.norm(w_ref, axis=1)
@@ -482,6 +483,42 @@ def write_recording(sc: Scenario, out_dir) -> str:
     return str(out_dir)
 
 
+EXCERPT_FORMAT = "strapdown-recording-excerpt-1"
+
+
+def save_excerpt(rec: dict, path, t0_s: Optional[float] = None, t1_s: Optional[float] = None) -> str:
+    """A recording's clean stretch (or [t0_s, t1_s] of it) as a small .npz in the readers'
+    units (float32 sensor samples at their own instants, the reference samples), readable
+    by `read_excerpt_npz` and convertible like the source (the test data of tests/data)."""
+    rec = _longest_clean(rec)
+    t = rec["t_s"]
+    a = t[0] if t0_s is None else t0_s
+    b = t[-1] if t1_s is None else t1_s
+    m = (t >= a) & (t <= b)
+    mr = (rec["ref_t_s"] >= a - 0.5) & (rec["ref_t_s"] <= b + 0.5)
+    meta = {"format": EXCERPT_FORMAT, "name": rec["name"], "source": rec["source"],
+            "notes": rec["notes"] + [f"excerpt {a:.3f}..{b:.3f} s of the recording"]}
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, t_s=t[m], gyro_dps=rec["gyro_dps"][m].astype("<f4"),
+                            accel_g=rec["accel_g"][m].astype("<f4"), mag_gauss=rec["mag_gauss"][m].astype("<f4"),
+                            ref_t_s=rec["ref_t_s"][mr], ref_quat=rec["ref_quat"][mr],
+                            meta_json=np.array(json.dumps(meta)))
+    return str(path)
+
+
+def read_excerpt_npz(path) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+        meta = json.loads(str(d["meta_json"]))
+    except (OSError, ValueError, KeyError) as exc:
+        raise RecordingError(f"cannot read recording excerpt {path}: {exc}") from None
+    if meta.get("format") != EXCERPT_FORMAT:
+        raise RecordingError(f"{path}: not a recording excerpt (format {meta.get('format')!r})")
+    return _rec(meta["name"], meta["source"], d["t_s"], d["gyro_dps"], d["accel_g"], d["mag_gauss"],
+                d["ref_t_s"], d["ref_quat"], meta.get("notes", []))
+
+
 def find_sources(kind: str, src_dir) -> List[str]:
     """The recording files of a source folder."""
     import glob
@@ -490,11 +527,20 @@ def find_sources(kind: str, src_dir) -> List[str]:
     if kind == "imu_dataset":
         # one sensor (the MPU-6050 + RM3100, the GY-87's accelerometer/gyro), the per-path files
         return sorted(glob.glob(os.path.join(src_dir, "**", "Sequencia*", "MPU6050RM3100.mat"), recursive=True))
-    raise RecordingError(f"unknown recording format {kind!r} (known: {', '.join(SOURCES)})")
+    if kind == "excerpt":
+        return sorted(glob.glob(os.path.join(src_dir, "**", "*.npz"), recursive=True))
+    raise RecordingError(f"unknown recording format {kind!r} (known: {', '.join(FORMATS)})")
+
+
+FORMATS = ("repoimu", "imu_dataset", "excerpt")
 
 
 def read(kind: str, path) -> dict:
-    return read_repoimu_csv(path) if kind == "repoimu" else read_imu_dataset_mat(path)
+    if kind == "repoimu":
+        return read_repoimu_csv(path)
+    if kind == "imu_dataset":
+        return read_imu_dataset_mat(path)
+    return read_excerpt_npz(path)
 
 
 def convert_folder(kind: str, src_dir, out_dir, log=print) -> Dict[str, dict]:
