@@ -90,9 +90,10 @@ def recording_commands(meta: dict) -> List[str]:
     rec = meta.get("recording")
     if rec:
         return list(rec.get("commands", []))
+    out = list(meta.get("firmware_settings", []))      # ranges a scenario needs (strapdown.sim)
     if "true_errors_chip" in meta:
-        return Q.calibration_commands(meta)
-    return []
+        out += Q.calibration_commands(meta)
+    return out
 
 
 def _settings(cmds: List[str]) -> dict:
@@ -125,6 +126,14 @@ def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: flo
     approximation of the rig (sample instants, the MPU's rate error and the boot delay
     differ): the rig is the reference."""
     s = _settings(cmds)
+    if "true_errors_chip" in sc.meta and "recording" not in sc.meta:
+        # a simulated scenario: its true static calibration applied as the firmware would
+        # (qf_eval.make_raw), at the ranges of its settings
+        raw = Q.make_raw(sc, rate_hz=rate_hz, mag_rate_hz=mag_rate_hz,
+                         gyro_range=GYRO_RANGE_CODE[s["gyro_range_dps"]],
+                         accel_range=ACCEL_RANGE_CODE[s["accel_range_g"]], mag_gain=0)
+        raw["truth_rate_dps"] = interpolate(sc, raw["t_s"])["rate_dps"]
+        return raw
     g_sens = GYRO_LSB_PER_DPS[s["gyro_range_dps"]]
     a_sens = 16384.0 / (s["accel_range_g"] // 2)
     smp = sc.imu_samples(rate_hz=rate_hz, mag_rate_hz=mag_rate_hz, t0_s=t0_s, gyro_lsb_per_dps=g_sens,
@@ -285,6 +294,12 @@ def evaluate_raw(raw: dict, log=None, skip_s: float = SKIP_S) -> dict:
             res["methods"][name] = figures(qs[name], qt, t, rest, skip_s)
     rest_det = (st & 4) != 0                      # SD_QF_ST_REST
     res["qf_rest_detected_fraction"] = float(rest_det[rest].mean()) if rest.any() else float("nan")
+    # the last true rest after the last motion (NaN when the recording does not end at rest)
+    after = np.zeros(len(rest), bool)
+    if rest.any() and (~rest).any():
+        last_move = np.flatnonzero(~rest)[-1]
+        after[last_move + 1:] = rest[last_move + 1:]
+    res["qf_rest_detected_after_motion"] = float(rest_det[after].mean()) if after.any() else float("nan")
     res["qf_accel_ignored_moving_fraction"] = float(((st & 16) != 0)[~rest].mean()) if (~rest).any() else float("nan")
     if log is not None:
         _, _, q14 = Q.run_qf(raw, True, raw.get("qf_blob"), with_status=True)
@@ -348,6 +363,29 @@ def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, r
     return res
 
 
+def write_scenarios(names, out_dir, seed: int = 0) -> List[str]:
+    """strapdown.sim scenarios (names, or `riser-family`) written as recordings into out_dir."""
+    from .sim import make_scenario
+    from .sim.scenarios import riser_family
+    todo = []
+    for n in names:
+        if n == "riser-family":
+            todo += riser_family()
+        else:
+            todo.append((n, {}))
+    out = []
+    for n, opts in todo:
+        base = "riser" if n.startswith("riser-") and opts else n
+        try:
+            sc = make_scenario(base, seed=seed, **opts)
+        except ValueError as exc:
+            raise EvaluateError(str(exc)) from None
+        d = os.path.join(out_dir, n)
+        sc.write(d)
+        out.append(d)
+    return out
+
+
 def evaluate_dataset(dataset_dir, rig: bool = True, out_dir="build/evaluate", limit: Optional[int] = None,
                      skip_s: float = SKIP_S, log=print, **kw) -> dict:
     dirs = find_recordings(dataset_dir)
@@ -403,18 +441,19 @@ def markdown(ev: dict) -> str:
         f"**{_f(mean[c]['rmse_deg'])}**" for c in cols) + " |")
     lines += ["", "Inclination RMSE (deg), standing error after the last motion (deg), rest detection:", "",
               "| recording | qf incl | VQF incl | qf end | VQF end | Madgwick end | true rest | qf rest detected |"
-              " qf accel ignored (moving) |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              " qf rest after motion | qf accel ignored (moving) |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, r in ev["recordings"].items():
         m = r["methods"]
         g = lambda k, f: m.get(k, {}).get(f)
         lines.append(f"| {name} | {_f(g('qf_onboard', 'incl_rmse_deg'))} | {_f(g('vqf', 'incl_rmse_deg'))} | "
                      f"{_f(g('qf_onboard', 'end_standing_deg'))} | {_f(g('vqf', 'end_standing_deg'))} | "
                      f"{_f(g('madgwick', 'end_standing_deg'))} | {_f(r['rest_true_fraction'])} | "
-                     f"{_f(r['qf_rest_detected_fraction'])} | {_f(r.get('qf_accel_ignored_moving_fraction'))} |")
+                     f"{_f(r['qf_rest_detected_fraction'])} | {_f(r.get('qf_rest_detected_after_motion'))} | "
+                     f"{_f(r.get('qf_accel_ignored_moving_fraction'))} |")
     lines.append(f"| **mean** | {_f(mean['qf_onboard']['incl_rmse_deg'])} | {_f(mean.get('vqf', {}).get('incl_rmse_deg'))} | "
                  f"{_f(mean['qf_onboard']['end_standing_deg'])} | {_f(mean.get('vqf', {}).get('end_standing_deg'))} | "
-                 f"{_f(mean.get('madgwick', {}).get('end_standing_deg'))} | | {_f(mean['qf_rest_detected_fraction'])} | |")
+                 f"{_f(mean.get('madgwick', {}).get('end_standing_deg'))} | | {_f(mean['qf_rest_detected_fraction'])} | | |")
     return "\n".join(lines)
 
 

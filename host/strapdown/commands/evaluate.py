@@ -28,6 +28,10 @@ def add_arguments(p):
     p.add_argument("--convert", metavar="FORMAT:SRC",
                    help="first convert the recordings under SRC (FORMAT repoimu, imu_dataset or excerpt: the .npz excerpts of tests/data/recordings) into DATASET_DIR, "
                         "then stop")
+    p.add_argument("--scenarios", metavar="NAMES",
+                   help="first write these strapdown.sim scenarios (comma-separated; `riser-family` for the "
+                        "riser family) into DATASET_DIR, then evaluate the folder")
+    p.add_argument("--seed", type=int, default=0, help="seed of --scenarios (default 0)")
     p.add_argument("--firmware", help="qf image (default build/firmware-qf/strapdown.elf)")
     p.add_argument("--json", action="store_true", help="print the JSON instead of the tables")
 
@@ -47,6 +51,11 @@ def run(args) -> int:
             raise UserError(str(exc)) from None
         print(f"converted {len(out)} recordings into {args.dataset}")
         return 0
+    if args.scenarios:
+        try:
+            E.write_scenarios([n.strip() for n in args.scenarios.split(",") if n.strip()], args.dataset, args.seed)
+        except E.EvaluateError as exc:
+            raise UserError(str(exc)) from None
     if not os.path.isdir(args.dataset):
         raise UserError(f"{args.dataset}: no such directory")
     skip = E.SKIP_S if args.skip is None else args.skip

@@ -14,8 +14,8 @@ import numpy as np
 
 from . import rigfile
 from .sensors import (MOUNTS, Environment, SensorErrors, _rng_streams, apply_errors, realize)
-from .trajectory import (Sines, SmoothStep, Sum, Trajectory, Translation, euler_to_quat,
-                         qnormalize, qrot, qrot_inv, quat_to_euler_deg)
+from .trajectory import (Delayed, Sines, SmoothStep, Sum, Trajectory, Translation, TranslationSum,
+                         WindowedTranslation, euler_to_quat, qnormalize, qrot, qrot_inv, quat_to_euler_deg)
 
 GENERATOR_VERSION = 1
 MAX_SEQUENCE_DPS = 200.0         # time-compressed sequences stay inside the +-250 deg/s range
@@ -202,7 +202,8 @@ def _b_riser(seconds, k, rng, opts):
              (Y, Sines([2.0 * D2R, 0.5 * D2R], [jit(1.3), jit(2.0)], [ph(), ph()])),
              (X, Sines([3.0 * D2R, 0.6 * D2R], [jit(0.8), jit(1.9)], [ph(), ph()]))]
     heave = float(opts.get("heave_m", 0.3))
-    trans = Translation([(2, heave, jit(0.5), ph()), (2, heave / 12, jit(1.5), ph()),
+    f_heave = float(opts["heave_hz"]) if "heave_hz" in opts else jit(0.5)
+    trans = Translation([(2, heave, f_heave, ph()), (2, heave / 12, jit(1.5), ph()),
                          (1, 0.08, jit(0.8), ph()), (0, 0.03, jit(1.6), ph())])
     return {"trajectory": Trajectory(q0=q0, chain=chain, translation=trans)}
 
@@ -253,6 +254,138 @@ def _b_taps(seconds, k, rng, opts):
     return {"trajectory": traj, "taps": _default_taps(rng, seconds)}
 
 
+# ---------------------------------------------------------------------------
+# harder scenarios, modelled on recorded motion (docs/scenarios.md "Harder scenarios")
+
+REST_BEFORE_S, REST_AFTER_S = 8.0, 8.0     # rest around the motion: bias and rest re-acquisition
+
+
+def _windowed_rotation(rng, t0, t1, f_lo, f_hi, amp_deg, peak_dps):
+    """_smooth_random over [t0, t1] only (rest outside)."""
+    traj = _smooth_random(rng, t1 - t0, f_lo, f_hi, amp_deg, peak_dps)
+    return Trajectory(q0=traj.q0, chain=[(ax, Delayed(p, t0)) for ax, p in traj.chain])
+
+
+def _scaled_translation(rng, t0, t1, f_lo, f_hi, peak_g, n_terms=2, edge_s=1.0):
+    """Random 3-axis sinusoidal translation on [t0, t1] whose peak |acceleration| is peak_g."""
+    terms = []
+    for axis in range(3):
+        for _ in range(n_terms):
+            f = rng.uniform(f_lo, f_hi)
+            terms.append((axis, rng.uniform(0.5, 1.0) / (2 * np.pi * f) ** 2, f, rng.uniform(0, 2 * np.pi)))
+    tr = WindowedTranslation(terms, t_start=t0, t_end=t1, edge_s=edge_s)
+    t = np.arange(t0, t1, 0.002)
+    peak = np.linalg.norm(tr(t)[2], axis=1).max()
+    s = peak_g * 9.80665 / peak if peak > 0 else 0.0
+    return WindowedTranslation([(a, amp * s, f, p) for a, amp, f, p in terms], t_start=t0, t_end=t1, edge_s=edge_s)
+
+
+def _b_translation(seconds, k, rng, opts):
+    t0, t1 = REST_BEFORE_S, max(REST_BEFORE_S + 4.0, seconds - REST_AFTER_S)
+    traj = _windowed_rotation(rng, t0, t1, 0.05, 0.3, (30, 20, 60), float(opts.get("peak_dps", 40.0)))
+    traj.translation = _scaled_translation(rng, t0, t1, 1.0, 3.0, float(opts.get("peak_accel_g", 2.5)))
+    return {"trajectory": traj}
+
+
+def _dipole_field_fn(rng, t_in, t_stay, t_out, r_min_m, gauss_at_min):
+    """A small magnet (point dipole, fixed direction) that approaches the sensor from 1 m
+    to r_min_m over [t_in, t_stay], stays there drifting by +-1 cm, and leaves after t_out:
+    B = mu0/4pi (3 (m.r) r / r^5 - m / r^3), evaluated at the sensor's position (the field
+    is inhomogeneous: the board's own sway moves it through the gradient)."""
+    d = rng.normal(size=3)
+    d /= np.linalg.norm(d)
+    mdir = rng.normal(size=3)
+    mdir /= np.linalg.norm(mdir)
+    m_am2 = gauss_at_min * 1e-4 * r_min_m ** 3 / 1e-7 / 2.0        # on-axis field 2 m / r^3
+    f_drift = rng.uniform(0.02, 0.05, 3)
+    ph = rng.uniform(0, 2 * np.pi, 3)
+
+    def dist(t):
+        r = np.full_like(t, 1.0)
+        a = (t > t_in) & (t < t_stay)
+        u = (t[a] - t_in) / (t_stay - t_in)
+        r[a] = 1.0 + (r_min_m - 1.0) * 0.5 * (1 - np.cos(np.pi * u))
+        r[(t >= t_stay) & (t <= t_out)] = r_min_m
+        b = (t > t_out) & (t < t_out + (t_stay - t_in))
+        u = (t[b] - t_out) / (t_stay - t_in)
+        r[b] = r_min_m + (1.0 - r_min_m) * 0.5 * (1 - np.cos(np.pi * u))
+        return r
+
+    def field(t, pos):
+        r_m = dist(t)
+        near = r_m < 1.0
+        drift = 0.01 * np.sin(2 * np.pi * f_drift[None, :] * t[:, None] + ph[None, :])
+        p_mag = d[None, :] * r_m[:, None] + drift * near[:, None]
+        r = pos - p_mag
+        rn = np.linalg.norm(r, axis=1, keepdims=True)
+        mr = (r @ mdir)[:, None]
+        b_t = 1e-7 * m_am2 * (3 * mr * r / rn ** 5 - mdir[None, :] / rn ** 3)
+        b_g = b_t * 1e4
+        return np.where(near[:, None], b_g, 0.0)
+    return field
+
+
+def _b_magnet(seconds, k, rng, opts):
+    t0, t1 = 5.0, max(9.0, seconds - REST_AFTER_S)
+    traj = _windowed_rotation(rng, t0, t1, 0.03, 0.15, (30, 20, 120), float(opts.get("peak_dps", 30.0)))
+    sway = Translation([(0, 0.02, rng.uniform(0.3, 0.6), rng.uniform(0, 6.3)),
+                        (1, 0.02, rng.uniform(0.3, 0.6), rng.uniform(0, 6.3)),
+                        (2, 0.01, rng.uniform(0.3, 0.6), rng.uniform(0, 6.3))])
+    traj.translation = sway
+    a = seconds / 60.0
+    field = _dipole_field_fn(rng, 15.0 * a, 22.0 * a, 45.0 * a, 0.15, float(opts.get("magnet_gauss", 0.4)))
+    return {"trajectory": traj, "mag_field_fn": field}
+
+
+def _b_shocks(seconds, k, rng, opts):
+    t0, t1 = 4.0, max(8.0, seconds - 6.0)
+    traj = _windowed_rotation(rng, t0, t1, 0.05, 0.3, (25, 20, 60), float(opts.get("peak_dps", 40.0)))
+    # machine vibration: 25-60 Hz at 0.5-1.5 g per axis (sub-millimetre), rotational 0.05-0.1 deg at 20-40 Hz
+    vib = WindowedTranslation([(ax, rng.uniform(0.5, 1.5) * 9.80665 / (2 * np.pi * f) ** 2, f, rng.uniform(0, 6.3))
+                               for ax, f in zip(range(3), rng.uniform(25.0, 60.0, 3))],
+                              t_start=t0, t_end=t1, edge_s=0.5)
+    traj.translation = vib
+    for ax in (X, Y, Z):
+        f = rng.uniform(20.0, 40.0)
+        traj.chain.append((ax, Delayed(Sines([rng.uniform(0.05, 0.1) * D2R], [f], [rng.uniform(0, 6.3)],
+                                              fade_s=0.5, t_end=t1 - t0), t0)))
+    n = int(max(1, (t1 - t0) // 3))
+    taps = []
+    for t in np.sort(rng.uniform(t0 + 1.0, t1 - 1.0, n)):
+        axis = rng.normal(size=3)
+        taps.append({"t_s": float(t), "duration_s": float(rng.uniform(0.01, 0.03)),
+                     "peak_g": float(rng.uniform(4.0, 12.0)), "axis_body": (axis / np.linalg.norm(axis)).tolist()})
+    return {"trajectory": traj, "taps": taps}
+
+
+def _b_long(seconds, k, rng, opts):
+    traj = _smooth_random(rng, seconds, 0.05, 0.5, (60, 40, 150), float(opts.get("peak_dps", 150.0)))
+    traj.translation = _scaled_translation(rng, 0.0, seconds, 0.5, 2.0, float(opts.get("peak_accel_g", 1.0)),
+                                           edge_s=2.0)
+    dist = []
+    for frac in (0.2, 0.5, 0.8):
+        d = rng.normal(size=3)
+        dist.append({"t_s": frac * seconds, "duration_s": min(20.0, seconds / 10),
+                     "field_ned_gauss": (d / np.linalg.norm(d) * rng.uniform(0.15, 0.4)).tolist()})
+    return {"trajectory": traj, "disturbances": dist}
+
+
+# the riser family (docs/scenarios.md): heave amplitude x frequency, peak heave acceleration <= 1 g
+RISER_HEAVE_M = (0.05, 0.15, 0.5)
+RISER_HEAVE_HZ = (0.2, 0.5, 1.0, 2.0)
+
+
+def riser_family():
+    """[(name, options)] of the riser family: every heave in RISER_HEAVE_M at every frequency
+    in RISER_HEAVE_HZ whose peak heave acceleration A (2 pi f)^2 stays within 1 g."""
+    out = []
+    for a in RISER_HEAVE_M:
+        for f in RISER_HEAVE_HZ:
+            if a * (2 * np.pi * f) ** 2 <= 9.80665:
+                out.append((f"riser-{a:g}m-{f:g}hz", {"heave_m": a, "heave_hz": f}))
+    return out
+
+
 SCENARIOS: Dict[str, _Spec] = {s.name: s for s in [
     _Spec("static", 60.0, "60 s at rest, level (paper §3.1 calibration)", _b_static),
     _Spec("mag-cal", 40.0, "360 deg about z, then x, then y, with rests (paper §3.1)", _b_magcal, True, 72.0),
@@ -263,6 +396,13 @@ SCENARIOS: Dict[str, _Spec] = {s.name: s for s in [
     _Spec("fast-rotation", 30.0, "fast random rotations (peak 200 deg/s, under +-250)", _b_fast),
     _Spec("mag-disturbance", 60.0, "slow rotations while ferrous objects pass (0.15-0.4 G)", _b_magdist),
     _Spec("taps", 30.0, "gentle motion with 3-8 g taps of 8 ms (accel saturation at +-2 g)", _b_taps),
+    _Spec("translation", 50.0, "8 s rest, 1-3 Hz translation up to 2.5 g with 40 deg/s rotations, 8 s rest",
+          _b_translation),
+    _Spec("magnet", 60.0, "slow rotations; a magnet approaches to 15 cm (0.4 G), stays 23 s, leaves", _b_magnet),
+    _Spec("shocks", 40.0, "25-60 Hz machine vibration 0.5-1.5 g, 4-12 g shocks every 3 s, rest around",
+          _b_shocks),
+    _Spec("long-motion", 300.0, "5 min of motion without rest: 150 deg/s, 1 g translation, 3 field disturbances",
+          _b_long),
 ]}
 
 
@@ -324,7 +464,8 @@ def make_scenario(name: str, seconds: Optional[float] = None, seed: int = 0, *,
                              f"(known: {', '.join(sorted(env_fields))})")
         env = Environment(**(environment or {}))
     mount_m, mount_mag = _mount_matrix(mount, "mpu"), _mount_matrix(mount, "mag")
-    known = {"heading_deg", "roll_deg", "pitch_deg", "peak_dps", "heave_m", "mag_disturbance", "taps"}
+    known = {"heading_deg", "roll_deg", "pitch_deg", "peak_dps", "heave_m", "heave_hz", "peak_accel_g",
+             "magnet_gauss", "mag_disturbance", "taps"}
     bad = set(opts) - known
     if bad:
         raise ValueError(f"unknown scenario option(s): {', '.join(sorted(bad))}")
@@ -376,6 +517,8 @@ def make_scenario(name: str, seconds: Optional[float] = None, seed: int = 0, *,
     d_ned = np.zeros((n, 3))
     for d in dist:
         d_ned += np.outer(_bump(t, d["t_s"], d["duration_s"]), np.asarray(d["field_ned_gauss"], float))
+    if built.get("mag_field_fn") is not None:          # an inhomogeneous source (e.g. a magnet)
+        d_ned += built["mag_field_fn"](t, pos)
     d_body = qrot_inv(q, d_ned)
     alt = env.site_altitude_m - pos[:, 2]
     temp = env.temperature(t)
@@ -412,6 +555,17 @@ def make_scenario(name: str, seconds: Optional[float] = None, seed: int = 0, *,
         "options": {k2: v for k2, v in opts.items() if k2 not in ("mag_disturbance", "taps")},
         "peak_rate_dps": float(np.abs(rate_dps).max()) if n else 0.0,
         "peak_specific_force_g": float(np.abs(f_body).max()) if n else 0.0,
+        "peak_disturbance_gauss": float(np.linalg.norm(d_ned, axis=1).max()) if n else 0.0,
     }
+    # ranges the firmware needs beyond the paper's +-250 deg/s, +-2 g (docs/commands.md), for
+    # the scenarios built to exceed them; the taps scenario keeps the paper's range on purpose
+    if name in ("translation", "shocks", "long-motion"):
+        peak_f = float(np.linalg.norm(f_body - 0.0, axis=1).max()) if n else 0.0
+        peak_f_axis = float(np.abs(f_body).max()) if n else 0.0
+        rng_g = next((r for r in (2, 4, 8, 16) if peak_f_axis * 1.1 <= r), 16)
+        if name == "shocks":
+            rng_g = 2 if peak_f_axis * 1.1 <= 2 else 4       # shocks beyond +-4 g saturate, as on a real board
+        meta["firmware_settings"] = [f"set accel_range_g {rng_g}"] if rng_g != 2 else []
+        meta["peak_specific_force_norm_g"] = peak_f
     return Scenario(name, seed, row_rate_hz, t, q, quat_to_euler_deg(q), rate_dps, acc,
                     f_body, m_body, d_body, temp, pres, alt, rows, meta)

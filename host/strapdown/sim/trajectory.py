@@ -150,6 +150,16 @@ def _fade(t, fade_s, t_end):
 
 
 @dataclass
+class Delayed(Profile):
+    """profile(t - t0): a faded Sines then moves only on [t0, t0 + its t_end]."""
+    profile: Profile
+    t0: float = 0.0
+
+    def __call__(self, t):
+        return self.profile(np.asarray(t, dtype=float) - self.t0)
+
+
+@dataclass
 class Sum(Profile):
     parts: List[Profile]
 
@@ -182,6 +192,55 @@ class Translation:
             pos[..., axis] += amp * np.sin(w * t + p)
             vel[..., axis] += amp * w * np.cos(w * t + p)
             acc[..., axis] += -amp * w * w * np.sin(w * t + p)
+        return pos, vel, acc
+
+
+def _window(t, t0, t1, edge_s):
+    """Raised-cosine window (value, first and second derivative): 0 before t0, rises over
+    edge_s, 1, falls over edge_s to 0 at t1."""
+    w = np.zeros_like(t)
+    d1 = np.zeros_like(t)
+    d2 = np.zeros_like(t)
+    k = np.pi / edge_s
+    up = (t > t0) & (t < t0 + edge_s)
+    u = (t - t0) * k
+    w[up], d1[up], d2[up] = 0.5 * (1 - np.cos(u[up])), 0.5 * k * np.sin(u[up]), 0.5 * k * k * np.cos(u[up])
+    flat = (t >= t0 + edge_s) & (t <= t1 - edge_s)
+    w[flat] = 1.0
+    dn = (t > t1 - edge_s) & (t < t1)
+    u = (t1 - t) * k
+    w[dn], d1[dn], d2[dn] = 0.5 * (1 - np.cos(u[dn])), -0.5 * k * np.sin(u[dn]), 0.5 * k * k * np.cos(u[dn])
+    return w, d1, d2
+
+
+@dataclass
+class WindowedTranslation(Translation):
+    """A Translation active only on [t_start, t_end] with raised-cosine edges of edge_s:
+    pos = w s, vel = w' s + w s', acc = w'' s + 2 w' s' + w s'' (analytic)."""
+    t_start: float = 0.0
+    t_end: float = 0.0
+    edge_s: float = 1.0
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        p, v, a = Translation.__call__(self, t)
+        w, d1, d2 = _window(t, self.t_start, self.t_end, self.edge_s)
+        w, d1, d2 = w[..., None], d1[..., None], d2[..., None]
+        return w * p, d1 * p + w * v, d2 * p + 2 * d1 * v + w * a
+
+
+@dataclass
+class TranslationSum:
+    """Several translations added."""
+    parts: List[Translation] = field(default_factory=list)
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        pos = np.zeros(t.shape + (3,))
+        vel, acc = np.zeros_like(pos), np.zeros_like(pos)
+        for part in self.parts:
+            p, v, a = part(t)
+            pos, vel, acc = pos + p, vel + v, acc + a
         return pos, vel, acc
 
 

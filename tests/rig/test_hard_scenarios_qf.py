@@ -1,0 +1,73 @@
+"""The harder strapdown.sim scenarios (docs/scenarios.md "Harder scenarios") through the qf image
+on the virtual rig, evaluated like the recordings (strapdown.evaluate): translation (1-3 Hz, up to
+2.5 g), a magnet that approaches and stays, machine vibration with 4-12 g shocks, and motion
+without rest (90 s of long-motion).
+
+Per scenario: lossless logging and bit-exact replay, VQF on the logged data within its measured
+accuracy (the truth holds), the on-board qf under its bound, and, where the scenario ends at
+rest, the standing error after the motion and rest detected again. Bounds: the current filter's
+figures plus 25 % (measured 17 Dec 2026, docs/quaternion-filter.md); the issue's goals (<= 1.25 x
+VQF, no standing error above 3 deg) are not met by it yet on translation and shocks.
+"""
+import os
+
+import pytest
+
+from test_firmware_helpers import RIG_BIN
+from test_firmware_qf import QF_ELF, qf_image  # noqa: F401 (fixture)
+
+# name -> (seconds, qf RMSE bound, VQF RMSE bound, qf standing-error bound or None) in deg;
+# measured qf / VQF / qf standing: translation 13.10 / 0.83 / 4.10, magnet 1.05 / 2.13 / 0.90,
+# shocks 4.14 / 0.95 / 0.77, long-motion (90 s) 3.39 / 0.82 / - (no rest)
+HARD = {"translation": (50.0, 16.4, 1.1, 5.2), "magnet": (60.0, 1.35, 2.7, 1.2),
+        "shocks": (40.0, 5.2, 1.2, 1.0), "long-motion": (90.0, 4.3, 1.05, None)}
+REST_AFTER_MOTION_MIN = 0.5          # measured 0.79-0.85 of the rest after the motion
+
+
+@pytest.fixture(scope="module")
+def hard(qf_image, tmp_path_factory):  # noqa: F811
+    pytest.importorskip("vqf")
+    pytest.importorskip("ahrs")
+    from concurrent.futures import ThreadPoolExecutor
+    from strapdown import evaluate as E
+    from strapdown.sim import make_scenario
+    data = tmp_path_factory.mktemp("hard")
+    out = tmp_path_factory.mktemp("rig")
+    for name, (secs, *_) in HARD.items():
+        make_scenario(name, seconds=secs, seed=0).write(str(data / name))
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futs = {n: pool.submit(E.evaluate_recording, str(data / n), True, str(out / n), str(QF_ELF), str(RIG_BIN))
+                for n in sorted(HARD, key=lambda n: -HARD[n][0])}
+        return {n: f.result() for n, f in futs.items()}
+
+
+@pytest.fixture(params=sorted(HARD))
+def run(request, hard):
+    return request.param, hard[request.param]
+
+
+def test_lossless_and_bit_exact(run):
+    name, r = run
+    assert r["lost_samples"] == 0 and r["qf_replay_equal"] == 1, (name, r)
+
+
+def test_vqf_confirms_the_truth(run):
+    name, r = run
+    bound = HARD[name][2]
+    assert r["methods"]["vqf"]["rmse_deg"] < bound, (name, r["methods"]["vqf"])
+
+
+def test_onboard_qf_rmse_bound(run):
+    name, r = run
+    bound = HARD[name][1]
+    assert r["methods"]["qf_onboard"]["rmse_deg"] < bound, (name, r["methods"]["qf_onboard"])
+
+
+def test_standing_error_and_rest_after_the_motion(run):
+    name, r = run
+    bound = HARD[name][3]
+    if bound is None:
+        assert r["rest_true_fraction"] < 0.02, r["rest_true_fraction"]       # long-motion: no rest at all
+        return
+    assert r["methods"]["qf_onboard"]["end_standing_deg"] < bound, (name, r["methods"]["qf_onboard"])
+    assert r["qf_rest_detected_after_motion"] > REST_AFTER_MOTION_MIN, (name, r["qf_rest_detected_after_motion"])
