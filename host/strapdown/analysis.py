@@ -207,3 +207,48 @@ def rmse_deg(est_deg, true_deg, wrap=True):
     if len(d) == 0:
         return np.full(d.shape[1:] if d.ndim == 2 else (), np.nan)
     return np.sqrt(np.mean(d * d, axis=0))
+
+
+# ---- the vibration quantity: NED acceleration against the truth ------------------------------
+VIB_PEAKS = 3                  # dominant frequencies compared per NED axis (as `spectrum`)
+VIB_FMIN_HZ = 0.05             # `spectrum`'s default lower limit
+VIB_MIN_RMS_MPS2 = 0.01        # an axis whose true acceleration is below this has no vibration to find
+VIB_REL_POWER = 0.1            # true peaks weaker than this fraction of the axis' strongest are not required
+VIB_TOL_REL = 0.05             # an estimated peak within 5 % (at least 2 PSD bins) finds a true one
+
+
+def vibration_check(ned_est_mps2, ned_true_mps2, rate_hz, nperseg=None, peaks=VIB_PEAKS, fmin=VIB_FMIN_HZ):
+    """The vibration quantity of one orientation method: its NED acceleration (eq. 11 with the
+    method's attitude) against the true NED acceleration. Per axis (north, east, down): the rms
+    error, the true dominant frequencies (Welch PSD, as `spectrum` finds them, peaks of at least
+    VIB_REL_POWER of the strongest on axes with at least VIB_MIN_RMS_MPS2 rms), the estimate's
+    dominant frequencies and whether each true one is among them (within VIB_TOL_REL, at least
+    two bins) with the estimate's strongest peak one of the true ones. Returns {'rms_error_mps2': [n, e, d], 'axes': [...], 'found': bool (all axes)}."""
+    est = np.asarray(ned_est_mps2, dtype=float)
+    tru = np.asarray(ned_true_mps2, dtype=float)
+    ok = np.all(np.isfinite(est), axis=1) & np.all(np.isfinite(tru), axis=1)
+    est, tru = est[ok], tru[ok]
+    err = est - tru
+    out = {"rms_error_mps2": np.sqrt(np.mean(err * err, axis=0)).tolist(), "axes": [], "found": True}
+    if len(est) < 16:
+        out["found"] = None
+        return out
+    for i, axis in enumerate(("north", "east", "down")):
+        f, p_t = welch_psd(tru[:, i], rate_hz, nperseg=nperseg)
+        _, p_e = welch_psd(est[:, i], rate_hz, nperseg=nperseg)
+        true_rms = float(np.std(tru[:, i]))
+        tp = dominant_frequencies(f, p_t, peaks, fmin)
+        if true_rms < VIB_MIN_RMS_MPS2 or not tp:
+            out["axes"].append({"axis": axis, "true_rms_mps2": true_rms, "true_hz": [], "est_hz": [], "found": None})
+            continue
+        tp = [(fr, pw) for fr, pw in tp if pw >= VIB_REL_POWER * tp[0][1]]
+        ep = dominant_frequencies(f, p_e, peaks, fmin)
+        df = f[1] - f[0]
+        near = lambda x, y: abs(x - y) <= max(VIB_TOL_REL * y, 2 * df)
+        hit = [any(near(fe, ft) for fe, _ in ep) for ft, _ in tp]
+        # and no spurious peak dominates: the estimate's strongest is one of the true ones
+        found = bool(all(hit) and ep and any(near(ep[0][0], ft) for ft, _ in tp))
+        out["axes"].append({"axis": axis, "true_rms_mps2": true_rms, "true_hz": [fr for fr, _ in tp],
+                            "est_hz": [fr for fr, _ in ep], "found": found})
+        out["found"] = bool(out["found"] and found)
+    return out

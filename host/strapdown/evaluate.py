@@ -11,9 +11,10 @@ fraction of true rest in which the qf detects rest.
 Methods (the same logged / sampled raw data for all): the on-board qf (the logged
 quaternion; without the rig the fixed-point core through its ctypes binding, which is
 bit-exact with the firmware), its double reference, VQF (Laidig & Seel 2023), Madgwick
-(ahrs), the paper's CF / KF on board (logged angles; without the rig the core's float
-host versions, strapdown.methods) with the paper preset, and the CF / KF with the
-`preset recommended` values on the host.
+(ahrs), and the paper's CF / KF on board with the paper preset (logged angles; without the
+rig the core's fixed-point replay) and with `preset recommended` (the core's fixed-point
+replay of the same raw samples with that preset's settings: what the firmware logs after
+`preset recommended`).
 """
 from __future__ import annotations
 
@@ -46,8 +47,8 @@ HMC_GAIN0_LSB_PER_GAUSS = 1370.0                                       # HMC5883
 METHODS = ("qf_onboard", "qf_ref", "vqf", "madgwick", "cf_onboard", "kf_onboard", "cf_recommended",
            "kf_recommended")
 LABELS = {"qf_onboard": "on-board qf", "qf_ref": "qf double ref", "vqf": "VQF", "madgwick": "Madgwick",
-          "cf_onboard": "CF paper", "kf_onboard": "KF paper", "cf_recommended": "CF recommended",
-          "kf_recommended": "KF recommended"}
+          "cf_onboard": "CF paper", "kf_onboard": "KF paper", "cf_recommended": "CF rec.",
+          "kf_recommended": "KF rec."}
 
 
 class EvaluateError(Exception):
@@ -266,18 +267,39 @@ def _method_quats(raw: dict, log=None) -> Dict[str, np.ndarray]:
             out[name] = fn(raw)
         except ImportError:
             pass
-    gyr, acc, mag = Q.physical(raw)
-    dt = 1.0 / raw["rate_hz"]
     if log is not None:
         out["cf_onboard"] = M.euler_to_quat(log.cf_deg)
         out["kf_onboard"] = M.euler_to_quat(log.kf_deg)
     else:
-        p = M.paper_methods(acc, gyr, mag, dt, raw["declination_deg"], only={"cf", "kf"})
-        out["cf_onboard"], out["kf_onboard"] = M.euler_to_quat(p["cf"]), M.euler_to_quat(p["kf"])
-    r = M.paper_methods(acc, gyr, mag, dt, raw["declination_deg"], only={"cf", "kf"},
-                        q_angle_per_s=RECOMMENDED_KF_Q)
-    out["cf_recommended"], out["kf_recommended"] = M.euler_to_quat(r["cf"]), M.euler_to_quat(r["kf"])
+        cf, kf = paper_filters(raw, None, recommended=False)
+        out["cf_onboard"], out["kf_onboard"] = M.euler_to_quat(cf), M.euler_to_quat(kf)
+    cf, kf = paper_filters(raw, log, recommended=True)
+    out["cf_recommended"], out["kf_recommended"] = M.euler_to_quat(cf), M.euler_to_quat(kf)
     return out
+
+
+def paper_filters(raw: dict, log=None, recommended: bool = False):
+    """The firmware's fixed-point CF and KF (roll, pitch, heading in deg) through the core's
+    replay (strapdown.core, bit-exact with the UNO), with the paper preset or with `preset
+    recommended` (sd_params.cpp: the paper's values but kf_q = RECOMMENDED_KF_Q). From a log:
+    its raw records and settings; without: the host-sampled raw data (already calibrated)
+    with the firmware's defaults at the raw data's ranges."""
+    from . import core, logformat
+    if log is not None:
+        st = logformat.decode_settings(bytes(log.header.settings_blob))
+        src = log
+    else:
+        st = logformat.decode_settings(core.default_settings_blob())
+        st.update({"gyro_range": int(raw["gyro_range"]), "accel_range": int(raw["accel_range"]),
+                   "mag_gain": int(raw["mag_gain"]), "mag_kind": int(raw["mag_kind"]),
+                   "sample_rate_hz": int(raw["rate_hz"]), "declination_bam16": int(raw["declination_bam16"])})
+        src = {"accel": raw["accel_lsb"], "gyro": raw["gyro_lsb"], "mag": raw["mag_lsb"],
+               "mag_fresh": raw["mag_fresh"]}
+    if recommended:
+        st["kf_q_angle_udeg2_per_s"] = int(round(RECOMMENDED_KF_Q * 1e6))
+    blob = logformat.encode_settings(st)
+    out = core.replay_fixed(src, blob)
+    return core.bam16_to_deg(out["cf_bam16"]), core.bam16_to_deg(out["kf_bam16"])
 
 
 def evaluate_raw(raw: dict, log=None, skip_s: float = SKIP_S) -> dict:

@@ -6,7 +6,9 @@ moving mean of §3.1): accelerometer/magnetometer angles (eqs. 4-9), gyro integr
 filter (eqs. 22-33); VQF, Madgwick, Mahony and xio Fusion when installed; and the
 onboard (logged, fixed-point) CF, KF and quaternion filter. With ground truth (the
 virtual rig's truth.npz) a table of roll/pitch/heading RMSE and the total orientation
-error (angle of q_true^-1 q_est) per method.
+error (angle of q_true^-1 q_est) per method, and the vibration quantity per method: the
+NED acceleration error (rms per axis) and whether `spectrum` finds the true vibration
+frequencies in that method's NED acceleration (analysis.vibration_check).
 
 Truth alignment: strapdown.sim.truth_at puts record i at scenario time
 t_first + i * period, from the rig report (rig-report.json beside the truth file) when it
@@ -47,7 +49,8 @@ LABELS = {"accel_mag": "accel/mag angles (eqs. 4-9)", "gyro_integration": "gyro 
           "quat_integration": "quaternion integration (eqs. 13-18)", "cf": "complementary filter (eqs. 19-21)",
           "kf": "Kalman filter (eqs. 22-33)", "vqf": "VQF", "madgwick": "Madgwick (ahrs)",
           "mahony": "Mahony (ahrs)", "fusion": "xio Fusion (imufusion)", "onboard_cf": "onboard CF (logged)",
-          "onboard_kf": "onboard KF (logged)", "onboard_quat": "onboard quaternion filter (logged)"}
+          "onboard_kf": "onboard KF (logged)", "onboard_quat": "onboard quaternion filter (logged)",
+          "truth_attitude": "true attitude (accelerometer errors only)"}
 
 
 def add_arguments(p):
@@ -123,12 +126,41 @@ def compute(log, truth_path=None, preset="log", decl=None, skip_s=0.0, external=
             table[k] = {"roll": float(r[0]), "pitch": float(r[1]), "heading": float(r[2]),
                         "total_rms": float(np.sqrt(np.mean(ang ** 2))), "total_max": float(ang.max())}
         out["rmse"] = table
+        out["vibration"] = vibration_table(acc, euler, quats, tr, a, b, valid, rate)
         out["truth_alignment"] = tr.get("alignment")
         out["truth_euler"] = te
         out["truth_valid"] = valid
         if sweep:
             out["sweep"] = run_sweep(acc, gyr, mag, dt, dec, te, valid, prm)
     return out
+
+
+def vibration_table(acc, euler, quats, tr, a, b, valid, rate):
+    """Per method: the NED acceleration error and whether `spectrum` finds the true vibration
+    frequencies in it (analysis.vibration_check); `truth attitude` is the floor set by the
+    accelerometer's own errors (the true attitude rotating the measured specific force)."""
+    if "accel_ned_mps2" not in tr:
+        return {}
+    true_ned = np.asarray(tr["accel_ned_mps2"], dtype=float)[a:b][valid]
+    out = {}
+    tq = np.asarray(tr["quat_wxyz"], dtype=float)[a:b]
+    cands = dict(quats)
+    cands.update({k: methods.euler_to_quat(e) for k, e in euler.items() if k not in quats})
+    cands["truth_attitude"] = tq
+    for k, q in cands.items():
+        q = np.where(np.isfinite(q) & (np.linalg.norm(q, axis=1, keepdims=True) > 0), q, [1.0, 0, 0, 0])
+        ned = methods.accel_to_ned(acc, quat=q)[valid]
+        out[k] = analysis.vibration_check(ned, true_ned, rate)
+    return out
+
+
+def vibration_markdown(vib) -> str:
+    lines = ["| method | north err rms (m/s^2) | east | down | true frequencies found |", "|---|---:|---:|---:|---|"]
+    for k, v in vib.items():
+        e = v["rms_error_mps2"]
+        f = {True: "yes", False: "no", None: "-"}[v["found"]]
+        lines.append(f"| {LABELS.get(k, k)} | {e[0]:.3f} | {e[1]:.3f} | {e[2]:.3f} | {f} |")
+    return "\n".join(lines)
 
 
 def run_sweep(acc, gyr, mag, dt, dec, te, valid, prm):
@@ -190,6 +222,10 @@ def markdown(rep, log_path, truth_path) -> str:
         s += [f"Ground truth `{truth_path}`, aligned by {al.get('method', '?')} (t_first "
               f"{al.get('t_first_s', float('nan')):.4f} s, period {al.get('period_s', float('nan')) * 1e3:.4f} ms).",
               "", rmse_markdown(rep["rmse"]), ""]
+    if rep.get("vibration"):
+        s += ["NED acceleration (eq. 11 with each method's attitude) against the truth; true frequencies: "
+              "the dominant NED frequencies of the truth that `spectrum` finds in the estimate:", "",
+              vibration_markdown(rep["vibration"]), ""]
     if "sweep" in rep:
         s += ["## Constant sweep", "", sweep_markdown(rep["sweep"]), ""]
     return "\n".join(s)
@@ -207,7 +243,7 @@ def run(args) -> int:
     if args.json:
         write_json({k: v for k, v in rep.items() if k in ("segment", "samples", "rate_hz", "preset", "params",
                                                           "declination_deg", "skipped", "rmse",
-                                                          "truth_alignment", "sweep")})
+                                                          "truth_alignment", "sweep", "vibration")})
         return 0
     print(f"analyze: {rep['samples']} samples at {rep['rate_hz']:.3f} Hz, preset {rep['preset']}")
     for k, v in rep.get("skipped", {}).items():
@@ -216,6 +252,13 @@ def run(args) -> int:
         print(f"{'method':<38} {'roll':>8} {'pitch':>8} {'heading':>8} {'total':>8}   (RMSE, deg)")
         for k, v in rep["rmse"].items():
             print(f"{LABELS.get(k, k):<38} {v['roll']:8.3f} {v['pitch']:8.3f} {v['heading']:8.3f} {v['total_rms']:8.3f}")
+        if rep.get("vibration"):
+            print(f"{'method':<38} {'north':>8} {'east':>8} {'down':>8}   (NED acceleration error rms, m/s^2)"
+                  "  true frequencies found")
+            for k, v in rep["vibration"].items():
+                e = v["rms_error_mps2"]
+                f = {True: "yes", False: "no", None: "-"}[v["found"]]
+                print(f"{LABELS.get(k, k):<38} {e[0]:8.3f} {e[1]:8.3f} {e[2]:8.3f}   {f}")
     else:
         last = {k: v[-1] for k, v in rep["euler"].items()}
         print(f"{'method':<38} {'roll':>8} {'pitch':>8} {'heading':>8}   (final angles, deg; no --truth)")
