@@ -133,7 +133,8 @@ def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: flo
         raw = Q.make_raw(sc, rate_hz=rate_hz, mag_rate_hz=mag_rate_hz,
                          gyro_range=GYRO_RANGE_CODE[s["gyro_range_dps"]],
                          accel_range=ACCEL_RANGE_CODE[s["accel_range_g"]], mag_gain=0)
-        raw["truth_rate_dps"] = interpolate(sc, raw["t_s"])["rate_dps"]
+        ti = interpolate(sc, raw["t_s"])
+        raw["truth_rate_dps"], raw["truth_accel_ned_mps2"] = ti["rate_dps"], ti["accel_ned_mps2"]
         return raw
     g_sens = GYRO_LSB_PER_DPS[s["gyro_range_dps"]]
     a_sens = 16384.0 / (s["accel_range_g"] // 2)
@@ -150,7 +151,8 @@ def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: flo
             "gyro_range": GYRO_RANGE_CODE[s["gyro_range_dps"]], "accel_range": ACCEL_RANGE_CODE[s["accel_range_g"]],
             "mag_kind": 1, "mag_gain": 0, "declination_deg": 0.0, "declination_bam16": 0,
             "lsb_per_dps": g_sens, "lsb_per_g": a_sens, "lsb_per_gauss": HMC_GAIN0_LSB_PER_GAUSS,
-            "truth_quat": tr["quat_wxyz"], "truth_rate_dps": tr["rate_dps"]}
+            "truth_quat": tr["quat_wxyz"], "truth_rate_dps": tr["rate_dps"],
+            "truth_accel_ned_mps2": tr["accel_ned_mps2"]}
 
 
 # ---------------------------------------------------------------------------
@@ -311,9 +313,20 @@ def evaluate_raw(raw: dict, log=None, skip_s: float = SKIP_S) -> dict:
     st = qs.pop("_qf_status")
     res = {"seconds": float(t[-1] - t[0]) if len(t) else 0.0, "rest_true_fraction": float(rest.mean()),
            "methods": {}}
+    from . import analysis
+    _, acc, _ = Q.physical(raw)
+    ned_true = raw.get("truth_accel_ned_mps2")
+    keep = t >= skip_s
     for name in METHODS:
         if name in qs:
             res["methods"][name] = figures(qs[name], qt, t, rest, skip_s)
+            if ned_true is not None:
+                q = np.asarray(qs[name], float)
+                q = np.where(np.linalg.norm(q, axis=1, keepdims=True) > 0.5, q, [1.0, 0, 0, 0])
+                v = analysis.vibration_check(M.accel_to_ned(acc, quat=q)[keep], np.asarray(ned_true)[keep],
+                                             raw["rate_hz"])
+                res["methods"][name]["ned_rms_error_mps2"] = v["rms_error_mps2"]
+                res["methods"][name]["vibration_found"] = v["found"]
     rest_det = (st & 4) != 0                      # SD_QF_ST_REST
     res["qf_rest_detected_fraction"] = float(rest_det[rest].mean()) if rest.any() else float("nan")
     # the last true rest after the last motion (NaN when the recording does not end at rest)
@@ -368,7 +381,7 @@ def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, r
             raise EvaluateError(f"{sc.name}: the log has sample-index gaps ({len(log.segments())} segments)")
         tr = sim.truth_at(log, sim_res.truth_path, sim_res.rig_report)
         raw = Q.raw_from_log(log, tr["quat_wxyz"])
-        raw["truth_rate_dps"] = tr["rate_dps"]
+        raw["truth_rate_dps"], raw["truth_accel_ned_mps2"] = tr["rate_dps"], tr["accel_ned_mps2"]
         res = evaluate_raw(raw, log, skip_s)
         res.update({"mode": "rig", "wall_s": time.time() - t0, "lost_samples": int(log.integrity.lost_samples),
                     "records": int(len(log.records)), "alignment": tr["alignment"].get("method"),
@@ -383,6 +396,58 @@ def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, r
     res["peak_rate_dps"] = sc.meta.get("peak_rate_dps")
     res["peak_specific_force_g"] = sc.meta.get("peak_specific_force_g")
     return res
+
+
+SWEEP_ALPHA = (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999)
+# (R deg^2, Q_angle per s): the paper's (0.03, 0.001), recommended (0.03, 0.1); R <= 1 deg^2 (sd_fusion.cpp)
+SWEEP_KF = ((0.03, 0.001), (0.3, 0.001), (1.0, 0.001), (1.0, 0.0003), (0.03, 0.01), (0.3, 0.01), (1.0, 0.01),
+            (0.03, 0.1), (0.3, 0.1), (1.0, 0.1))
+
+
+def preset_sweep(rig_dirs: List[str], skip_s: float = SKIP_S) -> dict:
+    """Total RMSE (deg) of the firmware's CF over SWEEP_ALPHA and KF over SWEEP_KF, through the
+    core's bit-exact replay of each rig run's log (the settings of the log otherwise), against
+    its truth. rig_dirs: output directories of `evaluate` rig runs (log.bin, truth.npz,
+    rig-report.json). Returns {'cf': {alpha: [rmse per run]}, 'kf': {(R, Q): [...]}, 'runs': [...]}."""
+    import strapdown
+    from . import core, logformat, sim
+    out = {"cf": {a: [] for a in SWEEP_ALPHA}, "kf": {k: [] for k in SWEEP_KF}, "runs": []}
+    for d in rig_dirs:
+        log = strapdown.read_log(os.path.join(d, "log.bin"))
+        tr = sim.truth_at(log, os.path.join(d, "truth.npz"), os.path.join(d, "rig-report.json"))
+        qt = tr["quat_wxyz"]
+        t = (log.sample_index - log.sample_index[0]) / float(log.header.sample_rate_hz)
+        ok = (t >= skip_s) & np.all(np.isfinite(qt), 1)
+        base = logformat.decode_settings(bytes(log.header.settings_blob))
+        out["runs"].append(os.path.basename(os.path.normpath(d)))
+
+        def rmse_of(st, which):
+            try:
+                r = core.replay_fixed(log, logformat.encode_settings(st))
+            except core.CoreError:              # settings the firmware refuses (sd_params_validate)
+                return float("nan")
+            q = M.euler_to_quat(core.bam16_to_deg(r[which]))
+            return float(np.sqrt(np.mean(Q.angle_err_deg(q[ok], qt[ok]) ** 2)))
+        for a in SWEEP_ALPHA:
+            st = dict(base, cf_alpha_q16=int(round(a * 65536)))
+            out["cf"][a].append(rmse_of(st, "cf_bam16"))
+        for rr, qa in SWEEP_KF:
+            st = dict(base, kf_r_udeg2=int(round(rr * 1e6)), kf_q_angle_udeg2_per_s=int(round(qa * 1e6)))
+            out["kf"][(rr, qa)].append(rmse_of(st, "kf_bam16"))
+    return out
+
+
+def sweep_markdown(sw: dict, title: str) -> str:
+    n = len(sw["runs"])
+    lines = [f"{title}: mean total RMSE (deg) of the on-board CF / KF over {n} runs (core replay of the logs)", "",
+             "| filter | constants | mean | max |", "|---|---|---:|---:|"]
+    for a, v in sw["cf"].items():
+        tag = " (paper, recommended)" if a == 0.95 else ""
+        lines.append(f"| CF | alpha {a}{tag} | {_f(np.mean(v))} | {_f(np.max(v))} |")
+    for (rr, qa), v in sw["kf"].items():
+        tag = " (paper)" if (rr, qa) == (0.03, 0.001) else (" (recommended)" if (rr, qa) == (0.03, 0.1) else "")
+        lines.append(f"| KF | R {rr}, Q {qa} dt{tag} | {_f(np.mean(v))} | {_f(np.max(v))} |")
+    return "\n".join(lines)
 
 
 def write_scenarios(names, out_dir, seed: int = 0) -> List[str]:
@@ -479,6 +544,34 @@ def markdown(ev: dict) -> str:
     return "\n".join(lines)
 
 
+def ned_markdown(ev: dict) -> str:
+    """NED acceleration error (rms of the three axes' rms, m/s^2) per method and recording, and
+    whether `spectrum` finds the true vibration frequencies (y / n / - nothing to find)."""
+    cols = [m for m in METHODS if any("ned_rms_error_mps2" in r["methods"].get(m, {})
+                                      for r in ev["recordings"].values())]
+    if not cols:
+        return ""
+    lines = ["NED acceleration error (m/s^2, rms over the north, east, down rms) and true vibration "
+             "frequencies found (y/n):", "",
+             "| recording | " + " | ".join(LABELS[c] for c in cols) + " |", "|---|" + "---:|" * len(cols)]
+    mean = {c: [] for c in cols}
+    for name, r in ev["recordings"].items():
+        cells = []
+        for c in cols:
+            m = r["methods"].get(c, {})
+            e = m.get("ned_rms_error_mps2")
+            if e is None:
+                cells.append("-")
+                continue
+            tot = float(np.sqrt(np.mean(np.square(e))))
+            mean[c].append(tot)
+            f = {True: "y", False: "n", None: "-"}[m.get("vibration_found")]
+            cells.append(f"{tot:.3f} {f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines.append("| **mean** | " + " | ".join(f"**{np.mean(mean[c]):.3f}**" if mean[c] else "-" for c in cols) + " |")
+    return "\n".join(lines)
+
+
 def write_outputs(ev: dict, out_dir) -> tuple:
     os.makedirs(out_dir, exist_ok=True)
     jp = os.path.join(out_dir, "evaluation.json")
@@ -487,4 +580,9 @@ def write_outputs(ev: dict, out_dir) -> tuple:
         json.dump(ev, fh, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
     with open(mp, "w") as fh:
         fh.write(markdown(ev) + "\n")
+        nm = ned_markdown(ev)
+        if nm:
+            fh.write("\n" + nm + "\n")
+        if ev.get("sweep"):
+            fh.write("\n" + ev["sweep"]["markdown"] + "\n")
     return jp, mp

@@ -33,6 +33,9 @@ def add_arguments(p):
                         "riser family) into DATASET_DIR, then evaluate the folder")
     p.add_argument("--seed", type=int, default=0, help="seed of --scenarios (default 0)")
     p.add_argument("--firmware", help="qf image (default build/firmware-qf/strapdown.elf)")
+    p.add_argument("--sweep", action="store_true",
+                   help="also the on-board CF over alpha and KF over R/Q (core replay of the rig logs; "
+                        "paper and recommended presets marked)")
     p.add_argument("--json", action="store_true", help="print the JSON instead of the tables")
 
 
@@ -65,6 +68,13 @@ def run(args) -> int:
                                 log=(lambda s: None) if args.json else print)
     except E.EvaluateError as exc:
         raise UserError(str(exc)) from None
+    if args.sweep:
+        if args.no_rig:
+            raise UserError("--sweep replays the rig logs: it needs the rig (drop --no-rig)")
+        sw = E.preset_sweep([r["rig_out"] for r in ev["recordings"].values()], skip)
+        ev["sweep"] = {"runs": sw["runs"], "cf": {str(a): v for a, v in sw["cf"].items()},
+                       "kf": {f"R {r} Q {q}": v for (r, q), v in sw["kf"].items()},
+                       "markdown": E.sweep_markdown(sw, os.path.basename(os.path.normpath(args.dataset)))}
     jp, mp = E.write_outputs(ev, args.out)
     if args.json:
         import json
@@ -73,5 +83,12 @@ def run(args) -> int:
         return 0
     print()
     print(E.markdown(ev))
+    nm = E.ned_markdown(ev)
+    if nm:
+        print()
+        print(nm)
+    if args.sweep:
+        print()
+        print(ev["sweep"]["markdown"])
     print(f"\nwritten: {jp}, {mp}")
     return 0
