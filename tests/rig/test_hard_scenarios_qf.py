@@ -6,7 +6,7 @@ without rest (90 s of long-motion).
 Per scenario: lossless logging and bit-exact replay, VQF on the logged data within its measured
 accuracy (the truth holds), the on-board qf under its bound, and, where the scenario ends at
 rest, the standing error after the motion and rest detected again. Bounds: the current filter's
-figures plus 25 % (measured 17 Dec 2026, docs/quaternion-filter.md); the issue's goals (<= 1.25 x
+figures plus 25 % (measured 17 Dec 2026, docs/quaternion-filter.md); the goals (<= 1.25 x
 VQF, no standing error above 3 deg) are not met by it yet on translation and shocks.
 """
 import os

@@ -7,7 +7,7 @@ Per recording: lossless logging, the host replays the logged quaternion bit for 
 point stays near its double reference, VQF on the logged raw data is as accurate as on the
 host (the conversion and the truth alignment hold on the rig), and the on-board qf's total
 RMSE stays under the bound. The bounds are the figures of the current filter plus 25 %
-(measured 17 Dec 2026: 8.01, 7.56, 7.38, 4.99 deg); the issue's goal is <= 1.25 x VQF
+(measured 17 Dec 2026: 8.01, 7.56, 7.38, 4.99 deg); the goal is <= 1.25 x VQF
 (5.52, 7.10, 5.90, 2.60 deg), which the filter does not meet yet (docs/quaternion-filter.md).
 """
 import os
