@@ -1,6 +1,6 @@
 """Numerical analysis used by the host commands: rest detection, calibration fits
-(paper §3.1, eq. 10, soft-iron ellipsoid), Allan deviation, Welch PSD, RMSE.
-numpy only."""
+(paper §3.1, eq. 10, soft-iron ellipsoid), Allan deviation, Welch PSD, RMSE, and the
+vibration check (NED acceleration against the truth). numpy only."""
 from __future__ import annotations
 
 import numpy as np

@@ -40,10 +40,9 @@ REST_GYRO_STD_DPS = 0.5         # ... and the gyro still (0.5 s moving standard 
 STAND_MIN_S = 1.0               # the standing error: the last true rest of at least this long
 RECOMMENDED_KF_Q = 0.1          # `preset recommended` (docs/commands.md §3): kf_q 0.1, else the paper's
 CMD_T0_S, CMD_DT_S = Q.ONBOARD_CMD_T0_S, Q.ONBOARD_CMD_DT_S
-GYRO_LSB_PER_DPS = {250: 131.0, 500: 65.5, 1000: 32.8, 2000: 16.4}      # MPU-6050 PS §6.1
-ACCEL_RANGE_CODE = {2: 0, 4: 1, 8: 2, 16: 3}
-GYRO_RANGE_CODE = {250: 0, 500: 1, 1000: 2, 2000: 3}
-HMC_GAIN0_LSB_PER_GAUSS = 1370.0                                       # HMC5883L Table 9, gain 0
+ACCEL_RANGE_CODE = {2: 0, 4: 1, 8: 2, 16: 3}            # `set accel_range_g` -> sd_accel_range_t
+GYRO_RANGE_CODE = {250: 0, 500: 1, 1000: 2, 2000: 3}    # `set gyro_range_dps` -> sd_gyro_range_t
+HMC_GAIN0_LSB_PER_GAUSS = float(Q.HMC_LSB_PER_GAUSS[0])  # the firmware's default mag_gain 0
 METHODS = ("qf_onboard", "qf_ref", "vqf", "madgwick", "cf_onboard", "kf_onboard", "cf_recommended",
            "kf_recommended")
 LABELS = {"qf_onboard": "on-board qf", "qf_ref": "qf double ref", "vqf": "VQF", "madgwick": "Madgwick",
@@ -136,7 +135,7 @@ def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: flo
         ti = interpolate(sc, raw["t_s"])
         raw["truth_rate_dps"], raw["truth_accel_ned_mps2"] = ti["rate_dps"], ti["accel_ned_mps2"]
         return raw
-    g_sens = GYRO_LSB_PER_DPS[s["gyro_range_dps"]]
+    g_sens = Q.GYRO_LSB_PER_DPS[GYRO_RANGE_CODE[s["gyro_range_dps"]]]
     a_sens = 16384.0 / (s["accel_range_g"] // 2)
     smp = sc.imu_samples(rate_hz=rate_hz, mag_rate_hz=mag_rate_hz, t0_s=t0_s, gyro_lsb_per_dps=g_sens,
                          accel_lsb_per_g=a_sens, mag_lsb_per_gauss=HMC_GAIN0_LSB_PER_GAUSS)
