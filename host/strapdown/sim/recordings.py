@@ -123,7 +123,7 @@ def read_imu_dataset_mat(path, name: Optional[str] = None) -> dict:
     try:
         import scipy.io as sio
     except ImportError:
-        raise RecordingError("reading IMU_dataset .mat files needs scipy (pip install scipy)") from None
+        raise RecordingError("reading IMU_dataset .mat files needs scipy (pip install -e \"host[recordings]\")") from None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
