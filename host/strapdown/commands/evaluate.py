@@ -61,6 +61,8 @@ def run(args) -> int:
             raise UserError(str(exc)) from None
     if not os.path.isdir(args.dataset):
         raise UserError(f"{args.dataset}: no such directory")
+    if args.sweep and args.no_rig:
+        raise UserError("--sweep replays the rig logs: it needs the rig (drop --no-rig)")
     skip = E.SKIP_S if args.skip is None else args.skip
     try:
         ev = E.evaluate_dataset(args.dataset, rig=not args.no_rig, out_dir=args.out, limit=args.limit,
@@ -69,8 +71,6 @@ def run(args) -> int:
     except E.EvaluateError as exc:
         raise UserError(str(exc)) from None
     if args.sweep:
-        if args.no_rig:
-            raise UserError("--sweep replays the rig logs: it needs the rig (drop --no-rig)")
         sw = E.preset_sweep([r["rig_out"] for r in ev["recordings"].values()], skip)
         ev["sweep"] = {"runs": sw["runs"], "cf": {str(a): v for a, v in sw["cf"].items()},
                        "kf": {f"R {r} Q {q}": v for (r, q), v in sw["kf"].items()},
