@@ -147,6 +147,8 @@ def test_bad_inputs_are_clear_errors(tmp_path):
     p = subprocess.run(exe + ["evaluate", str(tmp_path / "out"), "--convert", "excerpt:" + str(tmp_path / "none")],
                        capture_output=True, text=True)
     assert p.returncode != 0 and "no such directory" in p.stderr, p.stderr
+    p = subprocess.run(exe + ["evaluate", str(tmp_path), "--no-rig", "--sweep"], capture_output=True, text=True)
+    assert p.returncode != 0 and "needs the rig" in p.stderr, p.stderr
 
 
 def test_evaluate_command_without_the_rig_writes_the_tables(converted, tmp_path):
