@@ -19,7 +19,7 @@ def test_translation_has_tens_of_seconds_of_1_to_3_g_with_rest_around():
     sc = sim.make_scenario("translation", seed=0, errors="none")
     a = np.linalg.norm(sc.accel_ned_mps2, axis=1) / G
     assert 2.3 < a.max() < 2.7
-    assert (a > 1.0).sum() / sc.row_rate_hz > 8.0            # seconds above 1 g
+    assert (a > 1.0).sum() / sc.row_rate_hz > 20.0           # seconds above 1 g (measured 23.8)
     moving = sc.t_s[a > 0.2]
     assert moving[-1] - moving[0] > 30.0                     # tens of seconds of strong motion
     assert _still(sc, 0.0, 8.0) and _still(sc, 42.0, 50.0)
