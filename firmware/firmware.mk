@@ -135,7 +135,8 @@ firmware-sd:
 # depends on the ELF, not on the size check: the bench reports flash even when it is over
 bench-firmware: $(FW_OUT)/strapdown.elf rig
 	-@$(call FW_CHECK_SIZE,$(FW_OUT)/strapdown.elf,$(FW_FLASH_MAX),$(FW_RAM_MAX))
-	$(PY) $(ROOT)/firmware/src/tools/bench_firmware.py --root $(ROOT) --results $(BUILD)/bench/results.json
+	$(PY) $(ROOT)/firmware/bench/bench_firmware.py --root $(ROOT) --results $(BUILD)/bench/results.json \
+	  --nm $(AVR_NM) --size $(AVR_SIZE)
 
 # ---- quaternion-filter image: serial streaming + CF + KF + QF, no SD backend ----
 # The same sources with the qf built in (SD_FUSION_QF unset): fits the UNO only

@@ -92,7 +92,7 @@ static void status_report() {
   SAY("#");
   KV("ram_free", sysinfo::stack_free_now());
   KV("ram_untouched", sysinfo::stack_untouched());
-  KV("load_permille", sysinfo::load_permille());
+  KV("load_permille", sysinfo::load.permille);
   kv(k_reset_cause, sysinfo::reset_cause());
   uart::println();
 }

@@ -1,6 +1,7 @@
 // Strapdown firmware: GY-87 on an Arduino UNO -> 512-byte log blocks on serial (and SD).
-// main: the board set-up, the loop (its order, the idle sleep, the CPU load account) and
-// the status LED. docs/firmware.md describes the loop; docs/architecture.md the pins.
+// main: the board set-up, the loop (its order, the idle sleep, the CPU load account), the
+// status LED and the constants that tools read from the image. docs/firmware.md describes
+// the loop; docs/architecture.md the pins.
 // Modules, each calling only the ones below it (acquisition hands its records up through
 // acq::sink, which the logger implements):
 //   main -> console (commands, calibration, status) -> logger (run, blocks, storage)
@@ -15,10 +16,28 @@
 #include "console.h"
 #include "i2c_bus.h"
 #include "logger.h"
+#include "sd_acq.h"
+#include "sd_log.h"
 #include "settings.h"
 #include "storage.h"
 #include "sysinfo.h"
 #include "uart.h"
+
+// ---------------------------------------------------------------- constants for tools
+// The firmware's constants that the benches and the host need, as absolute ELF symbols
+// (`avr-nm`: type A, value = the constant). No flash, no RAM: the function is never
+// called and is naked (no code at all; its asm only defines symbols from immediates).
+// Read by firmware/bench/bench_firmware.py (tests/rig/test_firmware_serial.py checks them).
+__attribute__((used, naked)) static void publish_constants() {
+  __asm__ volatile(
+      ".global sd_fw_f_cpu_hz\n\t.set sd_fw_f_cpu_hz, %0\n\t"
+      ".global sd_fw_acq_batch\n\t.set sd_fw_acq_batch, %1\n\t"
+      ".global sd_fw_fifo_packets\n\t.set sd_fw_fifo_packets, %2\n\t"
+      ".global sd_fw_records_per_block\n\t.set sd_fw_records_per_block, %3\n\t"
+      ".global sd_fw_eeprom_boot_count_addr\n\t.set sd_fw_eeprom_boot_count_addr, %4"
+      :: "i"(F_CPU), "i"(acq::kBatch), "i"(SD_ACQ_FIFO_PACKETS), "i"(SD_LOG_RECORDS_PER_BLOCK),
+         "i"(SD_EEPROM_BOOT_COUNT_ADDR));
+}
 
 // ---------------------------------------------------------------- LED (D7)
 // logging: 50 ms flash every 1 s; SD error: 5 Hz blink; sensor error: 2 flashes per second;
@@ -61,7 +80,7 @@ static void setup() {
 #endif
   wdt_enable(WDTO_1S);
   console::autostart_arm();
-  sysinfo::load_begin(clock::micros());
+  sysinfo::load.window_start_us = clock::micros();
   logger::st.stack_min = 0xFFFF;
 }
 

@@ -40,19 +40,5 @@ uint16_t stack_untouched() {
 
 uint16_t stack_free_now() { return (uint16_t)(SP - (uint16_t)&__heap_start); }
 
-static uint32_t g_busy_us, g_busy_window_start_us;
-static uint16_t g_load_permille;
-
-void load_begin(uint32_t now_us) { g_busy_window_start_us = now_us; }
-
-void load_account(uint32_t t0_us, uint32_t t1_us) {
-  g_busy_us += t1_us - t0_us;
-  if ((uint32_t)(t1_us - g_busy_window_start_us) >= 1000000UL) {
-    g_load_permille = (uint16_t)(g_busy_us / ((t1_us - g_busy_window_start_us) / 1000u));
-    g_busy_us = 0;
-    g_busy_window_start_us = t1_us;
-  }
-}
-
-uint16_t load_permille() { return g_load_permille; }
+load_t load;
 }  // namespace sysinfo

@@ -14,10 +14,21 @@ uint8_t reset_cause();          // MCUSR bits at boot (PORF 1, EXTRF 2, BORF 4, 
 // paint pattern: RAM never touched since boot.
 uint16_t stack_untouched();
 uint16_t stack_free_now();      // SP - end of static data
-// CPU load over 1 s windows (for `status`; the rig measures D6 directly): the loop adds
-// the time of every pass (t0 = its start).
-void load_begin(uint32_t now_us);
-void load_account(uint32_t t0_us, uint32_t t1_us);
-uint16_t load_permille();
+// CPU load over 1 s windows (for `status`; the rig measures the sleep directly): the loop
+// adds the time of every pass (t0 = its start). Inline: it runs after every wake-up.
+struct load_t {
+  uint32_t busy_us;
+  uint32_t window_start_us;
+  uint16_t permille;           // of the last complete window
+};
+extern load_t load;
+__attribute__((always_inline)) inline void load_account(uint32_t t0_us, uint32_t t1_us) {
+  load.busy_us += t1_us - t0_us;
+  if ((uint32_t)(t1_us - load.window_start_us) >= 1000000UL) {
+    load.permille = (uint16_t)(load.busy_us / ((t1_us - load.window_start_us) / 1000u));
+    load.busy_us = 0;
+    load.window_start_us = t1_us;
+  }
+}
 }
 #endif

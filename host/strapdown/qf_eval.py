@@ -31,8 +31,7 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 _REPO = os.path.abspath(os.path.join(_HERE, "..", ".."))
 CORE = os.path.join(_REPO, "firmware", "lib", "strapdown")
 SETTINGS_SIZE = 32
-GYRO_LSB_PER_DPS = (131.0, 65.5, 32.8, 16.4)       # MPU-6050 PS §6.1
-HMC_LSB_PER_GAUSS = (1370, 1090, 820, 660, 440, 390, 330, 230)   # HMC5883L Table 9
+MAG_HMC5883L = 1                                   # sd_mag_kind_t (sd_sensor.h)
 _LIB = None
 
 # qf settings blob layout (sd_qf_settings_pack): name -> (offset, bytes)
@@ -59,8 +58,35 @@ def _lib():
                                 P(ctypes.c_double), P(ctypes.c_uint8)]
     lib.sd_qf_default_blob.restype = ctypes.c_int
     lib.sd_qf_state_size.restype = ctypes.c_int
+    for name, nargs in (("sd_scale_gyro_lsb_per_dps_x10", 1), ("sd_scale_accel_lsb_per_g", 1),
+                        ("sd_scale_mag_lsb_per_gauss", 2)):
+        getattr(lib, name).restype = ctypes.c_int
+        getattr(lib, name).argtypes = [ctypes.c_int] * nargs
     _LIB = lib
     return lib
+
+
+# The sensor scales of the core's one table (sd_sensor, exported by sd_replay.h).
+def _scale(value, what):
+    if value <= 0:
+        raise ValueError(f"no {what} in the core's scale table (sd_sensor.h)")
+    return value
+
+
+def gyro_lsb_per_dps(gyro_range: int) -> float:
+    """MPU-6050 gyro LSB per deg/s for FS_SEL 0..3 (131 .. 16.4)."""
+    return _scale(_lib().sd_scale_gyro_lsb_per_dps_x10(int(gyro_range)), f"gyro range {gyro_range}") / 10.0
+
+
+def accel_lsb_per_g(accel_range: int) -> float:
+    """MPU-6050 accelerometer LSB per g for AFS_SEL 0..3 (16384 .. 2048)."""
+    return float(_scale(_lib().sd_scale_accel_lsb_per_g(int(accel_range)), f"accel range {accel_range}"))
+
+
+def mag_lsb_per_gauss(mag_gain: int, mag_kind: int = MAG_HMC5883L) -> float:
+    """Magnetometer LSB per gauss (HMC5883L gain 0..7: 1370 .. 230; QMC5883L 0..1)."""
+    return float(_scale(_lib().sd_scale_mag_lsb_per_gauss(int(mag_kind), int(mag_gain)),
+                        f"magnetometer kind {mag_kind} gain {mag_gain}"))
 
 
 def default_blob(**overrides) -> bytes:
@@ -119,9 +145,9 @@ def make_raw(sc, rate_hz: int = 250, mag_rate_hz: float = 75.0, gyro_range: int 
     meta = sc.meta
     mount = np.asarray(meta["mount_body_to_chip"], float)
     chip = meta["true_errors_chip"]
-    g_sens = GYRO_LSB_PER_DPS[gyro_range]
-    a_sens = 16384.0 / (1 << accel_range)
-    m_sens = HMC_LSB_PER_GAUSS[mag_gain]
+    g_sens = gyro_lsb_per_dps(gyro_range)
+    a_sens = accel_lsb_per_g(accel_range)
+    m_sens = mag_lsb_per_gauss(mag_gain)
     gyro = np.clip(np.round(rows[idx, 0:3] @ mount * g_sens), -32768, 32767)
     accel = np.clip(np.round(rows[idx, 3:6] @ mount * a_sens), -32768, 32767)
     # magnetometer readings at its own instants, held (sample-and-hold) between them
@@ -148,7 +174,7 @@ def make_raw(sc, rate_hz: int = 250, mag_rate_hz: float = 75.0, gyro_range: int 
     return {"rate_hz": rate_hz, "t_s": t, "gyro_lsb": np.clip(gyro, -32768, 32767).astype(np.int16),
             "accel_lsb": np.clip(accel, -32768, 32767).astype(np.int16),
             "mag_lsb": np.clip(mag, -32768, 32767).astype(np.int16), "mag_fresh": fresh,
-            "gyro_range": gyro_range, "accel_range": accel_range, "mag_kind": 1, "mag_gain": mag_gain,
+            "gyro_range": gyro_range, "accel_range": accel_range, "mag_kind": MAG_HMC5883L, "mag_gain": mag_gain,
             "declination_deg": dec, "declination_bam16": int(round(dec / 180.0 * 32768)),
             "lsb_per_dps": g_sens, "lsb_per_g": a_sens, "lsb_per_gauss": m_sens,
             "truth_quat": sc.quat_wxyz[idx]}
@@ -253,14 +279,17 @@ def evaluate(raw, skip_s: float = 5.0, blob=None, others: bool = True) -> dict:
 MAG_KIND_CODES = {"none": 0, "hmc5883l": 1, "qmc5883l": 2}      # sd_mag_kind_t (sd_fusion.h)
 
 
-def calibration_commands(meta: dict, lsb_per_dps: float = GYRO_LSB_PER_DPS[0], lsb_per_g: float = 16384.0,
-                         lsb_per_gauss: float = HMC_LSB_PER_GAUSS[0], soft_iron: bool = True) -> list:
+def calibration_commands(meta: dict, lsb_per_dps: float = None, lsb_per_g: float = None,
+                         lsb_per_gauss: float = None, soft_iron: bool = True) -> list:
     """`set ...` lines (docs/commands.md) giving the firmware the static calibration of a
     scenario's true turn-on errors (meta of strapdown.sim.make_scenario), as `make_raw` applies
     it on the host: gyro bias (eq. 1), accelerometer offset (eq. 3), hard iron (eq. 10) and the
     inverse soft-iron matrix, all in body axes, rounded to LSB / 4 decimals, and the site's
     magnetic declination. The defaults are
     the firmware's default ranges (+-250 deg/s, +-2 g, HMC5883L gain 0 = 1370 LSB/G)."""
+    lsb_per_dps = gyro_lsb_per_dps(0) if lsb_per_dps is None else lsb_per_dps
+    lsb_per_g = accel_lsb_per_g(0) if lsb_per_g is None else lsb_per_g
+    lsb_per_gauss = mag_lsb_per_gauss(0) if lsb_per_gauss is None else lsb_per_gauss
     body = meta["true_errors_body"]
     lines = []
     for name, vals, scale in (("gyro_bias", body["gyro_bias_dps"], lsb_per_dps),

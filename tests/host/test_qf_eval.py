@@ -60,3 +60,15 @@ def test_bad_input_is_an_error_not_a_crash():
     raw["rate_hz"] = 5                     # unsupported rate: flagged, zero output
     q, st, _ = qf_eval.run_qf(raw, True, with_status=True)
     assert np.all(q == 0) and np.all(st & 128)
+
+
+def test_scales_come_from_the_core_table():
+    # sd_sensor's one table through the replay library's export (no Python copy)
+    assert qf_eval.gyro_lsb_per_dps(0) == 131.0 and qf_eval.gyro_lsb_per_dps(3) == 16.4
+    assert qf_eval.accel_lsb_per_g(0) == 16384.0 and qf_eval.accel_lsb_per_g(3) == 2048.0
+    assert [qf_eval.mag_lsb_per_gauss(g) for g in (0, 1, 7)] == [1370.0, 1090.0, 230.0]
+    assert qf_eval.mag_lsb_per_gauss(1, mag_kind=2) == 3000.0          # QMC5883L 8 G
+    for bad in (lambda: qf_eval.gyro_lsb_per_dps(4), lambda: qf_eval.mag_lsb_per_gauss(8),
+                lambda: qf_eval.accel_lsb_per_g(-1)):
+        with pytest.raises(ValueError, match="scale table"):
+            bad()

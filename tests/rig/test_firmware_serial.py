@@ -101,3 +101,22 @@ def test_fused_angles_are_the_cores(paper_run):
         d = core.bam16_to_deg(log.records[key_f]) - ref[key_r]
         d = (d + 180.0) % 360.0 - 180.0
         assert np.max(np.abs(d[:, :2])) < 0.5, key_f     # roll, pitch
+
+
+def test_image_publishes_the_constants_the_tools_read():
+    """main.cpp publishes the firmware's constants as absolute ELF symbols; the bench reads
+    them (firmware/bench/bench_firmware.py) instead of copies, and the host's own views of
+    the same numbers must agree with the image."""
+    import sys
+    from test_firmware_helpers import FW_ELF, ROOT
+    sys.path.insert(0, str(ROOT / "firmware" / "bench"))
+    import bench_firmware
+    import rigtools
+    from strapdown import logformat
+    from strapdown.reliability import wrap
+    c = bench_firmware.firmware_constants(str(FW_ELF))
+    assert c["f_cpu_hz"] == rigtools.F_CPU
+    assert c["records_per_block"] == logformat.RECORDS_PER_BLOCK
+    assert c["fifo_packets"] == 1024 // 12          # MPU-6050 FIFO / accel+gyro packet
+    assert 1 <= c["acq_batch"] < c["fifo_packets"] - c["records_per_block"]
+    assert c["eeprom_boot_count_addr"] == wrap.EEPROM_BOOT_COUNT_ADDR

@@ -43,11 +43,11 @@ bench-qf: $(QF_BENCH_ELF) $(QF_BENCH_SIM) $(QF_SIZE_JSON) bench-firmware-qf
 	 $(PY) -m strapdown.benchresults $(BUILD)/bench/results.json --from $(QF_SIZE_JSON)
 
 # The qf image ON BOARD (make firmware-qf, firmware.mk) on the virtual rig: CPU load, cycles per
-# stage, stack, flash, lossless rates, with firmware/src/tools/bench_firmware.py; keys qf_*
+# stage, stack, flash, lossless rates, with firmware/bench/bench_firmware.py; keys qf_*
 # (qf_cpu_load_250hz, qf_fw_cycles_per_sample_fusion, qf_stack_free_min_bytes, qf_flash_bytes, ...).
 # Part of `make bench` through bench-qf. docs/quaternion-filter.md "On the UNO (virtual rig)".
 # The size check failing (flash over) does not stop the bench: the ELF is written before it.
 bench-firmware-qf: rig
 	-@$(MAKE) --no-print-directory firmware-qf
-	$(QF_PY) $(ROOT)/firmware/src/tools/bench_firmware.py --root $(ROOT) --results $(BUILD)/bench/results.json \
-	  --elf $(BUILD)/firmware-qf/strapdown.elf --prefix qf_
+	$(QF_PY) $(ROOT)/firmware/bench/bench_firmware.py --root $(ROOT) --results $(BUILD)/bench/results.json \
+	  --elf $(BUILD)/firmware-qf/strapdown.elf --prefix qf_ --nm $(AVR_NM) --size $(AVR_SIZE)

@@ -5,24 +5,44 @@ Runs build/firmware/strapdown.elf in build/rig/strapdown-rig and merges into the
 results JSON: flash_bytes, static_ram_bytes, stack_free_min_bytes, cpu_load_250hz,
 max_lossless_rate_hz, sd_stall_tolerance_ms (+ sd_stall_tolerance_source) and per-stage
 cycles per sample. Everything is simulated time / cycles (deterministic), never wall time.
+The firmware's constants (clock, batch, FIFO and block sizes) are read from the image
+itself (firmware_constants: the absolute symbols sd_fw_* that main.cpp publishes), the
+marker pins with the rig's one pins.bin reader (rig/rigtools.py).
 """
 import argparse
 import json
 import os
-import struct
 import subprocess
 import sys
 
 import numpy as np
 
-F_CPU = 16_000_000
-FIFO_PACKETS = 85            # 1024-byte MPU-6050 FIFO / 12-byte accel+gyro packets
-RECORDS_PER_BLOCK = 10
-ACQ_BATCH = 3                # samples per acquisition batch (main.cpp kAcqBatch)
+_ROOT = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
+sys.path.insert(0, os.path.join(_ROOT, "rig"))
+import rigtools  # noqa: E402  (the one pins.bin reader)
+
+TOOLS = {"nm": "avr-nm", "size": "avr-size"}   # --nm / --size: avr.mk's AVR_NM / AVR_SIZE
+F_CPU = None                                   # from the image (main)
+
+
+def firmware_constants(elf, nm=None):
+    """{name: value} of the sd_fw_* absolute symbols of a firmware image (main.cpp
+    publish_constants): f_cpu_hz, acq_batch, fifo_packets, records_per_block, ..."""
+    out = subprocess.run([nm or TOOLS["nm"], elf], capture_output=True, text=True, check=True).stdout
+    consts = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[1] == "A" and parts[2].startswith("sd_fw_"):
+            consts[parts[2][len("sd_fw_"):]] = int(parts[0], 16)
+    need = {"f_cpu_hz", "acq_batch", "fifo_packets", "records_per_block"}
+    if not need <= set(consts):
+        raise SystemExit(f"{elf}: the firmware constants {sorted(need - set(consts))} are missing "
+                         "(an image built before main.cpp published them? run make firmware)")
+    return consts
 
 
 def size_of(elf):
-    out = subprocess.run(["avr-size", "-A", elf], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run([TOOLS["size"], "-A", elf], capture_output=True, text=True, check=True).stdout
     sec = {}
     for line in out.splitlines():
         parts = line.split()
@@ -34,9 +54,8 @@ def size_of(elf):
 
 
 def pins(path):
-    d = open(path, "rb").read()
-    rec = np.frombuffer(d[16:], dtype=[("c", "<u8"), ("pin", "u1"), ("lvl", "u1"), ("pad", "<u2")])
-    return rec
+    """pins.bin as a structured array (c: cycle, pin, lvl), read by rigtools.read_pins."""
+    return np.array(rigtools.read_pins(path), dtype=[("c", "<u8"), ("pin", "u1"), ("lvl", "u1")])
 
 
 def high_fraction(rec, pin, t0_s, t1_s):
@@ -101,13 +120,13 @@ def run_rig(root, elf, out_dir, scenario, seconds, uart_lines=None, **opts):
     return res, log
 
 
-def lossless(log, rate_hz, seconds, t0):
+def lossless(log, rate_hz, seconds, t0, records_per_block):
     if log is None or len(log.records) == 0:
         return False
     i = log.integrity
     expected = rate_hz * (seconds - t0)
     return (i.lost_samples == 0 and i.fifo_overflows == 0 and not i.sample_gaps
-            and len(log.records) >= expected - 3 * RECORDS_PER_BLOCK - 5)
+            and len(log.records) >= expected - 3 * records_per_block - 5)
 
 
 def sd_run(root, sd_elf, out_dir, scenario, seconds, lines, faults=()):
@@ -138,7 +157,8 @@ def sd_bench(root, sd_elf, tmp, seconds=20.0):
                sd_cpu_load_250hz_kf_transient=round(transient, 4),
                sd_stack_free_min_bytes=res.rig_report.get("stack_free_min_bytes"),
                sd_lost_samples_250hz=int(log.integrity.lost_samples),
-               sd_fw_cycles_per_sample_storage=round(high_cycles(rec, 5, t0, t1) / (250 * (t1 - t0))))
+               sd_fw_cycles_per_sample_storage=round(high_cycles(rec, 5, t0, t1)
+                                                     / (log.header.sample_rate_hz * (t1 - t0))))
     print("SD image %d B flash, %d B RAM: 250 Hz to the card, CPU load %.1f %% (KF transient %.1f %%), "
           "stack never touched %s B, lost %d" % (
               flash, ram, 100 * out["sd_cpu_load_250hz"], 100 * out["sd_cpu_load_250hz_kf_transient"],
@@ -181,13 +201,21 @@ def main():
     ap.add_argument("--elf", default=None, help="firmware image (default build/firmware/strapdown.elf)")
     ap.add_argument("--prefix", default="", help="prefix of every merged key and of the run folder, "
                     "e.g. qf_ for build/firmware-qf/strapdown.elf (no SD stall figure then)")
+    ap.add_argument("--nm", default="avr-nm", help="avr-nm of the toolchain (avr.mk AVR_NM)")
+    ap.add_argument("--size", default="avr-size", help="avr-size of the toolchain (avr.mk AVR_SIZE)")
     args = ap.parse_args()
+    global F_CPU
+    TOOLS.update(nm=args.nm, size=args.size)
     root = os.path.abspath(args.root)
     elf = os.path.abspath(args.elf) if args.elf else os.path.join(root, "build", "firmware", "strapdown.elf")
     sd_elf = os.path.join(root, "build", "firmware", "strapdown-sd.elf")
     sys.path.insert(0, os.path.join(root, "host"))
     from strapdown.benchresults import merge
 
+    fw = firmware_constants(elf)
+    F_CPU = fw["f_cpu_hz"]
+    if F_CPU != rigtools.F_CPU:
+        raise SystemExit(f"firmware clock {F_CPU} Hz, the rig simulates {rigtools.F_CPU} Hz")
     res_all = {}
     flash, ram = size_of(elf)
     res_all.update(flash_bytes=flash, static_ram_bytes=ram)
@@ -202,13 +230,14 @@ def main():
     t_start = log.header.start_mcu_time_us / 1e6
     t0 = t_start + KF_TRANSIENT_S                          # steady state: after the KF transient
     t1 = args.seconds
-    n_samples = 250 * (t1 - t0)
+    rate = log.header.sample_rate_hz                       # the firmware's default rate
+    n_samples = rate * (t1 - t0)
     load, load_transient = run_loads(rep, t_start, t1)
     wall = {name: high_cycles(rec, pin, t0, t1) / n_samples
             for name, pin in (("acquire", 3), ("fusion", 4), ("storage", 5))}
     cpu = {name: high_and_busy_cycles(rec, pin, t0, t1) / n_samples
            for name, pin in (("acquire", 3), ("fusion", 4), ("storage", 5))}
-    cpu["loop"] = load * F_CPU / 250
+    cpu["loop"] = load * F_CPU / rate
     res_all.update(
         cpu_load_250hz=round(load, 4),
         cpu_load_250hz_kf_transient=round(load_transient, 4),
@@ -222,22 +251,22 @@ def main():
         fw_lost_samples_250hz=int(log.integrity.lost_samples),
         fw_bench_seconds=args.seconds,
     )
-    print("250 Hz, %.0f s simulated: CPU load %.1f %% after the KF transient (%.1f %% during its first 7 s), "
+    print("%d Hz, %.0f s simulated: CPU load %.1f %% after the KF transient (%.1f %% during its first 7 s), "
           "stack never touched %s B, lost %d"
-          % (args.seconds, 100 * load, 100 * load_transient, rep.get("stack_free_min_bytes"),
+          % (rate, args.seconds, 100 * load, 100 * load_transient, rep.get("stack_free_min_bytes"),
              log.integrity.lost_samples))
     print("CPU cycles per sample (steady state): acquire %d (wall %d: the CPU sleeps while bytes are on "
           "the I2C bus), fusion %d, storage %d, whole loop incl. interrupts %d (budget at 25 %%: %d)"
-          % (cpu["acquire"], wall["acquire"], cpu["fusion"], cpu["storage"], cpu["loop"], 0.25 * F_CPU / 250))
+          % (cpu["acquire"], wall["acquire"], cpu["fusion"], cpu["storage"], cpu["loop"], 0.25 * F_CPU / rate))
 
     # -- highest lossless rate (rates dividing 1 kHz, serial at 1 Mbaud)
     best = 0
-    for rate in (250, 500, 1000):
+    for rate in (250, 500, 1000):                         # rates dividing 1 kHz
         secs = 3.0
         # default 500 kbaud carries 512 B per 10 samples up to ~970 Hz
         lines = ["@0.05 set rate_hz %d" % rate, "start"]
         r, lg = run_rig(root, elf, os.path.join(tmp, "rate%d" % rate), "paper", secs, uart_lines=lines)
-        ok = lossless(lg, rate, secs, lg.header.start_mcu_time_us / 1e6 if lg else 0)
+        ok = lossless(lg, rate, secs, lg.header.start_mcu_time_us / 1e6 if lg else 0, fw["records_per_block"])
         print("rate %4d Hz: %s (lost %s, records %s)" % (
             rate, "lossless" if ok else "LOSSES", lg.integrity.lost_samples if lg else "-",
             len(lg.records) if lg else 0))
@@ -254,9 +283,10 @@ def main():
         res_all.update(sd_bench(root, sd_elf, tmp))
     else:
         # design figure: the FIFO holds 85 samples; one block (10 samples) and a batch may
-        # already wait
-        period_ms = 1000.0 / 250
-        res_all["sd_stall_tolerance_ms"] = round((FIFO_PACKETS - RECORDS_PER_BLOCK - ACQ_BATCH) * period_ms)
+        # already wait (the numbers of this image)
+        period_ms = 1000.0 / log.header.sample_rate_hz
+        res_all["sd_stall_tolerance_ms"] = round(
+            (fw["fifo_packets"] - fw["records_per_block"] - fw["acq_batch"]) * period_ms)
         res_all["sd_stall_tolerance_source"] = "fifo_design (no SdFat build here)"
     res_all = {args.prefix + k: v for k, v in res_all.items()}
     merge(args.results, res_all)
