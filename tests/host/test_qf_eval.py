@@ -1,4 +1,4 @@
-"""Accuracy of the onboard quaternion filter (issue 7) against ground truth, VQF and
+"""Accuracy of the onboard quaternion filter against ground truth, VQF and
 Madgwick on the same quantised raw data (strapdown.qf_eval), and the fixed-point
 filter against its double reference. Deterministic: scenarios are seeded."""
 import numpy as np

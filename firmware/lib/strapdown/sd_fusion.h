@@ -1,6 +1,6 @@
 // sd_fusion: the whole per-sample fusion step used by the firmware, the AVR bench,
 // the native tests and the host's bit-exact replay (docs/architecture.md §1).
-// Owner: core. The settings struct below is a contract with the log header, the EEPROM
+// The settings struct below is a contract with the log header, the EEPROM
 // parameter store and the host: fields may be ADDED (keep SD_FUSION_SETTINGS_SIZE),
 // never renamed or re-typed without updating all of them.
 #ifndef SD_FUSION_H

@@ -1,6 +1,7 @@
-// sd_replay: batch entry points for the host (ctypes). Owner: core.
-// Runs sd_fusion (fixed point, bit-exact with the firmware) or its double reference over
-// n samples. Arrays are C-contiguous, row-major: accel/gyro/mag are n x 3 int16 (raw LSB),
+// sd_replay: the core's extern "C" entry points for the host's ctypes binding
+// (strapdown.core, strapdown.qf_eval): the fusion replay, the quaternion filter alone, the
+// BMP180 compensation and the sensor scale table. The replay runs sd_fusion (fixed point,
+// bit-exact with the firmware) or its double reference over n samples. Arrays are C-contiguous, row-major: accel/gyro/mag are n x 3 int16 (raw LSB),
 // mag_fresh is n uint8. Returns 0, or a negative error (bad settings blob, null pointer).
 #ifndef SD_REPLAY_H
 #define SD_REPLAY_H
