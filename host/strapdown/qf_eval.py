@@ -29,7 +29,6 @@ from . import methods as M
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 _REPO = os.path.abspath(os.path.join(_HERE, "..", ".."))
-CORE = os.path.join(_REPO, "firmware", "lib", "strapdown")
 SETTINGS_SIZE = 32
 MAG_HMC5883L = 1                                   # sd_mag_kind_t (sd_sensor.h)
 _LIB = None
