@@ -161,6 +161,9 @@ def _signatures() -> dict:
         ),
         "sd_qf_default_blob": ([ctypes.c_char_p, c_size], c_int),
         "sd_qf_state_size": ([], c_int),
+        "sd_scale_gyro_lsb_per_dps_x10": ([c_int], c_int),
+        "sd_scale_accel_lsb_per_g": ([c_int], c_int),
+        "sd_scale_mag_lsb_per_gauss": ([c_int, c_int], c_int),
     }
     return signatures
 
@@ -215,6 +218,30 @@ def default_settings_blob() -> bytes:
     if got != n:
         raise CoreError(f"sd_settings_default_blob returned {got}, expected {n}")
     return buf.raw
+
+
+def _scale(value: int, what: str) -> int:
+    if value <= 0:
+        raise CoreError(f"no {what} in the core's scale table (sd_sensor.h)")
+    return value
+
+
+def gyro_lsb_per_dps(gyro_range: int) -> float:
+    """MPU-6050 gyro LSB per deg/s for FS_SEL 0..3 (131 .. 16.4), the core's sd_sensor table."""
+    x10 = _load().sd_scale_gyro_lsb_per_dps_x10(int(gyro_range))
+    return _scale(x10, f"gyro range code {gyro_range}") / 10.0
+
+
+def accel_lsb_per_g(accel_range: int) -> float:
+    """MPU-6050 accelerometer LSB per g for AFS_SEL 0..3 (16384 .. 2048), sd_sensor table."""
+    return float(_scale(_load().sd_scale_accel_lsb_per_g(int(accel_range)), f"accel range code {accel_range}"))
+
+
+def mag_lsb_per_gauss(mag_kind: int, mag_gain: int) -> float:
+    """Magnetometer LSB per gauss by sd_mag_kind_t and gain code (HMC5883L 1370 .. 230,
+    QMC5883L 12000 / 3000), sd_sensor table."""
+    value = _load().sd_scale_mag_lsb_per_gauss(int(mag_kind), int(mag_gain))
+    return float(_scale(value, f"magnetometer kind {mag_kind} gain {mag_gain}"))
 
 
 def bmp180_compensate(calib_words, oss: int, ut, up) -> tuple:
