@@ -122,6 +122,17 @@ void pins_report(FILE *f, uint64_t end_cycle);
 int  uart_init(rig_t *rig, const char *out_path, const char *in_path, char *err, size_t err_len);
 void uart_finish(void);
 void uart_report(FILE *f);
+int  uart_rx_enabled(void);                 /* UCSR0B.RXEN0 */
+void uart_inject(uint8_t b);                /* a byte from the host's port, now */
+
+/* ---- the host's serial port: pty, real-time pacing, DTR auto-reset (port.c) ---- */
+int  port_init(rig_t *rig, const char *link, int reset_on_open, double boot_ms, char *err, size_t err_len);
+int  port_active(void);
+void port_tx(uint8_t b);
+void port_poll_reset(void);                 /* main loop, between avr_run calls */
+int  port_stop_requested(void);             /* SIGTERM / SIGINT seen */
+void port_finish(void);
+void port_report(FILE *f);
 
 /* ---- faults ------------------------------------------------------------ */
 int  faults_add(const char *spec, char *err, size_t err_len);

@@ -211,6 +211,7 @@ static void usage(FILE *f)
         "  [--mag hmc|qmc|none] [--baro bmp180|none]\n"
         "  [--sd-image FILE | --sd none] [--sd-busy-us N] [--eeprom FILE] [--uart-in FILE]\n"
         "  [--fault SPEC]... [--seed N] [--progress] [--verbose] [--no-pins-bin]\n"
+        "  [--pty LINK [--pty-no-reset] [--boot-ms MS]]   (live serial port, real time)\n"
         "  strapdown-rig --bmp180-compensate UT,UP,OSS   (datasheet compensation self test)\n"
         "  strapdown-rig --bmp180-invert T_C,P_PA,OSS    (raw values the rig's BMP180 would give)\n"
         "see rig/README.md\n");
@@ -259,15 +260,17 @@ static void prof_write(const char *path)
 int main(int argc, char **argv)
 {
     const char *fw_path = NULL, *in_path = NULL, *out_dir = NULL, *sd_path = NULL,
-               *eeprom_path = NULL, *uart_in = NULL, *mag = "hmc", *baro = "bmp180";
+               *eeprom_path = NULL, *uart_in = NULL, *mag = "hmc", *baro = "bmp180", *pty_link = NULL;
     double seconds = -1, ppm = 0;
-    int whoami = 0x68, sd_none = 0, progress = 0, verbose = 0, no_pins_bin = 0;
+    int whoami = 0x68, sd_none = 0, progress = 0, verbose = 0, no_pins_bin = 0, pty_reset = 1;
+    double boot_ms = 1375.0;                 /* Optiboot after an external reset (port.c) */
     uint32_t sd_busy_us = 500;
     uint64_t seed = 1;
     char err[512];
 
     enum { O_FW = 1, O_IN, O_OUT, O_SEC, O_WHO, O_PPM, O_MAG, O_BARO, O_SDIMG, O_SD, O_BUSY,
-           O_EE, O_UIN, O_FAULT, O_SEED, O_PROG, O_VERB, O_BMPC, O_HELP, O_NOPINS, O_BMPI };
+           O_EE, O_UIN, O_FAULT, O_SEED, O_PROG, O_VERB, O_BMPC, O_HELP, O_NOPINS, O_BMPI,
+           O_PTY, O_PTY_NORESET, O_BOOTMS };
     static const struct option opts[] = {
         { "firmware", 1, 0, O_FW }, { "input", 1, 0, O_IN }, { "out", 1, 0, O_OUT },
         { "seconds", 1, 0, O_SEC }, { "mpu-whoami", 1, 0, O_WHO }, { "mpu-ppm", 1, 0, O_PPM },
@@ -276,7 +279,9 @@ int main(int argc, char **argv)
         { "uart-in", 1, 0, O_UIN }, { "fault", 1, 0, O_FAULT }, { "seed", 1, 0, O_SEED },
         { "progress", 0, 0, O_PROG }, { "verbose", 0, 0, O_VERB },
         { "bmp180-compensate", 1, 0, O_BMPC }, { "no-pins-bin", 0, 0, O_NOPINS },
-        { "bmp180-invert", 1, 0, O_BMPI }, { "help", 0, 0, O_HELP }, { 0, 0, 0, 0 } };
+        { "bmp180-invert", 1, 0, O_BMPI }, { "help", 0, 0, O_HELP },
+        { "pty", 1, 0, O_PTY }, { "pty-no-reset", 0, 0, O_PTY_NORESET }, { "boot-ms", 1, 0, O_BOOTMS },
+        { 0, 0, 0, 0 } };
     int c;
     char *end;
     while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
@@ -302,6 +307,9 @@ int main(int argc, char **argv)
         case O_PROG: progress = 1; break;
         case O_VERB: verbose = 1; break;
         case O_NOPINS: no_pins_bin = 1; break;
+        case O_PTY: pty_link = optarg; break;
+        case O_PTY_NORESET: pty_reset = 0; break;
+        case O_BOOTMS: boot_ms = strtod(optarg, &end); if (*end || boot_ms < 0 || boot_ms > 10000) die("--boot-ms: 0..10000"); break;
         case O_BMPC: {
             long ut, up, oss;
             if (sscanf(optarg, "%ld,%ld,%ld", &ut, &up, &oss) != 3 || oss < 0 || oss > 3) die("--bmp180-compensate UT,UP,OSS");
@@ -334,7 +342,7 @@ int main(int argc, char **argv)
     avr_global_logger_set(rig_logger);
 
     if (rigin_open(&R.in, in_path, err, sizeof err)) die(err);
-    if (seconds < 0) seconds = (double)R.in.n_rows / R.in.row_rate_hz;
+    if (seconds < 0) seconds = pty_link ? 3600.0 : (double)R.in.n_rows / R.in.row_rate_hz;
     if (mkdir_p(out_dir)) { snprintf(err, sizeof err, "--out: cannot create %s", out_dir); die(err); }
 
     elf_firmware_t fw;
@@ -387,6 +395,7 @@ int main(int argc, char **argv)
                         .capacity_blocks = faults_sd_capacity() };
     if (sd_init(&R, &sdc, err, sizeof err)) die(err);
     if (faults_apply(&R, err, sizeof err)) die(err);
+    if (pty_link && port_init(&R, pty_link, pty_reset, boot_ms, err, sizeof err)) die(err);
 
     uint64_t end_cycle = (uint64_t)llround(seconds * RIG_F_CPU_HZ);
     sleep_n_bins = (size_t)(end_cycle / SLEEP_BIN_CYCLES) + 1;
@@ -408,8 +417,9 @@ int main(int argc, char **argv)
         prof.from = (uint64_t)llround((from ? atof(from) : 0.0) * RIG_F_CPU_HZ);
         if (prof.hist) avr_cycle_timer_register(avr, PROF_PERIOD, prof_tick, NULL);
     }
-    while (avr->cycle < end_cycle) {
+    while (avr->cycle < end_cycle && !port_stop_requested()) {
         state = avr_run(avr);
+        port_poll_reset();
         if (state == cpu_Done || state == cpu_Crashed) break;
         if (progress && avr->cycle >= next_progress) {
             fprintf(stderr, "progress %.3f %.3f\n", (double)avr->cycle / RIG_F_CPU_HZ, seconds);
@@ -447,6 +457,7 @@ int main(int argc, char **argv)
     }
     pins_finish(run_cycles);
     uart_finish();
+    port_finish();
     sd_close();
 
     snprintf(path, sizeof path, "%s/rig-report.json", out_dir);
@@ -454,6 +465,7 @@ int main(int argc, char **argv)
     if (!f) die("cannot write rig-report.json");
     double sim_s = (double)run_cycles / RIG_F_CPU_HZ;
     const char *st = state == cpu_Crashed ? "crashed" : state == cpu_Done ? "stopped_sleep_cli" :
+                     port_stop_requested() ? "signal" :
                      power_cut && run_cycles >= cut ? "power_cut" : "time_limit";
     fprintf(f, "{\n  \"rig_version\": 1,\n  \"firmware\": ");
     json_str(f, fw_path);
@@ -489,6 +501,7 @@ int main(int argc, char **argv)
     fprintf(f, ",\n  \"baro\": "); bmp180_report(f);
     fprintf(f, ",\n  \"sd\": ");   sd_report(f);
     fprintf(f, ",\n  \"uart\": "); uart_report(f);
+    fprintf(f, ",\n  \"port\": "); port_report(f);
     fprintf(f, ",\n  \"eeprom\": {\"file\": ");
     json_str(f, eeprom_path);
     fprintf(f, ", \"loaded\": %s}", ee_loaded ? "true" : "false");

@@ -6,7 +6,9 @@
  *   before <seconds> of simulated time; a line without "@" follows the previous one.
  *   Escapes in <text>: \n \r \t \\ \xHH. An empty line sends "\n".
  * Bytes are held until the firmware enables the receiver (UCSR0B.RXEN0), then paced
- * at the programmed line rate (one frame per byte, as simavr computes from UBRR0). */
+ * at the programmed line rate (one frame per byte, as simavr computes from UBRR0).
+ * Live bytes from the host's port (port.c, --pty) come in through uart_inject and TX
+ * bytes also go out through port_tx. */
 #include "rig.h"
 #include <stdlib.h>
 #include <string.h>
@@ -70,6 +72,7 @@ static void tx_byte(struct avr_irq_t *irq, uint32_t value, void *param)
     (void)irq; (void)param;
     fputc((int)(value & 0xFF), U.out);
     U.tx_bytes++;
+    port_tx((uint8_t)value);
 }
 
 static avr_cycle_count_t rx_feed(avr_t *avr, avr_cycle_count_t when, void *p)
@@ -155,6 +158,21 @@ static int load_script(const char *path, char *err, size_t err_len)
     }
     free(buf);
     return 0;
+}
+
+int uart_rx_enabled(void)
+{
+    return (U.avr->data[UCSR0B_ADDR] & (1 << 4)) != 0;
+}
+
+/* One byte from the host now, after the bytes already queued (paced at the line rate). */
+void uart_inject(uint8_t b)
+{
+    static size_t cap;
+    if (!cap) cap = U.rx_n;                       /* the script's arrays are exactly full */
+    int idle = U.rx_pos >= U.rx_n;
+    rx_push(b, U.avr->cycle, &cap);
+    if (idle) rig_timer_register(1, rx_feed, NULL);
 }
 
 int uart_init(rig_t *rig, const char *out_path, const char *in_path, char *err, size_t err_len)

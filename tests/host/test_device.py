@@ -1,6 +1,9 @@
-"""strapdown device against a fake responder on a pseudo-terminal."""
+"""strapdown device against a fake responder on a pseudo-terminal: the boot banner a
+reset board sends, the one-session command sequence, 'stop' before commands that need an
+idle board and the retry after 'err busy' (an autostart during the session)."""
 import os
 import threading
+import time
 import tty
 
 import pytest
@@ -9,20 +12,37 @@ from strapdown import cli, logwriter
 from strapdown.commands.device import Device, DeviceError
 
 
+RESPONDERS = []
+
+
 class Responder(threading.Thread):
     """Answers like the firmware: 'ok ...' / 'err ...'; interleaves a log block (logging to serial)."""
 
-    def __init__(self, master, silent=False):
+    def __init__(self, master, silent=False, banner=True, logging=False):
         super().__init__(daemon=True)
         self.master = master
         self.silent = silent
+        self.banner = banner                    # repeat a boot banner until the first line comes
+        self.logging = logging                  # an autostarted run: 'set'/'save' answer err busy
         self.lines = []
-        self.params = {"cf_alpha_q16": "62259"}
+        self.stopped = False
+        RESPONDERS.append(self)
+        self.params = {"cf_alpha_q16": "62259", "gyro_range_dps": "250", "declination_deg": "0"}
         self.block = logwriter.make_log(logwriter.make_records(10))[512:1024]
 
     def run(self):
         buf = b""
+        import select
         while True:
+            if self.banner:                     # like a board reset by each open
+                r, _, _ = select.select([self.master], [], [], 0.5)
+                if self.stopped:                # the fixture closed the pty (its fd may be reused)
+                    return
+                if not r:
+                    os.write(self.master, b"# strapdown test-fw reset_cause 2\n# sensors mpu 0x68 mag 1 baro 1\n")
+                    continue
+            if self.stopped:
+                return
             try:
                 d = os.read(self.master, 1024)
             except OSError:
@@ -37,7 +57,12 @@ class Responder(threading.Thread):
                 if self.silent:
                     continue
                 w = line.split()
-                if w == ["status"]:
+                if self.logging and w[:1] in (["set"], ["save"]):
+                    rep = b"err busy: stop logging first\n"
+                elif w == ["stop"]:
+                    self.logging = False
+                    rep = b"ok stop\n"
+                elif w == ["status"]:
                     rep = b"state idle\nrate 250\nok status\n"
                 elif w[:1] == ["get"] and len(w) == 2 and w[1] in self.params:
                     rep = f"ok {w[1]} {self.params[w[1]]}\n".encode()
@@ -62,8 +87,13 @@ def pty_dev():
     m, s = os.openpty()
     tty.setraw(s)
     yield m, os.ttyname(s)
-    os.close(m)
+    for r in RESPONDERS:
+        r.stopped = True
     os.close(s)
+    for r in RESPONDERS:
+        r.join(2.0)
+    RESPONDERS.clear()
+    os.close(m)
 
 
 def test_status_get_set_start(pty_dev, capsys):
@@ -84,20 +114,76 @@ def test_status_get_set_start(pty_dev, capsys):
     assert r.lines[-1] == "frobnicate now"
 
 
+def test_one_session_sequence_waits_for_banner_and_stops_first(pty_dev, capsys):
+    m, port = pty_dev
+    r = Responder(m)
+    r.start()
+    assert cli.main(["device", "--port", port, "set", "gyro_range_dps", "2000",
+                     "set", "declination_deg", "-19.5", "save"]) == 0
+    # nothing was written before the banner; stop first (the commands need an idle board)
+    assert r.lines == ["stop", "set gyro_range_dps 2000", "set declination_deg -19.5", "save"]
+    out = capsys.readouterr()
+    assert "ok save" in out.out and "# strapdown test-fw" in out.err
+
+
+def test_autostarted_run_is_stopped_and_the_command_retried(pty_dev):
+    m, port = pty_dev
+    r = Responder(m, banner=False)
+    r.start()
+    from strapdown.commands.device import open_session
+    dev = open_session(port, reset=False, idle=False)
+    r.logging = True                            # the autostart fired after the session began
+    try:
+        assert dev.check("set declination_deg -19.5")[-1] == "ok declination_deg -19.5"
+    finally:
+        dev.close()
+    assert r.lines == ["set declination_deg -19.5", "stop", "set declination_deg -19.5"]
+
+
+def test_status_only_does_not_stop_and_no_reset_skips_the_banner(pty_dev):
+    m, port = pty_dev
+    r = Responder(m, banner=False)
+    r.start()
+    t0 = time.monotonic()
+    assert cli.main(["device", "--port", port, "--no-reset", "status"]) == 0
+    assert r.lines == ["status"] and time.monotonic() - t0 < 2.0
+
+
+def test_no_banner_says_what_to_check(pty_dev, capsys):
+    m, port = pty_dev
+    Responder(m, banner=False).start()
+    assert cli.main(["device", "--port", port, "--boot-timeout", "0.5", "status"]) == 1
+    err = capsys.readouterr().err
+    assert "no boot banner" in err and "--no-reset" in err and "--baud" in err
+
+
+def test_command_words_parse_into_lines():
+    from strapdown.commands.device import needs_idle, parse_commands
+    from strapdown.errors import UserError
+    assert parse_commands(["set", "alpha", "0.9", "get", "alpha", "get", "save", "start"]) == \
+        ["set alpha 0.9", "get alpha", "get", "save", "start"]
+    assert parse_commands(["calibrate", "static", "raw", "set", "x", "1"]) == ["calibrate static", "set x 1"]
+    assert needs_idle(["status", "save"]) and not needs_idle(["status", "get", "calibrate stop", "start"])
+    for bad in (["set", "alpha"], ["set", "alpha", "save"], ["calibrate", "sideways"], ["frob"], []):
+        with pytest.raises(UserError):
+            parse_commands(bad)
+
+
 def test_calibration_values_sent_with_device_class(pty_dev):
     m, port = pty_dev
     r = Responder(m)
     r.start()
     from strapdown.commands.calibrate import send
     sent = send({"gyro_bias_lsb": [120, -45, 30], "mag_soft_iron_q14": [16384, 0, 0, 0, 16384, 0, 0, 0, 16384]}, port)
+    assert r.lines[0] == "stop"                 # one session: banner, stop, sets, save
     assert sent[:3] == ["gyro_bias_x", "gyro_bias_y", "gyro_bias_z"] and sent[-1] == "soft_iron"
     assert "set gyro_bias_y -45" in r.lines and "set mag_si_xx 1.0000" in r.lines and r.lines[-1] == "save"
 
 
 def test_timeout_and_usage_errors(pty_dev, capsys, tmp_path):
     m, port = pty_dev
-    Responder(m, silent=True).start()
-    assert cli.main(["device", "--port", port, "--timeout", "0.3", "status"]) == 1
+    Responder(m, silent=True, banner=False).start()
+    assert cli.main(["device", "--port", port, "--no-reset", "--timeout", "0.3", "status"]) == 1
     assert "no reply" in capsys.readouterr().err
     assert cli.main(["device", "--port", port, "set", "x"]) == 1
     assert "usage" in capsys.readouterr().err

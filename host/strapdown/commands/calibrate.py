@@ -9,7 +9,9 @@
           board was turned through all orientations (paper §3.1); writes a fit-quality
           figure next to the calibration file.
 All values are raw sensor LSB (what the firmware subtracts, sd_fusion_settings_t).
---send PORT sets them on the board through the command interface (`strapdown device`).
+--send PORT sets them on the board and saves them to EEPROM in one `strapdown device`
+session (the port open resets an UNO: the session waits for the boot banner and stops an
+autostarted run first; --no-reset for a board without auto-reset).
 """
 from __future__ import annotations
 
@@ -38,7 +40,9 @@ def add_arguments(p):
     p.add_argument("--min-rest-s", type=float, default=10.0,
                    help="shortest acceptable rest segment in seconds (default 10; the paper uses 60)")
     p.add_argument("--no-soft-iron", action="store_true", help="hard iron only (the paper's choice)")
-    p.add_argument("--send", metavar="PORT", help="set the values on the board over this serial port")
+    p.add_argument("--send", metavar="PORT", help="set the values on the board over this serial port and save them")
+    p.add_argument("--no-reset", action="store_true",
+                   help="with --send: the board does not reset when the port opens (auto-reset disabled)")
 
 
 def static_from_log(log, min_rest_s=10.0):
@@ -142,10 +146,10 @@ def device_settings(values) -> list:
     return out
 
 
-def send(values, port, baud=500000):
-    """Sets the calibration on the board (RAM copy) and saves it to EEPROM ('save')."""
-    from .device import Device
-    dev = Device(port, baud)
+def send(values, port, baud=500000, reset=True):
+    """Sets the calibration on the board and saves it to EEPROM ('save'), in one session."""
+    from .device import open_session
+    dev = open_session(port, baud, reset=reset)
     sent = []
     try:
         for name, val in device_settings(values):
@@ -203,6 +207,6 @@ def run(args) -> int:
     if args.send:
         vals = {k: calib[k] for k in (("gyro_bias_lsb", "accel_offset_lsb") if args.static else
                                        ("mag_hard_iron_lsb", "mag_soft_iron_q14")) if k in calib}
-        sent = send(vals, args.send)
+        sent = send(vals, args.send, reset=not args.no_reset)
         print(f"sent           {', '.join(sent)} to {args.send}")
     return 0

@@ -8,6 +8,13 @@ flushed immediately, so an interrupted capture keeps everything received. A disc
 expires. Repeated header blocks are dropped; a different header (a new run) starts a
 new file FILE stem + '.runN' + suffix. PORT may be a serial device, a pty or a file.
 
+--start runs a `strapdown device` session first: opening the port resets an UNO, so it
+waits for the boot banner, stops an autostarted run, checks that the board sends its log
+over USB (`backend serial` or `both`; the SD image's default `sd` writes the card only) and
+sends `start`: the file holds the run from its header and sample 0. Without --start, a
+board that sends no log block within --no-data-s gets asked for its `backend`, and the
+reason is printed.
+
 Never silent about what is missing: blocks lost between received ones (sequence gaps),
 a file whose first data block is not seq 0 (the run's first blocks were not received:
 capture started late, or they were torn by a disconnect) and a file without a header
@@ -38,7 +45,18 @@ def add_arguments(p):
     p.add_argument("--idle-s", type=float, default=None,
                    help="stop when no byte arrived for this long (default: never for ports)")
     p.add_argument("--show-text", action="store_true", help="print the text lines seen between blocks")
-    p.add_argument("--start", action="store_true", help="send 'start' to the device first")
+    p.add_argument("--start", action="store_true",
+                   help="start a run first (waits for the boot banner, stops an autostarted run, checks "
+                        "the backend, sends 'start')")
+    p.add_argument("--no-reset", action="store_true",
+                   help="with --start: the board does not reset when the port opens (auto-reset disabled)")
+    p.add_argument("--no-data-s", type=float, default=10.0,
+                   help="ask the board why after this long without a log block (default 10 s)")
+
+
+BACKEND_ADVICE = ("the board logs to its SD card only (backend sd, the SD image's default): nothing comes "
+                  "over USB. To stream: `strapdown device --port {port} set backend both save` (card and USB) "
+                  "or `set backend serial save` (USB only), then capture again")
 
 
 class Capture:
@@ -120,29 +138,69 @@ class Capture:
             self.fh = None
 
 
+def start_session(args):
+    """A device session (banner, stop, backend check) that has sent 'start'."""
+    from .device import DeviceError, open_session
+    dev = open_session(args.port, args.baud, reset=not args.no_reset,
+                       echo=lambda ln: print(f"device: {ln}", file=sys.stderr))
+    dev.keep_blocks = True
+    try:
+        ok, reply = dev.command("get backend")
+        backend = reply[-1].split()[-1].lower() if ok else None
+        if backend == "sd":
+            raise UserError(BACKEND_ADVICE.format(port=args.port))
+        dev.check("start")
+    except (DeviceError, UserError):
+        dev.close()
+        raise
+    return dev
+
+
+def backend_reason(backend, port):
+    """Why a board whose `backend` is this sends no log bytes."""
+    if backend == "sd":
+        return BACKEND_ADVICE.format(port=port)
+    return (f"the board's backend is {backend}, so it streams while logging, but it is not logging "
+            f"(autostart_s 0, or it was stopped): use --start, or `strapdown device --port {port} start`")
+
+
+NO_ANSWER = ("no answer to 'get backend' from a Strapdown firmware: check the port, the baud rate "
+             "(--baud, default 500000) and that the firmware is flashed")
+
+
 def run(args) -> int:
     out_dir = os.path.dirname(os.path.abspath(args.output))
     if not os.path.isdir(out_dir):
         raise UserError(f"{args.output}: directory {out_dir} does not exist")
-    try:
-        reader = PortReader(args.port, args.baud)
-    except ConnectionError as exc:
-        raise UserError(f"cannot open {args.port}: {exc}") from exc
-    except OSError as exc:
-        raise UserError(f"cannot open {args.port}: {exc}") from exc
+    session = None
+    if args.start:
+        session = start_session(args)
+        reader, parser_in = session.reader, session.parser
+    else:
+        try:
+            reader = PortReader(args.port, args.baud)
+        except ConnectionError as exc:
+            raise UserError(f"cannot open {args.port}: {exc}") from exc
+        except OSError as exc:
+            raise UserError(f"cannot open {args.port}: {exc}") from exc
+        parser_in = None
     print(f"capture: reading {args.port} -> {args.output}", file=sys.stderr, flush=True)
     from tqdm import tqdm
     bar = tqdm(total=args.blocks, unit="blk", desc="capture", disable=not sys.stderr.isatty())
     cap = Capture(args.output)
-    parser = StreamParser()
+    parser = parser_in or StreamParser()
     t0 = time.monotonic()
     last_data = t0
     reconnects = 0
     lines = 0
     garbage_before = 0                                   # garbage counted by parsers before a reconnect
+    asked_backend = False
+    asked_at = None
     try:
-        if args.start:
-            reader.write(b"start\n")
+        if session is not None:
+            for b in session.blocks:                     # the header (and blocks) sent with 'ok start'
+                cap.block(b)
+            session.blocks = []
         while True:
             now = time.monotonic()
             if args.seconds is not None and now - t0 >= args.seconds:
@@ -174,10 +232,26 @@ def run(args) -> int:
                     cap.block(val)
                 elif kind == "line":
                     lines += 1
+                    if asked_at is not None and val.lower().startswith("ok backend"):
+                        asked_at = None
+                        why = backend_reason(val.split()[-1].lower(), args.port)
+                        print(f"capture: no log block in {args.no_data_s:g} s: {why}", file=sys.stderr,
+                              flush=True)
                     if args.show_text:
                         print(f"device: {val}", file=sys.stderr)
                 if args.blocks is not None and cap.data_blocks >= args.blocks:
                     break
+            if (not asked_backend and not cap.data_blocks and cap.header is None and not reader.is_file
+                    and args.no_data_s is not None and time.monotonic() - t0 >= args.no_data_s):
+                asked_backend = True                     # harmless while logging; answered between blocks
+                try:
+                    reader.write(b"get backend\n")
+                    asked_at = time.monotonic()
+                except ConnectionError:
+                    asked_at = None
+            if asked_at is not None and time.monotonic() - asked_at > 3.0:
+                asked_at = None
+                print(f"capture: no log block in {args.no_data_s:g} s: {NO_ANSWER}", file=sys.stderr, flush=True)
             if cap.data_blocks != before:
                 bar.update(cap.data_blocks - before)
                 el = max(time.monotonic() - t0, 1e-9)
