@@ -12,8 +12,9 @@
  * sketch (the bootloader reads them at 115200 baud as upload commands); the rig drops them,
  * and also the bytes that arrive while the sketch has its receiver off.
  *
- * Model: opening the slave side of the pty is the DTR edge (the master sees POLLHUP while
- * no process has the slave open; the HUP -> open transition is the open). The rig then
+ * Model: opening the slave side of the pty is the DTR edge: each open is seen by inotify
+ * (IN_OPEN on the slave device, so an open and close between two polls counts too; where
+ * inotify is unavailable, by the master's POLLHUP ending). The rig then
  * resets the MCU and runs a stand-in bootloader in the bootloader section (0x7E00, where
  * Optiboot sits; the images end below it): it clears MCUSR, hands EXTRF over in r2 as
  * Optiboot does, counts down the bootloader time and jumps to 0. --pty-no-reset models a
@@ -29,6 +30,7 @@
 #include <signal.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/inotify.h>
 #include <termios.h>
 #include <time.h>
 #include <unistd.h>
@@ -40,6 +42,7 @@
 static struct {
     avr_t *avr;
     int master;
+    int inotify;                                  /* -1: fall back to POLLHUP transitions */
     int slave_open;
     int reset_on_open;
     uint32_t boot_cycles;
@@ -49,7 +52,7 @@ static struct {
     uint64_t opens, resets, rx_bytes, rx_dropped_boot, rx_dropped_rx_off, tx_bytes, tx_dropped_closed;
     struct timespec wall0; uint64_t cycle0;
     char link[1024], slave[256];
-} P = { .master = -1 };
+} P = { .master = -1, .inotify = -1 };
 
 static volatile sig_atomic_t stop_flag;
 static void on_signal(int sig) { (void)sig; stop_flag = 1; }
@@ -118,8 +121,18 @@ static avr_cycle_count_t tick(avr_t *avr, avr_cycle_count_t when, void *param)
     struct pollfd pf = { .fd = P.master, .events = POLLIN };
     int open_now = 1;
     if (poll(&pf, 1, 0) >= 0 && (pf.revents & POLLHUP)) open_now = 0;
-    if (open_now && !P.slave_open) {
-        P.opens++;
+    uint64_t opened = 0;
+    if (P.inotify >= 0) {
+        _Alignas(struct inotify_event) char ev[4096];
+        ssize_t n;
+        while ((n = read(P.inotify, ev, sizeof ev)) > 0)
+            for (char *e = ev; e < ev + n; e += sizeof(struct inotify_event) + ((struct inotify_event *)e)->len)
+                if (((struct inotify_event *)e)->mask & IN_OPEN) opened++;
+    } else if (open_now && !P.slave_open) {
+        opened = 1;
+    }
+    if (opened) {
+        P.opens += opened;
         if (P.reset_on_open) P.reset_pending = 1;
         P.tx_n = 0;                               /* nothing queued for an earlier reader */
     }
@@ -176,6 +189,11 @@ int port_init(rig_t *rig, const char *link, int reset_on_open, double boot_ms, c
     struct termios t;
     if (tcgetattr(s, &t) == 0) { cfmakeraw(&t); tcsetattr(s, TCSANOW, &t); }
     close(s);                                     /* from now on POLLHUP until the host opens it */
+    P.inotify = inotify_init1(IN_NONBLOCK | IN_CLOEXEC);
+    if (P.inotify >= 0 && inotify_add_watch(P.inotify, P.slave, IN_OPEN) < 0) {
+        close(P.inotify);
+        P.inotify = -1;
+    }
     fcntl(P.master, F_SETFL, fcntl(P.master, F_GETFL) | O_NONBLOCK);
     snprintf(P.link, sizeof P.link, "%s", link);
     unlink(link);
@@ -200,6 +218,8 @@ void port_finish(void)
     unlink(P.link);
     close(P.master);
     P.master = -1;
+    if (P.inotify >= 0) close(P.inotify);
+    P.inotify = -1;
     free(P.tx);
     P.tx = NULL;
 }

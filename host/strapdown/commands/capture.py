@@ -148,12 +148,34 @@ def start_session(args):
         ok, reply = dev.command("get backend")
         backend = reply[-1].split()[-1].lower() if ok else None
         if backend == "sd":
-            raise UserError(BACKEND_ADVICE.format(port=args.port))
+            card = sd_status(dev)
+            if card is not None and not card & SD_ST_ABSENT:
+                raise UserError(BACKEND_ADVICE.format(port=args.port))
+            if card is not None:
+                print("capture: backend sd but no card: the board streams the run over USB instead",
+                      file=sys.stderr)
         dev.check("start")
     except (DeviceError, UserError):
         dev.close()
         raise
     return dev
+
+
+# firmware/src/storage.h ST_SD_ABSENT: no card or its init failed (the run then goes to serial)
+SD_ST_ABSENT = 1
+
+
+def sd_status(dev):
+    """The `sd_status` bits of `status` (SD image only; None on an image without SD)."""
+    ok, reply = dev.command("status")
+    for ln in reply if ok else []:
+        w = ln.split()
+        if "sd_status" in w and w.index("sd_status") + 1 < len(w):
+            try:
+                return int(w[w.index("sd_status") + 1])
+            except ValueError:
+                return None
+    return None
 
 
 def backend_reason(backend, port):
