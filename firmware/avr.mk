@@ -33,8 +33,8 @@ AVR_ARDUINO_INC  := -I$(AVR_ARDUINO)/cores/arduino -I$(AVR_ARDUINO)/variants/sta
                     -I$(AVR_ARDUINO)/libraries/Wire/src -I$(AVR_ARDUINO)/libraries/Wire/src/utility \
                     -I$(AVR_ARDUINO)/libraries/SPI/src -I$(AVR_ARDUINO)/libraries/EEPROM/src
 
-# ---- SdFat (platformio.ini lib_deps greiman/SdFat @ ~2.3.0; git-ignored copy) --------------
-AVR_SDFAT_VERSION := ~2.3.0
+# ---- SdFat (platformio.ini lib_deps greiman/SdFat @ 2.3.1, an exact pin; git-ignored copy) -
+AVR_SDFAT_VERSION := 2.3.1
 AVR_SDFAT_ROOT    ?= $(ROOT)/.pio/libdeps/uno/SdFat
 AVR_SDFAT_DIR     := $(AVR_SDFAT_ROOT)/src
 # SdFatConfig.h options of the logger: no dedicated-SPI paths (-318 B), our register-level

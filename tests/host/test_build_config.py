@@ -138,7 +138,8 @@ def test_library_versions_match():
     is a version that spec accepts."""
     cp = _ini()
     deps = []
-    for sec in cp.sections():
+    # env:native's googletest is the host test framework, not part of an AVR image
+    for sec in (s for s in cp.sections() if s != "env:native"):
         for line in _expand_ini(cp, cp[sec].get("lib_deps", "")).splitlines():
             if line.strip():
                 m = re.match(r"^\s*([\w.-]+)/([\w.-]+)\s*@\s*(\S+)\s*$", line)
@@ -151,10 +152,12 @@ def test_library_versions_match():
     if props.is_file():
         version = re.search(r"^version=(\S+)", props.read_text(), re.M).group(1)
         spec = _mk("AVR_SDFAT_VERSION")[0]
-        assert spec.startswith("~"), spec
-        want = spec[1:].split(".")
-        assert version.split(".")[:2] == want[:2] and tuple(map(int, version.split("."))) >= tuple(map(int, want)), \
-            (version, spec)
+        if spec.startswith("~"):
+            want = spec[1:].split(".")
+            assert version.split(".")[:2] == want[:2] and \
+                tuple(map(int, version.split("."))) >= tuple(map(int, want)), (version, spec)
+        else:                                           # an exact pin
+            assert version == spec, (version, spec)
 
 
 def test_sd_and_quaternion_switches_match():
