@@ -9,7 +9,7 @@ STRAPDOWN := $(VENV)/bin/strapdown
 JOBS  ?= $(shell nproc)
 export PATH := $(VENV)/bin:$(PATH)
 
-.PHONY: all setup test test-native test-py demo bench firmware rig reliability clean help
+.PHONY: all setup test test-native test-py demo bench bench-flash firmware rig reliability clean help
 all: firmware rig
 
 help:
@@ -51,8 +51,13 @@ demo: setup firmware rig
 
 bench: setup
 	@rm -f $(BUILD)/bench/results.json
-	$(MAKE) --no-print-directory bench-core bench-qf bench-rig bench-firmware bench-host
+	$(MAKE) --no-print-directory bench-core bench-qf bench-rig bench-firmware bench-flash bench-host
 	@echo "== build/bench/results.json"; cat $(BUILD)/bench/results.json; echo
+
+# flash left in every image under avr-gcc 5.4 and 7.3 (flash_free_min_bytes; goal >= 1,024 B)
+bench-flash: setup
+	bash .ci/setup.sh --users-compiler
+	$(PY) .ci/firmware_sizes.py --results $(BUILD)/bench/results.json || true
 
 bench-host: setup firmware rig
 	$(PY) -m strapdown.bench --results $(BUILD)/bench/results.json

@@ -14,6 +14,9 @@ file(GLOB CORE_SOURCES CONFIGURE_DEPENDS ${CORE_DIR}/*.cpp)
 add_library(strapdown_core STATIC ${CORE_SOURCES})
 target_include_directories(strapdown_core PUBLIC ${CORE_DIR})
 target_compile_options(strapdown_core PRIVATE -Wall -Wextra -Werror -fno-exceptions)
+# The core's C++11 promise is enforced here (-std=gnu++11 -Werror): PlatformIO's env:native
+# builds everything as C++17, which its googletest 1.17 needs (platformio.ini).
+set_target_properties(strapdown_core PROPERTIES CXX_STANDARD 11 CXX_STANDARD_REQUIRED ON CXX_EXTENSIONS ON)
 
 file(GLOB TEST_DIRS LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*)
 foreach(dir ${TEST_DIRS})
