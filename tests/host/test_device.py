@@ -163,6 +163,8 @@ def test_command_words_parse_into_lines():
     assert parse_commands(["set", "alpha", "0.9", "get", "alpha", "get", "save", "start"]) == \
         ["set alpha 0.9", "get alpha", "get", "save", "start"]
     assert parse_commands(["calibrate", "static", "raw", "set", "x", "1"]) == ["calibrate static", "set x 1"]
+    assert parse_commands(["start", "wait", "2.5", "stop", "wait", "status"]) == \
+        ["start", "wait 2.5", "stop", "wait", "status"]
     assert needs_idle(["status", "save"]) and not needs_idle(["status", "get", "calibrate stop", "start"])
     for bad in (["set", "alpha"], ["set", "alpha", "save"], ["calibrate", "sideways"], ["frob"], []):
         with pytest.raises(UserError):
@@ -192,3 +194,12 @@ def test_timeout_and_usage_errors(pty_dev, capsys, tmp_path):
     f.write_text("x")
     with pytest.raises(DeviceError):
         Device(str(f))
+
+
+def test_start_wait_stop_is_one_session(pty_dev):
+    m, port = pty_dev
+    r = Responder(m)
+    r.start()
+    t0 = time.monotonic()
+    assert cli.main(["device", "--port", port, "start", "wait", "0.5", "stop"]) == 0
+    assert r.lines == ["start", "stop"] and time.monotonic() - t0 >= 0.5

@@ -20,13 +20,20 @@ Commands (any number, in order):
   defaults | preset paper|recommended
   calibrate static|mag|stop     run / end an onboard calibration
   start | stop                  start / stop logging
+  wait [SECONDS]                host side: keep the session (and the board) running, until
+                                Enter / Ctrl-C or SECONDS; `start wait stop` is a clean run
+                                over USB (a later call would reset the board first)
   raw LINE...                   the rest of the words, sent verbatim as one line
+
+A calibration answers when it is done: `calibrate static` after 60 s at rest, `calibrate
+mag` when Ctrl-C is pressed (the session sends `calibrate stop`) or after 180 s.
 
 --no-reset: for a board whose auto-reset is disabled (or a port that does not reset it):
 no banner is awaited.
 """
 from __future__ import annotations
 
+import re
 import sys
 import time
 
@@ -50,8 +57,9 @@ NEEDS_IDLE = ("set", "save", "defaults", "preset", "calibrate")
 # (word, number of arguments); get takes 0 or 1, raw the rest of the line
 ARITY = {"status": 0, "version": 0, "help": 0, "save": 0, "defaults": 0, "start": 0, "stop": 0,
          "set": 2, "preset": 1, "calibrate": 1}
-# onboard calibrations take their time (paper §3.1: 60 s at rest)
-CALIBRATE_TIMEOUT_S = 120.0
+# onboard calibrations take their time: static 60 s at rest (paper §3.1), mag until
+# `calibrate stop` or 180 s (firmware/src/console.cpp SD_MAG_CAL_MAX_S); with margin
+CALIBRATE_TIMEOUT_S = 200.0
 
 
 class DeviceError(UserError):
@@ -203,7 +211,7 @@ def add_arguments(p):
                    help="do not send 'stop' first even when the commands need an idle board")
     p.add_argument("commands", nargs="+", metavar="COMMAND",
                    help="status | version | help | get [NAME] | set NAME VALUE | save | defaults | "
-                        "preset NAME | calibrate static|mag|stop | start | stop | raw LINE...")
+                        "preset NAME | calibrate static|mag|stop | start | stop | wait [SECONDS] | raw LINE...")
 
 
 def parse_commands(words):
@@ -216,8 +224,17 @@ def parse_commands(words):
                 raise UserError("usage: device raw LINE")
             out.append(" ".join(words[i + 1:]))
             break
+        if w == "wait":
+            if i + 1 < len(words) and re.fullmatch(r"\d+(\.\d*)?", words[i + 1]):
+                out.append(f"wait {words[i + 1]}")
+                i += 2
+            else:
+                out.append("wait")
+                i += 1
+            continue
         if w == "get":
-            if i + 1 < len(words) and words[i + 1].lower() not in ARITY and words[i + 1].lower() not in ("get", "raw"):
+            if i + 1 < len(words) and words[i + 1].lower() not in ARITY and \
+                    words[i + 1].lower() not in ("get", "raw", "wait"):
                 out.append(f"get {words[i + 1]}")
                 i += 2
             else:
@@ -226,10 +243,10 @@ def parse_commands(words):
             continue
         if w not in ARITY:
             raise UserError(f"unknown command '{words[i]}' (status, version, help, get, set, save, defaults, "
-                            "preset, calibrate, start, stop, raw)")
+                            "preset, calibrate, start, stop, wait, raw)")
         n = ARITY[w]
         args = words[i + 1:i + 1 + n]
-        if len(args) != n or any(a.lower() in ARITY or a.lower() in ("get", "raw") for a in args):
+        if len(args) != n or any(a.lower() in ARITY or a.lower() in ("get", "raw", "wait") for a in args):
             usage = {"set": "set NAME VALUE", "preset": "preset paper|recommended",
                      "calibrate": "calibrate static|mag|stop"}.get(w, w)
             raise UserError(f"usage: device {usage}")
@@ -244,6 +261,42 @@ def parse_commands(words):
 
 def needs_idle(lines):
     return any(ln.split()[0].lower() in NEEDS_IDLE and ln.lower() != "calibrate stop" for ln in lines)
+
+
+def wait(dev, seconds=None):
+    """Keeps the session open (the board is not reset) until Enter / Ctrl-C, or `seconds`;
+    '# ' lines from the board are shown, log blocks skipped."""
+    end = time.monotonic() + seconds if seconds is not None else None
+    print("strapdown device: waiting" + (f" {seconds:g} s" if seconds is not None else
+                                        " (Enter or Ctrl-C to go on)"), file=sys.stderr, flush=True)
+    stdin_ok = seconds is None and sys.stdin is not None and sys.stdin.isatty()
+    try:
+        while end is None or time.monotonic() < end:
+            for ln in dev._read_lines(time.monotonic() + 0.2):
+                dev._note(ln)
+            if stdin_ok:
+                import select
+                try:
+                    r, _, _ = select.select([sys.stdin], [], [], 0)
+                except (OSError, ValueError):       # Windows consoles: Ctrl-C only
+                    r, stdin_ok = [], False
+                if r:
+                    sys.stdin.readline()
+                    return
+    except KeyboardInterrupt:
+        return
+
+
+def calibrate(dev, line, timeout_s):
+    """A calibration command; Ctrl-C ends it with 'calibrate stop' (the results are kept)."""
+    if line.lower() == "calibrate mag":
+        print("strapdown device: rotate the board 360 deg about each axis, then Ctrl-C "
+              "(ends by itself after 180 s)", file=sys.stderr, flush=True)
+    try:
+        return dev.command(line, timeout_s)
+    except KeyboardInterrupt:
+        print("strapdown device: sending 'calibrate stop'", file=sys.stderr, flush=True)
+        return dev.command("calibrate stop")
 
 
 def open_session(port, baud=500000, timeout_s=3.0, reset=True, boot_timeout_s=BOOT_TIMEOUT_S,
@@ -270,12 +323,18 @@ def run(args) -> int:
     try:
         for line in lines:
             word = line.split()[0].lower()
-            t = max(args.timeout, CALIBRATE_TIMEOUT_S) if word == "calibrate" else args.timeout
-            ok, reply = dev.command(line, t)
+            if word == "wait":
+                wait(dev, float(line.split()[1]) if len(line.split()) > 1 else None)
+                continue
+            def send():
+                if word == "calibrate" and line.lower() != "calibrate stop":
+                    return calibrate(dev, line, max(args.timeout, CALIBRATE_TIMEOUT_S))
+                return dev.command(line, args.timeout)
+            ok, reply = send()
             if not ok and reply[-1].startswith("err busy") and not args.keep_running:
                 print(f"strapdown device: the board is logging; sending 'stop' before '{line}'", file=sys.stderr)
                 dev.stop_run()
-                ok, reply = dev.command(line, t)
+                ok, reply = send()
             for ln in reply:
                 print(ln)
             if not ok:
