@@ -301,3 +301,41 @@ def test_capture_port_never_comes_back_keeps_data(tmp_path):
     assert cap.proc.returncode == 0
     assert "did not come back" in "".join(cap.err)
     assert open(out, "rb").read() == b"".join(blk[:4])
+
+
+def _answer_backend(master, backend, stop):
+    """A board that sends no log block and answers 'get backend'."""
+    buf = b""
+    import select
+    while not stop.is_set():
+        r, _, _ = select.select([master], [], [], 0.1)
+        if not r:
+            continue
+        try:
+            buf += os.read(master, 1024)
+        except OSError:
+            return
+        while b"\n" in buf:
+            line, buf = buf.split(b"\n", 1)
+            if line.strip() == b"get backend":
+                os.write(master, f"ok backend {backend}\n".encode())
+
+
+def test_capture_without_log_bytes_says_backend_sd_and_how_to_stream(tmp_path):
+    for backend, want in (("sd", "set backend both save"), ("serial", "not logging")):
+        m, s, p = new_pty()
+        stop = threading.Event()
+        th = threading.Thread(target=_answer_backend, args=(m, backend, stop), daemon=True)
+        th.start()
+        cap = Capturing(p, str(tmp_path / "x.bin"), "--no-data-s", "0.5", "--seconds", "3")
+        try:
+            cap.finish()
+        finally:
+            _stop(cap)
+            stop.set()
+            th.join(2)
+            os.close(s)
+            os.close(m)
+        err = "".join(cap.err)
+        assert "no log block in 0.5 s" in err and want in err, err
+        assert cap.proc.returncode == 1 and "no log block received" in err
