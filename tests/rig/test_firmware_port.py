@@ -157,3 +157,42 @@ def test_capture_start_on_an_sd_backend_board_says_why_and_how(live, tmp_path):
     assert r.returncode != 0
     assert "backend sd" in r.stderr and "set backend both save" in r.stderr
     rig.stop()
+
+
+def _sd_files(img, tmp_path):
+    import strapdown
+    out = subprocess.run(["mdir", "-b", "-i", str(img), "::"], capture_output=True, text=True).stdout
+    names = sorted(ln.strip().lstrip(":/") for ln in out.splitlines() if ln.strip().upper().endswith(".BIN"))
+    logs = {}
+    for n in names:
+        dst = tmp_path / n
+        subprocess.run(["mcopy", "-o", "-i", str(img), f"::{n}", str(dst)], check=True, capture_output=True)
+        logs[n] = strapdown.read_log(str(dst))
+    return logs
+
+
+def test_start_wait_stop_over_usb_is_a_clean_run_and_a_later_call_resets_first(live, tmp_path):
+    import shutil
+    if not SDFAT_DIR.is_dir() or not FW_SD_ELF.is_file():
+        pytest.skip("needs the SD image (SdFat copy and `make firmware-sd`)")
+    if not shutil.which("mdir") or not shutil.which("fsck.fat"):
+        pytest.skip("needs mtools and dosfstools")
+    from strapdown.sim.runner import make_sd_image
+    from test_firmware_helpers import fsck_clean
+    img = make_sd_image(tmp_path / "card.img")
+    rig = live("cleanstop", FW_SD_ELF, "--sd-image", img)
+    # autostart off (saved), so that no run begins between the calls whatever their timing
+    r = _strapdown("device", "--port", rig.link, "set", "autostart_s", "0", "save", "start", "wait", "2", "stop")
+    assert r.returncode == 0 and "ok start" in r.stdout and "ok stop" in r.stdout, r.stdout + r.stderr
+    # a run started in one call and stopped in another: the second open resets the board first
+    assert _strapdown("device", "--port", rig.link, "start").returncode == 0
+    time.sleep(2)
+    assert _strapdown("device", "--port", rig.link, "stop").returncode == 0
+    rig.stop()
+    ok, out = fsck_clean(img)
+    assert ok, out
+    logs = _sd_files(img, tmp_path)
+    assert sorted(logs) == ["LOG00001.BIN", "LOG00002.BIN"]
+    clean, cut = logs["LOG00001.BIN"].integrity, logs["LOG00002.BIN"].integrity
+    assert clean.stopped_cleanly and clean.trailing_erased_blocks == 0 and clean.lost_samples == 0
+    assert not cut.stopped_cleanly and cut.trailing_erased_blocks > 0    # ended by the reset, like a power cut
