@@ -92,7 +92,7 @@ static void status_report() {
   SAY("#");
   KV("ram_free", sysinfo::stack_free_now());
   KV("ram_untouched", sysinfo::stack_untouched());
-  KV("load_permille", sysinfo::load_permille());
+  KV("load_permille", sysinfo::load.permille);
   kv(k_reset_cause, sysinfo::reset_cause());
   uart::println();
 }
@@ -129,8 +129,7 @@ static void cal_end(bool abort) {
   }
   sd_fusion_settings_t &s = settings::params.fusion;
   if (kind == acq::CAL_STATIC)
-    sd_acq_static_calibration(c.sum, c.n, sd_accel_lsb_per_g(s.accel_range),
-                              s.gyro_bias_lsb, s.accel_offset_lsb);
+    sd_calib_static(c.sum, c.n, sd_accel_lsb_per_g(s.accel_range), s.gyro_bias_lsb, s.accel_offset_lsb);
   else
     sd_hard_iron_from_minmax(c.mag_min, c.mag_max, s.mag_hard_iron_lsb);   // eq. 10
   // applied from the next run start on (a run keeps the settings its header records)

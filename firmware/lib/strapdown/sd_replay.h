@@ -1,6 +1,7 @@
-// sd_replay: batch entry points for the host (ctypes). Owner: core.
-// Runs sd_fusion (fixed point, bit-exact with the firmware) or its double reference over
-// n samples. Arrays are C-contiguous, row-major: accel/gyro/mag are n x 3 int16 (raw LSB),
+// sd_replay: the core's extern "C" entry points for the host's ctypes binding
+// (strapdown.core, strapdown.qf_eval): the fusion replay, the quaternion filter alone, the
+// BMP180 compensation and the sensor scale table. The replay runs sd_fusion (fixed point,
+// bit-exact with the firmware) or its double reference over n samples. Arrays are C-contiguous, row-major: accel/gyro/mag are n x 3 int16 (raw LSB),
 // mag_fresh is n uint8. Returns 0, or a negative error (bad settings blob, null pointer).
 #ifndef SD_REPLAY_H
 #define SD_REPLAY_H
@@ -26,6 +27,14 @@ int sd_bmp180_batch(const uint16_t *calib11, uint8_t oss, size_t n, const int32_
                     const int32_t *up, int16_t *temp_c10, int32_t *pressure_pa);
 // Writes the default (paper) settings blob; returns its size.
 int sd_settings_default_blob(uint8_t *out, size_t len);
+
+// The core's one scale table (sd_sensor.h; MPU-6050 and HMC5883L/QMC5883L datasheets):
+// gyro LSB per 0.1 deg/s by FS_SEL (1310, 655, 328, 164), accel LSB per g by AFS_SEL
+// (16384 .. 2048), magnetometer LSB per gauss by sd_mag_kind_t and gain code. 0 for a code
+// outside the table.
+int sd_scale_gyro_lsb_per_dps_x10(int gyro_range);
+int sd_scale_accel_lsb_per_g(int accel_range);
+int sd_scale_mag_lsb_per_gauss(int mag_kind, int mag_gain);
 
 // The quaternion filter alone (sd_qf, sd_qf_ref).
 // Host/test batch entry (ctypes): runs the filter over n samples with a settings blob of
