@@ -1,8 +1,6 @@
-"""Strapdown host tool: decode, verify, analyse and simulate GY-87 logs."""
+"""Strapdown host tool: decode, verify, analyse and simulate GY-87 logs.
+
+`strapdown.read_log(path)` -> `strapdown.log.Log` (docs/host.md, "Python API")."""
 __version__ = "0.1.0"
 
-
-def read_log(path, **kwargs):
-    """Open a Strapdown log (SD file or serial capture); see strapdown.logfile.Log."""
-    from .logfile import Log
-    return Log.open(path, **kwargs)
+from .log import Log, read_log  # noqa: E402,F401
