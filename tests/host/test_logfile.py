@@ -103,14 +103,17 @@ def test_garbage_and_erased_blocks_in_the_middle(good, recs):
     assert len(log.records) == N - 20
 
 
-def test_header_damaged_data_still_decoded(good, recs):
+def test_header_damaged_data_still_decoded_but_header_contributes_nothing(good, recs):
     d = bytearray(good)
     d[10] ^= 0xFF                              # firmware version text: CRC fails, scales still consistent
     log = Log.from_bytes(bytes(d))
     np.testing.assert_array_equal(log.records, recs)
-    assert not log.integrity.header_ok and not log.header.crc_ok
+    assert not log.integrity.header_ok and log.header is None and not log.damaged_header.crc_ok
+    assert log.integrity.header_crc_bad and not log.integrity.header_missing
     assert log.integrity.bad_blocks == [(0, 0, "header block crc mismatch")]
-    np.testing.assert_allclose(log.accel_g, recs["accel"] / 16384)      # datasheet-consistent scale
+    with pytest.raises(LogFormatError, match="damaged"):
+        log.accel_g                            # even a plausible damaged header is not used
+    assert np.isnan(log.baro_pa).all() and log.integrity.verdict() == "FAIL"
 
 
 @pytest.mark.parametrize("pos,val", [(48, 0), (52, 0), (30, 11), (44, 9)])
@@ -199,8 +202,8 @@ def test_firmware_counters_and_status_flags():
 
 
 def test_empty_end_block_is_valid():
-    data = lw.make_log(lw.make_records(20)) + lw.data_block([], seq=2, first_sample_index=20, mcu_time_us=80000,
-                                                             block_type=lf.BLOCK_END)
+    data = lw.make_log(lw.make_records(20), end=False) + lw.data_block(
+        [], seq=2, first_sample_index=20, mcu_time_us=80000, block_type=lf.BLOCK_END)
     log = Log.from_bytes(data)
     assert len(log.records) == 20 and log.integrity.stopped_cleanly and log.integrity.bad_blocks == []
 
@@ -229,7 +232,7 @@ def test_unknown_major_version_is_rejected_clearly(recs):
 
 
 def test_newer_minor_version_is_accepted(recs):
-    log = Log.from_bytes(lw.header_block(version=(1, 7)) + lw.make_log(recs)[B:])
+    log = Log.from_bytes(lw.make_log(recs, run_id=0x1234ABCD, header_kwargs=dict(version=(1, 7))))
     assert log.header.format_version == (1, 7)
     assert len(log.records) == N
 
@@ -246,14 +249,14 @@ def test_every_cut_point_decodes_every_complete_block(good, recs):
         assert log.integrity.valid_blocks == full
         n = min(10 * full, N)
         np.testing.assert_array_equal(log.records, recs[:n])
-        assert log.integrity.torn_tail == (cut % B >= 4)
+        assert log.integrity.torn_tail == (cut % B > 0)       # even 1-3 bytes of a block
 
 
 def test_to_pandas(good):
     pd = pytest.importorskip("pandas")
     df = Log.from_bytes(good).to_pandas()
     assert isinstance(df, pd.DataFrame) and len(df) == N
-    assert {"time_s", "accel_x_mps2", "gyro_z_dps", "cf_roll_deg", "kf_heading_deg", "quat_w"} <= set(df.columns)
+    assert {"time_s", "ax_mps2", "gz_dps", "cf_roll_deg", "kf_heading_deg", "qw", "valid", "block_status"} <= set(df.columns)
 
 
 def test_integrity_dict_is_json_serialisable(good):

@@ -95,7 +95,10 @@ def test_torn_tail_and_erased_tail(good, tmp_path, capsys):
     p = tmp_path / "torn.bin"
     p.write_bytes(data[:-300])
     rc, rep = run_json(capsys, p)
-    assert rc == 1 and "torn" in checks(rep)["blocks"]["detail"]
+    # a power cut while writing: not a failure, not clean either; what was recovered is stated
+    assert rc == 0 and rep["verdict"] == "WARN" and "torn" in checks(rep)["blocks"]["detail"]
+    assert checks(rep)["run"]["level"] == "WARN" and "ended without END block" in checks(rep)["run"]["detail"]
+    assert "samples recovered" in checks(rep)["run"]["detail"]
     p2 = tmp_path / "erased.bin"
     p2.write_bytes(data + b"\xff" * 512 * 3)
     rc, rep = run_json(capsys, p2)
@@ -216,8 +219,8 @@ def test_missing_header_is_named_missing_not_damaged(good, tmp_path, capsys):
     p.write_bytes(data[512:])
     rc, rep = run_json(capsys, p)
     c = checks(rep)
-    assert rc == 1 and not c["blocks"]["ok"] and c["blocks"]["header_missing"]
-    assert "MISSING" in c["blocks"]["detail"] and c["sequence"]["ok"]
+    assert rc == 1 and not c["header"]["ok"] and c["header"]["header_missing"]
+    assert "MISSING" in c["header"]["detail"] and c["sequence"]["ok"]
     assert not c["replay"]["ok"] and "header" in c["replay"]["detail"]
     log = read_log(str(p))
     assert log.integrity.header_missing and log.integrity.missing_first_blocks == 0
@@ -227,7 +230,7 @@ def test_missing_header_is_named_missing_not_damaged(good, tmp_path, capsys):
     p2 = tmp_path / "badhdr.bin"
     p2.write_bytes(bytes(d))
     rc, rep = run_json(capsys, p2)
-    b = checks(rep)["blocks"]
+    b = checks(rep)["header"]
     assert rc == 1 and not b["ok"] and not b["header_missing"] and "DAMAGED" in b["detail"]
 
 
@@ -243,7 +246,7 @@ def test_log_cut_at_any_byte_of_its_start_is_flagged(good, tmp_path, capsys):
         assert rep.missing_first_blocks == max(first_whole - 1, 0), o
         assert len(log.records) == 3000 - 10 * max(first_whole - 1, 0), o
         v = checks(verify.verify_log(log, replay=False))
-        assert not v["blocks"]["ok"] and (v["sequence"]["ok"] == (first_whole <= 1)), o
+        assert not v["header"]["ok"] and (v["sequence"]["ok"] == (first_whole <= 1)), o
 
 
 def read_log_bytes(b):

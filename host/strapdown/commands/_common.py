@@ -1,29 +1,88 @@
 """Helpers shared by the command modules (not a command itself: the name starts with _)."""
 from __future__ import annotations
 
+import argparse
+import contextlib
+import math
 import os
 import sys
 
 import numpy as np
 
 from ..errors import UserError
+from ..log import read_log
 
-G_MPS2 = 9.80665
 
 
 def open_log(path):
-    """read_log with a one-line error for a missing path, a directory or a non-log file."""
-    if not os.path.exists(path):
+    """read_log with a one-line error for a missing path, a directory or a non-log file;
+    '-' reads standard input, named pipes and devices are read as streams."""
+    if path != "-" and not os.path.exists(path):
         raise UserError(f"{path}: no such file")
-    if os.path.isdir(path):
+    if path != "-" and os.path.isdir(path):
         raise UserError(f"{path}: is a directory, expected a Strapdown log file")
-    from .. import read_log
     try:
         return read_log(path)
     except UserError:
         raise
     except (OSError, ValueError) as exc:
         raise UserError(f"{path}: cannot read log: {exc}") from exc
+
+
+def warn_if_not_clean(log, command: str, stream=None) -> bool:
+    """One line on stderr when the log is not clean (export, analyze, plot, ...).
+    Returns True when it warned."""
+    line = log.integrity.warning_line()
+    if line:
+        print(f"strapdown {command}: warning: {getattr(log, 'path', 'log')}: {line}", file=stream or sys.stderr)
+    return bool(line)
+
+
+def positive_seconds(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
+    return v
+
+
+def check_output(path: str, inputs=(), directory: bool = False) -> str:
+    """Refuses, with one line, an output path that cannot be written: a directory where a
+    file is wanted (or a file where a directory is), a missing parent folder, or the
+    path of an input (it would be overwritten)."""
+    if not path:
+        raise UserError("empty output path")
+    if directory:
+        if os.path.exists(path) and not os.path.isdir(path):
+            raise UserError(f"{path}: exists and is not a directory")
+        parent = os.path.dirname(os.path.abspath(path))
+    else:
+        if os.path.isdir(path):
+            raise UserError(f"{path}: is a directory, expected an output file name")
+        parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise UserError(f"{path}: directory {parent} does not exist")
+    for src in inputs:
+        if src and src != "-" and os.path.exists(src) and os.path.exists(path):
+            try:
+                same = os.path.samefile(src, path)
+            except OSError:
+                same = False
+            if same:
+                raise UserError(f"{path}: is the input {src}; refusing to overwrite it")
+    return path
+
+
+@contextlib.contextmanager
+def writing(path: str):
+    """Turns an OSError while writing an output (full disk, permissions) into one line."""
+    try:
+        yield
+    except OSError as exc:
+        raise UserError(f"{path}: cannot write ({exc.strerror or exc})") from exc
 
 
 def hget(header, name, default=None):
@@ -34,13 +93,19 @@ def hget(header, name, default=None):
 
 
 def settings_of(log) -> dict:
+    """The header's settings when the header is trusted for them, else {}."""
+    if hasattr(log, "known") and not log.known("settings"):
+        return {}
     s = hget(log.header, "settings", None) or {}
     return dict(s)
 
 
 def rate_hz(log) -> float:
-    r = hget(log.header, "sample_rate_hz", None) or settings_of(log).get("sample_rate_hz") or 250
-    return float(r)
+    """The nominal rate of a trusted header, else the rate the block timestamps show."""
+    r = log.nominal_rate_hz if hasattr(log, "nominal_rate_hz") else hget(log.header, "sample_rate_hz", None)
+    if not r and hasattr(log, "clock"):
+        r = log.clock["rate_hz"]
+    return float(r or 250)
 
 
 def fitted_rate_hz(log) -> float:
@@ -53,35 +118,14 @@ def fitted_rate_hz(log) -> float:
 
 
 def scales(log):
-    """(lsb_per_g, lsb_per_dps, lsb_per_gauss) from the header."""
-    h = log.header
-    if h is None:
-        raise UserError(f"{getattr(log, 'path', 'log')}: header block missing or damaged: sensor scales and "
-                        "calibration are unknown (`info` and `verify` still work)")
-    lpg = float(hget(h, "lsb_per_g", 0) or hget(h, "accel_lsb_per_g", 0) or 16384)
-    lpd = float(hget(h, "lsb_per_dps", 0) or (hget(h, "gyro_lsb_per_kdps", 0) or 131000) / 1000.0)
-    lpm = float(hget(h, "lsb_per_gauss", 0) or hget(h, "mag_lsb_per_gauss", 0) or 1090)
-    return lpg, lpd, lpm
+    """(lsb_per_g, lsb_per_dps, lsb_per_gauss) of a trusted header; refused (one line)
+    when the header is missing, damaged or contradicts itself (strapdown.log.Log)."""
+    return (log._scale("accelerometer scale"), log._scale("gyro scale"), log._scale("magnetometer scale"))
 
 
 def calibrated(log, use_calibration=True, records=None):
-    """Physical-unit body-frame data with the calibration stored in the log's settings
-    applied (gyro bias eq. 1, accel offsets eq. 3, hard iron eq. 10, soft iron when the
-    flag is set): dict accel_mps2, gyro_dps, mag_gauss (n x 3 float64)."""
-    rec = log.records if records is None else records
-    s = settings_of(log)
-    lpg, lpd, lpm = scales(log)
-    acc = rec["accel"].astype(np.float64)
-    gyr = rec["gyro"].astype(np.float64)
-    mag = rec["mag"].astype(np.float64)
-    if use_calibration:
-        acc -= np.asarray(s.get("accel_offset_lsb", [0, 0, 0]), dtype=float)
-        gyr -= np.asarray(s.get("gyro_bias_lsb", [0, 0, 0]), dtype=float)
-        mag -= np.asarray(s.get("mag_hard_iron_lsb", [0, 0, 0]), dtype=float)
-        if int(s.get("flags", 0)) & 1 and s.get("mag_soft_iron_q14") is not None:
-            w = np.asarray(s["mag_soft_iron_q14"], dtype=float).reshape(3, 3) / 16384.0
-            mag = mag @ w.T
-    return {"accel_mps2": acc / lpg * G_MPS2, "gyro_dps": gyr / lpd, "mag_gauss": mag / lpm}
+    """Log.calibrated(): the one path to physical units (see strapdown.log.reader)."""
+    return log.calibrated(use_calibration=use_calibration, records=records)
 
 
 def declination_deg(log) -> float:

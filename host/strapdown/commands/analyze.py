@@ -25,7 +25,7 @@ import numpy as np
 
 from .. import analysis, methods
 from ..errors import UserError
-from ._common import (calibrated, declination_deg, filter_params, fitted_rate_hz, open_log,
+from ._common import (calibrated, declination_deg, filter_params, fitted_rate_hz, open_log, warn_if_not_clean,
                       truth_for_log, write_json)
 
 NAME = "analyze"
@@ -199,6 +199,7 @@ def run(args) -> int:
     if args.sweep and not args.truth:
         raise UserError("--sweep needs --truth")
     log = open_log(args.log)
+    warn_if_not_clean(log, NAME)
     rep = compute(log, args.truth, args.preset, args.declination_deg, args.skip_s,
                   external=not args.no_external, sweep=args.sweep)
     if args.output:

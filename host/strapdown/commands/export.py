@@ -6,7 +6,7 @@ import os
 import numpy as np
 
 from ..errors import UserError
-from ._common import open_log
+from ._common import check_output, open_log, warn_if_not_clean, writing
 
 NAME = "export"
 HELP = "export a log to CSV (the paper's columns), NPZ or HDF5"
@@ -16,41 +16,21 @@ CSV_COLUMNS = ["time_s", "sample_index",
                "mx_gauss", "my_gauss", "mz_gauss", "temp_c", "baro_pa",
                "cf_roll_deg", "cf_pitch_deg", "cf_heading_deg",
                "kf_roll_deg", "kf_pitch_deg", "kf_heading_deg",
-               "qw", "qx", "qy", "qz", "flags"]
+               "qw", "qx", "qy", "qz", "flags", "block_status", "valid"]
 
 
 def add_arguments(p):
-    p.add_argument("log", metavar="LOG", help="log file")
+    p.add_argument("log", metavar="LOG", help="log file ('-' reads standard input)")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file")
     p.add_argument("--format", choices=("csv", "npz", "hdf5"),
                    help="output format (default: from the file extension, else csv)")
 
 
 def columns(log) -> dict:
-    """Physical-unit columns (as logged: raw values scaled, no calibration applied)."""
-    acc = np.asarray(log.accel_mps2, dtype=float)
-    gyr = np.asarray(log.gyro_dps, dtype=float)
-    mag = np.asarray(log.mag_gauss, dtype=float)
-    cf = np.asarray(log.cf_deg, dtype=float)
-    kf = np.asarray(log.kf_deg, dtype=float)
-    q = np.asarray(log.quat, dtype=float)
-    cols = {"time_s": np.asarray(log.time_s, dtype=float),
-            "sample_index": np.asarray(log.sample_index, dtype=np.int64)}
-    for i, ax in enumerate("xyz"):
-        cols[f"a{ax}_mps2"] = acc[:, i]
-    for i, ax in enumerate("xyz"):
-        cols[f"g{ax}_dps"] = gyr[:, i]
-    for i, ax in enumerate("xyz"):
-        cols[f"m{ax}_gauss"] = mag[:, i]
-    cols["temp_c"] = np.asarray(log.temp_c, dtype=float)
-    cols["baro_pa"] = np.asarray(log.baro_pa, dtype=float)
-    for pre, arr in (("cf", cf), ("kf", kf)):
-        for i, nm in enumerate(("roll", "pitch", "heading")):
-            cols[f"{pre}_{nm}_deg"] = arr[:, i]
-    for i, nm in enumerate("wxyz"):
-        cols[f"q{nm}"] = q[:, i]
-    cols["flags"] = np.asarray(log.records["flags"]).astype(np.int64)
-    return cols
+    """Physical-unit columns (as logged: raw values scaled, no calibration applied) plus
+    the per-sample validity and flag columns (Log.columns: NaN where the header cannot
+    give a unit)."""
+    return log.columns()
 
 
 def _format(args):
@@ -61,7 +41,7 @@ def _format(args):
 
 
 def run(args) -> int:
-    log = open_log(args.log)
+    check_output(args.output, inputs=[args.log])
     fmt = _format(args)
     h5py = None
     if fmt == "hdf5":
@@ -69,36 +49,38 @@ def run(args) -> int:
             import h5py
         except ImportError as exc:
             raise UserError("HDF5 export needs h5py: pip install 'strapdown[hdf5]'") from exc
+    log = open_log(args.log)
+    warn_if_not_clean(log, NAME)
     cols = columns(log)
-    d = os.path.dirname(os.path.abspath(args.output))
-    if not os.path.isdir(d):
-        raise UserError(f"{args.output}: directory {d} does not exist")
-    if fmt == "csv":
-        n = len(cols["time_s"])
-        fmts = []
-        for c in CSV_COLUMNS:
-            if c in ("sample_index", "flags"):
-                fmts.append("%d")
-            elif c.startswith("q") or c.endswith("_gauss"):
-                fmts.append("%.5f")
-            elif c == "time_s":
-                fmts.append("%.6f")
-            else:
-                fmts.append("%.4f")
-        data = np.column_stack([cols[c].astype(float) for c in CSV_COLUMNS]) if n else \
-            np.zeros((0, len(CSV_COLUMNS)))
-        np.savetxt(args.output, data, delimiter=",", fmt=fmts, header=",".join(CSV_COLUMNS), comments="")
-    elif fmt == "npz":
-        extra = {"raw_" + k: np.asarray(log.records[k]) for k in log.records.dtype.names}
-        np.savez_compressed(args.output, settings_blob=np.frombuffer(bytes(log.header.settings_blob or b""),
-                                                                     np.uint8),
-                            **cols, **extra)
-    else:
-        with h5py.File(args.output, "w") as f:
-            g = f.create_group("strapdown")
-            for k, v in cols.items():
-                g.create_dataset(k, data=v, compression="gzip")
-            f.create_dataset("records", data=np.asarray(log.records))
-            f.attrs["settings_blob"] = np.frombuffer(bytes(log.header.settings_blob or b""), np.uint8)
+    blob = np.frombuffer(bytes(log.header.settings_blob if log.header is not None else b""), np.uint8)
+    with writing(args.output):
+        if fmt == "csv":
+            n = len(cols["time_s"])
+            fmts = []
+            for c in CSV_COLUMNS:
+                if c in ("sample_index", "flags", "block_status", "valid"):
+                    fmts.append("%d")
+                elif c.startswith("q") or c.endswith("_gauss"):
+                    fmts.append("%.5f")
+                elif c == "time_s":
+                    fmts.append("%.6f")
+                else:
+                    fmts.append("%.4f")
+            data = np.column_stack([cols[c].astype(float) for c in CSV_COLUMNS]) if n else \
+                np.zeros((0, len(CSV_COLUMNS)))
+            np.savetxt(args.output, data, delimiter=",", fmt=fmts, header=",".join(CSV_COLUMNS), comments="")
+        elif fmt == "npz":
+            extra = {"raw_" + k: np.asarray(log.records[k]) for k in log.records.dtype.names}
+            with open(args.output, "wb") as fh:
+                np.savez_compressed(fh, settings_blob=blob, integrity=np.array(log.integrity.verdict()),
+                                    **cols, **extra)
+        else:
+            with h5py.File(args.output, "w") as f:
+                g = f.create_group("strapdown")
+                for k, v in cols.items():
+                    g.create_dataset(k, data=v, compression="gzip")
+                f.create_dataset("records", data=np.asarray(log.records))
+                f.attrs["settings_blob"] = blob
+                f.attrs["integrity"] = log.integrity.verdict()
     print(f"export: {len(cols['time_s'])} samples -> {args.output} ({fmt})")
     return 0

@@ -1,4 +1,4 @@
-"""strapdown info LOG: header summary, duration, samples, gaps, sensors, parameters."""
+"""strapdown info LOG: integrity summary, header, duration, samples, gaps, sensors, parameters."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,7 +6,7 @@ import numpy as np
 from ._common import fitted_rate_hz, hget, open_log, settings_of, write_json
 
 NAME = "info"
-HELP = "header summary, duration, samples, gaps, sensors and parameters of a log"
+HELP = "integrity summary, header, duration, samples, gaps, sensors and parameters of a log"
 
 
 def add_arguments(p):
@@ -36,7 +36,13 @@ def summary(log) -> dict:
         "segments": len(segs),
         "blocks_total": hget(integ, "total_blocks"),
         "blocks_valid": hget(integ, "valid_blocks"),
-        "blocks_bad": len(hget(integ, "bad_blocks", []) or []),
+        "blocks_bad": integ.bad_block_count,
+        "integrity": integ.verdict(),
+        "integrity_verdicts": [{"level": a, "code": b, "text": c} for a, b, c in integ.verdicts()],
+        "header_state": ("missing" if integ.header_missing else "damaged (CRC mismatch), not used"
+                         if integ.header_crc_bad else "errors: " + ", ".join(n for n, _ in integ.header_errors)
+                         if integ.header_errors else "ok"),
+        "identity": integ.identity,
         "gyro_lsb_per_dps": hget(h, "lsb_per_dps"),
         "accel_lsb_per_g": hget(h, "lsb_per_g"),
         "mag_kind": hget(h, "mag_kind"),
@@ -57,6 +63,11 @@ def run(args) -> int:
         return 0
     who = s["mpu_whoami"]
     print(f"file          {args.log}")
+    print(f"integrity     {s['integrity']}")
+    for v in s["integrity_verdicts"]:
+        print(f"  {v['level']:<4}        {v['text']}")
+    print(f"header        {s['header_state']}"
+          + (f", identity {s['identity']['kind']} {s['identity']['value']:#x}" if s["identity"] else ""))
     print(f"format        {s['format_version']}   firmware {s['firmware_version']}   run {s['run_number']}"
           f"   reset cause {s['reset_cause']}")
     print(f"rate          nominal {s['nominal_rate_hz']} Hz, fitted {s['fitted_rate_hz']} Hz")

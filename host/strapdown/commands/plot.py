@@ -7,10 +7,7 @@ integration and CF (Fig. 6), fig08/fig09 CF vs KF vs quaternion and a pitch zoom
 NED frames (Fig. 11); with --truth also fig12, the error against ground truth."""
 from __future__ import annotations
 
-import os
-
-from ..errors import UserError
-from ._common import open_log
+from ._common import check_output, open_log, warn_if_not_clean, writing
 
 NAME = "plot"
 HELP = "the paper's figures (PNG) for a log"
@@ -25,10 +22,11 @@ def add_arguments(p):
 
 def run(args) -> int:
     from .. import plots
+    check_output(args.output, inputs=[args.log, args.truth], directory=True)
     log = open_log(args.log)
-    if os.path.exists(args.output) and not os.path.isdir(args.output):
-        raise UserError(f"{args.output} exists and is not a directory")
-    files = plots.plot_all(log, args.output, args.truth)
+    warn_if_not_clean(log, NAME)
+    with writing(args.output):
+        files = plots.plot_all(log, args.output, args.truth)
     for f in files:
         print(f)
     return 0

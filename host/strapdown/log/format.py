@@ -59,8 +59,8 @@ BLK_STORAGE_ERROR = 1 << 3
 BLK_FIFO_OVERFLOW = 1 << 4
 BLK_CALIBRATING = 1 << 5
 BLK_LOW_STACK = 1 << 6
-BLK_FLAGS_MASK = 0x7F            # bits 0..6; minor 2: bits 8..15 = FIFO overflow count mod 256
-BLK_FIFO_COUNT_SHIFT = 8
+STATUS_FLAGS_MASK = 0x7F            # bits 0..6; minor 2: bits 8..15 = FIFO overflow count mod 256
+STATUS_FIFO_COUNT_SHIFT = 8
 BLOCK_STATUS_FLAGS = {
     "mpu_missing": BLK_MPU_MISSING, "mag_missing": BLK_MAG_MISSING, "baro_missing": BLK_BARO_MISSING,
     "storage_error": BLK_STORAGE_ERROR, "fifo_overflow": BLK_FIFO_OVERFLOW,

@@ -63,7 +63,8 @@ class IntegrityReport:
     duplicate_blocks: List[Tuple[int, int, int]] = dataclasses.field(default_factory=list)  # (index, offset, seq)
     duplicate_block_count: int = 0
     foreign_blocks: int = 0               # CRC-valid blocks of another run (identity or header order)
-    foreign_after_last: int = 0           # ... of them after this run's last block (a stale tail)
+    foreign_after_last: int = 0           # ... of them after this run's last block
+    stale_tail_blocks: int = 0            # rejected blocks (any reason) after this run's last block
     inconsistent_blocks: int = 0          # same identity, but breaking sequence / index / time continuity
     after_end_blocks: int = 0             # blocks after an END block (1.0/1.1: another run)
     end_in_middle: int = 0                # END blocks that are not the run's last block
@@ -94,6 +95,12 @@ class IntegrityReport:
         self.bad_reason_counts[reason] = self.bad_reason_counts.get(reason, 0) + 1
         if len(self.bad_blocks) < LIST_MAX:
             self.bad_blocks.append((int(offset // lf.BLOCK_SIZE), int(offset), reason))
+
+    @property
+    def damaged_block_count(self) -> int:
+        """Slots that are damaged (CRC, fields, garbage, erased inside, torn), not foreign."""
+        return sum(self.bad_reason_counts.get(r, 0) for r in (REASON_CRC, REASON_FIELD, REASON_MAGIC,
+                                                               REASON_ERASED, REASON_TORN))
 
     @property
     def ok(self) -> bool:
@@ -128,31 +135,32 @@ class IntegrityReport:
             v.append((WARN, "header_flag", f"header {name}: {msg}"))
         if self.stopped_cleanly and not self.end_in_middle:
             v.append((OK, "stopped_cleanly", f"stopped cleanly (END block); {rec}"))
-        elif self.torn_tail:
-            v.append((WARN, "torn_tail", f"torn tail: the file ends {self.torn_tail_bytes} bytes into a block "
-                      f"(power cut while writing); {rec}"))
-        elif self.valid_blocks and self.ends_at_block_boundary and self.storage_backend in ("sd", "both") \
-                and not self.foreign_after_last:
+        elif self.valid_blocks and self.ends_at_block_boundary and self.storage_backend in ("sd", "both"):
             v.append((FAIL, "truncated", f"TRUNCATED: the SD file ends at a block boundary without an END block "
                       f"(no erased preallocated tail: the rest of the run is missing); {rec}"))
         elif self.valid_blocks:
-            why = "power cut or reset" if self.trailing_erased_blocks or self.foreign_after_last else \
-                "power cut, reset, or the capture stopped"
+            why = "power cut or reset" if self.trailing_erased_blocks or self.stale_tail_blocks or \
+                self.torn_tail else "power cut, reset, or the capture stopped"
             v.append((WARN, "no_end", f"ended without END block ({why}); {rec}"))
+        if self.torn_tail:
+            v.append((WARN, "torn_tail", f"torn tail: the file ends {self.torn_tail_bytes} bytes into a block "
+                      "(power cut while writing, or a cut copy)"))
         if self.end_in_middle:
             v.append((FAIL, "end_in_middle", f"{self.end_in_middle} END block(s) in the middle of the run"))
-        if self.after_end_blocks:
-            v.append((FAIL if not self.stopped_cleanly else WARN, "after_end",
-                      f"{self.after_end_blocks} block(s) after the END block rejected (another run)"))
-        inside = self.foreign_blocks - self.foreign_after_last
+        tail = self.stale_tail_blocks
+        inside = self.foreign_blocks + self.inconsistent_blocks + self.after_end_blocks - tail
         if inside > 0:
-            v.append((FAIL, "foreign", f"{inside} block(s) of another run mixed into the log rejected"))
-        if self.foreign_after_last:
-            v.append((WARN, "stale_tail", f"{self.foreign_after_last} block(s) of an older run after the last "
-                      "block rejected (stale data of a reused card)"))
-        if self.inconsistent_blocks:
-            v.append((FAIL, "inconsistent", f"{self.inconsistent_blocks} block(s) inconsistent with the run "
-                      "(sequence restart, sample index or time going backwards or jumping) rejected"))
+            parts = []
+            if self.foreign_blocks - self.foreign_after_last:
+                parts.append(f"{self.foreign_blocks - self.foreign_after_last} of another run")
+            rest = inside - (self.foreign_blocks - self.foreign_after_last)
+            if rest:
+                parts.append(f"{rest} inconsistent with the run (sequence restart, sample index or time "
+                             "going backwards or jumping, after its END)")
+            v.append((FAIL, "foreign", "block(s) mixed into the log rejected: " + ", ".join(parts)))
+        if tail:
+            v.append((WARN, "stale_tail", f"{tail} block(s) of an older run after the last block rejected "
+                      "(stale data of a reused card)"))
         if self.extra_headers:
             v.append((WARN, "more_runs", f"{self.extra_headers} further header block(s): later runs in this "
                       "capture are not part of this log"))
@@ -163,7 +171,7 @@ class IntegrityReport:
         if self.missing_first_blocks:
             v.append((FAIL, "first_missing", f"first {self.missing_first_blocks} data block(s) of the run missing "
                       f"(log starts at seq {self.first_seq}, sample {self.missing_first_samples})"))
-        mid_bad = self.bad_block_count - (1 if self.header_crc_bad else 0)
+        mid_bad = self.damaged_block_count
         if mid_bad > 0:
             v.append((FAIL, "bad_blocks", f"{mid_bad} bad block(s) inside the log"))
         if self.duplicate_block_count:

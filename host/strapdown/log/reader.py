@@ -28,7 +28,7 @@ import numpy as np
 from . import format as lf
 from . import integrity as ig
 from .integrity import IntegrityReport
-from .scanner import CHUNK_BYTES, scan_file
+from .scanner import CHUNK_BYTES, BlockScanner, scan_file
 from ..errors import LogFormatError, UserError
 
 _U32 = np.dtype("<u4")
@@ -185,8 +185,7 @@ class _Collector:
         self.pre_header = 0             # kept data blocks before the first header
         self.key = None                 # on-the-fly identity filter (u16 at 26) once known
         self.last_kept_end = 0
-        self.foreign_offsets = []       # offsets of foreign blocks (bounded)
-        self.foreign_last = -1          # offset of the last foreign block
+        self.foreign_since_kept = 0     # foreign blocks after the last stored data block
         self.text_budget = 1 << 16
 
     def event(self, e):
@@ -201,14 +200,12 @@ class _Collector:
             else:
                 self._data(off, b)
         elif kind == "bad":
-            off, n, reason = e[1], e[2], e[3]
-            if off == 0 and reason == ig.REASON_CRC:
-                b0 = None
-                self.header0_damaged = True
+            off, n, reason, head = e[1], e[2], e[3], e[4]
+            if off == 0 and reason == ig.REASON_CRC and head[:4] == lf.MAGIC_HEADER:
+                self.header0_damaged = head
                 rep.header_offset = 0
                 rep.header_crc_bad = True
                 rep.add_bad(0, ig.REASON_HEADER_CRC)
-                del b0
             else:
                 rep.add_bad(off, reason)
         elif kind == "erased":
@@ -271,10 +268,11 @@ class _Collector:
                 return
         self.raw += b
         self.offsets.append(off)
+        self.foreign_since_kept = 0
 
     def _foreign(self, off):
         self.rep.foreign_blocks += 1
-        self.foreign_last = off
+        self.foreign_since_kept += 1
         self.rep.add_bad(off, ig.REASON_OTHER_RUN)
 
 
@@ -315,23 +313,11 @@ class Log:
         name = self.path or "<log>"
         rep = IntegrityReport()
         col = _Collector(rep)
-        size = 0
-        for events in scan_file(fh, chunk_bytes, seekable=seekable):
+        sc = BlockScanner()
+        for events in scan_file(fh, chunk_bytes, seekable=seekable, scanner=sc):
             for e in events:
                 col.event(e)
-        size = None
-        try:
-            size = os.fstat(fh.fileno()).st_size if seekable else None
-        except (OSError, io.UnsupportedOperation, AttributeError):
-            size = None
-        if size is None:
-            size = fh.tell() if hasattr(fh, "tell") and not hasattr(fh, "fileno") else None
-        if size is None or not seekable:
-            try:
-                size = fh.getbuffer().nbytes                    # BytesIO
-            except AttributeError:
-                size = rep.garbage_bytes + 0
-        rep.file_size = int(size)
+        rep.file_size = int(sc.total)
         rep.total_blocks = (rep.file_size + lf.BLOCK_SIZE - 1) // lf.BLOCK_SIZE
         if rep.file_size == 0 and not col.offsets and col.header_raw is None:
             raise LogFormatError(f"{name}: not a Strapdown log (empty)")
@@ -352,14 +338,17 @@ class Log:
             rep.storage_backend = self.header.storage_backend
             if rep.header_crc_bad:      # offset 0 damaged, a later header valid: that one counts
                 rep.header_crc_bad = False
-        elif col.unknown_major is not None and not col.offsets:
+        elif col.unknown_major is not None:
             raise LogFormatError(
                 f"{name}: unsupported Strapdown log format version {col.unknown_major[0]}.{col.unknown_major[1]} "
                 f"(this reader understands {lf.VERSION_MAJOR}.x)")
         if self.header is None:
             rep.unknown_quantities = list(lf.QUANTITIES)
-            if rep.header_crc_bad:
-                self.damaged_header = self._damaged_header(fh, seekable)
+            if rep.header_crc_bad and col.header0_damaged:
+                try:
+                    self.damaged_header = LogHeader.from_block(col.header0_damaged, offset=0, crc_ok=False)
+                except (ValueError, UnicodeError):
+                    self.damaged_header = None
         rep.header_missing = self.header is None and not rep.header_crc_bad
 
         # 2. the data blocks that may be this run's
@@ -388,8 +377,10 @@ class Log:
             my = int(key_all[first[0]]) if len(first) else None
         rep.identity = {"kind": kind, "value": my} if my is not None else None
         id_ok = field_ok & (key_all == my) if my is not None else field_ok & False
-        for o in offs[field_ok & ~id_ok].tolist():
-            col._foreign(o)
+        late_foreign = field_ok & ~id_ok
+        for o in offs[late_foreign].tolist():
+            rep.foreign_blocks += 1
+            rep.add_bad(o, ig.REASON_OTHER_RUN)
 
         # 3. one consistent chain (sequence, sample index, time, counters)
         cand = np.flatnonzero(id_ok)
@@ -416,7 +407,10 @@ class Log:
         vb = blocks[keep_idx]
         vraw = raw[keep_idx]
         last_off = int(offs[keep_idx[-1]]) if len(keep_idx) else -1
-        rep.foreign_after_last = self._count_after(col, last_off, offs, field_ok & ~id_ok, rejects)
+        # rejected blocks after this run's last block: a stale tail (reused card)
+        rep.foreign_after_last = col.foreign_since_kept + int(np.sum(late_foreign & (offs > last_off)))
+        rep.stale_tail_blocks = rep.foreign_after_last + sum(1 for i, r in rejects
+                                                             if r != "duplicate" and offs[i] > last_off)
         rep.ends_at_block_boundary = (len(keep_idx) > 0 and last_off + lf.BLOCK_SIZE == rep.file_size)
 
         # 4. records
@@ -436,20 +430,24 @@ class Log:
         self.sample_index = sample_index
         status = vb["status"].astype(np.int64)
         if minor >= lf.MINOR_RUN_ID:
-            ovf_mod = status >> lf.BLK_FIFO_COUNT_SHIFT
+            ovf_mod = status >> lf.STATUS_FIFO_COUNT_SHIFT
             d = np.diff(ovf_mod, prepend=0) % 256
             fifo = np.cumsum(d)
-            status = status & lf.BLK_FLAGS_MASK
+            status = status & lf.STATUS_FLAGS_MASK
         else:
             fifo = vb["fifo_overflows"].astype(np.int64)
         hdr_fields = [n for n, _ in lf.BLOCK_HEADER_FIELDS if n not in ("magic", "fifo_overflows", "run_number")]
         bl = np.zeros(len(vb), np.dtype([(n, lf.BLOCK_HEADER_DTYPE[n]) for n in hdr_fields]
-                                        + [("fifo_overflows", "<i8"), ("run_id", "<u4"), ("offset", "<i8")]))
+                                        + [("fifo_overflows", "<i8"), ("run_number", "<u2"), ("run_id", "<u4"),
+                                           ("offset", "<i8")]))
         for n in hdr_fields:
             bl[n] = vb[n]
         bl["status"] = status
         bl["fifo_overflows"] = fifo
-        bl["run_id"] = ident[keep_idx] if minor >= lf.MINOR_RUN_ID else (ident[keep_idx] >> 16)
+        if minor >= lf.MINOR_RUN_ID:
+            bl["run_id"] = ident[keep_idx]
+        else:
+            bl["run_number"] = ident[keep_idx] >> 16
         bl["offset"] = offs[keep_idx]
         self.blocks = bl
         self.record_block = np.repeat(np.arange(len(vb)), counts)    # block of every record
@@ -493,27 +491,13 @@ class Log:
         rep.bad_blocks.sort(key=lambda t: t[1])
         self.integrity = rep
 
-    def _damaged_header(self, fh, seekable):
-        """The header block with a bad CRC at offset 0, for display only (never used)."""
-        try:
-            if seekable:
-                fh.seek(0)
-                b = fh.read(lf.BLOCK_SIZE)
-            elif isinstance(fh, io.BytesIO):
-                b = fh.getvalue()[:lf.BLOCK_SIZE]
-            else:
-                return None
-            return LogHeader.from_block(b, offset=0, crc_ok=False) if len(b) == lf.BLOCK_SIZE else None
-        except (OSError, ValueError):
-            return None
-
     def _minor_for_blocks(self, blocks, header_damaged) -> int:
         """The data-block format: the header's minor; without a trusted header 1.2 when a
         status byte uses bits 7..15 (the FIFO count of 1.2), else the damaged header's
         minor byte, else 1.1 (docs/log-format.md §8)."""
         if self.header is not None:
             return self.header.format_version[1]
-        if len(blocks) and np.any(blocks["status"] > lf.BLK_FLAGS_MASK):
+        if len(blocks) and np.any(blocks["status"] > lf.STATUS_FLAGS_MASK):
             return lf.MINOR_RUN_ID
         if self.damaged_header is not None and self.damaged_header.format_version[0] == lf.VERSION_MAJOR:
             return min(self.damaged_header.format_version[1], lf.MINOR_RUN_ID)
@@ -554,8 +538,7 @@ class Log:
             if old_format and end[a]:
                 return "after_end"
             di = int(_s32(idx[b] - idx[a]))
-            if di < cnt[a] or (ds == 1 and di > cnt[a] and lost[b] == lost[a] and cnt[a] == lf.RECORDS_PER_BLOCK
-                               and False):
+            if di < cnt[a]:
                 return "inconsistent"
             if lost[b] < lost[a]:
                 return "inconsistent"
@@ -571,11 +554,15 @@ class Log:
         def run_from(start):
             keep, rej = [cand[start]], []
             a = cand[start]
+            seen = {int(seq[a])}
             tref = a if cnt[a] > 0 else None
             for b in cand[start + 1:].tolist():
                 r = why_not(a, b, tref)
+                if r == "inconsistent" and int(seq[b]) in seen and int(_s32(seq[b] - seq[a])) < 0:
+                    r = "duplicate"          # an earlier block again (a replayed stretch)
                 if r is None:
                     keep.append(b)
+                    seen.add(int(seq[b]))
                     a = b
                     if cnt[b] > 0:
                         tref = b
@@ -605,16 +592,6 @@ class Log:
                 skipped = [(int(i), "inconsistent") for i in cand[:start].tolist()]
                 best = (n, keep, skipped + rej)
         return np.asarray(best[1], np.int64), best[2]
-
-    @staticmethod
-    def _count_after(col, last_off, offs, foreign_mask, rejects) -> int:
-        """Foreign / rejected blocks after this run's last block (a stale tail)."""
-        n = 0
-        if col.foreign_last > last_off:
-            # foreign blocks filtered on the fly: their offsets are only in bad_blocks (bounded)
-            n += sum(1 for (_, o, r) in col.rep.bad_blocks if r == ig.REASON_OTHER_RUN and o > last_off)
-        n += sum(1 for i, r in rejects if r != "duplicate" and offs[i] > last_off)
-        return min(n, col.rep.foreign_blocks + col.rep.inconsistent_blocks + col.rep.after_end_blocks)
 
     # ---- physical units ---------------------------------------------------------------
     _WHAT = {"accel": "accelerometer scale", "gyro": "gyro scale", "mag": "magnetometer scale",

@@ -262,9 +262,9 @@ class BlockScanner:
 
 
 def _printable(s) -> bool:
-    """A slot of text (command replies / messages in a capture): printable ASCII and newlines."""
+    """A slot of text (command replies / messages in a capture): printable ASCII lines."""
     a = np.frombuffer(s, np.uint8)
-    return bool(np.all(((a >= 32) & (a < 127)) | (a == 10) | (a == 13) | (a == 9)))
+    return bool(np.any(a == 10)) and bool(np.all(((a >= 32) & (a < 127)) | (a == 10) | (a == 13) | (a == 9)))
 
 
 def _torn_prefix(chunk) -> bool:

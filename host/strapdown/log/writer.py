@@ -105,7 +105,7 @@ def data_block(records, *, seq: int, first_sample_index: int, mcu_time_us: int, 
         b["fifo_overflows"] = min(fifo_overflows, 0xFFFF)
         b["run_number"] = run_number & 0xFFFF
     else:
-        b["status"] = (status & lf.BLK_FLAGS_MASK) | ((fifo_overflows & 0xFF) << lf.BLK_FIFO_COUNT_SHIFT)
+        b["status"] = (status & lf.STATUS_FLAGS_MASK) | ((fifo_overflows & 0xFF) << lf.STATUS_FIFO_COUNT_SHIFT)
         b["fifo_overflows"] = run_id & 0xFFFF
         b["run_number"] = (run_id >> 16) & 0xFFFF
     b["records"][0, :len(records)] = records
