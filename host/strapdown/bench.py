@@ -23,7 +23,7 @@ def synthetic_motion(seconds, rate_hz=250, seed=5, amp_deg=(20.0, 10.0, 30.0), f
     """A known smooth motion (ZYX Euler angles, body FRD -> NED) and the ideal sensor values
     in raw LSB at the paper's ranges (+-250 deg/s, +-2 g, HMC5883L gain 0), plus noise.
     Returns (arrays for the core replay, truth dict with t_s, euler_deg, quat_wxyz, ...)."""
-    from . import logformat as lf
+    from .log import format as lf
     from . import methods
     n = int(round(seconds * rate_hz))
     rng = np.random.default_rng(seed)
@@ -65,8 +65,9 @@ def write_synthetic_log(path, arrays, settings_blob=None, rate_hz=250, sample_in
                         t0_us=0):
     """Records from raw arrays with fused values from the core (bit-exact as the firmware
     would log them), written with strapdown.logwriter. Returns the records array."""
-    from . import core, logwriter
-    from . import logformat as lf
+    from . import core
+    from .log import writer as logwriter
+    from .log import format as lf
     blob = settings_blob if settings_blob is not None else core.default_settings_blob()
     n = len(arrays["accel"])
     if fused is None:
@@ -89,7 +90,7 @@ def calibrated_blob(meta, base_blob=None, lsb_per_dps=131.0, lsb_per_g=16384.0, 
     """Settings blob with an ideal calibration (the scenario's true gyro bias, accel bias and
     hard iron in body axes, paper §3.1 / eq. 10) and the site's declination (§4.2)."""
     from . import core
-    from . import logformat as lf
+    from .log import format as lf
     s = lf.decode_settings(base_blob if base_blob is not None else core.default_settings_blob())
     e = meta.get("true_errors_body", {})
     if "gyro_bias_dps" in e:
@@ -192,7 +193,7 @@ def main(argv=None):
         print(tuning_report(args.tuning, args.workdir or "build/tuning", use_rig=args.tuning_rig))
         return 0
     from . import read_log
-    from .commands.verify import verify_log
+    from .log.verify import verify_log
     wd = args.workdir or os.path.join(os.path.dirname(os.path.abspath(args.results or "build/bench/x")))
     os.makedirs(wd, exist_ok=True)
     path = os.path.join(wd, f"bench-{int(args.seconds)}s.bin")

@@ -3,9 +3,9 @@ datasheet §3.5 integer compensation with the core's own code (sd_bmp180_compens
 import numpy as np
 import pytest
 
-from strapdown import logformat as lf
-from strapdown.logfile import Log
-from strapdown import logwriter as lw
+from strapdown.log import format as lf
+from strapdown.log import Log
+from strapdown.log import writer as lw
 
 core = pytest.importorskip("strapdown.core")
 

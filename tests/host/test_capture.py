@@ -10,7 +10,7 @@ import tty
 import numpy as np
 
 from strapdown import cli, read_log
-from strapdown import logwriter
+from strapdown.log import writer as logwriter
 
 
 def _stop(cap):
@@ -175,7 +175,7 @@ def test_capture_started_mid_run_flags_missing_header_and_first_blocks(tmp_path,
     assert "header block missing" in rep.summary() and "first 3 data block(s)" in rep.summary()
     assert cli.main(["verify", str(out), "--no-replay"]) == 1
     text = capsys.readouterr().out
-    assert "FAIL  blocks" in text and "MISSING" in text
+    assert "FAIL  header" in text and "MISSING" in text
     assert "FAIL  sequence" in text and "FIRST DATA BLOCK MISSING" in text
 
 

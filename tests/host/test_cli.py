@@ -41,7 +41,7 @@ def test_missing_and_non_log_files(name, tmp_path, capsys, monkeypatch):
 
 
 def test_unknown_major_version_is_rejected(tmp_path, capsys):
-    from strapdown import logwriter
+    from strapdown.log import writer as logwriter
     data = logwriter.make_log(logwriter.make_records(20), header=logwriter.header_block(version=(9, 0)))
     p = tmp_path / "v9.bin"
     p.write_bytes(data)
@@ -50,7 +50,7 @@ def test_unknown_major_version_is_rejected(tmp_path, capsys):
 
 
 def test_info_summary(tmp_path, capsys):
-    from strapdown import logwriter
+    from strapdown.log import writer as logwriter
     p = tmp_path / "a.bin"
     p.write_bytes(logwriter.make_log(logwriter.make_records(95)))
     assert cli.main(["info", str(p)]) == 0
@@ -64,7 +64,7 @@ def test_info_summary(tmp_path, capsys):
 
 @pytest.mark.parametrize("name", ["analyze", "noise", "spectrum", "plot", "calibrate"])
 def test_log_without_header_is_refused_not_guessed(name, tmp_path, capsys):
-    from strapdown import logwriter
+    from strapdown.log import writer as logwriter
     data = logwriter.make_log(logwriter.make_records(300))[512:]          # header block cut off
     p = tmp_path / "nohdr.bin"
     p.write_bytes(data)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from strapdown import core
-from strapdown import logformat as lf
+from strapdown.log import format as lf
 
 pytestmark = pytest.mark.skipif(not core.available()[0], reason=f"core library: {core.available()[1]}")
 

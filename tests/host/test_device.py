@@ -5,7 +5,8 @@ import tty
 
 import pytest
 
-from strapdown import cli, logwriter
+from strapdown import cli
+from strapdown.log import writer as logwriter
 from strapdown.commands.device import Device, DeviceError
 
 

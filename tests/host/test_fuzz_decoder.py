@@ -7,7 +7,7 @@ import pytest
 
 from strapdown.reliability import fuzz, mutate
 
-pytest.importorskip("strapdown.logwriter")
+import strapdown.log.writer  # noqa: F401
 
 
 @pytest.fixture(scope="module")
@@ -59,8 +59,8 @@ def test_verify_fuzz_short(tmp_path):
 
 
 def test_verify_accepts_the_unmutated_bases(bases):
-    from strapdown.commands import verify
-    from strapdown.logfile import Log
+    from strapdown.log import verify
+    from strapdown.log import Log
     for b in bases:
         rep = verify.verify_log(Log.from_bytes(b.data), replay=False)
         assert isinstance(rep, dict) and "ok" in rep

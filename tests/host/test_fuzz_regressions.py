@@ -4,10 +4,10 @@ log made with strapdown.logwriter."""
 import numpy as np
 import pytest
 
-from strapdown import logformat as lf
+from strapdown.log import format as lf
 
-logwriter = pytest.importorskip("strapdown.logwriter")
-from strapdown.logfile import Log  # noqa: E402
+from strapdown.log import writer as logwriter
+from strapdown.log import Log  # noqa: E402
 
 
 def _log(n=60, **kw):

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 import strapdown
-from strapdown import logformat as lf
-from strapdown import logwriter as lw
+from strapdown.log import format as lf
+from strapdown.log import writer as lw
 from strapdown.errors import LogFormatError
-from strapdown.logfile import Log
+from strapdown.log import Log
 
 B = lf.BLOCK_SIZE
 N = 95                     # 10 data blocks: 9 full + 1 partial END block
@@ -192,7 +192,7 @@ def test_stale_blocks_of_another_run_are_not_mixed_in(good, recs):
 def test_firmware_counters_and_status_flags():
     r = lw.make_records(30)
     data = lw.header_block(run_number=1) + b"".join(
-        lw.data_block(r[i * 10:(i + 1) * 10], seq=i, first_sample_index=i * 10, mcu_time_us=i * 40000,
+        lw.data_block(r[i * 10:(i + 1) * 10], seq=i, first_sample_index=i * 13, mcu_time_us=i * 13 * 4000,
                       status=lf.BLK_BARO_MISSING if i == 1 else 0, lost_samples=3 * i, fifo_overflows=i)
         for i in range(3))
     rep = Log.from_bytes(data).integrity

@@ -3,10 +3,10 @@ never yield a record that was not written, and never lose a block that is intact
 import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from strapdown import logformat as lf
-from strapdown import logwriter as lw
+from strapdown.log import format as lf
+from strapdown.log import writer as lw
 from strapdown.errors import LogFormatError
-from strapdown.logfile import Log
+from strapdown.log import Log
 
 B = lf.BLOCK_SIZE
 RECS = lw.make_records(120, seed=11)

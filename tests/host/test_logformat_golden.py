@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 import strapdown
-from strapdown import logformat as lf
-from strapdown import logwriter
+import strapdown.log
+from strapdown.log import format as lf
+from strapdown.log import writer as logwriter
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
 BIN = DATA / "golden_v1.bin"
@@ -143,7 +144,7 @@ def test_python_writer_reproduces_the_c_bytes():
     idx = [r["sample_index"] for r in EXP["records"]]
     whole = logwriter.make_log(recs, sample_index=idx, header=hdr, rate_hz=250.0, t0_us=e["start_mcu_time_us"],
                                run_number=e["run_number"], lost_samples=[0] * 10 + [5] * 14)
-    got = strapdown.logfile.Log.from_bytes(whole)
+    got = strapdown.log.Log.from_bytes(whole)
     np.testing.assert_array_equal(got.blocks["mcu_time_us"], [b["mcu_time_us"] for b in EXP["blocks"]])
     np.testing.assert_array_equal(got.records, recs)
 

@@ -5,9 +5,9 @@ import zlib
 
 import numpy as np
 
-from strapdown import logformat as lf
-from strapdown import logwriter
-from strapdown.logfile import Log
+from strapdown.log import format as lf
+from strapdown.log import writer as logwriter
+from strapdown.log import Log
 from strapdown.reliability import wrap
 
 PPM = 100.0

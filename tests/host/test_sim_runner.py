@@ -10,6 +10,7 @@ import zlib
 import pytest
 
 from strapdown import cli, sim
+from strapdown.log import iter_blocks
 from strapdown.sim import runner
 
 
@@ -95,7 +96,7 @@ def test_extract_logs_resynchronises_on_magic_and_crc(tmp_path):
 
 def test_scan_blocks_gives_offsets():
     data = b"abc" + block(b"SDLH", 0) + b"\n" + block(b"SDLD", 0)
-    assert [o for o, _ in runner.scan_blocks(data)] == [3, 516]
+    assert [o for o, _ in iter_blocks(data)] == [3, 516]
 
 
 def test_run_with_stand_in_rig(tmp_path, fake):

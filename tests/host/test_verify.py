@@ -8,7 +8,7 @@ import pytest
 
 from strapdown import cli, core, read_log
 from strapdown.commands import verify
-from strapdown.logfile import Log
+from strapdown.log import Log
 
 import hostlog_util as u
 

@@ -61,7 +61,7 @@ def _file(img, name, dst):
 
 
 def _verify(log):
-    from strapdown.commands.verify import verify_log
+    from strapdown.log.verify import verify_log
     rep = verify_log(log)
     return rep["ok"], "; ".join(f"{c['name']}: {c['detail']}" for c in rep["checks"] if c["ok"] is False)
 

@@ -64,7 +64,7 @@ def _verify_md(rep):
 
 def run(args) -> int:
     from . import analyze
-    from .verify import verify_log
+    from ..log.verify import verify_log
     from ._common import open_log, write_json
     from .. import plots
     out = args.output

@@ -18,3 +18,5 @@ from .scanner import BlockScanner, block_ok, iter_blocks, scan_bytes  # noqa: F4
 def read_log(path, **kwargs) -> Log:
     """Open a Strapdown log (SD file, card image, serial capture, pipe, '-' for stdin)."""
     return Log.open(path, **kwargs)
+from . import verify  # noqa: E402,F401
+from .verify import verify_log  # noqa: E402,F401

@@ -71,7 +71,9 @@ class IntegrityReport:
     other_run_blocks: int = 0             # foreign + inconsistent + after END (1.0/1.1 name)
     extra_headers: int = 0                # further valid header blocks (another run started)
     sequence_gaps: List[Tuple[int, int]] = dataclasses.field(default_factory=list)  # (seq after which, missing)
-    sequence_reorders: List[Tuple[int, int]] = dataclasses.field(default_factory=list)
+    sequence_reorders: List[Tuple[int, int]] = dataclasses.field(default_factory=list)  # (seq, next seq) in file order
+    reordered_blocks: int = 0             # blocks out of sequence order in the file (decoded in order)
+    zero_records: int = 0                 # all-zero record slots inside record_count (not samples)
     sample_gaps: List[Tuple[int, int]] = dataclasses.field(default_factory=list)  # missing [start, stop)
     sample_gap_count: int = 0
     missing_samples: int = 0
@@ -125,7 +127,7 @@ class IntegrityReport:
         v = []
         rec = f"{self.valid_blocks} blocks, {self.records} samples recovered"
         if self.header_missing:
-            v.append((FAIL, "header_missing", "header block MISSING: sensor scales, calibration and settings unknown"))
+            v.append((FAIL, "header_missing", "header block missing: sensor scales, calibration and settings unknown"))
         elif self.header_crc_bad:
             v.append((FAIL, "header_crc", "header block DAMAGED (CRC mismatch): none of its fields is used; "
                       "physical units, barometer and calibration unknown"))
@@ -174,6 +176,12 @@ class IntegrityReport:
         mid_bad = self.damaged_block_count
         if mid_bad > 0:
             v.append((FAIL, "bad_blocks", f"{mid_bad} bad block(s) inside the log"))
+        if self.reordered_blocks:
+            v.append((WARN, "reordered", f"{self.reordered_blocks} block(s) out of sequence order in the file "
+                      "(decoded in sequence order)"))
+        if self.zero_records:
+            v.append((FAIL, "zero_records", f"{self.zero_records} all-zero record slot(s) inside a block's "
+                      "record count (not samples: the count is not the firmware's)"))
         if self.duplicate_block_count:
             v.append((WARN, "duplicates", f"{self.duplicate_block_count} duplicated block(s) ignored"))
         if self.sequence_gaps:

@@ -384,6 +384,15 @@ class Log:
 
         # 3. one consistent chain (sequence, sample index, time, counters)
         cand = np.flatnonzero(id_ok)
+        if len(cand) > 1:
+            # sequence order (a replayed or reordered stretch keeps its samples' identity);
+            # ties keep file order, so the first copy of a duplicate comes first
+            useq = unwrap_u32(blocks["seq"][cand])
+            back = np.flatnonzero(np.diff(useq) < 0)
+            for i in back[:ig.LIST_MAX].tolist():
+                rep.sequence_reorders.append((int(useq[i]), int(useq[i + 1])))
+            rep.reordered_blocks = len(back)
+            cand = cand[np.argsort(useq, kind="stable")]
         keep_idx, rejects = self._chain(blocks, cand, minor)
         for i, why in rejects:
             o = int(offs[i])
@@ -413,8 +422,19 @@ class Log:
                                                              if r != "duplicate" and offs[i] > last_off)
         rep.ends_at_block_boundary = (len(keep_idx) > 0 and last_off + lf.BLOCK_SIZE == rep.file_size)
 
-        # 4. records
+        # 4. records. The firmware zeroes the slots past record_count and never logs an
+        # all-zero record (accel, temp, gyro, mag, baro all exactly 0): such a record is
+        # zero fill (a record count that is not the firmware's), not a sample.
         counts = vb["record_count"].astype(np.int64)
+        if len(vb):
+            rb = vraw[:, lf.BLOCK_HEADER_SIZE:lf.CRC_OFFSET].reshape(len(vb), lf.RECORDS_PER_BLOCK, lf.RECORD_SIZE)
+            zero = ~rb[:, :, :24].any(axis=2)               # accel..baro_temp of each slot
+            used = np.arange(lf.RECORDS_PER_BLOCK)[None, :] < counts[:, None]
+            zu = zero & used
+            if zu.any():
+                first_zero = np.where(zu.any(axis=1), np.argmax(zu, axis=1), counts)
+                rep.zero_records = int((counts - first_zero).sum())
+                counts = np.minimum(counts, first_zero)
         rec_bytes = vraw[:, lf.BLOCK_HEADER_SIZE:lf.CRC_OFFSET]
         first_idx = unwrap_u32(vb["first_sample_index"])
         first = first_idx[:, None] + np.arange(lf.RECORDS_PER_BLOCK)
@@ -542,6 +562,10 @@ class Log:
                 return "inconsistent"
             if lost[b] < lost[a]:
                 return "inconsistent"
+            # a gap between consecutive blocks is exactly the firmware's lost-sample step
+            # (docs/log-format.md §4): anything else is a field that is not the firmware's
+            if ds == 1 and (di - cnt[a]) != (lost[b] - lost[a]) and not end[a]:
+                return "inconsistent"
             if tref is not None and cnt[b] > 0:
                 dit = int(_s32(idx[b] - idx[tref]))
                 exp = dit * period
@@ -555,18 +579,26 @@ class Log:
             keep, rej = [cand[start]], []
             a = cand[start]
             seen = {int(seq[a])}
-            tref = a if cnt[a] > 0 else None
+            trefs = [a if cnt[a] > 0 else None]
             for b in cand[start + 1:].tolist():
-                r = why_not(a, b, tref)
-                if r == "inconsistent" and int(seq[b]) in seen and int(_s32(seq[b] - seq[a])) < 0:
-                    r = "duplicate"          # an earlier block again (a replayed stretch)
+                r = why_not(a, b, trefs[-1])
+                if r == "inconsistent" and len(keep) >= 2:
+                    # one step back: maybe `a` is the odd block (a forged or stray field)
+                    p = keep[-2]
+                    if why_not(p, b, trefs[-2]) is None:
+                        rej.append((keep.pop(), "inconsistent"))
+                        seen.discard(int(seq[a]))
+                        trefs.pop()
+                        a = p
+                        r = None
                 if r is None:
                     keep.append(b)
                     seen.add(int(seq[b]))
+                    trefs.append(b if cnt[b] > 0 else trefs[-1])
                     a = b
-                    if cnt[b] > 0:
-                        tref = b
                 else:
+                    if r == "inconsistent" and int(seq[b]) in seen:
+                        r = "duplicate"
                     rej.append((b, r))
             return keep, rej
 
@@ -579,7 +611,8 @@ class Log:
             exp = di * period
             tok = (cnt[a] == 0) | (cnt[b] == 0) | (np.abs(exp) >= CHAIN_MAX_CHECKED_US) | \
                 (np.abs(dt - exp) <= CHAIN_RATE_TOL * np.abs(exp) + CHAIN_TIME_TOL_US)
-            pair_ok = (ds >= 1) & (di >= cnt[a]) & (lost[b] >= lost[a]) & tok
+            pair_ok = (ds >= 1) & (di >= cnt[a]) & (lost[b] >= lost[a]) & tok & \
+                ~((ds == 1) & ((di - cnt[a]) != (lost[b] - lost[a])) & ~end[a])
             if old_format:
                 pair_ok &= ~end[a]
             if pair_ok.all():

@@ -148,7 +148,11 @@ class BlockScanner:
                     self.search = len(buf)
                     self._gap(ev, len(buf), complete=True, mv=mv, at_end=True)
                 else:
-                    safe = p if p >= 0 else max(self.search, len(buf) - 3)
+                    if p >= 0:
+                        safe = p
+                    else:   # hold back only a possible start of a magic at the very end
+                        hold = next((m for m in (3, 2, 1) if buf.endswith(_PREFIX[:m])), 0)
+                        safe = max(self.search, len(buf) - hold)
                     self.search = max(self.search, safe)
                     self._gap(ev, safe, complete=False, mv=mv)
                 return
@@ -238,10 +242,14 @@ class BlockScanner:
                 slot_end = q + BLOCK_SIZE
             if stop - q >= BLOCK_SIZE and slot_end < stop:
                 stop = slot_end               # realign: the next slot may be judged whole
-            if not complete and stop == limit and bi >= len(bad):
-                # keep a partial line / slot for more data, unless it is long
-                if limit - q < BLOCK_SIZE:
+            if not complete and stop == limit and bi >= len(bad) and off % BLOCK_SIZE == 0 \
+                    and limit - q < BLOCK_SIZE:
+                # a partial aligned slot: wait for the rest (an SD slot is judged whole),
+                # except complete text lines (a reply on a serial link must not wait)
+                nl = bytes(mv[q:limit]).rfind(b"\n")
+                if nl < 0 or not _printable(mv[q:q + nl + 1]):
                     break
+                stop = q + nl + 1
             chunk = mv[q:stop]
             if at_end and stop == limit and _all_erased(chunk):
                 self._erased(off, stop - q)
@@ -329,3 +337,76 @@ def scan_file(fh, chunk: int = CHUNK_BYTES, seekable: bool = True, scanner: "Blo
         pos += len(data)
         yield s.feed(data)
     yield s.finish()
+
+
+MAX_LINE = 1024
+
+
+class StreamSplitter:
+    """A serial stream (the firmware's blocks with text lines between them) split into
+    events as it arrives: feed(bytes) -> [("block", bytes) | ("line", str) | ("garbage", n)].
+    The host capture, the device link and the rig runner all use it (one scanner)."""
+
+    def __init__(self):
+        self.scanner = BlockScanner()
+        self.pending = bytearray()      # text not yet ended by a newline
+        self.garbage_bytes = 0
+
+    def feed(self, data) -> list:
+        return self._events(self.scanner.feed(data))
+
+    @property
+    def buf(self) -> bytes:
+        """Bytes received but not yet part of an event (a partial block or line)."""
+        sc = self.scanner
+        return bytes(self.pending) + bytes(sc.buf[sc.pos:])
+
+    def finish(self) -> list:
+        out = self._events(self.scanner.finish())
+        self._flush(out)
+        return out
+
+    def _garbage(self, out, n):
+        if n:
+            self.garbage_bytes += n
+            out.append(("garbage", n))
+
+    def _flush(self, out):
+        if self.pending:
+            self._piece(out, bytes(self.pending))
+            self.pending = bytearray()
+
+    def _piece(self, out, piece):
+        s = piece.rstrip(b"\r")
+        if s and all(32 <= c < 127 or c == 9 for c in s):
+            out.append(("line", s.decode("ascii")))
+        elif piece:
+            self._garbage(out, len(piece))
+
+    def _events(self, events) -> list:
+        out = []
+        for e in events:
+            kind = e[0]
+            if kind == "text":
+                self.pending += e[2]
+                *lines, rest = bytes(self.pending).split(b"\n")
+                for ln in lines:
+                    if ln:
+                        self._piece(out, ln)
+                self.pending = bytearray(rest)
+                if len(self.pending) > MAX_LINE:
+                    self._garbage(out, len(self.pending))
+                    self.pending = bytearray()
+            elif kind == "block":
+                self._flush(out)
+                out.append(("block", e[2]))
+            else:
+                self._flush(out)
+                self._garbage(out, e[2])
+        return out
+
+
+def stream_events(data) -> list:
+    """All StreamSplitter events of a complete serial stream."""
+    s = StreamSplitter()
+    return s.feed(data) + s.finish()

@@ -135,7 +135,8 @@ def make_log(records, *, sample_index=None, header: Optional[bytes] = None, rate
              header_kwargs: Optional[dict] = None, run_id: Optional[int] = None, status=None) -> bytes:
     """A whole log: header block + data blocks (10 records each; a sample-index gap starts a new
     block, as the firmware does). mcu_time_us of a block = t0_us + index * 1e6 / rate_hz (mod 2^32).
-    `end`: the last block is an END block ("stopped cleanly"). `run_id`: format 1.2 with
+    `lost_samples` (per record) defaults to the firmware's count: every sample index
+    skipped since the first record. `end`: the last block is an END block ("stopped cleanly"). `run_id`: format 1.2 with
     that identity. `status`: per-record block status (a block takes the OR of its records')."""
     records = np.asarray(records, lf.RECORD_DTYPE).reshape(-1)
     n = len(records)
@@ -159,7 +160,10 @@ def make_log(records, *, sample_index=None, header: Optional[bytes] = None, rate
         starts.append((0, 0))
     for seq, (a, b) in enumerate(starts):
         first = int(idx[a]) if b > a else (int(idx[-1]) + 1 if n else 0)
-        lost = 0 if lost_samples is None else int(lost_samples[min(a, n - 1)]) if n else 0
+        if lost_samples is None:      # as the firmware counts: every index skipped is lost
+            lost = int(idx[min(a, n - 1)] - idx[0] - min(a, n - 1)) if n else 0
+        else:
+            lost = int(lost_samples[min(a, n - 1)]) if n else 0
         out.append(data_block(records[a:b], seq=seq, first_sample_index=first,
                               mcu_time_us=int(round(t0_us + first * 1e6 / rate_hz)) & 0xFFFFFFFF,
                               run_number=run_number, lost_samples=lost, run_id=run_id,

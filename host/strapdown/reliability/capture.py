@@ -47,7 +47,7 @@ GARBAGE = (b"ok start\n", b"# sensor mag lost\n", b"err unknown command (try hel
 
 
 def _source_log(seed: int, n_samples: int):
-    from .. import logwriter
+    from ..log import writer as logwriter
     recs = logwriter.make_records(n_samples, seed=seed)
     data = logwriter.make_log(recs, end=True)
     blocks = [data[i:i + 512] for i in range(0, len(data), 512)]
@@ -109,7 +109,7 @@ def _check_output(path, blocks, delivered):
 
 
 def stream_tries(ctx, tries: int) -> Row:
-    from ..commands._stream import StreamParser
+    from ..log.scanner import StreamSplitter as StreamParser
     from ..commands.capture import Capture
     rng = np.random.default_rng(ctx.seed + 101)
     wd = ctx.workdir("capture-stream")
@@ -182,7 +182,7 @@ def stream_tries(ctx, tries: int) -> Row:
 
 def _feed_capture(path, data: bytes, rng=None):
     """capture's own objects over `data` (random chunking): returns the Capture."""
-    from ..commands._stream import StreamParser
+    from ..log.scanner import StreamSplitter as StreamParser
     from ..commands.capture import Capture
     cap = Capture(path)
     parser = StreamParser()
@@ -252,8 +252,8 @@ def cut_start_case(rng, blocks, serial: bool):
 
 def cut_start_tries(ctx, tries: int) -> Row:
     from ..errors import LogFormatError
-    from ..logfile import Log
-    from ..commands import verify
+    from ..log import Log
+    from ..log import verify
     rng = np.random.default_rng(ctx.seed + 303)
     wd = ctx.workdir("capture-cut-start")
     exp_t = rec_t = 0
@@ -496,7 +496,7 @@ def pty_tries(ctx, tries: int) -> Row:
 
 def run(ctx) -> List[Row]:
     try:
-        from .. import logwriter  # noqa: F401
+        from ..log import writer as logwriter  # noqa: F401
         from ..commands import capture  # noqa: F401
     except ImportError as exc:
         raise Skip(f"capture or logwriter not available ({exc})")

@@ -54,7 +54,7 @@ def _alarm(signum, frame):  # pragma: no cover - only on a hang
 def base_logs(seed: int = 6) -> List[tuple]:
     """[(name, bytes)] of valid logs built with strapdown.logwriter."""
     try:
-        from .. import logwriter
+        from ..log import writer as logwriter
     except ImportError as exc:
         raise Skip(f"strapdown.logwriter not available ({exc})")
     return logwriter_bases(logwriter, seed)
@@ -112,7 +112,7 @@ class Base:
     """A base log decoded once: its blocks and its records by sample index."""
 
     def __init__(self, name: str, data: bytes):
-        from ..logfile import Log
+        from ..log import Log
         self.name, self.data = name, data
         log = Log.from_bytes(data, name=name)
         rep = log.integrity
@@ -135,7 +135,7 @@ class Base:
 def check_decoder(base: Base, data: bytes, forged: bool) -> Dict:
     """Runs the reader on one mutated input. Returns a dict of findings."""
     from ..errors import LogFormatError
-    from ..logfile import Log
+    from ..log import Log
     res = {"unhandled": None, "format_error": False, "corrupted": 0, "expected": 0, "recovered": 0}
     header_intact = data.find(base.header) >= 0
     intact = mu.intact_blocks(base.blocks, data)
@@ -194,7 +194,7 @@ def check_decoder(base: Base, data: bytes, forged: bool) -> Dict:
 def check_verify(base: Base, data: bytes, forged: bool, replay: bool = True) -> Dict:
     from ..commands import verify as verify_cmd
     from ..errors import LogFormatError, UserError
-    from ..logfile import Log
+    from ..log import Log
     res = {"unhandled": None, "format_error": False, "corrupted": 0, "expected": 0, "recovered": 0,
            "verify_ok": None}
     try:
@@ -406,7 +406,7 @@ def known_issue(base: "Base", data: bytes, res: Dict):
     if res.get("unhandled"):
         return None
     n_full = len(data) // mu.BLOCK
-    from ..logfile import Log
+    from ..log import Log
     try:
         log = Log.from_bytes(data)
         have = set((np.asarray(log.sample_index, np.int64) % _U32).tolist())

@@ -28,14 +28,14 @@ DESCRIPTION = "power cut at >= 200 instants over serial capture and SD logging: 
 
 
 def _blocks(data: bytes):
-    from ..sim.runner import scan_blocks
-    return list(scan_blocks(data))
+    from ..log import iter_blocks
+    return list(iter_blocks(data))
 
 
 def _verify_recovered(data: bytes):
     """(recovered sample set, records by index, replay ok/None, unhandled)."""
-    from ..commands import verify
-    from ..logfile import Log
+    from ..log import verify
+    from ..log import Log
     try:
         log = Log.from_bytes(data, name="cut")
     except Exception as exc:  # noqa: BLE001

@@ -86,7 +86,7 @@ def _read(path) -> bytes:
 
 def text_lines(serial: bytes) -> List[str]:
     """Printable lines between blocks (replies, messages) in stream order."""
-    from ..commands._stream import StreamParser
+    from ..log.scanner import StreamSplitter as StreamParser
     p = StreamParser()
     ev = p.feed(serial) + p.feed(b"\n")
     return [v for k, v in ev if k == "line"]
@@ -137,7 +137,7 @@ class LogStats:
 
 
 def log_stats(data_or_path) -> LogStats:
-    from ..logfile import Log
+    from ..log import Log
     if data_or_path is None:
         return LogStats()
     if isinstance(data_or_path, (bytes, bytearray)):

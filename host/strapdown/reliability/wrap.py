@@ -94,9 +94,9 @@ def run_gtest(ctx, name, campaign, fault, claim) -> Row:
 
 
 def host_wrap(ctx) -> List[Row]:
-    from .. import logwriter
-    from ..commands import verify
-    from ..logfile import Log
+    from ..log import writer as logwriter
+    from ..log import verify
+    from ..log import Log
     rows = []
     n = 400
     recs = logwriter.make_records(n, seed=ctx.seed)
@@ -133,7 +133,7 @@ def host_wrap(ctx) -> List[Row]:
                         note="; ".join(dict.fromkeys(why))[:500] + (
                             " (2^32 samples = 198 days at 250 Hz, 49.7 days at 1 kHz)" if "index" in label and why else "")))
     # the data-block sequence number (uint32) wrapping: blocks built one by one
-    from .. import logformat as lf
+    from ..log import format as lf
     exp = rec = 0
     why = []
     for start in ((1 << 32) - 1, (1 << 32) - 3, (1 << 32) - 20):
@@ -248,7 +248,7 @@ def _preset_eeprom(ctx, run_number: int) -> str:
 def check_wrap_run(log, report: dict, start_us: int, mpu_ppm: float, rate_hz: float = 250.0,
                    baseline=None, replay: bool = True, run_number: int = PRESET_RUN_NUMBER) -> dict:
     """Oracles of the clock-preset run: returns {"why": [...], figures...} (no reason = PASS)."""
-    from ..commands import verify
+    from ..log import verify
     why = []
     fig = {}
     bl = log.blocks
@@ -393,7 +393,7 @@ def rig_wrap_preset(ctx) -> Row:
         cap = os.path.join(r.out_dir, "serial-whole-blocks.bin")
         with open(cap, "wb") as fh:
             fh.write(data[:len(data) - torn])
-        from ..logfile import Log
+        from ..log import Log
         log = Log.open(cap)
     res = check_wrap_run(log, r.report, PRESET_START_US, PRESET_MPU_PPM, baseline=base)
     why = res["why"]

@@ -16,16 +16,15 @@ import subprocess
 import sys
 import threading
 import time
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional, Sequence
 
 from ..errors import UserError
+from ..log.scanner import stream_events
 from .scenarios import Scenario, make_scenario
 
 BLOCK_SIZE = 512
-MAGICS = (b"SDLH", b"SDLD")      # sd_log.h: header / data block magic
 
 
 class SimError(UserError):
@@ -142,35 +141,10 @@ def locate_rig(rig=None, build: bool = True) -> Path:
 # log extraction from the serial stream
 
 
-def scan_blocks(data: bytes):
-    """Yield (offset, block) for every valid block (magic + CRC-32) in a byte stream,
-    skipping text and garbage between blocks (the rule of docs/architecture.md §4 that
-    strapdown.logfile and the host capture follow); the decoder re-checks every field."""
-    mv = memoryview(data)
-    pos, n = 0, len(data)
-    while pos + BLOCK_SIZE <= n:
-        nxt = [i for i in (data.find(m, pos) for m in MAGICS) if i >= 0]
-        if not nxt:
-            return
-        pos = min(nxt)
-        if pos + BLOCK_SIZE > n:
-            return
-        blk = mv[pos:pos + BLOCK_SIZE]
-        if zlib.crc32(blk[:508]) == int.from_bytes(blk[508:512], "little"):
-            yield pos, bytes(blk)
-            pos += BLOCK_SIZE
-        else:
-            pos += 1
-
-
 def _stream_events(data: bytes):
-    """('block', bytes) / ('line', str) events of a serial stream: the host capture's
-    parser (strapdown.commands._stream) when present, else scan_blocks."""
-    try:
-        from ..commands._stream import StreamParser
-    except ImportError:
-        return [("block", b) for _, b in scan_blocks(data)]
-    return StreamParser().feed(data)
+    """('block', bytes) / ('line', str) events of a serial stream: the one block scanner
+    of strapdown.log (the host capture's too)."""
+    return stream_events(data)
 
 
 def extract_logs(serial_path, out_dir) -> List[str]:

@@ -1,0 +1,120 @@
+"""Golden file of format 1.2 (run identity): tests/data/golden_v12.bin, written by the
+host writer (strapdown.log.writer) from golden_v12.json and checked here against the
+spec (docs/log-format.md §3-4) by bytes computed by hand. The firmware's C builder
+(sd_log) is checked against the same file by the native tests.
+Regenerate after an intended change: STRAPDOWN_GOLDEN_REGEN=1 pytest this file."""
+import json
+import os
+import pathlib
+import struct
+import zlib
+
+import numpy as np
+import pytest
+
+import strapdown
+from strapdown.log import format as lf
+from strapdown.log import writer
+
+DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
+BIN = DATA / "golden_v12.bin"
+JSON = DATA / "golden_v12.json"
+EXP = json.loads(JSON.read_text())
+
+
+def build() -> bytes:
+    e = EXP["header"]
+    blob = lf.encode_settings(EXP["settings"])
+    hdr = writer.header_block(
+        firmware_version=e["firmware_version"], run_number=e["run_number"], reset_cause=e["reset_cause"],
+        storage_backend=e["storage_backend"], start_mcu_time_us=e["start_mcu_time_us"],
+        start_uptime_ms=e["start_uptime_ms"], sample_rate_hz=e["sample_rate_hz"], smplrt_div=e["smplrt_div"],
+        dlpf_cfg=e["dlpf_cfg"], settings_blob=blob, gyro_lsb_per_kdps=e["gyro_lsb_per_kdps"],
+        accel_lsb_per_g=e["accel_lsb_per_g"], mag_lsb_per_gauss=e["mag_lsb_per_gauss"],
+        temp_lsb_per_c100=e["temp_lsb_per_c100"], temp_offset_c100=e["temp_offset_c100"],
+        mpu_whoami=e["mpu_whoami"], mag_id=bytes(e["mag_id"]), baro_present=e["baro_present"],
+        baro_chip_id=e["baro_chip_id"], baro_oss=e["baro_oss"], bmp180_calib=e["bmp180_calib"],
+        version=tuple(e["format_version"]), run_id=e["run_id"], boot_count=e["boot_count"])
+    recs = np.zeros(len(EXP["records"]), lf.RECORD_DTYPE)
+    for i, r in enumerate(EXP["records"]):
+        for name in lf.RECORD_DTYPE.names:
+            recs[name][i] = r[name]
+    out, k = [hdr], 0
+    for b in EXP["blocks"]:
+        n = b["record_count"]
+        out.append(writer.data_block(recs[k:k + n], seq=b["seq"], first_sample_index=b["first_sample_index"],
+                                     mcu_time_us=b["mcu_time_us"], block_type=b["block_type"],
+                                     status=b["status_flags"], lost_samples=b["lost_samples"],
+                                     fifo_overflows=b["fifo_overflows"], run_id=b["run_id"]))
+        k += n
+    return b"".join(out)
+
+
+def test_golden_v12_is_what_the_writer_builds():
+    data = build()
+    if os.environ.get("STRAPDOWN_GOLDEN_REGEN"):
+        BIN.write_bytes(data)
+    assert BIN.read_bytes() == data
+    assert zlib.crc32(data) == EXP["file_crc32"]
+
+
+def test_golden_v12_bytes_by_hand():
+    d = BIN.read_bytes()
+    assert len(d) == 4 * 512
+    assert d[0:4] == b"SDLH" and d[4] == 1 and d[5] == 2                 # version 1.2
+    assert d[194:196] == b"\0\0"                                        # reserved
+    assert d[196:200] == bytes([0x0D, 0xF0, 0xC3, 0xA5])                # run_id 0xA5C3F00D, little-endian
+    assert d[200:204] == bytes([0xD2, 0x04, 0, 0])                      # boot_count 1234
+    assert d[204:508] == bytes(304)
+    for k in range(4):
+        blk = d[512 * k:512 * (k + 1)]
+        assert blk[508:512] == struct.pack("<I", zlib.crc32(blk[:508]))
+    b1, b2, b3 = (d[512 * k:512 * (k + 1)] for k in (1, 2, 3))
+    for b in (b1, b2, b3):
+        assert b[:4] == b"SDLD" and b[24:28] == bytes([0x0D, 0xF0, 0xC3, 0xA5])   # run_id in every block
+    assert b1[18:20] == bytes([0x00, 0x00])
+    # block 2: baro_missing (4) | fifo_overflow (16) = 0x14; cumulative overflow count 1 in bits 8..15
+    assert b2[18:20] == bytes([0x14, 0x01])
+    # block 3 (END, 4 records): no flag this block, the count stays 1
+    assert b3[16] == 4 and b3[17] == 2 and b3[18:20] == bytes([0x00, 0x01])
+
+
+def test_golden_v12_decodes():
+    log = strapdown.read_log(BIN)
+    rep = log.integrity
+    assert log.header.format_version == (1, 2) and log.header.run_id == 0xA5C3F00D
+    assert log.header.boot_count == 1234 and log.header.errors == []
+    assert rep.identity == {"kind": "run_id", "value": 0xA5C3F00D} and rep.foreign_blocks == 0
+    assert rep.fifo_overflows == 1 and rep.lost_samples == 5 and rep.stopped_cleanly
+    np.testing.assert_array_equal(log.blocks["status"], [b["status_flags"] for b in EXP["blocks"]])
+    np.testing.assert_array_equal(log.blocks["fifo_overflows"], [b["fifo_overflows"] for b in EXP["blocks"]])
+    np.testing.assert_array_equal(log.blocks["run_id"], [b["run_id"] for b in EXP["blocks"]])
+    assert len(log.records) == len(EXP["records"])
+    np.testing.assert_array_equal(log.sample_index, [r["sample_index"] for r in EXP["records"]])
+
+
+def test_foreign_block_of_another_run_id_is_rejected_whatever_its_sequence():
+    d = bytearray(BIN.read_bytes())
+    other = bytearray(d[1024:1536])
+    other[24:28] = struct.pack("<I", 0xA5C3F00E)                       # same seq / index, another run
+    other[508:512] = struct.pack("<I", zlib.crc32(bytes(other[:508])))
+    log = strapdown.log.Log.from_bytes(bytes(d[:1024] + other + d[1536:]))
+    assert log.integrity.foreign_blocks == 1 and len(log.records) == len(EXP["records"]) - 10
+    assert log.integrity.verdict() == "FAIL"
+
+
+def test_fifo_count_unwraps_across_256():
+    r = writer.make_records(40)
+    h = writer.header_block(version=(1, 2), run_id=7)
+    blocks = [writer.data_block(r[i * 10:(i + 1) * 10], seq=i, first_sample_index=i * 10, mcu_time_us=i * 40000,
+                                run_id=7, fifo_overflows=c) for i, c in enumerate((250, 255, 3, 4))]
+    log = strapdown.log.Log.from_bytes(h + b"".join(blocks))
+    # 250, 255, 259 (3 + 256), 260: the reader takes consecutive blocks < 256 overflows apart
+    assert log.blocks["fifo_overflows"].tolist() == [250, 255, 259, 260]
+
+
+def test_headerless_12_file_takes_the_first_blocks_identity():
+    d = BIN.read_bytes()
+    log = strapdown.log.Log.from_bytes(d[512:])
+    assert log.integrity.header_missing and log.integrity.identity["value"] == 0xA5C3F00D
+    assert len(log.records) == len(EXP["records"])
