@@ -56,6 +56,7 @@ bench: setup
 
 bench-host: setup firmware rig
 	$(PY) -m strapdown.bench --results $(BUILD)/bench/results.json
+	$(PY) -m strapdown.bench_sparse --results $(BUILD)/bench/results.json --workdir $(BUILD)/bench
 
 reliability: setup firmware rig
 	$(STRAPDOWN) reliability --long --report docs/reliability.md -o $(BUILD)/reliability

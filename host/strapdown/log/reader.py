@@ -191,7 +191,9 @@ class _Collector:
     def event(self, e):
         rep = self.rep
         kind = e[0]
-        if kind == "block":
+        if kind == "blocks":
+            self._data_run(e[1], e[2])
+        elif kind == "block":
             off, b = e[1], e[2]
             if off % lf.BLOCK_SIZE:
                 rep.resynced = True
@@ -208,6 +210,10 @@ class _Collector:
                 rep.add_bad(0, ig.REASON_HEADER_CRC)
             else:
                 rep.add_bad(off, reason)
+                k = n // lf.BLOCK_SIZE
+                if k > 1:                      # a run of garbage slots: one entry, every slot counted
+                    rep.bad_block_count += k - 1
+                    rep.bad_reason_counts[reason] += k - 1
         elif kind == "erased":
             off, n = e[1], e[2]
             k = max(1, n // lf.BLOCK_SIZE)
@@ -269,6 +275,30 @@ class _Collector:
         self.raw += b
         self.offsets.append(off)
         self.foreign_since_kept = 0
+
+    def _data_run(self, off, b):
+        """A run of aligned data blocks: kept at once when all carry this run's identity."""
+        n = len(b) // lf.BLOCK_SIZE
+        if off % lf.BLOCK_SIZE:
+            self.rep.resynced = True
+        if self.next_header_off is None and self.header_raw is not None and self.key is None:
+            self._data(off, b[:lf.BLOCK_SIZE])          # sets the key
+            off, b, n = off + lf.BLOCK_SIZE, b[lf.BLOCK_SIZE:], n - 1
+        if self.next_header_off is None and n:
+            if self.key is None:
+                match = True
+            else:
+                a = np.frombuffer(b, np.uint8).reshape(n, lf.BLOCK_SIZE)
+                v = a[:, 24:28].copy().view("<u4").reshape(-1) if self.key[0] == "u32" else \
+                    a[:, 26:28].copy().view("<u2").reshape(-1)
+                match = bool(np.all(v == self.key[1]))
+            if match:
+                self.raw += b
+                self.offsets.extend(range(off, off + n * lf.BLOCK_SIZE, lf.BLOCK_SIZE))
+                self.foreign_since_kept = 0
+                return
+        for i in range(n):
+            self._data(off + i * lf.BLOCK_SIZE, b[i * lf.BLOCK_SIZE:(i + 1) * lf.BLOCK_SIZE])
 
     def _foreign(self, off):
         self.rep.foreign_blocks += 1
@@ -352,7 +382,7 @@ class Log:
         rep.header_missing = self.header is None and not rep.header_crc_bad
 
         # 2. the data blocks that may be this run's
-        raw = np.frombuffer(bytes(col.raw), np.uint8).reshape(-1, lf.BLOCK_SIZE) if col.offsets else \
+        raw = np.frombuffer(col.raw, np.uint8).reshape(-1, lf.BLOCK_SIZE) if col.offsets else \
             np.zeros((0, lf.BLOCK_SIZE), np.uint8)
         col.raw = None
         offs = np.asarray(col.offsets, np.int64)
@@ -413,8 +443,10 @@ class Log:
                     f"{name}: unsupported Strapdown log format version {col.unknown_major[0]}."
                     f"{col.unknown_major[1]} (this reader understands {lf.VERSION_MAJOR}.x)")
             raise LogFormatError(f"{name}: not a Strapdown log (no header block and no valid data block)")
-        vb = blocks[keep_idx]
-        vraw = raw[keep_idx]
+        if len(keep_idx) == len(blocks) and np.array_equal(keep_idx, np.arange(len(blocks))):
+            vb, vraw = blocks, raw                         # the common case: no copy
+        else:
+            vb, vraw = blocks[keep_idx], raw[keep_idx]
         last_off = int(offs[keep_idx[-1]]) if len(keep_idx) else -1
         # rejected blocks after this run's last block: a stale tail (reused card)
         rep.foreign_after_last = col.foreign_since_kept + int(np.sum(late_foreign & (offs > last_off)))
@@ -426,26 +458,28 @@ class Log:
         # all-zero record (accel, temp, gyro, mag, baro all exactly 0): such a record is
         # zero fill (a record count that is not the firmware's), not a sample.
         counts = vb["record_count"].astype(np.int64)
-        if len(vb):
-            rb = vraw[:, lf.BLOCK_HEADER_SIZE:lf.CRC_OFFSET].reshape(len(vb), lf.RECORDS_PER_BLOCK, lf.RECORD_SIZE)
-            zero = ~rb[:, :, :24].any(axis=2)               # accel..baro_temp of each slot
-            used = np.arange(lf.RECORDS_PER_BLOCK)[None, :] < counts[:, None]
-            zu = zero & used
-            if zu.any():
-                first_zero = np.where(zu.any(axis=1), np.argmax(zu, axis=1), counts)
-                rep.zero_records = int((counts - first_zero).sum())
-                counts = np.minimum(counts, first_zero)
         rec_bytes = vraw[:, lf.BLOCK_HEADER_SIZE:lf.CRC_OFFSET]
         first_idx = unwrap_u32(vb["first_sample_index"])
         first = first_idx[:, None] + np.arange(lf.RECORDS_PER_BLOCK)
-        mask = np.arange(lf.RECORDS_PER_BLOCK)[None, :] < counts[:, None]
         if np.all(counts == lf.RECORDS_PER_BLOCK):
             records = np.ascontiguousarray(rec_bytes).view(lf.RECORD_DTYPE).reshape(-1)
             sample_index = first.reshape(-1)
         else:
+            mask = np.arange(lf.RECORDS_PER_BLOCK)[None, :] < counts[:, None]
             records = np.ascontiguousarray(
                 rec_bytes.reshape(len(vb), lf.RECORDS_PER_BLOCK, lf.RECORD_SIZE)[mask]).view(lf.RECORD_DTYPE).reshape(-1)
             sample_index = first[mask]
+        if len(records):
+            head = records.view(np.uint8).reshape(-1, lf.RECORD_SIZE)[:, :24].view("<u4")
+            zero = ~head.any(axis=1)
+            if zero.any():
+                rb = np.repeat(np.arange(len(vb)), counts)
+                pos = np.arange(len(records)) - np.repeat(np.cumsum(counts) - counts, counts)
+                first_zero = counts.copy()
+                np.minimum.at(first_zero, rb[zero], pos[zero])
+                keep_rec = pos < first_zero[rb]
+                rep.zero_records = int((~keep_rec).sum())
+                records, sample_index, counts = records[keep_rec], sample_index[keep_rec], first_zero
         self.records = records
         self.sample_index = sample_index
         status = vb["status"].astype(np.int64)

@@ -9,6 +9,7 @@ and erased regions are counted without a per-slot Python step (`feed_zeros`).
 
 Events (a list per call, in stream order; offsets are absolute stream offsets):
   ("block", offset, bytes)              a CRC-valid block
+  ("blocks", offset, bytes)             a run of consecutive CRC-valid data blocks (n x 512 bytes)
   ("text", offset, bytes)               bytes between blocks that are no block (lines, noise)
   ("bad", offset, nbytes, reason, head) a block-sized region that is not a valid block
                                         (head: its bytes when at offset 0, else b"")
@@ -28,6 +29,7 @@ from .format import BLOCK_SIZE, MAGIC_DATA, MAGIC_HEADER
 # CRC-32 of a whole block (data + its little-endian CRC) is this constant when the CRC is right.
 CRC_RESIDUE = 0x2144DF1C
 _PREFIX = MAGIC_DATA[:3]
+_MAGIC_DATA_U32 = int.from_bytes(MAGIC_DATA, "little")
 _TAILS = (MAGIC_DATA[3], MAGIC_HEADER[3])
 
 REASON_CRC = "crc mismatch"
@@ -67,12 +69,18 @@ class BlockScanner:
         self.total = 0
 
     # ---- input -------------------------------------------------------------------------
+    FEED_PIECE = 1 << 18     # scanned per step: bounds the candidate list of crafted input
+
     def feed(self, data) -> list:
         ev = []
-        self.buf += data
-        self.total += len(data)
-        self._scan(ev, final=False)
-        self._compact()
+        mv = memoryview(data)
+        for i in range(0, len(mv), self.FEED_PIECE):
+            piece = mv[i:i + self.FEED_PIECE]
+            self.buf += piece
+            self.total += len(piece)
+            self._scan(ev, final=False)
+            self._compact()
+        mv.release()
         return ev
 
     def feed_zeros(self, n: int) -> list:
@@ -107,7 +115,7 @@ class BlockScanner:
 
     # ---- machinery ---------------------------------------------------------------------
     def _compact(self):
-        if self.pos > (1 << 20) or (self.pos and self.pos == len(self.buf)):
+        if self.pos > (1 << 18) or (self.pos and self.pos == len(self.buf)):
             del self.buf[:self.pos]
             self.base += self.pos
             self.search -= self.pos
@@ -129,6 +137,14 @@ class BlockScanner:
         mv = memoryview(buf)
         try:
             while True:
+                if self.search == self.pos and (self.base + self.pos) % BLOCK_SIZE == 0 and not self.erased_bytes:
+                    k = self._aligned_run(mv)
+                    if k:
+                        p = self.pos
+                        ev.append(("blocks", self.base + p, bytes(mv[p:p + k * BLOCK_SIZE])))
+                        self.pos = self.search = p + k * BLOCK_SIZE
+                        self.pending_bad = []
+                        continue
                 p = self._next_magic(self.search)
                 if p >= 0 and p + BLOCK_SIZE <= len(buf):
                     if zlib.crc32(mv[p:p + BLOCK_SIZE]) == CRC_RESIDUE:
@@ -159,6 +175,22 @@ class BlockScanner:
         finally:
             mv.release()
 
+    def _aligned_run(self, mv) -> int:
+        """Number of consecutive CRC-valid DATA blocks at pos (aligned): the common case of
+        an SD file, taken without a search (the one-block path handles everything else)."""
+        n = (len(self.buf) - self.pos) // BLOCK_SIZE
+        if n < 2:
+            return 0
+        a = np.frombuffer(mv[self.pos:self.pos + n * BLOCK_SIZE], np.uint8).reshape(n, BLOCK_SIZE)
+        magic = a[:, :4].copy().view("<u4").reshape(-1) == _MAGIC_DATA_U32
+        k = int(np.argmin(magic)) if not magic.all() else n
+        if k == 0:
+            return 0
+        p = self.pos
+        ok = np.fromiter(map(zlib.crc32, (mv[p + i * BLOCK_SIZE:p + (i + 1) * BLOCK_SIZE] for i in range(k))),
+                         np.uint32, count=k) == CRC_RESIDUE
+        return int(np.argmin(ok)) if not ok.all() else k
+
     def _flush_erased(self, ev):
         if self.erased_bytes:
             ev.append(("erased", self.erased_start, self.erased_bytes))
@@ -188,6 +220,14 @@ class BlockScanner:
                 n = min((limit - q) // BLOCK_SIZE, 1 << 14)
                 m = _erased_slot_mask(mv[q:q + n * BLOCK_SIZE], n)
                 live = np.flatnonzero(~m)
+                text = _printable_slots(mv[q:q + n * BLOCK_SIZE], n) if len(live) else m
+                # slots that are neither erased, text nor a magic: garbage, taken in runs
+                junk = ~m & ~text
+                if bi < len(bad):
+                    bs = np.asarray(bad[bi:], np.int64) - q
+                    bs = bs[(bs >= 0) & (bs < n * BLOCK_SIZE) & (bs % BLOCK_SIZE == 0)] // BLOCK_SIZE
+                    junk[bs] = False
+                junk_idx = np.flatnonzero(~junk)
                 k = 0
                 while k < n:
                     qq = q + k * BLOCK_SIZE
@@ -210,12 +250,17 @@ class BlockScanner:
                         k = r
                         continue
                     self._flush_erased(ev)
-                    sl = mv[qq:qq + BLOCK_SIZE]
-                    if _printable(sl):
-                        ev.append(("text", offk, bytes(sl)))
-                    else:
-                        ev.append(("bad", offk, BLOCK_SIZE, REASON_MAGIC, b""))
-                    k += 1
+                    if text[k]:
+                        ev.append(("text", offk, bytes(mv[qq:qq + BLOCK_SIZE])))
+                        k += 1
+                        continue
+                    j = int(np.searchsorted(junk_idx, k))
+                    r = int(junk_idx[j]) if j < len(junk_idx) else n
+                    nxt_bad = bad[bi] if bi < len(bad) else None
+                    if nxt_bad is not None and nxt_bad < q + r * BLOCK_SIZE:
+                        r = max(k + 1, min(r, -(-(nxt_bad - q) // BLOCK_SIZE)))
+                    ev.append(("bad", offk, (r - k) * BLOCK_SIZE, REASON_MAGIC, b""))
+                    k = r
                 q += n * BLOCK_SIZE
                 continue
             # unaligned bytes (serial capture) or a partial slot before the limit
@@ -275,6 +320,18 @@ def _printable(s) -> bool:
     return bool(np.any(a == 10)) and bool(np.all(((a >= 32) & (a < 127)) | (a == 10) | (a == 13) | (a == 9)))
 
 
+def _printable_slots(view: memoryview, nslots: int) -> np.ndarray:
+    """Per slot: printable ASCII lines (see _printable), vectorised."""
+    a = np.frombuffer(view, np.uint8, count=nslots * BLOCK_SIZE).reshape(nslots, BLOCK_SIZE)
+    lo_ok = (a.min(axis=1) >= 9)
+    if not lo_ok.any():
+        return lo_ok
+    out = np.zeros(nslots, bool)
+    for i in np.flatnonzero(lo_ok & (a.max(axis=1) < 127)).tolist():
+        out[i] = _printable(view[i * BLOCK_SIZE:(i + 1) * BLOCK_SIZE])
+    return out
+
+
 def _torn_prefix(chunk) -> bool:
     """A partial slot at the end of an aligned stream: the start of a block cut short
     (any non-erased bytes; an SD file is written in whole blocks)."""
@@ -295,6 +352,9 @@ def iter_blocks(data):
     for e in scan_bytes(data):
         if e[0] == "block":
             yield e[1], e[2]
+        elif e[0] == "blocks":
+            for i in range(0, len(e[2]), BLOCK_SIZE):
+                yield e[1] + i, e[2][i:i + BLOCK_SIZE]
 
 
 CHUNK_BYTES = 8 << 20
@@ -400,6 +460,10 @@ class StreamSplitter:
             elif kind == "block":
                 self._flush(out)
                 out.append(("block", e[2]))
+            elif kind == "blocks":
+                self._flush(out)
+                b = e[2]
+                out.extend(("block", b[i:i + BLOCK_SIZE]) for i in range(0, len(b), BLOCK_SIZE))
             else:
                 self._flush(out)
                 self._garbage(out, e[2])
