@@ -34,11 +34,13 @@ from ..errors import LogFormatError, UserError
 _U32 = np.dtype("<u4")
 
 # Chain consistency of consecutive blocks (reader): MCU time step vs sample index step x
-# nominal period. The MPU-6050's PLL sample clock is within +-2 % of nominal (product spec,
-# electrical characteristics: +-1 % initial, +-1 % over temperature), the UNO's resonator
-# +-0.5 %; the firmware stamps within a few hundred us. A block outside this is not the
-# same recording (a stale block of an older run, a forged field).
-CHAIN_RATE_TOL = 0.03
+# the period the timestamps show (median over the run: the MPU's clock against the MCU's,
+# whatever their +-2 % offset from nominal). Within a run that ratio drifts only with
+# temperature (well under 0.2 % between neighbouring blocks); the firmware stamps within a
+# few hundred us (docs/firmware.md). Allowed: 0.2 % of the step plus half a sample period
+# (2 ms at 250 Hz, at most 5 ms): a block off by a whole sample or more is not of this
+# recording (a stale block of an older run, a field that is not the firmware's).
+CHAIN_RATE_TOL = 0.002
 CHAIN_TIME_TOL_US = 5000.0
 CHAIN_MAX_CHECKED_US = 1 << 30       # longer steps: the 32-bit micros() difference is ambiguous
 
@@ -557,25 +559,29 @@ class Log:
             return min(self.damaged_header.format_version[1], lf.MINOR_RUN_ID)
         return lf.MINOR_BARO_RAW
 
-    def _nominal_period_us(self, blocks, cand) -> float:
+    def _period_us(self, blocks, cand) -> float:
+        """The sample period the block timestamps show: the median of time step / index step
+        over consecutive blocks without a gap (robust to a few odd blocks); the header's
+        nominal period when there are too few."""
+        b = blocks[cand]
+        if len(b) >= 3:
+            ds = _s32(np.diff(b["seq"].astype(np.int64)))
+            di = _s32(np.diff(b["first_sample_index"].astype(np.int64)))
+            dt = _s32(np.diff(b["mcu_time_us"].astype(np.int64)))
+            ok = (ds == 1) & (di > 0) & (di == b["record_count"][:-1]) & (dt > 0)
+            if ok.sum() >= 2:
+                return float(np.median(dt[ok] / di[ok]))
         h = self.header
         if h is not None and "rate" not in h.unknown and h.sample_rate_hz:
             return 1e6 / h.sample_rate_hz
-        # no trusted rate: the median time per sample between consecutive full blocks
-        b = blocks[cand]
-        if len(b) >= 2:
-            di = _s32(np.diff(b["first_sample_index"].astype(np.int64)))
-            dt = _s32(np.diff(b["mcu_time_us"].astype(np.int64)))
-            ok = (di > 0) & (di <= 1000) & (dt > 0)
-            if ok.any():
-                return float(np.median(dt[ok] / di[ok]))
         return 4000.0
 
     def _chain(self, blocks, cand, minor):
         """Indices (into blocks) of the run's consistent chain, and [(index, reason)] rejected."""
         if len(cand) == 0:
             return cand, []
-        period = self._nominal_period_us(blocks, cand)
+        period = self._period_us(blocks, cand)
+        tol0 = min(CHAIN_TIME_TOL_US, period / 2)
         seq = blocks["seq"].astype(np.int64)
         idx = blocks["first_sample_index"].astype(np.int64)
         t = blocks["mcu_time_us"].astype(np.int64)
@@ -596,16 +602,18 @@ class Log:
                 return "inconsistent"
             if lost[b] < lost[a]:
                 return "inconsistent"
-            # a gap between consecutive blocks is exactly the firmware's lost-sample step
-            # (docs/log-format.md §4): anything else is a field that is not the firmware's
-            if ds == 1 and (di - cnt[a]) != (lost[b] - lost[a]) and not end[a]:
+            # the samples between two blocks are the firmware's lost-sample step plus at most
+            # a full block per missing block (docs/log-format.md §4); between consecutive
+            # blocks exactly the lost step. Anything else is a field that is not the firmware's.
+            between, dl = di - cnt[a], lost[b] - lost[a]
+            if not end[a] and not (dl <= between <= dl + (ds - 1) * lf.RECORDS_PER_BLOCK):
                 return "inconsistent"
             if tref is not None and cnt[b] > 0:
                 dit = int(_s32(idx[b] - idx[tref]))
                 exp = dit * period
                 if abs(exp) < CHAIN_MAX_CHECKED_US:
                     dt = int(_s32(t[b] - t[tref]))
-                    if abs(dt - exp) > CHAIN_RATE_TOL * abs(exp) + CHAIN_TIME_TOL_US:
+                    if abs(dt - exp) > CHAIN_RATE_TOL * abs(exp) + tol0:
                         return "inconsistent"
             return None
 
@@ -644,13 +652,21 @@ class Log:
             dt = _s32(t[b] - t[a])
             exp = di * period
             tok = (cnt[a] == 0) | (cnt[b] == 0) | (np.abs(exp) >= CHAIN_MAX_CHECKED_US) | \
-                (np.abs(dt - exp) <= CHAIN_RATE_TOL * np.abs(exp) + CHAIN_TIME_TOL_US)
+                (np.abs(dt - exp) <= CHAIN_RATE_TOL * np.abs(exp) + tol0)
             pair_ok = (ds >= 1) & (di >= cnt[a]) & (lost[b] >= lost[a]) & tok & \
-                ~((ds == 1) & ((di - cnt[a]) != (lost[b] - lost[a])) & ~end[a])
+                (end[a] | ((di - cnt[a] >= lost[b] - lost[a]) &
+                           (di - cnt[a] <= lost[b] - lost[a] + (ds - 1) * lf.RECORDS_PER_BLOCK)))
             if old_format:
                 pair_ok &= ~end[a]
             if pair_ok.all():
                 return cand, []
+        # The anchor: the run's first block (seq 0, its index equal to its lost count, as
+        # the firmware starts every run). It is kept even when later blocks disagree with
+        # it: those are then another recording (a stale tail), never the other way round.
+        c0 = cand[0]
+        if int(seq[c0]) == 0 and int(idx[c0]) == int(lost[c0]):
+            keep, rej = run_from(0)
+            return np.asarray(keep, np.int64), rej
         best = None
         for start in range(min(3, len(cand))):
             keep, rej = run_from(start)

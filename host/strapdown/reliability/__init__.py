@@ -26,7 +26,7 @@ LEVEL_NOTES = {
             "every sensor fault x4, SD stall sweep of 13 values x3",
 }
 
-CAMPAIGN_MODULES = ("fuzz", "capture", "wrap", "cmdabuse", "power", "sdfaults", "sensors")
+CAMPAIGN_MODULES = ("fuzz", "fuzz_structure", "capture", "wrap", "cmdabuse", "power", "sdfaults", "sensors")
 
 
 def campaigns():
