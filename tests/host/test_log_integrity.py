@@ -1,0 +1,331 @@
+"""Integrity classes of the log library: identity, header trust, header field checks, the
+verdicts of `verify`, every command showing integrity, bounded memory, no tracebacks."""
+import json
+import math
+import os
+import resource
+import struct
+import subprocess
+import sys
+import zlib
+
+import numpy as np
+import pytest
+
+import strapdown
+from strapdown import cli
+from strapdown.log import Log, verify_log
+from strapdown.log import format as lf
+from strapdown.log import writer as lw
+
+B = 512
+N = 95
+
+
+def fix_crc(b: bytearray, off: int = 0):
+    struct.pack_into("<I", b, off + 508, zlib.crc32(bytes(b[off:off + 508])))
+
+
+@pytest.fixture
+def recs():
+    return lw.make_records(N, seed=4)
+
+
+@pytest.fixture
+def good(recs):
+    return lw.make_log(recs, run_number=7)
+
+
+def checks(rep):
+    return {c["name"]: c for c in rep["checks"]}
+
+
+# ---- identity ---------------------------------------------------------------------------
+
+def test_serial_runs_of_run_number_0_are_not_merged():
+    a = lw.make_log(lw.make_records(40, seed=1), run_number=0, end=False, header_kwargs=dict(storage_backend=2))
+    b = lw.make_log(lw.make_records(40, seed=2), run_number=0, header_kwargs=dict(storage_backend=2))
+    log = Log.from_bytes(a + b"ok start\n" + b)
+    assert len(log.records) == 40 and log.integrity.extra_headers == 1
+    assert log.integrity.foreign_blocks == (len(b) // B) - 1
+    np.testing.assert_array_equal(log.records, lw.make_records(40, seed=1))
+
+
+def test_blocks_before_the_header_are_an_earlier_run():
+    late = lw.make_log(lw.make_records(30, seed=1), run_number=0)[B:]       # no header: a late capture
+    new = lw.make_log(lw.make_records(30, seed=2), run_number=0)
+    log = Log.from_bytes(late + new)
+    np.testing.assert_array_equal(log.records, lw.make_records(30, seed=2))
+    assert log.integrity.foreign_blocks == len(late) // B
+
+
+def test_reversed_blocks_decode_in_sequence_order(good, recs):
+    bl = [good[i:i + B] for i in range(0, len(good), B)]
+    log = Log.from_bytes(bl[0] + b"".join(reversed(bl[1:])))
+    np.testing.assert_array_equal(log.records, recs)
+    assert log.integrity.reordered_blocks > 0 and np.all(np.diff(log.time_s) > 0)
+
+
+# ---- header trust -----------------------------------------------------------------------
+
+def test_bad_crc_header_contributes_nothing_and_every_command_warns(good, tmp_path, capsys):
+    d = bytearray(good)
+    d[96 + 24] ^= 0x04                 # a calibration word (gyro bias): plausible, CRC now wrong
+    p = tmp_path / "badhdr.bin"
+    p.write_bytes(bytes(d))
+    log = strapdown.read_log(p)
+    assert log.header is None and log.integrity.header_crc_bad
+    for view in ("accel_mps2", "gyro_dps", "mag_gauss", "temp_c"):
+        with pytest.raises(strapdown.errors.LogFormatError):
+            getattr(log, view)
+    with pytest.raises(strapdown.errors.LogFormatError):
+        log.calibrated()
+    assert np.isnan(log.baro_pa).all()
+    cols = log.columns()
+    assert np.isnan(cols["ax_mps2"]).all() and not cols["valid"].any()
+    assert cli.main(["export", str(p), "-o", str(tmp_path / "x.csv")]) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "warning" in err and "DAMAGED" in err
+    assert cli.main(["info", str(p)]) == 0
+    out = capsys.readouterr().out
+    assert "integrity     FAIL" in out and "damaged (CRC mismatch), not used" in out
+
+
+@pytest.mark.parametrize("field,off,size,value,qty", [
+    ("accel_scale", 52, 4, 8192, "accel"),            # contradicts range code 0
+    ("gyro_scale", 48, 4, 65500, "gyro"),
+    ("mag_scale", 56, 4, 1370, "mag"),                # gain 0 of the settings: 1370; header says 1090 -> swap
+    ("mag_kind", 46, 1, 7, "mag"),
+    ("accel_range", 45, 1, 9, "accel"),
+    ("layout", 30, 1, 11, "accel"),
+    ("rate", 40, 2, 0, "rate"),
+    ("rate", 40, 2, 65535, "rate"),
+    ("temp_scale", 60, 2, 34001, "temp"),
+    ("settings_mismatch", 99, 1, 2, "settings"),     # blob accel_range
+])
+def test_crc_valid_header_fields_are_checked(field, off, size, value, qty):
+    blob = lw.default_settings_blob()
+    s = lf.decode_settings(blob)
+    s["mag_gain"] = 1                                 # header scale 1090
+    h = bytearray(lw.header_block(settings_blob=lf.encode_settings(s)))
+    if int.from_bytes(h[off:off + size], "little") == value:
+        value ^= 1
+    h[off:off + size] = value.to_bytes(size, "little")
+    fix_crc(h)
+    log = Log.from_bytes(bytes(h) + lw.make_log(lw.make_records(30), header_kwargs=dict(
+        settings_blob=lf.encode_settings(s)))[B:])
+    assert log.integrity.header_ok and log.integrity.header_errors, log.integrity.header_flags
+    assert field in [n for n, _ in log.integrity.header_errors]
+    assert qty in log.header.unknown and not log.known(qty)
+    assert log.integrity.verdict() == "FAIL"
+    if qty in ("accel", "gyro", "mag", "temp"):
+        view = {"accel": "accel_mps2", "gyro": "gyro_dps", "mag": "mag_gauss", "temp": "temp_c"}[qty]
+        with pytest.raises(strapdown.errors.LogFormatError, match="header field error"):
+            getattr(log, view)
+
+
+def test_a_clean_header_has_no_errors_or_flags(good):
+    log = Log.from_bytes(good)
+    assert log.integrity.header_errors == [] and log.integrity.header_flags == []
+    assert log.integrity.verdict() == "OK"
+
+
+# ---- verify verdicts ----------------------------------------------------------------------
+
+def verdict_codes(log):
+    return {c: lvl for lvl, c, _ in log.integrity.verdicts()}
+
+
+def test_verdict_stopped_cleanly(good):
+    assert verdict_codes(Log.from_bytes(good)) == {"stopped_cleanly": "OK"}
+
+
+def test_verdict_power_cut_is_warn_with_what_was_recovered(recs):
+    data = lw.make_log(recs, end=False) + b"\xff" * (B * 8)            # preallocated, no END
+    log = Log.from_bytes(data)
+    v = verdict_codes(log)
+    assert v == {"no_end": "WARN"}
+    rep = verify_log(log, replay=False)
+    assert rep["ok"] and rep["verdict"] == "WARN"
+    assert f"{N} samples recovered" in checks(rep)["run"]["detail"]
+
+
+def test_verdict_truncated_at_a_block_boundary_fails(good):
+    for k in (2, 5, len(good) // B - 1):
+        log = Log.from_bytes(good[:k * B])          # an SD file copied short: no erased tail, no END
+        assert verdict_codes(log)["truncated"] == "FAIL"
+        assert not verify_log(log, replay=False)["ok"]
+
+
+@pytest.mark.parametrize("cut", [1, 2, 3, 300])
+def test_verdict_torn_tail_even_1_to_3_bytes(good, cut):
+    log = Log.from_bytes(good + good[B:B + cut])
+    assert log.integrity.torn_tail and log.integrity.torn_tail_bytes == cut
+    assert verdict_codes(log)["torn_tail"] == "WARN"
+
+
+def test_verdict_blocks_flagged_by_the_firmware_name_flags_and_samples(recs):
+    st = np.zeros(N, np.int64)
+    st[20:30] = lf.BLK_FIFO_OVERFLOW | lf.BLK_LOW_STACK
+    st[50:60] = lf.BLK_MAG_MISSING
+    log = Log.from_bytes(lw.make_log(recs, status=st))
+    v = verdict_codes(log)
+    assert v["status_fifo_overflow"] == "FAIL" and v["status_low_stack"] == "FAIL"
+    assert v["status_mag_missing"] == "WARN"
+    assert log.integrity.status_flag_samples == {"fifo_overflow": 10, "low_stack": 10, "mag_missing": 10}
+    c = checks(verify_log(log, replay=False))["status"]
+    assert c["level"] == "FAIL" and "fifo_overflow (10 samples)" in c["detail"]
+
+
+def test_verdict_end_in_the_middle_v12():
+    data = bytearray(lw.make_log(lw.make_records(50), run_id=0x1234567))
+    data[3 * B + 17] = lf.BLOCK_END
+    fix_crc(data, 3 * B)
+    log = Log.from_bytes(bytes(data))
+    assert len(log.records) == 50 and verdict_codes(log)["end_in_middle"] == "FAIL"
+
+
+def test_verdict_foreign_blocks_mixed_in_fail_stale_tail_warns():
+    a = lw.make_log(lw.make_records(60, seed=1), run_id=0xAAAA0001, end=False)
+    b = lw.make_log(lw.make_records(80, seed=2), run_id=0xBBBB0002)
+    mixed = a[:3 * B] + b[3 * B:4 * B] + a[4 * B:]
+    log = Log.from_bytes(mixed)
+    assert verdict_codes(log)["foreign"] == "FAIL" and log.integrity.foreign_blocks == 1
+    tail = a + b[len(a):]
+    log = Log.from_bytes(tail)
+    assert verdict_codes(log)["stale_tail"] == "WARN" and len(log.records) == 60
+
+
+def _timed_log(shift_after_us=0.0, ppm=0.0, n=5000):
+    """A 250 Hz run with an outage gap at sample 2000 (100 samples, counted), block times
+    from a clock `ppm` fast, and the blocks after the gap stamped `shift_after_us` early."""
+    recs = lw.make_records(n)
+    idx = np.arange(n, dtype=np.int64)
+    idx[2000:] += 100
+    blocks, hdr = [], lw.header_block(run_number=1)
+    i = seq = 0
+    while i < n:
+        j = min(i + 10, n)
+        if i < 2000 < j:
+            j = 2000
+        t = idx[i] * 4000.0 * (1 + ppm * 1e-6) + (-shift_after_us if idx[i] >= 2100 else 0)
+        blocks.append(lw.data_block(recs[i:j], seq=seq, first_sample_index=int(idx[i]),
+                                    mcu_time_us=int(round(t)), lost_samples=100 if idx[i] >= 2100 else 0,
+                                    block_type=lf.BLOCK_END if j == n else lf.BLOCK_DATA))
+        i, seq = j, seq + 1
+    return Log.from_bytes(hdr + b"".join(blocks))
+
+
+def test_timestamp_check_fails_on_a_shift_after_an_outage():
+    good = checks(verify_log(_timed_log(0.0, ppm=100.0), replay=False))["timestamps"]
+    assert good["ok"] and good["jitter_max_us"] < 5
+    bad = _timed_log(2700.0, ppm=0.0)
+    c = checks(verify_log(bad, replay=False))["timestamps"]
+    assert len(bad.records) == 5000                   # the reader keeps them: the firmware's word
+    assert not c["ok"] and "not the sample instants" in c["detail"]
+    assert c["jitter_max_us"] > c["tolerance_us"]
+    assert c["tolerance_us"] < 500
+
+
+# ---- command behaviour ------------------------------------------------------------------
+
+@pytest.fixture
+def log_file(tmp_path, good):
+    p = tmp_path / "log.bin"
+    p.write_bytes(good)
+    return p
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-1", "0", "x"])
+def test_option_values_are_validated(log_file, value, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["verify", str(log_file), "--no-replay", "--stuck-s", value])
+    assert e.value.code == 2 and "stuck-s" in capsys.readouterr().err
+
+
+def test_export_output_traps_are_one_line(log_file, tmp_path, capsys):
+    for out, what in ((str(tmp_path), "is a directory"), (str(tmp_path / "no" / "x.csv"), "does not exist"),
+                      (str(log_file), "refusing to overwrite")):
+        assert cli.main(["export", str(log_file), "-o", out]) == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and what in err, err
+    assert log_file.read_bytes()[:4] == b"SDLH"
+    if os.path.exists("/dev/full"):
+        assert cli.main(["export", str(log_file), "-o", "/dev/full"]) == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "cannot write" in err
+
+
+def test_plot_output_that_is_a_file_is_refused(log_file, tmp_path, capsys):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert cli.main(["plot", str(log_file), "-o", str(f)]) == 1
+    assert "not a directory" in capsys.readouterr().err
+
+
+def test_pipes_and_stdin_are_read(log_file, tmp_path, good):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    writer = subprocess.Popen(["sh", "-c", f"cat '{log_file}' > '{fifo}'"])
+    cp = subprocess.run([sys.executable, "-m", "strapdown.cli", "info", "--json", str(fifo)],
+                        capture_output=True, text=True, env=env, timeout=60)
+    writer.wait(timeout=60)
+    assert cp.returncode == 0, cp.stderr
+    assert json.loads(cp.stdout)["samples"] == N
+    cp = subprocess.run([sys.executable, "-m", "strapdown.cli", "info", "--json", "-"], input=good,
+                        capture_output=True, env=env, timeout=60)
+    assert cp.returncode == 0 and json.loads(cp.stdout)["samples"] == N
+    cp = subprocess.run([sys.executable, "-m", "strapdown.cli", "info", "-"], input=b"",
+                        capture_output=True, env=env, timeout=60)
+    assert cp.returncode == 1 and b"empty" in cp.stderr and cp.stderr.count(b"\n") == 1
+
+
+def test_export_carries_validity_and_flag_columns(log_file, tmp_path):
+    out = tmp_path / "x.npz"
+    assert cli.main(["export", str(log_file), "-o", str(out)]) == 0
+    z = np.load(out)
+    assert z["valid"].all() and "block_status" in z and str(z["integrity"]) == "OK"
+
+
+def test_info_prints_the_integrity_summary(log_file, capsys):
+    assert cli.main(["info", str(log_file)]) == 0
+    out = capsys.readouterr().out
+    assert "integrity     OK" in out and "stopped cleanly" in out
+
+
+# ---- bounded memory ---------------------------------------------------------------------
+
+def test_sparse_card_image_is_read_in_bounded_memory(tmp_path, good):
+    img = tmp_path / "card.img"
+    with open(img, "wb") as fh:
+        fh.write(good)
+        fh.truncate(4 << 30)                      # 4 GiB, sparse
+    code = ("import resource, strapdown; l = strapdown.read_log(%r); "
+            "print(len(l.records), l.integrity.trailing_erased_blocks, "
+            "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)" % str(img))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    cp = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    n, erased, rss_kib = map(int, cp.stdout.split())
+    assert n == N and erased == (4 << 30) // B - len(good) // B
+    assert rss_kib < 256 * 1024
+
+
+def test_chunked_reading_equals_reading_at_once(good, recs):
+    data = good + b"ok\n" + good[B:3 * B] + b"\xff" * 3000
+    a = Log.from_bytes(data)
+    import io
+    b = Log(path="x", _fh=io.BytesIO(data), chunk_bytes=700)
+    np.testing.assert_array_equal(a.records, b.records)
+    assert a.integrity.to_dict() == b.integrity.to_dict()
+
+
+def test_to_xarray_and_pandas(good):
+    pytest.importorskip("xarray")
+    log = Log.from_bytes(good)
+    ds = log.to_xarray()
+    assert ds.sizes["sample_index"] == N and ds.attrs["integrity"] == "OK"
+    assert math.isclose(float(ds["ax_mps2"][0]), float(log.accel_mps2[0, 0]))
+    df = log.to_pandas()
+    assert len(df) == N and df.attrs["integrity"] == "OK"
+
