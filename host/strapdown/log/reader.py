@@ -29,6 +29,7 @@ from . import format as lf
 from . import integrity as ig
 from .integrity import IntegrityReport
 from .scanner import CHUNK_BYTES, BlockScanner, scan_file
+from .. import core
 from ..errors import LogFormatError, UserError
 
 _U32 = np.dtype("<u4")
@@ -54,6 +55,20 @@ def unwrap_u32(values) -> np.ndarray:
     d = np.diff(v)
     d = (d + 2 ** 31) % 2 ** 32 - 2 ** 31
     return v[0] + np.concatenate(([0], np.cumsum(d)))
+
+
+# BMP180 datasheet §3 (operating conditions): 300..1100 hPa, -40..+85 degC. A value logged
+# as compensated (minor 0) outside them is no reading of the part (raw UP / UT taken as
+# compensated values): NaN. From minor 1 the core's own compensation gives the values.
+BARO_PA_RANGE = (30000.0, 110000.0)
+BARO_TEMP_C_RANGE = (-40.0, 85.0)
+
+
+def _baro_range(p, t):
+    out = (p < BARO_PA_RANGE[0]) | (p > BARO_PA_RANGE[1]) | (t < BARO_TEMP_C_RANGE[0]) | (t > BARO_TEMP_C_RANGE[1])
+    p[out] = np.nan
+    t[out] = np.nan
+    return p, t
 
 
 def _s32(d):
@@ -393,7 +408,7 @@ class Log:
             (blocks["block_type"] == lf.BLOCK_DATA) | (blocks["block_type"] == lf.BLOCK_END))
         for o in offs[~field_ok].tolist():
             rep.add_bad(o, ig.REASON_FIELD)
-        minor = self._minor_for_blocks(blocks[field_ok], rep.header_crc_bad)
+        minor = self._minor_for_blocks(blocks["status"][field_ok], rep.header_crc_bad)
         rep.format_version = rep.format_version or ((lf.VERSION_MAJOR, minor) if len(blocks) else None)
         ident = raw[:, 24:28].copy().view(_U32).reshape(-1) if len(raw) else np.zeros(0, _U32)
         if minor >= lf.MINOR_RUN_ID:
@@ -547,13 +562,13 @@ class Log:
         rep.bad_blocks.sort(key=lambda t: t[1])
         self.integrity = rep
 
-    def _minor_for_blocks(self, blocks, header_damaged) -> int:
+    def _minor_for_blocks(self, status, header_damaged) -> int:
         """The data-block format: the header's minor; without a trusted header 1.2 when a
         status byte uses bits 7..15 (the FIFO count of 1.2), else the damaged header's
         minor byte, else 1.1 (docs/log-format.md §8)."""
         if self.header is not None:
             return self.header.format_version[1]
-        if len(blocks) and np.any(blocks["status"] > lf.STATUS_FLAGS_MASK):
+        if len(status) and np.any(status > lf.STATUS_FLAGS_MASK):
             return lf.MINOR_RUN_ID
         if self.damaged_header is not None and self.damaged_header.format_version[0] == lf.VERSION_MAJOR:
             return min(self.damaged_header.format_version[1], lf.MINOR_RUN_ID)
@@ -563,12 +578,11 @@ class Log:
         """The sample period the block timestamps show: the median of time step / index step
         over consecutive blocks without a gap (robust to a few odd blocks); the header's
         nominal period when there are too few."""
-        b = blocks[cand]
-        if len(b) >= 3:
-            ds = _s32(np.diff(b["seq"].astype(np.int64)))
-            di = _s32(np.diff(b["first_sample_index"].astype(np.int64)))
-            dt = _s32(np.diff(b["mcu_time_us"].astype(np.int64)))
-            ok = (ds == 1) & (di > 0) & (di == b["record_count"][:-1]) & (dt > 0)
+        if len(cand) >= 3:
+            ds = _s32(np.diff(blocks["seq"][cand].astype(np.int64)))
+            di = _s32(np.diff(blocks["first_sample_index"][cand].astype(np.int64)))
+            dt = _s32(np.diff(blocks["mcu_time_us"][cand].astype(np.int64)))
+            ok = (ds == 1) & (di > 0) & (di == blocks["record_count"][cand][:-1]) & (dt > 0)
             if ok.sum() >= 2:
                 return float(np.median(dt[ok] / di[ok]))
         h = self.header
@@ -769,7 +783,6 @@ class Log:
                 t = np.full(len(self.records), np.nan)
                 ok = ~bad
                 if ok.any():
-                    from .. import core
                     try:
                         ut = self.records["baro_temp_c10"][ok].astype(np.int32) & 0xFFFF
                         words = [h.bmp180_calib[n] for n in lf.BMP180_CALIB_NAMES]   # core masks to uint16
@@ -782,7 +795,7 @@ class Log:
             t = self.records["baro_temp_c10"] / 10.0
             p[bad] = np.nan
             t[bad] = np.nan
-            return p, t
+            return _baro_range(p, t)
         return self._cached("baro", f)
 
     @property

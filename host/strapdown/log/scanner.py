@@ -69,7 +69,7 @@ class BlockScanner:
         self.total = 0
 
     # ---- input -------------------------------------------------------------------------
-    FEED_PIECE = 1 << 18     # scanned per step: bounds the candidate list of crafted input
+    FEED_PIECE = 1 << 20     # scanned per step: bounds the candidate list of crafted input
 
     def feed(self, data) -> list:
         ev = []
