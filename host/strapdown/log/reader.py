@@ -38,11 +38,13 @@ _U32 = np.dtype("<u4")
 # the period the timestamps show (median over the run: the MPU's clock against the MCU's,
 # whatever their +-2 % offset from nominal). Within a run that ratio drifts only with
 # temperature (well under 0.2 % between neighbouring blocks); the firmware stamps within a
-# few hundred us (docs/firmware.md). Allowed: 0.2 % of the step plus half a sample period
-# (2 ms at 250 Hz, at most 5 ms): a block off by a whole sample or more is not of this
-# recording (a stale block of an older run, a field that is not the firmware's).
+# few hundred us, a few ms after a sensor outage (docs/firmware.md). Allowed: 0.2 % of the
+# step plus 1.5 sample periods (6 ms at 250 Hz, at most 10 ms): a block off by more is not of
+# this recording (a stale block of an older run). A shifted sample index is caught exactly
+# by the lost-sample rule below; `verify` judges the timestamps far tighter.
 CHAIN_RATE_TOL = 0.002
-CHAIN_TIME_TOL_US = 5000.0
+CHAIN_TIME_TOL_PERIODS = 1.5
+CHAIN_TIME_TOL_US = 10000.0
 CHAIN_MAX_CHECKED_US = 1 << 30       # longer steps: the 32-bit micros() difference is ambiguous
 
 
@@ -595,7 +597,7 @@ class Log:
         if len(cand) == 0:
             return cand, []
         period = self._period_us(blocks, cand)
-        tol0 = min(CHAIN_TIME_TOL_US, period / 2)
+        tol0 = min(CHAIN_TIME_TOL_US, CHAIN_TIME_TOL_PERIODS * period)
         seq = blocks["seq"].astype(np.int64)
         idx = blocks["first_sample_index"].astype(np.int64)
         t = blocks["mcu_time_us"].astype(np.int64)
@@ -683,11 +685,16 @@ class Log:
             return np.asarray(keep, np.int64), rej
         best = None
         for start in range(min(3, len(cand))):
+            c = cand[start]
+            if int(seq[c]) == 0 and int(idx[c]) != int(lost[c]):
+                continue                  # a seq-0 block whose index is not its lost count: not a run's start
             keep, rej = run_from(start)
             n = int(cnt[keep].sum()) + len(keep)
             if best is None or n > best[0]:
                 skipped = [(int(i), "inconsistent") for i in cand[:start].tolist()]
                 best = (n, keep, skipped + rej)
+        if best is None:
+            return np.zeros(0, np.int64), [(int(i), "inconsistent") for i in cand.tolist()]
         return np.asarray(best[1], np.int64), best[2]
 
     # ---- physical units ---------------------------------------------------------------

@@ -192,7 +192,7 @@ def check_decoder(base: Base, data: bytes, forged: bool) -> Dict:
 
 
 def check_verify(base: Base, data: bytes, forged: bool, replay: bool = True) -> Dict:
-    from ..commands import verify as verify_cmd
+    from ..log import verify as verify_cmd
     from ..errors import LogFormatError, UserError
     from ..log import Log
     res = {"unhandled": None, "format_error": False, "corrupted": 0, "expected": 0, "recovered": 0,
