@@ -329,3 +329,24 @@ def test_to_xarray_and_pandas(good):
     df = log.to_pandas()
     assert len(df) == N and df.attrs["integrity"] == "OK"
 
+
+
+def test_a_gap_counted_in_the_block_finished_early_is_the_firmwares_way():
+    """The firmware finishes the block at a gap early and its lost counter may already hold
+    the gap (seen on the rig after an MPU outage): nothing is rejected, nothing flagged."""
+    r = lw.make_records(34)
+    h = lw.header_block(run_number=1)
+    blocks = [lw.data_block(r[0:10], seq=0, first_sample_index=0, mcu_time_us=0),
+              lw.data_block(r[10:14], seq=1, first_sample_index=10, mcu_time_us=40000, lost_samples=63,
+                            status=lf.BLK_MPU_MISSING),
+              lw.data_block(r[14:24], seq=2, first_sample_index=77, mcu_time_us=77 * 4000, lost_samples=63),
+              lw.data_block(r[24:34], seq=3, first_sample_index=87, mcu_time_us=87 * 4000, lost_samples=63,
+                            block_type=lf.BLOCK_END)]
+    log = Log.from_bytes(h + b"".join(blocks))
+    assert len(log.records) == 34 and log.integrity.inconsistent_blocks == 0
+    assert log.integrity.lost_counter_mismatch == 0 and log.integrity.missing_samples == 63
+    # the same counter on a FULL block cannot have been counted ahead: that block is not the firmware's
+    blocks[1] = lw.data_block(r[10:20], seq=1, first_sample_index=10, mcu_time_us=40000, lost_samples=63)
+    log = Log.from_bytes(h + b"".join(blocks[:2]) + lw.data_block(r[20:30], seq=2, first_sample_index=20,
+                                                                   mcu_time_us=80000, lost_samples=63))
+    assert log.integrity.inconsistent_blocks >= 1

@@ -549,11 +549,16 @@ class Log:
             if rep.first_seq > 0:
                 rep.missing_first_blocks = rep.first_seq
                 rep.missing_first_samples = int(bl["first_sample_index"][0])
-            if len(vb) > 1:
-                dseq = np.diff(s)
-                gap = np.diff(first_idx) - counts[:-1]
-                dl = np.diff(bl["lost_samples"].astype(np.int64))
-                rep.lost_counter_mismatch = int(np.sum((dseq == 1) & (gap > 0) & (gap != dl)))
+            if len(vb) > 1 and np.all(np.diff(s) == 1):
+                # every block's lost counter lies between the samples skipped before its
+                # first record and those skipped before the next block (a block finished
+                # early at a gap may count that gap already)
+                gap = np.diff(first_idx) - vb["record_count"][:-1].astype(np.int64)
+                g = bl["lost_samples"][0].astype(np.int64) + np.concatenate(([0], np.cumsum(gap)))
+                lo = g
+                hi = np.concatenate((g[1:], [np.iinfo(np.int64).max]))
+                lv = bl["lost_samples"].astype(np.int64)
+                rep.lost_counter_mismatch = int(np.sum((lv < lo) | (lv > hi)))
         if len(sample_index) > 1:
             d = np.diff(sample_index)
             gi = np.flatnonzero(d > 1)
@@ -606,53 +611,66 @@ class Log:
         end = blocks["block_type"] == lf.BLOCK_END
         old_format = minor < lf.MINOR_RUN_ID
 
-        def why_not(a, b, tref):
-            """Reason block b cannot follow block a (None: it can). tref: last non-empty block."""
+        def why_not(a, b, tref, pre_a):
+            """(reason block b cannot follow block a or None, pre-counted loss carried to b).
+            tref: last non-empty block; pre_a: samples a's lost counter already holds that
+            the index has not shown yet (the firmware finishes a block early at a gap and may
+            count the gap in that block's lost_samples)."""
             ds = int(_s32(seq[b] - seq[a]))
             if ds < 1:
-                return "duplicate" if ds == 0 else "inconsistent"
+                return ("duplicate" if ds == 0 else "inconsistent"), 0
             if old_format and end[a]:
-                return "after_end"
+                return "after_end", 0
             di = int(_s32(idx[b] - idx[a]))
             if di < cnt[a]:
-                return "inconsistent"
+                return "inconsistent", 0
             if lost[b] < lost[a]:
-                return "inconsistent"
-            # the samples between two blocks are the firmware's lost-sample step plus at most
-            # a full block per missing block (docs/log-format.md §4); between consecutive
-            # blocks exactly the lost step. Anything else is a field that is not the firmware's.
-            between, dl = di - cnt[a], lost[b] - lost[a]
-            if not end[a] and not (dl <= between <= dl + (ds - 1) * lf.RECORDS_PER_BLOCK):
-                return "inconsistent"
+                return "inconsistent", 0
+            # the samples skipped between two blocks are the firmware's lost-sample step
+            # (counted in this block or, for a block finished early at the gap, in the one
+            # before) plus at most a full block per missing block (docs/log-format.md §4).
+            # Anything else is a field that is not the firmware's.
+            between, dl = di - cnt[a], int(lost[b] - lost[a]) + pre_a
+            pre_b = 0
+            if not end[a]:
+                if between > dl + (ds - 1) * lf.RECORDS_PER_BLOCK:
+                    return "inconsistent", 0          # more skipped than counted lost
+                if between < dl:                      # counted ahead by b, finished early at a gap
+                    if cnt[b] >= lf.RECORDS_PER_BLOCK:
+                        return "inconsistent", 0
+                    pre_b = dl - between
             if tref is not None and cnt[b] > 0:
                 dit = int(_s32(idx[b] - idx[tref]))
                 exp = dit * period
                 if abs(exp) < CHAIN_MAX_CHECKED_US:
                     dt = int(_s32(t[b] - t[tref]))
                     if abs(dt - exp) > CHAIN_RATE_TOL * abs(exp) + tol0:
-                        return "inconsistent"
-            return None
+                        return "inconsistent", 0
+            return None, pre_b
 
         def run_from(start):
             keep, rej = [cand[start]], []
             a = cand[start]
             seen = {int(seq[a])}
             trefs = [a if cnt[a] > 0 else None]
+            pres = [0]
             for b in cand[start + 1:].tolist():
-                r = why_not(a, b, trefs[-1])
+                r, pre = why_not(a, b, trefs[-1], pres[-1])
                 if r == "inconsistent" and len(keep) >= 2:
                     # one step back: maybe `a` is the odd block (a forged or stray field)
                     p = keep[-2]
-                    if why_not(p, b, trefs[-2]) is None:
+                    r2, pre2 = why_not(p, b, trefs[-2], pres[-2])
+                    if r2 is None:
                         rej.append((keep.pop(), "inconsistent"))
                         seen.discard(int(seq[a]))
                         trefs.pop()
-                        a = p
-                        r = None
+                        pres.pop()
+                        a, r, pre = p, None, pre2
                 if r is None:
                     keep.append(b)
                     seen.add(int(seq[b]))
                     trefs.append(b if cnt[b] > 0 else trefs[-1])
+                    pres.append(pre)
                     a = b
                 else:
                     if r == "inconsistent" and int(seq[b]) in seen:
@@ -672,6 +690,7 @@ class Log:
             pair_ok = (ds >= 1) & (di >= cnt[a]) & (lost[b] >= lost[a]) & tok & \
                 (end[a] | ((di - cnt[a] >= lost[b] - lost[a]) &
                            (di - cnt[a] <= lost[b] - lost[a] + (ds - 1) * lf.RECORDS_PER_BLOCK)))
+            # (a loss counted ahead in a block finished early takes the scalar path below)
             if old_format:
                 pair_ok &= ~end[a]
             if pair_ok.all():
@@ -685,11 +704,10 @@ class Log:
             return np.asarray(keep, np.int64), rej
         best = None
         for start in range(min(3, len(cand))):
-            c = cand[start]
-            if int(seq[c]) == 0 and int(idx[c]) != int(lost[c]):
-                continue                  # a seq-0 block whose index is not its lost count: not a run's start
             keep, rej = run_from(start)
-            n = int(cnt[keep].sum()) + len(keep)
+            # most samples; then fewest sequence gaps (an odd first block leaves one)
+            ks = np.asarray(keep, np.int64)
+            n = (int(cnt[ks].sum()) + len(ks), -int(np.sum(_s32(np.diff(seq[ks])) != 1)))
             if best is None or n > best[0]:
                 skipped = [(int(i), "inconsistent") for i in cand[:start].tolist()]
                 best = (n, keep, skipped + rej)
