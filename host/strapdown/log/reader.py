@@ -199,7 +199,8 @@ class _Collector:
         self.next_header_off = None     # a later valid header: the run ends there
         self.unknown_major = None
         self.header0_damaged = None     # offset 0 holds a header magic with a bad CRC
-        self.raw = bytearray()
+        self.hdr = bytearray()          # 28-byte headers of the data blocks kept
+        self.rec = bytearray()          # their 480-byte record areas (become Log.records)
         self.offsets = []
         self.pre_header = 0             # kept data blocks before the first header
         self.key = None                 # on-the-fly identity filter (u16 at 26) once known
@@ -269,7 +270,7 @@ class _Collector:
                 self.rep.foreign_blocks += n
                 for o in self.offsets[:ig.LIST_MAX]:
                     self.rep.add_bad(o, ig.REASON_OTHER_RUN)
-                self.raw = bytearray()
+                self.hdr, self.rec = bytearray(), bytearray()
                 self.offsets = []
             return
         if self.next_header_off is None:
@@ -291,9 +292,14 @@ class _Collector:
             if v != self.key[1]:
                 self._foreign(off)
                 return
-        self.raw += b
+        self._store(b, 1)
         self.offsets.append(off)
         self.foreign_since_kept = 0
+
+    def _store(self, b, n):
+        a = np.frombuffer(b, np.uint8).reshape(n, lf.BLOCK_SIZE)
+        self.hdr += a[:, :lf.BLOCK_HEADER_SIZE].tobytes()
+        self.rec += a[:, lf.BLOCK_HEADER_SIZE:lf.CRC_OFFSET].tobytes()
 
     def _data_run(self, off, b):
         """A run of aligned data blocks: kept at once when all carry this run's identity."""
@@ -312,7 +318,7 @@ class _Collector:
                     a[:, 26:28].copy().view("<u2").reshape(-1)
                 match = bool(np.all(v == self.key[1]))
             if match:
-                self.raw += b
+                self._store(b, n)
                 self.offsets.extend(range(off, off + n * lf.BLOCK_SIZE, lf.BLOCK_SIZE))
                 self.foreign_since_kept = 0
                 return
@@ -401,18 +407,21 @@ class Log:
         rep.header_missing = self.header is None and not rep.header_crc_bad
 
         # 2. the data blocks that may be this run's
-        raw = np.frombuffer(col.raw, np.uint8).reshape(-1, lf.BLOCK_SIZE) if col.offsets else \
-            np.zeros((0, lf.BLOCK_SIZE), np.uint8)
-        col.raw = None
+        nb = len(col.offsets)
+        hdr = np.frombuffer(col.hdr, np.uint8).reshape(nb, lf.BLOCK_HEADER_SIZE) if nb else \
+            np.zeros((0, lf.BLOCK_HEADER_SIZE), np.uint8)
+        recs = np.frombuffer(col.rec, np.uint8).reshape(nb, lf.CRC_OFFSET - lf.BLOCK_HEADER_SIZE) if nb else \
+            np.zeros((0, lf.CRC_OFFSET - lf.BLOCK_HEADER_SIZE), np.uint8)
+        col.hdr = col.rec = None
         offs = np.asarray(col.offsets, np.int64)
-        blocks = raw.view(lf.DATA_BLOCK_DTYPE).reshape(-1)
+        blocks = hdr.view(lf.BLOCK_HEADER_DTYPE).reshape(-1)
         field_ok = (blocks["record_count"] <= lf.RECORDS_PER_BLOCK) & (
             (blocks["block_type"] == lf.BLOCK_DATA) | (blocks["block_type"] == lf.BLOCK_END))
         for o in offs[~field_ok].tolist():
             rep.add_bad(o, ig.REASON_FIELD)
         minor = self._minor_for_blocks(blocks["status"][field_ok], rep.header_crc_bad)
         rep.format_version = rep.format_version or ((lf.VERSION_MAJOR, minor) if len(blocks) else None)
-        ident = raw[:, 24:28].copy().view(_U32).reshape(-1) if len(raw) else np.zeros(0, _U32)
+        ident = hdr[:, 24:28].copy().view(_U32).reshape(-1) if nb else np.zeros(0, _U32)
         if minor >= lf.MINOR_RUN_ID:
             key_all = ident.astype(np.int64)
             kind = "run_id"
@@ -463,9 +472,9 @@ class Log:
                     f"{col.unknown_major[1]} (this reader understands {lf.VERSION_MAJOR}.x)")
             raise LogFormatError(f"{name}: not a Strapdown log (no header block and no valid data block)")
         if len(keep_idx) == len(blocks) and np.array_equal(keep_idx, np.arange(len(blocks))):
-            vb, vraw = blocks, raw                         # the common case: no copy
+            vb, vrec = blocks, recs                        # the common case: no copy
         else:
-            vb, vraw = blocks[keep_idx], raw[keep_idx]
+            vb, vrec = blocks[keep_idx], recs[keep_idx]
         last_off = int(offs[keep_idx[-1]]) if len(keep_idx) else -1
         # rejected blocks after this run's last block: a stale tail (reused card)
         rep.foreign_after_last = col.foreign_since_kept + int(np.sum(late_foreign & (offs > last_off)))
@@ -477,11 +486,11 @@ class Log:
         # all-zero record (accel, temp, gyro, mag, baro all exactly 0): such a record is
         # zero fill (a record count that is not the firmware's), not a sample.
         counts = vb["record_count"].astype(np.int64)
-        rec_bytes = vraw[:, lf.BLOCK_HEADER_SIZE:lf.CRC_OFFSET]
+        rec_bytes = vrec
         first_idx = unwrap_u32(vb["first_sample_index"])
         first = first_idx[:, None] + np.arange(lf.RECORDS_PER_BLOCK)
         if np.all(counts == lf.RECORDS_PER_BLOCK):
-            records = np.ascontiguousarray(rec_bytes).view(lf.RECORD_DTYPE).reshape(-1)
+            records = np.ascontiguousarray(rec_bytes).reshape(-1).view(lf.RECORD_DTYPE)
             sample_index = first.reshape(-1)
         else:
             mask = np.arange(lf.RECORDS_PER_BLOCK)[None, :] < counts[:, None]
