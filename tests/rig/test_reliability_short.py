@@ -57,8 +57,8 @@ def _assert_rows(rows):
 
 def test_campaign_list_and_report_render(out_dir):
     names = [n for n, _ in reliability.campaigns()]
-    for n in ("fuzz-decoder", "fuzz-verify", "capture", "counter-wrap", "commands", "power-cut",
-              "sd-faults", "sensor-faults"):
+    for n in ("fuzz-decoder", "fuzz-verify", "fuzz-crc-valid", "fuzz-stale-splice", "fuzz-block-cuts",
+              "fuzz-header-swap", "capture", "counter-wrap", "commands", "power-cut", "sd-faults", "sensor-faults"):
         assert n in names
     from strapdown.reliability import report
     import datetime
@@ -126,6 +126,13 @@ def test_capture_short(out_dir):
     assert len(cut) == 1 and cut[0].status == framework.PASS and cut[0].tries >= 40, cut[0].note
     stream = [r for r in rows if r.fault.startswith("stream")][0]
     assert stream.status == framework.PASS and stream.samples_lost == 0, stream.note
+
+
+@pytest.mark.parametrize("name", ["fuzz-crc-valid", "fuzz-stale-splice", "fuzz-block-cuts", "fuzz-header-swap"])
+def test_structure_fuzz_rows_short(name, out_dir):
+    rows = _run(name, out_dir)
+    assert len(rows) == 1 and rows[0].tries > 0
+    _assert_rows(rows)
 
 
 def test_cli_list_and_bad_campaign(capsys):

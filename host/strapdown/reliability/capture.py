@@ -14,7 +14,7 @@ Three parts:
 * cut start: logs and serial streams whose header block and/or first data blocks (seq 0,
   1, ...) are missing: removed, damaged, or cut off at any byte (a capture started late).
   `read_log`, `strapdown verify` and `capture` must each flag the missing header
-  (`header_missing`, verify `blocks` FAIL) and the missing first data blocks (reader
+  (`header_missing`, verify `header` FAIL) and the missing first data blocks (reader
   `missing_first_blocks`, verify `sequence` FAIL, capture's warning and count) with the
   exact number of blocks, and still recover every intact block.
 
@@ -291,7 +291,7 @@ def cut_start_tries(ctx, tries: int) -> Row:
             c = {x["name"]: x for x in rep["checks"]}
             if rep["ok"] or (head and (c["sequence"]["ok"] or c["sequence"]["missing_first_blocks"] != head
                                        or "FIRST DATA BLOCK MISSING" not in c["sequence"]["detail"])) \
-                    or (hdr_missing and (c["blocks"]["ok"] or "MISSING" not in c["blocks"]["detail"])):
+                    or (hdr_missing and (c["header"]["ok"] or "MISSING" not in c["header"]["detail"])):
                 why.append(f"verify: ok {rep['ok']}, blocks {c['blocks']['detail'][:80]}, "
                            f"sequence {c['sequence']['detail'][:80]}")
             if t % 5 == 0:                            # the command itself, exit code and JSON

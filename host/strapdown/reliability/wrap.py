@@ -140,7 +140,8 @@ def host_wrap(ctx) -> List[Row]:
         blocks = [logwriter.header_block()]
         for k in range(40):
             blocks.append(logwriter.data_block(recs[10 * k:10 * k + 10], seq=(start + k) & 0xFFFFFFFF,
-                                               first_sample_index=10 * k, mcu_time_us=1000 + 40000 * k))
+                                               first_sample_index=10 * k, mcu_time_us=1000 + 40000 * k,
+                                               block_type=lf.BLOCK_END if k == 39 else lf.BLOCK_DATA))
         log = Log.from_bytes(b"".join(blocks))
         exp += 400
         rec += len(np.unique(log.sample_index))
