@@ -19,6 +19,7 @@ import sys
 import tempfile
 import time
 
+from .benchresults import merge
 from .log import writer
 
 GIB = 1 << 30
@@ -75,7 +76,6 @@ def main(argv=None) -> int:
           f"peak RSS {res['verify_sparse20g_rss_mb']} MB (goal <= 256 MB)")
     print(f"verify, 1 GiB of written zeros after the log: {res['verify_zeros1g_mb_per_s']} MB/s")
     if args.results:
-        from .benchresults import merge
         merge(args.results, res)
     return 0
 

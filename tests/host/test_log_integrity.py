@@ -3,7 +3,6 @@ verdicts of `verify`, every command showing integrity, bounded memory, no traceb
 import json
 import math
 import os
-import resource
 import struct
 import subprocess
 import sys

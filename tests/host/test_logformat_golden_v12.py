@@ -10,7 +10,6 @@ import struct
 import zlib
 
 import numpy as np
-import pytest
 
 import strapdown
 from strapdown.log import format as lf

@@ -32,6 +32,10 @@ from typing import Dict, List
 
 import numpy as np
 
+from ..errors import LogFormatError, UserError
+from ..log import Log, writer
+from ..log import format as lf
+from ..log.verify import verify_log
 from .framework import FAIL, PASS, Row
 
 NAMES = ("fuzz-crc-valid", "fuzz-stale-splice", "fuzz-block-cuts", "fuzz-header-swap")
@@ -57,7 +61,6 @@ def _crc(buf: bytearray, off: int):
 def make_base(name: str, seed: int, minor: int, run_id: int = 0x5EED0001, run_number: int = 7,
               n: int = 127, t0_us: int = 1_000_000, gap=(45, 13), end: bool = True, settings=None):
     """A valid log (format 1.`minor`) with a sample gap counted as lost, baro raw (minor >= 1)."""
-    from ..log import writer
     recs = writer.make_records(n, seed=seed)
     recs["baro_pa"] = 23843 + (np.arange(n) % 7)          # raw UP of ~1 bar (oss 0)
     recs["baro_temp_c10"] = 27898
@@ -75,7 +78,6 @@ class Original:
     """A base decoded once: raw records and physical columns by sample index."""
 
     def __init__(self, data: bytes):
-        from ..log import Log
         log = Log.from_bytes(data)
         if log.integrity.header_errors or log.integrity.bad_block_count or log.integrity.foreign_blocks:
             raise RuntimeError(f"base not clean: {log.integrity.summary()}")
@@ -93,9 +95,6 @@ PHYS = ("ax_mps2", "ay_mps2", "az_mps2", "gx_dps", "gy_dps", "gz_dps", "mx_gauss
 
 def check(orig: Original, data: bytes, must_not_be_clean: bool) -> Dict:
     """The oracle on one damaged input: {'wrong', 'unhandled', 'clean_verdict', 'presented'}."""
-    from ..errors import LogFormatError, UserError
-    from ..log import Log
-    from ..log.verify import verify_log
     res = {"wrong": 0, "unhandled": None, "clean_verdict": False, "presented": 0, "format_error": False}
     try:
         log = Log.from_bytes(data, name="fuzz")
@@ -249,8 +248,6 @@ def m_block_cut(rng, data: bytes):
 
 def m_header_swap(rng, data: bytes, minor: int, seed: int):
     """The header of another board: other ranges / gain / calibration and identity."""
-    from ..log import writer
-    from ..log import format as lf
     s = lf.decode_settings(data[96:192])
     s.update(gyro_range=int(rng.integers(0, 4)), accel_range=int(rng.integers(0, 4)),
              mag_gain=int(rng.integers(0, 8)), gyro_bias_lsb=[int(x) for x in rng.integers(-300, 300, 3)],
