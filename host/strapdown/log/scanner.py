@@ -196,11 +196,9 @@ class BlockScanner:
             ev.append(("erased", self.erased_start, self.erased_bytes))
             self.erased_start, self.erased_bytes = None, 0
 
-    def _erased(self, offset, n):
+    def _erased(self, ev, offset, n):
         if self.erased_start is None or self.erased_start + self.erased_bytes != offset:
-            if self.erased_bytes:
-                # not contiguous (cannot happen: something in between flushed it)
-                pass
+            self._flush_erased(ev)             # a new run (the previous one is reported)
             self.erased_start, self.erased_bytes = offset, 0
         self.erased_bytes += n
 
@@ -246,7 +244,7 @@ class BlockScanner:
                         nxt_bad = bad[bi] if bi < len(bad) else None
                         if nxt_bad is not None and nxt_bad < q + r * BLOCK_SIZE:
                             r = max(k + 1, (nxt_bad - q) // BLOCK_SIZE)
-                        self._erased(offk, (r - k) * BLOCK_SIZE)
+                        self._erased(ev, offk, (r - k) * BLOCK_SIZE)
                         k = r
                         continue
                     self._flush_erased(ev)
@@ -297,12 +295,12 @@ class BlockScanner:
                 stop = q + nl + 1
             chunk = mv[q:stop]
             if at_end and stop == limit and _all_erased(chunk):
-                self._erased(off, stop - q)
+                self._erased(ev, off, stop - q)
             elif at_end and stop == limit and off % BLOCK_SIZE == 0 and _torn_prefix(chunk):
                 self._flush_erased(ev)
                 ev.append(("torn", off, stop - q))
             elif _all_erased(chunk) and len(chunk) >= 64:
-                self._erased(off, stop - q)
+                self._erased(ev, off, stop - q)
             else:
                 self._flush_erased(ev)
                 ev.append(("text", off, bytes(chunk)))
