@@ -218,12 +218,13 @@ def _timed_log(shift_after_us=0.0, ppm=0.0, n=5000):
 def test_timestamp_check_fails_on_a_shift_after_an_outage():
     good = checks(verify_log(_timed_log(0.0, ppm=100.0), replay=False))["timestamps"]
     assert good["ok"] and good["jitter_max_us"] < 5
-    bad = _timed_log(2700.0, ppm=0.0)
-    c = checks(verify_log(bad, replay=False))["timestamps"]
-    assert len(bad.records) == 5000                   # the reader keeps them: the firmware's word
-    assert not c["ok"] and "not the sample instants" in c["detail"]
-    assert c["jitter_max_us"] > c["tolerance_us"]
-    assert c["tolerance_us"] < 500
+    for ppm in (0.0, 509.0):                          # the outage finding: +509 ppm, ~1.4 ms jitter
+        bad = _timed_log(2700.0, ppm=ppm)
+        c = checks(verify_log(bad, replay=False))["timestamps"]
+        assert len(bad.records) == 5000               # the reader keeps them: the firmware's word
+        assert not c["ok"] and "not the sample instants" in c["detail"]
+        assert c["jitter_max_us"] > 1000 > c["tolerance_us"]
+        assert c["tolerance_us"] == pytest.approx(100 + abs(c["rate_ppm"]) * 1e-6 * 85 * 4000, rel=1e-6)
 
 
 # ---- command behaviour ------------------------------------------------------------------
