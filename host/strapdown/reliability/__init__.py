@@ -17,12 +17,14 @@ from .framework import FAIL, PASS, SKIP, Context, Row, Skip  # noqa: F401
 
 #: campaign modules in report order
 LEVEL_NOTES = {
-    "short": "CI size, inside make test (3,000 decoder + 400 verify fuzz inputs, 6 power cuts, "
-             "main sensor faults); the long campaign is `make reliability`",
-    "medium": "REDUCED size, not the long campaign: 50,000 decoder + 5,000 verify fuzz inputs, "
+    "short": "CI size, inside make test (3,000 decoder + 400 verify fuzz inputs, 300 inputs per structure-fuzz "
+             "class, 6 power cuts, main sensor faults); the long campaign is `make reliability`",
+    "medium": "REDUCED size, not the long campaign: 50,000 decoder + 5,000 verify fuzz inputs, 5,000 per "
+              "structure-fuzz class, "
               "40 power cuts, every sensor fault x2, SD stall sweep of 8 values; the long campaign "
               "(`make reliability`) runs 1,000,000 + 100,000 inputs and 200 power cuts",
-    "long": "full size of issue #6: 1,000,000 decoder + 100,000 verify fuzz inputs, 200 power cuts, "
+    "long": "full size of issue #6: 1,000,000 decoder + 100,000 verify fuzz inputs, 50,000 per structure-fuzz "
+            "class, 200 power cuts, "
             "every sensor fault x4, SD stall sweep of 13 values x3",
 }
 
