@@ -23,7 +23,7 @@ LEVEL_NOTES = {
               "structure-fuzz class, "
               "40 power cuts, every sensor fault x2, SD stall sweep of 8 values; the long campaign "
               "(`make reliability`) runs 1,000,000 + 100,000 inputs and 200 power cuts",
-    "long": "full size of issue #6: 1,000,000 decoder + 100,000 verify fuzz inputs, 50,000 per structure-fuzz "
+    "long": "full size: 1,000,000 decoder + 100,000 verify fuzz inputs, 50,000 per structure-fuzz "
             "class, 200 power cuts, "
             "every sensor fault x4, SD stall sweep of 13 values x3",
 }
