@@ -105,6 +105,7 @@ bench-flash: setup
 
 bench-host: setup firmware rig
 	$(PY) -m strapdown_tools.bench --results $(BUILD)/bench/results.json
+	$(PY) -m strapdown_tools.bench_sparse --results $(BUILD)/bench/results.json --workdir $(BUILD)/bench
 
 reliability: setup firmware rig
 	$(PY) -m strapdown_tools.reliability --long --report docs/reliability.md -o $(BUILD)/reliability

@@ -1,11 +1,8 @@
-"""Strapdown host tool: decode, verify, analyse and simulate GY-87 logs."""
+"""Strapdown host tool: decode, verify, analyse and simulate GY-87 logs.
+
+`strapdown.read_log(path)` -> `strapdown.log.Log` (docs/host.md, "Python API")."""
 
 from ._version import __version__
-from .logfile import Log
+from .log import Log, read_log
 
 __all__ = ["Log", "__version__", "read_log"]
-
-
-def read_log(path, **kwargs) -> Log:
-    """Open a Strapdown log (SD file or serial capture); see strapdown.logfile.Log."""
-    return Log.open(path, **kwargs)

@@ -3,10 +3,9 @@ datasheet §3.5 integer compensation with the core's own code (sd_bmp180_compens
 import numpy as np
 import pytest
 
-from strapdown import logformat as lf
-from strapdown.logfile import Log
-from strapdown import core
-from strapdown import logwriter as lw
+from strapdown.log import format as lf
+from strapdown.log import Log
+from strapdown.log import writer as lw
 
 # BMP180 datasheet §3.5 worked example: calibration, UT, UP (oss 0) -> 15.0 degC, 69964 Pa
 CALIB = (408, -72, -14383, 32741, 32757, 23153, 6190, 4, -32768, -8711, 2868)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from strapdown import core
-from strapdown import logformat as lf
+from strapdown.log import format as lf
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 

@@ -3,8 +3,10 @@ one is named and reproducible without the fuzzer. Each builds its input from a c
 log made with strapdown.logwriter."""
 import numpy as np
 
-from strapdown import logwriter
-from strapdown.logfile import Log
+from strapdown.log import format as lf
+
+from strapdown.log import writer as logwriter
+from strapdown.log import Log  # noqa: E402
 
 
 def _log(n=60, **kw):

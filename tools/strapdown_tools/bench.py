@@ -18,10 +18,11 @@ import time
 
 import numpy as np
 
-from strapdown import core, logwriter, methods, read_log, sim
-from strapdown import logformat as lf
+from strapdown import core, methods, read_log, sim
+from strapdown.log import writer as logwriter
+from strapdown.log import format as lf
 from strapdown.commands import analyze
-from strapdown.commands.verify import verify_log
+from strapdown.log.verify import verify_log
 
 from .benchresults import merge
 

@@ -13,7 +13,7 @@ from ..errors import UserError
 from . import analyze
 from ._common import open_log, write_json
 from .calibrate import device_settings, mag_from_log, static_from_log
-from .verify import verify_log
+from ..log.verify import verify_log
 
 NAME = "demo"
 HELP = "rig runs the firmware through the paper scenario; verify, analyze, plot -> DIR/report.md"

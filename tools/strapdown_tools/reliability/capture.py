@@ -14,7 +14,7 @@ Three parts:
 * cut start: logs and serial streams whose header block and/or first data blocks (seq 0,
   1, ...) are missing: removed, damaged, or cut off at any byte (a capture started late).
   `read_log`, `strapdown verify` and `capture` must each flag the missing header
-  (`header_missing`, verify `blocks` FAIL) and the missing first data blocks (reader
+  (`header_missing`, verify `header` FAIL) and the missing first data blocks (reader
   `missing_first_blocks`, verify `sequence` FAIL, capture's warning and count) with the
   exact number of blocks, and still recover every intact block.
 
@@ -40,12 +40,13 @@ from typing import List
 
 import numpy as np
 
-from strapdown import cli, logwriter, read_log
-from strapdown.commands import verify
-from strapdown.commands._stream import StreamParser
+from strapdown import cli, read_log
+from strapdown.log import writer as logwriter
+from strapdown.log import verify
+from strapdown.log.scanner import StreamSplitter as StreamParser
 from strapdown.commands.capture import Capture
 from strapdown.errors import LogFormatError
-from strapdown.logfile import Log
+from strapdown.log import Log
 
 from .framework import FAIL, PASS, Row, Skip
 
@@ -288,7 +289,7 @@ def cut_start_tries(ctx, tries: int) -> Row:
             c = {x["name"]: x for x in rep["checks"]}
             if rep["ok"] or (head and (c["sequence"]["ok"] or c["sequence"]["missing_first_blocks"] != head
                                        or "FIRST DATA BLOCK MISSING" not in c["sequence"]["detail"])) \
-                    or (hdr_missing and (c["blocks"]["ok"] or "MISSING" not in c["blocks"]["detail"])):
+                    or (hdr_missing and (c["header"]["ok"] or "MISSING" not in c["header"]["detail"])):
                 why.append(f"verify: ok {rep['ok']}, blocks {c['blocks']['detail'][:80]}, "
                            f"sequence {c['sequence']['detail'][:80]}")
             if t % 5 == 0:                            # the command itself, exit code and JSON

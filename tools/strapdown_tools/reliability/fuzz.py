@@ -28,10 +28,11 @@ from typing import Dict, List
 
 import numpy as np
 
-from strapdown import core, logwriter
-from strapdown.commands import verify as verify_cmd
+from strapdown import core
+from strapdown.log import writer as logwriter
+from strapdown.log import verify as verify_cmd
 from strapdown.errors import LogFormatError, UserError
-from strapdown.logfile import Log
+from strapdown.log import Log
 
 from . import mutate as mu
 from .framework import FAIL, PASS, Row

@@ -20,9 +20,10 @@ from typing import List
 
 import numpy as np
 
-from strapdown.commands import verify
-from strapdown.logfile import Log
-from strapdown.sim.runner import _extract_sd_log, scan_blocks, sd_image_data
+from strapdown.log import verify
+from strapdown.log import Log
+from strapdown.log import iter_blocks
+from strapdown.sim.runner import _extract_sd_log, sd_image_data
 
 from . import rigrun
 from .framework import FAIL, PASS, SKIP, Row, Skip
@@ -33,7 +34,8 @@ DESCRIPTION = "power cut at >= 200 instants over serial capture and SD logging: 
 
 
 def _blocks(data: bytes):
-    return list(scan_blocks(data))
+    from ..log import iter_blocks
+    return list(iter_blocks(data))
 
 
 def _verify_recovered(data: bytes):

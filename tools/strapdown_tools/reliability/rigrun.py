@@ -14,8 +14,8 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from strapdown import sim
-from strapdown.commands._stream import StreamParser
-from strapdown.logfile import Log
+from strapdown.log.scanner import StreamSplitter as StreamParser
+from strapdown.log import Log
 
 from .framework import Context, Skip
 
