@@ -26,7 +26,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from . import methods as M
-from . import qf_eval as Q
+from . import compare as Q
 from .sim import rigfile
 from .sim.scenarios import Scenario
 from .sim.truth import interpolate, read_truth
@@ -42,7 +42,6 @@ RECOMMENDED_KF_Q = 0.1          # `preset recommended` (docs/commands.md §3): k
 CMD_T0_S, CMD_DT_S = Q.ONBOARD_CMD_T0_S, Q.ONBOARD_CMD_DT_S
 ACCEL_RANGE_CODE = {2: 0, 4: 1, 8: 2, 16: 3}            # `set accel_range_g` -> sd_accel_range_t
 GYRO_RANGE_CODE = {250: 0, 500: 1, 1000: 2, 2000: 3}    # `set gyro_range_dps` -> sd_gyro_range_t
-HMC_GAIN0_LSB_PER_GAUSS = float(Q.HMC_LSB_PER_GAUSS[0])  # the firmware's default mag_gain 0
 METHODS = ("qf_onboard", "qf_ref", "vqf", "madgwick", "cf_onboard", "kf_onboard", "cf_recommended",
            "kf_recommended")
 LABELS = {"qf_onboard": "on-board qf", "qf_ref": "qf double ref", "vqf": "VQF", "madgwick": "Madgwick",
@@ -86,7 +85,7 @@ def load_recording(rec_dir) -> Scenario:
 
 def recording_commands(meta: dict) -> List[str]:
     """The firmware settings a recording needs (ranges, static gyro calibration); a
-    simulated scenario gets its calibration like `make demo` (qf_eval.calibration_commands)."""
+    simulated scenario gets its calibration like `make demo` (compare.calibration_commands)."""
     rec = meta.get("recording")
     if rec:
         return list(rec.get("commands", []))
@@ -119,7 +118,7 @@ HOST_T0_S = 0.46                # the rig's first record after the settings and 
 
 def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: float = 75.0,
              t0_s: float = HOST_T0_S) -> dict:
-    """The raw dict of qf_eval.make_raw from a recording's rows: the MPU-6050 at rate_hz and
+    """The raw dict of compare.make_raw from a recording's rows: the MPU-6050 at rate_hz and
     the HMC5883L at mag_rate_hz (held, gain 0, 12 bit, -4096 on overflow = not fresh)
     sampled by linear interpolation of the rows as the rig's parts do, quantised, axes
     chip -> body, the commands' gyro bias subtracted (as the core's calibrate does). An
@@ -128,17 +127,17 @@ def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: flo
     s = _settings(cmds)
     if "true_errors_chip" in sc.meta and "recording" not in sc.meta:
         # a simulated scenario: its true static calibration applied as the firmware would
-        # (qf_eval.make_raw), at the ranges of its settings
+        # (compare.make_raw), at the ranges of its settings
         raw = Q.make_raw(sc, rate_hz=rate_hz, mag_rate_hz=mag_rate_hz,
                          gyro_range=GYRO_RANGE_CODE[s["gyro_range_dps"]],
                          accel_range=ACCEL_RANGE_CODE[s["accel_range_g"]], mag_gain=0)
         ti = interpolate(sc, raw["t_s"])
         raw["truth_rate_dps"], raw["truth_accel_ned_mps2"] = ti["rate_dps"], ti["accel_ned_mps2"]
         return raw
-    g_sens = Q.GYRO_LSB_PER_DPS[GYRO_RANGE_CODE[s["gyro_range_dps"]]]
+    g_sens = Q.gyro_lsb_per_dps(GYRO_RANGE_CODE[s["gyro_range_dps"]])
     a_sens = 16384.0 / (s["accel_range_g"] // 2)
     smp = sc.imu_samples(rate_hz=rate_hz, mag_rate_hz=mag_rate_hz, t0_s=t0_s, gyro_lsb_per_dps=g_sens,
-                         accel_lsb_per_g=a_sens, mag_lsb_per_gauss=HMC_GAIN0_LSB_PER_GAUSS)
+                         accel_lsb_per_g=a_sens, mag_lsb_per_gauss=Q.mag_lsb_per_gauss(0))
     gyro = smp["gyro_lsb"].astype(np.int32) - np.asarray(s["gyro_bias"], np.int32)
     mag = smp["mag_lsb"].astype(np.int32)
     fresh = np.asarray(smp["mag_fresh"], bool) & ~np.any(mag == -4096, axis=1)
@@ -149,7 +148,7 @@ def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: flo
             "mag_lsb": sat(mag), "mag_fresh": fresh.astype(np.uint8),
             "gyro_range": GYRO_RANGE_CODE[s["gyro_range_dps"]], "accel_range": ACCEL_RANGE_CODE[s["accel_range_g"]],
             "mag_kind": 1, "mag_gain": 0, "declination_deg": 0.0, "declination_bam16": 0,
-            "lsb_per_dps": g_sens, "lsb_per_g": a_sens, "lsb_per_gauss": HMC_GAIN0_LSB_PER_GAUSS,
+            "lsb_per_dps": g_sens, "lsb_per_g": a_sens, "lsb_per_gauss": Q.mag_lsb_per_gauss(0),
             "truth_quat": tr["quat_wxyz"], "truth_rate_dps": tr["rate_dps"],
             "truth_accel_ned_mps2": tr["accel_ned_mps2"]}
 
@@ -238,7 +237,7 @@ def run_madgwick(raw: dict) -> np.ndarray:
     """Madgwick's MARG filter (ahrs, default gain) started from the attitude of the mean of the
     first MADGWICK_INIT_SAMPLES samples (the paper's eq. 7-9 / TRIAD). ahrs' own start
     (`ecompass` of the first sample) with the gravity-direction input that its update needs
-    (qf_eval.run_madgwick) starts upside down and takes minutes to recover on short
+    (compare.run_madgwick) starts upside down and takes minutes to recover on short
     recordings."""
     import ahrs
     gyr, acc, mag = Q.physical(raw)

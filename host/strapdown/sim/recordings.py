@@ -55,6 +55,7 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
+from .. import core
 from ..errors import UserError
 from ..quat import qconj, qmul, qnormalize, qrot, quat_to_euler_deg
 from . import rigfile
@@ -430,8 +431,7 @@ def convert(rec: dict, row_rate_hz: int = ROW_RATE_HZ) -> Scenario:
     g_range = _range_for(g_peak, GYRO_RANGES_DPS)
     a_range = _range_for(a_peak, ACCEL_RANGES_G)
     cmds = [f"set gyro_range_dps {g_range}", f"set accel_range_g {a_range}"]
-    from ..qf_eval import GYRO_LSB_PER_DPS
-    lsb_dps = GYRO_LSB_PER_DPS[GYRO_RANGES_DPS.index(g_range)]
+    lsb_dps = core.gyro_lsb_per_dps(GYRO_RANGES_DPS.index(g_range))
     bias_body = None
     if bias is not None:
         bias_body = MOUNT_GY87.T @ bias                # chip -> body (the firmware's axes)

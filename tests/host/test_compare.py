@@ -1,11 +1,12 @@
 """Accuracy of the onboard quaternion filter against ground truth, VQF and
-Madgwick on the same quantised raw data (strapdown_tools.qf_eval), and the fixed-point
+Madgwick on the same quantised raw data (strapdown.compare), and the fixed-point
 filter against its double reference. Deterministic: scenarios are seeded."""
 import numpy as np
 import pytest
 
 from strapdown import core
-from strapdown_tools import qf_eval
+from strapdown import compare as qf_eval
+from strapdown.core import CoreError
 
 pytest.importorskip("vqf")
 pytest.importorskip("ahrs")
@@ -72,5 +73,5 @@ def test_scales_come_from_the_core_table():
     assert qf_eval.mag_lsb_per_gauss(1, mag_kind=2) == 3000.0          # QMC5883L 8 G
     for bad in (lambda: qf_eval.gyro_lsb_per_dps(4), lambda: qf_eval.mag_lsb_per_gauss(8),
                 lambda: qf_eval.accel_lsb_per_g(-1)):
-        with pytest.raises(ValueError, match="scale table"):
+        with pytest.raises(CoreError, match="scale table"):
             bad()
