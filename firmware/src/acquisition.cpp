@@ -10,6 +10,7 @@
 #include "bmp180.h"
 #include "board.h"
 #include "clock.h"
+#include "i2c_bus.h"
 #include "mag.h"
 #include "sd_calib.h"
 #include "settings.h"
@@ -75,6 +76,8 @@ static void baro_setup(uint32_t now_us) {
   sd_acq_baro_init(&st.baro, SD_BARO_OSS, now_us);
 }
 
+// The parameters cannot change while a run logs (sd_cmd refuses `set`): a part configured
+// again during a run gets exactly what the run's header states.
 static bool mpu_setup() {
   sensors.whoami = mpu::identify();
   if (!sensors.whoami) return false;
@@ -96,10 +99,24 @@ void acq::sensors_setup() {
   baro_setup(now);
 }
 
+// INT0 off, the FIFO (re)started empty, the data-ready counter set to the index the next
+// sample gets, INT0 on (rising edge: EICRA set in setup). False when a write failed.
+static bool fifo_restart(uint32_t next_index) {
+  EIMSK &= (uint8_t)~(1u << INT0);
+  const bool ok = mpu::fifo_start();
+  g_drdy_count = next_index;                   // INT0 off: no race
+  EIFR = (uint8_t)(1u << INTF0);
+  EIMSK |= (uint8_t)(1u << INT0);
+  st.fifo_realign = 0;
+  return ok;
+}
+
+// The MPU stopped answering. INT0 stays on: a part that only lost the bus (NACKs, a held
+// line) keeps sampling into its FIFO and pulsing data-ready, so the edge count stays the
+// exact sample clock through the outage (sensors_retry, docs/firmware.md "MPU outages").
 static void mpu_failed(uint32_t now_us) {
   if (sd_acq_health_result(&sensors.mpu_h, 0, now_us)) {
     sensor_event(k_mpu, false);
-    EIMSK &= (uint8_t)~(1u << INT0);
     st.block_events |= SD_BLK_MPU_MISSING;     // the block spanning the outage names the MPU
     sensors.whoami = 0;
   }
@@ -108,17 +125,24 @@ static void mpu_failed(uint32_t now_us) {
 void acq::sensors_retry() {
   const uint32_t now = clock::micros();
   if (!sensors.mpu_h.present && sd_acq_health_retry_due(&sensors.mpu_h, now)) {
-    if (mpu_setup()) {
+    const uint8_t id = mpu::identify();
+    const mpu::hold_t held = id && st.acquiring ? mpu::holds(sensors.mpu_cfg) : mpu::DIFFERS;
+    if (held == mpu::HOLDS) {
+      // Back with its configuration and its FIFO: nothing is re-initialised. poll() drains
+      // the FIFO (an outage shorter than its 340 ms loses nothing) or, if it overflowed,
+      // counts the overflow and resets it; either way the data-ready edges counted
+      // meanwhile give every sample its index and time, so the loss is exact.
+      sensors.whoami = id;
+      sd_acq_health_found(&sensors.mpu_h);
+      sensor_event(k_mpu, true);
+    } else if (held == mpu::DIFFERS && id && mpu_setup()) {
       sd_acq_health_found(&sensors.mpu_h);
       sensor_event(k_mpu, true);
       if (st.acquiring) {
-        mpu::fifo_start();
-        // the samples of the outage are lost: count them from the MCU clock and re-anchor
-        // the data-ready counter on the index of the first sample after the restart
-        const uint32_t next = sd_acq_outage(&fifo, st.last_sample_us, clock::micros(), st.period_us);
-        g_drdy_count = next;                   // INT0 is off since the drop: no race
-        EIFR = (uint8_t)(1u << INTF0);
-        EIMSK |= (uint8_t)(1u << INT0);
+        // it lost power (or its settings): its sample clock restarted, the FIFO is empty.
+        // The samples of the outage are lost: count them from the MCU clock and re-anchor
+        // the data-ready counter on the index of the first sample after the restart.
+        fifo_restart(sd_acq_outage(&fifo, st.last_sample_us, clock::micros(), st.period_us));
       }
     } else {
       sensors.whoami = 0;
@@ -141,6 +165,11 @@ bool acq::start(uint8_t *scratch) {
     mpu_failed(clock::micros());
     return false;
   }
+  // every setting that reaches a chip, at every start: the magnetometer's gain and mode
+  // (read back by mag::detect_and_configure), the BMP180 sequence with its OSS
+  const uint32_t t_setup = clock::micros();
+  mag_setup(t_setup);
+  baro_setup(t_setup);
   // The settings of the run, staged in the (idle) block buffer: sd_fusion_init must not be
   // given its own f->settings (it clears the state first), and a copy on the stack would
   // cost 96 bytes of it.
@@ -160,13 +189,9 @@ bool acq::start(uint8_t *scratch) {
   st.slow_now = 0;
   st.block_events = 0;
   st.samples = 0;
-  EIMSK &= (uint8_t)~(1u << INT0);
-  const bool ok = mpu::fifo_start();
-  cli();
-  g_drdy_count = 0;
-  sei();
-  EIFR = (uint8_t)(1u << INTF0);
-  EIMSK |= (uint8_t)(1u << INT0);            // INT0 rising edge (EICRA set in setup)
+  // the chip holds what the header will say (read back), or there is no run
+  const bool ok = fifo_restart(0) && mpu::holds(sensors.mpu_cfg) == mpu::HOLDS;
+  if (!ok) uart::print_P(PSTR("# mpu differs\n"));
   st.last_fifo_poll_us = clock::micros();
   st.last_sample_us = st.last_fifo_poll_us;    // "index -1" = the FIFO start (sd_acq_outage)
   st.last_drdy_seen = 0;
@@ -265,9 +290,8 @@ static uint16_t slow_state_flags() {
 // before that record: slow_now); every other record holds the previous values.
 static void process_packet(const uint8_t *pkt, uint32_t index, uint32_t t_us, uint8_t after_gap) {
   sd_log_record_t &r = st.rec;
-  mpu::unpack(pkt, r.raw.accel_lsb, r.raw.gyro_lsb);
-  uint16_t f = 0;
-  if (st.slow_now) f = st.slow_flags;
+  uint16_t f = mpu::unpack(pkt, r.raw.accel_lsb, r.raw.gyro_lsb);   // saturation (chip values)
+  if (st.slow_now) f |= st.slow_flags;
   else r.raw.mag_fresh = 0;
   st.slow_now = 0;
   f |= slow_state_flags() | sd_log_sample_flags(&r.raw, sensors.mag_kind);
@@ -299,6 +323,7 @@ void acq::poll() {
   st.last_fifo_poll_us = now;
   ACQ_ON();
   uint16_t bytes = 0;
+  i2c::read_partial = 0;
   bool ok = mpu::read_fifo_count(&bytes);
   const uint32_t produced = drdy_snapshot(&drdy_us);
   st.last_drdy_seen = produced;
@@ -306,8 +331,9 @@ void acq::poll() {
   // Sample indices are (re)anchored only from a FIFO count that no data-ready edge
   // straddled: then the count and the edge counter describe the same instant.
   const bool ambiguous = st.int_ok && !fifo.synced && before != produced;
-  const sd_acq_action_t act =
-      ok && !ambiguous ? sd_acq_on_fifo_count(&fifo, bytes, 0, produced, st.int_ok) : SD_ACQ_NONE;
+  // (nothing is read while the packet boundaries are lost: st.fifo_realign, below)
+  const sd_acq_action_t act = ok && !ambiguous && !st.fifo_realign
+                                  ? sd_acq_on_fifo_count(&fifo, bytes, 0, produced, st.int_ok) : SD_ACQ_NONE;
   if (act == SD_ACQ_READ) {
     sd_acq_health_result(&sensors.mpu_h, 1, now);
     const uint8_t ev = sd_acq_take_events(&fifo);
@@ -351,12 +377,20 @@ void acq::poll() {
       n = (uint16_t)(n - k);
     }
   }
-  if (!ok || act == SD_ACQ_RESET_FIFO) {
-    // overflow (packets misaligned) or a failed read (maybe half a packet taken): realign
-    if (ok) st.block_events |= SD_BLK_FIFO_OVERFLOW;
-    else mpu_failed(now);
-    mpu::fifo_reset();
-    sd_acq_fifo_was_reset(&fifo);
+  if (!ok) {
+    // a failed transfer: the FIFO is intact (an outage shorter than the FIFO loses
+    // nothing), unless a read took part of a packet: then it is realigned by a reset
+    mpu_failed(now);
+    if (i2c::read_partial) st.fifo_realign = 1;
+  } else {
+    if (act == SD_ACQ_RESET_FIFO) {
+      st.block_events |= SD_BLK_FIFO_OVERFLOW;   // counted by sd_acq; packets misaligned
+      st.fifo_realign = 1;
+    }
+    if (st.fifo_realign && mpu::fifo_reset()) {  // failing: tried again on the next pass
+      st.fifo_realign = 0;
+      sd_acq_fifo_was_reset(&fifo);              // the next read re-anchors on the edge count
+    }
   }
   ACQ_OFF();
   sink::pass_done();

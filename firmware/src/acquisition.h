@@ -54,6 +54,7 @@ struct state_t {
   uint8_t temp_due;
   uint8_t slow_ticks;        // samples since the slow sensors were last read; 0xFF: none yet
   uint8_t slow_now;          // the next record gets the slow readings just taken
+  uint8_t fifo_realign;      // a FIFO read failed part-way: reset the FIFO before reading on
   uint16_t slow_flags;       // their record flags
   uint8_t block_events;      // SD_BLK_* seen since the logger last closed a block (it clears them)
   uint16_t period_us;

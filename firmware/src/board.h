@@ -48,7 +48,6 @@
 
 // Chip axes -> body axes (x forward, y right, z down): on the GY-87 lying component side
 // up, the MPU-6050 and the HMC5883L (and the QMC5883L clone) have Z up out of the package,
-// so body = diag(1, -1, -1) chip (docs/scenarios.md "Chip axes"). Saturating: -(-32768)
-// becomes +32767 (and stays flagged as saturated).
-void sd_board_to_body(int16_t v[3]);   // mpu6050.cpp
+// so body = diag(1, -1, -1) chip (docs/scenarios.md "Chip axes"): sd_log_chip_to_body in
+// the core, which also judges saturation on the chip value before the flip.
 #endif

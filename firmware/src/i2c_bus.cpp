@@ -15,6 +15,7 @@
 
 namespace i2c {
 stats_t stats;
+uint8_t read_partial;
 
 // One byte at 400 kHz is 22.5 us (360 cycles): no TWINT within 100 Timer1 ticks (400 us,
 // clock.h: 4 us per tick) means the bus is stuck, not slow.
@@ -137,7 +138,10 @@ bool read_regs(uint8_t addr, uint8_t reg, uint8_t *out, uint8_t n) {
   for (uint8_t i = 0; i < n; i++) {
     const bool last = (uint8_t)(i + 1u) == n;
     st = go(last ? 0u : (uint8_t)(1u << TWEA));
-    if (st != (last ? TW_MR_DATA_NACK : TW_MR_DATA_ACK)) return fail(st);
+    if (st != (last ? TW_MR_DATA_NACK : TW_MR_DATA_ACK)) {
+      read_partial = 1;                                      // bytes may have left the slave
+      return fail(st);
+    }
     out[i] = TWDR;
   }
   stop();

@@ -68,7 +68,7 @@ void acq::sink::close_block() { block_flush(SD_LOG_BLOCK_DATA); }
 void acq::sink::take(const sd_log_record_t &r, uint32_t index, uint32_t t_us) {
   if (!logger::st.logging) return;
   if (!logger::st.blk_open) {
-    sd_log_block_begin(logger::block, logger::st.seq, index, t_us, (uint16_t)logger::st.run_number);
+    sd_log_block_begin(logger::block, logger::st.seq, index, t_us, logger::st.run_id);
     logger::st.blk_open = 1;
   }
   sd_log_block_append(logger::block, &r);
@@ -81,7 +81,7 @@ void acq::sink::pass_done() {
 // ---------------------------------------------------------------- header, start, stop
 static void header_send() {
   const acq::sensors_t &s = acq::sensors;
-  const sd_fusion_settings_t &p = settings::params.fusion;
+  const sd_fusion_settings_t &p = acq::fusion.settings;   // the run's: what the chips hold
   sd_log_header_info_t h;                      // every field is set below
   strncpy_P(h.firmware_version, sysinfo::kFirmwareVersion, SD_LOG_FW_VERSION_LEN);
   h.run_number = st.run_number;
@@ -102,11 +102,14 @@ static void header_send() {
   memcpy(h.mag_id, s.mag_id, 3);
   h.baro_present = s.baro_h.present;
   h.baro_chip_id = s.baro_chip_id;
-  h.baro_oss = SD_BARO_OSS;
+  h.baro_oss = acq::st.baro.oss;               // sent with every pressure conversion
   // AC1..MD: sd_bmp180_calib_t is the 11 words in register order (sd_acq.h)
   memcpy(h.bmp180_calib, &s.baro_calib, sizeof(h.bmp180_calib));
   h.settings = &acq::fusion.settings;
   sd_log_build_header(block, &h);
+  // the identity: unique per boot (EEPROM counter), per run of a boot (start time) and,
+  // should the EEPROM be erased, by the SRAM found at reset
+  st.run_id = sd_log_header_seal(block, settings::boot_count, sysinfo::boot_entropy);
   STOR_ON();
   storage::submit(block);
   STOR_OFF();
@@ -139,7 +142,7 @@ void logger::stop() {
   if (!st.logging) return;
   wait_idle();
   if (!st.blk_open)
-    sd_log_block_begin(block, st.seq, acq::fifo.next_index, clock::micros(), (uint16_t)st.run_number);
+    sd_log_block_begin(block, st.seq, acq::fifo.next_index, clock::micros(), st.run_id);
   block_flush(SD_LOG_BLOCK_END);
   storage::stop_run();
   st.logging = 0;

@@ -18,6 +18,7 @@ struct state_t {
   uint8_t blk_open;          // `block` holds a begun data block
   uint16_t stack_min;        // least untouched stack seen (sampled every 32 blocks)
   uint32_t run_number;
+  uint32_t run_id;           // the run's identity in the header and every block (sd_log_run_id)
   uint32_t seq;
   uint32_t blocks_out;
 };

@@ -3,32 +3,47 @@
 #include "board.h"
 #include "i2c_bus.h"
 #include "sd_fusion.h"
+#include "sd_log.h"
 
 namespace mag {
 static const uint8_t kHmcAddr = 0x1E, kQmcAddr = 0x0D;
 
 uint8_t detect_and_configure(uint8_t gain, uint8_t id[3]) {
-  id[0] = id[1] = id[2] = 0;
-  uint8_t b[3];
+  uint8_t b[3], cfg[3], addr, reg, kind;
   // HMC5883L identification registers A..C (0x0A..0x0C) read "H43" (datasheet Table 17-19)
-  if (i2c::read_regs(kHmcAddr, 0x0A, b, 3) && b[0] == 'H' && b[1] == '4' && b[2] == '3') {
+  if (i2c::read_regs(kHmcAddr, 0x0A, id, 3) && id[0] == 'H' && id[1] == '4' && id[2] == '3') {
     // CRA (1 sample average, 75 Hz, normal bias), CRB (gain GN), mode: single measurement
     // (see read()); registers 0x00..0x02, written in one burst
-    const uint8_t cfg[3] = {0x18, (uint8_t)((gain & 7) << 5), 0x01};
-    if (!i2c::write_regs(kHmcAddr, 0x00, cfg, 3)) return SD_MAG_NONE;
-    id[0] = b[0]; id[1] = b[1]; id[2] = b[2];
-    return SD_MAG_HMC5883L;
-  }
-  // QMC5883L chip id register 0x0D reads 0xFF (datasheet §9.2.6)
-  if (i2c::read_regs(kQmcAddr, 0x0D, b, 1) && b[0] == 0xFF) {
-    // soft reset; then control 1 (OSR 512 = 00, RNG 2 G = 00 / 8 G = 01, ODR 100 Hz = 10,
-    // continuous = 01), control 2 (0), SET/RESET period (0x01, datasheet): 0x09..0x0B
-    const uint8_t cfg[3] = {(uint8_t)(((gain & 1) << 4) | 0x08 | 0x01), 0x00, 0x01};
-    if (!i2c::write_reg(kQmcAddr, 0x0A, 0x80) || !i2c::write_regs(kQmcAddr, 0x09, cfg, 3)) return SD_MAG_NONE;
+    kind = SD_MAG_HMC5883L;
+    addr = kHmcAddr;
+    reg = 0x00;
+    cfg[0] = 0x18;
+    cfg[1] = (uint8_t)((gain & 7) << 5);
+    cfg[2] = 0x01;
+  } else if (i2c::read_regs(kQmcAddr, 0x0D, b, 1) && b[0] == 0xFF) {
+    // QMC5883L chip id register 0x0D reads 0xFF (datasheet §9.2.6). Soft reset; then
+    // control 1 (OSR 512 = 00, RNG 2 G = 00 / 8 G = 01, ODR 100 Hz = 10, continuous = 01),
+    // control 2 (0), SET/RESET period (0x01, datasheet): 0x09..0x0B
+    if (!i2c::write_reg(kQmcAddr, 0x0A, 0x80)) return SD_MAG_NONE;
+    kind = SD_MAG_QMC5883L;
+    addr = kQmcAddr;
+    reg = 0x09;
+    cfg[0] = (uint8_t)(((gain & 1) << 4) | 0x08 | 0x01);
+    cfg[1] = 0x00;
+    cfg[2] = 0x01;
     id[0] = kQmcAddr;
-    return SD_MAG_QMC5883L;
+    id[1] = id[2] = 0;
+  } else {
+    id[0] = id[1] = id[2] = 0;
+    return SD_MAG_NONE;
   }
-  return SD_MAG_NONE;
+  // the first two registers read back (HMC: rate and gain; QMC: control 1 and 2): the
+  // header states what the chip holds, or there is no part. (The HMC's mode register is not
+  // read: that locks its data registers, datasheet Table 16.)
+  if (!i2c::write_regs(addr, reg, cfg, 3) || !i2c::read_regs(addr, reg, b, 2) || b[0] != cfg[0] ||
+      b[1] != cfg[1])
+    return SD_MAG_NONE;
+  return kind;
 }
 
 uint16_t poll_hz(uint8_t kind) { return kind == SD_MAG_QMC5883L ? 200 : 75; }
@@ -52,7 +67,7 @@ result_t read(uint8_t kind, int16_t out[3], uint8_t *overflow) {
     out[1] = (int16_t)(((uint16_t)b[4] << 8) | b[5]);
     for (uint8_t i = 0; i < 3; i++)
       if (out[i] == -4096) *overflow = 1;
-    sd_board_to_body(out);
+    sd_log_chip_to_body(out);
     return READ_OK;
   }
   if (kind == SD_MAG_QMC5883L) {
@@ -62,7 +77,7 @@ result_t read(uint8_t kind, int16_t out[3], uint8_t *overflow) {
     if (!i2c::read_regs(kQmcAddr, 0x00, b, 6)) return READ_FAIL;   // X, Y, Z LSB first
     for (uint8_t i = 0; i < 3; i++) out[i] = (int16_t)(((uint16_t)b[2 * i + 1] << 8) | b[2 * i]);
     if (st & 0x02) *overflow = 1;                     // OVL
-    sd_board_to_body(out);
+    sd_log_chip_to_body(out);
     return READ_OK;
   }
   return READ_FAIL;

@@ -8,8 +8,9 @@
 #include <stdint.h>
 
 namespace mag {
-// Detects which part answers and configures it. gain: HMC CRB GN 0..7; QMC 0: 2 G, 1: 8 G.
-// Returns sd_mag_kind_t (SD_MAG_NONE when nothing answers); id gets the identification bytes.
+// Detects which part answers, configures it and reads the configuration back. gain: HMC
+// CRB GN 0..7; QMC 0: 2 G, 1: 8 G. Returns sd_mag_kind_t (SD_MAG_NONE when nothing answers
+// or the chip does not hold what was written); id gets the identification bytes.
 uint8_t detect_and_configure(uint8_t gain, uint8_t id[3]);
 // Poll rate: HMC5883L single measurements triggered at 75 Hz (the paper's and the
 // datasheet's default output rate); QMC5883L continuous at 100 Hz, its DRDY bit polled at

@@ -2,16 +2,12 @@
 #include "mpu6050.h"
 #include <avr/pgmspace.h>
 #include <avr/wdt.h>
+#include <string.h>
 #include <util/delay.h>
 #include "board.h"
 #include "i2c_bus.h"
 #include "sd_acq.h"
-
-static int16_t neg_sat16(int16_t v) { return v == -32768 ? (int16_t)32767 : (int16_t)-v; }
-void sd_board_to_body(int16_t v[3]) {
-  v[1] = neg_sat16(v[1]);
-  v[2] = neg_sat16(v[2]);
-}
+#include "sd_log.h"
 
 namespace mpu {
 enum : uint8_t {
@@ -37,31 +33,44 @@ static uint8_t dlpf_for_rate(uint16_t rate_hz, uint8_t requested) {
   return cfg;
 }
 
+// The fixed part of the set-up as (register, value) pairs, in order; the first three are
+// followed by the waits of register map §4.28 (100 ms after DEVICE_RESET, then 10 ms).
+static const uint8_t kInit[7][2] PROGMEM = {
+    {PWR_MGMT_1, 0x80},           // DEVICE_RESET
+    {SIGNAL_PATH_RESET, 0x07},    // gyro, accel, temp paths
+    {PWR_MGMT_1, 0x01},           // wake, CLKSEL=1 PLL with X gyro ref
+    {USER_CTRL, 0x00},            // I2C master off: bypass usable
+    {INT_PIN_CFG, 0x02},          // active high, push-pull, 50 us pulse, I2C_BYPASS_EN
+    {INT_ENABLE, 0x00},
+    {FIFO_EN, 0x00},
+};
+
 bool configure(const config_t &c, applied_t *out) {
-  bool ok = i2c::write_reg(kAddr, PWR_MGMT_1, 0x80);     // DEVICE_RESET
-  _delay_ms(100);                                       // register map §4.28: wait after reset
-  wdt_reset();
-  ok &= i2c::write_reg(kAddr, SIGNAL_PATH_RESET, 0x07);  // gyro, accel, temp paths
-  _delay_ms(10);
-  ok &= i2c::write_reg(kAddr, PWR_MGMT_1, 0x01);         // wake, CLKSEL=1 PLL with X gyro ref
-  _delay_ms(10);
+  bool ok = true;
+  for (uint8_t i = 0; i < 7; i++) {
+    ok &= i2c::write_reg(kAddr, pgm_read_byte(&kInit[i][0]), pgm_read_byte(&kInit[i][1]));
+    if (i < 3)
+      for (uint8_t k = i ? 1 : 10; k; k--) _delay_ms(10);
+    wdt_reset();
+  }
   const uint16_t rate = c.rate_hz >= 4 && c.rate_hz <= 1000 ? c.rate_hz : 250;
   const uint8_t div = (uint8_t)(1000u / rate - 1u);      // 1 kHz gyro output rate with DLPF on
   const uint8_t dlpf = dlpf_for_rate(rate, c.dlpf_cfg);
-  // SMPLRT_DIV, CONFIG (EXT_SYNC off), GYRO_CONFIG, ACCEL_CONFIG are 0x19..0x1C
-  const uint8_t cfg[4] = {div, dlpf, (uint8_t)((c.gyro_range & 3) << 3), (uint8_t)((c.accel_range & 3) << 3)};
-  ok &= i2c::write_regs(kAddr, SMPLRT_DIV, cfg, 4);
-  ok &= i2c::write_reg(kAddr, USER_CTRL, 0x00);          // I2C master off: bypass usable
-  // INT_PIN_CFG (active high, push-pull, 50 us pulse, I2C_BYPASS_EN), INT_ENABLE off
-  const uint8_t intcfg[2] = {0x02, 0x00};
-  ok &= i2c::write_regs(kAddr, INT_PIN_CFG, intcfg, 2);
-  ok &= i2c::write_reg(kAddr, FIFO_EN, 0x00);
-  if (out) {
-    out->smplrt_div = div;
-    out->dlpf_cfg = dlpf;
-    out->rate_hz = (uint16_t)(1000u / (1u + div));
-  }
+  // SMPLRT_DIV, CONFIG (EXT_SYNC off), GYRO_CONFIG, ACCEL_CONFIG are 0x19..0x1C: written
+  // as the applied_t that holds() compares with
+  out->smplrt_div = div;
+  out->dlpf_cfg = dlpf;
+  out->gyro_config = (uint8_t)((c.gyro_range & 3) << 3);
+  out->accel_config = (uint8_t)((c.accel_range & 3) << 3);
+  out->rate_hz = (uint16_t)(1000u / (1u + div));
+  ok &= i2c::write_regs(kAddr, SMPLRT_DIV, &out->smplrt_div, 4);
   return ok;
+}
+
+hold_t holds(const applied_t &a) {
+  uint8_t r[4];
+  if (!i2c::read_regs(kAddr, SMPLRT_DIV, r, 4)) return UNREAD;
+  return memcmp(r, &a, 4) == 0 ? HOLDS : DIFFERS;
 }
 
 bool fifo_reset() {
@@ -103,12 +112,14 @@ bool read_temp(int16_t *temp_lsb) {
   return true;
 }
 
-void unpack(const uint8_t *p, int16_t accel[3], int16_t gyro[3]) {
+uint16_t unpack(const uint8_t *p, int16_t accel[3], int16_t gyro[3]) {
   for (uint8_t i = 0; i < 3; i++) {
     accel[i] = (int16_t)(((uint16_t)p[2 * i] << 8) | p[2 * i + 1]);
     gyro[i] = (int16_t)(((uint16_t)p[6 + 2 * i] << 8) | p[7 + 2 * i]);
   }
-  sd_board_to_body(accel);
-  sd_board_to_body(gyro);
+  uint16_t f = 0;
+  if (sd_log_chip_to_body(accel)) f |= SD_REC_ACCEL_SAT;
+  if (sd_log_chip_to_body(gyro)) f |= SD_REC_GYRO_SAT;
+  return f;
 }
 }  // namespace mpu

@@ -4,10 +4,12 @@
 #include <avr/io.h>
 #include <avr/wdt.h>
 #include "board.h"
+#include "sd_crc.h"
 
 extern uint8_t __heap_start;    // linker: end of .bss/.noinit (no heap in use)
 
 static uint8_t g_reset_cause __attribute__((section(".noinit")));
+uint32_t sysinfo::boot_entropy __attribute__((section(".noinit")));
 
 extern "C" void sd_early_init(void) __attribute__((naked, used, section(".init3")));
 extern "C" void sd_early_init(void) {
@@ -19,6 +21,8 @@ extern "C" void sd_early_init(void) {
   g_reset_cause = cause;
   MCUSR = 0;
   wdt_disable();                // after a watchdog reset the WDT stays on at 16 ms
+  // SRAM as found (the .data copy and .bss clear run after .init3): ~2 KB, a few ms once
+  sysinfo::boot_entropy = sd_crc32((const uint8_t *)RAMSTART, (size_t)(SP - RAMSTART - 4));
   // Paint from the end of static data to just below the current stack pointer.
   uint8_t *p = &__heap_start;
   uint8_t *const end = (uint8_t *)SP - 4;

@@ -1,5 +1,6 @@
-// sysinfo: what the firmware knows of itself: its version string, the reset cause captured
-// before main(), stack painting (docs/firmware.md) and the CPU load of the loop.
+// sysinfo: what the firmware knows of itself: its version string, the reset cause and the
+// boot entropy captured before main(), stack painting (docs/firmware.md) and the CPU load
+// of the loop.
 // May call: nothing else in the glue.
 #ifndef SD_SYSINFO_H
 #define SD_SYSINFO_H
@@ -10,6 +11,10 @@
 namespace sysinfo {
 extern const char kFirmwareVersion[] PROGMEM;   // SD_FIRMWARE_VERSION (board.h), in flash
 uint8_t reset_cause();          // MCUSR bits at boot (PORF 1, EXTRF 2, BORF 4, WDRF 8)
+// CRC-32 of the whole SRAM as found at reset, before the C start-up initialises it: after
+// power-up the cells' random start state, after a watchdog or external reset the previous
+// run's data (stack, buffers, clocks). One input of the run identity (sd_log_run_id).
+extern uint32_t boot_entropy;
 // Bytes between the end of static data and the deepest stack use that still hold the
 // paint pattern: RAM never touched since boot.
 uint16_t stack_untouched();

@@ -331,7 +331,9 @@ class Log:
                 self.header = LogHeader.from_block(buf[o:o + lf.BLOCK_SIZE], offset=o)
                 rep.header_ok = True
                 rep.header_offset = o
-            header_runs.append((o, int.from_bytes(bytes(buf[o + 24:o + 28]), "little")))
+            # format 1.2: the run identity u32 @196 (every data block carries it @24)
+            run_id = int.from_bytes(bytes(buf[o + 196:o + 200]), "little") if int(buf[o + 5]) >= 2 else 0
+            header_runs.append((o, run_id or int.from_bytes(bytes(buf[o + 24:o + 28]), "little")))
         self.damaged_header = None
         damaged_major_unknown = None
         if self.header is None and n_full and magic[0] == lf.MAGIC_HEADER_U32:
@@ -374,24 +376,31 @@ class Log:
             bad.append((o, REASON_FIELD))
 
         # Run membership: blocks belong to the run of the header that precedes them.
+        # Format 1.2: the identity is the u32 run_id @24 (fifo_overflows | run_number << 16
+        # in the 1.0/1.1 dtype), the overflow count modulo 256 is status bits 8..15.
+        v12 = (self.header is not None and self.header.format_version[1] >= 2
+               and int(buf[self.header.offset + 196:self.header.offset + 200].view("<u4")[0]) != 0)
+        id_mask = 0xFFFFFFFF if v12 else 0xFFFF
+        blk_run = (blocks["fifo_overflows"].astype(np.int64) | (blocks["run_number"].astype(np.int64) << 16)
+                   if v12 else blocks["run_number"].astype(np.int64))
         run = np.full(len(blocks), -1, np.int64)
         if header_runs:
             hdr_offs = np.array([h[0] for h in header_runs], np.int64)
-            hdr_runs = np.array([h[1] & 0xFFFF for h in header_runs], np.int64)
+            hdr_runs = np.array([h[1] & id_mask for h in header_runs], np.int64)
             pos = np.searchsorted(hdr_offs, data_off, side="right") - 1
             run = np.where(pos >= 0, hdr_runs[np.clip(pos, 0, None)], hdr_runs[0])
         elif len(blocks):
-            run[:] = int(blocks["run_number"][field_ok][0]) if field_ok.any() else -1
+            run[:] = int(blk_run[field_ok][0]) if field_ok.any() else -1
         if self.header is not None and self.header.crc_ok:
-            my_run = self.header.run_number & 0xFFFF
+            my_run = header_runs[0][1] & id_mask if header_runs else self.header.run_number & 0xFFFF
         else:
             # No trustworthy header: the run of the first CRC-valid data block.
             my_run = int(run[0]) if len(run) else -1
             if not header_runs and len(run):
                 first_ok = np.flatnonzero(field_ok)
-                my_run = int(blocks["run_number"][first_ok[0]]) if len(first_ok) else -1
+                my_run = int(blk_run[first_ok[0]]) if len(first_ok) else -1
                 run[:] = my_run
-        run_ok = (blocks["run_number"].astype(np.int64) == my_run) & (run == my_run)
+        run_ok = (blk_run == my_run) & (run == my_run)
         for o in data_off[field_ok & ~run_ok].tolist():
             bad.append((o, REASON_OTHER_RUN))
         rep.other_run_blocks = int((field_ok & ~run_ok).sum())
@@ -453,7 +462,12 @@ class Log:
             for i in np.flatnonzero(d < 1).tolist():
                 rep.sequence_reorders.append((int(s[i]), int(s[i + 1])))
             rep.lost_samples = int(bl["lost_samples"][-1])
-            rep.fifo_overflows = int(bl["fifo_overflows"][-1])
+            if v12:   # the count modulo 256, unwrapped across consecutive blocks
+                ovf8 = (bl["status"].astype(np.int64) >> 8) & 0xFF
+                rep.fifo_overflows = int(ovf8[0] + np.sum((np.diff(ovf8) % 256)))
+                bl["status"] &= 0x7F
+            else:
+                rep.fifo_overflows = int(bl["fifo_overflows"][-1])
             rep.status_flags = int(np.bitwise_or.reduce(bl["status"].astype(np.int64)))
             rep.stopped_cleanly = bool(bl["block_type"][-1] == lf.BLOCK_END)
             rep.first_seq = int(bl["seq"][0])

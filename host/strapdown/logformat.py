@@ -140,7 +140,10 @@ HEADER_BLOCK_DTYPE = np.dtype([
     ("reserved1", "<u2"),            # 94
     ("settings_blob", "u1", (SETTINGS_SIZE,)),  # 96 sd_fusion_settings_pack
     ("settings_size", "<u2"),        # 192
-    ("reserved2", "u1", (CRC_OFFSET - 194,)),   # 194..507 zero
+    ("reserved2", "u1", (2,)),       # 194 zero
+    ("run_id", "<u4"),               # 196 minor 2: the run's identity (never 0); reserved 0 before
+    ("boot_count", "<u4"),           # 200 minor 2: EEPROM boot counter at the run's start
+    ("reserved3", "u1", (CRC_OFFSET - 204,)),   # 204..507 zero
     ("crc", "<u4"),                  # 508
 ])
 assert HEADER_BLOCK_DTYPE.itemsize == BLOCK_SIZE

@@ -315,7 +315,7 @@ def raw_from_log(log, truth_quat=None) -> dict:
     kind = MAG_KIND_CODES.get(str(h.mag_kind).lower(), int(st["mag_kind"]))
     fresh = np.asarray(log.mag_fresh, bool).copy()
     if kind == 1:
-        fresh &= ~np.any(mag_raw == -4096, axis=1)
+        fresh &= ~np.any(np.abs(mag_raw) == 4096, axis=1)   # chip -4096: +4096 on body y/z
     mag = mag_raw - np.asarray(st["mag_hard_iron_lsb"], np.int32)
     mag = np.clip(mag, -32768, 32767)
     if int(st["flags"]) & 1:                       # SD_FUSION_FLAG_SOFT_IRON: Q14, round half up

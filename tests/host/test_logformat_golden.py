@@ -190,14 +190,16 @@ def test_flag_bits_and_offsets_agree_with_the_c_header():
              "MAG_SCALE": "mag_lsb_per_gauss", "TEMP_SCALE": "temp_lsb_per_c100",
              "TEMP_OFFSET": "temp_offset_c100", "WHOAMI": "mpu_whoami", "MAG_ID": "mag_id",
              "BARO_PRESENT": "baro_present", "BARO_ID": "baro_chip_id", "BARO_OSS": "baro_oss",
-             "BMP_CALIB": "bmp180_calib", "SETTINGS": "settings_blob", "SETTINGS_SIZE": "settings_size"}
+             "BMP_CALIB": "bmp180_calib", "SETTINGS": "settings_blob", "SETTINGS_SIZE": "settings_size",
+             "RUN_ID": "run_id", "BOOT_COUNT": "boot_count"}
     c_off = {m.group(1): int(m.group(2)) for m in re.finditer(r"\bH_([A-Z_]+) = (\d+)", cpp)}
     assert set(c_off) == set(names)
     for c, py in names.items():
         assert lf.HEADER_BLOCK_DTYPE.fields[py][1] == c_off[c], c
     b_off = {m.group(1).lower(): int(m.group(2)) for m in re.finditer(r"\bB_([A-Z_]+) = (\d+)", cpp)}
     alias = {"first": "first_sample_index", "time": "mcu_time_us", "count": "record_count", "type": "block_type",
-             "lost": "lost_samples", "overflows": "fifo_overflows", "run": "run_number"}
+             "lost": "lost_samples", "overflows": "fifo_overflows", "run": "run_number",
+             "run_id": "fifo_overflows"}   # format 1.2: u32 run_id where 1.1 had the two u16
     for c, off in b_off.items():
         assert lf.BLOCK_HEADER_DTYPE.fields[alias.get(c, c)][1] == off, c
     r_off = {m.group(1).lower(): int(m.group(2)) for m in re.finditer(r"\bR_([A-Z_]+) = (\d+)", cpp)}

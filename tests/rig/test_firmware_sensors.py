@@ -40,9 +40,11 @@ def test_boot_with_sensor_combination(tmp_path, mag, whoami, baro):
             # QMC5883L free-running at 100 Hz, read when DRDY is set. While a serial block is
             # in flight (10.24 ms at 500 kbaud, longer than the QMC's 10 ms period) no sample is
             # processed and the mag is not read, so some conversions are overwritten unread
-            # (the chip's DOR): 75-100 fresh readings per second, never a stale one marked fresh
-            # (docs/firmware.md "Magnetometer").
-            assert 0.70 * 100 * len(flags) / 250 <= mag_fresh.sum() <= 1.1 * 100 * len(flags) / 250
+            # (the chip's DOR): 65-100 fresh readings per second, never a stale one marked fresh
+            # (docs/firmware.md "Magnetometer"). How many depends on the QMC's conversion phase
+            # against the batches, which `start` sets (it configures the part again); on the rig
+            # both clocks are exact, so the phase stays where it starts (67 /s here).
+            assert 0.65 * 100 * len(flags) / 250 <= mag_fresh.sum() <= 1.1 * 100 * len(flags) / 250
         assert not np.any(flags & REC_MAG_ERROR)
     if baro:
         assert baro_fresh.sum() > 0 and not np.any(flags & REC_BARO_ERROR)
@@ -91,10 +93,9 @@ def test_baro_nack_burst_is_flagged_and_recovered(tmp_path):
 REC_AFTER_GAP, BLK_MPU_MISSING = 1 << 8, 1
 
 
+# (A NACK or held-bus outage shorter than the FIFO loses nothing: test_firmware_outage.py.)
 @pytest.mark.parametrize("name,fault,max_lost", [
-    ("nack100", "nack:mpu@1.0+100", 100),     # 100 ms + drop + retries 20, 40, 80 ms apart
     ("unplug", "unplug:mpu@1.0-1.5", 230),    # 0.5 s unplugged + the back-off (<= 320 ms)
-    ("sdalow", "sda-low@1.0+50", 60),         # 50 ms: back on the early retries
 ])
 def test_mpu_outage_is_counted_flagged_and_short(tmp_path, name, fault, max_lost):
     """The samples the sensor clock produced while the MPU was gone are counted as lost
@@ -118,8 +119,7 @@ def test_mpu_outage_is_counted_flagged_and_short(tmp_path, name, fault, max_lost
     assert np.all(log.records["flags"][gap_at] & REC_AFTER_GAP)
     assert np.any(log.blocks["status"] & BLK_MPU_MISSING), "no block names the MPU"
     lines = text_lines(res)
-    if not fault.startswith("sda"):
-        assert "# mpu lost" in lines and "# mpu back" in lines
+    assert "# mpu lost" in lines and "# mpu back" in lines
     # logging goes on to the end of the run
     t = idx / float(log.header.sample_rate_hz)
     assert t.max() - t.min() > 1.5

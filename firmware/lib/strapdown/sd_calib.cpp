@@ -16,6 +16,13 @@ uint16_t sd_mag_lsb_per_gauss(uint8_t kind, uint8_t gain) {
   return 0;
 }
 
+uint8_t sd_mag_overflow3(const int16_t m[3], uint8_t kind) {
+  if (kind != SD_MAG_HMC5883L) return 0;
+  for (uint8_t i = 0; i < 3; ++i)
+    if (m[i] == -4096 || m[i] == 4096) return 1;
+  return 0;
+}
+
 void sd_calib_offset3(const int16_t raw[3], const int16_t off[3], int16_t out[3]) {
   for (uint8_t i = 0; i < 3; ++i) {
     // 16-bit subtraction with overflow detection (cheaper than widening on the AVR)

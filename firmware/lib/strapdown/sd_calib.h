@@ -17,6 +17,13 @@ uint16_t sd_gyro_lsb_per_dps_x10(uint8_t gyro_range);   // 1310, 655, 328, 164; 
 uint16_t sd_accel_lsb_per_g(uint8_t accel_range);       // 16384 .. 2048; 0 if invalid
 uint16_t sd_mag_lsb_per_gauss(uint8_t mag_kind, uint8_t mag_gain);  // 0 if none/invalid
 
+// HMC5883L overflow (datasheet "Data Output X Registers": -4096 on an ADC over/underflow)
+// in BODY axes: the board flip (body = diag(1, -1, -1) chip) turns it into +4096 on y and z;
+// the 12-bit ADC's readings are -2048..2047, so +-4096 on any axis is the code, never a
+// field. 1 when an axis of m holds it and mag_kind is SD_MAG_HMC5883L (the QMC5883L has
+// its OVL bit instead). The fusion never uses such a reading; the record is flagged.
+uint8_t sd_mag_overflow3(const int16_t m_lsb[3], uint8_t mag_kind);
+
 // raw - offset per axis, saturated to int16 (gyro bias eq. 1, accel offset eq. 3,
 // magnetometer hard iron eq. 10).
 void sd_calib_offset3(const int16_t raw_lsb[3], const int16_t offset_lsb[3], int16_t out_lsb[3]);

@@ -131,10 +131,9 @@ static uint8_t calibrate(const sd_fusion_settings_t *s, const sd_raw_sample_t *i
   uint8_t fresh = 0;
   if (s->mag_kind != SD_MAG_NONE) {
     fresh = in->mag_fresh ? 1 : 0;
-    // HMC5883L reports -4096 on an ADC overflow (datasheet "Data Output X Registers"):
-    // such a reading is never used as a heading.
-    if (s->mag_kind == SD_MAG_HMC5883L)
-      for (int i = 0; i < 3; ++i) if (in->mag_lsb[i] == -4096) fresh = 0;
+    // an HMC5883L overflow (-4096 on a chip axis, +-4096 in body axes: sd_mag_overflow3)
+    // is never used as a heading
+    if (sd_mag_overflow3(in->mag_lsb, s->mag_kind)) fresh = 0;
     sd_calib_offset3(in->mag_lsb, s->mag_hard_iron_lsb, cal->mag_lsb);     // eq. 10
     if (s->flags & SD_FUSION_FLAG_SOFT_IRON) sd_calib_soft_iron(cal->mag_lsb, s->mag_soft_iron_q14, cal->mag_lsb);
     if ((cal->mag_lsb[0] | cal->mag_lsb[1] | cal->mag_lsb[2]) == 0) fresh = 0;

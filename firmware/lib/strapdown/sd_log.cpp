@@ -4,6 +4,7 @@
 #include "sd_log.h"
 #include <stddef.h>
 #include <string.h>
+#include "sd_calib.h"
 #include "sd_crc.h"
 
 namespace {
@@ -33,12 +34,12 @@ enum {
   H_GYRO_RANGE = 44, H_ACCEL_RANGE = 45, H_MAG_KIND = 46, H_MAG_GAIN = 47,
   H_GYRO_SCALE = 48, H_ACCEL_SCALE = 52, H_MAG_SCALE = 56, H_TEMP_SCALE = 60, H_TEMP_OFFSET = 62,
   H_WHOAMI = 64, H_MAG_ID = 65, H_BARO_PRESENT = 68, H_BARO_ID = 69, H_BARO_OSS = 70,
-  H_BMP_CALIB = 72, H_SETTINGS = 96, H_SETTINGS_SIZE = 192,
+  H_BMP_CALIB = 72, H_SETTINGS = 96, H_SETTINGS_SIZE = 192, H_RUN_ID = 196, H_BOOT_COUNT = 200,
 };
 // Data block header offsets (docs/log-format.md §4).
 enum {
   B_MAGIC = 0, B_SEQ = 4, B_FIRST = 8, B_TIME = 12, B_COUNT = 16, B_TYPE = 17, B_STATUS = 18,
-  B_LOST = 20, B_OVERFLOWS = 24, B_RUN = 26,
+  B_LOST = 20, B_RUN_ID = 24,
 };
 // Record offsets (docs/log-format.md §5).
 enum {
@@ -141,13 +142,17 @@ int sd_log_parse_header(const uint8_t *b, sd_log_header_info_t *o, sd_fusion_set
   o->baro_chip_id = b[H_BARO_ID];
   o->baro_oss = b[H_BARO_OSS];
   for (uint8_t i = 0; i < SD_LOG_BMP180_CALIB_WORDS; ++i) o->bmp180_calib[i] = get16(b + H_BMP_CALIB + 2 * i);
+  if (b[H_VER_MINOR] >= SD_LOG_MINOR_RUN_ID) {               // reserved 0 before minor 2
+    o->run_id = get32(b + H_RUN_ID);
+    o->boot_count = get32(b + H_BOOT_COUNT);
+  }
   o->settings = settings;
   if (settings && sd_fusion_settings_unpack(settings, b + H_SETTINGS) < 0) return SD_LOG_ERR_SETTINGS;
   return SD_LOG_OK;
 }
 
 void sd_log_block_begin(uint8_t *b, uint32_t seq, uint32_t first_sample_index, uint32_t mcu_time_us,
-                        uint16_t run_number) {
+                        uint32_t run_id) {
   memcpy(b + B_MAGIC, SD_LOG_MAGIC_DATA, 4);
   put32(b + B_SEQ, seq);
   put32(b + B_FIRST, first_sample_index);
@@ -156,8 +161,7 @@ void sd_log_block_begin(uint8_t *b, uint32_t seq, uint32_t first_sample_index, u
   b[B_TYPE] = SD_LOG_BLOCK_DATA;
   put16(b + B_STATUS, 0);
   put32(b + B_LOST, 0);
-  put16(b + B_OVERFLOWS, 0);
-  put16(b + B_RUN, run_number);
+  put32(b + B_RUN_ID, run_id);
 }
 
 #if defined(__AVR__)
@@ -202,10 +206,19 @@ void sd_log_block_finish(uint8_t *b, uint8_t block_type, uint16_t status, uint32
   size_t used = SD_LOG_BLOCK_HEADER_SIZE + (size_t)n * SD_LOG_RECORD_SIZE;
   memset(b + used, 0, SD_LOG_CRC_OFFSET - used);
   b[B_TYPE] = block_type;
-  put16(b + B_STATUS, status);
+  b[B_STATUS] = (uint8_t)(status & SD_LOG_STATUS_FLAGS_MASK);
+  b[B_STATUS + 1] = (uint8_t)fifo_overflows;                 // modulo 256 (bits 8..15)
   put32(b + B_LOST, lost_samples);
-  put16(b + B_OVERFLOWS, fifo_overflows);
   write_crc(b);
+}
+
+uint32_t sd_log_header_seal(uint8_t *b, uint32_t boot_count, uint32_t entropy) {
+  put32(b + H_BOOT_COUNT, boot_count);         // run_id: still 0 (sd_log_build_header)
+  uint32_t id = sd_crc32(b, SD_LOG_CRC_OFFSET) ^ entropy;
+  if (!id) id = 1;
+  put32(b + H_RUN_ID, id);
+  write_crc(b);
+  return id;
 }
 
 int sd_log_block_check(const uint8_t *b) {
@@ -228,8 +241,8 @@ int sd_log_block_parse(const uint8_t *b, sd_log_block_header_t *h) {
   h->block_type = b[B_TYPE];
   h->status = get16(b + B_STATUS);
   h->lost_samples = get32(b + B_LOST);
-  h->fifo_overflows = get16(b + B_OVERFLOWS);
-  h->run_number = get16(b + B_RUN);
+  h->fifo_overflows = b[B_STATUS + 1];
+  h->run_id = get32(b + B_RUN_ID);
   return SD_LOG_OK;
 }
 
@@ -254,14 +267,19 @@ int sd_log_record_unpack(const uint8_t *b, uint8_t i, sd_log_record_t *r) {
 uint16_t sd_log_sample_flags(const sd_raw_sample_t *raw, uint8_t mag_kind) {
   uint16_t f = 0;
   if (!raw) return 0;
-  for (uint8_t i = 0; i < 3; ++i) {
-    if (raw->accel_lsb[i] == -32768 || raw->accel_lsb[i] == 32767) f |= SD_REC_ACCEL_SAT;
-    if (raw->gyro_lsb[i] == -32768 || raw->gyro_lsb[i] == 32767) f |= SD_REC_GYRO_SAT;
-    // HMC5883L datasheet "Data Output X Registers": -4096 on ADC overflow/underflow.
-    if (mag_kind == SD_MAG_HMC5883L && raw->mag_lsb[i] == -4096) f |= SD_REC_MAG_OVERFLOW;
-  }
+  if (sd_mag_overflow3(raw->mag_lsb, mag_kind)) f |= SD_REC_MAG_OVERFLOW;
   if (raw->mag_fresh) f |= SD_REC_MAG_FRESH;
   return f;
+}
+
+uint8_t sd_log_chip_to_body(int16_t v[3]) {
+  uint8_t sat = 0;
+  for (uint8_t i = 0; i < 3; ++i) {
+    const uint16_t c = (uint16_t)v[i];
+    if ((uint16_t)(c - 0x7FFFu) <= 1u) sat = 1;           // +32767 or -32768: the rails
+    if (i) v[i] = c == 0x8000u ? (int16_t)32767 : (int16_t)(uint16_t)(0u - c);
+  }
+  return sat;
 }
 
 uint32_t sd_log_gyro_lsb_per_kdps(uint8_t gyro_range) {

@@ -5,7 +5,7 @@
 //
 // Firmware use (one caller-owned 512-byte buffer, built IN PLACE, no copies):
 //   sd_log_build_header(buf, &info);                     -> write buf (block 0)
-//   sd_log_block_begin(buf, seq, first_index, t_us, run);
+//   sd_log_block_begin(buf, seq, first_index, t_us, run_id);
 //   while (!sd_log_block_full(buf)) sd_log_block_append(buf, &rec);
 //   sd_log_block_finish(buf, SD_LOG_BLOCK_DATA, status, lost, overflows); -> write buf
 // At `stop` the last (possibly partial, possibly empty) block is finished with
@@ -22,12 +22,19 @@
 #define SD_LOG_RECORD_SIZE 48
 #define SD_LOG_RECORDS_PER_BLOCK 10         // 28 + 10 * 48 = 508
 #define SD_LOG_VERSION_MAJOR 1              // incompatible layout change -> host rejects
-#define SD_LOG_VERSION_MINOR 1              // compatible additions (reserved bytes used)
+#define SD_LOG_VERSION_MINOR 2              // compatible additions (reserved bytes used)
 // Minor 1: the record's baro fields carry the BMP180's raw readings (baro_pa = UP, already
 // >> (8 - oss); baro_temp_c10 = UT as uint16); the host applies the datasheet §3.5 integer
 // compensation (sd_bmp180_compensate, the same core code) with the header's calibration.
 // Minor 0 logs hold compensated Pa / 0.1 degC.
 #define SD_LOG_MINOR_BARO_RAW 1
+// Minor 2: the run identity. Header: run_id (u32 @196), boot_count (u32 @200); data block:
+// run_id (u32 @24, replacing fifo_overflows u16 @24 + run_number u16 @26) and the cumulative
+// FIFO overflow count modulo 256 in status bits 8..15. A block whose run_id is not the
+// header's belongs to another recording (a reused card, a merged file).
+#define SD_LOG_MINOR_RUN_ID 2
+#define SD_LOG_STATUS_FLAGS_MASK 0x7Fu      // status bits 0..6: SD_BLK_*; bit 7 reserved 0
+#define SD_LOG_STATUS_OVF_SHIFT 8           // status bits 8..15: FIFO overflows mod 256
 #define SD_LOG_FW_VERSION_LEN 16            // NUL-padded ASCII
 #define SD_LOG_BMP180_CALIB_WORDS 11        // AC1..AC6, B1, B2, MB, MC, MD (BMP180 datasheet §3.4)
 
@@ -42,15 +49,18 @@ enum sd_log_block_type_t {
 };
 
 // Record flags (uint16 at record offset 26). Bits 11..15 reserved, written 0.
+// Saturation and overflow are properties of the CHIP reading, before the board's axis flip
+// (sd_log_chip_to_body): every axis and both signs alike.
 enum {
   SD_REC_MAG_FRESH     = 1u << 0,           // a new magnetometer reading arrived with this sample
-  SD_REC_MAG_OVERFLOW  = 1u << 1,           // HMC5883L returned -4096 (or QMC OVL) on an axis
+  SD_REC_MAG_OVERFLOW  = 1u << 1,           // HMC5883L read -4096 on a chip axis (body: -4096 on x,
+                                            // +4096 on y/z after the flip), or the QMC's OVL bit
   SD_REC_BARO_FRESH    = 1u << 2,           // baro_pa / baro_temp_c10 updated with this sample
   SD_REC_MPU_ERROR     = 1u << 3,           // MPU read failed: accel/gyro/temp repeat the last good value
   SD_REC_MAG_ERROR     = 1u << 4,           // magnetometer missing / read failed: mag holds last value
   SD_REC_BARO_ERROR    = 1u << 5,           // barometer missing / read failed: baro holds last value
-  SD_REC_ACCEL_SAT     = 1u << 6,           // an accel axis at -32768 or +32767 (out of range)
-  SD_REC_GYRO_SAT      = 1u << 7,           // a gyro axis at -32768 or +32767 (out of range)
+  SD_REC_ACCEL_SAT     = 1u << 6,           // an accel chip axis at -32768 or +32767 (out of range)
+  SD_REC_GYRO_SAT      = 1u << 7,           // a gyro chip axis at -32768 or +32767 (out of range)
   SD_REC_AFTER_GAP     = 1u << 8,           // samples were lost right before this one
   SD_REC_CALIBRATING   = 1u << 9,           // a calibration was running
   SD_REC_BARO_VALID    = 1u << 10,          // baro fields hold a real reading (at least one so far)
@@ -105,6 +115,8 @@ struct sd_log_header_info_t {
   uint8_t baro_chip_id;                     // BMP180 register 0xD0 (0x55)
   uint8_t baro_oss;                         // BMP180 oversampling setting 0..3
   uint16_t bmp180_calib[SD_LOG_BMP180_CALIB_WORDS];  // as read (AC4..AC6 unsigned, rest signed)
+  uint32_t run_id;                          // parse only: the run's identity (sd_log_header_seal)
+  uint32_t boot_count;                      // parse only: EEPROM boot counter at the run's start
   const sd_fusion_settings_t *settings;     // packed into the 96-byte blob (sd_fusion_settings_pack)
 };
 
@@ -115,10 +127,10 @@ struct sd_log_block_header_t {
   uint32_t mcu_time_us;                     // micros() when record 0 was sampled (wraps at 2^32)
   uint8_t record_count;                     // 0..10 valid records
   uint8_t block_type;                       // sd_log_block_type_t
-  uint16_t status;                          // SD_BLK_*
+  uint16_t status;                          // SD_BLK_* (bits 0..6) | overflows mod 256 << 8
   uint32_t lost_samples;                    // cumulative since start of the run
-  uint16_t fifo_overflows;                  // cumulative since start of the run (saturates)
-  uint16_t run_number;                      // low 16 bits of the header's run number
+  uint8_t fifo_overflows;                   // cumulative since start of the run, modulo 256
+  uint32_t run_id;                          // the header's run_id
 };
 
 enum sd_log_status_t {
@@ -131,7 +143,8 @@ enum sd_log_status_t {
   SD_LOG_ERR_SETTINGS = -6,                 // settings blob rejected by sd_fusion_settings_unpack
 };
 
-// Header block. Returns SD_LOG_OK or SD_LOG_ERR_NULL.
+// Header block, run_id and boot_count 0 (sd_log_header_seal writes them). Returns SD_LOG_OK
+// or SD_LOG_ERR_NULL.
 int sd_log_build_header(uint8_t block[SD_LOG_BLOCK_SIZE], const sd_log_header_info_t *info);
 // Validates and decodes a header block; `settings` may be null. info->settings is set to
 // `settings`. Returns SD_LOG_OK or a negative sd_log_status_t.
@@ -140,16 +153,25 @@ int sd_log_parse_header(const uint8_t block[SD_LOG_BLOCK_SIZE], sd_log_header_in
 
 // Data blocks, built in place.
 void sd_log_block_begin(uint8_t block[SD_LOG_BLOCK_SIZE], uint32_t seq, uint32_t first_sample_index,
-                        uint32_t mcu_time_us, uint16_t run_number);
+                        uint32_t mcu_time_us, uint32_t run_id);
 // Appends one record; returns the new record count, or 0 if the block was already full.
 uint8_t sd_log_block_append(uint8_t block[SD_LOG_BLOCK_SIZE], const sd_log_record_t *rec);
 static inline uint8_t sd_log_block_count(const uint8_t block[SD_LOG_BLOCK_SIZE]) { return block[16]; }
 static inline bool sd_log_block_full(const uint8_t block[SD_LOG_BLOCK_SIZE]) {
   return block[16] >= SD_LOG_RECORDS_PER_BLOCK;
 }
-// Writes type, status and counters, zeroes unused record slots, writes the CRC.
+// Writes type, status (SD_BLK_* bits; fifo_overflows modulo 256 into bits 8..15) and the
+// lost counter, zeroes unused record slots, writes the CRC.
 void sd_log_block_finish(uint8_t block[SD_LOG_BLOCK_SIZE], uint8_t block_type, uint16_t status,
                          uint32_t lost_samples, uint16_t fifo_overflows);
+// Gives a header block fresh from sd_log_build_header its identity, rewrites its CRC:
+// boot_count at 200, then run_id at 196 = the CRC-32 (sd_crc) of the block's bytes
+// 0..507 with run_id still 0, XOR `entropy`; 1 where that is 0 (0 = "no identity"). The
+// block holds the boot counter, the
+// run number and the start time (micros at the header), so two runs of one boot differ by
+// their start time and runs of two boots by the counter; the entropy (sysinfo: the SRAM
+// found at reset) separates boots of an erased EEPROM. Returns run_id.
+uint32_t sd_log_header_seal(uint8_t block[SD_LOG_BLOCK_SIZE], uint32_t boot_count, uint32_t entropy);
 
 // Validation / decoding (tests, tools, rig).
 int sd_log_block_check(const uint8_t block[SD_LOG_BLOCK_SIZE]);   // data block: magic, CRC, fields
@@ -157,9 +179,15 @@ int sd_log_block_parse(const uint8_t block[SD_LOG_BLOCK_SIZE], sd_log_block_head
 // Decodes record i (0..count-1) of a data block; returns SD_LOG_OK or SD_LOG_ERR_FIELD.
 int sd_log_record_unpack(const uint8_t block[SD_LOG_BLOCK_SIZE], uint8_t i, sd_log_record_t *rec);
 
-// Flags a record gets from its raw data alone (saturation, HMC -4096 overflow); the
-// firmware ORs these into rec.flags. `mag_kind` is sd_mag_kind_t.
+// Flags a record gets from its body-axis data alone: the HMC5883L overflow on any axis and
+// either sign (sd_mag_overflow3, the test the fusion input uses too) and MAG_FRESH. Saturation is not
+// decidable on body values (the flip maps chip -32768 and -32767 both to +32767): it comes
+// from sd_log_chip_to_body. `mag_kind` is sd_mag_kind_t.
 uint16_t sd_log_sample_flags(const sd_raw_sample_t *raw, uint8_t mag_kind);
+// GY-87 chip axes -> body axes (x forward, y right, z down): body = diag(1, -1, -1) chip,
+// saturating (-(-32768) -> +32767). Returns 1 when a CHIP value was at -32768 or +32767
+// (out of range), judged before the flip: every axis, both signs.
+uint8_t sd_log_chip_to_body(int16_t v[3]);
 // Scale factors for the header from the MPU/mag range codes (MPU-6050 register map §4.4/4.5,
 // HMC5883L datasheet Table 9, QMC5883L datasheet §9.2.3). 0 for an invalid code.
 uint32_t sd_log_gyro_lsb_per_kdps(uint8_t gyro_range);

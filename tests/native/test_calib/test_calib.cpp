@@ -2,6 +2,7 @@
 // and gain, integer unit conversions against the double reference, saturation.
 #include <gtest/gtest.h>
 #include <math.h>
+#include <string.h>
 #include <random>
 #include "sd_calib.h"
 #include "sd_fusion.h"
@@ -120,4 +121,62 @@ TEST(Calib, GyroIncrementScaleEveryRangeRateTaps) {
 int main(int argc, char **argv) {
   ::testing::InitGoogleTest(&argc, argv);
   return RUN_ALL_TESTS();
+}
+
+// HMC5883L overflow: -4096 on the chip, so -4096 on body x and +4096 on body y/z after the
+// GY-87 flip; every axis, both signs, every gain, is the overflow code (the 12-bit ADC
+// reads -2048..2047), and only for the HMC5883L.
+TEST(Calib, HmcOverflowEveryAxisBothSignsEveryGain) {
+  for (int gain = 0; gain < 8; ++gain) {
+    for (int axis = 0; axis < 3; ++axis) {
+      for (int sign = -1; sign <= 1; sign += 2) {
+        int16_t m[3] = {120, -340, 560};
+        m[axis] = (int16_t)(4096 * sign);
+        EXPECT_EQ(sd_mag_overflow3(m, SD_MAG_HMC5883L), 1) << gain << " " << axis << " " << sign;
+        EXPECT_EQ(sd_mag_overflow3(m, SD_MAG_QMC5883L), 0);
+        EXPECT_EQ(sd_mag_overflow3(m, SD_MAG_NONE), 0);
+        m[axis] = (int16_t)(2047 * sign);
+        EXPECT_EQ(sd_mag_overflow3(m, SD_MAG_HMC5883L), 0);
+        m[axis] = (int16_t)(4095 * sign);
+        EXPECT_EQ(sd_mag_overflow3(m, SD_MAG_HMC5883L), 0);
+      }
+    }
+  }
+}
+
+// The fusion input (sd_fusion.cpp calibrate) drops an overflowed magnetometer reading on
+// every axis and sign: the step's output equals that of the same sample marked not fresh.
+// With a 0 deg declination and a level sensor the heading is the magnetometer's alone.
+TEST(Calib, FusionNeverUsesAnOverflowedReading) {
+  for (int gain = 0; gain < 8; ++gain) {
+    for (int axis = 0; axis < 3; ++axis) {
+      for (int sign = -1; sign <= 1; sign += 2) {
+        sd_fusion_settings_t s;
+        sd_fusion_settings_default(&s);
+        s.mag_kind = SD_MAG_HMC5883L;
+        s.mag_gain = (uint8_t)gain;
+        sd_fusion_t a, b;
+        sd_fusion_init(&a, &s);
+        sd_fusion_init(&b, &s);
+        sd_raw_sample_t in;
+        memset(&in, 0, sizeof in);
+        in.accel_lsb[2] = 16384;                   // level, 1 g down
+        in.mag_lsb[0] = 300; in.mag_lsb[1] = -200; in.mag_lsb[2] = 400;
+        in.mag_fresh = 1;
+        sd_fused_t oa, ob;
+        for (int k = 0; k < 50; ++k) {             // both settle on the same valid field
+          sd_fusion_step(&a, &in, &oa);
+          sd_fusion_step(&b, &in, &ob);
+        }
+        sd_raw_sample_t bad = in, stale = in;
+        bad.mag_lsb[axis] = (int16_t)(4096 * sign);
+        stale.mag_fresh = 0;
+        for (int k = 0; k < 50; ++k) {
+          sd_fusion_step(&a, &bad, &oa);
+          sd_fusion_step(&b, &stale, &ob);
+          ASSERT_EQ(0, memcmp(&oa, &ob, sizeof oa)) << "gain " << gain << " axis " << axis << " sign " << sign;
+        }
+      }
+    }
+  }
 }

@@ -1,5 +1,6 @@
-// sd_log: block/record packing, header block, validation, and the golden files shared
-// with the Python reader (tests/data/golden_v1.bin + golden_v1.json).
+// sd_log: block/record packing, header block, validation, run identity, flags, and the
+// golden files shared with the Python reader (tests/data/golden_v12.bin + golden_v12.json,
+// format 1.2; tests/data/golden_v1.* are the frozen format 1.1 files the reader still reads).
 // Regenerate the golden files after an intended format change:
 //   SD_GOLDEN_REGEN=1 build/native/test_log   (then review the diff; bump the version!)
 #include <gtest/gtest.h>
@@ -7,6 +8,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <algorithm>
 #include <random>
 #include <string>
 #include <vector>
@@ -61,6 +63,14 @@ sd_log_header_info_t golden_info(const sd_fusion_settings_t *s) {
   return h;
 }
 
+const uint32_t kGoldenBootCount = 7, kGoldenEntropy = 0x5EED1234u;
+
+// The golden header block: built, then sealed with its identity (as the firmware does).
+uint32_t golden_header(uint8_t block[SD_LOG_BLOCK_SIZE], const sd_log_header_info_t *info) {
+  sd_log_build_header(block, info);
+  return sd_log_header_seal(block, kGoldenBootCount, kGoldenEntropy);
+}
+
 sd_log_record_t golden_record(uint32_t k) {
   sd_log_record_t r;
   memset(&r, 0, sizeof(r));
@@ -79,6 +89,7 @@ sd_log_record_t golden_record(uint32_t k) {
   r.baro_pa = 100000 + t * 3 - 40;
   r.baro_temp_c10 = (int16_t)(231 + t / 5);
   r.flags = sd_log_sample_flags(&r.raw, SD_MAG_HMC5883L) | SD_REC_BARO_VALID | ((k % 20 == 0) ? SD_REC_BARO_FRESH : 0);
+  if (k == 7) r.flags |= SD_REC_ACCEL_SAT;          // x is not flipped: chip +32767
   return r;
 }
 
@@ -95,16 +106,17 @@ Golden make_golden() {
   sd_fusion_settings_t s = golden_settings();
   sd_log_header_info_t info = golden_info(&s);
   uint8_t block[SD_LOG_BLOCK_SIZE];
-  sd_log_build_header(block, &info);
+  const uint32_t run_id = golden_header(block, &info);
   g.bytes.insert(g.bytes.end(), block, block + SD_LOG_BLOCK_SIZE);
   struct Plan { uint32_t first; uint8_t n; uint8_t type; uint16_t status; uint32_t lost; uint16_t ovf; };
+  // overflows 257 in the last block: the status byte holds the count modulo 256
   const Plan plan[3] = {{0, 10, SD_LOG_BLOCK_DATA, 0, 0, 0},
                         {15, 10, SD_LOG_BLOCK_DATA, SD_BLK_FIFO_OVERFLOW | SD_BLK_BARO_MISSING, 5, 1},
-                        {25, 4, SD_LOG_BLOCK_END, 0, 5, 1}};
+                        {25, 4, SD_LOG_BLOCK_END, 0, 5, 257}};
   uint32_t k = 0;
   for (uint32_t b = 0; b < 3; ++b) {
     uint32_t t_us = info.start_mcu_time_us + plan[b].first * 4000u;      // 250 Hz, wraps in block 2
-    sd_log_block_begin(block, b, plan[b].first, t_us, (uint16_t)info.run_number);
+    sd_log_block_begin(block, b, plan[b].first, t_us, run_id);
     for (uint8_t i = 0; i < plan[b].n; ++i, ++k) {
       sd_log_record_t r = golden_record(k);
       if (b == 1 && i == 0) r.flags |= SD_REC_AFTER_GAP;
@@ -126,22 +138,24 @@ void json_ints(FILE *f, const char *name, const int16_t *v, int n, bool comma = 
 
 std::string make_json(const Golden &g) {
   sd_fusion_settings_t s = golden_settings();
-  sd_log_header_info_t h = golden_info(&s);
+  sd_log_header_info_t h;
+  EXPECT_EQ(sd_log_parse_header(g.bytes.data(), &h, nullptr), SD_LOG_OK);
   char *buf = nullptr;
   size_t len = 0;
   FILE *f = open_memstream(&buf, &len);
-  fprintf(f, "{\n \"comment\": \"expected values of golden_v1.bin, written by tests/native/test_log\",\n");
+  fprintf(f, "{\n \"comment\": \"expected values of golden_v12.bin, written by tests/native/test_log\",\n");
   fprintf(f, " \"file_crc32\": %u,\n", sd_crc32(g.bytes.data(), g.bytes.size()));
   fprintf(f, " \"header\": {\"format_version\": [%d, %d], \"firmware_version\": \"%s\", \"run_number\": %u, "
              "\"reset_cause\": %u, \"storage_backend\": %u, \"start_mcu_time_us\": %u, \"start_uptime_ms\": %u, "
              "\"sample_rate_hz\": %u, \"smplrt_div\": %u, \"dlpf_cfg\": %u, \"gyro_lsb_per_kdps\": %u, "
              "\"accel_lsb_per_g\": %u, \"mag_lsb_per_gauss\": %u, \"temp_lsb_per_c100\": %u, \"temp_offset_c100\": %d, "
              "\"mpu_whoami\": %u, \"mag_id\": [%u, %u, %u], \"baro_present\": %u, \"baro_chip_id\": %u, \"baro_oss\": %u, "
-             "\"bmp180_calib\": [",
+             "\"run_id\": %u, \"boot_count\": %u, \"bmp180_calib\": [",
           SD_LOG_VERSION_MAJOR, SD_LOG_VERSION_MINOR, h.firmware_version, h.run_number, h.reset_cause,
           h.storage_backend, h.start_mcu_time_us, h.start_uptime_ms, h.sample_rate_hz, h.smplrt_div, h.dlpf_cfg,
           h.gyro_lsb_per_kdps, h.accel_lsb_per_g, h.mag_lsb_per_gauss, h.temp_lsb_per_c100, h.temp_offset_c100,
-          h.mpu_whoami, h.mag_id[0], h.mag_id[1], h.mag_id[2], h.baro_present, h.baro_chip_id, h.baro_oss);
+          h.mpu_whoami, h.mag_id[0], h.mag_id[1], h.mag_id[2], h.baro_present, h.baro_chip_id, h.baro_oss,
+          h.run_id, h.boot_count);
   for (int i = 0; i < 11; ++i) fprintf(f, "%s%u", i ? ", " : "", h.bmp180_calib[i]);
   fprintf(f, "]},\n");
   fprintf(f, " \"settings\": {\"sample_rate_hz\": %u, \"gyro_range\": %u, \"accel_range\": %u, \"mag_kind\": %u, "
@@ -159,9 +173,9 @@ std::string make_json(const Golden &g) {
     sd_log_block_header_t bh;
     EXPECT_EQ(sd_log_block_parse(&g.bytes[(b + 1) * SD_LOG_BLOCK_SIZE], &bh), SD_LOG_OK);
     fprintf(f, "  {\"seq\": %u, \"first_sample_index\": %u, \"mcu_time_us\": %u, \"record_count\": %u, "
-               "\"block_type\": %u, \"status\": %u, \"lost_samples\": %u, \"fifo_overflows\": %u, \"run_number\": %u}%s\n",
+               "\"block_type\": %u, \"status\": %u, \"lost_samples\": %u, \"fifo_overflows\": %u, \"run_id\": %u}%s\n",
             bh.seq, bh.first_sample_index, bh.mcu_time_us, bh.record_count, bh.block_type, bh.status,
-            bh.lost_samples, bh.fifo_overflows, bh.run_number, b + 1 < nblk ? "," : "");
+            bh.lost_samples, bh.fifo_overflows, bh.run_id, b + 1 < nblk ? "," : "");
   }
   fprintf(f, " ],\n \"records\": [\n");
   for (size_t i = 0; i < g.recs.size(); ++i) {
@@ -206,13 +220,13 @@ TEST(LogLayout, SizesAddUp) {
 TEST(LogBlock, BuildParseRoundTrip) {
   uint8_t block[SD_LOG_BLOCK_SIZE];
   memset(block, 0xEE, sizeof block);                 // stale content must not leak
-  sd_log_block_begin(block, 7, 12345, 0xFFFFFF00u, 42);
+  sd_log_block_begin(block, 7, 12345, 0xFFFFFF00u, 0xDEADBEEFu);
   EXPECT_EQ(sd_log_block_count(block), 0);
   for (uint32_t k = 0; k < 6; ++k) {
     sd_log_record_t r = golden_record(k);
     EXPECT_EQ(sd_log_block_append(block, &r), k + 1);
   }
-  sd_log_block_finish(block, SD_LOG_BLOCK_END, SD_BLK_MAG_MISSING, 77, 3);
+  sd_log_block_finish(block, SD_LOG_BLOCK_END, SD_BLK_MAG_MISSING | 0xFF80u, 77, 259);
   sd_log_block_header_t h;
   ASSERT_EQ(sd_log_block_parse(block, &h), SD_LOG_OK);
   EXPECT_EQ(h.seq, 7u);
@@ -220,10 +234,12 @@ TEST(LogBlock, BuildParseRoundTrip) {
   EXPECT_EQ(h.mcu_time_us, 0xFFFFFF00u);
   EXPECT_EQ(h.record_count, 6);
   EXPECT_EQ(h.block_type, SD_LOG_BLOCK_END);
-  EXPECT_EQ(h.status, SD_BLK_MAG_MISSING);
+  // bits 7..15 of the given status are not flags: dropped; overflows 259 -> 3 (mod 256)
+  EXPECT_EQ(h.status, SD_BLK_MAG_MISSING | (3u << SD_LOG_STATUS_OVF_SHIFT));
   EXPECT_EQ(h.lost_samples, 77u);
   EXPECT_EQ(h.fifo_overflows, 3);
-  EXPECT_EQ(h.run_number, 42);
+  EXPECT_EQ(h.run_id, 0xDEADBEEFu);
+  EXPECT_EQ(le32(block + 24), 0xDEADBEEFu) << "run_id at block offset 24";
   for (uint8_t i = 0; i < 6; ++i) {
     sd_log_record_t in = golden_record(i), out;
     ASSERT_EQ(sd_log_record_unpack(block, i, &out), SD_LOG_OK);
@@ -283,12 +299,30 @@ TEST(LogHeader, BuildParseRoundTripAndVersionCheck) {
   sd_log_header_info_t in = golden_info(&s);
   uint8_t block[SD_LOG_BLOCK_SIZE];
   ASSERT_EQ(sd_log_build_header(block, &in), SD_LOG_OK);
+  EXPECT_EQ(le32(block + 196), 0u) << "built without an identity";
+  ASSERT_EQ(sd_log_parse_header(block, &in, nullptr), SD_LOG_OK);   // valid before the seal too
+  in = golden_info(&s);
+  // the seal: CRC-32 of the block with run_id 0, XOR the entropy; the header CRC rewritten
+  uint8_t plain[SD_LOG_BLOCK_SIZE];
+  memcpy(plain, block, sizeof plain);
+  plain[200] = (uint8_t)kGoldenBootCount;
+  const uint32_t sealed = sd_log_header_seal(block, kGoldenBootCount, kGoldenEntropy);
+  in.run_id = sealed;
+  EXPECT_EQ(sealed, sd_crc32(plain, SD_LOG_CRC_OFFSET) ^ kGoldenEntropy);
   EXPECT_EQ(0, memcmp(block, SD_LOG_MAGIC_HEADER, 4));
   sd_log_header_info_t out;
   sd_fusion_settings_t s_out;
   ASSERT_EQ(sd_log_parse_header(block, &out, &s_out), SD_LOG_OK);
   EXPECT_EQ(0, memcmp(out.firmware_version, in.firmware_version, SD_LOG_FW_VERSION_LEN));
   EXPECT_EQ(out.run_number, 42u);
+  EXPECT_EQ(out.run_id, sealed);
+  EXPECT_NE(out.run_id, 0u);
+  EXPECT_EQ(out.boot_count, 7u);
+  EXPECT_EQ(le32(block + 196), sealed) << "run_id at header offset 196";
+  EXPECT_EQ(le32(block + 200), 7u) << "boot_count at header offset 200";
+  EXPECT_EQ(block[5], 2) << "format minor 2";
+  for (int i = 194; i < 196; ++i) EXPECT_EQ(block[i], 0) << i;
+  for (int i = 204; i < SD_LOG_CRC_OFFSET; ++i) ASSERT_EQ(block[i], 0) << i;
   EXPECT_EQ(out.start_mcu_time_us, in.start_mcu_time_us);
   EXPECT_EQ(out.gyro_lsb_per_kdps, 65500u);
   EXPECT_EQ(out.accel_lsb_per_g, 8192u);
@@ -314,17 +348,111 @@ TEST(LogHeader, BuildParseRoundTripAndVersionCheck) {
   EXPECT_EQ(sd_log_block_check(data), SD_LOG_OK);    // an empty data block is valid
 }
 
-TEST(LogFlags, SaturationAndHmcOverflow) {
+TEST(LogFlags, HmcOverflowOnEveryAxisAndSign) {
   sd_raw_sample_t raw;
   memset(&raw, 0, sizeof raw);
   EXPECT_EQ(sd_log_sample_flags(&raw, SD_MAG_HMC5883L), 0);
-  raw.accel_lsb[1] = -32768;
-  raw.gyro_lsb[2] = 32767;
-  raw.mag_lsb[0] = -4096;
   raw.mag_fresh = 1;
-  uint16_t f = sd_log_sample_flags(&raw, SD_MAG_HMC5883L);
-  EXPECT_EQ(f, SD_REC_ACCEL_SAT | SD_REC_GYRO_SAT | SD_REC_MAG_OVERFLOW | SD_REC_MAG_FRESH);
-  EXPECT_FALSE(sd_log_sample_flags(&raw, SD_MAG_QMC5883L) & SD_REC_MAG_OVERFLOW);   // -4096 is valid on the QMC
+  EXPECT_EQ(sd_log_sample_flags(&raw, SD_MAG_HMC5883L), SD_REC_MAG_FRESH);
+  for (int axis = 0; axis < 3; ++axis) {
+    for (int sign = -1; sign <= 1; sign += 2) {
+      memset(&raw, 0, sizeof raw);
+      raw.mag_lsb[axis] = (int16_t)(sign * 4096);
+      EXPECT_EQ(sd_log_sample_flags(&raw, SD_MAG_HMC5883L), SD_REC_MAG_OVERFLOW) << axis << " " << sign;
+      EXPECT_FALSE(sd_log_sample_flags(&raw, SD_MAG_QMC5883L) & SD_REC_MAG_OVERFLOW);  // valid on the QMC
+      raw.mag_lsb[axis] = (int16_t)(sign * 2047);                                   // ADC range edge
+      EXPECT_EQ(sd_log_sample_flags(&raw, SD_MAG_HMC5883L), 0) << axis << " " << sign;
+    }
+  }
+}
+
+// The chip reading -4096 (HMC5883L overflow) on each chip axis, through the board flip:
+// flagged on every axis (-4096 on x, +4096 on y/z).
+TEST(LogFlags, HmcOverflowSurvivesTheAxisFlip) {
+  for (int axis = 0; axis < 3; ++axis) {
+    sd_raw_sample_t raw;
+    memset(&raw, 0, sizeof raw);
+    raw.mag_lsb[axis] = -4096;
+    EXPECT_EQ(sd_log_chip_to_body(raw.mag_lsb), 0);
+    EXPECT_EQ(raw.mag_lsb[axis], axis ? 4096 : -4096);
+    EXPECT_EQ(sd_log_sample_flags(&raw, SD_MAG_HMC5883L), SD_REC_MAG_OVERFLOW) << axis;
+  }
+}
+
+// Saturation is the chip value at a rail, judged before the flip: every axis, both signs,
+// and the one LSB inside each rail is not saturation. The range code does not change the
+// rails (16-bit two's complement at every FS_SEL / AFS_SEL), so every range gives the same.
+TEST(LogFlags, SaturationOnTheChipValueEveryAxisBothSigns) {
+  const int16_t rails[2] = {-32768, 32767};
+  const int16_t inside[2] = {-32767, 32766};
+  for (int range = 0; range < 4; ++range) {
+    for (int axis = 0; axis < 3; ++axis) {
+      for (int sgn = 0; sgn < 2; ++sgn) {
+        int16_t v[3] = {100, -200, 300};
+        v[axis] = rails[sgn];
+        EXPECT_EQ(sd_log_chip_to_body(v), 1) << "range " << range << " axis " << axis << " rail " << rails[sgn];
+        // the flip: x kept, y/z negated with saturation (-32768 -> +32767, +32767 -> -32767)
+        const int16_t want = axis == 0 ? rails[sgn] : (rails[sgn] == -32768 ? (int16_t)32767 : (int16_t)-32767);
+        EXPECT_EQ(v[axis], want);
+        int16_t w[3] = {0, 0, 0};
+        w[axis] = inside[sgn];
+        EXPECT_EQ(sd_log_chip_to_body(w), 0) << "range " << range << " axis " << axis << " " << inside[sgn];
+        EXPECT_EQ(w[axis], axis ? (int16_t)-inside[sgn] : inside[sgn]);
+      }
+    }
+  }
+  int16_t z[3] = {0, 0, 0};
+  EXPECT_EQ(sd_log_chip_to_body(z), 0);
+  EXPECT_EQ(z[0] | z[1] | z[2], 0);
+}
+
+TEST(LogRunId, DistinctPerBootRunAndStartTimeNeverZero) {
+  sd_fusion_settings_t s = golden_settings();
+  sd_log_header_info_t h = golden_info(&s);
+  uint8_t block[SD_LOG_BLOCK_SIZE];
+  std::vector<uint32_t> ids;
+  // one boot, one run number (serial runs), 5000 start times; then other boots, run
+  // numbers and entropy: all distinct, none 0, every sealed block valid
+  for (uint32_t t = 0; t < 5000; ++t) {
+    h.start_mcu_time_us = 250000u + 977u * t;
+    sd_log_build_header(block, &h);
+    ids.push_back(sd_log_header_seal(block, 5, 0xABCDu));
+    ASSERT_EQ(sd_log_parse_header(block, &h, nullptr), SD_LOG_OK);
+    h = golden_info(&s);
+  }
+  for (uint32_t k = 0; k < 300; ++k) {
+    sd_log_build_header(block, &h);
+    ids.push_back(sd_log_header_seal(block, 6 + k, 0xABCDu));          // other boots
+    h.run_number = 1000 + k;
+    sd_log_build_header(block, &h);
+    ids.push_back(sd_log_header_seal(block, 5, 0xABCDu));              // other run numbers
+    h = golden_info(&s);
+    sd_log_build_header(block, &h);
+    ids.push_back(sd_log_header_seal(block, 5, 0x10000u + k));         // erased EEPROM: entropy
+  }
+  std::vector<uint32_t> sorted = ids;
+  std::sort(sorted.begin(), sorted.end());
+  EXPECT_EQ(std::unique(sorted.begin(), sorted.end()), sorted.end());
+  for (uint32_t id : ids) ASSERT_NE(id, 0u);
+  // a seal that would be 0 becomes 1: entropy = the plain CRC
+  sd_log_build_header(block, &h);
+  uint8_t plain[SD_LOG_BLOCK_SIZE];
+  memcpy(plain, block, sizeof plain);
+  plain[200] = 9;
+  EXPECT_EQ(sd_log_header_seal(block, 9, sd_crc32(plain, SD_LOG_CRC_OFFSET)), 1u);
+  EXPECT_EQ(le32(block + 196), 1u);
+}
+
+// The frozen format 1.1 golden file still validates block by block (its layout is the
+// same; only the meaning of data block bytes 18..27 changed).
+TEST(LogGolden, Format11FileStillValidates) {
+  std::vector<uint8_t> bin = read_file(data_dir() + "golden_v1.bin");
+  ASSERT_FALSE(bin.empty());
+  sd_log_header_info_t h;
+  ASSERT_EQ(sd_log_parse_header(bin.data(), &h, nullptr), SD_LOG_OK);
+  EXPECT_EQ(h.run_id, 0u);                        // minor 1: no identity
+  for (size_t o = SD_LOG_BLOCK_SIZE; o + SD_LOG_BLOCK_SIZE <= bin.size(); o += SD_LOG_BLOCK_SIZE)
+    EXPECT_EQ(sd_log_block_check(&bin[o]), SD_LOG_OK);
 }
 
 TEST(LogScale, DatasheetFactors) {
@@ -346,19 +474,19 @@ TEST(LogGolden, CheckedInFilesMatchTheBuilderByteForByte) {
   std::string json = make_json(g);
   std::string dir = data_dir();
   if (getenv("SD_GOLDEN_REGEN")) {
-    FILE *f = fopen((dir + "golden_v1.bin").c_str(), "wb");
+    FILE *f = fopen((dir + "golden_v12.bin").c_str(), "wb");
     ASSERT_NE(f, nullptr);
     fwrite(g.bytes.data(), 1, g.bytes.size(), f);
     fclose(f);
-    f = fopen((dir + "golden_v1.json").c_str(), "wb");
+    f = fopen((dir + "golden_v12.json").c_str(), "wb");
     ASSERT_NE(f, nullptr);
     fwrite(json.data(), 1, json.size(), f);
     fclose(f);
   }
-  std::vector<uint8_t> bin = read_file(dir + "golden_v1.bin");
-  std::vector<uint8_t> js = read_file(dir + "golden_v1.json");
-  ASSERT_FALSE(bin.empty()) << "missing " << dir << "golden_v1.bin (SD_GOLDEN_REGEN=1 writes it)";
-  EXPECT_EQ(bin, g.bytes) << "the block builder no longer produces tests/data/golden_v1.bin";
+  std::vector<uint8_t> bin = read_file(dir + "golden_v12.bin");
+  std::vector<uint8_t> js = read_file(dir + "golden_v12.json");
+  ASSERT_FALSE(bin.empty()) << "missing " << dir << "golden_v12.bin (SD_GOLDEN_REGEN=1 writes it)";
+  EXPECT_EQ(bin, g.bytes) << "the block builder no longer produces tests/data/golden_v12.bin";
   EXPECT_EQ(std::string(js.begin(), js.end()), json);
   // Every block of the golden file validates.
   for (size_t o = SD_LOG_BLOCK_SIZE; o + SD_LOG_BLOCK_SIZE <= bin.size(); o += SD_LOG_BLOCK_SIZE)

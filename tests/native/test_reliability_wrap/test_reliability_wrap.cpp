@@ -195,7 +195,7 @@ TEST(ReliabilityWrap, BlockHeaderCountersAtTheirLimitsRoundTrip) {
   uint8_t blk[SD_LOG_BLOCK_SIZE];
   const uint32_t seqs[] = {0u, 0x7FFFFFFFu, 0x80000000u, 0xFFFFFFFEu, 0xFFFFFFFFu};
   for (uint32_t seq : seqs) {
-    sd_log_block_begin(blk, seq, 0xFFFFFFFBu, kWrapUs - 3u, 0xFFFFu);
+    sd_log_block_begin(blk, seq, 0xFFFFFFFBu, kWrapUs - 3u, 0xFFFFFFFFu);
     sd_log_record_t rec;
     memset(&rec, 0, sizeof(rec));
     while (!sd_log_block_full(blk)) ASSERT_NE(sd_log_block_append(blk, &rec), 0);
@@ -209,8 +209,9 @@ TEST(ReliabilityWrap, BlockHeaderCountersAtTheirLimitsRoundTrip) {
     EXPECT_EQ(h.mcu_time_us, kWrapUs - 3u);
     EXPECT_EQ(h.record_count, SD_LOG_RECORDS_PER_BLOCK);
     EXPECT_EQ(h.lost_samples, 0xFFFFFFFFu);
-    EXPECT_EQ(h.fifo_overflows, 0xFFFFu);
-    EXPECT_EQ(h.run_number, 0xFFFFu);
+    EXPECT_EQ(h.fifo_overflows, 0xFFu);              // the count modulo 256 (status bits 8..15)
+    EXPECT_EQ(h.status, 0xFF7Fu);
+    EXPECT_EQ(h.run_id, 0xFFFFFFFFu);
   }
 }
 
