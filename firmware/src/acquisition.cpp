@@ -118,34 +118,30 @@ static void mpu_failed(uint32_t now_us) {
   if (sd_acq_health_result(&sensors.mpu_h, 0, now_us)) {
     sensor_event(k_mpu, false);
     st.block_events |= SD_BLK_MPU_MISSING;     // the block spanning the outage names the MPU
-    sensors.whoami = 0;
   }
 }
 
 void acq::sensors_retry() {
   const uint32_t now = clock::micros();
   if (!sensors.mpu_h.present && sd_acq_health_retry_due(&sensors.mpu_h, now)) {
-    const uint8_t id = mpu::identify();
-    const mpu::hold_t held = id && st.acquiring ? mpu::holds(sensors.mpu_cfg) : mpu::DIFFERS;
-    if (held == mpu::HOLDS) {
-      // Back with its configuration and its FIFO: nothing is re-initialised. poll() drains
-      // the FIFO (an outage shorter than its 340 ms loses nothing) or, if it overflowed,
-      // counts the overflow and resets it; either way the data-ready edges counted
-      // meanwhile give every sample its index and time, so the loss is exact.
-      sensors.whoami = id;
+    // while acquiring, a part that only lost the bus still holds its configuration (and
+    // its WHO_AM_I is the one found before: sensors.whoami is kept through an outage)
+    const mpu::hold_t held = st.acquiring ? mpu::holds(sensors.mpu_cfg) : mpu::DIFFERS;
+    if (held == mpu::HOLDS || (held == mpu::DIFFERS && mpu_setup())) {
       sd_acq_health_found(&sensors.mpu_h);
       sensor_event(k_mpu, true);
-    } else if (held == mpu::DIFFERS && id && mpu_setup()) {
-      sd_acq_health_found(&sensors.mpu_h);
-      sensor_event(k_mpu, true);
-      if (st.acquiring) {
-        // it lost power (or its settings): its sample clock restarted, the FIFO is empty.
-        // The samples of the outage are lost: count them from the MCU clock and re-anchor
-        // the data-ready counter on the index of the first sample after the restart.
+      // HOLDS: back with its configuration and its FIFO, nothing is re-initialised. poll()
+      // drains the FIFO (an outage shorter than its 340 ms loses nothing) or, if it
+      // overflowed, counts the overflow and resets it; either way the data-ready edges
+      // counted meanwhile give every sample its index and time, so the loss is exact.
+      // Configured again while acquiring: it lost power (or its settings), its sample
+      // clock restarted and the FIFO is empty. The samples of the outage are lost: count
+      // them from the MCU clock, re-anchor the data-ready counter on the index of the
+      // first sample after the restart.
+      if (held == mpu::DIFFERS && st.acquiring)
         fifo_restart(sd_acq_outage(&fifo, st.last_sample_us, clock::micros(), st.period_us));
-      }
-    } else {
-      sensors.whoami = 0;
+    } else if (held == mpu::DIFFERS) {
+      sensors.whoami = 0;                      // mpu_setup found none (or a write failed)
     }
   }
   if (sensors.mpu_h.present && !sensors.mag_h.present && sd_acq_health_retry_due(&sensors.mag_h, now)) {
@@ -161,15 +157,16 @@ void acq::sensors_retry() {
 // ---------------------------------------------------------------- start / stop
 bool acq::start(uint8_t *scratch) {
   if (!sensors.mpu_h.present) return false;
+  // configured and read back: the chip holds what the header will say, or there is no
+  // run ("err start: mpu missing": a part that does not take its settings is not used)
   if (!mpu_setup()) {
     mpu_failed(clock::micros());
     return false;
   }
-  // every setting that reaches a chip, at every start: the magnetometer's gain and mode
-  // (read back by mag::detect_and_configure), the BMP180 sequence with its OSS
-  const uint32_t t_setup = clock::micros();
-  mag_setup(t_setup);
-  baro_setup(t_setup);
+  // every setting that reaches a chip, at every start: the magnetometer's gain, rate and
+  // mode (read back by mag::detect_and_configure). The BMP180 holds none: its OSS goes with
+  // every pressure conversion command (bmp180::start_pressure, SD_BARO_OSS).
+  mag_setup(clock::micros());
   // The settings of the run, staged in the (idle) block buffer: sd_fusion_init must not be
   // given its own f->settings (it clears the state first), and a copy on the stack would
   // cost 96 bytes of it.
@@ -189,9 +186,7 @@ bool acq::start(uint8_t *scratch) {
   st.slow_now = 0;
   st.block_events = 0;
   st.samples = 0;
-  // the chip holds what the header will say (read back), or there is no run
-  const bool ok = fifo_restart(0) && mpu::holds(sensors.mpu_cfg) == mpu::HOLDS;
-  if (!ok) uart::print_P(PSTR("# mpu differs\n"));
+  const bool ok = fifo_restart(0);
   st.last_fifo_poll_us = clock::micros();
   st.last_sample_us = st.last_fifo_poll_us;    // "index -1" = the FIFO start (sd_acq_outage)
   st.last_drdy_seen = 0;

@@ -25,7 +25,9 @@ const uint8_t kBatch = 3;
 
 // What was found on the bus (read by the logger's header and the console's status).
 struct sensors_t {
-  uint8_t whoami;            // MPU WHO_AM_I (0 = missing; 0x70/0x72/0x98 = clone)
+  uint8_t whoami;            // MPU WHO_AM_I (0 = none found; 0x70/0x72/0x98 = clone), kept
+                             // through an outage (the part that comes back holding its
+                             // configuration is the one found)
   uint8_t mag_kind;          // sd_mag_kind_t
   uint8_t mag_id[3];
   uint8_t baro_present;      // 1 found, 2 at least one valid reading

@@ -17,17 +17,16 @@ bool detect(uint8_t *chip_id, sd_bmp180_calib_t *calib) {
 bool start_temperature() { return i2c::write_reg(kAddr, 0xF4, 0x2E); }
 bool start_pressure(uint8_t oss) { return i2c::write_reg(kAddr, 0xF4, (uint8_t)(0x34 + ((oss & 3) << 6))); }
 
-bool read_ut(int32_t *ut) {
-  uint8_t b[2];
-  if (!i2c::read_regs(kAddr, 0xF6, b, 2)) return false;
-  *ut = ((int32_t)b[0] << 8) | b[1];
+// UT: 2 bytes (0xF6 MSB, 0xF7 LSB); UP: 3 bytes >> (8 - oss) (datasheet §3.5)
+static bool read_out(uint8_t n, uint8_t shift, int32_t *v) {
+  uint8_t b[3];
+  if (!i2c::read_regs(kAddr, 0xF6, b, n)) return false;
+  int32_t x = ((int32_t)b[0] << 8) | b[1];
+  if (n == 3) x = (x << 8) | b[2];
+  *v = x >> shift;
   return true;
 }
 
-bool read_up(uint8_t oss, int32_t *up) {
-  uint8_t b[3];
-  if (!i2c::read_regs(kAddr, 0xF6, b, 3)) return false;
-  *up = (((int32_t)b[0] << 16) | ((int32_t)b[1] << 8) | b[2]) >> (8 - (oss & 3));
-  return true;
-}
+bool read_ut(int32_t *ut) { return read_out(2, 0, ut); }
+bool read_up(uint8_t oss, int32_t *up) { return read_out(3, (uint8_t)(8 - (oss & 3)), up); }
 }  // namespace bmp180

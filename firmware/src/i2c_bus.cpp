@@ -97,7 +97,6 @@ static void stop() {
 static bool fail(uint8_t status) {
   if (stats.errors != 0xFFFF) stats.errors++;
   if (status == 0) {                        // timeout: bus stuck
-    if (stats.timeouts != 0xFFFF) stats.timeouts++;
     recover();
   } else {
     stop();

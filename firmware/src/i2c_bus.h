@@ -20,7 +20,6 @@ bool probe(uint8_t addr);
 void recover();
 struct stats_t {
   uint16_t errors;       // failed transfers (NACK, timeout)
-  uint16_t timeouts;     // of which timeouts
   uint16_t recoveries;   // bus recoveries run
 };
 extern stats_t stats;

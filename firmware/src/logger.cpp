@@ -65,12 +65,16 @@ uint16_t acq::sink::room() {
 
 void acq::sink::close_block() { block_flush(SD_LOG_BLOCK_DATA); }
 
+// A data block begun in the buffer: its first record's sample index and time, this run's
+// sequence number and identity.
+__attribute__((noinline)) static void block_open(uint32_t index, uint32_t t_us) {
+  sd_log_block_begin(block, st.seq, index, t_us, st.run_id);
+  st.blk_open = 1;
+}
+
 void acq::sink::take(const sd_log_record_t &r, uint32_t index, uint32_t t_us) {
   if (!logger::st.logging) return;
-  if (!logger::st.blk_open) {
-    sd_log_block_begin(logger::block, logger::st.seq, index, t_us, logger::st.run_id);
-    logger::st.blk_open = 1;
-  }
+  if (!logger::st.blk_open) block_open(index, t_us);
   sd_log_block_append(logger::block, &r);
 }
 
@@ -102,7 +106,7 @@ static void header_send() {
   memcpy(h.mag_id, s.mag_id, 3);
   h.baro_present = s.baro_h.present;
   h.baro_chip_id = s.baro_chip_id;
-  h.baro_oss = acq::st.baro.oss;               // sent with every pressure conversion
+  h.baro_oss = SD_BARO_OSS;                    // sent with every pressure conversion
   // AC1..MD: sd_bmp180_calib_t is the 11 words in register order (sd_acq.h)
   memcpy(h.bmp180_calib, &s.baro_calib, sizeof(h.bmp180_calib));
   h.settings = &acq::fusion.settings;
@@ -141,8 +145,7 @@ bool logger::start() {
 void logger::stop() {
   if (!st.logging) return;
   wait_idle();
-  if (!st.blk_open)
-    sd_log_block_begin(block, st.seq, acq::fifo.next_index, clock::micros(), st.run_id);
+  if (!st.blk_open) block_open(acq::fifo.next_index, clock::micros());
   block_flush(SD_LOG_BLOCK_END);
   storage::stop_run();
   st.logging = 0;

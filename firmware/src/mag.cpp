@@ -53,33 +53,37 @@ uint32_t min_spacing_us(uint8_t kind) { return kind == SD_MAG_QMC5883L ? 0 : 700
 result_t read(uint8_t kind, int16_t out[3], uint8_t *overflow) {
   uint8_t b[6];
   *overflow = 0;
+  uint8_t hi, inc, step;                       // MSB of chip x, to the next axis, to the LSB
   if (kind == SD_MAG_HMC5883L) {
     // data output X, Z, Y, MSB first (registers 0x03..0x08)
     // Single-measurement mode, triggered at 75 Hz: the GY-87 does not wire the HMC's DRDY
     // pin and its RDY bit only says "not being written" (datasheet Table 16), so in
     // continuous mode the firmware could not tell a new conversion from an old one. Each
     // read takes the result of the previous trigger (>= 7 ms ago, datasheet: 6 ms) and
-    // starts the next conversion: every reading is fresh, exactly.
-    if (!i2c::read_regs(kHmcAddr, 0x03, b, 6)) return READ_FAIL;
-    if (!i2c::write_reg(kHmcAddr, 0x02, 0x01)) return READ_FAIL;
-    out[0] = (int16_t)(((uint16_t)b[0] << 8) | b[1]);
-    out[2] = (int16_t)(((uint16_t)b[2] << 8) | b[3]);
-    out[1] = (int16_t)(((uint16_t)b[4] << 8) | b[5]);
-    for (uint8_t i = 0; i < 3; i++)
-      if (out[i] == -4096) *overflow = 1;
-    sd_log_chip_to_body(out);
-    return READ_OK;
-  }
-  if (kind == SD_MAG_QMC5883L) {
+    // starts the next conversion: every reading is fresh, exactly. Its overflow code
+    // (-4096) is flagged from the values (sd_log_sample_flags), on every axis.
+    if (!i2c::read_regs(kHmcAddr, 0x03, b, 6) || !i2c::write_reg(kHmcAddr, 0x02, 0x01)) return READ_FAIL;
+    hi = 0;                                    // X at 0, Y at 4, Z at 2 (MSB, then LSB)
+    inc = 4;
+    step = 1;
+  } else if (kind == SD_MAG_QMC5883L) {
     uint8_t st;
     if (!i2c::read_regs(kQmcAddr, 0x06, &st, 1)) return READ_FAIL;
     if (!(st & 0x01)) return READ_NOT_READY;          // DRDY
     if (!i2c::read_regs(kQmcAddr, 0x00, b, 6)) return READ_FAIL;   // X, Y, Z LSB first
-    for (uint8_t i = 0; i < 3; i++) out[i] = (int16_t)(((uint16_t)b[2 * i + 1] << 8) | b[2 * i]);
     if (st & 0x02) *overflow = 1;                     // OVL
-    sd_log_chip_to_body(out);
-    return READ_OK;
+    hi = 1;                                           // X, Y, Z at 1, 3, 5 (MSB after LSB)
+    inc = 2;
+    step = 0xFF;                                      // LSB = MSB - 1
+  } else {
+    return READ_FAIL;
   }
-  return READ_FAIL;
+  for (uint8_t i = 0; i < 3; i++) {
+    out[i] = (int16_t)(((uint16_t)b[hi] << 8) | b[(uint8_t)(hi + step)]);
+    hi = (uint8_t)(hi + inc);
+    if (hi >= 6) hi = (uint8_t)(hi - 6);
+  }
+  sd_log_chip_to_body(out);
+  return READ_OK;
 }
 }  // namespace mag

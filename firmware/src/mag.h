@@ -19,7 +19,8 @@ uint16_t poll_hz(uint8_t kind);
 // Minimum time between two reads (HMC: conversion time after a trigger).
 uint32_t min_spacing_us(uint8_t kind);
 enum result_t { READ_FAIL = 0, READ_OK = 1, READ_NOT_READY = 2 };
-// Reads one sample. overflow: HMC -4096 on an axis (datasheet Table 16) / QMC OVL bit.
+// Reads one sample (body axes). overflow: the QMC's OVL bit; the HMC's overflow code (-4096
+// on a chip axis, datasheet Table 16) is in the values, flagged by sd_log_sample_flags.
 result_t read(uint8_t kind, int16_t out[3], uint8_t *overflow);
 }
 #endif

@@ -33,26 +33,46 @@ static uint8_t dlpf_for_rate(uint16_t rate_hz, uint8_t requested) {
   return cfg;
 }
 
-// The fixed part of the set-up as (register, value) pairs, in order; the first three are
-// followed by the waits of register map §4.28 (100 ms after DEVICE_RESET, then 10 ms).
-static const uint8_t kInit[7][2] PROGMEM = {
-    {PWR_MGMT_1, 0x80},           // DEVICE_RESET
-    {SIGNAL_PATH_RESET, 0x07},    // gyro, accel, temp paths
-    {PWR_MGMT_1, 0x01},           // wake, CLKSEL=1 PLL with X gyro ref
-    {USER_CTRL, 0x00},            // I2C master off: bypass usable
-    {INT_PIN_CFG, 0x02},          // active high, push-pull, 50 us pulse, I2C_BYPASS_EN
-    {INT_ENABLE, 0x00},
-    {FIFO_EN, 0x00},
+// Every fixed register write as (register, value) pairs in flash; each operation below is
+// a run of them. 0..6: the set-up (the first three followed by the waits of register map
+// §4.28: 100 ms after DEVICE_RESET, then 10 ms); 6..10 FIFO start, 7..8 FIFO reset,
+// 5..7 FIFO stop.
+static const uint8_t kSeq[11][2] PROGMEM = {
+    {PWR_MGMT_1, 0x80},           // 0 DEVICE_RESET
+    {SIGNAL_PATH_RESET, 0x07},    // 1 gyro, accel, temp paths
+    {PWR_MGMT_1, 0x01},           // 2 wake, CLKSEL=1 PLL with X gyro ref
+    {USER_CTRL, 0x00},            // 3 I2C master off: bypass usable
+    {INT_PIN_CFG, 0x02},          // 4 active high, push-pull, 50 us pulse, I2C_BYPASS_EN
+    {INT_ENABLE, 0x00},           // 5 interrupts off
+    {FIFO_EN, 0x00},              // 6 nothing into the FIFO
+    {USER_CTRL, 0x04},            // 7 FIFO_RESET (self-clearing), FIFO off
+    {USER_CTRL, 0x40},            // 8 FIFO_EN
+    {FIFO_EN, 0x78},              // 9 XG, YG, ZG, ACCEL (not TEMP): 12 bytes per sample
+    {INT_ENABLE, 0x01},           // 10 DATA_RDY_EN
 };
+
+// Writes kSeq[first .. first + n - 1], all of them; false when one failed.
+static bool write_seq(uint8_t first, uint8_t n) {
+  bool ok = true;
+  for (const uint8_t *p = kSeq[first]; n; n--, p += 2)
+    ok &= i2c::write_reg(kAddr, pgm_read_byte(p), pgm_read_byte(p + 1));
+  return ok;
+}
+
+hold_t holds(const applied_t &a) {
+  uint8_t r[4];
+  if (!i2c::read_regs(kAddr, SMPLRT_DIV, r, 4)) return UNREAD;
+  return memcmp(r, &a, 4) == 0 ? HOLDS : DIFFERS;
+}
 
 bool configure(const config_t &c, applied_t *out) {
   bool ok = true;
-  for (uint8_t i = 0; i < 7; i++) {
-    ok &= i2c::write_reg(kAddr, pgm_read_byte(&kInit[i][0]), pgm_read_byte(&kInit[i][1]));
-    if (i < 3)
-      for (uint8_t k = i ? 1 : 10; k; k--) _delay_ms(10);
+  for (uint8_t i = 0; i < 3; i++) {
+    ok &= write_seq(i, 1);
+    for (uint8_t k = i ? 1 : 10; k; k--) _delay_ms(10);
     wdt_reset();
   }
+  ok &= write_seq(3, 4);
   const uint16_t rate = c.rate_hz >= 4 && c.rate_hz <= 1000 ? c.rate_hz : 250;
   const uint8_t div = (uint8_t)(1000u / rate - 1u);      // 1 kHz gyro output rate with DLPF on
   const uint8_t dlpf = dlpf_for_rate(rate, c.dlpf_cfg);
@@ -64,35 +84,12 @@ bool configure(const config_t &c, applied_t *out) {
   out->accel_config = (uint8_t)((c.accel_range & 3) << 3);
   out->rate_hz = (uint16_t)(1000u / (1u + div));
   ok &= i2c::write_regs(kAddr, SMPLRT_DIV, &out->smplrt_div, 4);
-  return ok;
+  return ok && holds(*out) == HOLDS;          // read back: the chip holds what *out says
 }
 
-hold_t holds(const applied_t &a) {
-  uint8_t r[4];
-  if (!i2c::read_regs(kAddr, SMPLRT_DIV, r, 4)) return UNREAD;
-  return memcmp(r, &a, 4) == 0 ? HOLDS : DIFFERS;
-}
-
-bool fifo_reset() {
-  bool ok = i2c::write_reg(kAddr, USER_CTRL, 0x04);      // FIFO_RESET (self-clearing), FIFO off
-  ok &= i2c::write_reg(kAddr, USER_CTRL, 0x40);          // FIFO_EN
-  return ok;
-}
-
-bool fifo_start() {
-  bool ok = i2c::write_reg(kAddr, FIFO_EN, 0x00);
-  ok &= fifo_reset();
-  ok &= i2c::write_reg(kAddr, FIFO_EN, 0x78);            // XG, YG, ZG, ACCEL (not TEMP)
-  ok &= i2c::write_reg(kAddr, INT_ENABLE, 0x01);         // DATA_RDY_EN
-  return ok;
-}
-
-bool fifo_stop() {
-  bool ok = i2c::write_reg(kAddr, INT_ENABLE, 0x00);
-  ok &= i2c::write_reg(kAddr, FIFO_EN, 0x00);
-  ok &= i2c::write_reg(kAddr, USER_CTRL, 0x04);
-  return ok;
-}
+bool fifo_reset() { return write_seq(7, 2); }
+bool fifo_start() { return write_seq(6, 5); }
+bool fifo_stop() { return write_seq(5, 3); }
 
 bool read_fifo_count(uint16_t *bytes) {
   uint8_t b[2];

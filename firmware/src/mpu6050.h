@@ -24,7 +24,8 @@ struct applied_t {
   uint16_t rate_hz;
 };
 // Reset, PLL clock, bypass on (magnetometer), FIFO and interrupt off, then rate, DLPF and
-// ranges into *out and the chip. Blocks ~120 ms. Returns false when a write failed.
+// ranges into *out and the chip, read back. Blocks ~120 ms. Returns false when a write
+// failed or the chip does not hold *out (holds()).
 bool configure(const config_t &c, applied_t *out);
 // Reads SMPLRT_DIV..ACCEL_CONFIG (0x19..0x1C) back: HOLDS when the chip holds `a`, DIFFERS
 // otherwise (a part that lost power or was reset reads 0 there, and CONFIG is never 0 as

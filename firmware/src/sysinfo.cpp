@@ -21,8 +21,10 @@ extern "C" void sd_early_init(void) {
   g_reset_cause = cause;
   MCUSR = 0;
   wdt_disable();                // after a watchdog reset the WDT stays on at 16 ms
-  // SRAM as found (the .data copy and .bss clear run after .init3): ~2 KB, a few ms once
-  sysinfo::boot_entropy = sd_crc32((const uint8_t *)RAMSTART, (size_t)(SP - RAMSTART - 4));
+  // SRAM as found (the .data copy and .bss clear run after .init3): its first 508 bytes,
+  // the static data of the previous run (clocks, counters, states) after a reset, the
+  // cells' random start state after power-up (508: the length every block CRC has)
+  sysinfo::boot_entropy = sd_crc32((const uint8_t *)RAMSTART, 508);
   // Paint from the end of static data to just below the current stack pointer.
   uint8_t *p = &__heap_start;
   uint8_t *const end = (uint8_t *)SP - 4;

@@ -11,9 +11,10 @@
 namespace sysinfo {
 extern const char kFirmwareVersion[] PROGMEM;   // SD_FIRMWARE_VERSION (board.h), in flash
 uint8_t reset_cause();          // MCUSR bits at boot (PORF 1, EXTRF 2, BORF 4, WDRF 8)
-// CRC-32 of the whole SRAM as found at reset, before the C start-up initialises it: after
-// power-up the cells' random start state, after a watchdog or external reset the previous
-// run's data (stack, buffers, clocks). One input of the run identity (sd_log_run_id).
+// CRC-32 of the first 508 bytes of SRAM as found at reset, before the C start-up
+// initialises them: after power-up the cells' random start state, after a watchdog or
+// external reset the previous run's static data (clocks, counters). One input of the run
+// identity (sd_log_header_seal).
 extern uint32_t boot_entropy;
 // Bytes between the end of static data and the deepest stack use that still hold the
 // paint pattern: RAM never touched since boot.

@@ -19,7 +19,7 @@ uint16_t sd_mag_lsb_per_gauss(uint8_t kind, uint8_t gain) {
 uint8_t sd_mag_overflow3(const int16_t m[3], uint8_t kind) {
   if (kind != SD_MAG_HMC5883L) return 0;
   for (uint8_t i = 0; i < 3; ++i)
-    if (m[i] == -4096 || m[i] == 4096) return 1;
+    if ((((uint16_t)m[i] + 4096u) & 0xDFFFu) == 0) return 1;  // m + 4096 is 0 or 8192
   return 0;
 }
 

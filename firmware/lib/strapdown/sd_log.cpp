@@ -275,9 +275,12 @@ uint16_t sd_log_sample_flags(const sd_raw_sample_t *raw, uint8_t mag_kind) {
 uint8_t sd_log_chip_to_body(int16_t v[3]) {
   uint8_t sat = 0;
   for (uint8_t i = 0; i < 3; ++i) {
-    const uint16_t c = (uint16_t)v[i];
+    uint16_t c = (uint16_t)v[i];
     if ((uint16_t)(c - 0x7FFFu) <= 1u) sat = 1;           // +32767 or -32768: the rails
-    if (i) v[i] = c == 0x8000u ? (int16_t)32767 : (int16_t)(uint16_t)(0u - c);
+    if (i) {
+      if (c == 0x8000u) c = 0x8001u;                       // -(-32768) saturates to +32767
+      v[i] = (int16_t)(uint16_t)(0u - c);
+    }
   }
   return sat;
 }

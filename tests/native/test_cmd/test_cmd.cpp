@@ -184,7 +184,7 @@ TEST_F(Cmd, HelpAndVersion) {
     names += (names.empty() ? "" : " ") + all.substr(pos + 2, all.find(' ', pos + 2) - pos - 2);
   EXPECT_NE(h.find("# names: " + names + "\n"), std::string::npos) << h;
   for (size_t pos = 0; pos < h.size() - 8; pos = h.find('\n', pos) + 1) EXPECT_EQ(h.substr(pos, 2), "# ");
-  EXPECT_EQ(reply("version"), "ok version fw-test log 1.1 params 1\n");
+  EXPECT_EQ(reply("version"), "ok version fw-test log 1.2 params 1\n");
 }
 
 TEST_F(Cmd, EveryReplyTextOfTheDocs) {
@@ -208,7 +208,7 @@ TEST_F(Cmd, EveryReplyTextOfTheDocs) {
   EXPECT_EQ(reply("calibrate stop"), "");                               // allowed: ends a calibration
   EXPECT_EQ(run("calibrate stop"), SD_CMD_CAL_STOP);
   EXPECT_EQ(reply("help").substr(0, 2), "# ");                         // read-only commands work
-  EXPECT_EQ(reply("version"), "ok version fw-test log 1.1 params 1\n");
+  EXPECT_EQ(reply("version"), "ok version fw-test log 1.2 params 1\n");
 }
 
 TEST_F(Cmd, ValuesThatWouldWrapTheFieldAreOutOfRange) {
