@@ -462,9 +462,13 @@ class Log:
             for i in np.flatnonzero(d < 1).tolist():
                 rep.sequence_reorders.append((int(s[i]), int(s[i + 1])))
             rep.lost_samples = int(bl["lost_samples"][-1])
-            if v12:   # the count modulo 256, unwrapped across consecutive blocks
+            if v12:   # the count modulo 256, unwrapped across consecutive blocks; the
+                # 1.1 columns get their 1.1 meaning (cumulative overflows, run number)
                 ovf8 = (bl["status"].astype(np.int64) >> 8) & 0xFF
-                rep.fifo_overflows = int(ovf8[0] + np.sum((np.diff(ovf8) % 256)))
+                cum = ovf8[0] + np.concatenate(([0], np.cumsum(np.diff(ovf8) % 256)))
+                rep.fifo_overflows = int(cum[-1])
+                bl["fifo_overflows"] = np.minimum(cum, 0xFFFF)
+                bl["run_number"] = self.header.run_number & 0xFFFF
                 bl["status"] &= 0x7F
             else:
                 rep.fifo_overflows = int(bl["fifo_overflows"][-1])
