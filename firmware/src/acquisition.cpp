@@ -318,7 +318,6 @@ void acq::poll() {
   st.last_fifo_poll_us = now;
   ACQ_ON();
   uint16_t bytes = 0;
-  i2c::read_partial = 0;
   bool ok = mpu::read_fifo_count(&bytes);
   const uint32_t produced = drdy_snapshot(&drdy_us);
   st.last_drdy_seen = produced;
@@ -374,7 +373,8 @@ void acq::poll() {
   }
   if (!ok) {
     // a failed transfer: the FIFO is intact (an outage shorter than the FIFO loses
-    // nothing), unless a read took part of a packet: then it is realigned by a reset
+    // nothing), unless the read took part of a packet: then it is realigned by a reset
+    // (read_partial is the failed FIFO read's: nothing reads the bus in between)
     mpu_failed(now);
     if (i2c::read_partial) st.fifo_realign = 1;
   } else {

@@ -129,6 +129,7 @@ bool write_regs(uint8_t addr, uint8_t reg, const uint8_t *values, uint8_t n) {
 bool write_reg(uint8_t addr, uint8_t reg, uint8_t value) { return write_regs(addr, reg, &value, 1); }
 
 bool read_regs(uint8_t addr, uint8_t reg, uint8_t *out, uint8_t n) {
+  read_partial = 0;
   uint8_t st = start((uint8_t)(addr << 1));
   if (st != TW_MT_SLA_ACK) return fail(st);
   if ((st = send(reg)) != TW_MT_DATA_ACK) return fail(st);

@@ -11,8 +11,8 @@ void begin();
 bool write_reg(uint8_t addr, uint8_t reg, uint8_t value);
 // Writes n consecutive registers (auto-increment, e.g. MPU-6050 register map §2).
 bool write_regs(uint8_t addr, uint8_t reg, const uint8_t *values, uint8_t n);
-// Reads n consecutive registers starting at reg. A failed read sets read_partial when
-// data bytes had been clocked out already (a FIFO read then took part of a packet).
+// Reads n consecutive registers starting at reg. read_partial: 1 when this read failed
+// after data bytes had been clocked out (a FIFO read then took part of a packet).
 bool read_regs(uint8_t addr, uint8_t reg, uint8_t *out, uint8_t n);
 extern uint8_t read_partial;
 bool probe(uint8_t addr);
