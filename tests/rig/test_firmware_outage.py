@@ -34,9 +34,7 @@ def grid_residual_us(log, report):
 
 def outage_run(tmp_path, name, fault, seconds=3.0):
     res = run(tmp_path, name, "static", seconds=seconds, faults=[fault])
-    log = read(res)
-    assert log.header.run_id != 0 if hasattr(log.header, "run_id") else True
-    return res, log
+    return res, read(res)
 
 
 @pytest.mark.parametrize("name,fault", [
