@@ -25,15 +25,14 @@ help:
 
 # ---- setup ---------------------------------------------------------------
 SETUP_STAMP := $(BUILD)/.setup-stamp
-setup: $(SETUP_STAMP) $(CORE_LIB)
-$(SETUP_STAMP): .ci/setup.sh host/pyproject.toml host/setup.py tools/pyproject.toml
-	bash .ci/setup.sh
-	@mkdir -p $(BUILD) && touch $@
-
 # The core compiled into the editable package (host/setup.py), rebuilt when a core source
 # changes; strapdown.core refuses a library older than the sources.
 CORE_LIB  := $(ROOT)/host/strapdown/_strapdown_core.so
 CORE_SRCS := $(wildcard $(ROOT)/firmware/lib/strapdown/*.cpp $(ROOT)/firmware/lib/strapdown/*.h)
+setup: $(SETUP_STAMP) $(CORE_LIB)
+$(SETUP_STAMP): .ci/setup.sh host/pyproject.toml host/setup.py tools/pyproject.toml
+	bash .ci/setup.sh
+	@mkdir -p $(BUILD) && touch $@
 $(CORE_LIB): $(CORE_SRCS) host/setup.py | $(SETUP_STAMP)
 	cd host && $(PY) setup.py -q build_ext --inplace --force
 

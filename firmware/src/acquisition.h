@@ -26,7 +26,9 @@ const uint8_t kBatch = 3;
 
 // What was found on the bus (read by the logger's header and the console's status).
 struct sensors_t {
-  uint8_t whoami;            // MPU WHO_AM_I (0 = missing; 0x70/0x72/0x98 = clone)
+  uint8_t whoami;            // MPU WHO_AM_I (0 = none found; 0x70/0x72/0x98 = clone), kept
+                             // through an outage (the part that comes back holding its
+                             // configuration is the one found)
   uint8_t mag_kind;          // sd_mag_kind_t
   uint8_t mag_id[3];
   uint8_t baro_present;      // 1 found, 2 at least one valid reading
@@ -55,6 +57,7 @@ struct state_t {
   uint8_t temp_due;
   uint8_t slow_ticks;        // samples since the slow sensors were last read; 0xFF: none yet
   uint8_t slow_now;          // the next record gets the slow readings just taken
+  uint8_t fifo_realign;      // a FIFO read failed part-way: reset the FIFO before reading on
   uint16_t slow_flags;       // their record flags
   uint8_t block_events;      // SD_BLK_* seen since the logger last closed a block (it clears them)
   uint16_t period_us;

@@ -15,6 +15,7 @@
 
 namespace i2c {
 stats_t stats;
+uint8_t read_partial;
 
 // One byte at 400 kHz is 22.5 us (360 cycles): no TWINT within 100 Timer1 ticks (400 us,
 // clock.h: 4 us per tick) means the bus is stuck, not slow.
@@ -96,7 +97,6 @@ static void stop() {
 static bool fail(uint8_t status) {
   if (stats.errors != 0xFFFF) stats.errors++;
   if (status == 0) {                        // timeout: bus stuck
-    if (stats.timeouts != 0xFFFF) stats.timeouts++;
     recover();
   } else {
     stop();
@@ -129,6 +129,7 @@ bool write_regs(uint8_t addr, uint8_t reg, const uint8_t *values, uint8_t n) {
 bool write_reg(uint8_t addr, uint8_t reg, uint8_t value) { return write_regs(addr, reg, &value, 1); }
 
 bool read_regs(uint8_t addr, uint8_t reg, uint8_t *out, uint8_t n) {
+  read_partial = 0;
   uint8_t st = start((uint8_t)(addr << 1));
   if (st != TW_MT_SLA_ACK) return fail(st);
   if ((st = send(reg)) != TW_MT_DATA_ACK) return fail(st);
@@ -137,7 +138,10 @@ bool read_regs(uint8_t addr, uint8_t reg, uint8_t *out, uint8_t n) {
   for (uint8_t i = 0; i < n; i++) {
     const bool last = (uint8_t)(i + 1u) == n;
     st = go(last ? 0u : (uint8_t)(1u << TWEA));
-    if (st != (last ? TW_MR_DATA_NACK : TW_MR_DATA_ACK)) return fail(st);
+    if (st != (last ? TW_MR_DATA_NACK : TW_MR_DATA_ACK)) {
+      read_partial = 1;                                      // bytes may have left the slave
+      return fail(st);
+    }
     out[i] = TWDR;
   }
   stop();

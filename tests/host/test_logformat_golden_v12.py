@@ -62,15 +62,15 @@ def test_golden_v12_bytes_by_hand():
     assert len(d) == 4 * 512
     assert d[0:4] == b"SDLH" and d[4] == 1 and d[5] == 2                 # version 1.2
     assert d[194:196] == b"\0\0"                                        # reserved
-    assert d[196:200] == bytes([0x0D, 0xF0, 0xC3, 0xA5])                # run_id 0xA5C3F00D, little-endian
-    assert d[200:204] == bytes([0xD2, 0x04, 0, 0])                      # boot_count 1234
+    assert d[196:200] == bytes([0x7B, 0x18, 0xA5, 0x35])                # run_id 0x35A5187B, little-endian
+    assert d[200:204] == bytes([7, 0, 0, 0])                            # boot_count 7
     assert d[204:508] == bytes(304)
     for k in range(4):
         blk = d[512 * k:512 * (k + 1)]
         assert blk[508:512] == struct.pack("<I", zlib.crc32(blk[:508]))
     b1, b2, b3 = (d[512 * k:512 * (k + 1)] for k in (1, 2, 3))
     for b in (b1, b2, b3):
-        assert b[:4] == b"SDLD" and b[24:28] == bytes([0x0D, 0xF0, 0xC3, 0xA5])   # run_id in every block
+        assert b[:4] == b"SDLD" and b[24:28] == bytes([0x7B, 0x18, 0xA5, 0x35])   # run_id in every block
     assert b1[18:20] == bytes([0x00, 0x00])
     # block 2: baro_missing (4) | fifo_overflow (16) = 0x14; cumulative overflow count 1 in bits 8..15
     assert b2[18:20] == bytes([0x14, 0x01])
@@ -81,9 +81,9 @@ def test_golden_v12_bytes_by_hand():
 def test_golden_v12_decodes():
     log = strapdown.read_log(BIN)
     rep = log.integrity
-    assert log.header.format_version == (1, 2) and log.header.run_id == 0xA5C3F00D
-    assert log.header.boot_count == 1234 and log.header.errors == []
-    assert rep.identity == {"kind": "run_id", "value": 0xA5C3F00D} and rep.foreign_blocks == 0
+    assert log.header.format_version == (1, 2) and log.header.run_id == 0x35A5187B
+    assert log.header.boot_count == 7 and log.header.errors == []
+    assert rep.identity == {"kind": "run_id", "value": 0x35A5187B} and rep.foreign_blocks == 0
     assert rep.fifo_overflows == 1 and rep.lost_samples == 5 and rep.stopped_cleanly
     np.testing.assert_array_equal(log.blocks["status"], [b["status_flags"] for b in EXP["blocks"]])
     np.testing.assert_array_equal(log.blocks["fifo_overflows"], [b["fifo_overflows"] for b in EXP["blocks"]])
@@ -115,5 +115,5 @@ def test_fifo_count_unwraps_across_256():
 def test_headerless_12_file_takes_the_first_blocks_identity():
     d = BIN.read_bytes()
     log = strapdown.log.Log.from_bytes(d[512:])
-    assert log.integrity.header_missing and log.integrity.identity["value"] == 0xA5C3F00D
+    assert log.integrity.header_missing and log.integrity.identity["value"] == 0x35A5187B
     assert len(log.records) == len(EXP["records"])

@@ -3,6 +3,13 @@
 #include "sd_fixed.h"
 #include "sd_movmean.h"
 
+uint8_t sd_mag_overflow3(const int16_t m[3], uint8_t kind) {
+  if (kind != SD_MAG_HMC5883L) return 0;
+  for (uint8_t i = 0; i < 3; ++i)
+    if ((((uint16_t)m[i] + 4096u) & 0xDFFFu) == 0) return 1;  // m + 4096 is 0 or 8192
+  return 0;
+}
+
 void sd_calib_offset3(const int16_t raw[3], const int16_t off[3], int16_t out[3]) {
   for (uint8_t i = 0; i < 3; ++i) {
     // 16-bit subtraction with overflow detection (cheaper than widening on the AVR)
