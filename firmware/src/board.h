@@ -12,6 +12,12 @@
 #define SD_PIN_MARK_STOR 5   // D5 = PD5: high while a block goes to storage
 #define SD_PIN_MARK_BUSY 6   // D6 = PD6: high whenever the loop works (CPU load)
 #define SD_PIN_LED       7   // D7 = PD7: status LED
+// D9 = PB1: optional stop button to GND (internal pull-up; no button = never pressed).
+// Not usable with sd_cs_pin 9 (the pin is the card's then).
+#define SD_PIN_BUTTON    9
+#define BUTTON_BIT       1   // PB1
+#define BUTTON_INIT()    (PORTB |= (uint8_t)(1u << BUTTON_BIT))   // pull-up (pins are inputs at reset)
+#define BUTTON_UP()      ((PINB & (1u << BUTTON_BIT)) != 0)
 
 #define MARK_ON(bit)  (PORTD |= (uint8_t)(1u << (bit)))
 #define MARK_OFF(bit) (PORTD &= (uint8_t)~(1u << (bit)))

@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "acquisition.h"
+#include "board.h"
 #include "clock.h"
 #include "i2c_bus.h"
 #include "logger.h"
@@ -38,6 +39,8 @@ static void kv(const char *name_P, uint32_t v) {
 #define KV(name, v) kv(PSTR(name), (v))
 
 static const char k_mpu_missing[] PROGMEM = " mpu missing\n";   // shared reply tail
+static const char k_err_cal[] PROGMEM = "err calibrate:";          // shared line starts
+static const char k_autostart[] PROGMEM = "# autostart";
 static const char k_reset_cause[] PROGMEM = "reset_cause";
 
 void console::begin() {
@@ -100,7 +103,7 @@ static void status_report() {
 // ---------------------------------------------------------------- calibration
 static void cal_begin(uint8_t kind) {
   if (!acq::st.acquiring && !acq::start(logger::block)) {
-    SAY("err calibrate:");
+    say_P(k_err_cal);
     say_P(k_mpu_missing);
     return;
   }
@@ -124,7 +127,8 @@ static void cal_end(bool abort) {
   c.kind = acq::CAL_NONE;
   if (!logger::st.logging) acq::stop();
   if (abort || c.n == 0) {
-    SAY("err calibrate: aborted\n");
+    say_P(k_err_cal);
+    SAY(" aborted\n");
     return;
   }
   sd_fusion_settings_t &s = settings::params.fusion;
@@ -147,11 +151,22 @@ static bool start_run() {
   return ok;
 }
 
+static void stop_run() {
+  logger::stop();
+  g_cmd.logging = 0;
+}
+
 void console::poll_commands() {
   int c;
   uint8_t budget = 32;                           // bounded work per loop pass (one ring)
   while (budget-- && (c = uart::read()) >= 0) {
     int act = SD_CMD_NONE;
+    // a command line while autostart counts down: the host wants the board (docs/commands.md)
+    if (g_autostart_pending && c != '\n' && c != '\r') {
+      g_autostart_pending = 0;
+      say_P(k_autostart);
+      SAY(" cancelled\n");
+    }
     if (c == uart::RX_LINE_DAMAGED) {            // RX overrun: never act on that line
       g_cmd.len = 0;
       g_cmd.state = 0;
@@ -172,8 +187,7 @@ void console::poll_commands() {
         }
         break;
       case SD_CMD_STOP:
-        logger::stop();
-        g_cmd.logging = 0;
+        stop_run();
         SAY("ok stop\n");
         break;
       case SD_CMD_SAVE:
@@ -189,7 +203,10 @@ void console::poll_commands() {
         break;
       case SD_CMD_CAL_STOP:
         if (acq::cal.kind) cal_end(false);
-        else SAY("err calibrate: idle\n");
+        else {
+          say_P(k_err_cal);
+          SAY(" idle\n");
+        }
         break;
       default:
         break;
@@ -203,19 +220,40 @@ void console::autostart_arm() {
   g_autostart_us = clock::micros() + (uint32_t)settings::params.fw.autostart_s * 1000000UL;
 }
 
+// The stop button (board.h, D9 to GND): held down for SD_BUTTON_DEBOUNCE_TICKS without a
+// single released reading (the loop samples it at least every 16.4 ms) ends the run.
+#define SD_BUTTON_DEBOUNCE_TICKS 13          // x 4.1 ms (clock::micros() >> 12) = 53 ms
+static uint8_t g_button_up;                 // clock tick of the last released reading
+
 void console::poll_timers() {
+  const uint32_t now = clock::micros();
+  const uint8_t tick = (uint8_t)(now >> 12);
+  if (BUTTON_UP()) g_button_up = tick;
+  if (logger::st.logging) {
+    const char *why = 0;
+    if ((uint8_t)(tick - g_button_up) >= SD_BUTTON_DEBOUNCE_TICKS) why = PSTR("button");
+    else if (logger::st.end_index && acq::fifo.next_index >= logger::st.end_index) why = PSTR("max_duration_s");
+    if (why) {
+      stop_run();                              // END block, file closed (truncated)
+      SAY("# stop ");
+      say_P(why);
+      uart::println();
+    }
+  }
   const uint8_t kind = acq::cal.kind;
   if (kind) {
-    const uint32_t el = clock::micros() - g_cal_start_us;
+    const uint32_t el = now - g_cal_start_us;
     if (kind == acq::CAL_STATIC && el >= SD_STATIC_CAL_S * 1000000UL) cal_end(false);
     else if (kind == acq::CAL_MAG && el >= SD_MAG_CAL_MAX_S * 1000000UL) cal_end(false);
   }
-  if (g_autostart_pending && sd_acq_due(clock::micros(), g_autostart_us)) {
+  if (g_autostart_pending && sd_acq_due(now, g_autostart_us)) {
     g_autostart_pending = 0;
     if (!logger::st.logging) {
-      if (start_run()) SAY("# autostart\n");
+      const bool ok = start_run();
+      say_P(k_autostart);
+      if (ok) uart::println();
       else {
-        SAY("# autostart:");
+        uart::put(':');
         say_P(k_mpu_missing);
       }
     }

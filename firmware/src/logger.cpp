@@ -129,6 +129,7 @@ bool logger::start() {
   }
   st.seq = 0;
   st.stack_min = 0xFFFF;
+  st.end_index = (uint32_t)settings::params.fw.max_duration_s * acq::sensors.mpu_cfg.rate_hz;
   header_send();                               // samples wait in the FIFO meanwhile
   st.blk_open = 0;
   st.logging = 1;

@@ -20,6 +20,7 @@ struct state_t {
   uint32_t run_number;
   uint32_t seq;
   uint32_t blocks_out;
+  uint32_t end_index;        // max_duration_s x rate: the run ends at this sample index (0: never)
 };
 extern state_t st;
 

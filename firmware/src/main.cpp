@@ -21,19 +21,34 @@
 #include "uart.h"
 
 // ---------------------------------------------------------------- LED (D7)
-// logging: 50 ms flash every 1 s; SD error: 5 Hz blink; sensor error: 2 flashes per second;
-// idle: steady on.
+// docs/firmware.md "LED", in this order of precedence: n flashes (131 ms on, 131 ms off)
+// then a 2.6 s pause = card fault n (storage::CARD_*: 1 none, 2 FAT16, 3 exFAT, 4 clusters
+// < 8 KiB, 5 full, 6 error; when SD is selected); 2 s of 7.6 Hz flicker = a run just
+// stopped, its file closed; two flashes per second = a sensor missing; one 65 ms flash per
+// second = logging; steady on = ready.
+#define SD_LED_STOPPED_STEPS 31     // x 65.5 ms = 2 s of flicker after a stop
+static uint8_t g_was_logging, g_flicker, g_stop_step;
+
 static void led_update() {
-  const uint8_t phase = (uint8_t)((clock::micros() >> 16) & 15u);   // 16 steps of 65.5 ms
+  const uint8_t t = (uint8_t)(clock::micros() >> 16);              // 65.5 ms steps
+  const uint8_t phase = t & 63u;                                    // of 4.2 s
+  const uint8_t logging = logger::st.logging;
+  if (g_was_logging && !logging) {
+    g_flicker = 1;
+    g_stop_step = t;
+  }
+  g_was_logging = logging;
+  if ((uint8_t)(t - g_stop_step) >= SD_LED_STOPPED_STEPS) g_flicker = 0;
   const acq::sensors_t &s = acq::sensors;
-  bool on = true;                                                   // idle: steady on
-  if ((settings::params.fw.backend & SD_BACKEND_SD) &&
-      (storage::status() & (storage::ST_SD_ERROR | storage::ST_SD_FULL | storage::ST_SD_ABSENT)))
-    on = (phase & 2u) != 0;                                         // SD error: ~4 Hz blink
+  const uint8_t card = storage::card();
+  const uint8_t step = t & 15u;                                     // of 1.05 s
+  bool on = true;                                                   // ready: steady on
+  if (card) on = phase < 4u * card && !(t & 2u);                    // card fault: n flashes
+  else if (g_flicker) on = t & 1u;                                  // run stopped: flicker
   else if (!s.mpu_h.present || !s.mag_h.present || !s.baro_h.present)
-    on = phase == 0 || phase == 3;                                  // sensor error: 2 flashes / s
-  else if (logger::st.logging)
-    on = phase == 0;                                                // logging: 65 ms flash / s
+    on = step == 0 || step == 3;                                    // sensor missing: 2 flashes / s
+  else if (logging)
+    on = step == 0;                                                 // logging: 65 ms flash / s
   if (on) LED_ON();
   else LED_OFF();
 }
@@ -54,11 +69,9 @@ static void setup() {
   i2c::begin();
   acq::sensors_setup();
   console::report_sensors();
+  BUTTON_INIT();
   storage::begin(settings::params.fw.backend, settings::params.fw.sd_cs_pin, logger::block);
-#if SD_BACKEND_SDFAT
-  if ((settings::params.fw.backend & SD_BACKEND_SD) && (storage::status() & storage::ST_SD_ABSENT))
-    uart::print_P(PSTR("# sd absent\n"));
-#endif
+  storage::report_card();                        // "# card: ..." (SD selected)
   wdt_enable(WDTO_1S);
   console::autostart_arm();
   sysinfo::load_begin(clock::micros());

@@ -18,7 +18,7 @@ void begin(uint8_t backends, uint8_t sd_cs_pin, uint8_t *block_buf) {
   g_backends = backends;
 #if SD_BACKEND_SDFAT
   g_buf = block_buf;
-  if (backends & SD_BACKEND_SD) sdcard::begin(sd_cs_pin);
+  if (backends & SD_BACKEND_SD) sdcard::begin(sd_cs_pin, block_buf);
 #else
   (void)sd_cs_pin;
   (void)block_buf;
@@ -89,6 +89,19 @@ uint8_t status() {
   return sdcard::status();
 #else
   return 0;
+#endif
+}
+
+uint8_t card() {
+#if SD_BACKEND_SDFAT
+  if (g_backends & SD_BACKEND_SD) return sdcard::card();
+#endif
+  return 0;
+}
+
+void report_card() {
+#if SD_BACKEND_SDFAT
+  if (g_backends & SD_BACKEND_SD) sdcard::report();
 #endif
 }
 

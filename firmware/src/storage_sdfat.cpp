@@ -150,18 +150,62 @@ static const uint8_t kSpiMode = SHARED_SPI;
 // longer than the 1 s watchdog that is running when `start` re-initialises the card.
 // begin is bounded by SdSpiCard's own millis() timeouts, so the watchdog is off meanwhile
 // (a 4 s watchdog period instead did not hold on the virtual rig's simavr watchdog).
-void begin(uint8_t cs_pin) {
+// Then the volume is mounted and judged (sd_fat32_mount, sd_fat32_suits): card() says
+// what the card holds before any run.
+static uint8_t g_kind = storage::CARD_NONE;
+
+// sd_fat32_status_t (negated, 0..14) -> storage::CARD_*
+static const uint8_t k_card_of[15] PROGMEM = {
+    storage::CARD_OK, storage::CARD_ERROR, storage::CARD_ERROR, storage::CARD_ERROR,  // ok, read, write, no 0x55AA
+    storage::CARD_ERROR, storage::CARD_ERROR, storage::CARD_ERROR,                    // no partition, not FAT32, geometry
+    storage::CARD_FULL, storage::CARD_FULL, storage::CARD_FULL,                       // LOG99999, root dir full, no space
+    storage::CARD_ERROR, storage::CARD_ERROR,                                          // broken chain, state
+    storage::CARD_FAT16, storage::CARD_EXFAT, storage::CARD_SMALL_CLUSTERS};
+static_assert(SD_FAT32_E_SMALL_CLUSTERS == -14 && SD_FAT32_E_NO_SPACE == -9, "k_card_of");
+
+// a volume or file error: its card kind and status bits
+static void fail(int8_t e) {
+  g_fs_error = e;
+  g_kind = pgm_read_byte(&k_card_of[(uint8_t)-e]);
+  g_status = g_kind == storage::CARD_FULL ? storage::ST_SD_FULL : storage::ST_SD_ERROR;
+}
+
+void begin(uint8_t cs_pin, uint8_t *buf) {
   wdt_disable();
-  g_status = g_card.begin(SdSpiConfig(cs_pin, kSpiMode, SD_SCK_MHZ(8), &g_spi)) ? 0 : storage::ST_SD_ABSENT;
+  const bool ok = g_card.begin(SdSpiConfig(cs_pin, kSpiMode, SD_SCK_MHZ(8), &g_spi));
   wdt_enable(WDTO_1S);
+  g_status = storage::ST_SD_ABSENT;
+  g_kind = storage::CARD_NONE;
+  if (!ok) return;
+  int8_t e = sd_fat32_mount(&g_vol, card_read, card_write, 0, buf);
+  if (!e) e = sd_fat32_suits(&g_vol);
+  g_status = 0;
+  g_kind = 0;
+  if (e) fail(e);
+}
+
+// "# card: <what>; <what to do>" (docs/firmware.md "Card")
+static const char k_card_text[] PROGMEM =
+    "ok\0none, insert one\0FAT16\0exFAT\0clusters < 8K\0full, delete logs\0error ";
+void report() {
+  const char *p = k_card_text;
+  for (uint8_t k = g_kind; k; k--)
+    while (pgm_read_byte(p++)) {
+    }
+  uart::print_P(PSTR("# card: "));
+  uart::print_P(p);
+  if (g_kind == storage::CARD_ERROR) uart::print_hex8((uint8_t)-g_fs_error);
+  if (g_kind >= storage::CARD_FAT16 && g_kind != storage::CARD_FULL) uart::print_P(PSTR(", format FAT32 32K clusters"));
+  uart::println();
 }
 
 bool open_next(uint32_t *run_number, uint8_t *buf) {
-  if (g_status & storage::ST_SD_ABSENT) return false;
-  g_status = 0;
+  if (g_kind) {                              // no card, or none that suits (begin)
+    report();
+    return false;
+  }
   g_written = 0;
-  int8_t e = sd_fat32_mount(&g_vol, card_read, card_write, 0, buf);
-  if (e == SD_FAT32_OK) e = sd_fat32_create(&g_vol, buf, kPreallocSectors, kPreallocMinSectors);
+  int8_t e = sd_fat32_create(&g_vol, buf, kPreallocSectors, kPreallocMinSectors);
   if (e == SD_FAT32_OK) {
     if (g_card.writeStart(g_vol.first_lba)) {
       g_status = storage::ST_SD_LOGGING;
@@ -173,18 +217,8 @@ bool open_next(uint32_t *run_number, uint8_t *buf) {
     g_card.syncDevice();
     e = SD_FAT32_E_WRITE;
   }
-  g_fs_error = e;
-  // the volume itself is unusable: "card not FAT32" (format it with the SD Association's
-  // formatter or mkfs.vfat -F 32); other codes: docs/firmware.md "SD backend"
-  if (e <= SD_FAT32_E_NO_SIGNATURE && e >= SD_FAT32_E_GEOMETRY) {
-    g_status = storage::ST_SD_ERROR | storage::ST_SD_NOT_FAT32;
-    uart::print_P(PSTR("# sd card not FAT32\n"));
-  } else {
-    g_status = e == SD_FAT32_E_NO_SPACE ? storage::ST_SD_FULL : storage::ST_SD_ERROR;
-    uart::print_P(PSTR("# sd error "));
-    uart::print_hex8((uint8_t)-e);
-    uart::println();
-  }
+  fail(e);
+  report();
   return false;
 }
 
@@ -195,12 +229,12 @@ bool busy() { return g_card.isBusy(); }
 void write(const uint8_t *block) {
   if (!logging()) return;
   if (!g_card.writeData(block)) {
-    g_status = (uint8_t)((g_status & ~storage::ST_SD_LOGGING) | storage::ST_SD_ERROR);
+    fail(SD_FAT32_E_WRITE);                  // logging flag cleared with the rest
     return;
   }
   if (++g_written == g_vol.sectors) {        // preallocated space used up: card full for us
     g_card.writeStop();
-    g_status = (uint8_t)((g_status & ~storage::ST_SD_LOGGING) | storage::ST_SD_FULL);
+    fail(SD_FAT32_E_NO_SPACE);
   }
 }
 
@@ -209,15 +243,13 @@ void close(uint8_t *buf) {
   if (g_vol.state == 2) {                    // a file is open: FAT work only now
     int8_t e = sd_fat32_close(&g_vol, buf, g_written * 512UL);
     if (!g_card.syncDevice() && !e) e = SD_FAT32_E_WRITE;   // last sector programmed
-    if (e) {
-      g_fs_error = e;
-      g_status |= storage::ST_SD_ERROR;
-    }
+    if (e) fail(e);
   }
   g_status = (uint8_t)(g_status & ~storage::ST_SD_LOGGING);
 }
 
 uint8_t status() { return g_status; }
+uint8_t card() { return g_kind; }
 int8_t fs_error() { return g_fs_error; }
 uint32_t blocks_written() { return g_written; }
 }  // namespace sdcard

@@ -14,15 +14,19 @@
 #include <stdint.h>
 
 namespace sdcard {
-void begin(uint8_t cs_pin);
-// Mounts the card, creates the next LOGnnnnn.BIN and starts the streaming write. buf: the
-// caller's 512-byte block buffer (idle; used for the FAT work only during this call).
+// Initialises the card and mounts its volume: card() tells what it holds. buf: the
+// caller's 512-byte block buffer (idle; used for the FAT work only during the call).
+void begin(uint8_t cs_pin, uint8_t *buf);
+// Creates the next LOGnnnnn.BIN on the mounted volume and starts the streaming write; on
+// failure the `# card: ...` line is printed.
 bool open_next(uint32_t *run_number, uint8_t *buf);
 bool logging();
 bool busy();
 void write(const uint8_t *block);      // caller checked !busy()
 void close(uint8_t *buf);              // writeStop, size = blocks written, free the rest
 uint8_t status();                      // storage::ST_* bits
+uint8_t card();                        // storage::CARD_*
+void report();                         // "# card: ..." line (docs/firmware.md "Card")
 int8_t fs_error();                     // last sd_fat32_status_t (0 = none)
 uint32_t blocks_written();
 }

@@ -66,9 +66,9 @@ int main() {
   clock::begin();
   uart::begin(500000);
   sei();
-  sdcard::begin(10);
+  sdcard::begin(10, g_block);
   wdt_disable();        // begin leaves the firmware's 1 s watchdog on; this check sleeps at the end
-  kv(PSTR("SDB_BEGIN"), sdcard::status(), 0, 0);
+  kv(PSTR("SDB_BEGIN"), sdcard::status(), sdcard::card(), 0);
   run(CHECK_BLOCKS);
   run(5);
   uart::print_P(PSTR("SDB_DONE\n"));

@@ -19,12 +19,12 @@ const char k_names[] SD_FLASH =
     "taps soft_iron gyro_bias_x gyro_bias_y gyro_bias_z accel_offset_x accel_offset_y "
     "accel_offset_z mag_hard_iron_x mag_hard_iron_y mag_hard_iron_z mag_si_xx mag_si_xy "
     "mag_si_xz mag_si_yx mag_si_yy mag_si_yz mag_si_zx mag_si_zy mag_si_zz autostart_s "
-    "backend stream sd_cs_pin dlpf baud";
+    "backend stream sd_cs_pin dlpf baud max_duration_s";
 enum {
   P_RATE, P_GYRO_RANGE, P_ACCEL_RANGE, P_MAG_GAIN, P_ALPHA, P_KF_R, P_KF_Q, P_KF_Q_BIAS,
   P_DECLINATION, P_TAPS, P_SOFT_IRON, P_GYRO_BIAS_X, P_ACCEL_OFFSET_X = P_GYRO_BIAS_X + 3,
   P_HARD_IRON_X = P_ACCEL_OFFSET_X + 3, P_SOFT_IRON_XX = P_HARD_IRON_X + 3,
-  P_AUTOSTART = P_SOFT_IRON_XX + 9, P_BACKEND, P_STREAM, P_CS_PIN, P_DLPF, P_BAUD, P_COUNT
+  P_AUTOSTART = P_SOFT_IRON_XX + 9, P_BACKEND, P_STREAM, P_CS_PIN, P_DLPF, P_BAUD, P_MAX_DURATION, P_COUNT
 };
 
 // Commands; the first four take arguments, their usage texts are k_usage's items (same
@@ -151,7 +151,8 @@ const uint8_t k_fields[P_COUNT * 2] SD_FLASH = {
     SD_F3(fusion.mag_hard_iron_lsb, 0, K_I16), SD_F3(fusion.mag_soft_iron_q14, 0, K_SOFT_IRON),
     SD_F3(fusion.mag_soft_iron_q14, 3, K_SOFT_IRON), SD_F3(fusion.mag_soft_iron_q14, 6, K_SOFT_IRON),
     SD_F(fw.autostart_s, K_UINT, 2), SD_F(fw.backend, K_BACKEND, 1), SD_F(fw.stream, K_ONOFF, 1),
-    SD_F(fw.sd_cs_pin, K_UINT, 1), SD_F(fw.dlpf_cfg, K_UINT, 1), SD_F(fw.serial_baud, K_UINT, 4)};
+    SD_F(fw.sd_cs_pin, K_UINT, 1), SD_F(fw.dlpf_cfg, K_UINT, 1), SD_F(fw.serial_baud, K_UINT, 4),
+    SD_F(fw.max_duration_s, K_UINT, 2)};
 #undef SD_F3
 #undef SD_F
 static_assert(sizeof(sd_params_t) < 256, "k_fields offsets are bytes");

@@ -124,23 +124,21 @@ int8_t sd_fat32_mount(sd_fat32_t *v, sd_fat32_read_fn rd, sd_fat32_write_fn wr, 
   // A boot sector starts with a jump (EB xx / E9 xx xx) and states 512 bytes/sector, or
   // is exFAT (BPB zeroed); anything else is read as an MBR.
   if (!((b[0] == 0xEB || b[0] == 0xE9) && (rd16(b + 11) == 512 || is_exfat(b)))) {
-    uint8_t type = 0;
-    for (const uint8_t *p = b + 446; p < b + 510; p += 16) {   // 4 partition entries
-      if (p[4] == 0x0B || p[4] == 0x0C) {                      // FAT32 (CHS / LBA)
-        vol = rd32(p + 8);
-        break;
-      }
-      type |= p[4];
-    }
-    if (!vol) return type ? SD_FAT32_E_NOT_FAT32 : SD_FAT32_E_NO_PARTITION;
+    const uint8_t *p = b + 446;                                // 4 partition entries
+    for (; p < b + 510; p += 16)
+      if (p[4] == 0x0B || p[4] == 0x0C) break;                 // FAT32 (CHS / LBA)
+    if (p == b + 510) p = b + 446;                             // else the first: its boot sector says what it is
+    if (!p[4] || !(vol = rd32(p + 8))) return SD_FAT32_E_NO_PARTITION;
     TRY(load(v, vol));
     if (!has_signature(b)) return SD_FAT32_E_NO_SIGNATURE;
   }
   // BPB (fatgen103 section 3): FAT12/16 have BPB_FATSz16 or BPB_RootEntCnt set; exFAT and
   // NTFS have no FAT fields
+  if (is_exfat(b)) return SD_FAT32_E_EXFAT;
+  if (b[17] | b[18] | b[22] | b[23]) return SD_FAT32_E_FAT16;
   uint16_t reserved = rd16(b + 14);
   v->fat_sectors = rd32(b + 36);
-  if (is_exfat(b) || (b[17] | b[18] | b[22] | b[23]) || !v->fat_sectors || !reserved) return SD_FAT32_E_NOT_FAT32;
+  if (!v->fat_sectors || !reserved) return SD_FAT32_E_NOT_FAT32;
   uint8_t l = 0;
   while (l < 8 && (uint8_t)(1u << l) != b[13]) l++;              // sectors per cluster 2^l
   v->spc_log2 = l;
@@ -164,6 +162,10 @@ int8_t sd_fat32_mount(sd_fat32_t *v, sd_fat32_read_fn rd, sd_fat32_write_fn wr, 
   v->fsinfo_lba = (fsi && fsi < reserved) ? vol + fsi : 0;
   v->state = 1;
   return SD_FAT32_OK;
+}
+
+int8_t sd_fat32_suits(const sd_fat32_t *v) {
+  return v->spc_log2 < SD_FAT32_MIN_CLUSTER_LOG2 ? SD_FAT32_E_SMALL_CLUSTERS : SD_FAT32_OK;
 }
 
 // 8.3 name "LOGnnnnnBIN" with five decimal digits

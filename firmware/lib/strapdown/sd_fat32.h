@@ -40,14 +40,26 @@ enum sd_fat32_status_t {
   SD_FAT32_E_WRITE = -2,         // the write callback failed
   SD_FAT32_E_NO_SIGNATURE = -3,  // sector 0 (or the partition's boot sector) lacks 0x55AA
   SD_FAT32_E_NO_PARTITION = -4,  // an MBR with no partition at all
-  SD_FAT32_E_NOT_FAT32 = -5,     // FAT12/FAT16, exFAT, NTFS or another partition type
+  SD_FAT32_E_NOT_FAT32 = -5,     // NTFS or another file system (FAT12/16 and exFAT: below)
   SD_FAT32_E_GEOMETRY = -6,      // FAT32 boot sector with values not supported / not sane
   SD_FAT32_E_NAMES = -7,         // LOG99999.BIN exists: no next file number
   SD_FAT32_E_DIR_FULL = -8,      // no free entry in the root directory's clusters
   SD_FAT32_E_NO_SPACE = -9,      // no contiguous free run of the minimum size
   SD_FAT32_E_CHAIN = -10,        // the root directory's cluster chain is broken
-  SD_FAT32_E_STATE = -11         // not mounted / no file open / close beyond the file
+  SD_FAT32_E_STATE = -11,        // not mounted / no file open / close beyond the file
+  SD_FAT32_E_FAT16 = -12,        // a FAT12 or FAT16 volume (the SD formatter's choice <= 2 GB)
+  SD_FAT32_E_EXFAT = -13,        // an exFAT volume (the SD formatter's choice >= 64 GB)
+  SD_FAT32_E_SMALL_CLUSTERS = -14  // FAT32, clusters below SD_FAT32_MIN_CLUSTER_LOG2 (sd_fat32_suits)
 };
+
+// Smallest cluster the logger accepts: 2^4 sectors = 8 KiB. The 256 MiB preallocation's
+// chain is written into every FAT copy at each run start and freed at each stop:
+// 2^21 / cluster bytes FAT sectors per copy, so start and stop take twice as long with each
+// halving of the cluster (rig, 500 us card busy per sector: 32 KiB 0.7 s start / 0.4 s
+// stop, 16 KiB 1.2 / 0.7 s, 8 KiB 2.1 / 1.5 s, 4 KiB > 3 s; real cards are slower), and the
+// root directory (one cluster, never extended) holds cluster bytes / 32 entries (4 KiB:
+// 128 logs). The streaming write itself does not depend on the cluster size.
+#define SD_FAT32_MIN_CLUSTER_LOG2 4
 
 // true on success; buf512 is the caller's lent buffer.
 typedef bool (*sd_fat32_read_fn)(void *ctx, uint32_t lba, uint8_t *buf512);
@@ -79,10 +91,15 @@ struct sd_fat32_t {
   uint32_t sectors;         // preallocated sectors (the directory entry says sectors * 512)
 };
 
-// Reads sector 0: an MBR (first partition of type 0x0B/0x0C) or a FAT32 boot sector
-// (superfloppy), validates the volume. SD_FAT32_OK or a negative sd_fat32_status_t.
+// Reads sector 0: an MBR (first partition of type 0x0B/0x0C, else the first partition
+// at all, so its boot sector tells what it holds) or a boot sector (superfloppy),
+// validates the volume. SD_FAT32_OK or a negative sd_fat32_status_t: FAT12/16 and exFAT
+// have their own codes (what the user must change).
 int8_t sd_fat32_mount(sd_fat32_t *v, sd_fat32_read_fn rd, sd_fat32_write_fn wr, void *ctx,
                       uint8_t *buf512);
+// Whether a mounted volume suits the logger: SD_FAT32_OK, or SD_FAT32_E_SMALL_CLUSTERS
+// (the volume is usable, but start and stop are slow: SD_FAT32_MIN_CLUSTER_LOG2).
+int8_t sd_fat32_suits(const sd_fat32_t *v);
 // Creates LOG<highest + 1>.BIN with want_sectors (rounded down to whole clusters, at most
 // 4 GiB - 512 B) preallocated in one contiguous run, halving the size while the volume
 // has no such run, down to min_sectors. The search runs from FSInfo's next-free hint to the

@@ -15,12 +15,15 @@ enum { P_MAGIC = 0, P_VERSION = 4, P_BLOB = 8, P_FW = 104, P_BAUD = 112, P_CRC =
 const uint32_t k_magic = 0x4D504453UL;   // "SDPM" little-endian
 const uint32_t k_version_size = (uint32_t)SD_PARAMS_VERSION | (uint32_t)SD_PARAMS_IMAGE_SIZE << 16;
 const uint32_t k_version_size_mask = 0xFFFF00FFUL;   // byte 5 is reserved (not checked on load)
+// version 1: the same layout with bytes 110..111 reserved (written 0 = max_duration_s off)
+const uint32_t k_version1_size = 1u | (uint32_t)SD_PARAMS_IMAGE_SIZE << 16;
 static_assert(SD_PARAMS_MAGIC[0] == 'S' && SD_PARAMS_MAGIC[1] == 'D' && SD_PARAMS_MAGIC[2] == 'P' &&
               SD_PARAMS_MAGIC[3] == 'M', "k_magic");
-// bytes 104..109 of the image are sd_fw_settings_t's first six bytes as they lie in RAM
+// bytes 104..111 of the image are sd_fw_settings_t's first eight bytes as they lie in RAM
 static_assert(offsetof(sd_fw_settings_t, stream) == 1 && offsetof(sd_fw_settings_t, autostart_s) == 2 &&
-              offsetof(sd_fw_settings_t, sd_cs_pin) == 4 && offsetof(sd_fw_settings_t, dlpf_cfg) == 5,
-              "image bytes 104..109");
+              offsetof(sd_fw_settings_t, sd_cs_pin) == 4 && offsetof(sd_fw_settings_t, dlpf_cfg) == 5 &&
+              offsetof(sd_fw_settings_t, max_duration_s) == 6 && P_BAUD - P_FW == 8,
+              "image bytes 104..111");
 uint32_t get32(const uint8_t *p) {
   uint32_t v;
   memcpy(&v, p, 4);
@@ -28,8 +31,7 @@ uint32_t get32(const uint8_t *p) {
 }
 
 void fw_default(sd_fw_settings_t *fw) {
-  fw->backend = SD_BACKEND_SD;
-  fw->stream = 0;
+  fw->backend = SD_BACKEND_SD;             // stream, max_duration_s: 0 (sd_params_default clears all)
   fw->autostart_s = 5;
   fw->sd_cs_pin = 10;
   fw->dlpf_cfg = 2;                       // MPU-6050 register map §4.3: 94 Hz accel / 98 Hz gyro
@@ -113,11 +115,12 @@ int sd_params_load(sd_params_t *p, const uint8_t *img) {
   for (uint8_t i = 0; i < SD_PARAMS_IMAGE_SIZE; ++i) all &= img[i];
   if (all == 0xFF) return SD_PARAMS_BLANK;
   if (get32(img + P_MAGIC) != k_magic) return SD_PARAMS_BAD_MAGIC;
-  if ((get32(img + P_VERSION) & k_version_size_mask) != k_version_size) return SD_PARAMS_BAD_VERSION;
+  const uint32_t vs = get32(img + P_VERSION) & k_version_size_mask;
+  if (vs != k_version_size && vs != k_version1_size) return SD_PARAMS_BAD_VERSION;
   if (get32(img + P_CRC) != sd_crc32(img, P_CRC)) return SD_PARAMS_BAD_CRC;
   // unpack leaves the defaults on error; any invalid value: defaults again
   if (sd_fusion_settings_unpack(&p->fusion, img + P_BLOB) == 0) {
-    memcpy(&p->fw, img + P_FW, 6);
+    memcpy(&p->fw, img + P_FW, 8);
     memcpy(&p->fw.serial_baud, img + P_BAUD, 4);
     if (sd_params_validate(p) == SD_PARAMS_OK) return SD_PARAMS_OK;
   }
@@ -131,7 +134,7 @@ int sd_params_save(const sd_params_t *p, uint8_t *img) {
   memcpy(img + P_MAGIC, &k_magic, 4);
   memcpy(img + P_VERSION, &k_version_size, 4);
   sd_fusion_settings_pack(&p->fusion, img + P_BLOB);
-  memcpy(img + P_FW, &p->fw, 6);
+  memcpy(img + P_FW, &p->fw, 8);
   memcpy(img + P_BAUD, &p->fw.serial_baud, 4);
   const uint32_t crc = sd_crc32(img, P_CRC);
   memcpy(img + P_CRC, &crc, 4);

@@ -8,7 +8,7 @@
 
 #define SD_PARAMS_IMAGE_SIZE 128         // bytes at EEPROM address SD_PARAMS_EEPROM_ADDR
 #define SD_PARAMS_EEPROM_ADDR 0
-#define SD_PARAMS_VERSION 1
+#define SD_PARAMS_VERSION 2              // 2: max_duration_s (version 1 images load: it was reserved 0)
 #define SD_PARAMS_MAGIC "SDPM"
 
 // Firmware (non-fusion) settings.
@@ -18,6 +18,7 @@ struct sd_fw_settings_t {
   uint16_t autostart_s;                  // start logging this many s after power-up; 0 = wait for `start`
   uint8_t sd_cs_pin;                     // SD chip select: 8, 9, 10 (default), 14..17 (A0..A3)
   uint8_t dlpf_cfg;                      // MPU-6050 DLPF_CFG 1..6 (2 = 94/98 Hz accel/gyro bandwidth)
+  uint16_t max_duration_s;               // a run ends by itself after this many s of samples; 0 = no limit
   uint32_t serial_baud;                  // 115200, 230400, 250000, 500000 (default), 1000000
 };
 

@@ -88,6 +88,11 @@ TEST_F(Cmd, SetConvertsIntoSettingsUnits) {
   EXPECT_EQ(reply("set autostart_s 0"), "ok autostart_s 0\n");
   EXPECT_EQ(reply("set baud 1000000"), "ok baud 1000000\n");
   EXPECT_EQ(reply("set\tsd_cs_pin   9"), "ok sd_cs_pin 9\n");
+  EXPECT_EQ(reply("get max_duration_s"), "ok max_duration_s 0\n");   // default: no limit
+  EXPECT_EQ(reply("set max_duration_s 3600"), "ok max_duration_s 3600\n");
+  EXPECT_EQ(params.fw.max_duration_s, 3600);
+  EXPECT_EQ(reply("set max_duration_s 65536"), "err max_duration_s out of range\n");   // 16-bit field
+  EXPECT_EQ(params.fw.max_duration_s, 3600);
 }
 
 TEST_F(Cmd, InvalidValuesAreRejectedAndChangeNothing) {
@@ -184,7 +189,7 @@ TEST_F(Cmd, HelpAndVersion) {
     names += (names.empty() ? "" : " ") + all.substr(pos + 2, all.find(' ', pos + 2) - pos - 2);
   EXPECT_NE(h.find("# names: " + names + "\n"), std::string::npos) << h;
   for (size_t pos = 0; pos < h.size() - 8; pos = h.find('\n', pos) + 1) EXPECT_EQ(h.substr(pos, 2), "# ");
-  EXPECT_EQ(reply("version"), "ok version fw-test log 1.1 params 1\n");
+  EXPECT_EQ(reply("version"), "ok version fw-test log 1.1 params 2\n");
 }
 
 TEST_F(Cmd, EveryReplyTextOfTheDocs) {
@@ -208,7 +213,7 @@ TEST_F(Cmd, EveryReplyTextOfTheDocs) {
   EXPECT_EQ(reply("calibrate stop"), "");                               // allowed: ends a calibration
   EXPECT_EQ(run("calibrate stop"), SD_CMD_CAL_STOP);
   EXPECT_EQ(reply("help").substr(0, 2), "# ");                         // read-only commands work
-  EXPECT_EQ(reply("version"), "ok version fw-test log 1.1 params 1\n");
+  EXPECT_EQ(reply("version"), "ok version fw-test log 1.1 params 2\n");
 }
 
 TEST_F(Cmd, ValuesThatWouldWrapTheFieldAreOutOfRange) {

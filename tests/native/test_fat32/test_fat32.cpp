@@ -300,6 +300,8 @@ TEST(Fat32, FreshVolumesAllClusterSizes) {
     long used0 = used_clusters(d);
     Vol f;
     ASSERT_EQ(f.mount(d), SD_FAT32_OK);
+    // the allocator works at every size; the logger refuses clusters below 8 KiB
+    EXPECT_EQ(sd_fat32_suits(&f.v), spc < (1u << SD_FAT32_MIN_CLUSTER_LOG2) ? SD_FAT32_E_SMALL_CLUSTERS : SD_FAT32_OK);
     ASSERT_EQ(f.create(8 * kMiB), SD_FAT32_OK);
     EXPECT_EQ(f.v.file_number, 1u);
     EXPECT_EQ(f.v.sectors, 8 * kMiB);
@@ -510,9 +512,10 @@ TEST(Fat32, NotFat32AndDamagedSectorZero) {
   Vol f;
   Disk d16, d12;
   make_disk(d16, "fat16", 40, 4, 16);
-  EXPECT_EQ(f.mount(d16), SD_FAT32_E_NOT_FAT32);
+  EXPECT_EQ(f.mount(d16), SD_FAT32_E_FAT16);
   make_disk(d12, "fat12", 4, 4, 12);
-  EXPECT_EQ(f.mount(d12), SD_FAT32_E_NOT_FAT32);
+  EXPECT_EQ(f.mount(d12), SD_FAT32_E_FAT16);
+  std::vector<uint8_t> fat16_boot = d16.sector(0);
   EXPECT_EQ(f.create(kMiB), SD_FAT32_E_STATE);
 
   std::vector<uint8_t> img(4u << 20, 0);
@@ -539,8 +542,8 @@ TEST(Fat32, NotFat32AndDamagedSectorZero) {
   };
   const Case cases[] = {
       {0, 0x00, 0, SD_FAT32_E_NO_PARTITION},         // MBR without partitions
-      {0, 0x07, 2048, SD_FAT32_E_NOT_FAT32},         // exFAT / NTFS partition
-      {0, 0x06, 2048, SD_FAT32_E_NOT_FAT32},         // FAT16
+      {0, 0x07, 2048, SD_FAT32_E_NO_SIGNATURE},      // exFAT / NTFS partition holding junk
+      {0, 0x06, 2048, SD_FAT32_E_NO_SIGNATURE},      // FAT16 partition holding junk
       {1, 0x0C, 8, SD_FAT32_E_NO_SIGNATURE},         // FAT32 entry -> junk without 0x55AA
       {1, 0x0B, 0x40000000, SD_FAT32_E_READ},        // FAT32 entry beyond the card
   };
@@ -562,7 +565,30 @@ TEST(Fat32, NotFat32AndDamagedSectorZero) {
   {
     Disk d;
     raw_disk(d, "exfat", img);
-    EXPECT_EQ(f.mount(d), SD_FAT32_E_NOT_FAT32);
+    EXPECT_EQ(f.mount(d), SD_FAT32_E_EXFAT);
+  }
+  // what the SD formatter makes: an MBR whose first partition (not FAT32) holds the
+  // volume; its boot sector says FAT16 / exFAT / NTFS
+  const uint8_t ntfs[] = {0xEB, 0x52, 0x90, 'N', 'T', 'F', 'S', ' ', ' ', ' ', ' ', 0x00, 0x02, 8};
+  struct Part {
+    int type;
+    const uint8_t *boot;
+    size_t n;
+    int8_t expect;
+  };
+  const Part parts[] = {{0x06, fat16_boot.data(), 512, SD_FAT32_E_FAT16},
+                        {0x07, exfat, sizeof exfat, SD_FAT32_E_EXFAT},
+                        {0x07, ntfs, sizeof ntfs, SD_FAT32_E_NOT_FAT32}};
+  for (const Part &p : parts) {
+    img.assign(2u << 20, 0);
+    img[446 + 4] = (uint8_t)p.type;
+    img[446 + 9] = 2048 >> 8;                                  // LBA 2048
+    img[510] = img[2048 * 512 + 510] = 0x55;
+    img[511] = img[2048 * 512 + 511] = 0xAA;
+    memcpy(&img[2048 * 512], p.boot, p.n);
+    Disk d;
+    raw_disk(d, "mbrvol", img);
+    EXPECT_EQ(f.mount(d), p.expect) << "type " << p.type;
   }
 
   // FAT32 boot sectors with insane fields
@@ -581,8 +607,8 @@ TEST(Fat32, NotFat32AndDamagedSectorZero) {
       {44, 4, 0x7FFFFFF, SD_FAT32_E_GEOMETRY},  // root cluster beyond the volume
       {16, 1, 0, SD_FAT32_E_GEOMETRY},     // no FAT
       {42, 2, 1, SD_FAT32_E_GEOMETRY},     // FSVer 0.1
-      {22, 2, 100, SD_FAT32_E_NOT_FAT32},  // BPB_FATSz16 set: FAT12/16
-      {17, 2, 512, SD_FAT32_E_NOT_FAT32},  // fixed root directory: FAT12/16
+      {22, 2, 100, SD_FAT32_E_FAT16},      // BPB_FATSz16 set: FAT12/16
+      {17, 2, 512, SD_FAT32_E_FAT16},      // fixed root directory: FAT12/16
       {36, 4, 0, SD_FAT32_E_NOT_FAT32},    // no FAT32 size
       {32, 4, 100, SD_FAT32_E_GEOMETRY},   // total sectors inside the FATs
   };

@@ -30,6 +30,7 @@ sd_params_t custom() {
   p.fw.autostart_s = 30;
   p.fw.sd_cs_pin = 9;
   p.fw.serial_baud = 1000000;
+  p.fw.max_duration_s = 0x1234;
   return p;
 }
 }  // namespace
@@ -68,7 +69,7 @@ TEST(Params, ImageLayoutIsTheDocumentedOne) {
   EXPECT_EQ(0, memcmp(img, head, 8));
   sd_fusion_settings_pack(&p.fusion, blob);
   EXPECT_EQ(0, memcmp(img + 8, blob, SD_FUSION_SETTINGS_SIZE));
-  const uint8_t fw[20] = {SD_BACKEND_BOTH, 1, 30, 0, 9, 5, 0, 0, 0x40, 0x42, 0x0F, 0x00,   // 1000000 baud
+  const uint8_t fw[20] = {SD_BACKEND_BOTH, 1, 30, 0, 9, 5, 0x34, 0x12, 0x40, 0x42, 0x0F, 0x00,   // 1000000 baud
                           0, 0, 0, 0, 0, 0, 0, 0};
   EXPECT_EQ(0, memcmp(img + 104, fw, sizeof fw));
   const uint32_t crc = sd_crc32(img, SD_PARAMS_IMAGE_SIZE - 4);
@@ -85,6 +86,26 @@ TEST(Params, ReservedHeaderByteIsIgnoredOnLoad) {
   EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_OK);
   EXPECT_TRUE(same(p, q));
   img[6] = 64;                                         // another image size: another version
+  fix_crc(img);
+  EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_BAD_VERSION);
+}
+
+TEST(Params, Version1ImagesLoadWithMaxDurationOff) {
+  // version 1 had bytes 110..111 reserved (written 0): it loads, max_duration_s = 0, and
+  // the next save writes version 2 with everything else kept
+  sd_params_t p = custom(), q;
+  p.fw.max_duration_s = 0;
+  uint8_t img[SD_PARAMS_IMAGE_SIZE], again[SD_PARAMS_IMAGE_SIZE];
+  ASSERT_EQ(sd_params_save(&p, img), SD_PARAMS_OK);
+  EXPECT_EQ(img[4], SD_PARAMS_VERSION);
+  img[4] = 1;
+  fix_crc(img);
+  EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_OK);
+  EXPECT_TRUE(same(p, q));
+  EXPECT_EQ(q.fw.max_duration_s, 0);
+  ASSERT_EQ(sd_params_save(&q, again), SD_PARAMS_OK);
+  EXPECT_EQ(again[4], 2);
+  img[4] = 0;                                           // versions other than 1 and 2: defaults
   fix_crc(img);
   EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_BAD_VERSION);
 }
