@@ -55,9 +55,9 @@ void console::banner() {
   uart::println();
   if (settings::load_status != SD_PARAMS_OK) {
     // sd_params_status_t: 1 blank, 2 bad magic, 3 other version, 4 bad CRC, 5 invalid
-    SAY("# warning eeprom params");
+    SAY("# warning eeprom");
     KV("status", settings::load_status);
-    SAY(" using defaults\n");
+    SAY(", defaults\n");
   }
 }
 
@@ -121,8 +121,15 @@ static void cal_begin(uint8_t kind) {
 }
 
 // Ends a calibration and applies it to the RAM parameters (`save` stores them).
+// (opaque() hides the addresses of the sums and the settings from the optimiser: the
+// core's 3-axis loops inlined here then index through a pointer instead of being unrolled
+// into absolute loads and stores, 150 B less flash)
+template <typename T> static T *opaque(T *p) {
+  __asm__("" : "+r"(p));
+  return p;
+}
 static void cal_end(bool abort) {
-  acq::cal_sums_t &c = acq::cal;
+  acq::cal_sums_t &c = *opaque(&acq::cal);
   const uint8_t kind = c.kind;
   c.kind = acq::CAL_NONE;
   if (!logger::st.logging) acq::stop();
@@ -131,14 +138,14 @@ static void cal_end(bool abort) {
     SAY(" aborted\n");
     return;
   }
-  sd_fusion_settings_t &s = settings::params.fusion;
+  sd_fusion_settings_t &s = *opaque(&settings::params.fusion);
   if (kind == acq::CAL_STATIC)
     sd_acq_static_calibration(c.sum, c.n, sd_accel_lsb_per_g(s.accel_range),
                               s.gyro_bias_lsb, s.accel_offset_lsb);
   else
     sd_hard_iron_from_minmax(c.mag_min, c.mag_max, s.mag_hard_iron_lsb);   // eq. 10
   // applied from the next run start on (a run keeps the settings its header records)
-  SAY("# calibrate samples ");
+  SAY("# samples ");
   say_u32(c.n);
   if (kind == acq::CAL_STATIC) SAY("\nok calibrate static\n");
   else SAY("\nok calibrate mag\n");

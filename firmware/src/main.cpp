@@ -21,17 +21,16 @@
 #include "uart.h"
 
 // ---------------------------------------------------------------- LED (D7)
-// docs/firmware.md "LED", in this order of precedence: n flashes (131 ms on, 131 ms off)
-// then a 2.6 s pause = card fault n (storage::CARD_*: 1 none, 2 FAT16, 3 exFAT, 4 clusters
-// < 8 KiB, 5 full, 6 error; when SD is selected); 2 s of 7.6 Hz flicker = a run just
-// stopped, its file closed; two flashes per second = a sensor missing; one 65 ms flash per
-// second = logging; steady on = ready.
+// docs/firmware.md "LED". Every code is n flashes (131 ms on, 131 ms off) at the start of
+// a cycle; in this order of precedence: card fault n (storage::CARD_*: 1 none, 2 FAT16,
+// 3 exFAT, 4 clusters < 8 KiB, 5 full, 6 error; when SD is selected) in a 4.2 s cycle;
+// a run just stopped (its file closed): 2 s of 3.8 Hz flicker; a sensor missing: 2 flashes
+// per 1.05 s; logging: 1 flash per 1.05 s; ready: steady on.
 #define SD_LED_STOPPED_STEPS 31     // x 65.5 ms = 2 s of flicker after a stop
 static uint8_t g_was_logging, g_flicker, g_stop_step;
 
 static void led_update() {
   const uint8_t t = (uint8_t)(clock::micros() >> 16);              // 65.5 ms steps
-  const uint8_t phase = t & 63u;                                    // of 4.2 s
   const uint8_t logging = logger::st.logging;
   if (g_was_logging && !logging) {
     g_flicker = 1;
@@ -40,16 +39,14 @@ static void led_update() {
   g_was_logging = logging;
   if ((uint8_t)(t - g_stop_step) >= SD_LED_STOPPED_STEPS) g_flicker = 0;
   const acq::sensors_t &s = acq::sensors;
-  const uint8_t card = storage::card();
-  const uint8_t step = t & 15u;                                     // of 1.05 s
-  bool on = true;                                                   // ready: steady on
-  if (card) on = phase < 4u * card && !(t & 2u);                    // card fault: n flashes
-  else if (g_flicker) on = t & 1u;                                  // run stopped: flicker
-  else if (!s.mpu_h.present || !s.mag_h.present || !s.baro_h.present)
-    on = step == 0 || step == 3;                                    // sensor missing: 2 flashes / s
-  else if (logging)
-    on = step == 0;                                                 // logging: 65 ms flash / s
-  if (on) LED_ON();
+  uint8_t n = storage::card(), cycle = 63;                          // flashes, steps - 1
+  if (!n) {
+    cycle = 15;
+    if (g_flicker) n = 4;                                           // 4 per 16 steps: no pause
+    else if (!s.mpu_h.present || !s.mag_h.present || !s.baro_h.present) n = 2;
+    else if (logging) n = 1;
+  }
+  if (!n || ((t & cycle) < 4u * n && !(t & 2u))) LED_ON();
   else LED_OFF();
 }
 

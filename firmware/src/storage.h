@@ -27,10 +27,10 @@ enum {                       // status bits
 enum {
   CARD_OK = 0,
   CARD_NONE,                 // no card answers (or wiring, sd_cs_pin)
-  CARD_FAT16,                // FAT12/16 volume (SD formatter, cards <= 2 GB)
+  CARD_FULL,                 // no contiguous 1 MiB, root directory full, LOG99999.BIN, file full
+  CARD_FAT16,                // FAT12/16 volume (SD formatter, cards <= 2 GB); from here on: reformat
   CARD_EXFAT,                // exFAT volume (SD formatter, cards >= 64 GB)
   CARD_SMALL_CLUSTERS,       // FAT32 with clusters < 8 KiB (SD_FAT32_MIN_CLUSTER_LOG2)
-  CARD_FULL,                 // no contiguous 1 MiB, root directory full, LOG99999.BIN, file full
   CARD_ERROR                 // unreadable, not FAT at all, broken, or a write failed
 };
 // backends: SD_BACKEND_* bits from sd_log.h (SD requested, serial requested).

@@ -116,6 +116,15 @@ SpiMaster g_spi;
 namespace sdcard {
 static SdSpiCard g_card;
 static sd_fat32_t g_vol;
+// &g_vol hidden from the optimiser for the sd_fat32 calls: otherwise link-time constant
+// propagation specialises the whole allocator on the one volume and every field access
+// becomes a 4-byte absolute lds/sts instead of a 2-byte pointer-relative ldd/std
+// (~290 B of flash, docs/firmware.md "SD backend").
+static sd_fat32_t *vol() {
+  sd_fat32_t *p = &g_vol;
+  __asm__("" : "+r"(p));
+  return p;
+}
 static uint32_t g_written;              // blocks written into the file
 static uint8_t g_status = storage::ST_SD_ABSENT;
 static int8_t g_fs_error;
@@ -154,20 +163,21 @@ static const uint8_t kSpiMode = SHARED_SPI;
 // what the card holds before any run.
 static uint8_t g_kind = storage::CARD_NONE;
 
-// sd_fat32_status_t (negated, 0..14) -> storage::CARD_*
-static const uint8_t k_card_of[15] PROGMEM = {
-    storage::CARD_OK, storage::CARD_ERROR, storage::CARD_ERROR, storage::CARD_ERROR,  // ok, read, write, no 0x55AA
-    storage::CARD_ERROR, storage::CARD_ERROR, storage::CARD_ERROR,                    // no partition, not FAT32, geometry
-    storage::CARD_FULL, storage::CARD_FULL, storage::CARD_FULL,                       // LOG99999, root dir full, no space
-    storage::CARD_ERROR, storage::CARD_ERROR,                                          // broken chain, state
-    storage::CARD_FAT16, storage::CARD_EXFAT, storage::CARD_SMALL_CLUSTERS};
-static_assert(SD_FAT32_E_SMALL_CLUSTERS == -14 && SD_FAT32_E_NO_SPACE == -9, "k_card_of");
-
-// a volume or file error: its card kind and status bits
+// a volume or file error (sd_fat32_status_t): its card kind (storage::CARD_*) and status bits
 static void fail(int8_t e) {
+  static_assert(SD_FAT32_E_FAT16 == -12 && SD_FAT32_E_EXFAT == -13 && SD_FAT32_E_SMALL_CLUSTERS == -14 &&
+                    storage::CARD_FAT16 == 3 && storage::CARD_EXFAT == 4 && storage::CARD_SMALL_CLUSTERS == 5,
+                "kind = -9 - e for FAT16, exFAT, small clusters");
+  static_assert(SD_FAT32_E_NAMES == -7 && SD_FAT32_E_DIR_FULL == -8 && SD_FAT32_E_NO_SPACE == -9, "full: -7..-9");
   g_fs_error = e;
-  g_kind = pgm_read_byte(&k_card_of[(uint8_t)-e]);
-  g_status = g_kind == storage::CARD_FULL ? storage::ST_SD_FULL : storage::ST_SD_ERROR;
+  uint8_t k = storage::CARD_ERROR;
+  g_status = storage::ST_SD_ERROR;
+  if (e <= SD_FAT32_E_FAT16) k = (uint8_t)(-9 - e);
+  else if (e <= SD_FAT32_E_NAMES && e >= SD_FAT32_E_NO_SPACE) {
+    k = storage::CARD_FULL;
+    g_status = storage::ST_SD_FULL;
+  }
+  g_kind = k;
 }
 
 void begin(uint8_t cs_pin, uint8_t *buf) {
@@ -177,8 +187,8 @@ void begin(uint8_t cs_pin, uint8_t *buf) {
   g_status = storage::ST_SD_ABSENT;
   g_kind = storage::CARD_NONE;
   if (!ok) return;
-  int8_t e = sd_fat32_mount(&g_vol, card_read, card_write, 0, buf);
-  if (!e) e = sd_fat32_suits(&g_vol);
+  int8_t e = sd_fat32_mount(vol(), card_read, card_write, 0, buf);
+  if (!e) e = sd_fat32_suits(vol());
   g_status = 0;
   g_kind = 0;
   if (e) fail(e);
@@ -186,16 +196,16 @@ void begin(uint8_t cs_pin, uint8_t *buf) {
 
 // "# card: <what>; <what to do>" (docs/firmware.md "Card")
 static const char k_card_text[] PROGMEM =
-    "ok\0none, insert one\0FAT16\0exFAT\0clusters < 8K\0full, delete logs\0error ";
+    "ok\0none, insert one\0full, delete logs\0FAT16\0exFAT\0clusters < 8K\0error ";
 void report() {
+  uart::print_P(PSTR("# card: "));
   const char *p = k_card_text;
   for (uint8_t k = g_kind; k; k--)
     while (pgm_read_byte(p++)) {
     }
-  uart::print_P(PSTR("# card: "));
   uart::print_P(p);
   if (g_kind == storage::CARD_ERROR) uart::print_hex8((uint8_t)-g_fs_error);
-  if (g_kind >= storage::CARD_FAT16 && g_kind != storage::CARD_FULL) uart::print_P(PSTR(", format FAT32 32K clusters"));
+  if (g_kind >= storage::CARD_FAT16) uart::print_P(PSTR(", format FAT32 32K clusters"));
   uart::println();
 }
 
@@ -205,7 +215,7 @@ bool open_next(uint32_t *run_number, uint8_t *buf) {
     return false;
   }
   g_written = 0;
-  int8_t e = sd_fat32_create(&g_vol, buf, kPreallocSectors, kPreallocMinSectors);
+  int8_t e = sd_fat32_create(vol(), buf, kPreallocSectors, kPreallocMinSectors);
   if (e == SD_FAT32_OK) {
     if (g_card.writeStart(g_vol.first_lba)) {
       g_status = storage::ST_SD_LOGGING;
@@ -213,7 +223,7 @@ bool open_next(uint32_t *run_number, uint8_t *buf) {
       *run_number = g_vol.file_number;
       return true;
     }
-    sd_fat32_close(&g_vol, buf, 0);          // keep an empty file, free the preallocation
+    sd_fat32_close(vol(), buf, 0);          // keep an empty file, free the preallocation
     g_card.syncDevice();
     e = SD_FAT32_E_WRITE;
   }
@@ -241,7 +251,7 @@ void write(const uint8_t *block) {
 void close(uint8_t *buf) {
   if (logging()) g_card.writeStop();
   if (g_vol.state == 2) {                    // a file is open: FAT work only now
-    int8_t e = sd_fat32_close(&g_vol, buf, g_written * 512UL);
+    int8_t e = sd_fat32_close(vol(), buf, g_written * 512UL);
     if (!g_card.syncDevice() && !e) e = SD_FAT32_E_WRITE;   // last sector programmed
     if (e) fail(e);
   }
