@@ -121,9 +121,10 @@ static void cal_begin(uint8_t kind) {
 }
 
 // Ends a calibration and applies it to the RAM parameters (`save` stores them).
-// (opaque() hides the addresses of the sums and the settings from the optimiser: the
-// core's 3-axis loops inlined here then index through a pointer instead of being unrolled
-// into absolute loads and stores, 150 B less flash)
+// opaque(&x): the address hidden from the optimiser. Link-time constant propagation
+// otherwise specialises the core's 3-axis loops inlined here on the sums and settings and
+// unrolls them into 4-byte absolute loads and stores (measured: -62 B in the qf image,
+// -66 B in the SD image; the serial image, with 5 KB to spare, grows 160 B).
 template <typename T> static T *opaque(T *p) {
   __asm__("" : "+r"(p));
   return p;
