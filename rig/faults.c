@@ -11,6 +11,7 @@
  *   sd-write-error@T[xN] the next N (default 1) data blocks after T get "write error"
  *   sd-full:BLOCKS      card capacity BLOCKS blocks (access beyond: address error)
  *   power-cut@T         power lost at T s;  power-cut:N  at cycle N
+ *   button@T+MS         the stop button (D9 to GND) held down from T s for MS ms
  */
 #include "rig.h"
 #include <stdlib.h>
@@ -19,7 +20,7 @@
 
 #define MAX_FAULTS 64
 typedef enum { F_NACK, F_NACK_BURST, F_NACK_PROB, F_ABSENT, F_UNPLUG, F_SDA_LOW,
-               F_SD_STALL, F_SD_ABSENT, F_SD_REMOVE, F_SD_WERR, F_SD_FULL, F_POWER } fkind_t;
+               F_SD_STALL, F_SD_ABSENT, F_SD_REMOVE, F_SD_WERR, F_SD_FULL, F_POWER, F_BUTTON } fkind_t;
 
 typedef struct {
     fkind_t kind;
@@ -103,6 +104,8 @@ int faults_add(const char *spec, char *err, size_t err_len)
         if (*e) ok = -1;
     } else if (!strncmp(spec, "sd-full:", 8)) {
         f->kind = F_SD_FULL; f->n = strtoll(spec + 8, &e, 10); ok = (e != spec + 8 && !*e && f->n >= 0) ? 0 : -1;
+    } else if (!strncmp(spec, "button", 6)) {
+        f->kind = F_BUTTON; ok = parse_at_ms(spec + 6, &f->t, &f->ms);
     } else if (!strncmp(spec, "power-cut@", 10)) {
         f->kind = F_POWER; f->t = strtod(spec + 10, &e); ok = (e != spec + 10 && !*e && f->t >= 0) ? 0 : -1;
         if (!ok) { uint64_t c = (uint64_t)llround(f->t * RIG_F_CPU_HZ); if (c < power_cycle) power_cycle = c; }
@@ -112,7 +115,7 @@ int faults_add(const char *spec, char *err, size_t err_len)
     }
     if (ok) {
         snprintf(err, err_len, "bad --fault '%s' (see rig/README.md: e.g. nack:mpu@1.5+20, "
-                 "absent:mag, sda-low@2+50, sd-stall@3+250, power-cut@4.2)", spec);
+                 "absent:mag, sda-low@2+50, sd-stall@3+250, power-cut@4.2, button@2+200)", spec);
         return -1;
     }
     nF++;
@@ -133,6 +136,21 @@ static avr_cycle_count_t unplug_cb(avr_t *avr, avr_cycle_count_t when, void *p)
 static avr_cycle_count_t replug_cb(avr_t *avr, avr_cycle_count_t when, void *p)
 {
     return unplug_cb(avr, when, p);
+}
+
+/* the stop button: pressed (D9 pulled to GND) and released (the pin's pull-up) */
+static avr_cycle_count_t button_down_cb(avr_t *avr, avr_cycle_count_t when, void *p)
+{
+    (void)avr; (void)when;
+    ((fault_t *)p)->applied++;
+    pins_set_button(1);
+    return 0;
+}
+static avr_cycle_count_t button_up_cb(avr_t *avr, avr_cycle_count_t when, void *p)
+{
+    (void)avr; (void)when; (void)p;
+    pins_set_button(0);
+    return 0;
 }
 
 int faults_apply(rig_t *rig, char *err, size_t err_len)
@@ -159,6 +177,11 @@ int faults_apply(rig_t *rig, char *err, size_t err_len)
         case F_SD_ABSENT: sd_absent_flag = 1; f->applied = 1; break;
         case F_SD_REMOVE: sd_fault_remove(f->t); break;
         case F_SD_WERR: sd_fault_write_error(f->t, (int)f->n); break;
+        case F_BUTTON:
+            f->from = cyc(f->t); f->to = cyc(f->t + f->ms / 1000.0);
+            rig_timer_register(f->from ? f->from : 1, button_down_cb, f);
+            rig_timer_register(f->to > f->from ? f->to : f->from + 1, button_up_cb, f);
+            break;
         default: break;
         }
     }

@@ -94,6 +94,15 @@ void pins_set_int(int level)
     avr_raise_irq(tp[0].irq, (uint32_t)level);
 }
 
+void pins_set_button(int down)
+{
+    /* D9 = PB1: held at 0 while pressed; released, the pin follows the firmware's
+     * pull-up (PORTB1 set on an input reads 1) */
+    avr_ioport_external_t e = { .name = 'B', .mask = (uint8_t)(down ? 1 << 1 : 0), .value = 0 };
+    avr_ioctl(P.avr, AVR_IOCTL_IOPORT_SET_EXTERNAL('B'), &e);
+    avr_raise_irq(avr_io_getirq(P.avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 1), down ? 0 : 1);
+}
+
 void pins_finish(uint64_t end_cycle)
 {
     for (size_t i = 0; i < N_TP; i++) {

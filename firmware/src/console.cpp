@@ -230,16 +230,15 @@ void console::autostart_arm() {
 
 // The stop button (board.h, D9 to GND): held down for SD_BUTTON_DEBOUNCE_TICKS without a
 // single released reading (the loop samples it at least every 16.4 ms) ends the run.
-#define SD_BUTTON_DEBOUNCE_TICKS 13          // x 4.1 ms (clock::micros() >> 12) = 53 ms
-static uint8_t g_button_up;                 // clock tick of the last released reading
+#define SD_BUTTON_DEBOUNCE_TICKS 200         // x 256 us (clock::micros() >> 8) = 51 ms
+static uint16_t g_button_up;                // clock tick of the last released reading
 
-void console::poll_timers() {
-  const uint32_t now = clock::micros();
-  const uint8_t tick = (uint8_t)(now >> 12);
+void console::poll_timers(uint32_t now) {
+  const uint16_t tick = (uint16_t)(now >> 8);
   if (BUTTON_UP()) g_button_up = tick;
   if (logger::st.logging) {
     const char *why = 0;
-    if ((uint8_t)(tick - g_button_up) >= SD_BUTTON_DEBOUNCE_TICKS) why = PSTR("button");
+    if ((uint16_t)(tick - g_button_up) >= SD_BUTTON_DEBOUNCE_TICKS) why = PSTR("button");
     else if (logger::st.end_index && acq::fifo.next_index >= logger::st.end_index) why = PSTR("max_duration_s");
     if (why) {
       stop_run();                              // END block, file closed (truncated)
@@ -250,7 +249,7 @@ void console::poll_timers() {
   }
   const uint8_t kind = acq::cal.kind;
   if (kind) {
-    const uint32_t el = now - g_cal_start_us;
+    const uint32_t el = clock::micros() - g_cal_start_us;   // now may predate a start in this pass
     if (kind == acq::CAL_STATIC && el >= SD_STATIC_CAL_S * 1000000UL) cal_end(false);
     else if (kind == acq::CAL_MAG && el >= SD_MAG_CAL_MAX_S * 1000000UL) cal_end(false);
   }

@@ -14,6 +14,6 @@ void banner();               // "# strapdown <version> reset_cause n" + a parame
 void report_sensors();       // "# sensors mpu 0x68 mag 1 baro 1"
 void autostart_arm();        // from the `autostart_s` parameter
 void poll_commands();        // the received bytes (bounded work per call)
-void poll_timers();          // calibration end, autostart
+void poll_timers(uint32_t now_us);   // stop button, max_duration_s, calibration end, autostart
 }
 #endif

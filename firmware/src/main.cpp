@@ -27,10 +27,12 @@
 // a run just stopped (its file closed): 2 s of 3.8 Hz flicker; a sensor missing: 2 flashes
 // per 1.05 s; logging: 1 flash per 1.05 s; ready: steady on.
 #define SD_LED_STOPPED_STEPS 31     // x 65.5 ms = 2 s of flicker after a stop
-static uint8_t g_was_logging, g_flicker, g_stop_step;
+static uint8_t g_was_logging, g_flicker, g_stop_step, g_led_step;
 
-static void led_update() {
-  const uint8_t t = (uint8_t)(clock::micros() >> 16);              // 65.5 ms steps
+static void led_update(uint32_t now_us) {
+  const uint8_t t = (uint8_t)(now_us >> 16);                        // 65.5 ms steps
+  if (t == g_led_step) return;                 // the LED changes only at a new step (CPU load)
+  g_led_step = t;
   const uint8_t logging = logger::st.logging;
   if (g_was_logging && !logging) {
     g_flicker = 1;
@@ -84,8 +86,8 @@ static void loop() {
     else storage::poll();
   }
   acq::sensors_retry();
-  console::poll_timers();
-  led_update();
+  console::poll_timers(t0);                    // the pass's start time serves the timers
+  led_update(t0);
   sysinfo::load_account(t0, clock::micros());
   // Idle sleep until an interrupt that brings work (board.h WAKE_SET: data ready, a
   // received byte, the 16.4 ms tick, a block sent); without data-ready edges the FIFO is

@@ -317,14 +317,17 @@ def test_sd_backend_power_cut_leaves_a_readable_file(tmp_path, rigin, sd_check_e
 
 
 def test_sd_backend_reports_not_fat32_and_absent_card(tmp_path, rigin, sd_check_elf):
+    # begin mounts and judges the volume (card kind 3 = FAT16); open_next refuses with the line
     img = fat_image(tmp_path / "f16.img", mib=64, spc=8, fat=16)
     run, res = check_run(tmp_path, rigin, sd_check_elf, img, name="f16")
-    assert "# sd card not FAT32" in run.serial.decode("latin-1")
+    assert "# card: FAT16, format FAT32 32K clusters" in run.serial.decode("latin-1")
+    assert res["SDB_BEGIN"] == [[2, 3, 0]]                            # ST_SD_ERROR, CARD_FAT16
     ok, n, st = res["SDB_OPEN"][0]
-    assert ok == 0 and st & 0xFF == 0x12 and (st >> 8) == 0x100 - 5   # ERROR | NOT_FAT32, SD_FAT32_E_NOT_FAT32
+    assert ok == 0 and st & 0xFF == 0x02 and (st >> 8) == 0x100 - 12  # ERROR, SD_FAT32_E_FAT16
     assert run.report["sd"]["blocks_written"] == 0
     img = rt.make_image(tmp_path / "erased.img", 8 << 20)           # no file system at all
     run, res = check_run(tmp_path, rigin, sd_check_elf, img, name="erased")
-    assert "# sd card not FAT32" in run.serial.decode("latin-1")
+    assert "# card: error 03, format FAT32 32K clusters" in run.serial.decode("latin-1")
     run, res = check_run(tmp_path, rigin, sd_check_elf, img, "--fault", "sd-absent", name="absent")
-    assert res["SDB_BEGIN"] == [[1, 0, 0]] and res["SDB_OPEN"][0][:2] == [0, 0]
+    assert res["SDB_BEGIN"] == [[1, 1, 0]] and res["SDB_OPEN"][0][:2] == [0, 0]   # ABSENT, CARD_NONE
+    assert "# card: none, insert one" in run.serial.decode("latin-1")
