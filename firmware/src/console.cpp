@@ -169,8 +169,8 @@ void console::poll_commands() {
   uint8_t budget = 32;                           // bounded work per loop pass (one ring)
   while (budget-- && (c = uart::read()) >= 0) {
     int act = SD_CMD_NONE;
-    // a command line while autostart counts down: the host wants the board (docs/commands.md)
-    if (g_autostart_pending && c != '\n' && c != '\r') {
+    // a byte received while autostart counts down: the host wants the board (docs/commands.md)
+    if (g_autostart_pending) {
       g_autostart_pending = 0;
       say_P(k_autostart);
       SAY(" cancelled\n");
@@ -230,15 +230,15 @@ void console::autostart_arm() {
 
 // The stop button (board.h, D9 to GND): held down for SD_BUTTON_DEBOUNCE_TICKS without a
 // single released reading (the loop samples it at least every 16.4 ms) ends the run.
-#define SD_BUTTON_DEBOUNCE_TICKS 200         // x 256 us (clock::micros() >> 8) = 51 ms
-static uint16_t g_button_up;                // clock tick of the last released reading
+#define SD_BUTTON_DEBOUNCE_TICKS 13          // x 4.1 ms (clock::micros() >> 12) = 53 ms
+static uint8_t g_button_up;                 // clock tick of the last released reading
 
 void console::poll_timers(uint32_t now) {
-  const uint16_t tick = (uint16_t)(now >> 8);
+  const uint8_t tick = (uint8_t)((uint16_t)(now >> 8) >> 4);
   if (BUTTON_UP()) g_button_up = tick;
   if (logger::st.logging) {
     const char *why = 0;
-    if ((uint16_t)(tick - g_button_up) >= SD_BUTTON_DEBOUNCE_TICKS) why = PSTR("button");
+    if ((uint8_t)(tick - g_button_up) >= SD_BUTTON_DEBOUNCE_TICKS) why = PSTR("button");
     else if (logger::st.end_index && acq::fifo.next_index >= logger::st.end_index) why = PSTR("max_duration_s");
     if (why) {
       stop_run();                              // END block, file closed (truncated)

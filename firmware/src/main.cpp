@@ -22,29 +22,28 @@
 
 // ---------------------------------------------------------------- LED (D7)
 // docs/firmware.md "LED". Every code is n flashes (131 ms on, 131 ms off) at the start of
-// a cycle; in this order of precedence: card fault n (storage::CARD_*: 1 none, 2 FAT16,
-// 3 exFAT, 4 clusters < 8 KiB, 5 full, 6 error; when SD is selected) in a 4.2 s cycle;
+// a cycle; in this order of precedence: card fault n (storage::CARD_*: 1 none, 2 full,
+// 3 FAT16, 4 exFAT, 5 clusters < 8 KiB, 6 error; when SD is selected) in a 4.2 s cycle;
 // a run just stopped (its file closed): 2 s of 3.8 Hz flicker; a sensor missing: 2 flashes
 // per 1.05 s; logging: 1 flash per 1.05 s; ready: steady on.
-#define SD_LED_STOPPED_STEPS 31     // x 65.5 ms = 2 s of flicker after a stop
-static uint8_t g_was_logging, g_flicker, g_stop_step, g_led_step;
+#define SD_LED_STOPPED_STEPS 31     // LED steps (>= 65.5 ms each) of flicker after a stop: 2 s
+static uint8_t g_was_logging, g_flicker, g_led_step;
 
 static void led_update(uint32_t now_us) {
   const uint8_t t = (uint8_t)(now_us >> 16);                        // 65.5 ms steps
   if (t == g_led_step) return;                 // the LED changes only at a new step (CPU load)
   g_led_step = t;
   const uint8_t logging = logger::st.logging;
-  if (g_was_logging && !logging) {
-    g_flicker = 1;
-    g_stop_step = t;
-  }
+  if (g_was_logging && !logging) g_flicker = SD_LED_STOPPED_STEPS;
   g_was_logging = logging;
-  if ((uint8_t)(t - g_stop_step) >= SD_LED_STOPPED_STEPS) g_flicker = 0;
   const acq::sensors_t &s = acq::sensors;
   uint8_t n = storage::card(), cycle = 63;                          // flashes, steps - 1
   if (!n) {
     cycle = 15;
-    if (g_flicker) n = 4;                                           // 4 per 16 steps: no pause
+    if (g_flicker) {
+      g_flicker--;
+      n = 4;                                                        // 4 per 16 steps: no pause
+    }
     else if (!s.mpu_h.present || !s.mag_h.present || !s.baro_h.present) n = 2;
     else if (logging) n = 1;
   }

@@ -210,24 +210,22 @@ void report() {
 }
 
 bool open_next(uint32_t *run_number, uint8_t *buf) {
-  if (g_kind) {                              // no card, or none that suits (begin)
-    report();
-    return false;
-  }
-  g_written = 0;
-  int8_t e = sd_fat32_create(vol(), buf, kPreallocSectors, kPreallocMinSectors);
-  if (e == SD_FAT32_OK) {
-    if (g_card.writeStart(g_vol.first_lba)) {
-      g_status = storage::ST_SD_LOGGING;
-      g_fs_error = 0;
-      *run_number = g_vol.file_number;
-      return true;
+  if (!g_kind) {                             // a card whose volume suits (begin)
+    g_written = 0;
+    int8_t e = sd_fat32_create(vol(), buf, kPreallocSectors, kPreallocMinSectors);
+    if (e == SD_FAT32_OK) {
+      if (g_card.writeStart(g_vol.first_lba)) {
+        g_status = storage::ST_SD_LOGGING;
+        g_fs_error = 0;
+        *run_number = g_vol.file_number;
+        return true;
+      }
+      sd_fat32_close(vol(), buf, 0);         // keep an empty file, free the preallocation
+      g_card.syncDevice();
+      e = SD_FAT32_E_WRITE;
     }
-    sd_fat32_close(vol(), buf, 0);          // keep an empty file, free the preallocation
-    g_card.syncDevice();
-    e = SD_FAT32_E_WRITE;
+    fail(e);
   }
-  fail(e);
   report();
   return false;
 }
