@@ -62,9 +62,10 @@ def rig_abuse(ctx, tries: int) -> Row:
     exp_t = rec_t = lost_t = cnt_t = 0
     replies_t = expect_t = 0
     for i in range(tries):
-        # before logging (t < autostart): one reply per line; while logging: the 512-byte
-        # block transmissions delay the reader, so fast input may overrun the RX buffer:
-        # every reply must still be clear and no damaged line may change a setting
+        # before logging: one reply per line (the first byte cancels the autostart, so the
+        # run is started by `start` after the mark); while logging: the 512-byte block
+        # transmissions delay the reader, so fast input may overrun the RX buffer: every
+        # reply must still be clear and no damaged line may change a setting
         n_pre = min(n_lines // 2, 60)                 # what fits before autostart
         pre, e1, t_pre = abuse_script(rng, 0.2, n_pre)
         post, e2, t_end = abuse_script(rng, rigrun.AUTOSTART_S + 0.3, n_lines - n_pre)
@@ -74,7 +75,7 @@ def rig_abuse(ctx, tries: int) -> Row:
         tail = [f"@{t_end + 0.3:.3f} {mark}"]                 # after a quiet pause
         seconds = t_end + 0.9
         r = rigrun.run(ctx, f"cmd-abuse-{i % 4}", seconds, eeprom=ee, firmware=fw,
-                       uart_lines=pre + [f"@{t_pre + 0.1:.3f} {mark}"] + post + tail)
+                       uart_lines=pre + [f"@{t_pre + 0.1:.3f} {mark}", f"@{t_pre + 0.2:.3f} start"] + post + tail)
         why = []
         if not r.ok:
             why.append(f"rig: {r.error[:200]}")
@@ -91,12 +92,12 @@ def rig_abuse(ctx, tries: int) -> Row:
             marks = [k for k, l in enumerate(finals) if l == want]
             got_pre = marks[0] if marks else -1
             replies_t += len(finals)
-            expect_t += e1 + e2 + 2
+            expect_t += e1 + e2 + 3
             if got_pre >= 0 and got_pre != e1:
                 why.append(f"before logging: {got_pre} ok/err replies for {e1} lines")
-            if len(finals) > e1 + e2 + 2:
-                why.append(f"{len(finals)} replies for {e1 + e2 + 2} lines (more than one per line)")
-            merged = e1 + e2 + 2 - len(finals)
+            if len(finals) > e1 + e2 + 3:
+                why.append(f"{len(finals)} replies for {e1 + e2 + 3} lines (more than one per line)")
+            merged = e1 + e2 + 3 - len(finals)
             if merged > 0:
                 why_all.append(f"{merged} lines while logging got no reply of their own (RX overrun "
                                f"merged them; firmware rx overruns are not reported to the parser)")

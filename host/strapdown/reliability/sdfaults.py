@@ -171,7 +171,7 @@ def run(ctx) -> List[Row]:
         o = one(ctx, "sd-" + label.replace(" ", "-"), t_fault + 2.0 + extra_s, faults, fw, ee)
         why = list(o["why"])
         s = o["serial"]
-        if label == "card absent at boot" and not rigrun.lines_with(o["r"].serial, "sd absent", "sd error"):
+        if label == "card absent at boot" and not rigrun.lines_with(o["r"].serial, "# card: none"):
             why.append("no message about the missing card")
         if label == "card full":
             if o["sd"].records > 400:
