@@ -3,7 +3,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 APT_PKGS="gcc-avr avr-libc binutils-avr arduino-core-avr simavr libsimavr-dev libelf-dev \
-cmake g++ make libgtest-dev pkg-config mtools dosfstools python3 python3-venv python3-pip"
+cmake g++ make libgtest-dev pkg-config mtools dosfstools exfatprogs python3 python3-venv python3-pip"
 missing=""
 for p in $APT_PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"

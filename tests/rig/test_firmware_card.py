@@ -2,9 +2,8 @@
 line on serial and a LED code of n flashes per 4.2 s, for a good card, no card, FAT16, exFAT,
 FAT32 with clusters below 8 KiB, a full card and an unreadable one. The card images are
 built here: mkfs.vfat (FAT16, FAT32), an exFAT volume behind an MBR as the SD Association's
-formatter lays out an SDXC card (mkfs.exfat when installed, else a minimal exFAT boot
-sector: the firmware reads only its name field), a FAT32 whose free clusters are all
-marked bad (full). Needs the SdFat copy; skipped with the reason otherwise."""
+formatter lays out an SDXC card (by mkfs.exfat, and as a bare exFAT boot sector), an erased
+card, a FAT32 whose free clusters are all marked bad (full). Needs the SdFat copy; skipped with the reason otherwise."""
 import shutil
 import struct
 import subprocess
@@ -45,12 +44,15 @@ def _mkfs(path, mib, *args):
     return path
 
 
-def _exfat(path):
-    """MBR, partition 1 of type 0x07 at LBA 2048, exFAT volume there."""
+def _exfat(path, mkfs=True):
+    """MBR, partition 1 of type 0x07 at LBA 2048, exFAT volume there: made by mkfs.exfat
+    (exfatprogs), or (mkfs=False) only the boot sector fields an exFAT volume starts with."""
     mib = 256
     _sparse(path, mib)
     part_lba, sectors = 2048, (mib << 11) - 2048
-    if shutil.which("mkfs.exfat"):
+    if mkfs:
+        if not shutil.which("mkfs.exfat"):
+            pytest.skip("needs mkfs.exfat (exfatprogs, .ci/setup.sh)")
         vol = _sparse(path.with_suffix(".vol"), mib - 1)
         subprocess.run(["mkfs.exfat", str(vol)], check=True, capture_output=True)
         boot = vol.read_bytes()[:512]
@@ -108,6 +110,7 @@ CASES = {   # name: (card image builder, `# card:` line, LED flashes per 4.2 s)
     "none": (None, "# card: none, insert one", 1),
     "fat16": (lambda p: _mkfs(p, 512, "-F", "16"), "# card: FAT16" + ADVICE, 3),
     "exfat": (_exfat, "# card: exFAT" + ADVICE, 4),
+    "exfat_boot_sector": (lambda p: _exfat(p, mkfs=False), "# card: exFAT" + ADVICE, 4),
     "2k_clusters": (lambda p: _mkfs(p, 512, "-F", "32", "-s", "4"), "# card: clusters < 8K" + ADVICE, 5),
     "erased": (lambda p: _sparse(p, 64), "# card: error 03" + ADVICE, 6),     # no 0x55AA signature
 }
