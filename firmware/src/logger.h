@@ -21,6 +21,7 @@ struct state_t {
   uint32_t run_id;           // the run's identity in the header and every block (sd_log_run_id)
   uint32_t seq;
   uint32_t blocks_out;
+  uint32_t end_index;        // max_duration_s x rate: the run ends at this sample index (0: never)
 };
 extern state_t st;
 

@@ -40,20 +40,33 @@ __attribute__((used, naked)) static void publish_constants() {
 }
 
 // ---------------------------------------------------------------- LED (D7)
-// logging: 50 ms flash every 1 s; SD error: 5 Hz blink; sensor error: 2 flashes per second;
-// idle: steady on.
-static void led_update() {
-  const uint8_t phase = (uint8_t)((clock::micros() >> 16) & 15u);   // 16 steps of 65.5 ms
+// docs/firmware.md "LED". Every code is n flashes (131 ms on, 131 ms off) at the start of
+// a cycle; in this order of precedence: card fault n (storage::CARD_*: 1 none, 2 full,
+// 3 FAT16, 4 exFAT, 5 clusters < 8 KiB, 6 error; when SD is selected) in a 4.2 s cycle;
+// a run just stopped (its file closed): 2 s of 3.8 Hz flicker; a sensor missing: 2 flashes
+// per 1.05 s; logging: 1 flash per 1.05 s; ready: steady on.
+#define SD_LED_STOPPED_STEPS 31     // LED steps (>= 65.5 ms each) of flicker after a stop: 2 s
+static uint8_t g_was_logging, g_flicker, g_led_step;
+
+static void led_update(uint32_t now_us) {
+  const uint8_t t = (uint8_t)(now_us >> 16);                        // 65.5 ms steps
+  if (t == g_led_step) return;                 // the LED changes only at a new step (CPU load)
+  g_led_step = t;
+  const uint8_t logging = logger::st.logging;
+  if (g_was_logging && !logging) g_flicker = SD_LED_STOPPED_STEPS;
+  g_was_logging = logging;
   const acq::sensors_t &s = acq::sensors;
-  bool on = true;                                                   // idle: steady on
-  if ((settings::params.fw.backend & SD_BACKEND_SD) &&
-      (storage::status() & (storage::ST_SD_ERROR | storage::ST_SD_FULL | storage::ST_SD_ABSENT)))
-    on = (phase & 2u) != 0;                                         // SD error: ~4 Hz blink
-  else if (!s.mpu_h.present || !s.mag_h.present || !s.baro_h.present)
-    on = phase == 0 || phase == 3;                                  // sensor error: 2 flashes / s
-  else if (logger::st.logging)
-    on = phase == 0;                                                // logging: 65 ms flash / s
-  if (on) LED_ON();
+  uint8_t n = storage::card(), cycle = 63;                          // flashes, steps - 1
+  if (!n) {
+    cycle = 15;
+    if (g_flicker) {
+      g_flicker--;
+      n = 4;                                                        // 4 per 16 steps: no pause
+    }
+    else if (!s.mpu_h.present || !s.mag_h.present || !s.baro_h.present) n = 2;
+    else if (logging) n = 1;
+  }
+  if (!n || ((t & cycle) < 4u * n && !(t & 2u))) LED_ON();
   else LED_OFF();
 }
 
@@ -73,11 +86,9 @@ static void setup() {
   i2c::begin();
   acq::sensors_setup();
   console::report_sensors();
+  BUTTON_INIT();
   storage::begin(settings::params.fw.backend, settings::params.fw.sd_cs_pin, logger::block);
-#if SD_BACKEND_SDFAT
-  if ((settings::params.fw.backend & SD_BACKEND_SD) && (storage::status() & storage::ST_SD_ABSENT))
-    uart::print_P(PSTR("# sd absent\n"));
-#endif
+  storage::report_card();                        // "# card: ..." (SD selected)
   wdt_enable(WDTO_1S);
   console::autostart_arm();
   sysinfo::load.window_start_us = clock::micros();
@@ -93,8 +104,8 @@ static void loop() {
     else storage::poll();
   }
   acq::sensors_retry();
-  console::poll_timers();
-  led_update();
+  console::poll_timers(t0);                    // the pass's start time serves the timers
+  led_update(t0);
   sysinfo::load_account(t0, clock::micros());
   // Idle sleep until an interrupt that brings work (board.h WAKE_SET: data ready, a
   // received byte, the 16.4 ms tick, a block sent); without data-ready edges the FIFO is

@@ -116,6 +116,15 @@ SpiMaster g_spi;
 namespace sdcard {
 static SdSpiCard g_card;
 static sd_fat32_t g_vol;
+// &g_vol hidden from the optimiser for the sd_fat32 calls: otherwise link-time constant
+// propagation specialises the whole allocator on the one volume and every field access
+// becomes a 4-byte absolute lds/sts instead of a 2-byte pointer-relative ldd/std
+// (272 B of flash with avr-gcc 5.4).
+static sd_fat32_t *vol() {
+  sd_fat32_t *p = &g_vol;
+  __asm__("" : "+r"(p));
+  return p;
+}
 static uint32_t g_written;              // blocks written into the file
 static uint8_t g_status = storage::ST_SD_ABSENT;
 static int8_t g_fs_error;
@@ -150,41 +159,74 @@ static const uint8_t kSpiMode = SHARED_SPI;
 // longer than the 1 s watchdog that is running when `start` re-initialises the card.
 // begin is bounded by SdSpiCard's own millis() timeouts, so the watchdog is off meanwhile
 // (a 4 s watchdog period instead did not hold on the virtual rig's simavr watchdog).
-void begin(uint8_t cs_pin) {
+// Then the volume is mounted and judged (sd_fat32_mount, sd_fat32_suits): card() says
+// what the card holds before any run.
+static uint8_t g_kind = storage::CARD_NONE;
+
+// a volume or file error (sd_fat32_status_t): its card kind (storage::CARD_*) and status bits
+static void fail(int8_t e) {
+  static_assert(SD_FAT32_E_FAT16 == -12 && SD_FAT32_E_EXFAT == -13 && SD_FAT32_E_SMALL_CLUSTERS == -14 &&
+                    storage::CARD_FAT16 == 3 && storage::CARD_EXFAT == 4 && storage::CARD_SMALL_CLUSTERS == 5,
+                "kind = -9 - e for FAT16, exFAT, small clusters");
+  static_assert(SD_FAT32_E_NAMES == -7 && SD_FAT32_E_DIR_FULL == -8 && SD_FAT32_E_NO_SPACE == -9, "full: -7..-9");
+  g_fs_error = e;
+  uint8_t k = storage::CARD_ERROR;
+  g_status = storage::ST_SD_ERROR;
+  if (e <= SD_FAT32_E_FAT16) k = (uint8_t)(-9 - e);
+  else if (e <= SD_FAT32_E_NAMES && e >= SD_FAT32_E_NO_SPACE) {
+    k = storage::CARD_FULL;
+    g_status = storage::ST_SD_FULL;
+  }
+  g_kind = k;
+}
+
+void begin(uint8_t cs_pin, uint8_t *buf) {
   wdt_disable();
-  g_status = g_card.begin(SdSpiConfig(cs_pin, kSpiMode, SD_SCK_MHZ(8), &g_spi)) ? 0 : storage::ST_SD_ABSENT;
+  const bool ok = g_card.begin(SdSpiConfig(cs_pin, kSpiMode, SD_SCK_MHZ(8), &g_spi));
   wdt_enable(WDTO_1S);
+  g_status = storage::ST_SD_ABSENT;
+  g_kind = storage::CARD_NONE;
+  if (!ok) return;
+  int8_t e = sd_fat32_mount(vol(), card_read, card_write, 0, buf);
+  if (!e) e = sd_fat32_suits(vol());
+  g_status = 0;
+  g_kind = 0;
+  if (e) fail(e);
+}
+
+// "# card: <what>; <what to do>" (docs/firmware.md "Card")
+static const char k_card_text[] PROGMEM =
+    "ok\0none, insert one\0full, delete logs\0FAT16\0exFAT\0clusters < 8K\0error ";
+void report() {
+  uart::print_P(PSTR("# card: "));
+  const char *p = k_card_text;
+  for (uint8_t k = g_kind; k; k--)
+    while (pgm_read_byte(p++)) {
+    }
+  uart::print_P(p);
+  if (g_kind == storage::CARD_ERROR) uart::print_hex8((uint8_t)-g_fs_error);
+  if (g_kind >= storage::CARD_FAT16) uart::print_P(PSTR(", format FAT32 32K clusters"));
+  uart::println();
 }
 
 bool open_next(uint32_t *run_number, uint8_t *buf) {
-  if (g_status & storage::ST_SD_ABSENT) return false;
-  g_status = 0;
-  g_written = 0;
-  int8_t e = sd_fat32_mount(&g_vol, card_read, card_write, 0, buf);
-  if (e == SD_FAT32_OK) e = sd_fat32_create(&g_vol, buf, kPreallocSectors, kPreallocMinSectors);
-  if (e == SD_FAT32_OK) {
-    if (g_card.writeStart(g_vol.first_lba)) {
-      g_status = storage::ST_SD_LOGGING;
-      g_fs_error = 0;
-      *run_number = g_vol.file_number;
-      return true;
+  if (!g_kind) {                             // a card whose volume suits (begin)
+    g_written = 0;
+    int8_t e = sd_fat32_create(vol(), buf, kPreallocSectors, kPreallocMinSectors);
+    if (e == SD_FAT32_OK) {
+      if (g_card.writeStart(g_vol.first_lba)) {
+        g_status = storage::ST_SD_LOGGING;
+        g_fs_error = 0;
+        *run_number = g_vol.file_number;
+        return true;
+      }
+      sd_fat32_close(vol(), buf, 0);         // keep an empty file, free the preallocation
+      g_card.syncDevice();
+      e = SD_FAT32_E_WRITE;
     }
-    sd_fat32_close(&g_vol, buf, 0);          // keep an empty file, free the preallocation
-    g_card.syncDevice();
-    e = SD_FAT32_E_WRITE;
+    fail(e);
   }
-  g_fs_error = e;
-  // the volume itself is unusable: "card not FAT32" (format it with the SD Association's
-  // formatter or mkfs.vfat -F 32); other codes: docs/firmware.md "SD backend"
-  if (e <= SD_FAT32_E_NO_SIGNATURE && e >= SD_FAT32_E_GEOMETRY) {
-    g_status = storage::ST_SD_ERROR | storage::ST_SD_NOT_FAT32;
-    uart::print_P(PSTR("# sd card not FAT32\n"));
-  } else {
-    g_status = e == SD_FAT32_E_NO_SPACE ? storage::ST_SD_FULL : storage::ST_SD_ERROR;
-    uart::print_P(PSTR("# sd error "));
-    uart::print_hex8((uint8_t)-e);
-    uart::println();
-  }
+  report();
   return false;
 }
 
@@ -195,29 +237,27 @@ bool busy() { return g_card.isBusy(); }
 void write(const uint8_t *block) {
   if (!logging()) return;
   if (!g_card.writeData(block)) {
-    g_status = (uint8_t)((g_status & ~storage::ST_SD_LOGGING) | storage::ST_SD_ERROR);
+    fail(SD_FAT32_E_WRITE);                  // logging flag cleared with the rest
     return;
   }
   if (++g_written == g_vol.sectors) {        // preallocated space used up: card full for us
     g_card.writeStop();
-    g_status = (uint8_t)((g_status & ~storage::ST_SD_LOGGING) | storage::ST_SD_FULL);
+    fail(SD_FAT32_E_NO_SPACE);
   }
 }
 
 void close(uint8_t *buf) {
   if (logging()) g_card.writeStop();
   if (g_vol.state == 2) {                    // a file is open: FAT work only now
-    int8_t e = sd_fat32_close(&g_vol, buf, g_written * 512UL);
+    int8_t e = sd_fat32_close(vol(), buf, g_written * 512UL);
     if (!g_card.syncDevice() && !e) e = SD_FAT32_E_WRITE;   // last sector programmed
-    if (e) {
-      g_fs_error = e;
-      g_status |= storage::ST_SD_ERROR;
-    }
+    if (e) fail(e);
   }
   g_status = (uint8_t)(g_status & ~storage::ST_SD_LOGGING);
 }
 
 uint8_t status() { return g_status; }
+uint8_t card() { return g_kind; }
 int8_t fs_error() { return g_fs_error; }
 uint32_t blocks_written() { return g_written; }
 }  // namespace sdcard
