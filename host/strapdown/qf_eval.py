@@ -37,7 +37,7 @@ _LIB = None
 
 # qf settings blob layout (sd_qf_settings_pack): name -> (offset, bytes)
 BLOB_FIELDS = {"enabled": (0, 1), "options": (1, 1), "acc_tau_ms": (2, 2), "mag_tau_ms": (4, 2),
-               "bias_tau_s": (6, 2), "rest_th_mdps": (8, 2), "rest_time_ms": (10, 2),
+               "bias_forget_ms": (6, 2), "rest_th_mdps": (8, 2), "rest_time_ms": (10, 2),
                "rest_tau_ms": (12, 2), "bias_max_mdps": (14, 2), "mag_norm_th_pct": (16, 1),
                "mag_dip_th_deg": (17, 1), "mag_reject_max_s": (18, 2), "mag_ref_tau_s": (20, 2)}
 

@@ -23,11 +23,14 @@ def results():
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
-def test_filter_dominated_accuracy_beats_madgwick_and_matches_vqf(results, name):
-    # accel/gyro scale and misalignment calibrated: the error is the filter's own
+def test_filter_dominated_accuracy_near_madgwick_and_matches_vqf(results, name):
+    # accel/gyro scale and misalignment calibrated: the error is the filter's own. The 2 s
+    # inclination low-pass (for strong linear acceleration) costs a little here: below
+    # Madgwick on fast-rotation and mag-disturbance, 1.11x on slow-rotation (0.153 vs 0.138
+    # deg, seed 0; docs/quaternion-filter.md)
     r = results[(name, True)]
     assert r["qf_fixed"] <= 1.25 * r["vqf"], r
-    assert r["qf_fixed"] < r["madgwick"], r
+    assert r["qf_fixed"] < (1.15 if name == "slow-rotation" else 1.0) * r["madgwick"], r
     assert r["qf_fixed"] < 0.5, r
 
 

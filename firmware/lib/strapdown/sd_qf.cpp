@@ -3,12 +3,15 @@
 // Algorithm and Q formats: docs/quaternion-filter.md. Per sample:
 //  0. attitude matrix R(q), renormalise q (on accelerometer turns)
 //  1. (even samples) world-frame accel a_w = R(q) a, two cascaded first-order low-passes
-//     (acc1, acc2); the correction d rotates acc2 onto the vertical, acc1 turns with it,
-//     i.e. the low-pass runs in an almost-inertial frame (idea from VQF, Laidig & Seel 2023)
+//     (acc1, acc2, 2 s each) of every sample, whatever |a|; the correction d rotates acc2
+//     onto the vertical, acc1 turns with it, i.e. the low-pass runs in an almost-inertial
+//     frame where linear acceleration averages out (VQF, Laidig & Seel 2023)
 //  2. (odd samples) heading-only magnetometer correction about the world vertical, gain
-//     age/tau_mag, paused while |m| or its dip deviate from a learned reference
-//  3. gyro bias: integral of the corrections R^T d during motion (Mahony et al. 2008) and
-//     a low-pass of the gyro at rest (rest = |gyro - bias| small for rest_time)
+//     age/tau_mag, paused while |m| or its dip deviate from a learned reference and until
+//     the field has been undisturbed for 0.5 s
+//  3. gyro bias: a low-pass of the gyro at rest; rest = gyro and accel close to their
+//     low-passes and the accel where it was when still began (independent of the bias
+//     estimate); an estimate that disagrees is replaced after bias_forget_ms of rest
 //  4. strapdown integration q <- q (x) (1, h), h = (gyro - bias) dt/2 + R^T d  (eqs. 13-18)
 // Exact alignments at start (first tilt, first heading) use the shared sd_fixed atan2 /
 // sincos; the gains come from sd_div_q30 at init (both already in the UNO image for CF/KF).
@@ -27,10 +30,10 @@
 void sd_qf_settings_default(sd_qf_settings_t *qs) {
   memset(qs, 0, sizeof(*qs));
   qs->enabled = 1;
-  qs->options = SD_QF_OPT_REST_BIAS | SD_QF_OPT_MOTION_BIAS | SD_QF_OPT_MAG | SD_QF_OPT_MAG_REJECT;
-  qs->acc_tau_ms = 500;
+  qs->options = SD_QF_OPT_REST_BIAS | SD_QF_OPT_MAG | SD_QF_OPT_MAG_REJECT;
+  qs->acc_tau_ms = 2000;       // per stage (2^8 samples at 125 Hz): -3 dB near VQF's tau_acc 3 s
   qs->mag_tau_ms = 9000;       // VQF default tau_mag
-  qs->bias_tau_s = 30;         // 2^13 samples at 250 Hz = 33 s (15 s: faster on an uncalibrated gyro, ~3 % worse calibrated)
+  qs->bias_forget_ms = 4000;
   qs->rest_th_mdps = 500;      // tighter than VQF's 2 deg/s: slow rotations are not rest
   qs->rest_time_ms = 1500;     // VQF default restMinT 1.5 s
   qs->rest_tau_ms = 2000;
@@ -63,7 +66,7 @@ void sd_qf_settings_pack(const sd_qf_settings_t *qs, uint8_t out[SD_QF_SETTINGS_
   out[1] = qs->options;
   put16(out + 2, qs->acc_tau_ms);
   put16(out + 4, qs->mag_tau_ms);
-  put16(out + 6, qs->bias_tau_s);
+  put16(out + 6, qs->bias_forget_ms);
   put16(out + 8, qs->rest_th_mdps);
   put16(out + 10, qs->rest_time_ms);
   put16(out + 12, qs->rest_tau_ms);
@@ -80,7 +83,7 @@ void sd_qf_settings_unpack(sd_qf_settings_t *qs, const uint8_t in[SD_QF_SETTINGS
   qs->options = in[1];
   qs->acc_tau_ms = get16(in + 2);
   qs->mag_tau_ms = get16(in + 4);
-  qs->bias_tau_s = get16(in + 6);
+  qs->bias_forget_ms = get16(in + 6);
   qs->rest_th_mdps = get16(in + 8);
   qs->rest_time_ms = get16(in + 10);
   qs->rest_tau_ms = get16(in + 12);
@@ -120,9 +123,15 @@ uint32_t sd_qf_bias_max_q16(uint16_t mdps, uint16_t s10) {
   return (((uint32_t)mdps * s10) >> 4) * 105u;
 }
 
+// Rest threshold in gyro LSB: mdps * S10 / 10000 rounded, in [1, 2^14] (qf_near16).
+int16_t sd_qf_rest_th_lsb(uint16_t mdps, uint16_t s10) {
+  uint32_t t = ((uint32_t)mdps * s10 + 5000u) / 10000u;
+  return (int16_t)(t < 1 ? 1 : (t > 16384u ? 16384u : t));
+}
+
 // Start-up: during the first 255 samples after tilt initialisation the low-pass gains
 // are raised to 2^-floor(log2(n + 1)) (a running mean, as VQF initialises its filters),
-// the heading gain to at least 2^-max(that, 4); motion bias learning waits.
+// the heading gain to at least 2^-max(that, 4).
 uint8_t sd_qf_boost_shift(uint8_t n) {
   uint8_t l = 0;
   for (uint16_t x = (uint16_t)(n + 1u); x > 1; x >>= 1) l++;   // floor(log2(n + 1)) <= 8
@@ -243,15 +252,11 @@ void sd_qf_init(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *s
   uint32_t fs_s10 = qf_mulu16(fs, s10);
   qf_mant_exp(sd_div_q30((int32_t)355 << 13, (int32_t)(fs_s10 * 1017u)), -27 + 16, &qf->gyro_k_mant,
               &qf->gyro_k_exp);
-  // correction (Q28 half-angle) -> bias Q16 LSB: 36 fs S10 / (pi 2^12) * 2^-sh_bias
-  // = 1017 fs S10 / (355 2^10) 2^-sh_bias; the quotient by 2^12 more is that * 2^18.
-  uint8_t sh_bias = sd_qf_tau_shift((uint32_t)qs->bias_tau_s * 1000u, fs);
-  qf_mant_exp(sd_div_q30((int32_t)(fs_s10 * 1017u), (int32_t)355 << 22), (int8_t)(-18 + 16 - sh_bias),
-              &qf->bias_k_mant, &qf->bias_k_exp);
   qf->sh_acc = sd_qf_tau_shift(qs->acc_tau_ms, fs / 2);   // updated every 2nd sample
   qf->sh_mag = sd_qf_tau_shift(qs->mag_tau_ms, fs);
   qf->sh_rest = sd_qf_tau_shift(qs->rest_tau_ms, fs);
   qf->sh_mag_ref = sd_qf_tau_shift((uint32_t)qs->mag_ref_tau_s * 1000u, fs);
+  qf->rest_th_lsb = sd_qf_rest_th_lsb(qs->rest_th_mdps, s10);
   sd_sincos_bam16((uint16_t)sn->declination_bam16, &qf->decl_sin_q15, &qf->decl_cos_q15);
   uint16_t lpg = sn->mag_lsb_per_gauss;
   qf->mag_shift = lpg ? sd_qf_mag_shift(lpg) : 0;
@@ -261,13 +266,16 @@ void sd_qf_init(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *s
 // 1. inclination (accelerometer turn): world-frame specific force a_w = R a, two cascaded
 // low-passes acc1, acc2; d rotates acc2 onto the vertical (small angle) or the exact
 // shortest arc is applied (start, > 7.1 deg off). Returns the new status.
+// Every sample is used, whatever |a| (VQF): linear acceleration averages out in the low-pass
+// (its integral is a bounded velocity change); rejecting samples by |a| would bias the mean.
+// Saturated axes (|a_i| >= 32000: taps, > 2 g) are flagged and used clipped, except while the
+// low-pass starts (first 255 samples, raised gains: one tap would set the tilt).
 static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_log2, uint8_t st,
                                    qf_work_t *w) {
-  // |a| outside [0.5, 1.5) g: |a|^2 in g^2 / 256 (1 g = 2^g_log2 LSB) outside [64, 576)
-  int32_t a2 = qf_sar((int32_t)(qf_sumsq(a, 3) >> 1), (uint8_t)(2 * g_log2 - 9));
-  uint8_t sat = a2 < 64 || a2 >= 576;
-  for (uint8_t i = 0; i < 3; i++) if ((uint16_t)(a[i] + 31999) >= 63999u) sat = 1;   // |a_i| >= 32000
-  if (sat) return (uint8_t)(st | SD_QF_ST_ACC_SAT);
+  uint8_t sat = 0;
+  for (uint8_t i = 0; i < 3; i++) if ((uint16_t)(a[i] + 31999) >= 63999u) sat = SD_QF_ST_ACC_SAT;
+  st |= sat;
+  if (sat && qf->init_count < 255) return st;
   int32_t *s1 = qf->acc1_q14, *s2 = qf->acc2_q14;
   int32_t aw[3];
   qf_rot(w->R, a, aw);
@@ -301,7 +309,7 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
   // theta = atan2(|a_h|, -a_z), |a_h| = u . (-a_y, a_x)  (sd_fixed atan2 / sincos).
   // More than 90 deg off (a_z > 0): first 180 deg about world x, a -> (a_x, -a_y, -a_z)
   // (the reference's convention: it fixes the heading left before the first mag reading).
-  int32_t ay = s2[1], az = s2[2];                          // (|acc2| >= 0.5 g: not zero)
+  int32_t ay = s2[1], az = s2[2];                          // (both zero: atan2 0, no turn)
   int16_t u[3] = {32767, 0, 0};
   if (az > 0) {
     qf_turn(qf->q_q30, (int32_t)1 << 30, u);
@@ -344,10 +352,18 @@ static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, cons
                    (uint32_t)qf_mul16(dz, dz) > qf_mulu16(r14, sd_qf_dip2_q16(qs->mag_dip_th_deg));
     st &= (uint8_t)~SD_QF_ST_MAG_DIST;
     if (!dist) {
-      qf->mag_dist_count = 0;
+      // the rejection budget comes back at twice the rate it is spent (VQF); the field is
+      // used and learnt again once undisturbed for 0.5 s (fs >> SD_QF_MAG_MIN_UNDIST_SH)
+      uint16_t back = (uint16_t)(2 * age);
+      qf->mag_dist_count = qf->mag_dist_count > back ? (uint16_t)(qf->mag_dist_count - back) : 0;
+      uint16_t u = (uint16_t)(qf->mag_undist_count + age);
+      qf->mag_undist_count = u < age ? (uint16_t)65535u : u;     // saturating
+      if (qf->mag_undist_count < (sn->sample_rate_hz >> SD_QF_MAG_MIN_UNDIST_SH))
+        return (uint8_t)(st | SD_QF_ST_MAG_DIST);
       qf->mag_ref_n2 = qf_lp(qf->mag_ref_n2, n2, qf->sh_mag_ref);
       qf->mag_ref_z = (int16_t)qf_lp(qf->mag_ref_z, mw[2], qf->sh_mag_ref);
     } else {
+      qf->mag_undist_count = 0;
       uint16_t cnt = (uint16_t)(qf->mag_dist_count + age);
       qf->mag_dist_count = cnt < age ? (uint16_t)65535u : cnt;   // saturating
       if (qf->mag_dist_count < qf_mulu16(qs->mag_reject_max_s, sn->sample_rate_hz))
@@ -368,28 +384,73 @@ static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, cons
   qf_narrow(hxy, t, 2, 15, 0);
   uint32_t h2 = qf_sumsq(hxy, 2);
   if (h2 < n2u / 64u) return st;                           // (n2u >= 2^18: h2 = 0 included)
+  int32_t e = sd_atan2_bam32(hxy[1], hxy[0]);             // heading error, bam32
   if (!(st & SD_QF_ST_HEAD_INIT)) {                        // exact: rotate by -e about z
     int16_t u[3] = {0, 0, 32767};
-    qf_turn(qf->q_q30, -(sd_atan2_bam32(hxy[1], hxy[0]) >> 1), u);
+    qf_turn(qf->q_q30, -(e >> 1), u);
     w->large = 1;
     return (uint8_t)(st | SD_QF_ST_HEAD_INIT);
   }
-  uint8_t sh;
-  uint16_t y = qf_rsqrt(h2, &sh);                          // 1/|h| = y 2^-sh
-  int16_t se[2];                                           // sin e, cos e  Q15
-  for (uint8_t i = 0; i < 2; i++)
-    se[i] = qf_sat16(qf_shl(qf_mulhi_u((int32_t)hxy[1 - i] * 65536, y), (int8_t)(15 - sh)));
-  int16_t e = se[1] > 0 ? se[0] : (se[0] < 0 ? (int16_t)-32767 : (int16_t)32767);
+  // theta = -k age e: half-angle Q30 = -age e16 pi 2^(14 - shm), pi ~ 201 / 64 (0.03 %); a
+  // late reading counts for at most 16 samples (|e16 * 201 * age| < 2^27: no overflow)
   uint8_t shm = qf_gain_shift(qf, qf->sh_mag, 4);
-  w->d[2] = qf_shl(qf_mul16(e, (int16_t)-age), (int8_t)(14 - shm));   // theta/2, theta = -k age e
+  if (age > 16) age = 16;
+  w->d[2] = qf_shl(qf_mul16(sd_bam32_to_bam16(e), (int16_t)(-201 * age)), (int8_t)(8 - shm));
   return st;
 }
 
-// 3. corrections in body axes (eb = R^T d, Q28), gyro bias (motion integral, rest
-// low-pass), 4. strapdown integration q += q (x) (0, h), h = (gyro - bias) dt/2 + eb
-// (eqs. 13-18). Returns the new status.
+// 1 if every |x[i] - ref[i]| < th (i < 3, LSB, 0 < th <= 2^14). 16-bit differences: a
+// wrong answer needs x and ref at opposite ends of the range (a full-scale reversal).
+static QF_CALL uint8_t qf_near16(const int16_t *x, const int16_t *ref, int16_t th) {
+  uint8_t ok = 1;
+  for (uint8_t i = 0; i < 3; i++) {
+    uint16_t e = (uint16_t)((uint16_t)x[i] - (uint16_t)ref[i]);
+    if ((uint16_t)(e + th - 1) >= (uint16_t)(2 * th - 1)) ok = 0;
+  }
+  return ok;
+}
+
+// 3a. rest test (accelerometer turns): the gyro and the accelerometer close to their
+// low-passes (VQF's test: independent of the bias estimate, so that a wrong bias cannot
+// hide the rest), and lp(gyro), lp(a) where they were when the sensors became still (a slow
+// turn about a horizontal axis moves lp(a), the turning point of a slow swing moves
+// lp(gyro); a wrong bias moves neither). Until bias_forget_ms still, only a
+// bias within rest_th of lp(gyro) is refined; after it, the gyro replaces a disagreeing one.
+static QF_CALL uint8_t qf_rest_step(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn,
+                                    const sd_raw_sample_t *c, uint8_t st, uint8_t opt) {
+  int16_t *lp = qf->rest_lp, b16[3];
+  const int16_t *g = c->gyro_lsb, *a = c->accel_lsb;
+  int16_t th = qf->rest_th_lsb;
+  uint8_t gl = sn->accel_lsb_per_g_log2;
+  uint8_t still = qf_near16(g, lp, th) & qf_near16(a, lp + 3, (int16_t)(1 << (gl - SD_QF_REST_ACC_DEV_SH)));
+  for (uint8_t i = 0; i < 6; i++) {                        // lp += x / 16 - lp / 16 (floors)
+    int16_t x = i < 3 ? g[i] : a[i - 3];
+    lp[i] = (int16_t)(lp[i] + (x >> SD_QF_REST_LP_SH) - (lp[i] >> SD_QF_REST_LP_SH));
+  }
+  uint16_t n = qf->rest_count;
+  if (n) still &= qf_near16(lp, qf->rest_ref, th) &
+                  qf_near16(lp + 3, qf->rest_ref + 3, (int16_t)(1 << (gl - SD_QF_REST_LATCH_ACC_SH)));
+  if (!still) n = 0;
+  else {
+    if (!n) memcpy(qf->rest_ref, lp, sizeof(qf->rest_ref));       // latch lp(gyro), lp(a)
+    if (n < 65534u) n = (uint16_t)(n + 2);                         // samples (tested every 2nd)
+  }
+  qf->rest_count = n;
+  uint32_t n1000 = qf_mulu16(n, 1000);
+  uint16_t fs = sn->sample_rate_hz;
+  st &= (uint8_t)~SD_QF_ST_REST;
+  if (n1000 >= qf_mulu16(qs->rest_time_ms, fs) && (opt & SD_QF_OPT_REST_BIAS)) {
+    for (uint8_t i = 0; i < 3; i++) b16[i] = (int16_t)((qf->bias_q16[i] + 0x8000) >> 16);   // round(bias)
+    if (n1000 >= qf_mulu16(qs->bias_forget_ms, fs) || qf_near16(lp, b16, th)) st |= SD_QF_ST_REST;
+  }
+  return st;
+}
+
+// 3b. corrections in body axes (eb = R^T d, Q28), gyro bias (low-pass at rest),
+// 4. strapdown integration q += q (x) (0, h), h = (gyro - bias) dt/2 + eb (eqs. 13-18).
+// Returns the new status.
 static QF_CALL uint8_t qf_gyro_step(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn, const int16_t g[3],
-                                    uint8_t st, uint8_t opt, qf_work_t *w) {
+                                    uint8_t st, qf_work_t *w) {
   int32_t eb[3] = {0, 0, 0};
   int32_t *bias = qf->bias_q16;
   if (!w->large)
@@ -398,22 +459,8 @@ static QF_CALL uint8_t qf_gyro_step(sd_qf_t *qf, const sd_qf_settings_t *qs, con
       const int16_t *r = w->R + 3 * i;
       if (di) for (uint8_t j = 0; j < 3; j++) eb[j] += qf_mulhi(di, r[j]);
     }
-  uint8_t motion = (opt & SD_QF_OPT_MOTION_BIAS) && qf->init_count == 255;
-  // rest: |gyro - bias| * 10000 < rest_th_mdps * S10 on every axis (no division)
-  uint16_t s10 = sn->gyro_lsb_per_dps_x10;
-  uint32_t th = qf_mulu16(qs->rest_th_mdps, s10);
-  uint8_t still = 1;
-  for (uint8_t i = 0; i < 3; i++) {
-    if (motion) bias[i] -= qf_mulhi_shl(eb[i], qf->bias_k_mant, qf->bias_k_exp);
-    int16_t dev = qf_sat16((int32_t)g[i] - qf_q30_to_q14(bias[i]));   // gyro - round(bias), LSB
-    if (qf_mulu16((uint16_t)(dev < 0 ? -dev : dev), 10000) >= th) still = 0;
-  }
-  if (!still) qf->rest_count = 0;
-  else if (qf->rest_count < 65535u) qf->rest_count++;
-  uint8_t rest = qf_mulu16(qf->rest_count, 1000) >= qf_mulu16(qs->rest_time_ms, sn->sample_rate_hz) &&
-                 (opt & SD_QF_OPT_REST_BIAS);
-  if (rest) st |= SD_QF_ST_REST;
-  int32_t bmax = (int32_t)sd_qf_bias_max_q16(qs->bias_max_mdps, s10);
+  uint8_t rest = st & SD_QF_ST_REST;
+  int32_t bmax = (int32_t)sd_qf_bias_max_q16(qs->bias_max_mdps, sn->gyro_lsb_per_dps_x10);
   for (uint8_t i = 0; i < 3; i++) {
     int32_t g16 = (int32_t)g[i] * 65536;
     if (rest) bias[i] = qf_lp(bias[i], g16, qf->sh_rest);
@@ -434,7 +481,7 @@ void sd_qf_update(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t 
   }
   qf_work_t w;
   memset(&w, 0, sizeof(w));
-  uint8_t st = qf->status & (uint8_t)~(SD_QF_ST_ACC_SAT | SD_QF_ST_REST);
+  uint8_t st = qf->status & (uint8_t)~SD_QF_ST_ACC_SAT;  // REST holds between rest tests
   uint8_t opt = qs->options;
   if (st & SD_QF_ST_NO_MAG) opt &= (uint8_t)~(SD_QF_OPT_MAG | SD_QF_OPT_MAG_REJECT);
   // The accelerometer is used on even samples, the magnetometer on odd ones (a reading
@@ -454,7 +501,8 @@ void sd_qf_update(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t 
       st = qf_mag_step(qf, qs, sn, c->mag_lsb, (uint8_t)(a & 0x7F), st, &w);
     }
   }
-  st = qf_gyro_step(qf, qs, sn, c->gyro_lsb, st, opt, &w);
+  if (acc_turn) st = qf_rest_step(qf, qs, sn, c, st, opt);
+  st = qf_gyro_step(qf, qs, sn, c->gyro_lsb, st, &w);
   if (st & SD_QF_ST_TILT_INIT) {
     if (qf->init_count < 255) qf->init_count++;
     st ^= SD_QF_ST_PHASE;

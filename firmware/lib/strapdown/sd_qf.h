@@ -6,7 +6,8 @@
 // Design: docs/quaternion-filter.md. Ideas taken from VQF (Laidig & Seel 2023, Information
 // Fusion 91:187-204): strapdown gyro integration, inclination correction from acceleration
 // low-pass filtered in an almost-inertial frame, heading-only magnetometer correction,
-// rest-detection and motion gyro-bias estimation, magnetic disturbance rejection.
+// rest detection independent of the bias estimate, bias learning at rest, magnetic
+// disturbance rejection against a learned reference.
 // Own fixed-point design (integer only, 16x16->32 multiplies) + double reference (_ref)
 // that runs the same algorithm; tests/native/test_qf bounds their difference.
 // Frames: world NED, body x forward / y right / z down; q maps body -> NED (w, x, y, z).
@@ -19,7 +20,7 @@
 
 enum {
   SD_QF_OPT_REST_BIAS   = 1,   // gyro bias estimation at rest
-  SD_QF_OPT_MOTION_BIAS = 2,   // gyro bias estimation from the corrections (integral term)
+  // 2: unused (was an in-motion bias integral: corrupted by linear acceleration, see the design doc)
   SD_QF_OPT_MAG         = 4,   // use the magnetometer for heading
   SD_QF_OPT_MAG_REJECT  = 8    // magnetic disturbance rejection
 };
@@ -30,11 +31,19 @@ enum {
   SD_QF_ST_HEAD_INIT  = 2,     // heading initialised from the magnetometer
   SD_QF_ST_REST       = 4,     // rest detected (bias is being learned)
   SD_QF_ST_MAG_DIST   = 8,     // magnetic disturbance detected (heading correction paused)
-  SD_QF_ST_ACC_SAT    = 16,    // accelerometer saturated / not 0.5..1.5 g: ignored (on accel turns)
+  SD_QF_ST_ACC_SAT    = 16,    // an accelerometer axis saturated (used after the start-up; on accel turns)
   SD_QF_ST_PHASE      = 32,    // odd sample: magnetometer turn (accelerometer on even samples)
   SD_QF_ST_NO_MAG     = 64,    // no usable magnetometer configured: heading from gyro only
   SD_QF_ST_BAD_CONFIG = 128    // settings out of range: filter off, quaternion output zero
 };
+
+// Rest test (docs/quaternion-filter.md "Gyro bias and rest"), on accelerometer turns:
+#define SD_QF_REST_LP_SH         4   // low-passes of gyro and accel for the test: gain 2^-4 per test
+#define SD_QF_REST_ACC_DEV_SH    4   // |a - lp(a)| < 1 g / 2^4 = 0.0625 g on every axis (VQF restThAcc 0.5 m/s^2)
+#define SD_QF_REST_LATCH_ACC_SH  7   // lp(a) within 1 g / 2^7 (0.45 deg of tilt) of its value when still
+                                     // began (and lp(gyro) within rest_th of its value)
+// Magnetometer: undisturbed for fs / 2^1 samples (0.5 s) before it is used again (VQF magMinUndisturbedTime).
+#define SD_QF_MAG_MIN_UNDIST_SH  1
 
 // Packed little-endian in this order (32 bytes; unused bytes are zero).
 struct sd_qf_settings_t {
@@ -42,9 +51,9 @@ struct sd_qf_settings_t {
   uint8_t  options;            // SD_QF_OPT_*
   uint16_t acc_tau_ms;         // per-stage time constant of the 2-stage inclination low-pass
   uint16_t mag_tau_ms;         // heading correction time constant (VQF tau_mag 9 s)
-  uint16_t bias_tau_s;         // motion bias estimation time constant
-  uint16_t rest_th_mdps;       // rest: |gyro - bias| below this on every axis ...
-  uint16_t rest_time_ms;       // ... for this long (default 0.5 deg/s, 1.5 s; VQF 2 deg/s, 1.5 s)
+  uint16_t bias_forget_ms;     // still this long: a bias estimate that disagrees with the gyro is replaced
+  uint16_t rest_th_mdps;       // rest: |gyro - lp(gyro)| and |lp(gyro) - bias| below this on every axis ...
+  uint16_t rest_time_ms;       // ... for this long (0.5 deg/s, 1.5 s; VQF 2 deg/s on |gyro - lp|, 1.5 s)
   uint16_t rest_tau_ms;        // bias low-pass time constant while at rest
   uint16_t bias_max_mdps;      // clamp of the bias estimate
   uint8_t  mag_norm_th_pct;    // disturbance: |m| differs from reference by more (VQF 10 %)
@@ -71,13 +80,16 @@ struct sd_qf_t {
   int32_t acc1_q14[3];         // low-pass stage 1 of world-frame accel, accel LSB * 2^14
   int32_t acc2_q14[3];         // low-pass stage 2 (realigned to vertical every sample)
   int32_t mag_ref_n2;          // reference |m|^2 / 4 (scaled mag units^2)
+  int16_t rest_lp[6];          // rest test low-passes (LSB): gyro 0..2, accel 3..5 (body axes)
+  int16_t rest_ref[6];         // rest_lp when the sensors became still (LSB)
+  int16_t rest_th_lsb;         // rest_th_mdps in gyro LSB (>= 1)
   int16_t mag_ref_z;           // reference vertical component of the field (scaled units)
   int16_t gyro_k_mant;         // half-angle per gyro LSB: mant * 2^gyro_k_exp (see .cpp)
-  int16_t bias_k_mant;         // correction -> bias LSB gain: mant * 2^bias_k_exp
   int16_t decl_cos_q15, decl_sin_q15;   // declination (sd_sincos_bam16 at init)
   uint16_t rest_count;         // consecutive samples that look like rest
-  uint16_t mag_dist_count;     // samples spent disturbed
-  int8_t  gyro_k_exp, bias_k_exp;
+  uint16_t mag_dist_count;     // samples disturbed (rejection budget: -2 per undisturbed sample)
+  uint16_t mag_undist_count;   // samples undisturbed since the last disturbance (saturates)
+  int8_t  gyro_k_exp;
   uint8_t sh_acc, sh_mag, sh_rest, sh_mag_ref;  // low-pass gains 2^-sh
   uint8_t mag_shift;           // magnetometer LSB << mag_shift = scaled units (1 G ~ 2^14)
   uint8_t mag_age;             // samples since the last used mag reading; bit 7: one is pending
@@ -102,5 +114,6 @@ uint8_t sd_qf_mag_shift(uint16_t lsb_per_gauss);               // mag LSB << sh:
 uint16_t sd_qf_norm_th_q8(uint8_t pct);                        // disturbance: norm fraction, Q8
 uint16_t sd_qf_dip2_q16(uint8_t deg);                          // disturbance: dip^2, rad^2 2^16
 uint32_t sd_qf_bias_max_q16(uint16_t mdps, uint16_t s10);      // bias clamp, gyro LSB 2^16
+int16_t sd_qf_rest_th_lsb(uint16_t mdps, uint16_t s10);        // rest threshold, gyro LSB, 1..2^14
 uint8_t sd_qf_boost_shift(uint8_t n);                          // start-up gain shift
 #endif

@@ -1,6 +1,5 @@
 // sd_qf_kit: see sd_qf_kit.h.
 #include "sd_qf_kit.h"
-#include "sd_flash.h"
 
 #if defined(__AVR__) && defined(__AVR_HAVE_MUL__)
 // ATmega hardware multiplier, the signed 16x16 schemes of Atmel AVR201 ("Using the AVR
@@ -82,12 +81,6 @@ __asm__(
 QF_CALL int32_t qf_mul16(int16_t a, int16_t b) { return qf_mul16_c(a, b); }
 QF_CALL int32_t qf_mulhi(int32_t a, int16_t b) { return qf_mulhi_c(a, b); }
 #endif
-// floor(a * b / 2^16) for b unsigned: a * (b - 2^16) / 2^16 + a for b >= 2^15 (exact, wraps back
-// into range), so the signed product serves.
-QF_CALL int32_t qf_mulhi_u(int32_t a, uint16_t b) {
-  int32_t r = qf_mulhi(a, (int16_t)b);
-  return (b & 0x8000u) ? r + a : r;
-}
 QF_CALL uint32_t qf_mulu16(uint16_t a, uint16_t b) {
   QF_OPAQUE(a); QF_OPAQUE(b);
   return (uint32_t)a * b;
@@ -226,25 +219,6 @@ QF_CALL int32_t qf_dot(const int16_t *a, const int16_t *b, uint8_t n) {
 // out = R v (R row-major 3x3 Q14, v int16): world-frame vector, Q14 x units
 QF_CALL void qf_rot(const int16_t R[9], const int16_t v[3], int32_t out[3]) {
   for (uint8_t i = 0; i < 3; i++, R += 3) out[i] = qf_dot(R, v, 3);
-}
-
-// 1/sqrt(x) = y * 2^-sh, y in [2^15, 2^16): table start + 3 Newton steps, rel. error < 1e-4.
-static const uint16_t k_rsqrt_seed[12] SD_FLASH = {61788, 55889, 51411, 47861, 44957, 42525,
-                                          40450, 38651, 37073, 35673, 34421, 33292};
-QF_CALL uint16_t qf_rsqrt(uint32_t x, uint8_t *sh) {
-  uint8_t e = 0;
-  while (x < 0x40000000u) { x <<= 2; e += 2; }
-  uint16_t f = (uint16_t)(x >> 16);                      // Q16 in [0.25, 1)
-  uint32_t y = sd_flash_u16(&k_rsqrt_seed[(f >> 12) - 4]);              // Q15 in (1, 2]; Newton in Q14/Q15
-  for (uint8_t i = 0; i < 3; i++) {
-    uint16_t y2 = (uint16_t)(qf_mulu16((uint16_t)y, (uint16_t)y) >> 16);    // Q14
-    uint16_t fy2 = (uint16_t)(qf_mulu16(f, y2) >> 16);                      // Q14, ~ 1.0
-    uint16_t t = (uint16_t)(3u * 16384u - fy2);                             // Q14, 3 - f y^2
-    y = (qf_mulu16((uint16_t)y, t) >> 16) * 2;                              // y (3 - f y^2) / 2
-    if (y > 65535u) y = 65535u;
-  }
-  *sh = (uint8_t)(31 - e / 2);
-  return (uint16_t)y;
 }
 
 QF_CALL int16_t qf_q30_to_q14(int32_t x) { return (int16_t)((x + 0x8000) >> 16); }

@@ -43,8 +43,6 @@ static inline int32_t qf_mulhi(int32_t a, int16_t b) { return qf_mulhi_avr(a, b)
 QF_CALL int32_t qf_mul16(int16_t a, int16_t b);
 QF_CALL int32_t qf_mulhi(int32_t a, int16_t b);
 #endif
-// floor(a * b / 2^16) for b unsigned
-QF_CALL int32_t qf_mulhi_u(int32_t a, uint16_t b);
 QF_CALL uint32_t qf_mulu16(uint16_t a, uint16_t b);
 static inline int16_t qf_sat16_c(int32_t x) {
   return x > 32767 ? (int16_t)32767 : (x < -32768 ? (int16_t)-32768 : (int16_t)x);
@@ -86,8 +84,6 @@ QF_CALL int32_t qf_dot(const int16_t *a, const int16_t *b, uint8_t n);
 static inline uint32_t qf_sumsq(const int16_t *v, uint8_t n) { return (uint32_t)qf_dot(v, v, n); }
 // out = R v (R row-major 3x3 Q14, v int16): world-frame vector, Q14 x units
 QF_CALL void qf_rot(const int16_t R[9], const int16_t v[3], int32_t out[3]);
-// 1/sqrt(x) = y * 2^-sh, y in [2^15, 2^16): table start + 3 Newton steps, rel. error < 1e-4.
-QF_CALL uint16_t qf_rsqrt(uint32_t x, uint8_t *sh);
 // x (Q30) rounded to Q14
 QF_CALL int16_t qf_q30_to_q14(int32_t x);
 

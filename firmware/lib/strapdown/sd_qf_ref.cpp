@@ -11,12 +11,11 @@ void sd_qf_ref_init(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_sens
   const uint16_t s10 = sn->gyro_lsb_per_dps_x10;
   double sens = s10 / 10.0;
   f->gyro_k = M_PI / (360.0 * fs * sens);
-  f->bias_k = ldexp(1.0, -sd_qf_tau_shift((uint32_t)qs->bias_tau_s * 1000u, fs));
   f->k_acc = ldexp(1.0, -sd_qf_tau_shift(qs->acc_tau_ms, fs / 2));
   f->k_mag = ldexp(1.0, -sd_qf_tau_shift(qs->mag_tau_ms, fs));
   f->k_rest = ldexp(1.0, -sd_qf_tau_shift(qs->rest_tau_ms, fs));
   f->k_mag_ref = ldexp(1.0, -sd_qf_tau_shift((uint32_t)qs->mag_ref_tau_s * 1000u, fs));
-  f->rest_th_lsb = qs->rest_th_mdps * (s10 / 10000.0);
+  f->rest_th_lsb = sd_qf_rest_th_lsb(qs->rest_th_mdps, s10);
   f->bias_max_lsb = sd_qf_bias_max_q16(qs->bias_max_mdps, s10) / 65536.0;
   f->mag_reject_max = (uint32_t)qs->mag_reject_max_s * fs;
   double p = sd_qf_norm_th_q8(qs->mag_norm_th_pct) / 256.0;
@@ -60,7 +59,7 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
     return;
   }
   double *q = f->q;
-  uint8_t st = f->status & (uint8_t)~(SD_QF_ST_ACC_SAT | SD_QF_ST_REST);
+  uint8_t st = f->status & (uint8_t)~SD_QF_ST_ACC_SAT;
   double R[9];
   ref_dcm(q, R);
   double d[3] = {0, 0, 0};
@@ -68,13 +67,10 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
   int acc_turn = !(st & SD_QF_ST_TILT_INIT) || !(st & SD_QF_ST_PHASE);
   if (acc_turn) {
     const int16_t *a = c->accel_lsb;
-    double a2 = (double)a[0] * a[0] + (double)a[1] * a[1] + (double)a[2] * a[2];
-    double g2 = f->lsb_per_g * f->lsb_per_g;
-    int sat = a2 > g2 * 2.25 || a2 < g2 * 0.25;
+    int sat = 0;
     for (int i = 0; i < 3; i++) if (a[i] >= 32000 || a[i] <= -32000) sat = 1;
-    if (sat) {
-      st |= SD_QF_ST_ACC_SAT;
-    } else {
+    if (sat) st |= SD_QF_ST_ACC_SAT;
+    if (!sat || f->init_count >= 255) {
       double aw[3], *s1 = f->acc1, *s2 = f->acc2;
       for (int i = 0; i < 3; i++)
         aw[i] = (R[3 * i] * a[0] + R[3 * i + 1] * a[1] + R[3 * i + 2] * a[2]) / f->lsb_per_g;
@@ -141,7 +137,19 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
           double ratio = n2 / f->mag_ref_n2, p1 = 1 - f->mag_norm_th, p2 = 1 + f->mag_norm_th;
           double dz = ref_clamp(mw[2] - f->mag_ref_z, 32767);
           int dist = ratio < p1 * p1 || ratio > p2 * p2 || dz * dz > 4 * f->mag_ref_n2 * f->mag_dip_th;
-          if (dist) {
+          if (!dist) {
+            f->mag_dist_count = f->mag_dist_count > 2 * age ? f->mag_dist_count - 2 * age : 0;
+            f->mag_undist_count = f->mag_undist_count + age > 65535ul ? 65535ul : f->mag_undist_count + age;
+            if (f->mag_undist_count < (uint32_t)(sn->sample_rate_hz >> SD_QF_MAG_MIN_UNDIST_SH)) {
+              st |= SD_QF_ST_MAG_DIST;
+              use = 0;
+            } else {
+              st &= (uint8_t)~SD_QF_ST_MAG_DIST;
+              f->mag_ref_n2 += f->k_mag_ref * (n2 - f->mag_ref_n2);
+              f->mag_ref_z += f->k_mag_ref * (mw[2] - f->mag_ref_z);
+            }
+          } else {
+            f->mag_undist_count = 0;
             f->mag_dist_count = f->mag_dist_count + age > 65535ul ? 65535ul : f->mag_dist_count + age;
             if (f->mag_dist_count >= f->mag_reject_max) {
               f->mag_ref_n2 = n2;
@@ -152,11 +160,6 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
               st |= SD_QF_ST_MAG_DIST;
               use = 0;
             }
-          } else {
-            f->mag_dist_count = 0;
-            st &= (uint8_t)~SD_QF_ST_MAG_DIST;
-            f->mag_ref_n2 += f->k_mag_ref * (n2 - f->mag_ref_n2);
-            f->mag_ref_z += f->k_mag_ref * (mw[2] - f->mag_ref_z);
           }
         }
         double hx = ref_clamp(mw[0] * f->decl_cos + mw[1] * f->decl_sin, 32767);
@@ -177,8 +180,9 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
             st |= SD_QF_ST_HEAD_INIT;
             large = 1;
           } else {
-            double e = cos_e > 0 ? sin_e : (sin_e >= 0 ? 1.0 : -1.0);
+            double e = atan2(sin_e, cos_e);
             double k = f->k_mag;
+            if (age > 16) age = 16;                   // a late reading: at most 16 samples
             if (f->init_count < 255) {
               uint8_t b = sd_qf_boost_shift((uint8_t)f->init_count);
               k = fmax(k, ldexp(1.0, -(b < 4 ? 4 : b)));
@@ -192,22 +196,44 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
   double eb[3] = {0, 0, 0};
   if (!large && (d[0] != 0 || d[1] != 0 || d[2] != 0)) {
     for (int j = 0; j < 3; j++) eb[j] = d[0] * R[j] + d[1] * R[3 + j] + d[2] * R[6 + j];
-    if ((f->options & SD_QF_OPT_MOTION_BIAS) && f->init_count == 255)
-      for (int j = 0; j < 3; j++) f->bias_lsb[j] -= f->bias_k * eb[j] / f->gyro_k;
+  }
+  if (acc_turn) {   // rest test, as the fixed point (integer low-passes in LSB)
+    const int16_t *x[2] = {c->gyro_lsb, c->accel_lsb};
+    double *lp = f->rest_lp;
+    double th[2] = {f->rest_th_lsb, ldexp(f->lsb_per_g, -SD_QF_REST_ACC_DEV_SH)};
+    int still = 1;
+    for (int k = 0; k < 2; k++)
+      for (int i = 0; i < 3; i++) {
+        double e = x[k][i] - lp[3 * k + i];
+        if (e >= th[k] || e <= -th[k]) still = 0;
+      }
+    for (int k = 0; k < 2; k++)
+      for (int i = 0; i < 3; i++)
+        lp[3 * k + i] += floor(ldexp(x[k][i], -SD_QF_REST_LP_SH)) - floor(ldexp(lp[3 * k + i], -SD_QF_REST_LP_SH));
+    if (f->rest_count)
+      for (int i = 0; i < 3; i++) {
+        if (fabs(lp[i] - f->rest_ref[i]) >= f->rest_th_lsb) still = 0;
+        if (fabs(lp[3 + i] - f->rest_ref[3 + i]) >= ldexp(f->lsb_per_g, -SD_QF_REST_LATCH_ACC_SH)) still = 0;
+      }
+    if (!still) f->rest_count = 0;
+    else {
+      if (!f->rest_count) for (int i = 0; i < 6; i++) f->rest_ref[i] = lp[i];
+      if (f->rest_count < 65534u) f->rest_count += 2;
+    }
+    uint32_t n1000 = f->rest_count * 1000u;
+    st &= (uint8_t)~SD_QF_ST_REST;
+    if (n1000 >= (uint32_t)qs->rest_time_ms * sn->sample_rate_hz && (f->options & SD_QF_OPT_REST_BIAS)) {
+      int agree = 1;
+      for (int i = 0; i < 3; i++) {
+        double dev = lp[i] - floor(f->bias_lsb[i] + 0.5);
+        if (dev >= f->rest_th_lsb || dev <= -f->rest_th_lsb) agree = 0;
+      }
+      if (agree || n1000 >= (uint32_t)qs->bias_forget_ms * sn->sample_rate_hz) st |= SD_QF_ST_REST;
+    }
   }
   {
-    int still = 1;
-    for (int i = 0; i < 3; i++) {
-      double dev = c->gyro_lsb[i] - f->bias_lsb[i];
-      if (dev >= f->rest_th_lsb || dev <= -f->rest_th_lsb) still = 0;
-    }
-    if (still) { if (f->rest_count < 65535u) f->rest_count++; }
-    else f->rest_count = 0;
-    if ((uint32_t)f->rest_count * 1000u >= (uint32_t)qs->rest_time_ms * sn->sample_rate_hz &&
-        (f->options & SD_QF_OPT_REST_BIAS)) {
-      st |= SD_QF_ST_REST;
+    if (st & SD_QF_ST_REST)
       for (int i = 0; i < 3; i++) f->bias_lsb[i] += f->k_rest * (c->gyro_lsb[i] - f->bias_lsb[i]);
-    }
     for (int i = 0; i < 3; i++) f->bias_lsb[i] = ref_clamp(f->bias_lsb[i], f->bias_max_lsb);
   }
   {

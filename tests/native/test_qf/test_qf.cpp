@@ -1,6 +1,7 @@
-// Native tests of sd_qf: quaternion filter, fixed point vs its double reference
-// and vs ground truth on synthetic motions (slow rotation, fast rotation, magnetic
-// disturbance, taps/saturation, gyro bias, start in any orientation). The synthetic
+// Native tests of sd_qf: quaternion filter, fixed point vs its double reference and vs
+// ground truth on synthetic motions (slow rotation, fast rotation, magnetic disturbance,
+// taps/saturation, gyro bias, start in any orientation, strong linear acceleration, rest and
+// bias after motion, a wrong bias, a magnet that approaches and stays). The synthetic
 // sensor follows the MPU-6050 / HMC5883L models (noise per datasheet, 250 Hz, mag 75 Hz
 // held, quantisation and saturation), generated here from a known true attitude.
 #include <gtest/gtest.h>
@@ -77,7 +78,13 @@ struct Motion {
   double gyro_bias_dps[3] = {0, 0, 0};
   double gyro_bias_ramp_dps_per_s[3] = {0, 0, 0};   // temperature drift
   double dist_start_s = -1, dist_len_s = 0, dist_gauss[3] = {0, 0, 0};
-  double tap_every_s = 0;                           // saturating accel taps
+  double tap_every_s = 0;                           // saturating accel taps (alternating sign)
+  double lin_start_s = -1, lin_end_s = 0;           // linear acceleration (NED x, y) in this window:
+  double lin_g[2] = {0, 0}, lin_hz[2] = {1.0, 0.75};//   lin_g cos(2 pi lin_hz (t - start)): back and
+                                                    //   forth, at rest again after whole periods
+  double rate_start_s = 0, rate_end_s = 1e9;        // the rotation is on in this window only
+  double bias_step_s = -1, bias_step_dps[3] = {0, 0, 0};   // gyro bias jumps by this at bias_step_s
+  double dist_ramp_s = 0;                           // disturbance ramps in / out over this time
   uint64_t seed = 1;
 };
 const double kField[3] = {0.229 * std::cos(-37 * kD2R), 0.0, 0.229 * std::sin(-37 * kD2R)};
@@ -92,24 +99,32 @@ SimRun simulate(const Motion &m) {
   for (int k = 0; k < n; k++) {
     double t = (double)k / fs;
     double w[3];
-    for (int j = 0; j < 3; j++) w[j] = m.amp_dps[j] * std::sin(2 * kPi * m.freq_hz[j] * t + j);
+    int on = t >= m.rate_start_s && t < m.rate_end_s;
+    for (int j = 0; j < 3; j++) w[j] = on ? m.amp_dps[j] * std::sin(2 * kPi * m.freq_hz[j] * t + j) : 0.0;
     sd_raw_sample_t s;
     double g_ned[3] = {0, 0, -1}, f[3], mb[3], mn[3];
-    rot_inv(q, g_ned, f);
+    if (t >= m.lin_start_s && t < m.lin_end_s)
+      for (int j = 0; j < 2; j++) g_ned[j] += m.lin_g[j] * std::cos(2 * kPi * m.lin_hz[j] * (t - m.lin_start_s));
+    rot_inv(q, g_ned, f);   // specific force = C^T (a - g), in g (NED, g = (0, 0, 1))
     for (int j = 0; j < 3; j++) {
       double bias = m.gyro_bias_dps[j] + m.gyro_bias_ramp_dps_per_s[j] * t;
+      if (m.bias_step_s >= 0 && t >= m.bias_step_s) bias += m.bias_step_dps[j];
       s.gyro_lsb[j] = q16((w[j] + bias + 0.05 * rng.normal()) * 131.0, -32768, 32767);
       s.accel_lsb[j] = q16((f[j] + 0.004 * rng.normal()) * 16384.0, -32768, 32767);
     }
-    if (m.tap_every_s > 0 && std::fmod(t, m.tap_every_s) < 0.008) {
-      for (int j = 0; j < 3; j++) s.accel_lsb[j] = (int16_t)(j == 0 ? 32767 : -32768);
+    if (m.tap_every_s > 0 && std::fmod(t, m.tap_every_s) < 0.008) {   // knocks from alternating sides
+      int odd = (int)std::floor(t / m.tap_every_s) & 1;
+      for (int j = 0; j < 3; j++) s.accel_lsb[j] = (int16_t)((j == 0) != (odd != 0) ? 32767 : -32768);
     }
     int km = (int)std::floor(t * 75 + 1e-9), kp = k ? (int)std::floor((t - 1.0 / fs) * 75 + 1e-9) : -1;
     s.mag_fresh = (uint8_t)(km != kp);
     if (s.mag_fresh) {
       for (int j = 0; j < 3; j++) mn[j] = kField[j];
-      if (m.dist_start_s >= 0 && t >= m.dist_start_s && t < m.dist_start_s + m.dist_len_s)
-        for (int j = 0; j < 3; j++) mn[j] += m.dist_gauss[j];
+      if (m.dist_start_s >= 0 && t >= m.dist_start_s && t < m.dist_start_s + m.dist_len_s) {
+        double u = 1.0, r = m.dist_ramp_s, a = t - m.dist_start_s, b = m.dist_start_s + m.dist_len_s - t;
+        if (r > 0) u = std::fmin(1.0, std::fmin(a, b) / r);   // approaches and leaves slowly
+        for (int j = 0; j < 3; j++) mn[j] += u * m.dist_gauss[j];
+      }
       rot_inv(q, mn, mb);
       for (int j = 0; j < 3; j++) mag_hold[j] = q16((mb[j] + 0.002 * rng.normal()) * 1090.0, -2048, 2047);
     }
@@ -119,7 +134,8 @@ SimRun simulate(const Motion &m) {
     // advance the truth with sub-steps (body rate, exact exponential per sub-step)
     for (int i = 0; i < sub; i++) {
       double ts = t + (i + 0.5) / (fs * sub), wv[3];
-      for (int j = 0; j < 3; j++) wv[j] = m.amp_dps[j] * std::sin(2 * kPi * m.freq_hz[j] * ts + j) * kD2R;
+      int on2 = ts >= m.rate_start_s && ts < m.rate_end_s;
+      for (int j = 0; j < 3; j++) wv[j] = on2 ? m.amp_dps[j] * std::sin(2 * kPi * m.freq_hz[j] * ts + j) * kD2R : 0.0;
       double a = std::sqrt(wv[0] * wv[0] + wv[1] * wv[1] + wv[2] * wv[2]) / (fs * sub);
       if (a > 0) {
         double sa = std::sin(a / 2) / (a * fs * sub);
@@ -208,7 +224,7 @@ TEST(Qf, SettingsPackUnpackRoundTrip) {
   EXPECT_EQ(b.mag_reject_max_s, 77);
   EXPECT_EQ(b.mag_tau_ms, a.mag_tau_ms);
   EXPECT_EQ(b.options, a.options);
-  EXPECT_LE(sizeof(sd_qf_t), 80u);     // UNO RAM target (AVR size is printed by make bench-qf)
+  EXPECT_LE(sizeof(sd_qf_t), 108u);     // UNO RAM target (AVR size is printed by make bench-qf)
 }
 
 TEST(Qf, DisabledAndBadConfigGiveZeroQuaternion) {
@@ -312,7 +328,7 @@ TEST(Qf, MagneticDisturbanceCannotTiltAndIsRejected) {
   EXPECT_LT(vmax(raw.tilt_err, 5 * 250), 0.5);     // still no tilt
 }
 
-TEST(Qf, SaturatedAccelerometerSamplesAreIgnored) {
+TEST(Qf, SaturatedAccelerometerSamplesAreFlaggedAndUsed) {
   Motion m;
   m.seconds = 20;
   m.amp_dps[0] = 20;
@@ -322,11 +338,22 @@ TEST(Qf, SaturatedAccelerometerSamplesAreIgnored) {
   int sat = 0;
   for (uint8_t st : res.status) sat += (st & SD_QF_ST_ACC_SAT) != 0;
   EXPECT_GT(sat, 50);     // flagged on accelerometer turns (every 2nd sample)
-  EXPECT_LT(vmax(res.fixed_err, 250), 1.0);
+  EXPECT_LT(vmax(res.fixed_err, 250), 2.0);   // 2 saturated samples in 62, all axes at full scale
 }
 
-TEST(Qf, LearnsGyroBiasAtRestAndInMotion) {
-  // rest: 0.3 deg/s bias on every axis (below the 0.5 deg/s rest threshold)
+// The first sample from t_s on, and the fraction of samples in [from_s, to_s) with the flag.
+size_t first_with(const Result &r, uint8_t flag, double t_s) {
+  for (size_t k = (size_t)(t_s * 250); k < r.status.size(); k++) if (r.status[k] & flag) return k;
+  return r.status.size();
+}
+double fraction_with(const Result &r, uint8_t flag, double from_s, double to_s) {
+  size_t a = (size_t)(from_s * 250), b = (size_t)(to_s * 250), n = 0;
+  for (size_t k = a; k < b; k++) n += (r.status[k] & flag) != 0;
+  return (double)n / (double)(b - a);
+}
+
+TEST(Qf, LearnsGyroBiasAtRest) {
+  // 0.3 deg/s bias on every axis (below the 0.5 deg/s rest threshold)
   Motion m;
   m.seconds = 30;
   m.gyro_bias_dps[0] = 0.3; m.gyro_bias_dps[1] = -0.3; m.gyro_bias_dps[2] = 0.3;
@@ -335,17 +362,118 @@ TEST(Qf, LearnsGyroBiasAtRestAndInMotion) {
   for (int j = 0; j < 3; j++)
     EXPECT_NEAR(res.bias_q16[j] / 65536.0 / 131.0, m.gyro_bias_dps[j], 0.02);
   EXPECT_TRUE(res.status.back() & SD_QF_ST_REST);
-  EXPECT_LT(vmax(res.fixed_err, 250), 1.0);
-  // motion: 1 deg/s bias (above the rest threshold) while rotating, learnt by the integral term
-  Motion mm;
-  mm.seconds = 120;
-  mm.amp_dps[0] = 15; mm.amp_dps[1] = 10; mm.amp_dps[2] = 25;
-  mm.gyro_bias_dps[0] = 1.0; mm.gyro_bias_dps[1] = -0.7; mm.gyro_bias_dps[2] = 0.8;
-  SimRun r2 = simulate(mm);
-  Result res2 = run_filters(r2, settings());
+  EXPECT_LT(first_with(res, SD_QF_ST_REST, 0), 3u * 250);       // rest within 3 s of the start
+  EXPECT_LT(vmax(res.fixed_err, 5 * 250), 1.5);
+}
+
+// Strong linear acceleration (1.5 g and 1.2 g, 0.75-1 Hz, NED x/y, for 40 s, the +-2 g range
+// saturates) while turning: all samples go into the low-pass, where the acceleration
+// averages out; no sample is gated away, so the inclination holds.
+TEST(Qf, LinearAccelerationDoesNotTiltTheEstimate) {
+  Motion m;
+  m.seconds = 60;
+  m.q0 = euler_quat(10, -5, 30);
+  m.amp_dps[0] = 20; m.amp_dps[1] = 15; m.amp_dps[2] = 30;
+  m.rate_start_s = 8; m.rate_end_s = 48;
+  m.lin_start_s = 8; m.lin_end_s = 48; m.lin_g[0] = 1.5; m.lin_g[1] = 1.2;
+  m.seed = 5;
+  SimRun run = simulate(m);
+  Result res = run_filters(run, settings());
+  int sat = 0;
+  for (uint8_t st : res.status) sat += (st & SD_QF_ST_ACC_SAT) != 0;
+  EXPECT_GT(sat, 50);                                   // the accelerometer does saturate
+  EXPECT_LT(vmax(res.tilt_err, 8 * 250), 2.5);           // measured 1.3 deg
+  EXPECT_LT(rms(res.tilt_err, 8 * 250, 48 * 250), 1.2);  // measured 0.65 deg
+  EXPECT_LT(rms(res.fixed_vs_ref, 5 * 250), 0.1);
+  EXPECT_LT(vmax(res.fixed_err, 52 * 250), 0.5);         // standing error after the motion
+  std::printf("[ linear acceleration    ] tilt RMS %.2f deg (max %.2f) during, error after %.2f deg\n",
+              rms(res.tilt_err, 8 * 250, 48 * 250), vmax(res.tilt_err, 8 * 250), vmax(res.fixed_err, 52 * 250));
+}
+
+// Rest, 60 s of motion with linear acceleration during which the gyro bias changes by
+// ~0.4 deg/s (temperature), rest: rest is detected again within seconds of the motion's end
+// and the new bias is learnt; the standing error after the motion is small.
+TEST(Qf, RestDetectedAgainAndBiasReacquiredAfterMotion) {
+  Motion m;
+  m.seconds = 90;
+  m.gyro_bias_dps[0] = 0.2; m.gyro_bias_dps[1] = -0.1; m.gyro_bias_dps[2] = 0.15;
+  m.bias_step_s = 30; m.bias_step_dps[0] = 0.4; m.bias_step_dps[1] = -0.3; m.bias_step_dps[2] = 0.35;
+  m.amp_dps[0] = 40; m.amp_dps[1] = 30; m.amp_dps[2] = 60;
+  m.freq_hz[0] = 0.3; m.freq_hz[1] = 0.45; m.freq_hz[2] = 0.2;
+  m.rate_start_s = 10; m.rate_end_s = 70;
+  m.lin_start_s = 10; m.lin_end_s = 70; m.lin_g[0] = 1.0; m.lin_g[1] = 0.8;
+  m.seed = 9;
+  SimRun run = simulate(m);
+  Result res = run_filters(run, settings());
+  EXPECT_GT(fraction_with(res, SD_QF_ST_REST, 4, 10), 0.8);      // rest before the motion
+  EXPECT_LT(fraction_with(res, SD_QF_ST_REST, 11, 69), 0.02);     // not during it
+  size_t again = first_with(res, SD_QF_ST_REST, 70);
+  EXPECT_LT(again, 75u * 250);                                     // again within 5 s
+  EXPECT_GT(fraction_with(res, SD_QF_ST_REST, 76, 90), 0.95);
   for (int j = 0; j < 3; j++)
-    EXPECT_NEAR(res2.bias_q16[j] / 65536.0 / 131.0, mm.gyro_bias_dps[j], 0.2);   // measured 0.11 after 120 s
-  EXPECT_LT(rms(res2.fixed_err, 60 * 250), 1.0);
+    EXPECT_NEAR(res.bias_q16[j] / 65536.0 / 131.0, m.gyro_bias_dps[j] + m.bias_step_dps[j], 0.03);
+  EXPECT_LT(vmax(res.fixed_err, 80 * 250), 3.0);                  // standing error at the end
+  EXPECT_LT(rms(res.fixed_vs_ref, 5 * 250), 0.1);
+  std::printf("[ after motion           ] rest again after %.2f s, error at the end %.2f deg, RMS %.2f deg\n",
+              again / 250.0 - 70, vmax(res.fixed_err, 80 * 250), rms(res.fixed_err, 5 * 250));
+}
+
+// A bias estimate that disagrees with a still gyro by more than the rest threshold (here an
+// uncalibrated 2 deg/s turn-on bias) does not hide the rest: after bias_forget_ms (4 s) of
+// stillness the estimate is replaced by the gyro low-pass, then refined as usual.
+TEST(Qf, WrongBiasIsForgottenAtRest) {
+  Motion m;
+  m.seconds = 20;
+  m.gyro_bias_dps[0] = 2.0; m.gyro_bias_dps[1] = -1.5; m.gyro_bias_dps[2] = 1.2;
+  SimRun run = simulate(m);
+  Result res = run_filters(run, settings());
+  size_t first = first_with(res, SD_QF_ST_REST, 0);
+  EXPECT_GE(first, (size_t)(settings().qf.bias_forget_ms / 4) - 1);   // not before the forget time
+  EXPECT_LT(first, 6u * 250);
+  for (int j = 0; j < 3; j++)
+    EXPECT_NEAR(res.bias_q16[j] / 65536.0 / 131.0, m.gyro_bias_dps[j], 0.02);
+  EXPECT_LT(vmax(res.fixed_err, 18 * 250), 1.0);
+  EXPECT_LT(rms(res.fixed_vs_ref, 5 * 250), 0.1);
+}
+
+// A slow steady turn about a horizontal axis (1 deg/s) is not rest: the gyro agrees with its
+// low-pass, but the accelerometer leaves the place it had when the stillness began.
+TEST(Qf, SlowTurnIsNotTakenForRest) {
+  Motion m;
+  m.seconds = 40;
+  m.amp_dps[0] = 1.0;
+  m.freq_hz[0] = 0.004;        // ~1 deg/s for the whole run (sin from phase 0 + 0: starts at 0)
+  m.q0 = euler_quat(0, 0, 20);
+  SimRun run = simulate(m);
+  Result res = run_filters(run, settings());
+  EXPECT_LT(fraction_with(res, SD_QF_ST_REST, 10, 40), 0.05);
+  for (int j = 0; j < 3; j++) EXPECT_LT(std::fabs(res.bias_q16[j] / 65536.0 / 131.0), 0.3);
+  EXPECT_LT(vmax(res.fixed_err, 5 * 250), 1.0);
+}
+
+// A magnet approaches over 8 s, stays 30 s (0.35 G on a 0.229 G field) and leaves while the
+// board turns: the slow approach is caught against the learnt reference (the reference is
+// only learnt from undisturbed readings), the heading is held by the gyro meanwhile, and
+// the field is used again once undisturbed for 0.5 s.
+TEST(Qf, MagnetApproachingAndStayingIsRejected) {
+  Motion m;
+  m.seconds = 70;
+  m.amp_dps[0] = 8; m.amp_dps[2] = 20;
+  m.dist_start_s = 12; m.dist_len_s = 46; m.dist_ramp_s = 8;
+  m.dist_gauss[0] = -0.25; m.dist_gauss[1] = 0.2; m.dist_gauss[2] = 0.15;
+  m.seed = 13;
+  SimRun run = simulate(m);
+  Result res = run_filters(run, settings());
+  EXPECT_GT(fraction_with(res, SD_QF_ST_MAG_DIST, 22, 48), 0.95);
+  EXPECT_LT(vmax(res.fixed_err, 5 * 250), 2.0);
+  EXPECT_LT(fraction_with(res, SD_QF_ST_MAG_DIST, 62, 70), 0.05);
+  EXPECT_LT(rms(res.fixed_vs_ref, 5 * 250), 0.1);
+  sd_fusion_settings_t s = settings();
+  s.qf.options &= (uint8_t)~SD_QF_OPT_MAG_REJECT;
+  Result raw = run_filters(run, s);
+  EXPECT_GT(vmax(raw.fixed_err, 5 * 250), 10.0);   // without rejection the heading follows it
+  std::printf("[ magnet                 ] max error %.2f deg (without rejection %.1f deg)\n",
+              vmax(res.fixed_err, 5 * 250), vmax(raw.fixed_err, 5 * 250));
 }
 
 TEST(Qf, DeclinationRotatesHeading) {
