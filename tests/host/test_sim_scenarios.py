@@ -317,37 +317,3 @@ def test_sequences_are_time_scaled_but_never_beyond_the_gyro_range():
     cut = sim.make_scenario("paper", seconds=5, errors="none")
     assert cut.meta["peak_rate_dps"] <= 200.0 + 1e-6 and cut.seconds == 5
     assert cut.meta["time_scale"] == pytest.approx(90.0 / 200.0)
-
-
-# ---------------------------------------------------------------- harsh scenarios
-
-def _moving(sc, tol_dps=1e-3):
-    return np.abs(sc.rate_dps).max(axis=1) > tol_dps
-
-
-@pytest.mark.parametrize("name", ["translation", "magnet", "long-motion"])
-def test_harsh_scenarios_rest_before_and_after_the_motion(name):
-    sc = sim.make_scenario(name, seed=2, errors="none")
-    t0, t1 = sim.scenarios.HARSH_REST_S[0], sc.seconds - sim.scenarios.HARSH_REST_S[1]
-    mov = _moving(sc)
-    assert not mov[sc.t_s < t0].any() and not mov[sc.t_s > t1].any()
-    assert mov[(sc.t_s > t0 + 3) & (sc.t_s < t1 - 3)].mean() > 0.95
-    # at rest the specific force is gravity (translation windowed too)
-    f = np.linalg.norm(sc.specific_force_g, axis=1)
-    assert np.allclose(f[(sc.t_s < t0) | (sc.t_s > t1)], 1.0, atol=1e-6)
-
-
-def test_translation_has_seconds_of_one_to_three_g_linear_acceleration():
-    sc = sim.make_scenario("translation", seed=0, errors="none")
-    lin = np.linalg.norm(sc.accel_ned_mps2, axis=1) / 9.80665
-    inside = (sc.t_s > 12) & (sc.t_s < 44)
-    assert 2.0 < lin[inside].max() < 3.2
-    assert (lin[inside] > 1.0).mean() > 0.5            # not one peak: most of the motion above 1 g
-    assert sc.meta["peak_specific_force_g"] > 2.0      # the +-2 g accelerometer saturates
-
-
-def test_magnet_scenario_disturbs_the_field_for_tens_of_seconds():
-    sc = sim.make_scenario("magnet", seed=0, errors="none")
-    d = np.linalg.norm(sc.mag_disturbance_gauss, axis=1)
-    assert d.max() > 0.3
-    assert (d > 0.1).sum() / sc.row_rate_hz > 20.0

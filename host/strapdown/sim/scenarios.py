@@ -14,7 +14,7 @@ import numpy as np
 
 from . import rigfile
 from .sensors import (MOUNTS, Environment, SensorErrors, _rng_streams, apply_errors, realize)
-from .trajectory import (Sines, SmoothStep, Sum, Trajectory, Translation, Windowed, euler_to_quat,
+from .trajectory import (Sines, SmoothStep, Sum, Trajectory, Translation, euler_to_quat,
                          qnormalize, qrot, qrot_inv, quat_to_euler_deg)
 
 GENERATOR_VERSION = 1
@@ -253,57 +253,6 @@ def _b_taps(seconds, k, rng, opts):
     return {"trajectory": traj, "taps": _default_taps(rng, seconds)}
 
 
-# Harsh motion, modelled on real recordings (hand-held and robot-carried IMUs): minutes of
-# motion at 1-3 g without rest, magnets that approach and stay, rest before and after so
-# that bias re-acquisition and rest detection after the motion can be checked.
-HARSH_REST_S = (8.0, 12.0)      # rest before / after the motion of the harsh scenarios
-
-
-def _harsh_rotation(rng, seconds, peak_dps, f_lo=0.1, f_hi=0.8, amp=(50, 40, 120)):
-    t0, t1 = HARSH_REST_S[0], seconds - HARSH_REST_S[1]
-    traj = _smooth_random(rng, seconds, f_lo, f_hi, amp, peak_dps)
-    traj.chain = [(ax, Windowed(p, t0, t1, 2.0)) for ax, p in traj.chain]
-    return traj, t0, t1
-
-
-def _translation_terms(rng, peak_g, f_lo=0.6, f_hi=1.6):
-    """Horizontal and vertical back-and-forth, each axis's peak acceleration near peak_g."""
-    terms = []
-    for axis, share in ((0, 1.0), (1, 0.8), (2, 0.5)):
-        for part in (0.7, 0.3):
-            f = rng.uniform(f_lo, f_hi)
-            acc = peak_g * share * part * 9.80665
-            terms.append((axis, acc / (2 * np.pi * f) ** 2, f, rng.uniform(0, 2 * np.pi)))
-    return terms
-
-
-def _b_translation(seconds, k, rng, opts):
-    traj, t0, t1 = _harsh_rotation(rng, seconds, float(opts.get("peak_dps", 90.0)))
-    traj.translation = Translation(_translation_terms(rng, float(opts.get("peak_g", 2.2))), (t0, t1, 2.0))
-    return {"trajectory": traj}
-
-
-def _b_magnet(seconds, k, rng, opts):
-    """A magnet approaches (slow rise over ~10 s), stays near the sensor while the device
-    turns (field of 0.3-0.6 G, slowly varying: two overlapping bumps), then leaves."""
-    traj, t0, t1 = _harsh_rotation(rng, seconds, float(opts.get("peak_dps", 45.0)), 0.05, 0.3)
-    span = t1 - t0
-    dist = []
-    for start, dur in ((0.1, 0.75), (0.3, 0.6)):
-        d = rng.normal(size=3)
-        d = d / np.linalg.norm(d) * rng.uniform(0.3, 0.6)
-        dist.append({"t_s": t0 + start * span, "duration_s": dur * span, "field_ned_gauss": d.tolist()})
-    return {"trajectory": traj, "disturbances": dist}
-
-
-def _b_long_motion(seconds, k, rng, opts):
-    """Minutes of motion without rest (rotation and 1-2 g translation), rest only at the end."""
-    traj, t0, t1 = _harsh_rotation(rng, seconds, float(opts.get("peak_dps", 120.0)), 0.05, 0.6)
-    traj.translation = Translation(_translation_terms(rng, float(opts.get("peak_g", 1.5)), 0.3, 1.2),
-                                   (t0, t1, 2.0))
-    return {"trajectory": traj}
-
-
 SCENARIOS: Dict[str, _Spec] = {s.name: s for s in [
     _Spec("static", 60.0, "60 s at rest, level (paper §3.1 calibration)", _b_static),
     _Spec("mag-cal", 40.0, "360 deg about z, then x, then y, with rests (paper §3.1)", _b_magcal, True, 72.0),
@@ -314,9 +263,6 @@ SCENARIOS: Dict[str, _Spec] = {s.name: s for s in [
     _Spec("fast-rotation", 30.0, "fast random rotations (peak 200 deg/s, under +-250)", _b_fast),
     _Spec("mag-disturbance", 60.0, "slow rotations while ferrous objects pass (0.15-0.4 G)", _b_magdist),
     _Spec("taps", 30.0, "gentle motion with 3-8 g taps of 8 ms (accel saturation at +-2 g)", _b_taps),
-    _Spec("translation", 60.0, "rest, 40 s of rotation with 1-3 g back-and-forth translation, rest", _b_translation),
-    _Spec("magnet", 70.0, "rest, slow turns while a magnet (0.3-0.6 G) approaches and stays, rest", _b_magnet),
-    _Spec("long-motion", 150.0, "rest, 130 s of rotation and 1-2 g translation without rest, rest", _b_long_motion),
 ]}
 
 
@@ -378,7 +324,7 @@ def make_scenario(name: str, seconds: Optional[float] = None, seed: int = 0, *,
                              f"(known: {', '.join(sorted(env_fields))})")
         env = Environment(**(environment or {}))
     mount_m, mount_mag = _mount_matrix(mount, "mpu"), _mount_matrix(mount, "mag")
-    known = {"heading_deg", "roll_deg", "pitch_deg", "peak_dps", "peak_g", "heave_m", "mag_disturbance", "taps"}
+    known = {"heading_deg", "roll_deg", "pitch_deg", "peak_dps", "heave_m", "mag_disturbance", "taps"}
     bad = set(opts) - known
     if bad:
         raise ValueError(f"unknown scenario option(s): {', '.join(sorted(bad))}")

@@ -150,21 +150,6 @@ def _fade(t, fade_s, t_end):
 
 
 @dataclass
-class Windowed(Profile):
-    """A profile switched on over [t_start, t_end] with C2 fades of fade_s (rest outside)."""
-    inner: Profile
-    t_start: float
-    t_end: float
-    fade_s: float
-
-    def __call__(self, t):
-        t = np.asarray(t, dtype=float)
-        a, r = self.inner(t)
-        g, g1, _ = _window_c2(t, self.t_start, self.t_end, self.fade_s)
-        return g * a, g * r + g1 * a
-
-
-@dataclass
 class Sum(Profile):
     parts: List[Profile]
 
@@ -186,7 +171,6 @@ class Sum(Profile):
 class Translation:
     """Sum of sinusoids per NED axis: pos_i = sum A sin(2 pi f t + p) (metres)."""
     terms: List[Tuple[int, float, float, float]] = field(default_factory=list)  # (axis, A_m, f_hz, phase)
-    window: Tuple[float, float, float] = ()   # optional (t_start, t_end, fade_s): C2 on/off window
 
     def __call__(self, t):
         t = np.asarray(t, dtype=float)
@@ -198,26 +182,7 @@ class Translation:
             pos[..., axis] += amp * np.sin(w * t + p)
             vel[..., axis] += amp * w * np.cos(w * t + p)
             acc[..., axis] += -amp * w * w * np.sin(w * t + p)
-        if self.window:
-            g, g1, g2 = _window_c2(t, *self.window)
-            g, g1, g2 = g[..., None], g1[..., None], g2[..., None]
-            pos, vel, acc = g * pos, g * vel + g1 * pos, g * acc + 2 * g1 * vel + g2 * pos
         return pos, vel, acc
-
-
-def _window_c2(t, t_start, t_end, fade_s):
-    """Window 0 -> 1 over [t_start, t_start + fade_s], 1 -> 0 over [t_end - fade_s, t_end],
-    quintic smoothstep (continuous 2nd derivative): value, 1st and 2nd time derivative."""
-    def rise(x):
-        u = np.clip(x / fade_s, 0.0, 1.0)
-        inside = (x > 0) & (x < fade_s)
-        s = u ** 3 * (10 - 15 * u + 6 * u * u)
-        s1 = np.where(inside, 30 * u * u * (1 - u) ** 2 / fade_s, 0.0)
-        s2 = np.where(inside, 60 * u * (1 - u) * (1 - 2 * u) / fade_s ** 2, 0.0)
-        return s, s1, s2
-    a, a1, a2 = rise(t - t_start)
-    b, b1, b2 = rise(t_end - t)
-    return a * b, a1 * b - a * b1, a2 * b - 2 * a1 * b1 + a * b2
 
 
 @dataclass
