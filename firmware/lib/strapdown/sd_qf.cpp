@@ -276,6 +276,12 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
   for (uint8_t i = 0; i < 3; i++) if ((uint16_t)(a[i] + 31999) >= 63999u) sat = SD_QF_ST_ACC_SAT;
   st |= sat;
   if (sat && qf->init_count < 255) return st;
+  if (!(st & SD_QF_ST_TILT_INIT)) {
+    // the first tilt is set exactly from one sample: only from one within 0.75..1.25 g
+    // (|a|^2 in g^2 / 256, 1 g = 2^g_log2 LSB: [144, 400))
+    int32_t a2 = qf_sar((int32_t)(qf_sumsq(a, 3) >> 1), (uint8_t)(2 * g_log2 - 9));
+    if (a2 < 144 || a2 >= 400) return st;
+  }
   int32_t *s1 = qf->acc1_q14, *s2 = qf->acc2_q14;
   int32_t aw[3];
   qf_rot(w->R, a, aw);
@@ -339,6 +345,8 @@ static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, cons
   if (n2 < 65536) return st;
   qf_rot(w->R, m, t);
   qf_narrow(mw, t, 3, 14, 8192);
+  // the reference follows the field while the filter starts (the first 255 samples: the
+  // tilt, hence the dip, is still converging)
   uint8_t fresh_ref = !(st & SD_QF_ST_HEAD_INIT);
   if (!fresh_ref && (qs->options & SD_QF_OPT_MAG_REJECT)) {
     // disturbed: |m|^2 / ref outside [(1 - p)^2, (1 + p)^2] (Q8; n2 < 2^30, so n2 / 2^14
@@ -358,21 +366,27 @@ static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, cons
       qf->mag_dist_count = qf->mag_dist_count > back ? (uint16_t)(qf->mag_dist_count - back) : 0;
       uint16_t u = (uint16_t)(qf->mag_undist_count + age);
       qf->mag_undist_count = u < age ? (uint16_t)65535u : u;     // saturating
-      if (qf->mag_undist_count < (sn->sample_rate_hz >> SD_QF_MAG_MIN_UNDIST_SH))
+      if (qf->mag_ref_ok && qf->mag_undist_count < (sn->sample_rate_hz >> SD_QF_MAG_MIN_UNDIST_SH))
         return (uint8_t)(st | SD_QF_ST_MAG_DIST);
+      if (qf->mag_undist_count >= qf_mulu16(SD_QF_MAG_NEW_FIRST_S, sn->sample_rate_hz)) qf->mag_ref_ok = 1;
       qf->mag_ref_n2 = qf_lp(qf->mag_ref_n2, n2, qf->sh_mag_ref);
       qf->mag_ref_z = (int16_t)qf_lp(qf->mag_ref_z, mw[2], qf->sh_mag_ref);
     } else {
       qf->mag_undist_count = 0;
       uint16_t cnt = (uint16_t)(qf->mag_dist_count + age);
       qf->mag_dist_count = cnt < age ? (uint16_t)65535u : cnt;   // saturating
-      if (qf->mag_dist_count < qf_mulu16(qs->mag_reject_max_s, sn->sample_rate_hz))
-        return (uint8_t)(st | SD_QF_ST_MAG_DIST);
-      fresh_ref = 1;                                       // disturbed too long: a new field
-      qf->mag_dist_count = 0;
+      if (qf->mag_dist_count >= qf_mulu16(qf->mag_ref_ok ? qs->mag_reject_max_s : SD_QF_MAG_NEW_FIRST_S,
+                                          sn->sample_rate_hz)) {
+        fresh_ref = 1;                                     // disturbed too long: a new field
+        qf->mag_dist_count = 0;
+      } else {
+        st |= SD_QF_ST_MAG_DIST;
+        if (qf->mag_ref_ok) return st;                     // (a provisional reference: used anyway)
+      }
     }
   }
   if (fresh_ref) {
+    qf->mag_ref_ok = 0;
     qf->mag_ref_n2 = n2;
     qf->mag_ref_z = mw[2];
   }
@@ -422,7 +436,8 @@ static QF_CALL uint8_t qf_rest_step(sd_qf_t *qf, const sd_qf_settings_t *qs, con
   const int16_t *g = c->gyro_lsb, *a = c->accel_lsb;
   int16_t th = qf->rest_th_lsb;
   uint8_t gl = sn->accel_lsb_per_g_log2;
-  uint8_t still = qf_near16(g, lp, th) & qf_near16(a, lp + 3, (int16_t)(1 << (gl - SD_QF_REST_ACC_DEV_SH)));
+  uint8_t still = qf_near16(g, lp, (int16_t)(th * SD_QF_REST_DEV_X)) &
+                  qf_near16(a, lp + 3, (int16_t)(1 << (gl - SD_QF_REST_ACC_DEV_SH)));
   for (uint8_t i = 0; i < 6; i++) {                        // lp += x / 16 - lp / 16 (floors)
     int16_t x = i < 3 ? g[i] : a[i - 3];
     lp[i] = (int16_t)(lp[i] + (x >> SD_QF_REST_LP_SH) - (lp[i] >> SD_QF_REST_LP_SH));

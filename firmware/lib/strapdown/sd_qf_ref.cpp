@@ -70,7 +70,9 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
     int sat = 0;
     for (int i = 0; i < 3; i++) if (a[i] >= 32000 || a[i] <= -32000) sat = 1;
     if (sat) st |= SD_QF_ST_ACC_SAT;
-    if (!sat || f->init_count >= 255) {
+    double a2 = ((double)a[0] * a[0] + (double)a[1] * a[1] + (double)a[2] * a[2]) / (f->lsb_per_g * f->lsb_per_g);
+    int first_ok = (st & SD_QF_ST_TILT_INIT) || (a2 >= 0.5625 && a2 < 1.5625);   // 0.75..1.25 g
+    if ((!sat || f->init_count >= 255) && first_ok) {
       double aw[3], *s1 = f->acc1, *s2 = f->acc2;
       for (int i = 0; i < 3; i++)
         aw[i] = (R[3 * i] * a[0] + R[3 * i + 1] * a[1] + R[3 * i + 2] * a[2]) / f->lsb_per_g;
@@ -131,6 +133,7 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
           mw[i] = ref_clamp(R[3 * i] * m[0] + R[3 * i + 1] * m[1] + R[3 * i + 2] * m[2], 32767);
         int use = 1;
         if (!(st & SD_QF_ST_HEAD_INIT)) {
+          f->mag_ref_ok = 0;
           f->mag_ref_n2 = n2;
           f->mag_ref_z = mw[2];
         } else if (f->options & SD_QF_OPT_MAG_REJECT) {
@@ -140,10 +143,11 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
           if (!dist) {
             f->mag_dist_count = f->mag_dist_count > 2 * age ? f->mag_dist_count - 2 * age : 0;
             f->mag_undist_count = f->mag_undist_count + age > 65535ul ? 65535ul : f->mag_undist_count + age;
-            if (f->mag_undist_count < (uint32_t)(sn->sample_rate_hz >> SD_QF_MAG_MIN_UNDIST_SH)) {
+            if (f->mag_ref_ok && f->mag_undist_count < (uint32_t)(sn->sample_rate_hz >> SD_QF_MAG_MIN_UNDIST_SH)) {
               st |= SD_QF_ST_MAG_DIST;
               use = 0;
             } else {
+              if (f->mag_undist_count >= (uint32_t)SD_QF_MAG_NEW_FIRST_S * sn->sample_rate_hz) f->mag_ref_ok = 1;
               st &= (uint8_t)~SD_QF_ST_MAG_DIST;
               f->mag_ref_n2 += f->k_mag_ref * (n2 - f->mag_ref_n2);
               f->mag_ref_z += f->k_mag_ref * (mw[2] - f->mag_ref_z);
@@ -151,14 +155,15 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
           } else {
             f->mag_undist_count = 0;
             f->mag_dist_count = f->mag_dist_count + age > 65535ul ? 65535ul : f->mag_dist_count + age;
-            if (f->mag_dist_count >= f->mag_reject_max) {
+            if (f->mag_dist_count >= (f->mag_ref_ok ? f->mag_reject_max : (uint32_t)SD_QF_MAG_NEW_FIRST_S * sn->sample_rate_hz)) {
+              f->mag_ref_ok = 0;
               f->mag_ref_n2 = n2;
               f->mag_ref_z = mw[2];
               f->mag_dist_count = 0;
               st &= (uint8_t)~SD_QF_ST_MAG_DIST;
             } else {
               st |= SD_QF_ST_MAG_DIST;
-              use = 0;
+              use = !f->mag_ref_ok;
             }
           }
         }
@@ -200,7 +205,7 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
   if (acc_turn) {   // rest test, as the fixed point (integer low-passes in LSB)
     const int16_t *x[2] = {c->gyro_lsb, c->accel_lsb};
     double *lp = f->rest_lp;
-    double th[2] = {f->rest_th_lsb, ldexp(f->lsb_per_g, -SD_QF_REST_ACC_DEV_SH)};
+    double th[2] = {(double)(int16_t)(f->rest_th_lsb * SD_QF_REST_DEV_X), ldexp(f->lsb_per_g, -SD_QF_REST_ACC_DEV_SH)};
     int still = 1;
     for (int k = 0; k < 2; k++)
       for (int i = 0; i < 3; i++) {

@@ -19,6 +19,7 @@ struct sd_qf_ref_t {
   double rest_th_lsb, bias_max_lsb, mag_scale;
   double lsb_per_g, mag_norm_th, mag_dip_th;
   uint32_t rest_count, mag_dist_count, mag_undist_count, mag_reject_max, mag_age, init_count, mag_pending;
+  uint32_t mag_ref_ok;
   uint8_t status, options;
 };
 
