@@ -368,7 +368,7 @@ static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, cons
       qf->mag_undist_count = u < age ? (uint16_t)65535u : u;     // saturating
       if (qf->mag_ref_ok && qf->mag_undist_count < (sn->sample_rate_hz >> SD_QF_MAG_MIN_UNDIST_SH))
         return (uint8_t)(st | SD_QF_ST_MAG_DIST);
-      if (qf->mag_undist_count >= qf_mulu16(SD_QF_MAG_NEW_FIRST_S, sn->sample_rate_hz)) qf->mag_ref_ok = 1;
+      if (qf->mag_undist_count >= qf_mulu16(SD_QF_MAG_CONFIRM_S, sn->sample_rate_hz)) qf->mag_ref_ok = 1;
       qf->mag_ref_n2 = qf_lp(qf->mag_ref_n2, n2, qf->sh_mag_ref);
       qf->mag_ref_z = (int16_t)qf_lp(qf->mag_ref_z, mw[2], qf->sh_mag_ref);
     } else {
@@ -438,10 +438,10 @@ static QF_CALL uint8_t qf_rest_step(sd_qf_t *qf, const sd_qf_settings_t *qs, con
   uint8_t gl = sn->accel_lsb_per_g_log2;
   uint8_t still = qf_near16(g, lp, (int16_t)(th * SD_QF_REST_DEV_X)) &
                   qf_near16(a, lp + 3, (int16_t)(1 << (gl - SD_QF_REST_ACC_DEV_SH)));
-  for (uint8_t i = 0; i < 6; i++) {                        // lp += x / 16 - lp / 16 (floors)
-    int16_t x = i < 3 ? g[i] : a[i - 3];
-    lp[i] = (int16_t)(lp[i] + (x >> SD_QF_REST_LP_SH) - (lp[i] >> SD_QF_REST_LP_SH));
-  }
+  for (uint8_t i = 0; i < 6; i++) {                        // lp += x / 32 - lp / 32 (floors)
+    int16_t x = i < 3 ? g[i] : a[i - 3];                     // (2^SD_QF_REST_LP_SH = 32); lp = x
+    lp[i] = qf->init_count ? (int16_t)(lp[i] + (x >> SD_QF_REST_LP_SH) - (lp[i] >> SD_QF_REST_LP_SH)) : x;
+  }                                                          // on the first sample
   uint16_t n = qf->rest_count;
   if (n) still &= qf_near16(lp, qf->rest_ref, th) &
                   qf_near16(lp + 3, qf->rest_ref + 3, (int16_t)(1 << (gl - SD_QF_REST_LATCH_ACC_SH)));

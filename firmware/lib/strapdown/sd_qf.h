@@ -38,17 +38,19 @@ enum {
 };
 
 // Rest test (docs/quaternion-filter.md "Gyro bias and rest"), on accelerometer turns:
-#define SD_QF_REST_LP_SH         4   // low-passes of gyro and accel for the test: gain 2^-4 per test
+#define SD_QF_REST_LP_SH         5   // low-passes of gyro and accel for the test: gain 2^-5 per test (0.26 s)
 #define SD_QF_REST_DEV_X         4   // |gyro - lp(gyro)| < 4 rest_th (2 deg/s, VQF restThGyr): real gyro noise
 #define SD_QF_REST_ACC_DEV_SH    4   // |a - lp(a)| < 1 g / 2^4 = 0.0625 g on every axis (VQF restThAcc 0.5 m/s^2)
-#define SD_QF_REST_LATCH_ACC_SH  7   // lp(a) within 1 g / 2^7 (0.45 deg of tilt) of its value when still
-                                     // began (and lp(gyro) within rest_th of its value)
+#define SD_QF_REST_LATCH_ACC_SH  5   // lp(a) within 1 g / 2^5 (1.8 deg of tilt: a turn faster than
+                                     // rest_th for bias_forget_ms, not a sway of 0.02 g) of its value
+                                     // when still began (and lp(gyro) within rest_th of its value)
 // Magnetometer: undisturbed for fs / 2^1 samples (0.5 s) before it is used again (VQF magMinUndisturbedTime).
 #define SD_QF_MAG_MIN_UNDIST_SH  1
 // A new reference (the first, or one accepted after the rejection limit) is provisional until
-// undisturbed for 5 s; meanwhile a field that disagrees with it is accepted after 5 s, not
-// mag_reject_max_s (VQF magNewFirstTime 5 s): a reference taken while the tilt was still wrong
-// would otherwise reject the true field for a minute.
+// undisturbed for 2 s; meanwhile disagreeing readings are used and a field that disagrees
+// with it for 5 s is accepted instead (VQF magNewFirstTime 5 s): a reference taken while the
+// tilt was still wrong would otherwise reject the true field for a minute.
+#define SD_QF_MAG_CONFIRM_S      2
 #define SD_QF_MAG_NEW_FIRST_S    5
 
 // Packed little-endian in this order (32 bytes; unused bytes are zero).
@@ -100,7 +102,7 @@ struct sd_qf_t {
   uint8_t mag_shift;           // magnetometer LSB << mag_shift = scaled units (1 G ~ 2^14)
   uint8_t mag_age;             // samples since the last used mag reading; bit 7: one is pending
   uint8_t init_count;          // samples since tilt initialisation (saturates at 255)
-  uint8_t mag_ref_ok;          // the reference was undisturbed for SD_QF_MAG_NEW_FIRST_S
+  uint8_t mag_ref_ok;          // the reference was undisturbed for SD_QF_MAG_CONFIRM_S
   uint8_t status;              // SD_QF_ST_*
 };
 

@@ -147,7 +147,7 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
               st |= SD_QF_ST_MAG_DIST;
               use = 0;
             } else {
-              if (f->mag_undist_count >= (uint32_t)SD_QF_MAG_NEW_FIRST_S * sn->sample_rate_hz) f->mag_ref_ok = 1;
+              if (f->mag_undist_count >= (uint32_t)SD_QF_MAG_CONFIRM_S * sn->sample_rate_hz) f->mag_ref_ok = 1;
               st &= (uint8_t)~SD_QF_ST_MAG_DIST;
               f->mag_ref_n2 += f->k_mag_ref * (n2 - f->mag_ref_n2);
               f->mag_ref_z += f->k_mag_ref * (mw[2] - f->mag_ref_z);
@@ -214,7 +214,8 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
       }
     for (int k = 0; k < 2; k++)
       for (int i = 0; i < 3; i++)
-        lp[3 * k + i] += floor(ldexp(x[k][i], -SD_QF_REST_LP_SH)) - floor(ldexp(lp[3 * k + i], -SD_QF_REST_LP_SH));
+        lp[3 * k + i] = f->init_count ?
+            lp[3 * k + i] + floor(ldexp(x[k][i], -SD_QF_REST_LP_SH)) - floor(ldexp(lp[3 * k + i], -SD_QF_REST_LP_SH)) : x[k][i];
     if (f->rest_count)
       for (int i = 0; i < 3; i++) {
         if (fabs(lp[i] - f->rest_ref[i]) >= f->rest_th_lsb) still = 0;

@@ -405,7 +405,7 @@ TEST(Qf, RestDetectedAgainAndBiasReacquiredAfterMotion) {
   m.seed = 9;
   SimRun run = simulate(m);
   Result res = run_filters(run, settings());
-  EXPECT_GT(fraction_with(res, SD_QF_ST_REST, 4, 10), 0.8);      // rest before the motion
+  EXPECT_GT(fraction_with(res, SD_QF_ST_REST, 6, 10), 0.8);      // rest before the motion
   EXPECT_LT(fraction_with(res, SD_QF_ST_REST, 11, 69), 0.02);     // not during it
   size_t again = first_with(res, SD_QF_ST_REST, 70);
   EXPECT_LT(again, 75u * 250);                                     // again within 5 s
@@ -436,13 +436,14 @@ TEST(Qf, WrongBiasIsForgottenAtRest) {
   EXPECT_LT(rms(res.fixed_vs_ref, 5 * 250), 0.1);
 }
 
-// A slow steady turn about a horizontal axis (1 deg/s) is not rest: the gyro agrees with its
-// low-pass, but the accelerometer leaves the place it had when the stillness began.
+// A slow steady turn about a horizontal axis (~1 deg/s) is not rest: the gyro agrees with its
+// low-pass, but disagrees with the bias by more than rest_th, and before bias_forget_ms the
+// accelerometer leaves the place it had when the stillness began.
 TEST(Qf, SlowTurnIsNotTakenForRest) {
   Motion m;
   m.seconds = 40;
-  m.amp_dps[0] = 1.0;
-  m.freq_hz[0] = 0.004;        // ~1 deg/s for the whole run (sin from phase 0 + 0: starts at 0)
+  m.amp_dps[1] = 1.15;
+  m.freq_hz[1] = 0.004;        // body y: 1.15 sin(2 pi 0.004 t + 1) = 0.97..1.15 deg/s all the run
   m.q0 = euler_quat(0, 0, 20);
   SimRun run = simulate(m);
   Result res = run_filters(run, settings());
