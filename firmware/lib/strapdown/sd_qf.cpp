@@ -313,15 +313,9 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
   // exact shortest arc (start, > 7.1 deg off) from acc2 to the vertical (0, 0, -1):
   // about the horizontal axis u = (-a_y, a_x, 0) / |a_h| = (cos phi, sin phi, 0) by
   // theta = atan2(|a_h|, -a_z), |a_h| = u . (-a_y, a_x)  (sd_fixed atan2 / sincos).
-  // More than 90 deg off (a_z > 0): first 180 deg about world x, a -> (a_x, -a_y, -a_z)
-  // (the reference's convention: it fixes the heading left before the first mag reading).
+  // Up to 180 deg in one turn (the half-angle stays within 90 deg).
   int32_t ay = s2[1], az = s2[2];                          // (both zero: atan2 0, no turn)
   int16_t u[3] = {32767, 0, 0};
-  if (az > 0) {
-    qf_turn(qf->q_q30, (int32_t)1 << 30, u);
-    ay = -ay;
-    az = -az;
-  }
   sd_sincos_bam16((uint16_t)sd_bam32_to_bam16(sd_atan2_bam32(s2[0], -ay)), &u[1], &u[0]);   // u = (cos, sin, 0)
   int32_t ah = (qf_mulhi(s2[0], u[1]) - qf_mulhi(ay, u[0])) * 2;
   qf_turn(qf->q_q30, (int32_t)((uint32_t)sd_atan2_bam32(ah, -az) >> 1), u);
@@ -432,22 +426,22 @@ static QF_CALL uint8_t qf_near16(const int16_t *x, const int16_t *ref, int16_t t
 // bias within rest_th of lp(gyro) is refined; after it, the gyro replaces a disagreeing one.
 static QF_CALL uint8_t qf_rest_step(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn,
                                     const sd_raw_sample_t *c, uint8_t st, uint8_t opt) {
-  int16_t *lp = qf->rest_lp, b16[3];
-  const int16_t *g = c->gyro_lsb, *a = c->accel_lsb;
+  static_assert(offsetof(sd_raw_sample_t, gyro_lsb) == offsetof(sd_raw_sample_t, accel_lsb) + 6, "layout");
+  int16_t *lp = qf->rest_lp, b16[3], x[6];
+  memcpy(x, c->accel_lsb, sizeof(x));                      // accel 0..2, gyro 3..5 (as rest_lp)
   int16_t th = qf->rest_th_lsb;
   uint8_t gl = sn->accel_lsb_per_g_log2;
-  uint8_t still = qf_near16(g, lp, (int16_t)(th * SD_QF_REST_DEV_X)) &
-                  qf_near16(a, lp + 3, (int16_t)(1 << (gl - SD_QF_REST_ACC_DEV_SH)));
-  for (uint8_t i = 0; i < 6; i++) {                        // lp += x / 32 - lp / 32 (floors)
-    int16_t x = i < 3 ? g[i] : a[i - 3];                     // (2^SD_QF_REST_LP_SH = 32); lp = x
-    lp[i] = qf->init_count ? (int16_t)(lp[i] + (x >> SD_QF_REST_LP_SH) - (lp[i] >> SD_QF_REST_LP_SH)) : x;
-  }                                                          // on the first sample
+  uint8_t still = qf_near16(x + 3, lp + 3, (int16_t)(th * SD_QF_REST_DEV_X)) &
+                  qf_near16(x, lp, (int16_t)(1 << (gl - SD_QF_REST_ACC_DEV_SH)));
+  if (!qf->init_count) memcpy(lp, x, sizeof(x));           // the first sample starts them
+  for (uint8_t i = 0; i < 6; i++)                          // lp += x / 32 - lp / 32 (floors)
+    lp[i] = (int16_t)(lp[i] + (x[i] >> SD_QF_REST_LP_SH) - (lp[i] >> SD_QF_REST_LP_SH));
   uint16_t n = qf->rest_count;
-  if (n) still &= qf_near16(lp, qf->rest_ref, th) &
-                  qf_near16(lp + 3, qf->rest_ref + 3, (int16_t)(1 << (gl - SD_QF_REST_LATCH_ACC_SH)));
+  if (n) still &= qf_near16(lp + 3, qf->rest_ref + 3, th) &
+                  qf_near16(lp, qf->rest_ref, (int16_t)(1 << (gl - SD_QF_REST_LATCH_ACC_SH)));
   if (!still) n = 0;
   else {
-    if (!n) memcpy(qf->rest_ref, lp, sizeof(qf->rest_ref));       // latch lp(gyro), lp(a)
+    if (!n) memcpy(qf->rest_ref, lp, sizeof(qf->rest_ref));       // latch lp(a), lp(gyro)
     if (n < 65534u) n = (uint16_t)(n + 2);                         // samples (tested every 2nd)
   }
   qf->rest_count = n;
@@ -456,7 +450,7 @@ static QF_CALL uint8_t qf_rest_step(sd_qf_t *qf, const sd_qf_settings_t *qs, con
   st &= (uint8_t)~SD_QF_ST_REST;
   if (n1000 >= qf_mulu16(qs->rest_time_ms, fs) && (opt & SD_QF_OPT_REST_BIAS)) {
     for (uint8_t i = 0; i < 3; i++) b16[i] = (int16_t)((qf->bias_q16[i] + 0x8000) >> 16);   // round(bias)
-    if (n1000 >= qf_mulu16(qs->bias_forget_ms, fs) || qf_near16(lp, b16, th)) st |= SD_QF_ST_REST;
+    if (n1000 >= qf_mulu16(qs->bias_forget_ms, fs) || qf_near16(lp + 3, b16, th)) st |= SD_QF_ST_REST;
   }
   return st;
 }

@@ -88,7 +88,7 @@ struct sd_qf_t {
   int32_t acc1_q14[3];         // low-pass stage 1 of world-frame accel, accel LSB * 2^14
   int32_t acc2_q14[3];         // low-pass stage 2 (realigned to vertical every sample)
   int32_t mag_ref_n2;          // reference |m|^2 / 4 (scaled mag units^2)
-  int16_t rest_lp[6];          // rest test low-passes (LSB): gyro 0..2, accel 3..5 (body axes)
+  int16_t rest_lp[6];          // rest test low-passes (LSB): accel 0..2, gyro 3..5 (body axes)
   int16_t rest_ref[6];         // rest_lp when the sensors became still (LSB)
   int16_t rest_th_lsb;         // rest_th_mdps in gyro LSB (>= 1)
   int16_t mag_ref_z;           // reference vertical component of the field (scaled units)

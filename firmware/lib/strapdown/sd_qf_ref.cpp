@@ -97,11 +97,6 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
           s1[2] += 2 * (d[0] * y - d[1] * x);
       } else if (h2 + z2 > 0) {
           double n = sqrt(h2 + z2), vx = s2[0] / n, vy = s2[1] / n, vz = s2[2] / n;
-          if (vz > 0) {
-            double t0 = q[0];
-            q[0] = -q[1]; q[1] = t0; t0 = q[2]; q[2] = -q[3]; q[3] = t0;
-            vy = -vy; vz = -vz;
-          }
           double W = (1 - vz) / 2, dw, dl[3] = {0, 0, 0};
           if (W < 1024.0 / 1073741824.0) { dw = 0; dl[0] = 1; }
           else { double r = sqrt(W); dw = r; dl[0] = -vy / (2 * r); dl[1] = vx / (2 * r); }

@@ -11,7 +11,7 @@ struct sd_qf_ref_t {
   double q[4];
   double bias_lsb[3];
   double acc1[3], acc2[3];     // world-frame accel, g
-  double rest_lp[6], rest_ref[6];   // as sd_qf_t (integer values in LSB)
+  double rest_lp[6], rest_ref[6];   // as sd_qf_t, but gyro 0..2, accel 3..5 (integer values, LSB)
   double mag_ref_n2, mag_ref_z;
   double decl_cos, decl_sin;
   double gyro_k;               // half-angle rad per (LSB)
