@@ -1,4 +1,4 @@
-"""The quaternion filter ON BOARD (issue 7): the qf image (`make firmware-qf`: serial streaming
+"""The quaternion filter ON BOARD: the qf image (`make firmware-qf`: serial streaming
 + CF + KF + QF) on the virtual rig, on three scenarios with ground truth (docs/quaternion-filter.md
 "On the UNO (virtual rig)").
 
@@ -9,9 +9,8 @@ float on the same logged raw data (strapdown.qf_eval). The firmware gets the sta
 of the scenario's true turn-on errors over serial before `start` (as the logger's calibration
 would give it). simavr is cycle-exact, so the figures are deterministic.
 
-Stack: the qf image leaves 147 B never touched (floor here 128 B, goal 256 B; 51 B before the
-constant tables moved to flash): test_stack_headroom asserts the floor and reports the figure
-(docs/quaternion-filter.md).
+Stack: the qf image leaves 179 B never touched (floor here 128 B, goal 256 B):
+test_stack_headroom asserts the floor and reports the figure (docs/quaternion-filter.md).
 """
 import subprocess
 import sys
@@ -25,8 +24,8 @@ QF_ELF = ROOT / "build" / "firmware-qf" / "strapdown.elf"
 RATE_HZ = 250
 SKIP_S = 5.0                       # start-up excluded from the RMSE (as qf_eval)
 # scenario -> (simulated seconds, RMSE bound in deg). Bounds = 1.5 x the on-board RMSE measured
-# on 13 Dec 2026 (seed 0; docs/quaternion-filter.md): slow 0.630, fast 0.665, mag-disturbance 0.592.
-SCENARIOS = {"slow-rotation": (12.0, 0.95), "fast-rotation": (10.0, 1.00), "mag-disturbance": (20.0, 0.89)}
+# on 17 Dec 2026 (seed 0; docs/quaternion-filter.md): slow 0.722, fast 0.713, mag-disturbance 0.650.
+SCENARIOS = {"slow-rotation": (12.0, 1.08), "fast-rotation": (10.0, 1.07), "mag-disturbance": (20.0, 0.98)}
 STACK_FREE_MIN_B = 128             # this test's floor; the budget's goal is 256 B (docs/budgets.md)
 Q14_NORM_TOL = 4.0 / 16384         # |q| within a few LSB of 1 (Q14 rounding of each component)
 

@@ -4,10 +4,10 @@ on the virtual rig, evaluated like the recordings (strapdown.evaluate): translat
 without rest (90 s of long-motion).
 
 Per scenario: lossless logging and bit-exact replay, VQF on the logged data within its measured
-accuracy (the truth holds), the on-board qf under its bound, and, where the scenario ends at
-rest, the standing error after the motion and rest detected again. Bounds: the current filter's
-figures plus 25 % (measured 17 Dec 2026, docs/quaternion-filter.md); the goals (<= 1.25 x
-VQF, no standing error above 3 deg) are not met by it yet on translation and shocks.
+accuracy (the truth holds), the on-board qf within 1.25 x VQF on the same logged samples (the
+goal) and under its regression bound (measured + 25 %, docs/quaternion-filter.md), and, where
+the scenario ends at rest, a standing error after the motion below 3 deg (the goal) and its
+regression bound, and rest detected again after the motion.
 """
 import os
 
@@ -17,11 +17,13 @@ from test_firmware_helpers import RIG_BIN
 from test_firmware_qf import QF_ELF, qf_image  # noqa: F401 (fixture)
 
 # name -> (seconds, qf RMSE bound, VQF RMSE bound, qf standing-error bound or None) in deg;
-# measured qf / VQF / qf standing: translation 13.10 / 0.83 / 4.10, magnet 1.05 / 2.13 / 0.90,
-# shocks 4.14 / 0.95 / 0.77, long-motion (90 s) 3.39 / 0.82 / - (no rest)
-HARD = {"translation": (50.0, 16.4, 1.1, 5.2), "magnet": (60.0, 1.35, 2.7, 1.2),
-        "shocks": (40.0, 5.2, 1.2, 1.0), "long-motion": (90.0, 4.3, 1.05, None)}
-REST_AFTER_MOTION_MIN = 0.5          # measured 0.79-0.85 of the rest after the motion
+# measured on the rig (17 Dec 2026) qf / VQF / qf standing: translation 0.84 / 0.83 / 0.86,
+# magnet 0.73 / 2.13 / 0.71, shocks 0.91 / 0.95 / 0.89, long-motion (90 s) 0.93 / 0.82 / -
+HARD = {"translation": (50.0, 1.05, 1.1, 1.1), "magnet": (60.0, 0.92, 2.7, 0.9),
+        "shocks": (40.0, 1.15, 1.2, 1.1), "long-motion": (90.0, 1.15, 1.05, None)}
+QF_VS_VQF_MAX = 1.25                 # the goal: total RMSE <= 1.25 x VQF on the same samples
+STANDING_MAX_DEG = 3.0               # the goal: no standing error above 3 deg after the motion
+REST_AFTER_MOTION_MIN = 0.5          # measured 0.65-0.78 of the rest after the motion
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +62,9 @@ def test_vqf_confirms_the_truth(run):
 def test_onboard_qf_rmse_bound(run):
     name, r = run
     bound = HARD[name][1]
-    assert r["methods"]["qf_onboard"]["rmse_deg"] < bound, (name, r["methods"]["qf_onboard"])
+    qf = r["methods"]["qf_onboard"]["rmse_deg"]
+    assert qf < bound, (name, r["methods"]["qf_onboard"])
+    assert qf <= QF_VS_VQF_MAX * r["methods"]["vqf"]["rmse_deg"], (name, qf, r["methods"]["vqf"])
 
 
 def test_standing_error_and_rest_after_the_motion(run):
@@ -69,5 +73,6 @@ def test_standing_error_and_rest_after_the_motion(run):
     if bound is None:
         assert r["rest_true_fraction"] < 0.02, r["rest_true_fraction"]       # long-motion: no rest at all
         return
-    assert r["methods"]["qf_onboard"]["end_standing_deg"] < bound, (name, r["methods"]["qf_onboard"])
+    end = r["methods"]["qf_onboard"]["end_standing_deg"]
+    assert end < min(bound, STANDING_MAX_DEG), (name, r["methods"]["qf_onboard"])
     assert r["qf_rest_detected_after_motion"] > REST_AFTER_MOTION_MIN, (name, r["qf_rest_detected_after_motion"])

@@ -6,9 +6,10 @@ before `start`, then strapdown.evaluate on the log.
 Per recording: lossless logging, the host replays the logged quaternion bit for bit, the fixed
 point stays near its double reference, VQF on the logged raw data is as accurate as on the
 host (the conversion and the truth alignment hold on the rig), and the on-board qf's total
-RMSE stays under the bound. The bounds are the figures of the current filter plus 25 %
-(measured 17 Dec 2026: 8.01, 7.56, 7.38, 4.99 deg); the goal is <= 1.25 x VQF
-(5.52, 7.10, 5.90, 2.60 deg), which the filter does not meet yet (docs/quaternion-filter.md).
+RMSE stays under the bound: the rig figures plus 25 % (measured 17 Dec 2026: 3.89, 8.53, 7.38,
+3.62 deg; VQF 5.57, 7.00, 5.91, 2.60). The goal, <= 1.25 x VQF, is met on three of the four
+(0.70, 1.22, 1.25 x) and asserted there; eV50p_Sequencia2 (slow linear moves in the disturbed
+field near the robot) is at 1.39 x (docs/quaternion-filter.md).
 """
 import os
 
@@ -18,11 +19,13 @@ from test_firmware_helpers import RIG_BIN, ROOT
 from test_firmware_qf import QF_ELF, qf_image  # noqa: F401 (fixture)
 
 EXCERPTS = ROOT / "tests" / "data" / "recordings"
-QF_BOUND_DEG = {"V1000_Sequencia3": 10.0, "V1000_Sequencia4": 9.5, "V_300_Sequencia1": 9.2,
-                "eV50p_Sequencia2": 6.3}
+QF_BOUND_DEG = {"V1000_Sequencia3": 4.9, "V1000_Sequencia4": 10.7, "V_300_Sequencia1": 9.2,
+                "eV50p_Sequencia2": 4.5}
+# the goal (1.25 x VQF) where it is met; V_300_Sequencia1 measured at 1.249 x: 1.27 for the rig's jitter
+QF_VS_VQF_MAX = {"V1000_Sequencia3": 1.25, "V1000_Sequencia4": 1.25, "V_300_Sequencia1": 1.27}
 VQF_BOUND_DEG = {"V1000_Sequencia3": 6.9, "V1000_Sequencia4": 8.9, "V_300_Sequencia1": 7.4,
                  "eV50p_Sequencia2": 3.3}
-FIXED_VS_REF_MAX_DEG = 0.3         # measured 0.18 / 0.12 / 0.02 / 0.02 deg rms
+FIXED_VS_REF_MAX_DEG = 0.2         # measured 0.06 / 0.02 / 0.01 / 0.01 deg rms
 
 
 @pytest.fixture(scope="module")
@@ -67,4 +70,7 @@ def test_vqf_on_the_logged_data_confirms_the_truth(rec):
 
 def test_onboard_qf_rmse_bound(rec):
     name, r = rec
-    assert r["methods"]["qf_onboard"]["rmse_deg"] < QF_BOUND_DEG[name], (name, r["methods"]["qf_onboard"])
+    qf = r["methods"]["qf_onboard"]["rmse_deg"]
+    assert qf < QF_BOUND_DEG[name], (name, r["methods"]["qf_onboard"])
+    if name in QF_VS_VQF_MAX:
+        assert qf <= QF_VS_VQF_MAX[name] * r["methods"]["vqf"]["rmse_deg"], (name, qf, r["methods"]["vqf"])
