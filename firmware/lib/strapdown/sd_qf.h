@@ -47,10 +47,10 @@ enum {
 // Magnetometer: undisturbed for fs / 2^1 samples (0.5 s) before it is used again (VQF magMinUndisturbedTime).
 #define SD_QF_MAG_MIN_UNDIST_SH  1
 // A new reference (the first, or one accepted after the rejection limit) is provisional until
-// undisturbed for 2 s; meanwhile disagreeing readings are used and a field that disagrees
+// undisturbed for 4 s; meanwhile disagreeing readings are used and a field that disagrees
 // with it for 5 s is accepted instead (VQF magNewFirstTime 5 s): a reference taken while the
 // tilt was still wrong would otherwise reject the true field for a minute.
-#define SD_QF_MAG_CONFIRM_S      2
+#define SD_QF_MAG_CONFIRM_S      4
 #define SD_QF_MAG_NEW_FIRST_S    5
 
 // Packed little-endian in this order (32 bytes; unused bytes are zero).
