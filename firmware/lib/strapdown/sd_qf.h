@@ -20,7 +20,7 @@
 
 enum {
   SD_QF_OPT_REST_BIAS   = 1,   // gyro bias estimation at rest
-  // 2: unused (was an in-motion bias integral: corrupted by linear acceleration, see the design doc)
+  // 2: unused (no in-motion bias estimate: docs/quaternion-filter.md "Design")
   SD_QF_OPT_MAG         = 4,   // use the magnetometer for heading
   SD_QF_OPT_MAG_REJECT  = 8    // magnetic disturbance rejection
 };
