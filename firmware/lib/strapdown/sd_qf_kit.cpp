@@ -210,11 +210,12 @@ QF_CALL void qf_narrow(int16_t *out, const int32_t *x, uint8_t n, uint8_t s, int
 QF_CALL int32_t qf_mulhi_shl(int32_t a, int16_t b, int8_t s) { return qf_shl(qf_mulhi(a, b), s); }
 // first-order low-pass step x + (target - x) 2^-sh
 QF_CALL int32_t qf_lp(int32_t x, int32_t target, uint8_t sh) { return x + qf_sar(target - x, sh); }
-// a . b over n int16 (wraps like the written-out sum)
+// a . b over n int16, wrapping modulo 2^32 (the sum in unsigned arithmetic: defined
+// behaviour, the same bits as the AVR's two's-complement adds)
 QF_CALL int32_t qf_dot(const int16_t *a, const int16_t *b, uint8_t n) {
-  int32_t acc = 0;
-  for (uint8_t i = 0; i < n; i++) acc += qf_mul16(a[i], b[i]);
-  return acc;
+  uint32_t acc = 0;
+  for (uint8_t i = 0; i < n; i++) acc += (uint32_t)qf_mul16(a[i], b[i]);
+  return (int32_t)acc;
 }
 // out = R v (R row-major 3x3 Q14, v int16): world-frame vector, Q14 x units
 QF_CALL void qf_rot(const int16_t R[9], const int16_t v[3], int32_t out[3]) {
