@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from strapdown.log import format as lf
+from strapdown import core
 from strapdown.log import Log
 from strapdown.log import writer as lw
 

@@ -34,7 +34,6 @@ DESCRIPTION = "power cut at >= 200 instants over serial capture and SD logging: 
 
 
 def _blocks(data: bytes):
-    from ..log import iter_blocks
     return list(iter_blocks(data))
 
 

@@ -38,6 +38,7 @@ from typing import List
 import numpy as np
 
 from strapdown import cli
+from strapdown.log import format as lf
 from strapdown.log import writer as logwriter
 from strapdown.log import verify
 from strapdown.log import Log
