@@ -127,7 +127,7 @@ $(FW_OUT)/strapdown-sd.elf: $(call FW_OBJS,sd) $(FW_OUT)/libsdfat.a $(FW_OUT)/li
 
 firmware-sd:
 	@if [ ! -d "$(FW_SDFAT_DIR)" ]; then \
-	  echo "firmware-sd: SdFat not found at $(FW_SDFAT_DIR) (git-ignored; see DEVELOPERS.md)"; exit 1; fi
+	  echo "firmware-sd: SdFat not found at $(FW_SDFAT_DIR) (git-ignored; see docs/firmware.md "SD backend")"; exit 1; fi
 	@$(MAKE) --no-print-directory $(FW_OUT)/strapdown-sd.elf $(FW_OUT)/strapdown-sd.hex
 	@$(call FW_CHECK_SIZE,$(FW_OUT)/strapdown-sd.elf,$(FW_FLASH_MAX),$(FW_RAM_MAX_SD))
 

@@ -1,4 +1,4 @@
-// sd_fat32: the smallest FAT32 file system a logger needs (issue #4/#6). It finds the next
+// sd_fat32: the smallest FAT32 file system a logger needs. It finds the next
 // free name LOGnnnnn.BIN in the root directory, preallocates ONE contiguous cluster run for
 // it and returns its first sector and length; the caller then streams raw sector writes
 // there (SD CMD25) without touching the FAT. At the end sd_fat32_close() sets the size and
