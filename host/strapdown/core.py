@@ -264,7 +264,7 @@ def bmp180_compensate(calib_words, oss: int, ut, up) -> tuple:
 
 
 def _inputs(log_or_arrays, settings_blob=None, start=None, stop=None):
-    """Accepts a strapdown.logfile.Log or a mapping with accel, gyro, mag (n x 3 raw LSB),
+    """Accepts a strapdown.log.Log or a mapping with accel, gyro, mag (n x 3 raw LSB),
     mag_fresh (n) and settings_blob. Returns contiguous arrays + blob."""
     if hasattr(log_or_arrays, "records"):
         log = log_or_arrays

@@ -25,10 +25,14 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from . import methods as M
+from . import analysis, core, sim
 from . import compare as Q
-from .sim import rigfile
-from .sim.scenarios import Scenario
+from . import methods as M
+from .log import format as lf
+from .log import read_log
+from .quat import qrot_inv
+from .sim import make_scenario, rigfile
+from .sim.scenarios import Scenario, riser_family
 from .sim.truth import interpolate, read_truth
 
 SKIP_S = 2.0                    # start-up excluded from every figure (filters converging)
@@ -198,7 +202,6 @@ def rest_mask(t_s, rate_dps, accel_g=None, gyro_dps=None, min_s: float = REST_MI
 
 def inclination_err_deg(q_est, q_true):
     """Angle between the estimated and the true vertical in the body frame."""
-    from .quat import qrot_inv
     z = np.array([0.0, 0.0, 1.0])
     q_est = np.asarray(q_est, float)
     a = qrot_inv(q_est / np.linalg.norm(q_est, axis=1, keepdims=True), z)
@@ -284,12 +287,11 @@ def paper_filters(raw: dict, log=None, recommended: bool = False):
     recommended` (sd_params.cpp: the paper's values but kf_q = RECOMMENDED_KF_Q). From a log:
     its raw records and settings; without: the host-sampled raw data (already calibrated)
     with the firmware's defaults at the raw data's ranges."""
-    from . import core, logformat
     if log is not None:
-        st = logformat.decode_settings(bytes(log.header.settings_blob))
+        st = lf.decode_settings(bytes(log.header.settings_blob))
         src = log
     else:
-        st = logformat.decode_settings(core.default_settings_blob())
+        st = lf.decode_settings(core.default_settings_blob())
         st.update({"gyro_range": int(raw["gyro_range"]), "accel_range": int(raw["accel_range"]),
                    "mag_gain": int(raw["mag_gain"]), "mag_kind": int(raw["mag_kind"]),
                    "sample_rate_hz": int(raw["rate_hz"]), "declination_bam16": int(raw["declination_bam16"])})
@@ -297,7 +299,7 @@ def paper_filters(raw: dict, log=None, recommended: bool = False):
                "mag_fresh": raw["mag_fresh"]}
     if recommended:
         st["kf_q_angle_udeg2_per_s"] = int(round(RECOMMENDED_KF_Q * 1e6))
-    blob = logformat.encode_settings(st)
+    blob = lf.encode_settings(st)
     out = core.replay_fixed(src, blob)
     return core.bam16_to_deg(out["cf_bam16"]), core.bam16_to_deg(out["kf_bam16"])
 
@@ -311,7 +313,6 @@ def evaluate_raw(raw: dict, log=None, skip_s: float = SKIP_S) -> dict:
     st = qs.pop("_qf_status")
     res = {"seconds": float(t[-1] - t[0]) if len(t) else 0.0, "rest_true_fraction": float(rest.mean()),
            "methods": {}}
-    from . import analysis
     _, acc, _ = Q.physical(raw)
     ned_true = raw.get("truth_accel_ned_mps2")
     keep = t >= skip_s
@@ -358,8 +359,6 @@ def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, r
         res = evaluate_raw(raw, None, skip_s)
         res.update({"mode": "host", "wall_s": time.time() - t0})
     else:
-        import strapdown
-        from . import sim
         out_dir = str(out_dir or os.path.join("build", "evaluate", sc.name))
         os.makedirs(out_dir, exist_ok=True)
         uart = os.path.join(out_dir, "uart-in.txt")
@@ -374,7 +373,7 @@ def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, r
                           progress=False, uart_in=uart, timeout_s=timeout_s)
         if not sim_res.log_path:
             raise EvaluateError(f"{sc.name}: no log from the rig run (see {out_dir}/report.txt)")
-        log = strapdown.read_log(sim_res.log_path)
+        log = read_log(sim_res.log_path)
         if len(log.segments()) != 1:
             raise EvaluateError(f"{sc.name}: the log has sample-index gaps ({len(log.segments())} segments)")
         tr = sim.truth_at(log, sim_res.truth_path, sim_res.rig_report)
@@ -407,21 +406,19 @@ def preset_sweep(rig_dirs: List[str], skip_s: float = SKIP_S) -> dict:
     core's bit-exact replay of each rig run's log (the settings of the log otherwise), against
     its truth. rig_dirs: output directories of `evaluate` rig runs (log.bin, truth.npz,
     rig-report.json). Returns {'cf': {alpha: [rmse per run]}, 'kf': {(R, Q): [...]}, 'runs': [...]}."""
-    import strapdown
-    from . import core, logformat, sim
     out = {"cf": {a: [] for a in SWEEP_ALPHA}, "kf": {k: [] for k in SWEEP_KF}, "runs": []}
     for d in rig_dirs:
-        log = strapdown.read_log(os.path.join(d, "log.bin"))
+        log = read_log(os.path.join(d, "log.bin"))
         tr = sim.truth_at(log, os.path.join(d, "truth.npz"), os.path.join(d, "rig-report.json"))
         qt = tr["quat_wxyz"]
         t = (log.sample_index - log.sample_index[0]) / float(log.header.sample_rate_hz)
         ok = (t >= skip_s) & np.all(np.isfinite(qt), 1)
-        base = logformat.decode_settings(bytes(log.header.settings_blob))
+        base = lf.decode_settings(bytes(log.header.settings_blob))
         out["runs"].append(os.path.basename(os.path.normpath(d)))
 
-        def rmse_of(st, which):
+        def rmse_of(st, which, log=log, ok=ok, qt=qt):
             try:
-                r = core.replay_fixed(log, logformat.encode_settings(st))
+                r = core.replay_fixed(log, lf.encode_settings(st))
             except core.CoreError:              # settings the firmware refuses (sd_params_validate)
                 return float("nan")
             q = M.euler_to_quat(core.bam16_to_deg(r[which]))
@@ -450,8 +447,6 @@ def sweep_markdown(sw: dict, title: str) -> str:
 
 def write_scenarios(names, out_dir, seed: int = 0) -> List[str]:
     """strapdown.sim scenarios (names, or `riser-family`) written as recordings into out_dir."""
-    from .sim import make_scenario
-    from .sim.scenarios import riser_family
     todo = []
     for n in names:
         if n == "riser-family":
@@ -530,7 +525,7 @@ def markdown(ev: dict) -> str:
               "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, r in ev["recordings"].items():
         m = r["methods"]
-        g = lambda k, f: m.get(k, {}).get(f)
+        g = lambda k, f, m=m: m.get(k, {}).get(f)  # noqa: E731
         lines.append(f"| {name} | {_f(g('qf_onboard', 'incl_rmse_deg'))} | {_f(g('vqf', 'incl_rmse_deg'))} | "
                      f"{_f(g('qf_onboard', 'end_standing_deg'))} | {_f(g('vqf', 'end_standing_deg'))} | "
                      f"{_f(g('madgwick', 'end_standing_deg'))} | {_f(r['rest_true_fraction'])} | "

@@ -8,9 +8,7 @@ import os
 
 import numpy as np
 
-from . import analysis, methods
-from .commands import analyze
-from .commands._common import calibrated, scales, settings_of
+from . import analysis, analyze, methods
 
 AX_COLORS = ("tab:red", "c", "tab:blue")
 NAMES_RPY = ("roll", "pitch", "heading")
@@ -50,7 +48,7 @@ def _unwrap_deg(x):
 
 def plot_all(log, out_dir, truth_path=None, rep=None):
     """Writes fig03..fig11 (and fig12 with truth) into out_dir; returns the paths.
-    `rep` may be a precomputed strapdown.commands.analyze.compute() result."""
+    `rep` may be a precomputed strapdown.analyze.compute() result."""
     plt = pyplot()
     os.makedirs(out_dir, exist_ok=True)
     if rep is None:
@@ -59,7 +57,7 @@ def plot_all(log, out_dir, truth_path=None, rep=None):
     t = rep["time_s"] - rep["time_s"][0]
     n = len(t)
     st = _stride(n)
-    d = calibrated(log)
+    d = log.calibrated()
     acc, gyr, mag = (d[k][a:b] for k in ("accel_mps2", "gyro_dps", "mag_gauss"))
     taps = int(rep["params"].get("movmean_taps", 10))
     files = []
@@ -68,16 +66,20 @@ def plot_all(log, out_dir, truth_path=None, rep=None):
 
     # Fig. 3: magnetometer before / after hard-iron compensation (eq. 10)
     fresh = np.asarray(log.mag_fresh, bool)[a:b]
-    raw = np.asarray(log.records["mag"], float)[a:b][fresh if fresh.any() else slice(None)]
-    s = settings_of(log)
-    lpm = scales(log)[2]
-    hi = np.asarray(s.get("mag_hard_iron_lsb", [0, 0, 0]), float)
-    src = "logged calibration"
-    if not np.any(hi):
-        hi = analysis.hard_iron(raw) if len(raw) else np.zeros(3)
+    pick = fresh if fresh.any() else slice(None)
+    before = log.calibrated(use_calibration=False)["mag_gauss"][a:b][pick]
+    ok = np.all(np.isfinite(before), axis=1)
+    before = before[ok]
+    hi_lsb = np.asarray(analyze.settings_of(log).get("mag_hard_iron_lsb", [0, 0, 0]), float)
+    if np.any(hi_lsb):
+        # the logged hard iron (and soft iron when flagged) applied by Log.calibrated()
+        after = log.calibrated()["mag_gauss"][a:b][pick][ok]
+        src = "logged calibration"
+    else:
+        after = before - (analysis.hard_iron(before) if len(before) else np.zeros(3))
         src = "eq. 10 on this log"
     fig, axs = plt.subplots(1, 2, figsize=(11, 5))
-    for ax, m, title in ((axs[0], raw / lpm, "a) before"), (axs[1], (raw - hi) / lpm, f"b) after hard iron ({src})")):
+    for ax, m, title in ((axs[0], before, "a) before"), (axs[1], after, f"b) after hard iron ({src})")):
         for (i, j), c in zip(((0, 1), (0, 2), (1, 2)), AX_COLORS):
             ax.plot(m[::_stride(len(m), 5000), i], m[::_stride(len(m), 5000), j], ".", ms=2, color=c,
                     label=f"{'xyz'[i]}{'xyz'[j]}")

@@ -147,8 +147,8 @@ def test_capture_errors(tmp_path, capsys):
 
 def feed(cap_path, data, chunk=1):
     """capture's own parser + writer over `data` in `chunk`-byte reads (a magic split across reads)."""
-    from strapdown.commands._stream import StreamParser
-    from strapdown.commands.capture import Capture
+    from strapdown.serial_link import StreamParser
+    from strapdown.serial_link import Capture
     cap, parser = Capture(cap_path), StreamParser()
     for i in range(0, len(data), chunk):
         for kind, val in parser.feed(data[i:i + chunk]):

@@ -1,6 +1,6 @@
 """strapdown device against a fake responder on a pseudo-terminal: the boot banner a
-reset board sends, the one-session command sequence, 'stop' before commands that need an
-idle board and the retry after 'err busy' (an autostart during the session)."""
+reset board sends, the one-connection command sequence, 'stop' before commands that need an
+idle board and the retry after 'err busy' (an autostart during the connection)."""
 import os
 import threading
 import time
@@ -10,7 +10,7 @@ import pytest
 
 from strapdown import cli
 from strapdown.log import writer as logwriter
-from strapdown.commands.device import Device, DeviceError
+from strapdown.serial_link import Device, DeviceError
 
 
 RESPONDERS = []
@@ -131,9 +131,9 @@ def test_autostarted_run_is_stopped_and_the_command_retried(pty_dev):
     m, port = pty_dev
     r = Responder(m, banner=False)
     r.start()
-    from strapdown.commands.device import open_session
+    from strapdown.serial_link import open_session
     dev = open_session(port, reset=False, idle=False)
-    r.logging = True                            # the autostart fired after the session began
+    r.logging = True                            # the autostart fired after the connection began
     try:
         assert dev.check("set declination_deg -19.5")[-1] == "ok declination_deg -19.5"
     finally:
@@ -176,9 +176,9 @@ def test_calibration_values_sent_with_device_class(pty_dev):
     m, port = pty_dev
     r = Responder(m)
     r.start()
-    from strapdown.commands.calibrate import send
+    from strapdown.serial_link import send_calibration as send
     sent = send({"gyro_bias_lsb": [120, -45, 30], "mag_soft_iron_q14": [16384, 0, 0, 0, 16384, 0, 0, 0, 16384]}, port)
-    assert r.lines[0] == "stop"                 # one session: banner, stop, sets, save
+    assert r.lines[0] == "stop"                 # one connection: banner, stop, sets, save
     assert sent[:3] == ["gyro_bias_x", "gyro_bias_y", "gyro_bias_z"] and sent[-1] == "soft_iron"
     assert "set gyro_bias_y -45" in r.lines and "set mag_si_xx 1.0000" in r.lines and r.lines[-1] == "save"
 

@@ -1,6 +1,6 @@
 """Minimal inputs for the decoder failures the fuzz campaign found, so each
 one is named and reproducible without the fuzzer. Each builds its input from a clean
-log made with strapdown.logwriter."""
+log made with strapdown.log.writer."""
 import numpy as np
 
 from strapdown.log import format as lf
@@ -17,7 +17,7 @@ def _samples(log):
     return set(log.sample_index.tolist())
 
 
-# Reader failures (strapdown/logfile.py) the fuzz campaign found, fixed in the reader;
+# Reader failures (strapdown/log/reader.py) the fuzz campaign found, fixed in the reader;
 # kept as regression tests.
 
 

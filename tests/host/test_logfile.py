@@ -1,4 +1,4 @@
-"""strapdown.logfile.Log: round trip with the Python writer and every recovery case of
+"""strapdown.log.Log: round trip with the Python writer and every recovery case of
 docs/log-format.md §8 (torn tail, erased tail, bad blocks, cut files, serial garbage,
 duplicates, foreign runs, not-a-log, unknown major version)."""
 import numpy as np

@@ -147,7 +147,7 @@ def test_python_writer_reproduces_the_c_bytes():
 
 
 def test_settings_blob_decoder_matches_the_core_pack():
-    """The field order of logformat.SETTINGS_DTYPE is the core's sd_fusion_settings_pack."""
+    """The field order of strapdown.log.format.SETTINGS_DTYPE is the core's sd_fusion_settings_pack."""
     blob = core.default_settings_blob()
     s = lf.decode_settings(blob)
     assert s["sample_rate_hz"] == 250 and s["movmean_taps"] == 10
@@ -162,7 +162,7 @@ def _c_enum(text, prefix):
 
 
 def test_flag_bits_and_offsets_agree_with_the_c_header():
-    """logformat.py and sd_log.h/.cpp name the same bits and offsets (no silent drift)."""
+    """strapdown/log/format.py and sd_log.h/.cpp name the same bits and offsets (no silent drift)."""
     import re
     core = pathlib.Path(__file__).resolve().parents[2] / "firmware" / "lib" / "strapdown"
     h = (core / "sd_log.h").read_text()

@@ -108,11 +108,11 @@ def test_image_publishes_the_constants_the_tools_read():
     sys.path.insert(0, str(ROOT / "firmware" / "bench"))
     import bench_firmware
     import rigtools
-    from strapdown import logformat
-    from strapdown.reliability import wrap
+    from strapdown.log import format as lf
+    from strapdown_tools.reliability import wrap
     c = bench_firmware.firmware_constants(str(FW_ELF))
     assert c["f_cpu_hz"] == rigtools.F_CPU
-    assert c["records_per_block"] == logformat.RECORDS_PER_BLOCK
+    assert c["records_per_block"] == lf.RECORDS_PER_BLOCK
     assert c["fifo_packets"] == 1024 // 12          # MPU-6050 FIFO / accel+gyro packet
     assert 1 <= c["acq_batch"] < c["fifo_packets"] - c["records_per_block"]
     assert c["eeprom_boot_count_addr"] == wrap.EEPROM_BOOT_COUNT_ADDR

@@ -1,6 +1,6 @@
 """Host benchmarks (make bench-host): python -m strapdown_tools.bench --results FILE
 
-Builds a 1-hour 250 Hz log (900,000 samples) with strapdown.logwriter whose fused values
+Builds a 1-hour 250 Hz log (900,000 samples) with strapdown.log.writer whose fused values
 come from the core replay (so the bit-exact check is real), then measures, in the same
 run and on the same file:
   numpy_fromfile_mb_per_s   numpy.fromfile of the whole file (the practical limit)
@@ -18,10 +18,9 @@ import time
 
 import numpy as np
 
-from strapdown import core, methods, read_log, sim
-from strapdown.log import writer as logwriter
+from strapdown import analyze, core, methods, read_log, sim
 from strapdown.log import format as lf
-from strapdown.commands import analyze
+from strapdown.log import writer as logwriter
 from strapdown.log.verify import verify_log
 
 from .benchresults import merge
@@ -70,7 +69,7 @@ def synthetic_motion(seconds, rate_hz=250, seed=5, amp_deg=(20.0, 10.0, 30.0), f
 def write_synthetic_log(path, arrays, settings_blob=None, rate_hz=250, sample_index=None, fused=None,
                         t0_us=0):
     """Records from raw arrays with fused values from the core (bit-exact as the firmware
-    would log them), written with strapdown.logwriter. Returns the records array."""
+    would log them), written with strapdown.log.writer. Returns the records array."""
     blob = settings_blob if settings_blob is not None else core.default_settings_blob()
     n = len(arrays["accel"])
     if fused is None:

@@ -3,15 +3,25 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import math
 import os
 import sys
 
 import numpy as np
+from tqdm import tqdm
 
+from ..analyze import (  # noqa: F401 (the log-derived inputs the commands share)
+    declination_deg,
+    filter_params,
+    fitted_rate_hz,
+    hget,
+    rate_hz,
+    settings_of,
+    truth_for_log,
+)
 from ..errors import UserError
 from ..log import read_log
-
 
 
 def open_log(path):
@@ -85,96 +95,19 @@ def writing(path: str):
         raise UserError(f"{path}: cannot write ({exc.strerror or exc})") from exc
 
 
-def hget(header, name, default=None):
-    """Header attribute or dict key."""
-    if isinstance(header, dict):
-        return header.get(name, default)
-    return getattr(header, name, default)
-
-
-def settings_of(log) -> dict:
-    """The header's settings when the header is trusted for them, else {}."""
-    if hasattr(log, "known") and not log.known("settings"):
-        return {}
-    s = hget(log.header, "settings", None) or {}
-    return dict(s)
-
-
-def rate_hz(log) -> float:
-    """The nominal rate of a trusted header, else the rate the block timestamps show."""
-    r = log.nominal_rate_hz if hasattr(log, "nominal_rate_hz") else hget(log.header, "sample_rate_hz", None)
-    if not r and hasattr(log, "clock"):
-        r = log.clock["rate_hz"]
-    return float(r or 250)
-
-
-def fitted_rate_hz(log) -> float:
-    """Sensor rate from the time axis (sample index / fitted sensor clock) when usable."""
-    t = np.asarray(getattr(log, "time_s", []), dtype=float)
-    idx = np.asarray(getattr(log, "sample_index", []), dtype=float)
-    if len(t) > 10 and t[-1] > t[0] and idx[-1] > idx[0]:
-        return float((idx[-1] - idx[0]) / (t[-1] - t[0]))
-    return rate_hz(log)
-
-
 def scales(log):
     """(lsb_per_g, lsb_per_dps, lsb_per_gauss) of a trusted header; refused (one line)
     when the header is missing, damaged or contradicts itself (strapdown.log.Log)."""
     return (log._scale("accelerometer scale"), log._scale("gyro scale"), log._scale("magnetometer scale"))
 
 
-def calibrated(log, use_calibration=True, records=None):
-    """Log.calibrated(): the one path to physical units (see strapdown.log.reader)."""
-    return log.calibrated(use_calibration=use_calibration, records=records)
-
-
-def declination_deg(log) -> float:
-    return float(settings_of(log).get("declination_bam16", 0)) * 180.0 / 32768.0
-
-
-def filter_params(log) -> dict:
-    """The CF/KF constants stored in the log, in the units of strapdown.methods."""
-    s = settings_of(log)
-    p = {}
-    if "cf_alpha_q16" in s:
-        p["alpha"] = s["cf_alpha_q16"] / 65536.0
-    if "kf_r_udeg2" in s:
-        p["r_deg2"] = s["kf_r_udeg2"] * 1e-6
-    if "kf_q_angle_udeg2_per_s" in s:
-        p["q_angle_per_s"] = s["kf_q_angle_udeg2_per_s"] * 1e-6
-    if "kf_q_bias_udps2_per_s" in s:
-        p["q_bias_per_s"] = s["kf_q_bias_udps2_per_s"] * 1e-6
-    if "movmean_taps" in s:
-        p["movmean_taps"] = int(s["movmean_taps"])
-    return p
-
-
 def progress(iterable=None, total=None, desc=None, unit="it"):
     """tqdm progress bar on a TTY, silent otherwise."""
-    from tqdm import tqdm
     return tqdm(iterable, total=total, desc=desc, unit=unit, disable=not sys.stderr.isatty(),
                 leave=False)
 
 
-def truth_for_log(log, truth_path, rig_report=None):
-    """Ground truth (strapdown.sim's truth.npz) resampled at every record of `log`, with
-    strapdown.sim.truth_at: record i is at scenario time t_first + i * period, taken from
-    the rig report (rig-report.json next to the truth file, or `rig_report`) when it
-    states them, else period = 1 / header rate and t_first estimated by matching |gyro|
-    to the true |rate| (docs/scenarios.md). Returns the truth_at dict (euler_deg,
-    quat_wxyz, accel_ned_mps2, ..., 'alignment')."""
-    from .. import sim
-    if not os.path.exists(truth_path):
-        raise UserError(f"{truth_path}: no such truth file")
-    tr = sim.read_truth(truth_path)
-    if rig_report is None:
-        cand = os.path.join(os.path.dirname(os.path.abspath(truth_path)), "rig-report.json")
-        rig_report = cand if os.path.exists(cand) else None
-    return sim.truth_at(log, tr, rig_report)
-
-
 def write_json(obj, fh=None):
-    import json
     (fh or sys.stdout).write(json.dumps(obj, indent=1, default=_json_default) + "\n")
 
 

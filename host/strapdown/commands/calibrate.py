@@ -10,7 +10,7 @@
           figure next to the calibration file.
 All values are raw sensor LSB (what the firmware subtracts, sd_fusion_settings_t).
 --send PORT sets them on the board and saves them to EEPROM in one `strapdown device`
-session (the port open resets an UNO: the session waits for the boot banner and stops an
+connection (the port open resets an UNO: the connection waits for the boot banner and stops an
 autostarted run first; --no-reset for a board without auto-reset).
 """
 from __future__ import annotations
@@ -22,8 +22,10 @@ import numpy as np
 
 from .. import analysis
 from ..errors import UserError
-from ._common import open_log, rate_hz, scales
 from ..plots import save_figure
+from ..serial_link import device_settings  # noqa: F401 (demo, scripts)
+from ..serial_link import send_calibration as send
+from ._common import open_log, rate_hz, scales
 
 NAME = "calibrate"
 HELP = "gyro bias / accel offsets (--static) or hard+soft iron (--mag) from a log"
@@ -128,37 +130,6 @@ def plot_mag_fit(res, path):
     q = f"residual {res.get('fit_residual_rel_rms', float('nan')) * 100:.2f} % rms" if fit else ""
     fig.suptitle(f"Magnetometer calibration fit quality {q}")
     save_figure(fig, path)
-
-
-def device_settings(values) -> list:
-    """(name, value) pairs of the firmware's parameters (docs/commands.md §3) for a
-    calibration: gyro_bias_x/y/z, accel_offset_x/y/z, mag_hard_iron_x/y/z (LSB),
-    mag_si_xx..mag_si_zz (4 decimals) and soft_iron 1."""
-    out = []
-    for key, name in (("gyro_bias_lsb", "gyro_bias"), ("accel_offset_lsb", "accel_offset"),
-                      ("mag_hard_iron_lsb", "mag_hard_iron")):
-        if key in values:
-            out += [(f"{name}_{ax}", str(int(round(v)))) for ax, v in zip("xyz", values[key])]
-    if "mag_soft_iron_q14" in values:
-        w = [v / 16384.0 for v in values["mag_soft_iron_q14"]]
-        out += [(f"mag_si_{r}{c}", f"{w[3 * i + j]:.4f}") for i, r in enumerate("xyz") for j, c in enumerate("xyz")]
-        out.append(("soft_iron", "1"))
-    return out
-
-
-def send(values, port, baud=500000, reset=True):
-    """Sets the calibration on the board and saves it to EEPROM ('save'), in one session."""
-    from .device import open_session
-    dev = open_session(port, baud, reset=reset)
-    sent = []
-    try:
-        for name, val in device_settings(values):
-            dev.check(f"set {name} {val}")
-            sent.append(name)
-        dev.check("save")
-    finally:
-        dev.close()
-    return sent
 
 
 def run(args) -> int:

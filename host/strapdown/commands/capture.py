@@ -8,7 +8,7 @@ flushed immediately, so an interrupted capture keeps everything received. A disc
 expires. Repeated header blocks are dropped; a different header (a new run) starts a
 new file FILE stem + '.runN' + suffix. PORT may be a serial device, a pty or a file.
 
---start runs a `strapdown device` session first: opening the port resets an UNO, so it
+--start runs a `strapdown device` connection first: opening the port resets an UNO, so it
 waits for the boot banner, stops an autostarted run, checks that the board sends its log
 over USB (`backend serial` or `both`; the SD image's default `sd` writes the card only) and
 sends `start`: the file holds the run from its header and sample 0. Without --start, a
@@ -26,8 +26,18 @@ import os
 import sys
 import time
 
+from tqdm import tqdm
+
 from ..errors import UserError
-from ._stream import MAGIC_HEADER, PortReader, StreamParser, data_seq
+from ..serial_link import (  # noqa: F401 (Capture: the capture machinery, also for scripts)
+    SD_ST_ABSENT,
+    Capture,
+    DeviceError,
+    PortReader,
+    StreamParser,
+    open_session,
+    sd_status,
+)
 
 NAME = "capture"
 HELP = "record the firmware's serial stream into an SD-identical log file"
@@ -59,88 +69,8 @@ BACKEND_ADVICE = ("the board logs to its SD card only (backend sd, the SD image'
                   "or `set backend serial save` (USB only), then capture again")
 
 
-class Capture:
-    def __init__(self, output):
-        self.output = output
-        self.fh = None
-        self.header = None
-        self.run = 0
-        self.data_blocks = 0
-        self.lost_blocks = 0
-        self.duplicates = 0
-        self.last_seq = None
-        self.files = []
-        self.blocks_before_header = 0
-        self.missing_first_blocks = 0           # sum over files of the first data block's seq
-        self.file_first_seq = {}                # file -> seq of its first data block
-        self.file_header = {}                   # file -> a header block was written to it
-
-    def _open(self, path):
-        if self.fh:
-            self.fh.close()
-        self.fh = open(path, "wb")
-        self.files.append(path)
-        self.file_header[path] = False
-
-    def block(self, b):
-        if b[:4] == MAGIC_HEADER:
-            if self.header == b:
-                return                                   # repeated header of the same run
-            if self.header is not None or self.data_blocks:   # a new run (or the first header after
-                self.run += 1                                 # headerless blocks): a new file
-                stem, ext = os.path.splitext(self.output)
-                self._open(f"{stem}.run{self.run}{ext}")
-                self.last_seq = None
-            elif self.fh is None:
-                self._open(self.output)
-            self.header = b
-            self.file_header[self.files[-1]] = True
-        else:
-            if self.fh is None:
-                self._open(self.output)
-            if self.header is None:
-                self.blocks_before_header += 1
-            s = data_seq(b)
-            if self.last_seq is not None:
-                if s == self.last_seq:
-                    self.duplicates += 1
-                    return
-                gap = (s - self.last_seq - 1) & 0xFFFFFFFF
-                if gap < (1 << 31):
-                    self.lost_blocks += gap
-            elif self.files[-1] not in self.file_first_seq:
-                # first data block of this file: a run's first data block has seq 0
-                self.file_first_seq[self.files[-1]] = s
-                self.missing_first_blocks += s
-            self.last_seq = s
-            self.data_blocks += 1
-        self.fh.write(b)
-        self.fh.flush()
-
-    def warnings(self):
-        """Human-readable problems of the written files (missing start, missing header)."""
-        out = []
-        for f in self.files:
-            s0 = self.file_first_seq.get(f)
-            if s0:
-                out.append(f"FIRST DATA BLOCK MISSING in {f}: it starts at seq {s0}, the run's first {s0} "
-                           "data block(s) were not received")
-            if not self.file_header.get(f) and s0 is not None:
-                out.append(f"no header block in {f} (capture started mid-run); restart logging on the "
-                           "device to get one")
-        return out
-
-    def close(self):
-        if self.fh:
-            self.fh.flush()
-            os.fsync(self.fh.fileno())
-            self.fh.close()
-            self.fh = None
-
-
 def start_session(args):
-    """A device session (banner, stop, backend check) that has sent 'start'."""
-    from .device import DeviceError, open_session
+    """A device connection (banner, stop, backend check) that has sent 'start'."""
     dev = open_session(args.port, args.baud, reset=not args.no_reset,
                        echo=lambda ln: print(f"device: {ln}", file=sys.stderr))
     dev.keep_blocks = True
@@ -161,23 +91,6 @@ def start_session(args):
     return dev
 
 
-# firmware/src/storage.h ST_SD_ABSENT: no card or its init failed (the run then goes to serial)
-SD_ST_ABSENT = 1
-
-
-def sd_status(dev):
-    """The `sd_status` bits of `status` (SD image only; None on an image without SD)."""
-    ok, reply = dev.command("status")
-    for ln in reply if ok else []:
-        w = ln.split()
-        if "sd_status" in w and w.index("sd_status") + 1 < len(w):
-            try:
-                return int(w[w.index("sd_status") + 1])
-            except ValueError:
-                return None
-    return None
-
-
 def backend_reason(backend, port):
     """Why a board whose `backend` is this sends no log bytes."""
     if backend == "sd":
@@ -194,10 +107,10 @@ def run(args) -> int:
     out_dir = os.path.dirname(os.path.abspath(args.output))
     if not os.path.isdir(out_dir):
         raise UserError(f"{args.output}: directory {out_dir} does not exist")
-    session = None
+    board = None
     if args.start:
-        session = start_session(args)
-        reader, parser_in = session.reader, session.parser
+        board = start_session(args)
+        reader, parser_in = board.reader, board.parser
     else:
         try:
             reader = PortReader(args.port, args.baud)
@@ -207,7 +120,6 @@ def run(args) -> int:
             raise UserError(f"cannot open {args.port}: {exc}") from exc
         parser_in = None
     print(f"capture: reading {args.port} -> {args.output}", file=sys.stderr, flush=True)
-    from tqdm import tqdm
     bar = tqdm(total=args.blocks, unit="blk", desc="capture", disable=not sys.stderr.isatty())
     cap = Capture(args.output)
     parser = parser_in or StreamParser()
@@ -219,10 +131,10 @@ def run(args) -> int:
     asked_backend = False
     asked_at = None
     try:
-        if session is not None:
-            for b in session.blocks:                     # the header (and blocks) sent with 'ok start'
+        if board is not None:
+            for b in board.blocks:                     # the header (and blocks) sent with 'ok start'
                 cap.block(b)
-            session.blocks = []
+            board.blocks = []
         while True:
             now = time.monotonic()
             if args.seconds is not None and now - t0 >= args.seconds:

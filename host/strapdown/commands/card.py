@@ -24,7 +24,9 @@ import struct
 
 import numpy as np
 
+from .. import core
 from ..errors import UserError
+from ._common import write_json
 
 NAME = "card"
 HELP = "check an SD card (mounted directory, block device or image) for the logger"
@@ -171,7 +173,6 @@ def _logs_in_dir(entries):
 def firmware_mount(raw):
     """The core's sd_fat32_mount on this card: 0 (mounts) or a negative sd_fat32_status_t;
     None when the core library is not available."""
-    from .. import core
     try:
         lib = core._load()
         fn = getattr(lib, _MOUNT_SYMBOL)
@@ -351,7 +352,6 @@ def _mib(b):
 def run(args) -> int:
     info = check(args.path)
     if args.json:
-        from ._common import write_json
         write_json(info)
         return 0 if info["ok"] else 1
     print(f"card            {info['path']} ({'mounted' if info['source'] == 'mounted' else 'raw sectors'})")

@@ -8,12 +8,12 @@ import os
 import shutil
 import time
 
-from .. import plots, sim
+from .. import analyze, plots, sim
 from ..errors import UserError
-from . import analyze
-from ._common import open_log, write_json
-from .calibrate import device_settings, mag_from_log, static_from_log
 from ..log.verify import verify_log
+from ..serial_link import device_settings
+from ._common import open_log, write_json
+from .calibrate import mag_from_log, static_from_log
 
 NAME = "demo"
 HELP = "rig runs the firmware through the paper scenario; verify, analyze, plot -> DIR/report.md"

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import os
 
+from .. import evaluate as E
 from ..errors import UserError
+from ..sim import recordings as R
 
 NAME = "evaluate"
 HELP = "orientation RMSE of every method over a folder of recordings with a reference"
@@ -40,9 +42,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from .. import evaluate as E
     if args.convert:
-        from ..sim import recordings as R
         fmt, _, src = args.convert.partition(":")
         if not src:
             raise UserError("--convert needs FORMAT:SRC, e.g. repoimu:/data/repoIMU_dataset")
@@ -77,7 +77,6 @@ def run(args) -> int:
                        "markdown": E.sweep_markdown(sw, os.path.basename(os.path.normpath(args.dataset)))}
     jp, mp = E.write_outputs(ev, args.out)
     if args.json:
-        import json
         with open(jp) as fh:
             print(fh.read())
         return 0

@@ -15,7 +15,7 @@ import numpy as np
 from .. import analysis, methods
 from ..errors import UserError
 from ..plots import pyplot, save_figure
-from ._common import calibrated, filter_params, open_log, rate_hz, write_json
+from ._common import filter_params, open_log, rate_hz, write_json
 
 NAME = "noise"
 HELP = "Allan deviation of the rest segment; the Kalman R and Q it implies"
@@ -32,7 +32,7 @@ def add_arguments(p):
 
 def noise_report(log, start_s=None, stop_s=None):
     rate = rate_hz(log)
-    d = calibrated(log)
+    d = log.calibrated()
     n = len(d["gyro_dps"])
     if start_s is not None or stop_s is not None:
         a = int((start_s or 0) * rate)

@@ -10,7 +10,7 @@ import numpy as np
 from .. import analysis, methods
 from ..errors import UserError
 from ..plots import pyplot, save_figure
-from ._common import calibrated, fitted_rate_hz, open_log, write_json
+from ._common import fitted_rate_hz, open_log, write_json
 
 NAME = "spectrum"
 HELP = "power spectral density of angles and NED accelerations, dominant frequencies"
@@ -37,7 +37,7 @@ def spectrum_report(log, nperseg=None, peaks=3, fmin=0.05, angles="kf"):
         raise UserError("longest gap-free segment is shorter than 16 samples")
     ang = np.asarray(log.kf_deg if angles == "kf" else log.cf_deg, dtype=float)[a:b]
     ang = np.column_stack([ang[:, 0], ang[:, 1], np.unwrap(ang[:, 2] * np.pi / 180) * 180 / np.pi])
-    d = calibrated(log)
+    d = log.calibrated()
     ned = methods.accel_to_ned(d["accel_mps2"][a:b], euler_deg=ang)
     chans = {"roll_deg": ang[:, 0], "pitch_deg": ang[:, 1], "heading_deg": ang[:, 2],
              "accel_north_mps2": ned[:, 0], "accel_east_mps2": ned[:, 1], "accel_down_mps2": ned[:, 2]}

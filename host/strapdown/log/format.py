@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import core
+
 BLOCK_SIZE = 512
 CRC_OFFSET = 508
 BLOCK_HEADER_SIZE = 28
@@ -226,21 +228,24 @@ def flag_names(flags: int, table: dict = RECORD_FLAGS) -> list:
     return [name for name, bit in table.items() if flags & bit]
 
 
+# The sensor scales come from the core's one table (sd_sensor.h, through strapdown.core).
 def gyro_lsb_per_kdps(gyro_range: int) -> int:
-    """MPU-6050 product spec Table 6.1 (131, 65.5, 32.8, 16.4 LSB per deg/s) x 1000."""
-    return (131000, 65500, 32800, 16400)[gyro_range]
+    """MPU-6050 gyro LSB per 1000 deg/s for FS_SEL 0..3 (product spec Table 6.1: 131 .. 16.4 x 1000)."""
+    return int(round(core.gyro_lsb_per_dps(gyro_range) * 1000))
 
 
 def accel_lsb_per_g(accel_range: int) -> int:
-    return 16384 >> accel_range        # MPU-6050 product spec Table 6.2
+    """MPU-6050 accelerometer LSB per g for AFS_SEL 0..3 (product spec Table 6.2: 16384 .. 2048)."""
+    return int(core.accel_lsb_per_g(accel_range))
 
 
 def mag_lsb_per_gauss(mag_kind: int, mag_gain: int) -> int:
-    if mag_kind == 1:                  # HMC5883L datasheet Table 9
-        return (1370, 1090, 820, 660, 440, 390, 330, 230)[mag_gain]
-    if mag_kind == 2:                  # QMC5883L datasheet §9.2.3
-        return (12000, 3000)[mag_gain]
-    return 0
+    """Magnetometer LSB per gauss by kind and gain code (HMC5883L datasheet Table 9, QMC5883L
+    §9.2.3); 0 for a kind or gain without a scale (no magnetometer)."""
+    try:
+        return int(core.mag_lsb_per_gauss(mag_kind, mag_gain))
+    except core.CoreError:
+        return 0
 
 
 # ---- header field rules (docs/log-format.md §3.1) ---------------------------------------
@@ -272,7 +277,7 @@ def check_header(h) -> list:
 
     def add(name, sev, qty, msg):
         out.append((name, sev, tuple(qty), msg))
-    major, minor = int(h["version_major"]), int(h["version_minor"])
+    minor = int(h["version_minor"])
     if minor > MINOR_KNOWN:
         add("newer_minor", "flag", (), f"format 1.{minor} is newer than this reader (1.{MINOR_KNOWN}): "
             "new fields are ignored")

@@ -20,6 +20,7 @@ Erased runs are reported as soon as something follows them; a run still pending 
 """
 from __future__ import annotations
 
+import os
 import zlib
 
 import numpy as np
@@ -358,11 +359,10 @@ def iter_blocks(data):
 CHUNK_BYTES = 8 << 20
 
 
-def scan_file(fh, chunk: int = CHUNK_BYTES, seekable: bool = True, scanner: "BlockScanner" = None):
+def scan_file(fh, chunk: int = CHUNK_BYTES, seekable: bool = True, scanner: BlockScanner = None):
     """Events of a file object read in chunks; holes of a sparse file (SEEK_DATA /
     SEEK_HOLE) are fed as zeros without reading them. Yields event lists; the stream's
     length is `scanner.total` at the end."""
-    import os
     s = scanner if scanner is not None else BlockScanner()
     fd = fh.fileno() if seekable else None
     size = os.fstat(fd).st_size if fd is not None else None

@@ -48,6 +48,8 @@ Conversion (`convert`):
 """
 from __future__ import annotations
 
+import glob
+import itertools
 import json
 import os
 import warnings
@@ -55,9 +57,14 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
+try:  # the `recordings` extra: IMU_dataset .mat files
+    import scipy.io as sio
+except ImportError:
+    sio = None
+
 from .. import core
 from ..errors import UserError
-from ..quat import qconj, qmul, qnormalize, qrot, quat_to_euler_deg
+from ..quat import qconj, qmul, qnormalize, qrot, quat_to_dcm, quat_to_euler_deg
 from . import rigfile
 from .scenarios import ROW_RATE_HZ, Scenario
 from .sensors import MOUNT_GY87
@@ -121,9 +128,7 @@ def read_repoimu_csv(path) -> dict:
 
 def read_imu_dataset_mat(path, name: Optional[str] = None) -> dict:
     """One `MPU6050RM3100.mat` (or another sensor's .mat with SENSgyro/acc/mag) of IMU_dataset."""
-    try:
-        import scipy.io as sio
-    except ImportError:
+    if sio is None:
         raise RecordingError("reading IMU_dataset .mat files needs scipy (pip install -e \"host[recordings]\")") from None
     try:
         with warnings.catch_warnings():
@@ -241,7 +246,6 @@ def _kabsch(a, b):
 
 
 def _signed_perms():
-    import itertools
     out = []
     for p in itertools.permutations(range(3)):
         for s in itertools.product((1, -1), repeat=3):
@@ -359,7 +363,6 @@ def _align(rec: dict) -> dict:
 
 
 def _dcm_batch(q):
-    from ..quat import quat_to_dcm
     return quat_to_dcm(q)
 
 
@@ -522,7 +525,6 @@ def read_excerpt_npz(path) -> dict:
 
 def find_sources(kind: str, src_dir) -> List[str]:
     """The recording files of a source folder."""
-    import glob
     if kind == "repoimu":
         return sorted(glob.glob(os.path.join(src_dir, "**", "Pendulum_*.csv"), recursive=True))
     if kind == "imu_dataset":

@@ -1,7 +1,7 @@
 """`capture` under a stream of garbage, gaps and disconnects (campaign `capture`).
 
 Three parts:
-* stream: the capture machinery (`commands._stream.StreamParser` + `commands.capture.Capture`,
+* stream: the capture machinery (`strapdown.serial_link.StreamParser` + `strapdown.serial_link.Capture`,
   the very objects `strapdown capture` uses) fed in random chunk sizes with garbage (text
   lines, random bytes, false block magics), torn blocks, omitted blocks (gaps) and
   disconnects, between blocks or mid-block, with or without the rest of the torn block
@@ -41,12 +41,11 @@ from typing import List
 import numpy as np
 
 from strapdown import cli, read_log
-from strapdown.log import writer as logwriter
-from strapdown.log import verify
-from strapdown.log.scanner import StreamSplitter as StreamParser
-from strapdown.commands.capture import Capture
 from strapdown.errors import LogFormatError
-from strapdown.log import Log
+from strapdown.log import Log, verify
+from strapdown.log import writer as logwriter
+from strapdown.log.scanner import StreamSplitter as StreamParser
+from strapdown.serial_link import Capture
 
 from .framework import FAIL, PASS, Row, Skip
 

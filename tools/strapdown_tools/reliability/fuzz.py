@@ -1,7 +1,7 @@
 """Host fuzzing: the log decoder (`strapdown.read_log` / `Log.from_bytes`) and `verify`
 on mutated and truncated logs (campaign rows `fuzz-decoder`, `fuzz-verify`).
 
-Valid base logs come from `strapdown.logwriter` (SD file with an erased preallocated
+Valid base logs come from `strapdown.log.writer` (SD file with an erased preallocated
 tail, serial capture with text between blocks, a run with lost samples, a tiny run,
 counters near their wrap). Each case applies 1-3 seeded mutations (strapdown_tools.reliability.
 mutate) and checks three oracles:
@@ -29,10 +29,10 @@ from typing import Dict, List
 import numpy as np
 
 from strapdown import core
-from strapdown.log import writer as logwriter
-from strapdown.log import verify as verify_cmd
 from strapdown.errors import LogFormatError, UserError
 from strapdown.log import Log
+from strapdown.log import verify as verify_cmd
+from strapdown.log import writer as logwriter
 
 from . import mutate as mu
 from .framework import FAIL, PASS, Row
@@ -60,7 +60,7 @@ def _alarm(signum, frame):  # pragma: no cover - only on a hang
 
 
 def base_logs(seed: int = 6) -> List[tuple]:
-    """[(name, bytes)] of valid logs built with strapdown.logwriter."""
+    """[(name, bytes)] of valid logs built with strapdown.log.writer."""
     return logwriter_bases(logwriter, seed)
 
 

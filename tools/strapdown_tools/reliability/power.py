@@ -20,9 +20,7 @@ from typing import List
 
 import numpy as np
 
-from strapdown.log import verify
-from strapdown.log import Log
-from strapdown.log import iter_blocks
+from strapdown.log import Log, iter_blocks, verify
 from strapdown.sim.runner import _extract_sd_log, sd_image_data
 
 from . import rigrun
@@ -34,7 +32,6 @@ DESCRIPTION = "power cut at >= 200 instants over serial capture and SD logging: 
 
 
 def _blocks(data: bytes):
-    from ..log import iter_blocks
     return list(iter_blocks(data))
 
 

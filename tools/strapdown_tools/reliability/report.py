@@ -23,7 +23,7 @@ COLUMNS = [
 # the failures (reproduce with the rig runs kept under DIR/runs/), matched on the note.
 DIAGNOSES = [
     (r"sample index not continuous across the wrap",
-     "strapdown.logfile computes sample_index as the block's uint32 first_sample_index + position "
+     "strapdown.log.Log computes sample_index as the block's uint32 first_sample_index + position "
      "without unwrapping at 2^32, so the index (and time_s) jumps back by 2^32; reached only after "
      "198 days at 250 Hz. To fix in: the log reader (unwrap like mcu_time_us)."),
     (r"reorders \[\(4294967295, 0\)\]",

@@ -45,7 +45,7 @@ CASES = [
 SHORT = ("NACK burst mag 200 ms", "mpu unplugged 0.5 s, replugged", "SDA held low 50 ms",
          "QMC5883L instead of HMC5883L")
 
-FLAG = {"mag": 1 << 4, "baro": 1 << 5, "mpu": 1 << 3}          # REC_*_ERROR (logformat)
+FLAG = {"mag": 1 << 4, "baro": 1 << 5, "mpu": 1 << 3}          # REC_*_ERROR (strapdown.log.format)
 FRESH = {"mag": 1 << 0, "baro": 1 << 2}
 AFTER_GAP = 1 << 8
 MISSING = {"mpu": 1 << 0, "mag": 1 << 1, "baro": 1 << 2}       # BLK_*_MISSING
