@@ -3,6 +3,7 @@ datasheet §3.5 integer compensation with the core's own code (sd_bmp180_compens
 import numpy as np
 import pytest
 
+from strapdown import core
 from strapdown.log import format as lf
 from strapdown.log import Log
 from strapdown.log import writer as lw

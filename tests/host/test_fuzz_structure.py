@@ -1,9 +1,9 @@
-"""Structure-aware fuzzing (strapdown.reliability.fuzz_structure), fast variant: damage that
+"""Structure-aware fuzzing (strapdown_tools.reliability.fuzz_structure), fast variant: damage that
 keeps every CRC valid, stale-run splices, cuts at block boundaries, header swaps. For every
 damaged input every sample the reader presents equals the original one with its index."""
 import pytest
 
-from strapdown.reliability import fuzz_structure as fs
+from strapdown_tools.reliability import fuzz_structure as fs
 
 
 @pytest.mark.parametrize("cls", fs.NAMES)

@@ -32,10 +32,11 @@ from typing import Dict, List
 
 import numpy as np
 
-from ..errors import LogFormatError, UserError
-from ..log import Log, writer
-from ..log import format as lf
-from ..log.verify import verify_log
+from strapdown.errors import LogFormatError, UserError
+from strapdown.log import Log, writer
+from strapdown.log import format as lf
+from strapdown.log.verify import verify_log
+
 from .framework import FAIL, PASS, Row
 
 NAMES = ("fuzz-crc-valid", "fuzz-stale-splice", "fuzz-block-cuts", "fuzz-header-swap")

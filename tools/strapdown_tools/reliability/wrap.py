@@ -38,9 +38,9 @@ from typing import List
 import numpy as np
 
 from strapdown import cli
+from strapdown.log import Log, verify
+from strapdown.log import format as lf
 from strapdown.log import writer as logwriter
-from strapdown.log import verify
-from strapdown.log import Log
 
 from . import rigrun
 from .framework import FAIL, PASS, SKIP, Row, Skip, run_bounded
