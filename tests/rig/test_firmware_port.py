@@ -1,6 +1,6 @@
 """The board's USB port as a user meets it: the rig's live port (`strapdown-rig --pty`)
 resets the virtual UNO whenever it is opened (DTR auto-reset) and runs the bootloader's
-1.375 s before the firmware (rig/port.c), so the host's session has to wait for the boot
+1.375 s before the firmware (rig/port.c), so the host's connection has to wait for the boot
 banner; settings survive a reset and a power cycle only through `save` (EEPROM); and
 `capture --start` gets the run from its header and sample 0.
 
