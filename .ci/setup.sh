@@ -25,7 +25,7 @@ if ! .venv/bin/python -c "import strapdown, strapdown_tools, pytest, hypothesis,
   echo "setup: installing the host package (editable, core compiled in) with its test, analysis,"
   echo "       dev and pandas extras, and the developer tools (tools/)"
   .venv/bin/pip install -q --upgrade pip "setuptools>=70.1"
-  .venv/bin/pip install -q -e "host[test,analysis,dev,pandas]"
+  .venv/bin/pip install -q -e "host[test,analysis,dev,pandas,xarray]"
   .venv/bin/pip install -q --no-deps --no-build-isolation -e tools
   touch .venv/.strapdown-installed
 fi

@@ -20,9 +20,7 @@ from typing import List
 
 import numpy as np
 
-from strapdown.log import verify
-from strapdown.log import Log
-from strapdown.log import iter_blocks
+from strapdown.log import Log, iter_blocks, verify
 from strapdown.sim.runner import _extract_sd_log, sd_image_data
 
 from . import rigrun
