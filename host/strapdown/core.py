@@ -117,6 +117,10 @@ def library_path(build: bool = True) -> str:
     return lib
 
 
+# read_sector(ctx, lba, buf512) -> 1 on success (sd_card_check, sd_replay.h)
+CARD_READ_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_uint32, ctypes.POINTER(ctypes.c_uint8))
+
+
 def _signatures() -> dict:
     i16p = np.ctypeslib.ndpointer(dtype=np.int16, flags="C_CONTIGUOUS")
     u8p = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
@@ -164,6 +168,7 @@ def _signatures() -> dict:
         "sd_scale_gyro_lsb_per_dps_x10": ([c_int], c_int),
         "sd_scale_accel_lsb_per_g": ([c_int], c_int),
         "sd_scale_mag_lsb_per_gauss": ([c_int, c_int], c_int),
+        "sd_card_check": ([CARD_READ_FN, ctypes.c_void_p], c_int),
     }
     return signatures
 
@@ -242,6 +247,22 @@ def mag_lsb_per_gauss(mag_kind: int, mag_gain: int) -> float:
     QMC5883L 12000 / 3000), sd_sensor table."""
     value = _load().sd_scale_mag_lsb_per_gauss(int(mag_kind), int(mag_gain))
     return float(_scale(value, f"magnetometer kind {mag_kind} gain {mag_gain}"))
+
+
+def card_check(read_sector) -> int:
+    """The firmware's own card check (sd_fat32_mount + sd_fat32_suits) on a card read by
+    read_sector(lba) -> 512 bytes (shorter = read error). Returns 0 when the logger accepts
+    the card, else a negative sd_fat32_status_t (sd_fat32.h). Nothing is written."""
+    lib = _load()
+
+    def rd(ctx, lba, buf):
+        data = read_sector(int(lba))
+        if len(data) != 512:
+            return 0
+        ctypes.memmove(buf, data, 512)
+        return 1
+
+    return int(lib.sd_card_check(CARD_READ_FN(rd), None))
 
 
 def bmp180_compensate(calib_words, oss: int, ut, up) -> tuple:

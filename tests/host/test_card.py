@@ -43,7 +43,7 @@ def test_a_users_fat32_card_with_logs_is_ready(tmp_path, capsys):
 def test_fat16_is_refused_with_the_logger_s_own_mount(tmp_path, capsys):
     img = _mkfs(tmp_path / "fat16.img", 64, "-F", "16")
     rc, info = _check(img, capsys)
-    assert rc == 1 and info["fs"] == "FAT16" and info["firmware_mount"] == -5
+    assert rc == 1 and info["fs"] == "FAT16" and info["firmware_mount"] == -12
     assert any("needs FAT32" in p for p in info["problems"])
     assert any("mkfs.vfat -F 32" in t for t in info["advice"])
 
@@ -58,14 +58,14 @@ def test_exfat_boot_sector_is_named(tmp_path, capsys):
     bs[510:512] = b"\x55\xaa"
     img.write_bytes(bytes(bs) + b"\0" * (1 << 20))
     rc, info = _check(img, capsys)
-    assert rc == 1 and info["fs"] == "exFAT" and info["firmware_mount"] == -5
+    assert rc == 1 and info["fs"] == "exFAT" and info["firmware_mount"] == -13
     assert any("exFAT" in p for p in info["problems"])
 
 
 def test_tiny_clusters_and_a_full_card_are_problems(tmp_path, capsys):
     img = _mkfs(tmp_path / "small.img", 80, "-F", "32", "-s", "1")
     rc, info = _check(img, capsys)
-    assert rc == 1 and info["firmware_mount"] == 0 and info["cluster_bytes"] == 512
+    assert rc == 1 and info["firmware_mount"] == -14 and info["cluster_bytes"] == 512
     assert any("clusters of 512 B" in p for p in info["problems"])
     full = tmp_path / "fill.bin"
     full.write_bytes(b"\1" * (info["free_bytes"] - 512 * 1024))

@@ -1,6 +1,7 @@
 // sd_replay: batch entry points for the host's ctypes binding (sd_replay.h).
 #include "sd_replay.h"
 #include "sd_bmp180.h"
+#include "sd_fat32.h"
 #include "sd_fusion.h"
 #include "sd_qf.h"
 #include "sd_qf_ref.h"
@@ -146,4 +147,26 @@ extern "C" int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, u
     }
   }
   return 0;
+}
+
+// ---- card check (sd_fat32, read-only) ----
+namespace {
+struct card_reader_t {
+  int (*read_sector)(void *ctx, uint32_t lba, uint8_t *buf512);
+  void *ctx;
+};
+bool card_read(void *ctx, uint32_t lba, uint8_t *buf512) {
+  const card_reader_t *r = (const card_reader_t *)ctx;
+  return r->read_sector(r->ctx, lba, buf512) != 0;
+}
+bool card_no_write(void *, uint32_t, const uint8_t *) { return false; }
+}  // namespace
+
+int sd_card_check(int (*read_sector)(void *ctx, uint32_t lba, uint8_t *buf512), void *ctx) {
+  if (!read_sector) return SD_FAT32_E_READ;
+  card_reader_t r = {read_sector, ctx};
+  sd_fat32_t vol;
+  uint8_t buf[512];
+  const int8_t rc = sd_fat32_mount(&vol, card_read, card_no_write, &r, buf);
+  return rc != SD_FAT32_OK ? rc : sd_fat32_suits(&vol);
 }

@@ -48,6 +48,11 @@ int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, uint16_t sam
                 int16_t *quat_q14, double *quat, uint8_t *status);
 int sd_qf_default_blob(uint8_t *out, size_t len);
 int sd_qf_state_size(void);
+
+// The firmware's own card check (sd_fat32_mount, then sd_fat32_suits) on a card image read
+// through read_sector(ctx, lba, buf512) -> 1 on success. Nothing is written. Returns 0
+// (the logger accepts the card) or a negative sd_fat32_status_t (sd_fat32.h).
+int sd_card_check(int (*read_sector)(void *ctx, uint32_t lba, uint8_t *buf512), void *ctx);
 #ifdef __cplusplus
 }
 #endif

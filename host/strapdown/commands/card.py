@@ -38,17 +38,17 @@ LOG_NAME = re.compile(r"^LOG(\d{5})\.BIN$", re.I)
 PREALLOC_WANT_BYTES = 256 << 20
 PREALLOC_MIN_BYTES = 1 << 20
 RECOMMENDED_CLUSTER_BYTES = 32 << 10
-SMALL_CLUSTER_BYTES = 4 << 10          # below this a run's FAT chain takes noticeably longer to write
+SMALL_CLUSTER_BYTES = 512 << 4         # the firmware refuses smaller clusters (SD_FAT32_MIN_CLUSTER_LOG2, sd_fat32.h)
 SDHC_MIN_BYTES = 2 << 30               # SD Association: SDSC <= 2 GB, SDHC 2-32 GB, SDXC > 32 GB
 SDHC_MAX_BYTES = 32 << 30
 # sd_fat32_status_t (firmware/lib/strapdown/sd_fat32.h)
 MOUNT_ERRORS = {-1: "read failed", -3: "no 0x55AA boot signature", -4: "MBR without any partition",
-                -5: "not FAT32 (FAT12/16, exFAT, NTFS or another partition type)",
+                -5: "not FAT32 (NTFS or another file system)",
+                -12: "FAT12/FAT16 (the SD formatter's choice on cards of 2 GB and less): format FAT32",
+                -13: "exFAT (the SD formatter's choice on cards of 64 GB and more): format FAT32",
+                -14: "FAT32 with clusters below 8 KiB: format with 32 KiB clusters",
                 -6: "FAT32 with a geometry the logger does not support (sector size not 512 B, "
                     "cluster size not a power of two, or broken totals)"}
-# Itanium C++ ABI name of sd_fat32_mount(sd_fat32_t*, read_fn, write_fn, void*, uint8_t*)
-_MOUNT_SYMBOL = "_Z14sd_fat32_mountP10sd_fat32_tPFbPvjPhEPFbS1_jPKhES1_S2_"
-_SD_FAT32_T_BYTES = 256                # >= sizeof(sd_fat32_t) (88 B on x86-64)
 
 
 def add_arguments(p):
@@ -171,32 +171,13 @@ def _logs_in_dir(entries):
 
 
 def firmware_mount(raw):
-    """The core's sd_fat32_mount on this card: 0 (mounts) or a negative sd_fat32_status_t;
-    None when the core library is not available."""
+    """The firmware's own check of this card (strapdown.core.card_check: sd_fat32_mount and
+    sd_fat32_suits): 0 (the logger accepts it) or a negative sd_fat32_status_t; None when
+    the core library is not available."""
     try:
-        lib = core._load()
-        fn = getattr(lib, _MOUNT_SYMBOL)
-    except (UserError, OSError, AttributeError):
+        return core.card_check(raw.read)
+    except UserError:
         return None
-    READ = ctypes.CFUNCTYPE(ctypes.c_bool, ctypes.c_void_p, ctypes.c_uint32, ctypes.POINTER(ctypes.c_uint8))
-    WRITE = ctypes.CFUNCTYPE(ctypes.c_bool, ctypes.c_void_p, ctypes.c_uint32, ctypes.POINTER(ctypes.c_uint8))
-
-    def rd(ctx, lba, buf):
-        d = raw.read(lba)
-        if len(d) != SECTOR:
-            return False
-        ctypes.memmove(buf, d, SECTOR)
-        return True
-
-    def wr(ctx, lba, buf):
-        return False                                    # never written: a check only
-
-    rd_cb, wr_cb = READ(rd), WRITE(wr)
-    fn.argtypes = [ctypes.c_void_p, READ, WRITE, ctypes.c_void_p, ctypes.c_void_p]
-    fn.restype = ctypes.c_int8
-    vol = ctypes.create_string_buffer(_SD_FAT32_T_BYTES)
-    buf = ctypes.create_string_buffer(SECTOR)
-    return int(fn(vol, rd_cb, wr_cb, None, buf))
 
 
 # ---- a mounted card
@@ -278,8 +259,8 @@ def advice(info):
     cb = info.get("cluster_bytes")
     if fs.startswith("FAT32") and cb:
         if cb < SMALL_CLUSTER_BYTES:
-            problems.append(f"clusters of {cb} B: every run start writes a FAT chain of "
-                            f"{PREALLOC_WANT_BYTES // cb} entries (slow start, more FAT wear)")
+            problems.append(f"clusters of {cb} B: the logger refuses them (every run start would write a FAT "
+                            f"chain of {PREALLOC_WANT_BYTES // cb} entries: seconds before the file is safe)")
             tips.append("reformat with 32 KiB clusters (mkfs.vfat -F 32 -s 64; Windows /A:32K)")
         elif cb != RECOMMENDED_CLUSTER_BYTES:
             tips.append(f"clusters of {cb // 1024} KiB work; 32 KiB is the recommended size")
