@@ -7,6 +7,7 @@
 #include <SdFat.h>
 #include <avr/pgmspace.h>
 #include <avr/wdt.h>
+#include <new>
 #include "clock.h"
 #include "sd_fat32.h"
 #include "storage_sdfat.h"
@@ -114,7 +115,16 @@ SpiMaster g_spi;
 }  // namespace
 
 namespace sdcard {
-static SdSpiCard g_card;
+// The card object is constructed by begin() (placement new; nothing touches it before),
+// not by a static constructor: the image then has no global constructor at all
+// (__do_global_ctors, its table jump and the constructor call: 42 B of flash).
+union CardSlot {
+  constexpr CardSlot() : none() {}
+  uint8_t none;
+  SdSpiCard card;
+};
+static CardSlot g_slot;
+static SdSpiCard &g_card = g_slot.card;
 static sd_fat32_t g_vol;
 // &g_vol hidden from the optimiser for the sd_fat32 calls: otherwise link-time constant
 // propagation specialises the whole allocator on the one volume and every field access
@@ -182,6 +192,7 @@ static void fail(int8_t e) {
 
 void begin(uint8_t cs_pin, uint8_t *buf) {
   wdt_disable();
+  new (&g_slot.card) SdSpiCard();
   const bool ok = g_card.begin(SdSpiConfig(cs_pin, kSpiMode, SD_SCK_MHZ(8), &g_spi));
   wdt_enable(WDTO_1S);
   g_status = storage::ST_SD_ABSENT;
