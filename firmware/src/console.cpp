@@ -30,11 +30,17 @@ static void say_P(const char *s) { uart::print_P(s); }
 static void cmd_put(void *, char c) { uart::put(c); }
 static void say_u32(uint32_t v) { sd_cmd_write_u32(&g_cmd, v); }
 
-static void kv(const char *name_P, uint32_t v) {
+// " name value"; kv_next takes the next name of a NUL-separated list (status_report)
+static const char *g_kv_name;
+static void kv_next(uint32_t v) {
   uart::put(' ');
-  say_P(name_P);
+  g_kv_name = uart::print_P(g_kv_name);
   uart::put(' ');
   say_u32(v);
+}
+static void kv(const char *name_P, uint32_t v) {
+  g_kv_name = name_P;
+  kv_next(v);
 }
 #define KV(name, v) kv(PSTR(name), (v))
 
@@ -72,30 +78,37 @@ void console::report_sensors() {
   uart::println();
 }
 
-// `status` lines (docs/commands.md, docs/firmware.md).
+// `status` lines (docs/commands.md, docs/firmware.md): the names in the order printed
+static const char k_status_names[] PROGMEM =
+    "logging\0run\0rate_hz\0samples\0blocks\0lost\0overflows\0"
+#if SD_BACKEND_SDFAT
+    "sd_status\0sd_blocks\0"
+#endif
+    "i2c_errors\0i2c_recoveries\0ram_free\0ram_untouched\0load_permille";
 static void status_report() {
   console::report_sensors();
+  g_kv_name = k_status_names;
   SAY("#");
-  KV("logging", logger::st.logging);
-  KV("run", logger::st.run_number);
-  KV("rate_hz", acq::sensors.mpu_cfg.rate_hz);
-  KV("samples", acq::st.samples);
-  KV("blocks", logger::st.blocks_out);
-  KV("lost", acq::fifo.lost_samples);
-  KV("overflows", acq::fifo.overflows);
+  kv_next(logger::st.logging);
+  kv_next(logger::st.run_number);
+  kv_next(acq::sensors.mpu_cfg.rate_hz);
+  kv_next(acq::st.samples);
+  kv_next(logger::st.blocks_out);
+  kv_next(acq::fifo.lost_samples);
+  kv_next(acq::fifo.overflows);
   uart::println();
   SAY("#");
 #if SD_BACKEND_SDFAT
-  KV("sd_status", storage::status());        // storage::ST_* bits
-  KV("sd_blocks", storage::sd_blocks_written());
+  kv_next(storage::status());                // storage::ST_* bits
+  kv_next(storage::sd_blocks_written());
 #endif
-  KV("i2c_errors", i2c::stats.errors);
-  KV("i2c_recoveries", i2c::stats.recoveries);
+  kv_next(i2c::stats.errors);
+  kv_next(i2c::stats.recoveries);
   uart::println();
   SAY("#");
-  KV("ram_free", sysinfo::stack_free_now());
-  KV("ram_untouched", sysinfo::stack_untouched());
-  KV("load_permille", sysinfo::load.permille);
+  kv_next(sysinfo::stack_free_now());
+  kv_next(sysinfo::stack_untouched());
+  kv_next(sysinfo::load.permille);
   kv(k_reset_cause, sysinfo::reset_cause());
   uart::println();
 }

@@ -132,9 +132,10 @@ void print(const char *s) {
   while (*s) put(*s++);
 }
 
-void print_P(const char *s) {
+const char *print_P(const char *s) {
   char c;
   while ((c = (char)pgm_read_byte(s++)) != 0) put(c);
+  return s;
 }
 
 static void put_nibble(uint8_t n) { put((char)(n < 10 ? '0' + n : 'a' - 10 + n)); }

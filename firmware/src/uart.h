@@ -15,7 +15,7 @@ void flush();                     // waits until the block and the last text byt
 // Text, synchronous (waits for a block in flight to finish first).
 void put(char c);
 void print(const char *s);
-void print_P(const char *progmem_s);
+const char *print_P(const char *progmem_s);   // returns the address after its NUL
 void print_hex8(uint8_t v);
 void println();
 // Received bytes (RX interrupt, 32-byte ring); -1 when empty. When the ring overflows,
