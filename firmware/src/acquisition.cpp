@@ -43,7 +43,7 @@ ISR(INT0_vect) {
   }
 }
 
-static uint32_t drdy_snapshot(uint32_t *t_us) {
+FW_INLINE static uint32_t drdy_snapshot(uint32_t *t_us) {
   uint8_t sreg = SREG;
   cli();
   const uint32_t n = g_drdy_count;
@@ -101,7 +101,7 @@ void acq::sensors_setup() {
 
 // INT0 off, the FIFO (re)started empty, the data-ready counter set to the index the next
 // sample gets, INT0 on (rising edge: EICRA set in setup). False when a write failed.
-static bool fifo_restart(uint32_t next_index) {
+FW_INLINE static bool fifo_restart(uint32_t next_index) {
   EIMSK &= (uint8_t)~(1u << INT0);
   const bool ok = mpu::fifo_start();
   g_drdy_count = next_index;                   // INT0 off: no race
@@ -273,7 +273,7 @@ static uint16_t slow_sensors(sd_log_record_t &r, uint32_t now_us, uint8_t ticks)
 }
 
 // Sensor state flags of every record (as of its processing).
-static uint16_t slow_state_flags() {
+FW_INLINE static uint16_t slow_state_flags() {
   uint16_t f = 0;
   if (!sensors.mag_h.present) f |= SD_REC_MAG_ERROR;
   if (sensors.baro_present == 2) f |= SD_REC_BARO_VALID;

@@ -1,4 +1,5 @@
-// board: UNO pin map (docs/architecture.md §3) and the marker pins.
+// board: UNO pin map (docs/architecture.md §3), the marker pins and the glue's one
+// inlining attribute (FW_INLINE).
 // Markers are single `sbi`/`cbi` instructions on PORTD (2 cycles each, ATmega328P
 // datasheet §14.2.2), so the rig measures stage times almost for free.
 #ifndef SD_BOARD_H
@@ -51,6 +52,11 @@
 #define ISR_BUSY_ENTER() BUSY_ON()
 
 #define SD_FIRMWARE_VERSION "strapdown-0.1.0"
+
+// The glue is built without inlining (avr.mk AVR_GLUE_OPT -fno-inline: smaller). FW_INLINE
+// marks the few static functions that make the image smaller inlined all the same (each
+// measured under avr-gcc 5.4 and 7.3, docs/budgets.md "Flash").
+#define FW_INLINE __attribute__((always_inline)) inline
 
 // Chip axes -> body axes (x forward, y right, z down): on the GY-87 lying component side
 // up, the MPU-6050 and the HMC5883L (and the QMC5883L clone) have Z up out of the package,

@@ -48,7 +48,7 @@ __attribute__((used, naked)) static void publish_constants() {
 #define SD_LED_STOPPED_STEPS 31     // LED steps (>= 65.5 ms each) of flicker after a stop: 2 s
 static uint8_t g_was_logging, g_flicker, g_led_step;
 
-static void led_update(uint32_t now_us) {
+FW_INLINE static void led_update(uint32_t now_us) {
   const uint8_t t = (uint8_t)(now_us >> 16);                        // 65.5 ms steps
   if (t == g_led_step) return;                 // the LED changes only at a new step (CPU load)
   g_led_step = t;
@@ -95,7 +95,7 @@ static void setup() {
   logger::st.stack_min = 0xFFFF;
 }
 
-static void loop() {
+FW_INLINE static void loop() {
   const uint32_t t0 = clock::micros();
   wdt_reset();
   console::poll_commands();

@@ -26,7 +26,7 @@ uint8_t identify() {
 
 // DLPF_CFG 1..6 gyro bandwidth (register map §4.3): 188, 98, 42, 20, 10, 5 Hz. Anti-aliasing
 // rule: the bandwidth must stay below half the sample rate (250 Hz -> 98 Hz, 1 kHz -> 188 Hz).
-static uint8_t dlpf_for_rate(uint16_t rate_hz, uint8_t requested) {
+FW_INLINE static uint8_t dlpf_for_rate(uint16_t rate_hz, uint8_t requested) {
   static const uint8_t kBw[7] PROGMEM = {0, 188, 98, 42, 20, 10, 5};
   uint8_t cfg = requested < 1 ? 1 : (requested > 6 ? 6 : requested);
   while (cfg < 6 && 2u * pgm_read_byte(&kBw[cfg]) > rate_hz) cfg++;
