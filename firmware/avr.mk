@@ -64,7 +64,12 @@ AVR_OPT        := -Os -g -ffunction-sections -fdata-sections $(AVR_TARGET_OPT) $
 AVR_GLUE_OPT   := -fno-inline
 AVR_CFLAGS     := $(AVR_MCU) $(AVR_OPT) $(AVR_C_STD)
 AVR_CXXFLAGS   := $(AVR_MCU) $(AVR_OPT) $(AVR_CXX_STD)
-AVR_LDFLAGS    := $(AVR_MCU) -Os $(AVR_LTO) -mrelax -Wl,--gc-sections
+# -flto-partition=one: the whole image optimised as one unit at link time. avr-gcc 5.4
+# splits an image this size into several partitions, and every function called across two
+# of them becomes global and keeps its full calling convention (SD image -242 B, qf -134 B,
+# serial +104 B with 5.4); avr-gcc 7.3 (PlatformIO's) already makes one partition of it
+# (byte-identical images), so platformio.ini needs no link option for it.
+AVR_LDFLAGS    := $(AVR_MCU) -Os $(AVR_LTO) -mrelax -Wl,--gc-sections -flto-partition=one
 
 # ---- benchmarks and rig firmware: per-object -Os, no LTO ---------------------------------
 # (the cycle benchmarks bracket single calls with marker writes, which LTO could move)

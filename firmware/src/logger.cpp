@@ -24,7 +24,7 @@ void logger::wait_idle() {
   while (!storage::ready()) storage::poll();
 }
 
-static uint16_t block_status_now() {
+FW_INLINE static uint16_t block_status_now() {
   const acq::sensors_t &s = acq::sensors;
   uint16_t b = acq::st.block_events;
   if (!s.mpu_h.present) b |= SD_BLK_MPU_MISSING;

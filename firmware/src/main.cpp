@@ -71,7 +71,7 @@ FW_INLINE static void led_update(uint32_t now_us) {
 }
 
 // ---------------------------------------------------------------- setup / loop
-static void setup() {
+FW_INLINE static void setup() {
   clock::begin();
   sei();
   DDRD |= (uint8_t)((1u << SD_PIN_MARK_ACQ) | (1u << SD_PIN_MARK_FUSE) | (1u << SD_PIN_MARK_STOR) |
