@@ -57,8 +57,11 @@ AVR_LTO        := -flto -fno-fat-lto-objects
 AVR_TARGET_OPT := -mcall-prologues -mrelax -mstrict-X -fno-jump-tables
 # Size options for the whole image, from the flag sweep in docs/budgets.md: no inlining of
 # "small" functions and no interprocedural SRA (-350 B on the SD image), two loop/CSE
-# passes off (-60 B). The hot paths keep their explicit inlines (SD_INLINE in the core).
-AVR_SIZE_OPT   := -fno-inline-small-functions -fno-ipa-sra -fno-move-loop-invariants -fno-gcse
+# passes off (-60 B), no dominator-tree optimisations (jump threading duplicates blocks:
+# SD image -172 B with avr-gcc 7.3, -26 B with 5.4). The hot paths keep their explicit
+# inlines (SD_INLINE in the core).
+AVR_SIZE_OPT   := -fno-inline-small-functions -fno-ipa-sra -fno-move-loop-invariants -fno-gcse \
+                  -fno-tree-dominator-opts
 AVR_OPT        := -Os -g -ffunction-sections -fdata-sections $(AVR_TARGET_OPT) $(AVR_LTO) $(AVR_SIZE_OPT)
 # the glue (firmware/src) is not speed critical: no inlining at all there
 AVR_GLUE_OPT   := -fno-inline
