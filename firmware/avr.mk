@@ -57,14 +57,22 @@ AVR_LTO        := -flto -fno-fat-lto-objects
 AVR_TARGET_OPT := -mcall-prologues -mrelax -mstrict-X -fno-jump-tables
 # Size options for the whole image, from the flag sweep in docs/budgets.md: no inlining of
 # "small" functions and no interprocedural SRA (-350 B on the SD image), two loop/CSE
-# passes off (-60 B). The hot paths keep their explicit inlines (SD_INLINE in the core).
-AVR_SIZE_OPT   := -fno-inline-small-functions -fno-ipa-sra -fno-move-loop-invariants -fno-gcse
+# passes off (-60 B), no dominator-tree optimisations (jump threading duplicates blocks:
+# SD image -172 B with avr-gcc 7.3, -26 B with 5.4). The hot paths keep their explicit
+# inlines (SD_INLINE in the core).
+AVR_SIZE_OPT   := -fno-inline-small-functions -fno-ipa-sra -fno-move-loop-invariants -fno-gcse \
+                  -fno-tree-dominator-opts
 AVR_OPT        := -Os -g -ffunction-sections -fdata-sections $(AVR_TARGET_OPT) $(AVR_LTO) $(AVR_SIZE_OPT)
 # the glue (firmware/src) is not speed critical: no inlining at all there
 AVR_GLUE_OPT   := -fno-inline
 AVR_CFLAGS     := $(AVR_MCU) $(AVR_OPT) $(AVR_C_STD)
 AVR_CXXFLAGS   := $(AVR_MCU) $(AVR_OPT) $(AVR_CXX_STD)
-AVR_LDFLAGS    := $(AVR_MCU) -Os $(AVR_LTO) -mrelax -Wl,--gc-sections
+# -flto-partition=one: the whole image optimised as one unit at link time. avr-gcc 5.4
+# splits an image this size into several partitions, and every function called across two
+# of them becomes global and keeps its full calling convention (SD image -242 B, qf -134 B,
+# serial +104 B with 5.4); avr-gcc 7.3 (PlatformIO's) already makes one partition of it
+# (byte-identical images), so platformio.ini needs no link option for it.
+AVR_LDFLAGS    := $(AVR_MCU) -Os $(AVR_LTO) -mrelax -Wl,--gc-sections -flto-partition=one
 
 # ---- benchmarks and rig firmware: per-object -Os, no LTO ---------------------------------
 # (the cycle benchmarks bracket single calls with marker writes, which LTO could move)
