@@ -244,7 +244,10 @@ def vibration_check(ned_est_mps2, ned_true_mps2, rate_hz, nperseg=None, peaks=VI
         tp = [(fr, pw) for fr, pw in tp if pw >= VIB_REL_POWER * tp[0][1]]
         ep = dominant_frequencies(f, p_e, peaks, fmin)
         df = f[1] - f[0]
-        near = lambda x, y: abs(x - y) <= max(VIB_TOL_REL * y, 2 * df)
+
+        def near(x, y, df=df):
+            return abs(x - y) <= max(VIB_TOL_REL * y, 2 * df)
+
         hit = [any(near(fe, ft) for fe, _ in ep) for ft, _ in tp]
         # and no spurious peak dominates: the estimate's strongest is one of the true ones
         found = bool(all(hit) and ep and any(near(ep[0][0], ft) for ft, _ in tp))

@@ -233,7 +233,7 @@ def kalman(gyro_dps, meas_deg, dt_s, r_deg2=0.03, q_angle_per_s=0.001, q_bias_pe
     n = len(g)
     ang = (z[0] if init_deg is None else np.asarray(init_deg, dtype=float)).astype(float).copy()
     bias = np.zeros(3)
-    p00 = np.zeros(3); p01 = np.zeros(3); p10 = np.zeros(3); p11 = np.zeros(3)
+    p00, p01, p10, p11 = (np.zeros(3) for _ in range(4))
     qa = q_angle_per_s * dt_s
     qb = q_bias_per_s * dt_s
     out = np.empty((n, 3))

@@ -5,7 +5,6 @@ import pytest
 
 from strapdown import core
 from strapdown.log import format as lf
-from strapdown import core
 from strapdown.log import Log
 from strapdown.log import writer as lw
 

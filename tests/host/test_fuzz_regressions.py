@@ -36,7 +36,7 @@ def test_damaged_header_never_divides_by_zero():
     log = Log.from_bytes(bytes(data))
     with np.errstate(all="raise"):
         try:
-            log.accel_mps2, log.gyro_dps
+            _ = (log.accel_mps2, log.gyro_dps)
         except Exception as exc:  # noqa: BLE001
             assert type(exc).__name__ == "LogFormatError", f"{type(exc).__name__}: {exc}"
 

@@ -112,7 +112,7 @@ def test_header_damaged_data_still_decoded_but_header_contributes_nothing(good, 
     assert log.integrity.header_crc_bad and not log.integrity.header_missing
     assert log.integrity.bad_blocks == [(0, 0, "header block crc mismatch")]
     with pytest.raises(LogFormatError, match="damaged"):
-        log.accel_g                            # even a plausible damaged header is not used
+        _ = log.accel_g                        # even a plausible damaged header is not used
     assert np.isnan(log.baro_pa).all() and log.integrity.verdict() == "FAIL"
 
 
@@ -124,7 +124,7 @@ def test_implausible_damaged_header_is_not_used_for_units(good, recs, pos, val):
     np.testing.assert_array_equal(log.records, recs)
     assert log.header is None and log.damaged_header is not None
     with pytest.raises(LogFormatError):
-        log.gyro_dps
+        _ = log.gyro_dps
     assert log.integrity.bad_blocks == [(0, 0, "header block crc mismatch")]
 
 
@@ -142,7 +142,7 @@ def test_header_missing_raw_data_kept_units_refused(good, recs):
     assert log.header is None and not log.integrity.header_ok
     np.testing.assert_allclose(log.cf_deg, recs["cf"].astype(float) * 180 / 32768)     # needs no header
     with pytest.raises(LogFormatError, match="header block missing"):
-        log.accel_mps2
+        _ = log.accel_mps2
 
 
 def test_serial_capture_with_text_between_blocks_resyncs(good, recs):
