@@ -108,8 +108,8 @@ def main(argv=None) -> int:
                        flash_free_images=sorted({r[0] for r in rows}))
         print(f"flash_free_min_bytes {worst[3]} ({worst[0]}, avr-gcc {worst[1]}; goal >= {FLASH_FREE_GOAL_BYTES})")
     if args.results:
-        sys.path.insert(0, str(ROOT / "host"))
-        from strapdown.benchresults import merge
+        sys.path.insert(0, str(ROOT / "tools"))
+        from strapdown_tools.benchresults import merge
         merge(args.results, results)
     for f in failed:
         print(f"ERROR: {f}", file=sys.stderr)
