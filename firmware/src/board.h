@@ -55,7 +55,7 @@
 
 // The glue is built without inlining (avr.mk AVR_GLUE_OPT -fno-inline: smaller). FW_INLINE
 // marks the few static functions that make the image smaller inlined all the same (each
-// measured under avr-gcc 5.4 and 7.3, docs/budgets.md "Flash").
+// measured under avr-gcc 5.4 and 7.3, docs/budgets.md "Under both compilers").
 #define FW_INLINE __attribute__((always_inline)) inline
 
 // Chip axes -> body axes (x forward, y right, z down): on the GY-87 lying component side
