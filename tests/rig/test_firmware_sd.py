@@ -115,7 +115,7 @@ def test_sd_file_and_serial_stream_carry_the_same_blocks(sd_paper_both):
     ser = strapdown.read_log(f"{res.out_dir}/log.bin")           # the serial stream
     np.testing.assert_array_equal(ser.sample_index, log.sample_index)
     np.testing.assert_array_equal(ser.records, log.records)
-    assert bytes(ser._buf[:512]) == bytes(log._buf[:512])          # the header block too
+    assert ser._header_raw == log._header_raw and len(log._header_raw) == 512   # the header block too
 
 
 def test_sd_raw_records_match_ground_truth_and_fusion_replays(sd_paper_both):
