@@ -350,3 +350,51 @@ def test_a_gap_counted_in_the_block_finished_early_is_the_firmwares_way():
     log = Log.from_bytes(h + b"".join(blocks[:2]) + lw.data_block(r[20:30], seq=2, first_sample_index=20,
                                                                    mcu_time_us=80000, lost_samples=63))
     assert log.integrity.inconsistent_blocks >= 1
+
+
+def _shifted_index_log(block, shift, minor):
+    """A format 1.`minor` log (a gap counted lost, a short END block) whose data block number
+    `block` has its first_sample_index moved by `shift`, its CRC recomputed."""
+    n = 127
+    r = lw.make_records(n, seed=9)
+    idx = np.arange(n, dtype=np.int64)
+    idx[45:] += 13                                 # 13 samples lost, counted: a genuine gap
+    kw = dict(version=(1, minor), run_number=7)
+    good = lw.make_log(r, sample_index=idx, t0_us=1_000_000, run_number=7, header_kwargs=kw,
+                       run_id=0x5EED0001 if minor >= lf.MINOR_RUN_ID else None)
+    b = bytearray(good)
+    o = (1 + block) * B
+    first = int.from_bytes(b[o + 8:o + 12], "little")
+    b[o + 8:o + 12] = ((first + shift) & 0xFFFFFFFF).to_bytes(4, "little")
+    fix_crc(b, o)
+    return good, bytes(b), dict(zip(idx.tolist(), (bytes(x) for x in r.view(np.uint8).reshape(n, -1))))
+
+
+@pytest.mark.parametrize("minor", [1, 2])
+@pytest.mark.parametrize("shift", [-3, -1, 1, 2])
+def test_a_shifted_first_sample_index_with_a_valid_crc_is_never_presented(minor, shift):
+    """One block's first_sample_index changed and its CRC recomputed: whatever block it is
+    (first, around the gap, the last full one, the END block), no record is presented at
+    an index that is not its own; the unchanged log, gap included, is accepted whole."""
+    good, _, by_index = _shifted_index_log(0, 0, minor)
+    log = Log.from_bytes(good)
+    assert len(log.records) == 127 and log.integrity.inconsistent_blocks == 0
+    assert log.integrity.missing_samples == 13 and log.integrity.lost_counter_mismatch == 0
+    nblk = len(good) // B - 1
+    for k in range(nblk):
+        _, bad, _ = _shifted_index_log(k, shift, minor)
+        log = Log.from_bytes(bad)
+        raw = np.ascontiguousarray(log.records).view(np.uint8).reshape(len(log.records), -1)
+        got = dict(zip(log.sample_index.tolist(), (bytes(x) for x in raw)))
+        wrong = [i for i, rec in got.items() if by_index.get(i) != rec]
+        assert not wrong, (k, shift, wrong[:5], log.integrity.summary())
+        assert log.integrity.verdict() != "OK"
+
+
+def test_a_shifted_end_block_keeps_the_block_before_it():
+    """The END block's index one sample early (overlapping the block before): the END block
+    is the odd one (the block before it follows its predecessor exactly), not that one."""
+    good, bad, by_index = _shifted_index_log(13, -1, 1)
+    log = Log.from_bytes(bad)
+    assert len(log.records) == 125 and max(log.sample_index) == 137
+    assert log.integrity.stale_tail_blocks == 1 and not log.integrity.stopped_cleanly

@@ -657,25 +657,59 @@ class Log:
                         return "inconsistent", 0
             return None, pre_b
 
+        def exact(a, b, pre_a):
+            """True when b's sample index is the one block a implies with nothing left open:
+            the next sequence number, a's records plus exactly the lost-sample step skipped,
+            no loss counted ahead in b."""
+            if end[a] or int(_s32(seq[b] - seq[a])) != 1:
+                return False
+            between = int(_s32(idx[b] - idx[a])) - cnt[a]
+            return between == int(lost[b] - lost[a]) + pre_a
+
         def run_from(start):
             keep, rej = [cand[start]], []
             a = cand[start]
             seen = {int(seq[a])}
             trefs = [a if cnt[a] > 0 else None]
             pres = [0]
-            for b in cand[start + 1:].tolist():
+            exacts = [False]                # keep[i]'s index fixed exactly by keep[i - 1]
+            rest = cand[start + 1:].tolist()
+            for j, b in enumerate(rest):
                 r, pre = why_not(a, b, trefs[-1], pres[-1])
+                drop_b_too = False
                 if r == "inconsistent" and len(keep) >= 2:
-                    # one step back: maybe `a` is the odd block (a forged or stray field)
+                    # a and b contradict each other. One step back: does b follow the block
+                    # before a? Then one of a, b is not the firmware's (a forged or stray
+                    # field); which one, the block after b tells (the odd one does not lead
+                    # to it). Without that witness a keeps its place when its index was fixed
+                    # exactly by its predecessor; else neither is presented.
                     p = keep[-2]
                     r2, pre2 = why_not(p, b, trefs[-2], pres[-2])
                     if r2 is None:
-                        rej.append((keep.pop(), "inconsistent"))
-                        seen.discard(int(seq[a]))
-                        trefs.pop()
-                        pres.pop()
-                        a, r, pre = p, None, pre2
+                        drop_a = not exacts[-1]
+                        if j + 1 < len(rest):
+                            c = rest[j + 1]
+                            b_leads = why_not(b, c, b if cnt[b] > 0 else trefs[-2], pre2)[0] is None
+                            a_leads = why_not(a, c, trefs[-1], pres[-1])[0] is None
+                            if b_leads != a_leads:
+                                drop_a = b_leads
+                            elif exacts[-1]:
+                                drop_a = False
+                            else:
+                                drop_b_too = True
+                        elif not exacts[-1]:
+                            drop_b_too = True
+                        if drop_a or drop_b_too:
+                            rej.append((keep.pop(), "inconsistent"))
+                            seen.discard(int(seq[a]))
+                            trefs.pop()
+                            pres.pop()
+                            exacts.pop()
+                            a = p
+                            if not drop_b_too:
+                                r, pre = None, pre2
                 if r is None:
+                    exacts.append(exact(a, b, pres[-1]) and pre == 0)
                     keep.append(b)
                     seen.add(int(seq[b]))
                     trefs.append(b if cnt[b] > 0 else trefs[-1])
