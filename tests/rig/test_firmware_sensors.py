@@ -34,8 +34,17 @@ def test_boot_with_sensor_combination(tmp_path, mag, whoami, baro):
         assert not mag_fresh.any() and np.all(flags & REC_MAG_ERROR)
         assert np.all(log.blocks["status"] & BLK_MAG_MISSING)
     else:
-        if mag == "hmc":                     # triggered at 75 Hz by the firmware
-            assert mag_fresh.sum() == pytest.approx(75 * len(flags) / 250, rel=0.1)
+        if mag == "hmc":
+            # Single measurements triggered at 75 Hz by the firmware: never more than that.
+            # These 1.2 s of records lie in the KF transient after `start` (its first 8 s,
+            # KF_TRANSIENT_S), where a batch that waited for a UART block can span two
+            # magnetometer periods and take one reading (docs/firmware.md "Acquisition"):
+            # 65-80 /s as in test_firmware_serial, 66.7 /s measured here (80 of 90); the
+            # steady state's 75 /s is test_firmware_load's. The WHO_AM_I does not change the
+            # timing (0x68 gives the same records). No gap is longer than two periods.
+            periods = 75 * len(flags) / 250
+            assert 65 * len(flags) / 250 <= mag_fresh.sum() <= periods + 1
+            assert np.diff(np.nonzero(mag_fresh)[0]).max() <= 2 * 250 / 75 + 1
         else:
             # QMC5883L free-running at 100 Hz, read when DRDY is set. While a serial block is
             # in flight (10.24 ms at 500 kbaud, longer than the QMC's 10 ms period) no sample is
