@@ -103,6 +103,17 @@ void pins_set_button(int down)
     avr_raise_irq(avr_io_getirq(P.avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 1), down ? 0 : 1);
 }
 
+/* After an MCU reset (the live port's DTR auto-reset): simavr clears PINB with the other
+ * registers but keeps each pin IRQ's last value and filters a raise to the value an IRQ
+ * holds, so the stop button's pin, high from the firmware's pull-up before the reset, would
+ * never read high again when the firmware sets the pull-up anew: the button would read held
+ * down and stop the first run. At reset the pull-up is off (PORTB cleared): the pin reads
+ * low until the firmware sets it, or low anyway while the button is held. */
+void pins_reset(void)
+{
+    avr_raise_irq(avr_io_getirq(P.avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 1), 0);
+}
+
 void pins_finish(uint64_t end_cycle)
 {
     for (size_t i = 0; i < N_TP; i++) {

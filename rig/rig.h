@@ -117,6 +117,7 @@ void sd_close(void);
 int  pins_init(rig_t *rig, const char *path, char *err, size_t err_len);
 void pins_set_int(int level);              /* MPU INT -> D2 */
 void pins_set_button(int down);            /* stop button on D9 (--fault button@T+MS) */
+void pins_reset(void);                     /* pin state after an MCU reset */
 void pins_finish(uint64_t end_cycle);
 void pins_report(FILE *f, uint64_t end_cycle);
 

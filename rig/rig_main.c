@@ -139,6 +139,7 @@ static avr_cycle_count_t post_reset(avr_t *avr, avr_cycle_count_t when, void *pa
 {
     (void)when; (void)param;
     tune_simavr(avr);
+    pins_reset();
     for (int i = 0; i < MAX_RIG_TIMERS; i++)
         if (timers[i].fn && timers[i].active)
             avr_cycle_timer_register(avr, timers[i].when > avr->cycle ? timers[i].when - avr->cycle : 1,
