@@ -25,7 +25,7 @@ ADVICE = ", format FAT32 32K clusters"
 @pytest.fixture(autouse=True)
 def _need_sd_build():
     if not SDFAT_DIR.is_dir():
-        pytest.skip(f"SdFat not installed ({SDFAT_DIR} absent; see docs/firmware.md "SD backend")")
+        pytest.skip(f"SdFat not installed ({SDFAT_DIR} absent; see docs/firmware.md 'SD backend')")
     if not FW_SD_ELF.is_file():
         pytest.skip(f"{FW_SD_ELF} missing: run `make firmware-sd`")
     if not shutil.which("mkfs.vfat"):

@@ -132,7 +132,7 @@ def test_save_keeps_every_parameter_over_a_power_cycle(tmp_path):
 # ---- the SD image: the file is truncated at the stop and fsck-clean ----
 def _need_sd():
     if not SDFAT_DIR.is_dir():
-        pytest.skip(f"SdFat not installed ({SDFAT_DIR} absent; see docs/firmware.md "SD backend")")
+        pytest.skip(f"SdFat not installed ({SDFAT_DIR} absent; see docs/firmware.md 'SD backend')")
     if not FW_SD_ELF.is_file():
         pytest.skip(f"{FW_SD_ELF} missing: run `make firmware-sd`")
     for tool in ("mkfs.vfat", "fsck.fat", "mcopy", "mdir"):
