@@ -5,7 +5,7 @@ without rest (90 s of long-motion).
 
 Per scenario: lossless logging and bit-exact replay, VQF on the logged data within its measured
 accuracy (the truth holds), the on-board qf within 1.25 x VQF on the same logged samples (the
-goal) and under its regression bound (measured + 25 %, docs/quaternion-filter.md), and, where
+goal) and under its regression bound (measured + 10 %, docs/quaternion-filter.md), and, where
 the scenario ends at rest, a standing error after the motion below 3 deg (the goal) and its
 regression bound, and rest detected again after the motion.
 """
@@ -17,13 +17,14 @@ from test_firmware_helpers import RIG_BIN
 from test_firmware_qf import QF_ELF, qf_image  # noqa: F401 (fixture)
 
 # name -> (seconds, qf RMSE bound, VQF RMSE bound, qf standing-error bound or None) in deg;
-# measured on the rig (17 Dec 2026) qf / VQF / qf standing: translation 0.84 / 0.83 / 0.86,
-# magnet 0.73 / 2.13 / 0.71, shocks 0.91 / 0.95 / 0.89, long-motion (90 s) 0.93 / 0.82 / -
-HARD = {"translation": (50.0, 1.05, 1.1, 1.1), "magnet": (60.0, 0.92, 2.7, 0.9),
-        "shocks": (40.0, 1.15, 1.2, 1.1), "long-motion": (90.0, 1.15, 1.05, None)}
+# measured on the rig (17 Dec 2026, current firmware) qf / VQF / qf standing: translation
+# 0.848 / 0.844 / 0.851, magnet 0.722 / 2.126 / 0.707, shocks 0.882 / 0.958 / 0.882,
+# long-motion (90 s) 0.931 / 0.822 / -; bounds = measured + 10 %
+HARD = {"translation": (50.0, 0.94, 0.93, 0.94), "magnet": (60.0, 0.80, 2.34, 0.78),
+        "shocks": (40.0, 0.98, 1.06, 0.98), "long-motion": (90.0, 1.03, 0.91, None)}
 QF_VS_VQF_MAX = 1.25                 # the goal: total RMSE <= 1.25 x VQF on the same samples
 STANDING_MAX_DEG = 3.0               # the goal: no standing error above 3 deg after the motion
-REST_AFTER_MOTION_MIN = 0.5          # measured 0.65-0.78 of the rest after the motion
+REST_AFTER_MOTION_MIN = 0.5          # measured 0.65-0.77 of the rest after the motion
 
 
 @pytest.fixture(scope="module")
