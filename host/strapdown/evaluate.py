@@ -32,6 +32,7 @@ from .log import format as lf
 from .log import read_log
 from .quat import qrot_inv
 from .sim import make_scenario, rigfile
+from .sim.runner import repo_root
 from .sim.scenarios import Scenario, riser_family
 from .sim.truth import interpolate, read_truth
 
@@ -365,8 +366,12 @@ def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, r
         lines = cmds + ["start"]
         with open(uart, "w") as fh:
             fh.write("".join(f"@{CMD_T0_S + CMD_DT_S * i:.2f} {c}\n" for i, c in enumerate(lines)))
-        firmware = firmware or os.path.join(Q._REPO, "build", "firmware-qf", "strapdown.elf")
-        rig_bin = rig_bin or os.path.join(Q._REPO, "build", "rig", "strapdown-rig")
+        root = repo_root()
+        if (not firmware or not rig_bin) and root is None:
+            raise EvaluateError("no checkout to take build/firmware-qf and build/rig from: give --firmware "
+                                "(and the rig) or set STRAPDOWN_ROOT")
+        firmware = firmware or os.path.join(root, "build", "firmware-qf", "strapdown.elf")
+        rig_bin = rig_bin or os.path.join(root, "build", "rig", "strapdown-rig")
         if not os.path.isfile(firmware):
             raise EvaluateError(f"no qf firmware image at {firmware} (make firmware-qf)")
         sim_res = sim.run(sc, out_dir=out_dir, firmware=str(firmware), rig=str(rig_bin), build=False,
