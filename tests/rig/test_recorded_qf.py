@@ -30,7 +30,7 @@ VQF_BOUND_DEG = {"V1000_Sequencia3": 6.6, "V1000_Sequencia4": 7.7, "V_300_Sequen
                  "eV50p_Sequencia2": 2.9}
 # measured 0.013 / 0.011 / 0.236 / 0.008 deg rms. V_300_Sequencia1: the fixed point and its
 # double reference decide a magnetometer disturbance differently on a few readings
-# (docs/quaternion-filter.md: <= 0.37 deg on the 24 public recordings); + 25 %
+# (docs/quaternion-filter.md: the largest of the 24 public recordings); + 25 %
 FIXED_VS_REF_MAX_DEG = 0.3
 
 
