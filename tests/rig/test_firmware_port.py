@@ -148,6 +148,22 @@ def test_capture_start_records_the_run_from_sample_0(live, tmp_path):
     assert " 0 lost blocks, 0 missing at the start" in r.stdout, r.stdout
 
 
+def test_capture_start_ends_when_the_board_ends_the_run(live, tmp_path):
+    # the stop button pressed during the run (rig time 6 s: after the reset on open, the
+    # 1.375 s bootloader and the commands): the capture ends with the run and says why,
+    # instead of waiting for the 1000 blocks that never come
+    import strapdown
+    rig = live("stopbutton", FW_ELF, "--fault", "button@6+200")
+    out = tmp_path / "run.bin"
+    r = _strapdown("capture", "--port", rig.link, "-o", str(out), "--start", "--blocks", "1000")
+    assert r.returncode == 0, r.stderr
+    assert "the board ended the run ('# stop button'" in r.stderr, r.stderr
+    rig.stop()
+    log = strapdown.read_log(str(out))
+    assert log.sample_index[0] == 0 and log.integrity.lost_samples == 0
+    assert 0 < len(log.blocks) < 1000
+
+
 def test_capture_start_on_an_sd_backend_board_says_why_and_how(live, tmp_path):
     if not SDFAT_DIR.is_dir() or not FW_SD_ELF.is_file():
         pytest.skip("needs the SD image (SdFat copy and `make firmware-sd`)")

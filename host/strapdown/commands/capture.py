@@ -11,7 +11,9 @@ new file FILE stem + '.runN' + suffix. PORT may be a serial device, a pty or a f
 --start runs a `strapdown device` connection first: opening the port resets an UNO, so it
 waits for the boot banner, stops an autostarted run, checks that the board sends its log
 over USB (`backend serial` or `both`; the SD image's default `sd` writes the card only) and
-sends `start`: the file holds the run from its header and sample 0. Without --start, a
+sends `start`: the file holds the run from its header and sample 0; when the board ends
+that run by itself (`# stop button`, `# stop max_duration_s`) the capture ends with it and
+says so. Without --start, a
 board that sends no log block within --no-data-s gets asked for its `backend`, and the
 reason is printed.
 
@@ -99,6 +101,10 @@ def backend_reason(backend, port):
             f"(autostart_s 0, or it was stopped): use --start, or `strapdown device --port {port} start`")
 
 
+# the firmware's line when it ends a run by itself (console.cpp: '# stop button',
+# '# stop max_duration_s'); with --start the capture then ends instead of waiting for ever
+RUN_ENDED_PREFIX = "# stop "
+
 NO_ANSWER = ("no answer to 'get backend' from a Strapdown firmware: check the port, the baud rate "
              "(--baud, default 500000) and that the firmware is flashed")
 
@@ -130,6 +136,7 @@ def run(args) -> int:
     garbage_before = 0                                   # garbage counted by parsers before a reconnect
     asked_backend = False
     asked_at = None
+    ended = None                                         # the board ended the run it was told to start
     try:
         if board is not None:
             for b in board.blocks:                     # the header (and blocks) sent with 'ok start'
@@ -166,6 +173,8 @@ def run(args) -> int:
                     cap.block(val)
                 elif kind == "line":
                     lines += 1
+                    if board is not None and val.startswith(RUN_ENDED_PREFIX):
+                        ended = val[len(RUN_ENDED_PREFIX):].strip() or "?"
                     if asked_at is not None and val.lower().startswith("ok backend"):
                         asked_at = None
                         why = backend_reason(val.split()[-1].lower(), args.port)
@@ -175,6 +184,8 @@ def run(args) -> int:
                         print(f"device: {val}", file=sys.stderr)
                 if args.blocks is not None and cap.data_blocks >= args.blocks:
                     break
+            if ended is not None:
+                break
             if (not asked_backend and not cap.data_blocks and cap.header is None and not reader.is_file
                     and args.no_data_s is not None and time.monotonic() - t0 >= args.no_data_s):
                 asked_backend = True                     # harmless while logging; answered between blocks
@@ -202,6 +213,9 @@ def run(args) -> int:
           f"{files}; {cap.lost_blocks} lost blocks, {cap.missing_first_blocks} missing at the start, "
           f"{cap.duplicates} duplicates, {garbage_before + parser.garbage_bytes} garbage bytes, {lines} text lines, "
           f"{reconnects} reconnects")
+    if ended is not None:
+        print(f"capture: the board ended the run ('{RUN_ENDED_PREFIX}{ended}': the stop button or "
+              f"max_duration_s, docs/commands.md); nothing more comes from it", file=sys.stderr)
     for w in cap.warnings():
         print(f"capture: warning: {w}", file=sys.stderr)
     if not cap.data_blocks and cap.header is None:
