@@ -53,11 +53,7 @@ def _strict() -> bool:
 
 
 def pytest_sessionfinish(session, exitstatus):
-    if (
-        _strict()
-        and any(not ok for _, _, ok in _SKIPS)
-        and exitstatus == pytest.ExitCode.OK
-    ):
+    if _strict() and any(not ok for _, _, ok in _SKIPS) and exitstatus == pytest.ExitCode.OK:
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
@@ -73,11 +69,7 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     if not _SKIPS:
         tr.write_line("no skips")
     elif bad:
-        verdict = (
-            "fails the run"
-            if _strict()
-            else "would fail `make test` (STRAPDOWN_STRICT_SKIPS=1)"
-        )
+        verdict = "fails the run" if _strict() else "would fail `make test` (STRAPDOWN_STRICT_SKIPS=1)"
         tr.write_line(
             f"{len(bad)} skip(s) not on the allow-list (tests/conftest.py ALLOWED_SKIPS): {verdict}"
         )

@@ -7,7 +7,7 @@
 #include "sd_fixed.h"
 #include "sd_fusion.h"
 
-#define BENCH_CHECK_STEPS 2200        // covers the KF transient and the stationary gain
+#define BENCH_CHECK_STEPS 2200  // covers the KF transient and the stationary gain
 
 static inline uint16_t bench_rnd16(uint32_t *lcg) {
   *lcg = *lcg * 1664525ul + 1013904223ul;
@@ -22,7 +22,8 @@ static inline void bench_fnv(uint32_t *h, uint16_t v) {
 }
 static inline void bench_make_sample(uint32_t *lcg, sd_raw_sample_t *s, uint8_t fresh, uint16_t k) {
   // slowly tumbling body: accel rotates in the y-z plane, heading drifts
-  int16_t c = (int16_t)(sd_cos_bam16((uint16_t)(k * 37u)) >> 1), sn = (int16_t)(sd_sin_bam16((uint16_t)(k * 37u)) >> 1);
+  int16_t c = (int16_t)(sd_cos_bam16((uint16_t)(k * 37u)) >> 1),
+          sn = (int16_t)(sd_sin_bam16((uint16_t)(k * 37u)) >> 1);
   s->accel_lsb[0] = (int16_t)(2500 + bench_noise(lcg, 6));
   s->accel_lsb[1] = (int16_t)(sn + bench_noise(lcg, 6));
   s->accel_lsb[2] = (int16_t)(-c + bench_noise(lcg, 6));
@@ -38,7 +39,7 @@ static inline void bench_make_sample(uint32_t *lcg, sd_raw_sample_t *s, uint8_t 
 // Runs the check; `f` is caller storage (static on the AVR). Returns the checksum.
 static inline uint32_t bench_check(sd_fusion_t *f) {
   uint32_t h = 2166136261ul, lcg = 777;
-  for (uint16_t i = 0; i < 512; ++i) {              // primitives over random inputs
+  for (uint16_t i = 0; i < 512; ++i) {  // primitives over random inputs
     int32_t a = (int32_t)(((uint32_t)bench_rnd16(&lcg) << 16) | bench_rnd16(&lcg));
     int32_t b = (int32_t)(((uint32_t)bench_rnd16(&lcg) << 16) | bench_rnd16(&lcg));
     int32_t sa = a >> (i & 31), sb = b >> ((i >> 5) & 15);
@@ -65,7 +66,10 @@ static inline uint32_t bench_check(sd_fusion_t *f) {
     sd_fused_t out;
     bench_make_sample(&lcg, &in, (uint8_t)((k % 3) == 0), k);
     sd_fusion_step(f, &in, &out);
-    for (uint8_t i = 0; i < 3; ++i) { bench_fnv(&h, (uint16_t)out.cf_bam16[i]); bench_fnv(&h, (uint16_t)out.kf_bam16[i]); }
+    for (uint8_t i = 0; i < 3; ++i) {
+      bench_fnv(&h, (uint16_t)out.cf_bam16[i]);
+      bench_fnv(&h, (uint16_t)out.kf_bam16[i]);
+    }
   }
   bench_fnv(&h, f->kf_cov.converged);
   bench_fnv(&h, (uint16_t)f->kf_cov.k0_q30);

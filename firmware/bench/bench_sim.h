@@ -20,15 +20,26 @@ static avr_t *bench_sim_load(int argc, char **argv, const char *tag, const char 
   const char *elf = NULL;
   *json = NULL;
   for (int i = 1; i < argc; ++i) {
-    if (!strcmp(argv[i], "--json") && i + 1 < argc) *json = argv[++i];
-    else elf = argv[i];
+    if (!strcmp(argv[i], "--json") && i + 1 < argc)
+      *json = argv[++i];
+    else
+      elf = argv[i];
   }
-  if (!elf) { fprintf(stderr, "usage: %s BENCH.elf [--json OUT.json]\n", argv[0]); return NULL; }
+  if (!elf) {
+    fprintf(stderr, "usage: %s BENCH.elf [--json OUT.json]\n", argv[0]);
+    return NULL;
+  }
   static elf_firmware_t fw;
   memset(&fw, 0, sizeof(fw));
-  if (elf_read_firmware(elf, &fw)) { fprintf(stderr, "%s: cannot read %s\n", tag, elf); return NULL; }
+  if (elf_read_firmware(elf, &fw)) {
+    fprintf(stderr, "%s: cannot read %s\n", tag, elf);
+    return NULL;
+  }
   avr_t *avr = avr_make_mcu_by_name("atmega328p");
-  if (!avr) { fprintf(stderr, "%s: no atmega328p core in simavr\n", tag); return NULL; }
+  if (!avr) {
+    fprintf(stderr, "%s: no atmega328p core in simavr\n", tag);
+    return NULL;
+  }
   avr_init(avr);
   avr->frequency = 16000000;
   avr->log = 0;

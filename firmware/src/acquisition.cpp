@@ -17,7 +17,7 @@
 #include "storage.h"
 #include "uart.h"
 
-#define SD_TEMP_RATE_HZ 10                  // MPU TEMP_OUT read rate (not in the FIFO)
+#define SD_TEMP_RATE_HZ 10  // MPU TEMP_OUT read rate (not in the FIFO)
 
 namespace acq {
 sensors_t sensors;
@@ -29,15 +29,15 @@ sd_fusion_t fusion;
 
 using namespace acq;
 
-static volatile uint32_t g_drdy_count;      // data-ready edges since the FIFO start
-static volatile uint32_t g_drdy_us;         // clock::micros() of the latest edge
+static volatile uint32_t g_drdy_count;  // data-ready edges since the FIFO start
+static volatile uint32_t g_drdy_us;     // clock::micros() of the latest edge
 static volatile uint8_t g_drdy_batch_left = kBatch;
 
 ISR(INT0_vect) {
   ISR_BUSY_ENTER();
-  g_drdy_us = clock::micros_in_isr();            // inline: the handler saves few registers
+  g_drdy_us = clock::micros_in_isr();  // inline: the handler saves few registers
   g_drdy_count++;
-  if (--g_drdy_batch_left == 0) {                // every kBatch-th edge wakes the loop
+  if (--g_drdy_batch_left == 0) {  // every kBatch-th edge wakes the loop
     g_drdy_batch_left = kBatch;
     WAKE_SET();
   }
@@ -61,8 +61,10 @@ static const char k_baro[] PROGMEM = "baro";
 static void sensor_event(const char *name_P, bool back) {
   uart::print_P(PSTR("# "));
   uart::print_P(name_P);
-  if (back) uart::print_P(PSTR(" back\n"));
-  else uart::print_P(PSTR(" lost\n"));
+  if (back)
+    uart::print_P(PSTR(" back\n"));
+  else
+    uart::print_P(PSTR(" lost\n"));
 }
 
 static void mag_setup(uint32_t now_us) {
@@ -95,16 +97,16 @@ void acq::sensors_setup() {
   const bool mpu_ok = mpu_setup();
   sd_acq_health_init(&sensors.mpu_h, mpu_ok, now);
   if (!mpu_ok) sensors.whoami = 0;
-  mag_setup(now);     // the bypass is on only after the MPU is configured
+  mag_setup(now);  // the bypass is on only after the MPU is configured
   baro_setup(now);
 }
 
 // INT0 off, the FIFO (re)started empty, the data-ready counter set to the index the next
 // sample gets, INT0 on (rising edge: EICRA set in setup). False when a write failed.
 FW_INLINE static bool fifo_restart(uint32_t next_index) {
-  EIMSK &= (uint8_t)~(1u << INT0);
+  EIMSK &= (uint8_t) ~(1u << INT0);
   const bool ok = mpu::fifo_start();
-  g_drdy_count = next_index;                   // INT0 off: no race
+  g_drdy_count = next_index;  // INT0 off: no race
   EIFR = (uint8_t)(1u << INTF0);
   EIMSK |= (uint8_t)(1u << INT0);
   st.fifo_realign = 0;
@@ -117,7 +119,7 @@ FW_INLINE static bool fifo_restart(uint32_t next_index) {
 static void mpu_failed(uint32_t now_us) {
   if (sd_acq_health_result(&sensors.mpu_h, 0, now_us)) {
     sensor_event(k_mpu, false);
-    st.block_events |= SD_BLK_MPU_MISSING;     // the block spanning the outage names the MPU
+    st.block_events |= SD_BLK_MPU_MISSING;  // the block spanning the outage names the MPU
   }
 }
 
@@ -141,7 +143,7 @@ void acq::sensors_retry() {
       if (held == mpu::DIFFERS && st.acquiring)
         fifo_restart(sd_acq_outage(&fifo, st.last_sample_us, clock::micros(), st.period_us));
     } else if (held == mpu::DIFFERS) {
-      sensors.whoami = 0;                      // mpu_setup found none (or a write failed)
+      sensors.whoami = 0;  // mpu_setup found none (or a write failed)
     }
   }
   if (sensors.mpu_h.present && !sensors.mag_h.present && sd_acq_health_retry_due(&sensors.mag_h, now)) {
@@ -172,7 +174,7 @@ bool acq::start(uint8_t *scratch) {
   // cost 96 bytes of it.
   sd_fusion_settings_t *run = reinterpret_cast<sd_fusion_settings_t *>(scratch);
   *run = settings::params.fusion;
-  run->mag_kind = sensors.mag_kind;            // the detected part decides the mag scale
+  run->mag_kind = sensors.mag_kind;  // the detected part decides the mag scale
   run->sample_rate_hz = sensors.mpu_cfg.rate_hz;
   sd_fusion_init(&fusion, run);
   sd_acq_init(&fifo);
@@ -182,13 +184,13 @@ bool acq::start(uint8_t *scratch) {
   sd_acq_divider_init(&st.temp_div, SD_TEMP_RATE_HZ, sensors.mpu_cfg.rate_hz);
   st.mag_due = 1;
   st.temp_due = 1;
-  st.slow_ticks = 0xFF;                        // the run's first record gets a reading too
+  st.slow_ticks = 0xFF;  // the run's first record gets a reading too
   st.slow_now = 0;
   st.block_events = 0;
   st.samples = 0;
   const bool ok = fifo_restart(0);
   st.last_fifo_poll_us = clock::micros();
-  st.last_sample_us = st.last_fifo_poll_us;    // "index -1" = the FIFO start (sd_acq_outage)
+  st.last_sample_us = st.last_fifo_poll_us;  // "index -1" = the FIFO start (sd_acq_outage)
   st.last_drdy_seen = 0;
   st.int_ok = 1;
   st.acquiring = ok ? 1 : 0;
@@ -196,7 +198,7 @@ bool acq::start(uint8_t *scratch) {
 }
 
 void acq::stop() {
-  EIMSK &= (uint8_t)~(1u << INT0);
+  EIMSK &= (uint8_t) ~(1u << INT0);
   mpu::fifo_stop();
   st.acquiring = 0;
 }
@@ -204,7 +206,7 @@ void acq::stop() {
 // ---------------------------------------------------------------- samples
 static void cal_feed(const sd_log_record_t &r) {
   if (cal.kind == CAL_STATIC) {
-    const int16_t *v = r.raw.accel_lsb;          // accel[3] then gyro[3] (sd_raw_sample_t)
+    const int16_t *v = r.raw.accel_lsb;  // accel[3] then gyro[3] (sd_raw_sample_t)
     for (uint8_t i = 0; i < 6; i++) cal.sum[i] += v[i];
     cal.n++;
   } else if (cal.kind == CAL_MAG && r.raw.mag_fresh) {
@@ -223,7 +225,7 @@ static void cal_feed(const sd_log_record_t &r) {
 static uint16_t slow_sensors(sd_log_record_t &r, uint32_t now_us, uint8_t ticks) {
   uint16_t f = 0;
   r.raw.mag_fresh = 0;
-  for (; ticks; ticks--) {                     // dividers on the sample clock
+  for (; ticks; ticks--) {  // dividers on the sample clock
     if (sd_acq_divider_tick(&st.mag_div)) st.mag_due = 1;
     if (sd_acq_divider_tick(&st.temp_div)) st.temp_due = 1;
   }
@@ -247,7 +249,8 @@ static uint16_t slow_sensors(sd_log_record_t &r, uint32_t now_us, uint8_t ticks)
     st.temp_due = 0;
   }
   // barometer: one non-blocking step of the conversion sequence
-  const sd_acq_baro_action_t a = sensors.baro_h.present ? sd_acq_baro_poll(&st.baro, now_us) : SD_ACQ_BARO_NONE;
+  const sd_acq_baro_action_t a =
+      sensors.baro_h.present ? sd_acq_baro_poll(&st.baro, now_us) : SD_ACQ_BARO_NONE;
   if (a != SD_ACQ_BARO_NONE) {
     bool ok;
     if (a == SD_ACQ_BARO_START_T) {
@@ -285,16 +288,18 @@ FW_INLINE static uint16_t slow_state_flags() {
 // before that record: slow_now); every other record holds the previous values.
 static void process_packet(const uint8_t *pkt, uint32_t index, uint32_t t_us, uint8_t after_gap) {
   sd_log_record_t &r = st.rec;
-  uint16_t f = mpu::unpack(pkt, r.raw.accel_lsb, r.raw.gyro_lsb);   // saturation (chip values)
-  if (st.slow_now) f |= st.slow_flags;
-  else r.raw.mag_fresh = 0;
+  uint16_t f = mpu::unpack(pkt, r.raw.accel_lsb, r.raw.gyro_lsb);  // saturation (chip values)
+  if (st.slow_now)
+    f |= st.slow_flags;
+  else
+    r.raw.mag_fresh = 0;
   st.slow_now = 0;
   f |= slow_state_flags() | sd_log_sample_flags(&r.raw, sensors.mag_kind);
   if (r.raw.mag_fresh) f |= SD_REC_MAG_FRESH;
   if (after_gap) f |= SD_REC_AFTER_GAP;
   if (cal.kind) f |= SD_REC_CALIBRATING;
   r.flags = f;
-  ACQ_OFF();                                   // D3 marks sensor reads only (caller re-raises)
+  ACQ_OFF();  // D3 marks sensor reads only (caller re-raises)
   FUSE_ON();
   sd_fusion_step(&fusion, &r.raw, &r.fused);
   FUSE_OFF();
@@ -304,13 +309,14 @@ static void process_packet(const uint8_t *pkt, uint32_t index, uint32_t t_us, ui
 }
 
 void acq::poll() {
-  if (!storage::ready()) return;              // block buffer in flight: samples wait in the FIFO
+  if (!storage::ready()) return;  // block buffer in flight: samples wait in the FIFO
   const uint32_t now = clock::micros();
   uint32_t drdy_us;
   // a batch of data-ready edges, or, without them, polling the FIFO once per sample
   // period (the INT line dead) or per batch (edges missing: a stalled MPU is noticed)
   const uint32_t before = drdy_snapshot(&drdy_us);
-  if (!sd_acq_poll_due(st.int_ok, before - st.last_drdy_seen, now - st.last_fifo_poll_us, st.period_us, kBatch))
+  if (!sd_acq_poll_due(st.int_ok, before - st.last_drdy_seen, now - st.last_fifo_poll_us, st.period_us,
+                       kBatch))
     return;
   st.last_fifo_poll_us = now;
   ACQ_ON();
@@ -332,10 +338,10 @@ void acq::poll() {
       // records of a block are consecutive samples: a gap closes the block early
       ACQ_OFF();
       sink::close_block();
-      fifo.events |= SD_ACQ_EV_LOST;           // keep the gap mark for the next record
+      fifo.events |= SD_ACQ_EV_LOST;  // keep the gap mark for the next record
       return;
     }
-    sd_acq_stamp_t stamp;                      // the sample times of this drain
+    sd_acq_stamp_t stamp;  // the sample times of this drain
     sd_acq_stamp(&fifo, &stamp, st.int_ok, produced, drdy_us, now);
     uint16_t n = fifo.pending;
     const uint16_t room = sink::room();
@@ -372,12 +378,12 @@ void acq::poll() {
     if (i2c::read_partial) st.fifo_realign = 1;
   } else {
     if (act == SD_ACQ_RESET_FIFO) {
-      st.block_events |= SD_BLK_FIFO_OVERFLOW;   // counted by sd_acq; packets misaligned
+      st.block_events |= SD_BLK_FIFO_OVERFLOW;  // counted by sd_acq; packets misaligned
       st.fifo_realign = 1;
     }
     if (st.fifo_realign && mpu::fifo_reset()) {  // failing: tried again on the next pass
       st.fifo_realign = 0;
-      sd_acq_fifo_was_reset(&fifo);              // the next read re-anchors on the edge count
+      sd_acq_fifo_was_reset(&fifo);  // the next read re-anchors on the edge count
     }
   }
   ACQ_OFF();

@@ -14,7 +14,7 @@
 #include "sd_fusion.h"
 #include "sd_log.h"
 
-#define SD_BARO_OSS 3                       // BMP180 ultra high resolution (datasheet Table 3)
+#define SD_BARO_OSS 3  // BMP180 ultra high resolution (datasheet Table 3)
 
 namespace acq {
 // Samples are read and processed kBatch at a time: one FIFO count read, one loop pass and
@@ -26,12 +26,12 @@ const uint8_t kBatch = 3;
 
 // What was found on the bus (read by the logger's header and the console's status).
 struct sensors_t {
-  uint8_t whoami;            // MPU WHO_AM_I (0 = none found; 0x70/0x72/0x98 = clone), kept
-                             // through an outage (the part that comes back holding its
-                             // configuration is the one found)
-  uint8_t mag_kind;          // sd_mag_kind_t
+  uint8_t whoami;    // MPU WHO_AM_I (0 = none found; 0x70/0x72/0x98 = clone), kept
+                     // through an outage (the part that comes back holding its
+                     // configuration is the one found)
+  uint8_t mag_kind;  // sd_mag_kind_t
   uint8_t mag_id[3];
-  uint8_t baro_present;      // 1 found, 2 at least one valid reading
+  uint8_t baro_present;  // 1 found, 2 at least one valid reading
   uint8_t baro_chip_id;
   sd_bmp180_calib_t baro_calib;
   mpu::applied_t mpu_cfg;
@@ -43,55 +43,55 @@ enum { CAL_NONE = 0, CAL_STATIC = 1, CAL_MAG = 2 };
 // Sums of a running calibration, fed by every sample (console.cpp begins, ends and applies
 // them; `kind` also flags the records and blocks as calibrating).
 struct cal_sums_t {
-  uint8_t kind;              // CAL_*
+  uint8_t kind;  // CAL_*
   uint32_t n;
-  int32_t sum[6];            // accel[3] then gyro[3] (static)
+  int32_t sum[6];  // accel[3] then gyro[3] (static)
   int16_t mag_min[3], mag_max[3];
 };
 extern cal_sums_t cal;
 
 struct state_t {
-  uint8_t acquiring;         // MPU FIFO running (logging or calibrating)
-  uint8_t int_ok;            // data-ready edges seen
+  uint8_t acquiring;  // MPU FIFO running (logging or calibrating)
+  uint8_t int_ok;     // data-ready edges seen
   uint8_t mag_due;
   uint8_t temp_due;
-  uint8_t slow_ticks;        // samples since the slow sensors were last read; 0xFF: none yet
-  uint8_t slow_now;          // the next record gets the slow readings just taken
-  uint8_t fifo_realign;      // a FIFO read failed part-way: reset the FIFO before reading on
-  uint16_t slow_flags;       // their record flags
-  uint8_t block_events;      // SD_BLK_* seen since the logger last closed a block (it clears them)
+  uint8_t slow_ticks;    // samples since the slow sensors were last read; 0xFF: none yet
+  uint8_t slow_now;      // the next record gets the slow readings just taken
+  uint8_t fifo_realign;  // a FIFO read failed part-way: reset the FIFO before reading on
+  uint16_t slow_flags;   // their record flags
+  uint8_t block_events;  // SD_BLK_* seen since the logger last closed a block (it clears them)
   uint16_t period_us;
   uint32_t last_fifo_poll_us;
-  uint32_t last_sample_us;   // time of the newest sample taken (MPU outage accounting)
+  uint32_t last_sample_us;  // time of the newest sample taken (MPU outage accounting)
   uint32_t last_drdy_seen;
   uint32_t last_mag_us;
-  uint32_t mag_spacing_us;   // minimum time between magnetometer reads
+  uint32_t mag_spacing_us;  // minimum time between magnetometer reads
   uint32_t samples;
   sd_acq_divider_t mag_div, temp_div;
   sd_acq_baro_t baro;
-  sd_log_record_t rec;       // held values (mag, baro, temp) + the record being built
+  sd_log_record_t rec;  // held values (mag, baro, temp) + the record being built
   int32_t baro_ut;
 };
 extern state_t st;
-extern sd_acq_t fifo;        // sample indices, lost samples, overflows (sd_acq)
+extern sd_acq_t fifo;  // sample indices, lost samples, overflows (sd_acq)
 extern sd_fusion_t fusion;
 
-void sensors_setup();        // boot: MPU, then the magnetometer behind its bypass, BMP180
-void sensors_retry();        // absent sensors looked for again (sd_acq_health)
+void sensors_setup();  // boot: MPU, then the magnetometer behind its bypass, BMP180
+void sensors_retry();  // absent sensors looked for again (sd_acq_health)
 // (Re)configures the MPU from the parameters, initialises the fusion and starts the FIFO;
 // sample index 0 is the first sample after this FIFO reset. scratch: the idle block
 // buffer (the run's fusion settings are staged there).
 bool start(uint8_t *scratch);
 void stop();
-void poll();                 // one pass: what the FIFO holds, up to the end of the current block
+void poll();  // one pass: what the FIFO holds, up to the end of the current block
 
 // The consumer of the records (logger.cpp): the only calls acquisition makes up a layer.
 namespace sink {
-uint8_t open_records();      // records in the block being built (0: none)
-uint16_t room();             // records the consumer takes now (no limit while not logging)
-void close_block();          // a gap: the open block ends early
+uint8_t open_records();  // records in the block being built (0: none)
+uint16_t room();         // records the consumer takes now (no limit while not logging)
+void close_block();      // a gap: the open block ends early
 void take(const sd_log_record_t &r, uint32_t index, uint32_t t_us);
-void pass_done();            // end of a pass (a full block is handed to storage)
+void pass_done();  // end of a pass (a full block is handed to storage)
 }
 }
 #endif

@@ -7,21 +7,21 @@
 #include <avr/io.h>
 #include <stdint.h>
 
-#define SD_PIN_MPU_INT   2   // D2 = PD2 = INT0, MPU-6050 INT (data ready)
-#define SD_PIN_MARK_ACQ  3   // D3 = PD3: high while the sensors are read
-#define SD_PIN_MARK_FUSE 4   // D4 = PD4: high during sd_fusion_step
-#define SD_PIN_MARK_STOR 5   // D5 = PD5: high while a block goes to storage
-#define SD_PIN_MARK_BUSY 6   // D6 = PD6: high whenever the loop works (CPU load)
-#define SD_PIN_LED       7   // D7 = PD7: status LED
+#define SD_PIN_MPU_INT   2  // D2 = PD2 = INT0, MPU-6050 INT (data ready)
+#define SD_PIN_MARK_ACQ  3  // D3 = PD3: high while the sensors are read
+#define SD_PIN_MARK_FUSE 4  // D4 = PD4: high during sd_fusion_step
+#define SD_PIN_MARK_STOR 5  // D5 = PD5: high while a block goes to storage
+#define SD_PIN_MARK_BUSY 6  // D6 = PD6: high whenever the loop works (CPU load)
+#define SD_PIN_LED       7  // D7 = PD7: status LED
 // D9 = PB1: optional stop button to GND (internal pull-up; no button = never pressed).
 // Not usable with sd_cs_pin 9 (the pin is the card's then).
-#define SD_PIN_BUTTON    9
-#define BUTTON_BIT       1   // PB1
-#define BUTTON_INIT()    (PORTB |= (uint8_t)(1u << BUTTON_BIT))   // pull-up (pins are inputs at reset)
-#define BUTTON_UP()      ((PINB & (1u << BUTTON_BIT)) != 0)
+#define SD_PIN_BUTTON 9
+#define BUTTON_BIT    1                                       // PB1
+#define BUTTON_INIT() (PORTB |= (uint8_t)(1u << BUTTON_BIT))  // pull-up (pins are inputs at reset)
+#define BUTTON_UP()   ((PINB & (1u << BUTTON_BIT)) != 0)
 
 #define MARK_ON(bit)  (PORTD |= (uint8_t)(1u << (bit)))
-#define MARK_OFF(bit) (PORTD &= (uint8_t)~(1u << (bit)))
+#define MARK_OFF(bit) (PORTD &= (uint8_t) ~(1u << (bit)))
 
 #define ACQ_ON()   MARK_ON(SD_PIN_MARK_ACQ)
 #define ACQ_OFF()  MARK_OFF(SD_PIN_MARK_ACQ)
@@ -39,9 +39,9 @@
 // which the loop has work: data ready (INT0), a received byte, the housekeeping tick, the
 // end of a block on the UART. Other interrupts (each UART byte, the TWI) send the CPU
 // straight back to sleep after a 2-instruction check.
-#define SD_WAKE_BIT 0
-#define WAKE_SET()   (GPIOR0 |= (uint8_t)(1u << SD_WAKE_BIT))
-#define WAKE_CLEAR() (GPIOR0 &= (uint8_t)~(1u << SD_WAKE_BIT))
+#define SD_WAKE_BIT    0
+#define WAKE_SET()     (GPIOR0 |= (uint8_t)(1u << SD_WAKE_BIT))
+#define WAKE_CLEAR()   (GPIOR0 &= (uint8_t) ~(1u << SD_WAKE_BIT))
 #define WAKE_PENDING() ((GPIOR0 & (1u << SD_WAKE_BIT)) != 0)
 
 // Interrupt handlers count as busy time: they raise D6 on entry and leave it high. A handler

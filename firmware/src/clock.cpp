@@ -56,7 +56,7 @@ void begin() {
 uint32_t micros() {
   const uint8_t sreg = SREG;
   cli();
-  const uint32_t t = micros_in_isr();   // an overflow pending but not yet counted included
+  const uint32_t t = micros_in_isr();  // an overflow pending but not yet counted included
   SREG = sreg;
   return t;
 }

@@ -15,7 +15,7 @@
 #include "sysinfo.h"
 #include "uart.h"
 
-#define SD_STATIC_CAL_S 60                  // paper §3.1: 60 s at rest
+#define SD_STATIC_CAL_S  60  // paper §3.1: 60 s at rest
 #define SD_MAG_CAL_MAX_S 180
 
 static sd_cmd_t g_cmd;
@@ -44,8 +44,8 @@ static void kv(const char *name_P, uint32_t v) {
 }
 #define KV(name, v) kv(PSTR(name), (v))
 
-static const char k_mpu_missing[] PROGMEM = " mpu missing\n";   // shared reply tail
-static const char k_err_cal[] PROGMEM = "err calibrate:";          // shared line starts
+static const char k_mpu_missing[] PROGMEM = " mpu missing\n";  // shared reply tail
+static const char k_err_cal[] PROGMEM = "err calibrate:";      // shared line starts
 static const char k_autostart[] PROGMEM = "# autostart";
 static const char k_reset_cause[] PROGMEM = "reset_cause";
 
@@ -99,7 +99,7 @@ static void status_report() {
   uart::println();
   SAY("#");
 #if SD_BACKEND_SDFAT
-  kv_next(storage::status());                // storage::ST_* bits
+  kv_next(storage::status());  // storage::ST_* bits
   kv_next(storage::sd_blocks_written());
 #endif
   kv_next(i2c::stats.errors);
@@ -129,8 +129,10 @@ static void cal_begin(uint8_t kind) {
     c.mag_min[i] = 32767;
     c.mag_max[i] = -32768;
   }
-  if (kind == acq::CAL_STATIC) SAY("# keep still 60 s\n");
-  else SAY("# rotate 360 deg about each axis, then calibrate stop\n");
+  if (kind == acq::CAL_STATIC)
+    SAY("# keep still 60 s\n");
+  else
+    SAY("# rotate 360 deg about each axis, then calibrate stop\n");
 }
 
 // Ends a calibration and applies it to the RAM parameters (`save` stores them).
@@ -138,7 +140,8 @@ static void cal_begin(uint8_t kind) {
 // otherwise specialises the core's 3-axis loops inlined here on the sums and settings and
 // unrolls them into 4-byte absolute loads and stores (measured: -62 B in the qf image,
 // -66 B in the SD image; the serial image, with 5 KB to spare, grows 160 B).
-template <typename T> static T *opaque(T *p) {
+template <typename T>
+static T *opaque(T *p) {
   __asm__("" : "+r"(p));
   return p;
 }
@@ -156,12 +159,14 @@ static void cal_end(bool abort) {
   if (kind == acq::CAL_STATIC)
     sd_calib_static(c.sum, c.n, sd_accel_lsb_per_g(s.accel_range), s.gyro_bias_lsb, s.accel_offset_lsb);
   else
-    sd_hard_iron_from_minmax(c.mag_min, c.mag_max, s.mag_hard_iron_lsb);   // eq. 10
+    sd_hard_iron_from_minmax(c.mag_min, c.mag_max, s.mag_hard_iron_lsb);  // eq. 10
   // applied from the next run start on (a run keeps the settings its header records)
   SAY("# samples ");
   say_u32(c.n);
-  if (kind == acq::CAL_STATIC) SAY("\nok calibrate static\n");
-  else SAY("\nok calibrate mag\n");
+  if (kind == acq::CAL_STATIC)
+    SAY("\nok calibrate static\n");
+  else
+    SAY("\nok calibrate mag\n");
 }
 
 // ---------------------------------------------------------------- commands
@@ -178,7 +183,7 @@ static void stop_run() {
 
 void console::poll_commands() {
   int c;
-  uint8_t budget = 32;                           // bounded work per loop pass (one ring)
+  uint8_t budget = 32;  // bounded work per loop pass (one ring)
   while (budget-- && (c = uart::read()) >= 0) {
     int act = SD_CMD_NONE;
     // a byte received while autostart counts down: the host wants the board (docs/commands.md)
@@ -187,7 +192,7 @@ void console::poll_commands() {
       say_P(k_autostart);
       SAY(" cancelled\n");
     }
-    if (c == uart::RX_LINE_DAMAGED) {            // RX overrun: never act on that line
+    if (c == uart::RX_LINE_DAMAGED) {  // RX overrun: never act on that line
       g_cmd.len = 0;
       g_cmd.state = 0;
       SAY("err input overrun\n");
@@ -200,7 +205,8 @@ void console::poll_commands() {
         SAY("ok status\n");
         break;
       case SD_CMD_START:
-        if (start_run()) SAY("ok start\n");
+        if (start_run())
+          SAY("ok start\n");
         else {
           SAY("err start:");
           say_P(k_mpu_missing);
@@ -211,25 +217,23 @@ void console::poll_commands() {
         SAY("ok stop\n");
         break;
       case SD_CMD_SAVE:
-        logger::wait_idle();                     // the EEPROM image is staged in the block buffer
-        if (settings::save(logger::block)) SAY("ok save\n");
-        else SAY("err save: invalid\n");
+        logger::wait_idle();  // the EEPROM image is staged in the block buffer
+        if (settings::save(logger::block))
+          SAY("ok save\n");
+        else
+          SAY("err save: invalid\n");
         break;
-      case SD_CMD_CAL_STATIC:
-        cal_begin(acq::CAL_STATIC);
-        break;
-      case SD_CMD_CAL_MAG:
-        cal_begin(acq::CAL_MAG);
-        break;
+      case SD_CMD_CAL_STATIC: cal_begin(acq::CAL_STATIC); break;
+      case SD_CMD_CAL_MAG: cal_begin(acq::CAL_MAG); break;
       case SD_CMD_CAL_STOP:
-        if (acq::cal.kind) cal_end(false);
+        if (acq::cal.kind)
+          cal_end(false);
         else {
           say_P(k_err_cal);
           SAY(" idle\n");
         }
         break;
-      default:
-        break;
+      default: break;
     }
   }
 }
@@ -242,18 +246,20 @@ void console::autostart_arm() {
 
 // The stop button (board.h, D9 to GND): held down for SD_BUTTON_DEBOUNCE_TICKS without a
 // single released reading (the loop samples it at least every 16.4 ms) ends the run.
-#define SD_BUTTON_DEBOUNCE_TICKS 13          // x 4.1 ms (clock::micros() >> 12) = 53 ms
-static uint8_t g_button_up;                 // clock tick of the last released reading
+#define SD_BUTTON_DEBOUNCE_TICKS 13  // x 4.1 ms (clock::micros() >> 12) = 53 ms
+static uint8_t g_button_up;          // clock tick of the last released reading
 
 void console::poll_timers(uint32_t now) {
   const uint8_t tick = (uint8_t)((uint16_t)(now >> 8) >> 4);
   if (BUTTON_UP()) g_button_up = tick;
   if (logger::st.logging) {
     const char *why = 0;
-    if ((uint8_t)(tick - g_button_up) >= SD_BUTTON_DEBOUNCE_TICKS) why = PSTR("button");
-    else if (logger::st.end_index && acq::fifo.next_index >= logger::st.end_index) why = PSTR("max_duration_s");
+    if ((uint8_t)(tick - g_button_up) >= SD_BUTTON_DEBOUNCE_TICKS)
+      why = PSTR("button");
+    else if (logger::st.end_index && acq::fifo.next_index >= logger::st.end_index)
+      why = PSTR("max_duration_s");
     if (why) {
-      stop_run();                              // END block, file closed (truncated)
+      stop_run();  // END block, file closed (truncated)
       SAY("# stop ");
       say_P(why);
       uart::println();
@@ -261,16 +267,19 @@ void console::poll_timers(uint32_t now) {
   }
   const uint8_t kind = acq::cal.kind;
   if (kind) {
-    const uint32_t el = clock::micros() - g_cal_start_us;   // now may predate a start in this pass
-    if (kind == acq::CAL_STATIC && el >= SD_STATIC_CAL_S * 1000000UL) cal_end(false);
-    else if (kind == acq::CAL_MAG && el >= SD_MAG_CAL_MAX_S * 1000000UL) cal_end(false);
+    const uint32_t el = clock::micros() - g_cal_start_us;  // now may predate a start in this pass
+    if (kind == acq::CAL_STATIC && el >= SD_STATIC_CAL_S * 1000000UL)
+      cal_end(false);
+    else if (kind == acq::CAL_MAG && el >= SD_MAG_CAL_MAX_S * 1000000UL)
+      cal_end(false);
   }
   if (g_autostart_pending && sd_acq_due(now, g_autostart_us)) {
     g_autostart_pending = 0;
     if (!logger::st.logging) {
       const bool ok = start_run();
       say_P(k_autostart);
-      if (ok) uart::println();
+      if (ok)
+        uart::println();
       else {
         uart::put(':');
         say_P(k_mpu_missing);

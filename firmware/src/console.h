@@ -9,11 +9,11 @@
 #include <stdint.h>
 
 namespace console {
-void begin();                // the command interpreter and the UART (settings loaded first)
-void banner();               // "# strapdown <version> reset_cause n" + a parameter warning
-void report_sensors();       // "# sensors mpu 0x68 mag 1 baro 1"
-void autostart_arm();        // from the `autostart_s` parameter
-void poll_commands();        // the received bytes (bounded work per call)
-void poll_timers(uint32_t now_us);   // stop button, max_duration_s, calibration end, autostart
+void begin();                       // the command interpreter and the UART (settings loaded first)
+void banner();                      // "# strapdown <version> reset_cause n" + a parameter warning
+void report_sensors();              // "# sensors mpu 0x68 mag 1 baro 1"
+void autostart_arm();               // from the `autostart_s` parameter
+void poll_commands();               // the received bytes (bounded work per call)
+void poll_timers(uint32_t now_us);  // stop button, max_duration_s, calibration end, autostart
 }
 #endif

@@ -28,9 +28,9 @@ static const uint16_t kStopPasses = 1000;
 #define SCL_BIT 5
 
 static void setup_twi() {
-  PORTC |= (uint8_t)((1u << SDA_BIT) | (1u << SCL_BIT));   // internal pull-ups (GY-87 has 4k7 too)
-  TWSR = 0;                                                 // prescaler 1
-  TWBR = (uint8_t)((F_CPU / 400000UL - 16u) / 2u);          // SCL = F_CPU / (16 + 2 TWBR) = 400 kHz
+  PORTC |= (uint8_t)((1u << SDA_BIT) | (1u << SCL_BIT));  // internal pull-ups (GY-87 has 4k7 too)
+  TWSR = 0;                                               // prescaler 1
+  TWBR = (uint8_t)((F_CPU / 400000UL - 16u) / 2u);        // SCL = F_CPU / (16 + 2 TWBR) = 400 kHz
   TWCR = (uint8_t)(1u << TWEN);
 }
 
@@ -40,7 +40,7 @@ void begin() {
   // loops (here and the main loop's): the sleep-enable bit is set once and left set.
   set_sleep_mode(SLEEP_MODE_IDLE);
   sleep_enable();
-  TIMSK1 |= (uint8_t)(1u << OCIE1B);         // after clock::begin(): the timeout wake-up
+  TIMSK1 |= (uint8_t)(1u << OCIE1B);  // after clock::begin(): the timeout wake-up
 }
 
 // TWINT set: only wakes go(). TWIE off (TWINT stays set: it is cleared by writing a one;
@@ -72,14 +72,14 @@ static uint8_t go(uint8_t ctl) {
   const uint16_t t0 = TCNT1;
   OCR1B = (uint16_t)(t0 + kTimeoutTicks);
   TWCR = (uint8_t)(ctl | (1u << TWINT) | (1u << TWEN) | (1u << TWIE));
-  while (!(TWCR & (1u << TWINT))) {         // (a byte takes 360 cycles: never set yet here)
+  while (!(TWCR & (1u << TWINT))) {  // (a byte takes 360 cycles: never set yet here)
     BUSY_OFF();
-    sei();                                   // SEI + SLEEP: no wake-up is missed
+    sei();  // SEI + SLEEP: no wake-up is missed
     sleep_cpu();
     BUSY_ON();
     cli();
     if (!(TWCR & (1u << TWINT)) && (uint16_t)(TCNT1 - t0) >= kTimeoutTicks) {
-      TWCR = (uint8_t)(1u << TWEN);          // TWIE off
+      TWCR = (uint8_t)(1u << TWEN);  // TWIE off
       sei();
       return 0;
     }
@@ -90,13 +90,12 @@ static uint8_t go(uint8_t ctl) {
 
 static void stop() {
   TWCR = (uint8_t)((1u << TWINT) | (1u << TWEN) | (1u << TWSTO));
-  for (uint16_t i = 0; i < kStopPasses && (TWCR & (1u << TWSTO)); i++) {
-  }
+  for (uint16_t i = 0; i < kStopPasses && (TWCR & (1u << TWSTO)); i++) {}
 }
 
 static bool fail(uint8_t status) {
   if (stats.errors != 0xFFFF) stats.errors++;
-  if (status == 0) {                        // timeout: bus stuck
+  if (status == 0) {  // timeout: bus stuck
     recover();
   } else {
     stop();
@@ -133,13 +132,13 @@ bool read_regs(uint8_t addr, uint8_t reg, uint8_t *out, uint8_t n) {
   uint8_t st = start((uint8_t)(addr << 1));
   if (st != TW_MT_SLA_ACK) return fail(st);
   if ((st = send(reg)) != TW_MT_DATA_ACK) return fail(st);
-  st = start((uint8_t)((addr << 1) | 1u));                 // repeated start, read
+  st = start((uint8_t)((addr << 1) | 1u));  // repeated start, read
   if (st != TW_MR_SLA_ACK) return fail(st);
   for (uint8_t i = 0; i < n; i++) {
     const bool last = (uint8_t)(i + 1u) == n;
     st = go(last ? 0u : (uint8_t)(1u << TWEA));
     if (st != (last ? TW_MR_DATA_NACK : TW_MR_DATA_ACK)) {
-      read_partial = 1;                                      // bytes may have left the slave
+      read_partial = 1;  // bytes may have left the slave
       return fail(st);
     }
     out[i] = TWDR;
@@ -157,17 +156,17 @@ bool probe(uint8_t addr) {
 
 // Open drain emulated: input with pull-up = released, output low = driven.
 static inline void line_release(uint8_t bit) {
-  DDRC &= (uint8_t)~(1u << bit);
+  DDRC &= (uint8_t) ~(1u << bit);
   PORTC |= (uint8_t)(1u << bit);
 }
 static inline void line_low(uint8_t bit) {
-  PORTC &= (uint8_t)~(1u << bit);
+  PORTC &= (uint8_t) ~(1u << bit);
   DDRC |= (uint8_t)(1u << bit);
 }
 
 void recover() {
   if (stats.recoveries != 0xFFFF) stats.recoveries++;
-  TWCR = 0;                                 // TWI off: the pins are plain GPIO again
+  TWCR = 0;  // TWI off: the pins are plain GPIO again
   // UM10204 §3.1.16 bus clear: up to 9 clocks until the slave releases SDA, then STOP.
   line_release(SDA_BIT);
   line_release(SCL_BIT);
@@ -178,7 +177,7 @@ void recover() {
     line_release(SCL_BIT);
     _delay_us(5);
   }
-  line_low(SDA_BIT);                        // STOP: SDA low -> high while SCL high
+  line_low(SDA_BIT);  // STOP: SDA low -> high while SCL high
   _delay_us(5);
   line_release(SDA_BIT);
   _delay_us(5);

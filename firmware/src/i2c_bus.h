@@ -19,8 +19,8 @@ bool probe(uint8_t addr);
 // Clocks out up to 9 SCL pulses while SDA is held low, sends a STOP, re-inits TWI.
 void recover();
 struct stats_t {
-  uint16_t errors;       // failed transfers (NACK, timeout)
-  uint16_t recoveries;   // bus recoveries run
+  uint16_t errors;      // failed transfers (NACK, timeout)
+  uint16_t recoveries;  // bus recoveries run
 };
 extern stats_t stats;
 }

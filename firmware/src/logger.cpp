@@ -38,7 +38,7 @@ FW_INLINE static uint16_t block_status_now() {
 
 // Finishes the block being built and hands it to storage (caller checked storage::ready()).
 static void block_flush(uint8_t type) {
-  STOR_ON();                                   // storage stage: CRC + hand-over
+  STOR_ON();  // storage stage: CRC + hand-over
   const uint16_t status = block_status_now();
   FUSE_ON();
   sd_log_block_finish(block, type, status, acq::fifo.lost_samples, acq::fifo.overflows);
@@ -79,14 +79,15 @@ void acq::sink::take(const sd_log_record_t &r, uint32_t index, uint32_t t_us) {
 }
 
 void acq::sink::pass_done() {
-  if (logger::st.logging && logger::st.blk_open && sd_log_block_full(logger::block)) block_flush(SD_LOG_BLOCK_DATA);
+  if (logger::st.logging && logger::st.blk_open && sd_log_block_full(logger::block))
+    block_flush(SD_LOG_BLOCK_DATA);
 }
 
 // ---------------------------------------------------------------- header, start, stop
 static void header_send() {
   const acq::sensors_t &s = acq::sensors;
-  const sd_fusion_settings_t &p = acq::fusion.settings;   // the run's: what the chips hold
-  sd_log_header_info_t h;                      // every field is set below
+  const sd_fusion_settings_t &p = acq::fusion.settings;  // the run's: what the chips hold
+  sd_log_header_info_t h;                                // every field is set below
   strncpy_P(h.firmware_version, sysinfo::kFirmwareVersion, SD_LOG_FW_VERSION_LEN);
   h.run_number = st.run_number;
   h.reset_cause = sysinfo::reset_cause();
@@ -100,13 +101,13 @@ static void header_send() {
   h.gyro_lsb_per_kdps = (uint32_t)sd_gyro_lsb_per_dps_x10(p.gyro_range) * 100u;
   h.accel_lsb_per_g = sd_accel_lsb_per_g(p.accel_range);
   h.mag_lsb_per_gauss = sd_mag_lsb_per_gauss(s.mag_kind, p.mag_gain);
-  h.temp_lsb_per_c100 = 34000;   // register map §4.18: 340 LSB/degC, 36.53 degC offset
+  h.temp_lsb_per_c100 = 34000;  // register map §4.18: 340 LSB/degC, 36.53 degC offset
   h.temp_offset_c100 = 3653;
   h.mpu_whoami = s.whoami;
   memcpy(h.mag_id, s.mag_id, 3);
   h.baro_present = s.baro_h.present;
   h.baro_chip_id = s.baro_chip_id;
-  h.baro_oss = SD_BARO_OSS;                    // sent with every pressure conversion
+  h.baro_oss = SD_BARO_OSS;  // sent with every pressure conversion
   // AC1..MD: sd_bmp180_calib_t is the 11 words in register order (sd_bmp180.h)
   memcpy(h.bmp180_calib, &s.baro_calib, sizeof(h.bmp180_calib));
   h.settings = &acq::fusion.settings;
@@ -131,13 +132,13 @@ bool logger::start() {
   storage::begin(settings::params.fw.backend, settings::params.fw.sd_cs_pin, block);
   st.run_number = storage::start_run(settings::boot_count);
   if (!acq::start(block)) {
-    storage::stop_run();                       // an empty file; the preallocation freed
+    storage::stop_run();  // an empty file; the preallocation freed
     return false;
   }
   st.seq = 0;
   st.stack_min = 0xFFFF;
   st.end_index = (uint32_t)settings::params.fw.max_duration_s * acq::sensors.mpu_cfg.rate_hz;
-  header_send();                               // samples wait in the FIFO meanwhile
+  header_send();  // samples wait in the FIFO meanwhile
   st.blk_open = 0;
   st.logging = 1;
   return true;

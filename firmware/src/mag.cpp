@@ -53,7 +53,7 @@ uint32_t min_spacing_us(uint8_t kind) { return kind == SD_MAG_QMC5883L ? 0 : 700
 result_t read(uint8_t kind, int16_t out[3], uint8_t *overflow) {
   uint8_t b[6];
   *overflow = 0;
-  uint8_t hi, inc, step;                       // MSB of chip x, to the next axis, to the LSB
+  uint8_t hi, inc, step;  // MSB of chip x, to the next axis, to the LSB
   if (kind == SD_MAG_HMC5883L) {
     // data output X, Z, Y, MSB first (registers 0x03..0x08)
     // Single-measurement mode, triggered at 75 Hz: the GY-87 does not wire the HMC's DRDY
@@ -63,18 +63,18 @@ result_t read(uint8_t kind, int16_t out[3], uint8_t *overflow) {
     // starts the next conversion: every reading is fresh, exactly. Its overflow code
     // (-4096) is flagged from the values (sd_log_sample_flags), on every axis.
     if (!i2c::read_regs(kHmcAddr, 0x03, b, 6) || !i2c::write_reg(kHmcAddr, 0x02, 0x01)) return READ_FAIL;
-    hi = 0;                                    // X at 0, Y at 4, Z at 2 (MSB, then LSB)
+    hi = 0;  // X at 0, Y at 4, Z at 2 (MSB, then LSB)
     inc = 4;
     step = 1;
   } else if (kind == SD_MAG_QMC5883L) {
     uint8_t st;
     if (!i2c::read_regs(kQmcAddr, 0x06, &st, 1)) return READ_FAIL;
-    if (!(st & 0x01)) return READ_NOT_READY;          // DRDY
-    if (!i2c::read_regs(kQmcAddr, 0x00, b, 6)) return READ_FAIL;   // X, Y, Z LSB first
-    if (st & 0x02) *overflow = 1;                     // OVL
-    hi = 1;                                           // X, Y, Z at 1, 3, 5 (MSB after LSB)
+    if (!(st & 0x01)) return READ_NOT_READY;                      // DRDY
+    if (!i2c::read_regs(kQmcAddr, 0x00, b, 6)) return READ_FAIL;  // X, Y, Z LSB first
+    if (st & 0x02) *overflow = 1;                                 // OVL
+    hi = 1;                                                       // X, Y, Z at 1, 3, 5 (MSB after LSB)
     inc = 2;
-    step = 0xFF;                                      // LSB = MSB - 1
+    step = 0xFF;  // LSB = MSB - 1
   } else {
     return READ_FAIL;
   }

@@ -11,10 +11,22 @@
 
 namespace mpu {
 enum : uint8_t {
-  SMPLRT_DIV = 0x19, CONFIG = 0x1A, GYRO_CONFIG = 0x1B, ACCEL_CONFIG = 0x1C, FIFO_EN = 0x23,
-  INT_PIN_CFG = 0x37, INT_ENABLE = 0x38, INT_STATUS = 0x3A, ACCEL_XOUT_H = 0x3B,
-  TEMP_OUT_H = 0x41, SIGNAL_PATH_RESET = 0x68, USER_CTRL = 0x6A, PWR_MGMT_1 = 0x6B,
-  FIFO_COUNTH = 0x72, FIFO_R_W = 0x74, WHO_AM_I = 0x75
+  SMPLRT_DIV = 0x19,
+  CONFIG = 0x1A,
+  GYRO_CONFIG = 0x1B,
+  ACCEL_CONFIG = 0x1C,
+  FIFO_EN = 0x23,
+  INT_PIN_CFG = 0x37,
+  INT_ENABLE = 0x38,
+  INT_STATUS = 0x3A,
+  ACCEL_XOUT_H = 0x3B,
+  TEMP_OUT_H = 0x41,
+  SIGNAL_PATH_RESET = 0x68,
+  USER_CTRL = 0x6A,
+  PWR_MGMT_1 = 0x6B,
+  FIFO_COUNTH = 0x72,
+  FIFO_R_W = 0x74,
+  WHO_AM_I = 0x75
 };
 
 uint8_t identify() {
@@ -38,17 +50,17 @@ FW_INLINE static uint8_t dlpf_for_rate(uint16_t rate_hz, uint8_t requested) {
 // §4.28: 100 ms after DEVICE_RESET, then 10 ms); 6..10 FIFO start, 7..8 FIFO reset,
 // 5..7 FIFO stop.
 static const uint8_t kSeq[11][2] PROGMEM = {
-    {PWR_MGMT_1, 0x80},           // 0 DEVICE_RESET
-    {SIGNAL_PATH_RESET, 0x07},    // 1 gyro, accel, temp paths
-    {PWR_MGMT_1, 0x01},           // 2 wake, CLKSEL=1 PLL with X gyro ref
-    {USER_CTRL, 0x00},            // 3 I2C master off: bypass usable
-    {INT_PIN_CFG, 0x02},          // 4 active high, push-pull, 50 us pulse, I2C_BYPASS_EN
-    {INT_ENABLE, 0x00},           // 5 interrupts off
-    {FIFO_EN, 0x00},              // 6 nothing into the FIFO
-    {USER_CTRL, 0x04},            // 7 FIFO_RESET (self-clearing), FIFO off
-    {USER_CTRL, 0x40},            // 8 FIFO_EN
-    {FIFO_EN, 0x78},              // 9 XG, YG, ZG, ACCEL (not TEMP): 12 bytes per sample
-    {INT_ENABLE, 0x01},           // 10 DATA_RDY_EN
+    {PWR_MGMT_1, 0x80},         // 0 DEVICE_RESET
+    {SIGNAL_PATH_RESET, 0x07},  // 1 gyro, accel, temp paths
+    {PWR_MGMT_1, 0x01},         // 2 wake, CLKSEL=1 PLL with X gyro ref
+    {USER_CTRL, 0x00},          // 3 I2C master off: bypass usable
+    {INT_PIN_CFG, 0x02},        // 4 active high, push-pull, 50 us pulse, I2C_BYPASS_EN
+    {INT_ENABLE, 0x00},         // 5 interrupts off
+    {FIFO_EN, 0x00},            // 6 nothing into the FIFO
+    {USER_CTRL, 0x04},          // 7 FIFO_RESET (self-clearing), FIFO off
+    {USER_CTRL, 0x40},          // 8 FIFO_EN
+    {FIFO_EN, 0x78},            // 9 XG, YG, ZG, ACCEL (not TEMP): 12 bytes per sample
+    {INT_ENABLE, 0x01},         // 10 DATA_RDY_EN
 };
 
 // Writes kSeq[first .. first + n - 1], all of them; false when one failed.
@@ -74,7 +86,7 @@ bool configure(const config_t &c, applied_t *out) {
   }
   ok &= write_seq(3, 4);
   const uint16_t rate = c.rate_hz >= 4 && c.rate_hz <= 1000 ? c.rate_hz : 250;
-  const uint8_t div = (uint8_t)(1000u / rate - 1u);      // 1 kHz gyro output rate with DLPF on
+  const uint8_t div = (uint8_t)(1000u / rate - 1u);  // 1 kHz gyro output rate with DLPF on
   const uint8_t dlpf = dlpf_for_rate(rate, c.dlpf_cfg);
   // SMPLRT_DIV, CONFIG (EXT_SYNC off), GYRO_CONFIG, ACCEL_CONFIG are 0x19..0x1C: written
   // as the applied_t that holds() compares with
@@ -84,7 +96,7 @@ bool configure(const config_t &c, applied_t *out) {
   out->accel_config = (uint8_t)((c.accel_range & 3) << 3);
   out->rate_hz = (uint16_t)(1000u / (1u + div));
   ok &= i2c::write_regs(kAddr, SMPLRT_DIV, &out->smplrt_div, 4);
-  return ok && holds(*out) == HOLDS;          // read back: the chip holds what *out says
+  return ok && holds(*out) == HOLDS;  // read back: the chip holds what *out says
 }
 
 bool fifo_reset() { return write_seq(7, 2); }

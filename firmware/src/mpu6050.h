@@ -5,22 +5,22 @@
 #include <stdint.h>
 
 namespace mpu {
-const uint8_t kAddr = 0x68;                 // AD0 low on the GY-87
+const uint8_t kAddr = 0x68;  // AD0 low on the GY-87
 // WHO_AM_I (0x75) accepted: genuine 0x68 and common clones (e.g. MPU-6500-based 0x70,
 // 0x72, 0x98). 0 when nothing answers.
 uint8_t identify();
 struct config_t {
-  uint16_t rate_hz;          // 1000 / (1 + SMPLRT_DIV)
-  uint8_t gyro_range;        // FS_SEL 0..3
-  uint8_t accel_range;       // AFS_SEL 0..3
-  uint8_t dlpf_cfg;          // requested DLPF_CFG 1..6; lowered for the rate (see .cpp)
+  uint16_t rate_hz;     // 1000 / (1 + SMPLRT_DIV)
+  uint8_t gyro_range;   // FS_SEL 0..3
+  uint8_t accel_range;  // AFS_SEL 0..3
+  uint8_t dlpf_cfg;     // requested DLPF_CFG 1..6; lowered for the rate (see .cpp)
 };
 // What configure() wrote (and holds() reads back): the log header records these.
 struct applied_t {
-  uint8_t smplrt_div;        // registers 0x19..0x1C as written, in register order
+  uint8_t smplrt_div;  // registers 0x19..0x1C as written, in register order
   uint8_t dlpf_cfg;
-  uint8_t gyro_config;       // FS_SEL << 3
-  uint8_t accel_config;      // AFS_SEL << 3
+  uint8_t gyro_config;   // FS_SEL << 3
+  uint8_t accel_config;  // AFS_SEL << 3
   uint16_t rate_hz;
 };
 // Reset, PLL clock, bypass on (magnetometer), FIFO and interrupt off, then rate, DLPF and

@@ -10,8 +10,8 @@
 namespace storage {
 static uint8_t g_backends;
 #if SD_BACKEND_SDFAT
-static const uint8_t *g_sd_pending;   // block waiting for the card to leave busy
-static uint8_t *g_buf;                // the caller's block buffer (FAT work at start/stop)
+static const uint8_t *g_sd_pending;  // block waiting for the card to leave busy
+static uint8_t *g_buf;               // the caller's block buffer (FAT work at start/stop)
 #endif
 
 void begin(uint8_t backends, uint8_t sd_cs_pin, uint8_t *block_buf) {
@@ -67,8 +67,11 @@ void submit(const uint8_t *block) {
 void poll() {
 #if SD_BACKEND_SDFAT
   if (!g_sd_pending) return;
-  if (!sdcard::logging()) { g_sd_pending = 0; return; }
-  if (sdcard::busy()) return;                     // card still programming: try next loop
+  if (!sdcard::logging()) {
+    g_sd_pending = 0;
+    return;
+  }
+  if (sdcard::busy()) return;  // card still programming: try next loop
   STOR_ON();
   sdcard::write(g_sd_pending);
   STOR_OFF();
@@ -77,10 +80,10 @@ void poll() {
 }
 
 void stop_run() {
-  uart::flush();                                  // the last block leaves the shared buffer
+  uart::flush();  // the last block leaves the shared buffer
 #if SD_BACKEND_SDFAT
   while (g_sd_pending) poll();
-  sdcard::close(g_buf);                           // FAT work in the (now idle) block buffer
+  sdcard::close(g_buf);  // FAT work in the (now idle) block buffer
 #endif
 }
 

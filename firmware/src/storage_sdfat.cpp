@@ -31,13 +31,15 @@ static volatile uint8_t *cs_port(SdCsPin_t pin) { return pin >= 14 ? &PORTC : &P
 static uint8_t cs_mask(SdCsPin_t pin) { return (uint8_t)(1u << (pin >= 14 ? pin - 14 : pin - 8)); }
 void sdCsInit(SdCsPin_t pin) {
   volatile uint8_t *port = cs_port(pin);
-  *port |= cs_mask(pin);                     // high (deselected) before it becomes an output
-  *(port - 1) |= cs_mask(pin);               // DDRx sits just below PORTx (datasheet §14.4)
+  *port |= cs_mask(pin);        // high (deselected) before it becomes an output
+  *(port - 1) |= cs_mask(pin);  // DDRx sits just below PORTx (datasheet §14.4)
 }
 void sdCsWrite(SdCsPin_t pin, bool level) {
   volatile uint8_t *port = cs_port(pin);
-  if (level) *port |= cs_mask(pin);
-  else *port &= (uint8_t)~cs_mask(pin);
+  if (level)
+    *port |= cs_mask(pin);
+  else
+    *port &= (uint8_t)~cs_mask(pin);
 }
 
 namespace {
@@ -48,7 +50,7 @@ class SpiMaster : public SdSpiBaseClass {
     // SCK PB5 and MOSI PB3 outputs, MISO PB4 input (datasheet §19.3.2)
     PORTB |= (uint8_t)(1u << 2);
     DDRB |= (uint8_t)((1u << 2) | (1u << 3) | (1u << 5));
-    DDRB &= (uint8_t)~(1u << 4);
+    DDRB &= (uint8_t) ~(1u << 4);
   }
   void activate() override {
     SPCR = spcr_;
@@ -93,22 +95,20 @@ class SpiMaster : public SdSpiBaseClass {
   // F_CPU / 64 = 250 kHz (SPR1) or F_CPU / 2 = 8 MHz (SPI2X), datasheet Table 19-5
   void setSckSpeed(uint32_t max_hz) override {
     const bool fast = max_hz >= F_CPU / 2;
-    spcr_ = (uint8_t)((1u << SPE) | (1u << MSTR) | (fast ? 0u : (1u << SPR1)));   // mode 0
+    spcr_ = (uint8_t)((1u << SPE) | (1u << MSTR) | (fast ? 0u : (1u << SPR1)));  // mode 0
     spsr_ = fast ? (uint8_t)(1u << SPI2X) : 0;
   }
 
  private:
   static inline void wait_spif() {
-    while (!(SPSR & (1u << SPIF))) {
-    }
+    while (!(SPSR & (1u << SPIF))) {}
   }
   static uint8_t xfer(uint8_t b) {
     SPDR = b;
-    while (!(SPSR & (1u << SPIF))) {
-    }
+    while (!(SPSR & (1u << SPIF))) {}
     return SPDR;
   }
-  uint8_t spcr_ = (uint8_t)((1u << SPE) | (1u << MSTR) | (1u << SPR1));   // 250 kHz until set
+  uint8_t spcr_ = (uint8_t)((1u << SPE) | (1u << MSTR) | (1u << SPR1));  // 250 kHz until set
   uint8_t spsr_ = 0;
 };
 SpiMaster g_spi;
@@ -135,7 +135,7 @@ static sd_fat32_t *vol() {
   __asm__("" : "+r"(p));
   return p;
 }
-static uint32_t g_written;              // blocks written into the file
+static uint32_t g_written;  // blocks written into the file
 static uint8_t g_status = storage::ST_SD_ABSENT;
 static int8_t g_fs_error;
 
@@ -178,11 +178,13 @@ static void fail(int8_t e) {
   static_assert(SD_FAT32_E_FAT16 == -12 && SD_FAT32_E_EXFAT == -13 && SD_FAT32_E_SMALL_CLUSTERS == -14 &&
                     storage::CARD_FAT16 == 3 && storage::CARD_EXFAT == 4 && storage::CARD_SMALL_CLUSTERS == 5,
                 "kind = -9 - e for FAT16, exFAT, small clusters");
-  static_assert(SD_FAT32_E_NAMES == -7 && SD_FAT32_E_DIR_FULL == -8 && SD_FAT32_E_NO_SPACE == -9, "full: -7..-9");
+  static_assert(SD_FAT32_E_NAMES == -7 && SD_FAT32_E_DIR_FULL == -8 && SD_FAT32_E_NO_SPACE == -9,
+                "full: -7..-9");
   g_fs_error = e;
   uint8_t k = storage::CARD_ERROR;
   g_status = storage::ST_SD_ERROR;
-  if (e <= SD_FAT32_E_FAT16) k = (uint8_t)(-9 - e);
+  if (e <= SD_FAT32_E_FAT16)
+    k = (uint8_t)(-9 - e);
   else if (e <= SD_FAT32_E_NAMES && e >= SD_FAT32_E_NO_SPACE) {
     k = storage::CARD_FULL;
     g_status = storage::ST_SD_FULL;
@@ -212,8 +214,7 @@ void report() {
   uart::print_P(PSTR("# card: "));
   const char *p = k_card_text;
   for (uint8_t k = g_kind; k; k--)
-    while (pgm_read_byte(p++)) {
-    }
+    while (pgm_read_byte(p++)) {}
   uart::print_P(p);
   if (g_kind == storage::CARD_ERROR) uart::print_hex8((uint8_t)-g_fs_error);
   if (g_kind >= storage::CARD_FAT16) uart::print_P(PSTR(", format FAT32 32K clusters"));
@@ -221,7 +222,7 @@ void report() {
 }
 
 bool open_next(uint32_t *run_number, uint8_t *buf) {
-  if (!g_kind) {                             // a card whose volume suits (begin)
+  if (!g_kind) {  // a card whose volume suits (begin)
     g_written = 0;
     int8_t e = sd_fat32_create(vol(), buf, kPreallocSectors, kPreallocMinSectors);
     if (e == SD_FAT32_OK) {
@@ -231,7 +232,7 @@ bool open_next(uint32_t *run_number, uint8_t *buf) {
         *run_number = g_vol.file_number;
         return true;
       }
-      sd_fat32_close(vol(), buf, 0);         // keep an empty file, free the preallocation
+      sd_fat32_close(vol(), buf, 0);  // keep an empty file, free the preallocation
       g_card.syncDevice();
       e = SD_FAT32_E_WRITE;
     }
@@ -248,10 +249,10 @@ bool busy() { return g_card.isBusy(); }
 void write(const uint8_t *block) {
   if (!logging()) return;
   if (!g_card.writeData(block)) {
-    fail(SD_FAT32_E_WRITE);                  // logging flag cleared with the rest
+    fail(SD_FAT32_E_WRITE);  // logging flag cleared with the rest
     return;
   }
-  if (++g_written == g_vol.sectors) {        // preallocated space used up: card full for us
+  if (++g_written == g_vol.sectors) {  // preallocated space used up: card full for us
     g_card.writeStop();
     fail(SD_FAT32_E_NO_SPACE);
   }
@@ -259,9 +260,9 @@ void write(const uint8_t *block) {
 
 void close(uint8_t *buf) {
   if (logging()) g_card.writeStop();
-  if (g_vol.state == 2) {                    // a file is open: FAT work only now
+  if (g_vol.state == 2) {  // a file is open: FAT work only now
     int8_t e = sd_fat32_close(vol(), buf, g_written * 512UL);
-    if (!g_card.syncDevice() && !e) e = SD_FAT32_E_WRITE;   // last sector programmed
+    if (!g_card.syncDevice() && !e) e = SD_FAT32_E_WRITE;  // last sector programmed
     if (e) fail(e);
   }
   g_status = (uint8_t)(g_status & ~storage::ST_SD_LOGGING);

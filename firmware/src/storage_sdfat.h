@@ -22,12 +22,12 @@ void begin(uint8_t cs_pin, uint8_t *buf);
 bool open_next(uint32_t *run_number, uint8_t *buf);
 bool logging();
 bool busy();
-void write(const uint8_t *block);      // caller checked !busy()
-void close(uint8_t *buf);              // writeStop, size = blocks written, free the rest
-uint8_t status();                      // storage::ST_* bits
-uint8_t card();                        // storage::CARD_*
-void report();                         // "# card: ..." line (docs/firmware.md "Card")
-int8_t fs_error();                     // last sd_fat32_status_t (0 = none)
+void write(const uint8_t *block);  // caller checked !busy()
+void close(uint8_t *buf);          // writeStop, size = blocks written, free the rest
+uint8_t status();                  // storage::ST_* bits
+uint8_t card();                    // storage::CARD_*
+void report();                     // "# card: ..." line (docs/firmware.md "Card")
+int8_t fs_error();                 // last sd_fat32_status_t (0 = none)
 uint32_t blocks_written();
 }
 #endif

@@ -6,7 +6,7 @@
 #include "board.h"
 #include "sd_crc.h"
 
-extern uint8_t __heap_start;    // linker: end of .bss/.noinit (no heap in use)
+extern uint8_t __heap_start;  // linker: end of .bss/.noinit (no heap in use)
 
 static uint8_t g_reset_cause __attribute__((section(".noinit")));
 uint32_t sysinfo::boot_entropy __attribute__((section(".noinit")));
@@ -20,7 +20,7 @@ extern "C" void sd_early_init(void) {
   }
   g_reset_cause = cause;
   MCUSR = 0;
-  wdt_disable();                // after a watchdog reset the WDT stays on at 16 ms
+  wdt_disable();  // after a watchdog reset the WDT stays on at 16 ms
   // SRAM as found (the .data copy and .bss clear run after .init3): its first 508 bytes,
   // the static data of the previous run (clocks, counters, states) after a reset, the
   // cells' random start state after power-up (508: the length every block CRC has)
@@ -32,7 +32,7 @@ extern "C" void sd_early_init(void) {
 }
 
 namespace sysinfo {
-const char kFirmwareVersion[] PROGMEM = SD_FIRMWARE_VERSION;   // flash (sd_cmd `version` too)
+const char kFirmwareVersion[] PROGMEM = SD_FIRMWARE_VERSION;  // flash (sd_cmd `version` too)
 
 uint8_t reset_cause() { return g_reset_cause & 0x0F; }
 

@@ -10,11 +10,11 @@ namespace {
 // handler reads with IN/OUT (1 cycle each); tx_end is one past the last byte. A transfer
 // is in flight while UDRIE0 is set (the handler clears it after the last byte).
 const uint8_t *volatile tx_end;
-volatile uint8_t tx_text;          // the one text byte of put()
-const uint8_t kRxSize = 32;       // power of two
+volatile uint8_t tx_text;    // the one text byte of put()
+const uint8_t kRxSize = 32;  // power of two
 volatile uint8_t rx_buf[kRxSize];
 volatile uint8_t rx_head, rx_tail;
-volatile uint8_t rx_skip;          // the ring overflowed: dropping up to the line's end
+volatile uint8_t rx_skip;  // the ring overflowed: dropping up to the line's end
 }
 
 static void tx_begin(const uint8_t *p, const uint8_t *end) {
@@ -52,10 +52,10 @@ ISR(USART_UDRE_vect, ISR_NAKED) {
       "lds r24, %[end]+1\n\t"
       "cpc r31, r24\n\t"
       "brne 1f\n\t"
-      "lds r24, %[ucsrb]\n\t"         // the last byte: UDRIE0 off
+      "lds r24, %[ucsrb]\n\t"  // the last byte: UDRIE0 off
       "andi r24, %[no_udrie]\n\t"
       "sts %[ucsrb], r24\n\t"
-      "sbi %[gpior0], %[wake]\n\t"     // storage is ready again: wake the loop
+      "sbi %[gpior0], %[wake]\n\t"  // storage is ready again: wake the loop
       "1:\n\t"
       "pop r31\n\t"
       "pop r30\n\t"
@@ -65,8 +65,8 @@ ISR(USART_UDRE_vect, ISR_NAKED) {
       "reti\n\t" ::[portd] "I"(_SFR_IO_ADDR(PORTD)),
       [busy] "I"(SD_PIN_MARK_BUSY), [plo] "I"(_SFR_IO_ADDR(GPIOR1)), [phi] "I"(_SFR_IO_ADDR(GPIOR2)),
       [udr] "n"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)),
-      [no_udrie] "n"(0xFF & ~(1 << UDRIE0)), [end] "i"(&tx_end),
-      [gpior0] "I"(_SFR_IO_ADDR(GPIOR0)), [wake] "I"(SD_WAKE_BIT));
+      [no_udrie] "n"(0xFF & ~(1 << UDRIE0)), [end] "i"(&tx_end), [gpior0] "I"(_SFR_IO_ADDR(GPIOR0)),
+      [wake] "I"(SD_WAKE_BIT));
 }
 
 // A full ring drops input. The damaged line (the one that lost bytes; lines whose ends were
@@ -78,12 +78,12 @@ ISR(USART_RX_vect) {
   ISR_BUSY_ENTER();
   WAKE_SET();
   uint8_t c = UDR0;
-  if (c == uart::RX_LINE_DAMAGED) c = 1;   // a received NUL stays a bad character (sd_cmd)
+  if (c == uart::RX_LINE_DAMAGED) c = 1;  // a received NUL stays a bad character (sd_cmd)
   const bool eol = c == '\n' || c == '\r';
   if (rx_skip) {
     if (!eol) rx_skip = 1;
-    if (rx_skip == 2 || !eol) return;      // (2: an empty line dropped)
-    c = uart::RX_LINE_DAMAGED;             // the damaged line ends: store its marker
+    if (rx_skip == 2 || !eol) return;  // (2: an empty line dropped)
+    c = uart::RX_LINE_DAMAGED;         // the damaged line ends: store its marker
   }
   {
     const uint8_t next = (uint8_t)((rx_head + 1) & (kRxSize - 1));
@@ -92,7 +92,7 @@ ISR(USART_RX_vect) {
       rx_head = next;
       rx_skip = 0;
     } else {
-      rx_skip = eol ? 2 : 1;               // (a marker is an eol too)
+      rx_skip = eol ? 2 : 1;  // (a marker is an eol too)
     }
   }
 }
@@ -118,12 +118,11 @@ void send_block(const uint8_t *p, uint16_t n) {
 bool block_busy() { return tx_busy(); }
 
 void flush() {
-  while (tx_busy()) {
-  }
+  while (tx_busy()) {}
 }
 
 void put(char c) {
-  flush();                          // text only between blocks
+  flush();  // text only between blocks
   tx_text = (uint8_t)c;
   tx_begin((const uint8_t *)&tx_text, (const uint8_t *)&tx_text + 1);
 }

@@ -11,11 +11,11 @@ void begin(uint32_t baud);
 // Starts sending n bytes from p (must stay untouched until block_busy() is false).
 void send_block(const uint8_t *p, uint16_t n);
 bool block_busy();
-void flush();                     // waits until the block and the last text byte are out
+void flush();  // waits until the block and the last text byte are out
 // Text, synchronous (waits for a block in flight to finish first).
 void put(char c);
 void print(const char *s);
-const char *print_P(const char *progmem_s);   // returns the address after its NUL
+const char *print_P(const char *progmem_s);  // returns the address after its NUL
 void print_hex8(uint8_t v);
 void println();
 // Received bytes (RX interrupt, 32-byte ring); -1 when empty. When the ring overflows,

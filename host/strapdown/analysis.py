@@ -1,6 +1,7 @@
 """Numerical analysis used by the host commands: rest detection, calibration fits
 (paper §3.1, eq. 10, soft-iron ellipsoid), Allan deviation, Welch PSD, RMSE, and the
 vibration check (NED acceleration against the truth). numpy only."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -9,8 +10,9 @@ from .methods import wrap_deg
 
 
 # ---- rest segment ---------------------------------------------------------------------------
-def find_rest_segment(gyro_dps, accel, rate_hz, min_seconds=5.0, window_s=1.0,
-                      gyro_std_dps=None, accel_std=None):
+def find_rest_segment(
+    gyro_dps, accel, rate_hz, min_seconds=5.0, window_s=1.0, gyro_std_dps=None, accel_std=None
+):
     """Longest run of windows in which the gyro and accelerometer are quiet.
     Thresholds default to 4x the quietest window's standard deviation (at least
     0.05 deg/s and 0.2 % of |a|). Returns (start, stop) sample slice or None."""
@@ -20,8 +22,8 @@ def find_rest_segment(gyro_dps, accel, rate_hz, min_seconds=5.0, window_s=1.0,
     nwin = len(g) // w
     if nwin < 1:
         return None
-    gs = g[:nwin * w].reshape(nwin, w, 3)
-    as_ = a[:nwin * w].reshape(nwin, w, 3)
+    gs = g[: nwin * w].reshape(nwin, w, 3)
+    as_ = a[: nwin * w].reshape(nwin, w, 3)
     g_std = gs.std(axis=1).max(axis=1)
     g_mean_rate = np.abs(gs.mean(axis=1) - np.median(gs.mean(axis=1), axis=0)).max(axis=1)
     a_std = as_.std(axis=1).max(axis=1)
@@ -29,8 +31,11 @@ def find_rest_segment(gyro_dps, accel, rate_hz, min_seconds=5.0, window_s=1.0,
     # relative to the quietest windows, but never above what a board at rest can show
     # (MPU-6050 §6.1/6.2 noise is ~0.05 deg/s and ~4 mg rms: 1 deg/s and 5 % of |a| are far above)
     gt = gyro_std_dps if gyro_std_dps is not None else min(max(4 * np.percentile(g_std, 5), 0.05), 1.0)
-    at = accel_std if accel_std is not None else min(max(4 * np.percentile(a_std, 5), 0.002 * a_norm),
-                                                     0.05 * a_norm)
+    at = (
+        accel_std
+        if accel_std is not None
+        else min(max(4 * np.percentile(a_std, 5), 0.002 * a_norm), 0.05 * a_norm)
+    )
     quiet = (g_std <= gt) & (a_std <= at) & (g_mean_rate <= max(3 * gt, 0.5))
     best, cur_start, best_len = None, None, 0
     for i, q in enumerate(np.append(quiet, False)):
@@ -84,9 +89,9 @@ def ellipsoid_fit(mag):
     # a x^2 + b y^2 + c z^2 + 2d xy + 2e xz + 2f yz + 2g x + 2h y + 2i z = 1
     d = np.column_stack([x * x, y * y, z * z, 2 * x * y, 2 * x * z, 2 * y * z, 2 * x, 2 * y, 2 * z])
     scale = np.abs(m).max() or 1.0
-    ds = d / np.array([scale ** 2] * 6 + [scale] * 3)
+    ds = d / np.array([scale**2] * 6 + [scale] * 3)
     v, *_ = np.linalg.lstsq(ds, np.ones(len(m)), rcond=None)
-    v = v / np.array([scale ** 2] * 6 + [scale] * 3)
+    v = v / np.array([scale**2] * 6 + [scale] * 3)
     a_m = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]])
     b = v[6:9]
     try:
@@ -97,16 +102,22 @@ def ellipsoid_fit(mag):
     a_n = a_m / k
     evals, evecs = np.linalg.eigh(a_n)
     if np.any(evals <= 0):
-        raise ValueError("ellipsoid fit is not positive definite (rotate the board through "
-                         "all orientations)")
+        raise ValueError(
+            "ellipsoid fit is not positive definite (rotate the board through " "all orientations)"
+        )
     radii = 1 / np.sqrt(evals)
     r_mean = float(np.cbrt(np.prod(radii)))
     w = evecs @ np.diag(np.sqrt(evals) * r_mean) @ evecs.T
     corr = (m - center) @ w.T
     norms = np.linalg.norm(corr, axis=1)
-    return {"center": center, "soft_iron": w, "radius": r_mean, "radii": radii,
-            "residual_rel_rms": float(np.sqrt(np.mean((norms / r_mean - 1) ** 2))),
-            "axis_ratio": float(radii.max() / radii.min())}
+    return {
+        "center": center,
+        "soft_iron": w,
+        "radius": r_mean,
+        "radii": radii,
+        "residual_rel_rms": float(np.sqrt(np.mean((norms / r_mean - 1) ** 2))),
+        "axis_ratio": float(radii.max() / radii.min()),
+    }
 
 
 # ---- Allan deviation -----------------------------------------------------------------------
@@ -126,7 +137,7 @@ def allan_deviation(x, rate_hz, n_taus=40):
     adev = np.empty((len(ms), x.shape[1]))
     for i, m in enumerate(ms):
         tau = m * t0
-        d = theta[2 * m:] - 2 * theta[m:-m] + theta[:-2 * m]
+        d = theta[2 * m :] - 2 * theta[m:-m] + theta[: -2 * m]
         adev[i] = np.sqrt(np.sum(d * d, axis=0) / (2 * tau * tau * (n - 2 * m + 1)))
     taus = ms * t0
     return taus, adev[:, 0] if one else adev
@@ -143,8 +154,12 @@ def allan_noise_params(taus, adev):
     i = int(np.argmin(np.abs(slope + 0.5)[: max(len(taus) // 2, 1)]))
     n_rw = 10 ** (loga[i] + 0.5 * logt[i])
     j = int(np.argmin(adev))
-    return {"random_walk": float(n_rw), "bias_instability": float(adev[j] / 0.664),
-            "bias_instability_tau_s": float(taus[j]), "slope_at_fit": float(slope[i])}
+    return {
+        "random_walk": float(n_rw),
+        "bias_instability": float(adev[j] / 0.664),
+        "bias_instability_tau_s": float(taus[j]),
+        "slope_at_fit": float(slope[i]),
+    }
 
 
 # ---- spectrum ------------------------------------------------------------------------------
@@ -168,12 +183,12 @@ def welch_psd(x, rate_hz, nperseg=None, overlap=0.5):
     acc = np.zeros((nperseg // 2 + 1, x.shape[1]))
     k = 0
     for s in starts:
-        seg = x[s:s + nperseg]
+        seg = x[s : s + nperseg]
         seg = (seg - seg.mean(axis=0)) * win[:, None]
         acc += np.abs(np.fft.rfft(seg, axis=0)) ** 2
         k += 1
     psd = acc / (k * u * rate_hz)
-    psd[1:-1 if nperseg % 2 == 0 else None] *= 2
+    psd[1 : -1 if nperseg % 2 == 0 else None] *= 2
     f = np.fft.rfftfreq(nperseg, 1.0 / rate_hz)
     return f, psd[:, 0] if one else psd
 
@@ -189,7 +204,7 @@ def dominant_frequencies(f, psd, count=3, fmin=None):
     out = []
     df = f[1] - f[0] if len(f) > 1 else 0
     for i in idx[:count]:
-        a, b, c = np.log(np.maximum(p[i - 1:i + 2], 1e-300))
+        a, b, c = np.log(np.maximum(p[i - 1 : i + 2], 1e-300))
         den = a - 2 * b + c
         delta = 0.5 * (a - c) / den if den != 0 else 0.0
         out.append((float(f[i] + delta * df), float(p[i])))
@@ -210,11 +225,11 @@ def rmse_deg(est_deg, true_deg, wrap=True):
 
 
 # ---- the vibration quantity: NED acceleration against the truth ------------------------------
-VIB_PEAKS = 3                  # dominant frequencies compared per NED axis (as `spectrum`)
-VIB_FMIN_HZ = 0.05             # `spectrum`'s default lower limit
-VIB_MIN_RMS_MPS2 = 0.01        # an axis whose true acceleration is below this has no vibration to find
-VIB_REL_POWER = 0.1            # true peaks weaker than this fraction of the axis' strongest are not required
-VIB_TOL_REL = 0.05             # an estimated peak within 5 % (at least 2 PSD bins) finds a true one
+VIB_PEAKS = 3  # dominant frequencies compared per NED axis (as `spectrum`)
+VIB_FMIN_HZ = 0.05  # `spectrum`'s default lower limit
+VIB_MIN_RMS_MPS2 = 0.01  # an axis whose true acceleration is below this has no vibration to find
+VIB_REL_POWER = 0.1  # true peaks weaker than this fraction of the axis' strongest are not required
+VIB_TOL_REL = 0.05  # an estimated peak within 5 % (at least 2 PSD bins) finds a true one
 
 
 def vibration_check(ned_est_mps2, ned_true_mps2, rate_hz, nperseg=None, peaks=VIB_PEAKS, fmin=VIB_FMIN_HZ):
@@ -239,7 +254,9 @@ def vibration_check(ned_est_mps2, ned_true_mps2, rate_hz, nperseg=None, peaks=VI
         true_rms = float(np.std(tru[:, i]))
         tp = dominant_frequencies(f, p_t, peaks, fmin)
         if true_rms < VIB_MIN_RMS_MPS2 or not tp:
-            out["axes"].append({"axis": axis, "true_rms_mps2": true_rms, "true_hz": [], "est_hz": [], "found": None})
+            out["axes"].append(
+                {"axis": axis, "true_rms_mps2": true_rms, "true_hz": [], "est_hz": [], "found": None}
+            )
             continue
         tp = [(fr, pw) for fr, pw in tp if pw >= VIB_REL_POWER * tp[0][1]]
         ep = dominant_frequencies(f, p_e, peaks, fmin)
@@ -251,7 +268,14 @@ def vibration_check(ned_est_mps2, ned_true_mps2, rate_hz, nperseg=None, peaks=VI
         hit = [any(near(fe, ft) for fe, _ in ep) for ft, _ in tp]
         # and no spurious peak dominates: the estimate's strongest is one of the true ones
         found = bool(all(hit) and ep and any(near(ep[0][0], ft) for ft, _ in tp))
-        out["axes"].append({"axis": axis, "true_rms_mps2": true_rms, "true_hz": [fr for fr, _ in tp],
-                            "est_hz": [fr for fr, _ in ep], "found": found})
+        out["axes"].append(
+            {
+                "axis": axis,
+                "true_rms_mps2": true_rms,
+                "true_hz": [fr for fr, _ in tp],
+                "est_hz": [fr for fr, _ in ep],
+                "found": found,
+            }
+        )
         out["found"] = bool(out["found"] and found)
     return out

@@ -11,6 +11,7 @@ Truth alignment: strapdown.sim.truth_at puts record i at scenario time
 t_first + i * period, from the rig report (rig-report.json beside the truth file) when it
 gives them, else the header rate and an offset estimated from |gyro| vs the true |rate|.
 """
+
 from __future__ import annotations
 
 import os
@@ -22,22 +23,39 @@ from .errors import UserError
 
 # Constants recommended from the sweep on the rig's `paper` and `random` scenarios
 # (docs/tuning.md has the tables and the command that produced them).
-RECOMMENDED = dict(alpha=0.995, r_deg2=0.03, q_angle_per_s=0.1, q_bias_per_s=0.003, movmean_taps=10,
-                   kinematic=True)
+RECOMMENDED = dict(
+    alpha=0.995, r_deg2=0.03, q_angle_per_s=0.1, q_bias_per_s=0.003, movmean_taps=10, kinematic=True
+)
 
 SWEEP_ALPHA = (0.8, 0.9, 0.95, 0.98, 0.99, 0.995)
-SWEEP_KF = ((0.03, 0.001), (0.003, 0.001), (0.3, 0.001), (0.03, 0.01), (0.03, 0.1), (0.3, 0.01), (0.3, 0.1),
-            (3.0, 0.1))
+SWEEP_KF = (
+    (0.03, 0.001),
+    (0.003, 0.001),
+    (0.3, 0.001),
+    (0.03, 0.01),
+    (0.03, 0.1),
+    (0.3, 0.01),
+    (0.3, 0.1),
+    (3.0, 0.1),
+)
 
 SWEEP_ALPHA_KIN = (0.95, 0.98, 0.99, 0.995)
 
-LABELS = {"accel_mag": "accel/mag angles (eqs. 4-9)", "gyro_integration": "gyro integration (eq. 2)",
-          "quat_integration": "quaternion integration (eqs. 13-18)", "cf": "complementary filter (eqs. 19-21)",
-          "kf": "Kalman filter (eqs. 22-33)", "vqf": "VQF", "madgwick": "Madgwick (ahrs)",
-          "mahony": "Mahony (ahrs)", "fusion": "xio Fusion (imufusion)", "onboard_cf": "onboard CF (logged)",
-          "onboard_kf": "onboard KF (logged)", "onboard_quat": "onboard quaternion filter (logged)",
-          "truth_attitude": "true attitude (accelerometer errors only)"}
-
+LABELS = {
+    "accel_mag": "accel/mag angles (eqs. 4-9)",
+    "gyro_integration": "gyro integration (eq. 2)",
+    "quat_integration": "quaternion integration (eqs. 13-18)",
+    "cf": "complementary filter (eqs. 19-21)",
+    "kf": "Kalman filter (eqs. 22-33)",
+    "vqf": "VQF",
+    "madgwick": "Madgwick (ahrs)",
+    "mahony": "Mahony (ahrs)",
+    "fusion": "xio Fusion (imufusion)",
+    "onboard_cf": "onboard CF (logged)",
+    "onboard_kf": "onboard KF (logged)",
+    "onboard_quat": "onboard quaternion filter (logged)",
+    "truth_attitude": "true attitude (accelerometer errors only)",
+}
 
 
 def hget(header, name, default=None):
@@ -109,7 +127,6 @@ def truth_for_log(log, truth_path, rig_report=None):
     return sim.truth_at(log, tr, rig_report)
 
 
-
 def params_for(log, preset):
     if preset == "paper":
         return dict(methods.PAPER)
@@ -141,17 +158,27 @@ def compute(log, truth_path=None, preset="log", decl=None, skip_s=0.0, external=
     q_log = np.asarray(log.quat, dtype=float)[a:b]
     if np.any(q_log != 0):
         quats["onboard_quat"] = q_log
-        euler["onboard_quat"] = methods.quat_to_euler_deg(np.where(np.linalg.norm(q_log, axis=1, keepdims=True) > 0,
-                                                                   q_log, [1.0, 0, 0, 0]))
+        euler["onboard_quat"] = methods.quat_to_euler_deg(
+            np.where(np.linalg.norm(q_log, axis=1, keepdims=True) > 0, q_log, [1.0, 0, 0, 0])
+        )
     skipped = {}
     if external:
         ext, skipped = methods.external_methods(acc, gyr, mag, dt, dec)
         for k, q in ext.items():
             quats[k] = q
             euler[k] = methods.quat_to_euler_deg(q)
-    out = {"segment": [int(a), int(b)], "samples": int(b - a), "rate_hz": rate, "preset": preset,
-           "params": prm, "declination_deg": dec, "skipped": skipped, "euler": euler, "quats": quats,
-           "time_s": np.asarray(log.time_s, dtype=float)[a:b]}
+    out = {
+        "segment": [int(a), int(b)],
+        "samples": int(b - a),
+        "rate_hz": rate,
+        "preset": preset,
+        "params": prm,
+        "declination_deg": dec,
+        "skipped": skipped,
+        "euler": euler,
+        "quats": quats,
+        "time_s": np.asarray(log.time_s, dtype=float)[a:b],
+    }
     if truth_path:
         tr = truth_for_log(log, truth_path)
         te = np.asarray(tr["euler_deg"], dtype=float)[a:b]
@@ -167,8 +194,13 @@ def compute(log, truth_path=None, preset="log", decl=None, skip_s=0.0, external=
             if q is None:
                 q = methods.euler_to_quat(e)
             ang = methods.quat_angle_deg(q[valid], tq[valid])
-            table[k] = {"roll": float(r[0]), "pitch": float(r[1]), "heading": float(r[2]),
-                        "total_rms": float(np.sqrt(np.mean(ang ** 2))), "total_max": float(ang.max())}
+            table[k] = {
+                "roll": float(r[0]),
+                "pitch": float(r[1]),
+                "heading": float(r[2]),
+                "total_rms": float(np.sqrt(np.mean(ang**2))),
+                "total_max": float(ang.max()),
+            }
         out["rmse"] = table
         out["vibration"] = vibration_table(acc, euler, quats, tr, a, b, valid, rate)
         out["truth_alignment"] = tr.get("alignment")
@@ -199,7 +231,10 @@ def vibration_table(acc, euler, quats, tr, a, b, valid, rate):
 
 
 def vibration_markdown(vib) -> str:
-    lines = ["| method | north err rms (m/s^2) | east | down | true frequencies found |", "|---|---:|---:|---:|---|"]
+    lines = [
+        "| method | north err rms (m/s^2) | east | down | true frequencies found |",
+        "|---|---:|---:|---:|---|",
+    ]
     for k, v in vib.items():
         e = v["rms_error_mps2"]
         f = {True: "yes", False: "no", None: "-"}[v["found"]]
@@ -216,60 +251,114 @@ def run_sweep(acc, gyr, mag, dt, dec, te, valid, prm):
     rows = []
     for al in SWEEP_ALPHA:
         r = analysis.rmse_deg(methods.complementary(gy, meas, dt, al)[valid], te[valid])
-        rows.append({"filter": "cf", "alpha": al, "roll": r[0], "pitch": r[1], "heading": r[2],
-                     "mean": float(np.mean(r)), "time_constant_s": dt * al / (1 - al)})
+        rows.append(
+            {
+                "filter": "cf",
+                "alpha": al,
+                "roll": r[0],
+                "pitch": r[1],
+                "heading": r[2],
+                "mean": float(np.mean(r)),
+                "time_constant_s": dt * al / (1 - al),
+            }
+        )
     for rr, qa in SWEEP_KF:
-        r = analysis.rmse_deg(methods.kalman(gy, meas, dt, rr, qa, prm.get("q_bias_per_s", 0.003))[valid],
-                              te[valid])
-        rows.append({"filter": "kf", "r_deg2": rr, "q_angle_per_s": qa, "roll": r[0], "pitch": r[1],
-                     "heading": r[2], "mean": float(np.mean(r))})
+        r = analysis.rmse_deg(
+            methods.kalman(gy, meas, dt, rr, qa, prm.get("q_bias_per_s", 0.003))[valid], te[valid]
+        )
+        rows.append(
+            {
+                "filter": "kf",
+                "r_deg2": rr,
+                "q_angle_per_s": qa,
+                "roll": r[0],
+                "pitch": r[1],
+                "heading": r[2],
+                "mean": float(np.mean(r)),
+            }
+        )
     # the same filters predicting with the exact Euler kinematics instead of eq. 2
     for al in SWEEP_ALPHA_KIN:
         r = analysis.rmse_deg(methods.complementary(gy, meas, dt, al, kinematic=True)[valid], te[valid])
-        rows.append({"filter": "cf-kin", "alpha": al, "roll": r[0], "pitch": r[1], "heading": r[2],
-                     "mean": float(np.mean(r)), "time_constant_s": dt * al / (1 - al)})
+        rows.append(
+            {
+                "filter": "cf-kin",
+                "alpha": al,
+                "roll": r[0],
+                "pitch": r[1],
+                "heading": r[2],
+                "mean": float(np.mean(r)),
+                "time_constant_s": dt * al / (1 - al),
+            }
+        )
 
-    return [{k: (float(v) if isinstance(v, (np.floating, float)) else v) for k, v in row.items()} for row in rows]
+    return [
+        {k: (float(v) if isinstance(v, (np.floating, float)) else v) for k, v in row.items()} for row in rows
+    ]
 
 
 def rmse_markdown(rmse) -> str:
-    lines = ["| method | roll RMSE (deg) | pitch RMSE (deg) | heading RMSE (deg) | total RMS (deg) | total max (deg) |",
-             "|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| method | roll RMSE (deg) | pitch RMSE (deg) | heading RMSE (deg) | total RMS (deg) | total max (deg) |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     for k, v in rmse.items():
-        lines.append(f"| {LABELS.get(k, k)} | {v['roll']:.3f} | {v['pitch']:.3f} | {v['heading']:.3f} | "
-                     f"{v['total_rms']:.3f} | {v['total_max']:.2f} |")
+        lines.append(
+            f"| {LABELS.get(k, k)} | {v['roll']:.3f} | {v['pitch']:.3f} | {v['heading']:.3f} | "
+            f"{v['total_rms']:.3f} | {v['total_max']:.2f} |"
+        )
     return "\n".join(lines)
 
 
 def sweep_markdown(rows) -> str:
-    out = ["| filter | constants | roll | pitch | heading | mean RMSE (deg) |", "|---|---|---:|---:|---:|---:|"]
+    out = [
+        "| filter | constants | roll | pitch | heading | mean RMSE (deg) |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
     for r in rows:
-        c = (f"alpha {r['alpha']} (tau {r['time_constant_s'] * 1000:.0f} ms)" if r["filter"].startswith("cf")
-             else f"R {r['r_deg2']} deg^2, Q_angle {r['q_angle_per_s']} dt")
-        out.append(f"| {r['filter'].upper()} | {c} | {r['roll']:.3f} | {r['pitch']:.3f} | {r['heading']:.3f} | "
-                   f"{r['mean']:.3f} |")
+        c = (
+            f"alpha {r['alpha']} (tau {r['time_constant_s'] * 1000:.0f} ms)"
+            if r["filter"].startswith("cf")
+            else f"R {r['r_deg2']} deg^2, Q_angle {r['q_angle_per_s']} dt"
+        )
+        out.append(
+            f"| {r['filter'].upper()} | {c} | {r['roll']:.3f} | {r['pitch']:.3f} | {r['heading']:.3f} | "
+            f"{r['mean']:.3f} |"
+        )
     return "\n".join(out)
 
 
 def markdown(rep, log_path, truth_path) -> str:
     p = rep["params"]
-    s = [f"# Orientation analysis of `{os.path.basename(log_path)}`", "",
-         f"{rep['samples']} samples at {rep['rate_hz']:.3f} Hz (longest gap-free segment), float "
-         f"constants `{rep['preset']}`: alpha {p['alpha']}, KF R {p['r_deg2']} deg^2, Q_angle "
-         f"{p['q_angle_per_s']} dt, moving mean {p.get('movmean_taps', 10)} taps"
-         f"{', CF with exact Euler kinematics' if p.get('kinematic') else ''}, declination "
-         f"{rep['declination_deg']:.2f} deg.", ""]
+    s = [
+        f"# Orientation analysis of `{os.path.basename(log_path)}`",
+        "",
+        f"{rep['samples']} samples at {rep['rate_hz']:.3f} Hz (longest gap-free segment), float "
+        f"constants `{rep['preset']}`: alpha {p['alpha']}, KF R {p['r_deg2']} deg^2, Q_angle "
+        f"{p['q_angle_per_s']} dt, moving mean {p.get('movmean_taps', 10)} taps"
+        f"{', CF with exact Euler kinematics' if p.get('kinematic') else ''}, declination "
+        f"{rep['declination_deg']:.2f} deg.",
+        "",
+    ]
     if rep.get("skipped"):
         s += ["Not run: " + ", ".join(f"{k} ({v})" for k, v in rep["skipped"].items()), ""]
     if "rmse" in rep:
         al = rep.get("truth_alignment") or {}
-        s += [f"Ground truth `{truth_path}`, aligned by {al.get('method', '?')} (t_first "
-              f"{al.get('t_first_s', float('nan')):.4f} s, period {al.get('period_s', float('nan')) * 1e3:.4f} ms).",
-              "", rmse_markdown(rep["rmse"]), ""]
+        s += [
+            f"Ground truth `{truth_path}`, aligned by {al.get('method', '?')} (t_first "
+            f"{al.get('t_first_s', float('nan')):.4f} s, period {al.get('period_s', float('nan')) * 1e3:.4f} ms).",
+            "",
+            rmse_markdown(rep["rmse"]),
+            "",
+        ]
     if rep.get("vibration"):
-        s += ["NED acceleration (eq. 11 with each method's attitude) against the truth; true frequencies: "
-              "the dominant NED frequencies of the truth that `spectrum` finds in the estimate:", "",
-              vibration_markdown(rep["vibration"]), ""]
+        s += [
+            "NED acceleration (eq. 11 with each method's attitude) against the truth; true frequencies: "
+            "the dominant NED frequencies of the truth that `spectrum` finds in the estimate:",
+            "",
+            vibration_markdown(rep["vibration"]),
+            "",
+        ]
     if "sweep" in rep:
         s += ["## Constant sweep", "", sweep_markdown(rep["sweep"]), ""]
     return "\n".join(s)

@@ -4,6 +4,7 @@ A command module defines NAME, HELP, add_arguments(parser) and run(args) -> int.
 Errors meant for the user are raised as strapdown.errors.UserError and printed as
 one line on stderr with a non-zero exit code.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -29,8 +30,8 @@ def _command_modules():
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="strapdown",
-        description="Decode, verify, analyse and simulate Strapdown GY-87 logs.")
+        prog="strapdown", description="Decode, verify, analyse and simulate Strapdown GY-87 logs."
+    )
     parser.add_argument("--version", action="version", version=f"strapdown {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for mod in _command_modules():

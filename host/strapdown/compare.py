@@ -7,6 +7,7 @@ set; the raw data of a `strapdown.sim` scenario (`make_raw`) or of a log (`raw_f
 the scenario's static calibration as `set` commands; total orientation error (angle of
 q_est^-1 q_true) and its RMSE. Used by `strapdown evaluate` and the developer tools.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,14 +16,25 @@ from . import core
 from . import methods as M
 from .sim import make_scenario
 
-SETTINGS_SIZE = 32                                  # SD_QF_SETTINGS_SIZE (sd_qf.h)
-MAG_HMC5883L = 1                                   # sd_mag_kind_t (sd_sensor.h)
+SETTINGS_SIZE = 32  # SD_QF_SETTINGS_SIZE (sd_qf.h)
+MAG_HMC5883L = 1  # sd_mag_kind_t (sd_sensor.h)
 
 # qf settings blob layout (sd_qf_settings_pack): name -> (offset, bytes)
-BLOB_FIELDS = {"enabled": (0, 1), "options": (1, 1), "acc_tau_ms": (2, 2), "mag_tau_ms": (4, 2),
-               "bias_forget_ms": (6, 2), "rest_th_mdps": (8, 2), "rest_time_ms": (10, 2),
-               "rest_tau_ms": (12, 2), "bias_max_mdps": (14, 2), "mag_norm_th_pct": (16, 1),
-               "mag_dip_th_deg": (17, 1), "mag_reject_max_s": (18, 2), "mag_ref_tau_s": (20, 2)}
+BLOB_FIELDS = {
+    "enabled": (0, 1),
+    "options": (1, 1),
+    "acc_tau_ms": (2, 2),
+    "mag_tau_ms": (4, 2),
+    "bias_forget_ms": (6, 2),
+    "rest_th_mdps": (8, 2),
+    "rest_time_ms": (10, 2),
+    "rest_tau_ms": (12, 2),
+    "bias_max_mdps": (14, 2),
+    "mag_norm_th_pct": (16, 1),
+    "mag_dip_th_deg": (17, 1),
+    "mag_reject_max_s": (18, 2),
+    "mag_ref_tau_s": (20, 2),
+}
 
 
 # The sensor scales of the core's one table (sd_sensor.h, through strapdown.core).
@@ -46,7 +58,7 @@ def default_blob(**overrides) -> bytes:
     b = bytearray(core.qf_default_blob())
     for k, v in overrides.items():
         off, size = BLOB_FIELDS[k]
-        b[off:off + size] = int(v).to_bytes(size, "little")
+        b[off : off + size] = int(v).to_bytes(size, "little")
     return bytes(b)
 
 
@@ -60,9 +72,17 @@ def run_qf(raw: dict, fixed: bool = True, blob: bytes = None, with_status: bool 
 # ---------------------------------------------------------------------------------------
 # raw data from a scenario
 
-def make_raw(sc, rate_hz: int = 250, mag_rate_hz: float = 75.0, gyro_range: int = 0,
-             accel_range: int = 0, mag_gain: int = 1, calibrate_gyro: bool = True,
-             calibrate_matrix: bool = False) -> dict:
+
+def make_raw(
+    sc,
+    rate_hz: int = 250,
+    mag_rate_hz: float = 75.0,
+    gyro_range: int = 0,
+    accel_range: int = 0,
+    mag_gain: int = 1,
+    calibrate_gyro: bool = True,
+    calibrate_matrix: bool = False,
+) -> dict:
     """Sample a Scenario (made with mount='identity': rows are body axes) like the firmware:
     MPU at rate_hz, HMC at mag_rate_hz held between readings; quantise and saturate; then
     apply the static calibration with the true turn-on errors (accelerometer offset,
@@ -91,7 +111,7 @@ def make_raw(sc, rate_hz: int = 250, mag_rate_hz: float = 75.0, gyro_range: int 
     if calibrate_gyro:
         gb = mount.T @ np.asarray(chip["gyro_bias_dps"], float)
         gyro = gyro - np.round(gb * g_sens)
-    if calibrate_matrix:      # 6-position / turntable calibration of scale and misalignment
+    if calibrate_matrix:  # 6-position / turntable calibration of scale and misalignment
         am = mount.T @ np.asarray(chip["accel_matrix"], float) @ mount
         gm = mount.T @ np.asarray(chip["gyro_matrix"], float) @ mount
         accel = np.round(accel @ np.linalg.inv(am).T)
@@ -101,18 +121,42 @@ def make_raw(sc, rate_hz: int = 250, mag_rate_hz: float = 75.0, gyro_range: int 
     mag = (mag - np.round(hi * m_sens)) @ np.linalg.inv(soft).T
     mag = np.round(mag)
     dec = float(meta["environment"]["declination_deg"])
-    return {"rate_hz": rate_hz, "t_s": t, "gyro_lsb": np.clip(gyro, -32768, 32767).astype(np.int16),
-            "accel_lsb": np.clip(accel, -32768, 32767).astype(np.int16),
-            "mag_lsb": np.clip(mag, -32768, 32767).astype(np.int16), "mag_fresh": fresh,
-            "gyro_range": gyro_range, "accel_range": accel_range, "mag_kind": MAG_HMC5883L, "mag_gain": mag_gain,
-            "declination_deg": dec, "declination_bam16": int(round(dec / 180.0 * 32768)),
-            "lsb_per_dps": g_sens, "lsb_per_g": a_sens, "lsb_per_gauss": m_sens,
-            "truth_quat": sc.quat_wxyz[idx]}
+    return {
+        "rate_hz": rate_hz,
+        "t_s": t,
+        "gyro_lsb": np.clip(gyro, -32768, 32767).astype(np.int16),
+        "accel_lsb": np.clip(accel, -32768, 32767).astype(np.int16),
+        "mag_lsb": np.clip(mag, -32768, 32767).astype(np.int16),
+        "mag_fresh": fresh,
+        "gyro_range": gyro_range,
+        "accel_range": accel_range,
+        "mag_kind": MAG_HMC5883L,
+        "mag_gain": mag_gain,
+        "declination_deg": dec,
+        "declination_bam16": int(round(dec / 180.0 * 32768)),
+        "lsb_per_dps": g_sens,
+        "lsb_per_g": a_sens,
+        "lsb_per_gauss": m_sens,
+        "truth_quat": sc.quat_wxyz[idx],
+    }
 
 
 def scenario_raw(name: str, seconds=None, seed: int = 0, **kw) -> dict:
-    opts = {k: kw.pop(k) for k in list(kw) if k in ("peak_dps", "mag_disturbance", "taps", "errors",
-                                                     "environment", "heading_deg", "roll_deg", "pitch_deg")}
+    opts = {
+        k: kw.pop(k)
+        for k in list(kw)
+        if k
+        in (
+            "peak_dps",
+            "mag_disturbance",
+            "taps",
+            "errors",
+            "environment",
+            "heading_deg",
+            "roll_deg",
+            "pitch_deg",
+        )
+    }
     sc = make_scenario(name, seconds=seconds, seed=seed, mount="identity", **opts)
     return make_raw(sc, **kw)
 
@@ -120,12 +164,13 @@ def scenario_raw(name: str, seconds=None, seed: int = 0, **kw) -> dict:
 # ---------------------------------------------------------------------------------------
 # other filters on the same data
 
+
 def _qz(angle_rad):
     return np.array([np.cos(angle_rad / 2), 0.0, 0.0, np.sin(angle_rad / 2)])
 
 
 # VQF's earth frame is ENU (x east, y north, z up): NED = C ENU with this rotation.
-_ENU_TO_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])   # 180 deg about (1,1,0)/sqrt2
+_ENU_TO_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])  # 180 deg about (1,1,0)/sqrt2
 
 
 def physical(raw):
@@ -137,16 +182,19 @@ def physical(raw):
 
 def run_vqf(raw):
     import vqf  # analysis extra: the evaluation reports NaN for it when missing
+
     gyr, acc, mag = physical(raw)
     f = vqf.VQF(1.0 / raw["rate_hz"])
-    out = f.updateBatch(np.ascontiguousarray(gyr * M.D2R), np.ascontiguousarray(acc),
-                        np.ascontiguousarray(mag * 100.0))   # uT
+    out = f.updateBatch(
+        np.ascontiguousarray(gyr * M.D2R), np.ascontiguousarray(acc), np.ascontiguousarray(mag * 100.0)
+    )  # uT
     q = M.quat_mul(_ENU_TO_NED, out["quat9D"])
     return M.quat_mul(_qz(raw["declination_deg"] * M.D2R), q)
 
 
 def run_madgwick(raw):
     import ahrs  # analysis extra: the evaluation reports NaN for it when missing
+
     gyr, acc, mag = physical(raw)
     # ahrs' Madgwick MARG takes the gravity direction (-specific force), NED earth frame
     # (the same sign convention strapdown.methods.external_methods checks in its tests)
@@ -205,11 +253,16 @@ def evaluate(raw, skip_s: float = 5.0, blob=None, others: bool = True) -> dict:
 # ---------------------------------------------------------------------------------------
 # on-board runs (virtual rig): calibration commands, raw data from a log, RMSE of a log
 
-MAG_KIND_CODES = {"none": 0, "hmc5883l": 1, "qmc5883l": 2}      # sd_mag_kind_t (sd_fusion.h)
+MAG_KIND_CODES = {"none": 0, "hmc5883l": 1, "qmc5883l": 2}  # sd_mag_kind_t (sd_fusion.h)
 
 
-def calibration_commands(meta: dict, lsb_per_dps: float = None, lsb_per_g: float = None,
-                         lsb_per_gauss: float = None, soft_iron: bool = True) -> list:
+def calibration_commands(
+    meta: dict,
+    lsb_per_dps: float = None,
+    lsb_per_g: float = None,
+    lsb_per_gauss: float = None,
+    soft_iron: bool = True,
+) -> list:
     """`set ...` lines (docs/commands.md) giving the firmware the static calibration of a
     scenario's true turn-on errors (meta of strapdown.sim.make_scenario), as `make_raw` applies
     it on the host: gyro bias (eq. 1), accelerometer offset (eq. 3), hard iron (eq. 10) and the
@@ -221,9 +274,11 @@ def calibration_commands(meta: dict, lsb_per_dps: float = None, lsb_per_g: float
     lsb_per_gauss = mag_lsb_per_gauss(0) if lsb_per_gauss is None else lsb_per_gauss
     body = meta["true_errors_body"]
     lines = []
-    for name, vals, scale in (("gyro_bias", body["gyro_bias_dps"], lsb_per_dps),
-                              ("accel_offset", body["accel_bias_g"], lsb_per_g),
-                              ("mag_hard_iron", body["mag_hard_iron_gauss"], lsb_per_gauss)):
+    for name, vals, scale in (
+        ("gyro_bias", body["gyro_bias_dps"], lsb_per_dps),
+        ("accel_offset", body["accel_bias_g"], lsb_per_g),
+        ("mag_hard_iron", body["mag_hard_iron_gauss"], lsb_per_gauss),
+    ):
         for axis, v in zip("xyz", vals):
             lines.append(f"set {name}_{axis} {int(round(float(v) * scale))}")
     if soft_iron:
@@ -255,22 +310,32 @@ def raw_from_log(log, truth_quat=None) -> dict:
     kind = MAG_KIND_CODES.get(str(h.mag_kind).lower(), int(st["mag_kind"]))
     fresh = np.asarray(log.mag_fresh, bool).copy()
     if kind == 1:
-        fresh &= ~np.any(np.abs(mag_raw) == 4096, axis=1)   # chip -4096: +4096 on body y/z
+        fresh &= ~np.any(np.abs(mag_raw) == 4096, axis=1)  # chip -4096: +4096 on body y/z
     mag = mag_raw - np.asarray(st["mag_hard_iron_lsb"], np.int32)
     mag = np.clip(mag, -32768, 32767)
-    if int(st["flags"]) & 1:                       # SD_FUSION_FLAG_SOFT_IRON: Q14, round half up
+    if int(st["flags"]) & 1:  # SD_FUSION_FLAG_SOFT_IRON: Q14, round half up
         m = np.asarray(st["mag_soft_iron_q14"], np.int64).reshape(3, 3)
         mag = np.clip((mag.astype(np.int64) @ m.T + (1 << 13)) >> 14, -32768, 32767)
     fresh &= np.any(mag != 0, axis=1)
     sat16 = lambda x: np.clip(x, -32768, 32767).astype(np.int16)
-    out = {"rate_hz": rate, "t_s": (log.sample_index - log.sample_index[0]) / float(rate),
-           "gyro_lsb": sat16(gyr), "accel_lsb": sat16(acc), "mag_lsb": sat16(mag),
-           "mag_fresh": fresh.astype(np.uint8), "gyro_range": int(st["gyro_range"]),
-           "accel_range": int(st["accel_range"]), "mag_kind": kind, "mag_gain": int(st["mag_gain"]),
-           "declination_deg": float(st["declination_deg"]),
-           "declination_bam16": int(st["declination_bam16"]),
-           "lsb_per_dps": float(h.lsb_per_dps), "lsb_per_g": float(h.lsb_per_g),
-           "lsb_per_gauss": float(h.lsb_per_gauss), "qf_blob": qf_blob_of(log)}
+    out = {
+        "rate_hz": rate,
+        "t_s": (log.sample_index - log.sample_index[0]) / float(rate),
+        "gyro_lsb": sat16(gyr),
+        "accel_lsb": sat16(acc),
+        "mag_lsb": sat16(mag),
+        "mag_fresh": fresh.astype(np.uint8),
+        "gyro_range": int(st["gyro_range"]),
+        "accel_range": int(st["accel_range"]),
+        "mag_kind": kind,
+        "mag_gain": int(st["mag_gain"]),
+        "declination_deg": float(st["declination_deg"]),
+        "declination_bam16": int(st["declination_bam16"]),
+        "lsb_per_dps": float(h.lsb_per_dps),
+        "lsb_per_g": float(h.lsb_per_g),
+        "lsb_per_gauss": float(h.lsb_per_gauss),
+        "qf_blob": qf_blob_of(log),
+    }
     if truth_quat is not None:
         out["truth_quat"] = np.asarray(truth_quat, float)
     return out
@@ -279,10 +344,11 @@ def raw_from_log(log, truth_quat=None) -> dict:
 def qf_blob_of(log) -> bytes:
     """The qf settings the firmware ran with (from the fusion settings blob in the header)."""
     blob = bytes(log.header.settings_blob)
-    return blob[QF_BLOB_OFFSET:QF_BLOB_OFFSET + SETTINGS_SIZE]
+    return blob[QF_BLOB_OFFSET : QF_BLOB_OFFSET + SETTINGS_SIZE]
 
 
-QF_BLOB_OFFSET = 60        # SD_FUSION_BLOB_QF_OFFSET (sd_fusion.cpp, docs/log-format.md §6)
+QF_BLOB_OFFSET = 60  # SD_FUSION_BLOB_QF_OFFSET (sd_fusion.cpp, docs/log-format.md §6)
+
 
 def evaluate_log(log, truth_quat, skip_s: float = 5.0, others: bool = True) -> dict:
     """RMSE (deg) of a log's on-board outputs against the truth at its records, plus the
@@ -297,16 +363,17 @@ def evaluate_log(log, truth_quat, skip_s: float = 5.0, others: bool = True) -> d
     blob = raw["qf_blob"]
     _, _, q14 = run_qf(raw, True, blob, with_status=True)
     qfr = run_qf(raw, False, blob)
-    res = {"qf_onboard": rmse(angle_err_deg(q_on, qt), t, skip_s),
-           "qf_replay_equal": int(np.array_equal(q14, log.records["quat"])),
-           "qf_ref": rmse(angle_err_deg(qfr, qt), t, skip_s),
-           "qf_onboard_vs_ref": rmse(angle_err_deg(q_on, qfr), t, skip_s),
-           "onboard_cf": rmse(angle_err_deg(M.euler_to_quat(log.cf_deg), qt), t, skip_s),
-           "onboard_kf": rmse(angle_err_deg(M.euler_to_quat(log.kf_deg), qt), t, skip_s)}
+    res = {
+        "qf_onboard": rmse(angle_err_deg(q_on, qt), t, skip_s),
+        "qf_replay_equal": int(np.array_equal(q14, log.records["quat"])),
+        "qf_ref": rmse(angle_err_deg(qfr, qt), t, skip_s),
+        "qf_onboard_vs_ref": rmse(angle_err_deg(q_on, qfr), t, skip_s),
+        "onboard_cf": rmse(angle_err_deg(M.euler_to_quat(log.cf_deg), qt), t, skip_s),
+        "onboard_kf": rmse(angle_err_deg(M.euler_to_quat(log.kf_deg), qt), t, skip_s),
+    }
     if others:
         res.update(_other_filters(raw, qt, t, skip_s))
     return res
-
 
 
 # rig command timing of the on-board runs: after boot (the MPU set-up blocks the RX ring), paced

@@ -118,7 +118,9 @@ def library_path(build: bool = True) -> str:
 
 
 # read_sector(ctx, lba, buf512) -> 1 on success (sd_card_check, sd_replay.h)
-CARD_READ_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_uint32, ctypes.POINTER(ctypes.c_uint8))
+CARD_READ_FN = ctypes.CFUNCTYPE(
+    ctypes.c_int, ctypes.c_void_p, ctypes.c_uint32, ctypes.POINTER(ctypes.c_uint8)
+)
 
 
 def _signatures() -> dict:
@@ -239,7 +241,9 @@ def gyro_lsb_per_dps(gyro_range: int) -> float:
 
 def accel_lsb_per_g(accel_range: int) -> float:
     """MPU-6050 accelerometer LSB per g for AFS_SEL 0..3 (16384 .. 2048), sd_sensor table."""
-    return float(_scale(_load().sd_scale_accel_lsb_per_g(int(accel_range)), f"accel range code {accel_range}"))
+    return float(
+        _scale(_load().sd_scale_accel_lsb_per_g(int(accel_range)), f"accel range code {accel_range}")
+    )
 
 
 def mag_lsb_per_gauss(mag_kind: int, mag_gain: int) -> float:

@@ -16,6 +16,7 @@ rig the core's fixed-point replay) and with `preset recommended` (the core's fix
 replay of the same raw samples with that preset's settings: what the firmware logs after
 `preset recommended`).
 """
+
 from __future__ import annotations
 
 import json
@@ -36,22 +37,37 @@ from .sim.runner import repo_root
 from .sim.scenarios import Scenario, riser_family
 from .sim.truth import interpolate, read_truth
 
-SKIP_S = 2.0                    # start-up excluded from every figure (filters converging)
-REST_RATE_DPS = 2.0             # true rest: |rate| below this ...
-REST_MIN_S = 1.0                # ... for at least this long
-REST_ACC_G = 0.05               # ... and the accelerometer within this of 1 g
-REST_ACC_STD_G = 0.01           # ... and still (0.5 s moving standard deviation of its magnitude)
-REST_GYRO_STD_DPS = 0.5         # ... and the gyro still (0.5 s moving standard deviation per axis)
-STAND_MIN_S = 1.0               # the standing error: the last true rest of at least this long
-RECOMMENDED_KF_Q = 0.1          # `preset recommended` (docs/commands.md §3): kf_q 0.1, else the paper's
+SKIP_S = 2.0  # start-up excluded from every figure (filters converging)
+REST_RATE_DPS = 2.0  # true rest: |rate| below this ...
+REST_MIN_S = 1.0  # ... for at least this long
+REST_ACC_G = 0.05  # ... and the accelerometer within this of 1 g
+REST_ACC_STD_G = 0.01  # ... and still (0.5 s moving standard deviation of its magnitude)
+REST_GYRO_STD_DPS = 0.5  # ... and the gyro still (0.5 s moving standard deviation per axis)
+STAND_MIN_S = 1.0  # the standing error: the last true rest of at least this long
+RECOMMENDED_KF_Q = 0.1  # `preset recommended` (docs/commands.md §3): kf_q 0.1, else the paper's
 CMD_T0_S, CMD_DT_S = Q.ONBOARD_CMD_T0_S, Q.ONBOARD_CMD_DT_S
-ACCEL_RANGE_CODE = {2: 0, 4: 1, 8: 2, 16: 3}            # `set accel_range_g` -> sd_accel_range_t
-GYRO_RANGE_CODE = {250: 0, 500: 1, 1000: 2, 2000: 3}    # `set gyro_range_dps` -> sd_gyro_range_t
-METHODS = ("qf_onboard", "qf_ref", "vqf", "madgwick", "cf_onboard", "kf_onboard", "cf_recommended",
-           "kf_recommended")
-LABELS = {"qf_onboard": "on-board qf", "qf_ref": "qf double ref", "vqf": "VQF", "madgwick": "Madgwick",
-          "cf_onboard": "CF paper", "kf_onboard": "KF paper", "cf_recommended": "CF rec.",
-          "kf_recommended": "KF rec."}
+ACCEL_RANGE_CODE = {2: 0, 4: 1, 8: 2, 16: 3}  # `set accel_range_g` -> sd_accel_range_t
+GYRO_RANGE_CODE = {250: 0, 500: 1, 1000: 2, 2000: 3}  # `set gyro_range_dps` -> sd_gyro_range_t
+METHODS = (
+    "qf_onboard",
+    "qf_ref",
+    "vqf",
+    "madgwick",
+    "cf_onboard",
+    "kf_onboard",
+    "cf_recommended",
+    "kf_recommended",
+)
+LABELS = {
+    "qf_onboard": "on-board qf",
+    "qf_ref": "qf double ref",
+    "vqf": "VQF",
+    "madgwick": "Madgwick",
+    "cf_onboard": "CF paper",
+    "kf_onboard": "KF paper",
+    "cf_recommended": "CF rec.",
+    "kf_recommended": "KF rec.",
+}
 
 
 class EvaluateError(Exception):
@@ -81,11 +97,24 @@ def load_recording(rec_dir) -> Scenario:
     z = np.zeros(n)
     get = lambda k, shape: np.asarray(tr[k])[:n] if k in tr else (np.zeros((n, 3)) if shape == 3 else z)
     name = meta.get("scenario") or os.path.basename(os.path.normpath(rec_dir))
-    return Scenario(name, int(meta.get("seed", 0)), int(rate), np.asarray(tr["t_s"])[:n],
-                    np.asarray(tr["quat_wxyz"])[:n], np.asarray(tr["euler_deg"])[:n], get("rate_dps", 3),
-                    get("accel_ned_mps2", 3), get("specific_force_g", 3), get("mag_gauss", 3),
-                    get("mag_disturbance_gauss", 3), get("temp_c", 1), get("pressure_pa", 1),
-                    get("altitude_m", 1), np.asarray(rows[:n]), meta)
+    return Scenario(
+        name,
+        int(meta.get("seed", 0)),
+        int(rate),
+        np.asarray(tr["t_s"])[:n],
+        np.asarray(tr["quat_wxyz"])[:n],
+        np.asarray(tr["euler_deg"])[:n],
+        get("rate_dps", 3),
+        get("accel_ned_mps2", 3),
+        get("specific_force_g", 3),
+        get("mag_gauss", 3),
+        get("mag_disturbance_gauss", 3),
+        get("temp_c", 1),
+        get("pressure_pa", 1),
+        get("altitude_m", 1),
+        np.asarray(rows[:n]),
+        meta,
+    )
 
 
 def recording_commands(meta: dict) -> List[str]:
@@ -94,7 +123,7 @@ def recording_commands(meta: dict) -> List[str]:
     rec = meta.get("recording")
     if rec:
         return list(rec.get("commands", []))
-    out = list(meta.get("firmware_settings", []))      # ranges a scenario needs (strapdown.sim)
+    out = list(meta.get("firmware_settings", []))  # ranges a scenario needs (strapdown.sim)
     if "true_errors_chip" in meta:
         out += Q.calibration_commands(meta)
     return out
@@ -118,11 +147,12 @@ def _settings(cmds: List[str]) -> dict:
 # host sampling (no rig): what the firmware would see
 
 
-HOST_T0_S = 0.46                # the rig's first record after the settings and `start` (0.44-0.48 s)
+HOST_T0_S = 0.46  # the rig's first record after the settings and `start` (0.44-0.48 s)
 
 
-def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: float = 75.0,
-             t0_s: float = HOST_T0_S) -> dict:
+def host_raw(
+    sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: float = 75.0, t0_s: float = HOST_T0_S
+) -> dict:
     """The raw dict of compare.make_raw from a recording's rows: the MPU-6050 at rate_hz and
     the HMC5883L at mag_rate_hz (held, gain 0, 12 bit, -4096 on overflow = not fresh)
     sampled by linear interpolation of the rows as the rig's parts do, quantised, axes
@@ -133,29 +163,53 @@ def host_raw(sc: Scenario, cmds: List[str], rate_hz: int = 250, mag_rate_hz: flo
     if "true_errors_chip" in sc.meta and "recording" not in sc.meta:
         # a simulated scenario: its true static calibration applied as the firmware would
         # (compare.make_raw), at the ranges of its settings
-        raw = Q.make_raw(sc, rate_hz=rate_hz, mag_rate_hz=mag_rate_hz,
-                         gyro_range=GYRO_RANGE_CODE[s["gyro_range_dps"]],
-                         accel_range=ACCEL_RANGE_CODE[s["accel_range_g"]], mag_gain=0)
+        raw = Q.make_raw(
+            sc,
+            rate_hz=rate_hz,
+            mag_rate_hz=mag_rate_hz,
+            gyro_range=GYRO_RANGE_CODE[s["gyro_range_dps"]],
+            accel_range=ACCEL_RANGE_CODE[s["accel_range_g"]],
+            mag_gain=0,
+        )
         ti = interpolate(sc, raw["t_s"])
         raw["truth_rate_dps"], raw["truth_accel_ned_mps2"] = ti["rate_dps"], ti["accel_ned_mps2"]
         return raw
     g_sens = Q.gyro_lsb_per_dps(GYRO_RANGE_CODE[s["gyro_range_dps"]])
     a_sens = 16384.0 / (s["accel_range_g"] // 2)
-    smp = sc.imu_samples(rate_hz=rate_hz, mag_rate_hz=mag_rate_hz, t0_s=t0_s, gyro_lsb_per_dps=g_sens,
-                         accel_lsb_per_g=a_sens, mag_lsb_per_gauss=Q.mag_lsb_per_gauss(0))
+    smp = sc.imu_samples(
+        rate_hz=rate_hz,
+        mag_rate_hz=mag_rate_hz,
+        t0_s=t0_s,
+        gyro_lsb_per_dps=g_sens,
+        accel_lsb_per_g=a_sens,
+        mag_lsb_per_gauss=Q.mag_lsb_per_gauss(0),
+    )
     gyro = smp["gyro_lsb"].astype(np.int32) - np.asarray(s["gyro_bias"], np.int32)
     mag = smp["mag_lsb"].astype(np.int32)
     fresh = np.asarray(smp["mag_fresh"], bool) & ~np.any(mag == -4096, axis=1)
     tr = interpolate(sc, smp["t_s"])
-    t = smp["t_s"] - t0_s                            # time since the first record, as in a log
+    t = smp["t_s"] - t0_s  # time since the first record, as in a log
     sat = lambda x: np.clip(x, -32768, 32767).astype(np.int16)
-    return {"rate_hz": rate_hz, "t_s": t, "gyro_lsb": sat(gyro), "accel_lsb": sat(smp["accel_lsb"]),
-            "mag_lsb": sat(mag), "mag_fresh": fresh.astype(np.uint8),
-            "gyro_range": GYRO_RANGE_CODE[s["gyro_range_dps"]], "accel_range": ACCEL_RANGE_CODE[s["accel_range_g"]],
-            "mag_kind": 1, "mag_gain": 0, "declination_deg": 0.0, "declination_bam16": 0,
-            "lsb_per_dps": g_sens, "lsb_per_g": a_sens, "lsb_per_gauss": Q.mag_lsb_per_gauss(0),
-            "truth_quat": tr["quat_wxyz"], "truth_rate_dps": tr["rate_dps"],
-            "truth_accel_ned_mps2": tr["accel_ned_mps2"]}
+    return {
+        "rate_hz": rate_hz,
+        "t_s": t,
+        "gyro_lsb": sat(gyro),
+        "accel_lsb": sat(smp["accel_lsb"]),
+        "mag_lsb": sat(mag),
+        "mag_fresh": fresh.astype(np.uint8),
+        "gyro_range": GYRO_RANGE_CODE[s["gyro_range_dps"]],
+        "accel_range": ACCEL_RANGE_CODE[s["accel_range_g"]],
+        "mag_kind": 1,
+        "mag_gain": 0,
+        "declination_deg": 0.0,
+        "declination_bam16": 0,
+        "lsb_per_dps": g_sens,
+        "lsb_per_g": a_sens,
+        "lsb_per_gauss": Q.mag_lsb_per_gauss(0),
+        "truth_quat": tr["quat_wxyz"],
+        "truth_rate_dps": tr["rate_dps"],
+        "truth_accel_ned_mps2": tr["accel_ned_mps2"],
+    }
 
 
 # ---------------------------------------------------------------------------
@@ -170,8 +224,9 @@ def _moving_std(x, n):
     return np.sqrt(np.maximum(np.convolve(x * x, k, mode="same") / c - m * m, 0.0))
 
 
-def rest_mask(t_s, rate_dps, accel_g=None, gyro_dps=None, min_s: float = REST_MIN_S,
-              th_dps: float = REST_RATE_DPS) -> np.ndarray:
+def rest_mask(
+    t_s, rate_dps, accel_g=None, gyro_dps=None, min_s: float = REST_MIN_S, th_dps: float = REST_RATE_DPS
+) -> np.ndarray:
     """True rest: the reference rate below th_dps and, when the sensors are given (a slow
     reference misses short moves, and one without positions cannot tell a straight move
     from rest), the accelerometer's magnitude within REST_ACC_G of 1 g with a 0.5 s moving
@@ -220,8 +275,11 @@ def figures(q_est, q_true, t_s, rest, skip_s: float = SKIP_S) -> dict:
         return {"rmse_deg": float("nan"), "incl_rmse_deg": float("nan"), "end_standing_deg": float("nan")}
     e = Q.angle_err_deg(q_est[ok], q_true[ok])
     ei = inclination_err_deg(q_est[ok], q_true[ok])
-    out = {"rmse_deg": float(np.sqrt(np.mean(e ** 2))), "incl_rmse_deg": float(np.sqrt(np.mean(ei ** 2))),
-           "max_deg": float(e.max())}
+    out = {
+        "rmse_deg": float(np.sqrt(np.mean(e**2))),
+        "incl_rmse_deg": float(np.sqrt(np.mean(ei**2))),
+        "max_deg": float(e.max()),
+    }
     r = rest[ok]
     stand = float("nan")
     if r.any() and (~r).any():
@@ -234,7 +292,7 @@ def figures(q_est, q_true, t_s, rest, skip_s: float = SKIP_S) -> dict:
     return out
 
 
-MADGWICK_INIT_SAMPLES = 10      # Madgwick starts from the accelerometer/magnetometer attitude of these
+MADGWICK_INIT_SAMPLES = 10  # Madgwick starts from the accelerometer/magnetometer attitude of these
 
 
 def run_madgwick(raw: dict) -> np.ndarray:
@@ -244,6 +302,7 @@ def run_madgwick(raw: dict) -> np.ndarray:
     (compare.run_madgwick) starts upside down and takes minutes to recover on short
     recordings."""
     import ahrs
+
     gyr, acc, mag = Q.physical(raw)
     k = min(MADGWICK_INIT_SAMPLES, len(acc))
     e0 = M.accel_mag_euler_deg(acc[:k].mean(0)[None], mag[:k].mean(0)[None], raw["declination_deg"])
@@ -251,7 +310,7 @@ def run_madgwick(raw: dict) -> np.ndarray:
     f = ahrs.filters.Madgwick(frequency=float(raw["rate_hz"]))
     g, a, m = gyr * M.D2R, -acc, mag * 1e5
     dec = Q._qz(raw["declination_deg"] * M.D2R)
-    q = M.quat_mul(dec * np.array([1.0, -1.0, -1.0, -1.0]), q)      # the filter's frame: magnetic north
+    q = M.quat_mul(dec * np.array([1.0, -1.0, -1.0, -1.0]), q)  # the filter's frame: magnetic north
     out = np.empty((len(g), 4))
     for i in range(len(g)):
         q = f.updateMARG(q, g[i], a[i], m[i])
@@ -293,11 +352,22 @@ def paper_filters(raw: dict, log=None, recommended: bool = False):
         src = log
     else:
         st = lf.decode_settings(core.default_settings_blob())
-        st.update({"gyro_range": int(raw["gyro_range"]), "accel_range": int(raw["accel_range"]),
-                   "mag_gain": int(raw["mag_gain"]), "mag_kind": int(raw["mag_kind"]),
-                   "sample_rate_hz": int(raw["rate_hz"]), "declination_bam16": int(raw["declination_bam16"])})
-        src = {"accel": raw["accel_lsb"], "gyro": raw["gyro_lsb"], "mag": raw["mag_lsb"],
-               "mag_fresh": raw["mag_fresh"]}
+        st.update(
+            {
+                "gyro_range": int(raw["gyro_range"]),
+                "accel_range": int(raw["accel_range"]),
+                "mag_gain": int(raw["mag_gain"]),
+                "mag_kind": int(raw["mag_kind"]),
+                "sample_rate_hz": int(raw["rate_hz"]),
+                "declination_bam16": int(raw["declination_bam16"]),
+            }
+        )
+        src = {
+            "accel": raw["accel_lsb"],
+            "gyro": raw["gyro_lsb"],
+            "mag": raw["mag_lsb"],
+            "mag_fresh": raw["mag_fresh"],
+        }
     if recommended:
         st["kf_q_angle_udeg2_per_s"] = int(round(RECOMMENDED_KF_Q * 1e6))
     blob = lf.encode_settings(st)
@@ -308,12 +378,19 @@ def paper_filters(raw: dict, log=None, recommended: bool = False):
 def evaluate_raw(raw: dict, log=None, skip_s: float = SKIP_S) -> dict:
     """Figures per method on one raw data set (host sampling or a rig log's raw samples)."""
     t, qt = raw["t_s"], raw["truth_quat"]
-    rest = rest_mask(t, raw["truth_rate_dps"], raw["accel_lsb"].astype(float) / raw["lsb_per_g"],
-                     raw["gyro_lsb"].astype(float) / raw["lsb_per_dps"])
+    rest = rest_mask(
+        t,
+        raw["truth_rate_dps"],
+        raw["accel_lsb"].astype(float) / raw["lsb_per_g"],
+        raw["gyro_lsb"].astype(float) / raw["lsb_per_dps"],
+    )
     qs = _method_quats(raw, log)
     st = qs.pop("_qf_status")
-    res = {"seconds": float(t[-1] - t[0]) if len(t) else 0.0, "rest_true_fraction": float(rest.mean()),
-           "methods": {}}
+    res = {
+        "seconds": float(t[-1] - t[0]) if len(t) else 0.0,
+        "rest_true_fraction": float(rest.mean()),
+        "methods": {},
+    }
     _, acc, _ = Q.physical(raw)
     ned_true = raw.get("truth_accel_ned_mps2")
     keep = t >= skip_s
@@ -323,24 +400,29 @@ def evaluate_raw(raw: dict, log=None, skip_s: float = SKIP_S) -> dict:
             if ned_true is not None:
                 q = np.asarray(qs[name], float)
                 q = np.where(np.linalg.norm(q, axis=1, keepdims=True) > 0.5, q, [1.0, 0, 0, 0])
-                v = analysis.vibration_check(M.accel_to_ned(acc, quat=q)[keep], np.asarray(ned_true)[keep],
-                                             raw["rate_hz"])
+                v = analysis.vibration_check(
+                    M.accel_to_ned(acc, quat=q)[keep], np.asarray(ned_true)[keep], raw["rate_hz"]
+                )
                 res["methods"][name]["ned_rms_error_mps2"] = v["rms_error_mps2"]
                 res["methods"][name]["vibration_found"] = v["found"]
-    rest_det = (st & 4) != 0                      # SD_QF_ST_REST
+    rest_det = (st & 4) != 0  # SD_QF_ST_REST
     res["qf_rest_detected_fraction"] = float(rest_det[rest].mean()) if rest.any() else float("nan")
     # the last true rest after the last motion (NaN when the recording does not end at rest)
     after = np.zeros(len(rest), bool)
     if rest.any() and (~rest).any():
         last_move = np.flatnonzero(~rest)[-1]
-        after[last_move + 1:] = rest[last_move + 1:]
+        after[last_move + 1 :] = rest[last_move + 1 :]
     res["qf_rest_detected_after_motion"] = float(rest_det[after].mean()) if after.any() else float("nan")
-    res["qf_accel_ignored_moving_fraction"] = float(((st & 16) != 0)[~rest].mean()) if (~rest).any() else float("nan")
+    res["qf_accel_ignored_moving_fraction"] = (
+        float(((st & 16) != 0)[~rest].mean()) if (~rest).any() else float("nan")
+    )
     if log is not None:
         _, _, q14 = Q.run_qf(raw, True, raw.get("qf_blob"), with_status=True)
         res["qf_replay_equal"] = int(np.array_equal(q14, log.records["quat"]))
         qfr = qs["qf_ref"]
-        res["qf_onboard_vs_ref_rmse_deg"] = float(np.sqrt(np.mean(Q.angle_err_deg(qs["qf_onboard"], qfr) ** 2)))
+        res["qf_onboard_vs_ref_rmse_deg"] = float(
+            np.sqrt(np.mean(Q.angle_err_deg(qs["qf_onboard"], qfr) ** 2))
+        )
     return res
 
 
@@ -348,8 +430,15 @@ def evaluate_raw(raw: dict, log=None, skip_s: float = SKIP_S) -> dict:
 # one recording
 
 
-def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, rig_bin=None,
-                       skip_s: float = SKIP_S, timeout_s: float = 1800) -> dict:
+def evaluate_recording(
+    rec_dir,
+    rig: bool = True,
+    out_dir=None,
+    firmware=None,
+    rig_bin=None,
+    skip_s: float = SKIP_S,
+    timeout_s: float = 1800,
+) -> dict:
     """Figures of one recording; with `rig` the qf image runs it in the virtual rig
     (outputs in out_dir) and the logged outputs are evaluated."""
     sc = load_recording(rec_dir)
@@ -368,14 +457,24 @@ def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, r
             fh.write("".join(f"@{CMD_T0_S + CMD_DT_S * i:.2f} {c}\n" for i, c in enumerate(lines)))
         root = repo_root()
         if (not firmware or not rig_bin) and root is None:
-            raise EvaluateError("no checkout to take build/firmware-qf and build/rig from: give --firmware "
-                                "(and the rig) or set STRAPDOWN_ROOT")
+            raise EvaluateError(
+                "no checkout to take build/firmware-qf and build/rig from: give --firmware "
+                "(and the rig) or set STRAPDOWN_ROOT"
+            )
         firmware = firmware or os.path.join(root, "build", "firmware-qf", "strapdown.elf")
         rig_bin = rig_bin or os.path.join(root, "build", "rig", "strapdown-rig")
         if not os.path.isfile(firmware):
             raise EvaluateError(f"no qf firmware image at {firmware} (make firmware-qf)")
-        sim_res = sim.run(sc, out_dir=out_dir, firmware=str(firmware), rig=str(rig_bin), build=False,
-                          progress=False, uart_in=uart, timeout_s=timeout_s)
+        sim_res = sim.run(
+            sc,
+            out_dir=out_dir,
+            firmware=str(firmware),
+            rig=str(rig_bin),
+            build=False,
+            progress=False,
+            uart_in=uart,
+            timeout_s=timeout_s,
+        )
         if not sim_res.log_path:
             raise EvaluateError(f"{sc.name}: no log from the rig run (see {out_dir}/report.txt)")
         log = read_log(sim_res.log_path)
@@ -385,9 +484,16 @@ def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, r
         raw = Q.raw_from_log(log, tr["quat_wxyz"])
         raw["truth_rate_dps"], raw["truth_accel_ned_mps2"] = tr["rate_dps"], tr["accel_ned_mps2"]
         res = evaluate_raw(raw, log, skip_s)
-        res.update({"mode": "rig", "wall_s": time.time() - t0, "lost_samples": int(log.integrity.lost_samples),
-                    "records": int(len(log.records)), "alignment": tr["alignment"].get("method"),
-                    "rig_out": out_dir})
+        res.update(
+            {
+                "mode": "rig",
+                "wall_s": time.time() - t0,
+                "lost_samples": int(log.integrity.lost_samples),
+                "records": int(len(log.records)),
+                "alignment": tr["alignment"].get("method"),
+                "rig_out": out_dir,
+            }
+        )
         ang = np.asarray(log.header.settings.get("gyro_range", 0))
         res["gyro_range_code"] = int(ang)
     res["name"] = sc.name
@@ -402,8 +508,18 @@ def evaluate_recording(rec_dir, rig: bool = True, out_dir=None, firmware=None, r
 
 SWEEP_ALPHA = (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999)
 # (R deg^2, Q_angle per s): the paper's (0.03, 0.001), recommended (0.03, 0.1); R <= 1 deg^2 (sd_fusion.cpp)
-SWEEP_KF = ((0.03, 0.001), (0.3, 0.001), (1.0, 0.001), (1.0, 0.0003), (0.03, 0.01), (0.3, 0.01), (1.0, 0.01),
-            (0.03, 0.1), (0.3, 0.1), (1.0, 0.1))
+SWEEP_KF = (
+    (0.03, 0.001),
+    (0.3, 0.001),
+    (1.0, 0.001),
+    (1.0, 0.0003),
+    (0.03, 0.01),
+    (0.3, 0.01),
+    (1.0, 0.01),
+    (0.03, 0.1),
+    (0.3, 0.1),
+    (1.0, 0.1),
+)
 
 
 def preset_sweep(rig_dirs: List[str], skip_s: float = SKIP_S) -> dict:
@@ -424,10 +540,11 @@ def preset_sweep(rig_dirs: List[str], skip_s: float = SKIP_S) -> dict:
         def rmse_of(st, which, log=log, ok=ok, qt=qt):
             try:
                 r = core.replay_fixed(log, lf.encode_settings(st))
-            except core.CoreError:              # settings the firmware refuses (sd_params_validate)
+            except core.CoreError:  # settings the firmware refuses (sd_params_validate)
                 return float("nan")
             q = M.euler_to_quat(core.bam16_to_deg(r[which]))
             return float(np.sqrt(np.mean(Q.angle_err_deg(q[ok], qt[ok]) ** 2)))
+
         for a in SWEEP_ALPHA:
             st = dict(base, cf_alpha_q16=int(round(a * 65536)))
             out["cf"][a].append(rmse_of(st, "cf_bam16"))
@@ -439,13 +556,19 @@ def preset_sweep(rig_dirs: List[str], skip_s: float = SKIP_S) -> dict:
 
 def sweep_markdown(sw: dict, title: str) -> str:
     n = len(sw["runs"])
-    lines = [f"{title}: mean total RMSE (deg) of the on-board CF / KF over {n} runs (core replay of the logs)", "",
-             "| filter | constants | mean | max |", "|---|---|---:|---:|"]
+    lines = [
+        f"{title}: mean total RMSE (deg) of the on-board CF / KF over {n} runs (core replay of the logs)",
+        "",
+        "| filter | constants | mean | max |",
+        "|---|---|---:|---:|",
+    ]
     for a, v in sw["cf"].items():
         tag = " (paper, recommended)" if a == 0.95 else ""
         lines.append(f"| CF | alpha {a}{tag} | {_f(np.mean(v))} | {_f(np.max(v))} |")
     for (rr, qa), v in sw["kf"].items():
-        tag = " (paper)" if (rr, qa) == (0.03, 0.001) else (" (recommended)" if (rr, qa) == (0.03, 0.1) else "")
+        tag = (
+            " (paper)" if (rr, qa) == (0.03, 0.001) else (" (recommended)" if (rr, qa) == (0.03, 0.1) else "")
+        )
         lines.append(f"| KF | R {rr}, Q {qa} dt{tag} | {_f(np.mean(v))} | {_f(np.max(v))} |")
     return "\n".join(lines)
 
@@ -471,11 +594,20 @@ def write_scenarios(names, out_dir, seed: int = 0) -> List[str]:
     return out
 
 
-def evaluate_dataset(dataset_dir, rig: bool = True, out_dir="build/evaluate", limit: Optional[int] = None,
-                     skip_s: float = SKIP_S, log=print, **kw) -> dict:
+def evaluate_dataset(
+    dataset_dir,
+    rig: bool = True,
+    out_dir="build/evaluate",
+    limit: Optional[int] = None,
+    skip_s: float = SKIP_S,
+    log=print,
+    **kw,
+) -> dict:
     dirs = find_recordings(dataset_dir)
     if not dirs:
-        raise EvaluateError(f"no recordings (directories with scenario.rigin + truth.npz) under {dataset_dir}")
+        raise EvaluateError(
+            f"no recordings (directories with scenario.rigin + truth.npz) under {dataset_dir}"
+        )
     if limit:
         dirs = dirs[:limit]
     results = {}
@@ -486,9 +618,16 @@ def evaluate_dataset(dataset_dir, rig: bool = True, out_dir="build/evaluate", li
         results[rel] = r
         qf = r["methods"].get("qf_onboard", {}).get("rmse_deg", float("nan"))
         vq = r["methods"].get("vqf", {}).get("rmse_deg", float("nan"))
-        log(f"{rel}: {r['seconds']:.1f} s, qf {qf:.2f} deg, VQF {vq:.2f} deg ({r['mode']}, {r['wall_s']:.1f} s wall)")
-    return {"dataset": str(dataset_dir), "mode": "rig" if rig else "host", "skip_s": skip_s,
-            "recordings": results, "mean": mean_table(results)}
+        log(
+            f"{rel}: {r['seconds']:.1f} s, qf {qf:.2f} deg, VQF {vq:.2f} deg ({r['mode']}, {r['wall_s']:.1f} s wall)"
+        )
+    return {
+        "dataset": str(dataset_dir),
+        "mode": "rig" if rig else "host",
+        "skip_s": skip_s,
+        "recordings": results,
+        "mean": mean_table(results),
+    }
 
 
 def mean_table(results: dict) -> dict:
@@ -498,7 +637,11 @@ def mean_table(results: dict) -> dict:
             v = [r["methods"][m][k] for r in results.values() if m in r["methods"]]
             v = [x for x in v if np.isfinite(x)]
             out.setdefault(m, {})[k] = float(np.mean(v)) if v else float("nan")
-    v = [r["qf_rest_detected_fraction"] for r in results.values() if np.isfinite(r["qf_rest_detected_fraction"])]
+    v = [
+        r["qf_rest_detected_fraction"]
+        for r in results.values()
+        if np.isfinite(r["qf_rest_detected_fraction"])
+    ]
     out["qf_rest_detected_fraction"] = float(np.mean(v)) if v else float("nan")
     return out
 
@@ -515,43 +658,67 @@ def markdown(ev: dict) -> str:
     """Two tables: total RMSE per method (per recording and mean), then the qf's standing
     error after the motion, rest detection and the inclination RMSE beside VQF's."""
     cols = [m for m in METHODS if any(m in r["methods"] for r in ev["recordings"].values())]
-    lines = [f"Total orientation RMSE (deg), first {ev['skip_s']:g} s excluded; mode: {ev['mode']}", "",
-             "| recording | s | " + " | ".join(LABELS[c] for c in cols) + " |",
-             "|---|---:|" + "---:|" * len(cols)]
+    lines = [
+        f"Total orientation RMSE (deg), first {ev['skip_s']:g} s excluded; mode: {ev['mode']}",
+        "",
+        "| recording | s | " + " | ".join(LABELS[c] for c in cols) + " |",
+        "|---|---:|" + "---:|" * len(cols),
+    ]
     for name, r in ev["recordings"].items():
-        lines.append(f"| {name} | {r['seconds']:.0f} | " + " | ".join(
-            _f(r["methods"].get(c, {}).get("rmse_deg")) for c in cols) + " |")
+        lines.append(
+            f"| {name} | {r['seconds']:.0f} | "
+            + " | ".join(_f(r["methods"].get(c, {}).get("rmse_deg")) for c in cols)
+            + " |"
+        )
     mean = ev["mean"]
-    lines.append(f"| **mean of {len(ev['recordings'])}** | | " + " | ".join(
-        f"**{_f(mean[c]['rmse_deg'])}**" for c in cols) + " |")
-    lines += ["", "Inclination RMSE (deg), standing error after the last motion (deg), rest detection:", "",
-              "| recording | qf incl | VQF incl | qf end | VQF end | Madgwick end | true rest | qf rest detected |"
-              " qf rest after motion | qf accel ignored (moving) |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines.append(
+        f"| **mean of {len(ev['recordings'])}** | | "
+        + " | ".join(f"**{_f(mean[c]['rmse_deg'])}**" for c in cols)
+        + " |"
+    )
+    lines += [
+        "",
+        "Inclination RMSE (deg), standing error after the last motion (deg), rest detection:",
+        "",
+        "| recording | qf incl | VQF incl | qf end | VQF end | Madgwick end | true rest | qf rest detected |"
+        " qf rest after motion | qf accel ignored (moving) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for name, r in ev["recordings"].items():
         m = r["methods"]
         g = lambda k, f, m=m: m.get(k, {}).get(f)  # noqa: E731
-        lines.append(f"| {name} | {_f(g('qf_onboard', 'incl_rmse_deg'))} | {_f(g('vqf', 'incl_rmse_deg'))} | "
-                     f"{_f(g('qf_onboard', 'end_standing_deg'))} | {_f(g('vqf', 'end_standing_deg'))} | "
-                     f"{_f(g('madgwick', 'end_standing_deg'))} | {_f(r['rest_true_fraction'])} | "
-                     f"{_f(r['qf_rest_detected_fraction'])} | {_f(r.get('qf_rest_detected_after_motion'))} | "
-                     f"{_f(r.get('qf_accel_ignored_moving_fraction'))} |")
-    lines.append(f"| **mean** | {_f(mean['qf_onboard']['incl_rmse_deg'])} | {_f(mean.get('vqf', {}).get('incl_rmse_deg'))} | "
-                 f"{_f(mean['qf_onboard']['end_standing_deg'])} | {_f(mean.get('vqf', {}).get('end_standing_deg'))} | "
-                 f"{_f(mean.get('madgwick', {}).get('end_standing_deg'))} | | {_f(mean['qf_rest_detected_fraction'])} | | |")
+        lines.append(
+            f"| {name} | {_f(g('qf_onboard', 'incl_rmse_deg'))} | {_f(g('vqf', 'incl_rmse_deg'))} | "
+            f"{_f(g('qf_onboard', 'end_standing_deg'))} | {_f(g('vqf', 'end_standing_deg'))} | "
+            f"{_f(g('madgwick', 'end_standing_deg'))} | {_f(r['rest_true_fraction'])} | "
+            f"{_f(r['qf_rest_detected_fraction'])} | {_f(r.get('qf_rest_detected_after_motion'))} | "
+            f"{_f(r.get('qf_accel_ignored_moving_fraction'))} |"
+        )
+    lines.append(
+        f"| **mean** | {_f(mean['qf_onboard']['incl_rmse_deg'])} | {_f(mean.get('vqf', {}).get('incl_rmse_deg'))} | "
+        f"{_f(mean['qf_onboard']['end_standing_deg'])} | {_f(mean.get('vqf', {}).get('end_standing_deg'))} | "
+        f"{_f(mean.get('madgwick', {}).get('end_standing_deg'))} | | {_f(mean['qf_rest_detected_fraction'])} | | |"
+    )
     return "\n".join(lines)
 
 
 def ned_markdown(ev: dict) -> str:
     """NED acceleration error (rms of the three axes' rms, m/s^2) per method and recording, and
     whether `spectrum` finds the true vibration frequencies (y / n / - nothing to find)."""
-    cols = [m for m in METHODS if any("ned_rms_error_mps2" in r["methods"].get(m, {})
-                                      for r in ev["recordings"].values())]
+    cols = [
+        m
+        for m in METHODS
+        if any("ned_rms_error_mps2" in r["methods"].get(m, {}) for r in ev["recordings"].values())
+    ]
     if not cols:
         return ""
-    lines = ["NED acceleration error (m/s^2, rms over the north, east, down rms) and true vibration "
-             "frequencies found (y/n):", "",
-             "| recording | " + " | ".join(LABELS[c] for c in cols) + " |", "|---|" + "---:|" * len(cols)]
+    lines = [
+        "NED acceleration error (m/s^2, rms over the north, east, down rms) and true vibration "
+        "frequencies found (y/n):",
+        "",
+        "| recording | " + " | ".join(LABELS[c] for c in cols) + " |",
+        "|---|" + "---:|" * len(cols),
+    ]
     mean = {c: [] for c in cols}
     for name, r in ev["recordings"].items():
         cells = []
@@ -566,7 +733,9 @@ def ned_markdown(ev: dict) -> str:
             f = {True: "y", False: "n", None: "-"}[m.get("vibration_found")]
             cells.append(f"{tot:.3f} {f}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines.append("| **mean** | " + " | ".join(f"**{np.mean(mean[c]):.3f}**" if mean[c] else "-" for c in cols) + " |")
+    lines.append(
+        "| **mean** | " + " | ".join(f"**{np.mean(mean[c]):.3f}**" if mean[c] else "-" for c in cols) + " |"
+    )
     return "\n".join(lines)
 
 

@@ -13,6 +13,7 @@ These are the host's float recomputation used by `analyze`; the onboard fixed-po
 filters and their double references live in the core and are reached through
 strapdown.core (never re-typed here).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -59,9 +60,11 @@ def mag_heading_deg(mag, roll_deg, pitch_deg, declination_deg=0.0):
     m = np.atleast_2d(np.asarray(mag, dtype=float))
     phi = np.asarray(roll_deg, dtype=float) * D2R
     th = np.asarray(pitch_deg, dtype=float) * D2R
-    xh = m[:, 0] * np.cos(th) + m[:, 1] * np.sin(phi) * np.sin(th) + m[:, 2] * np.cos(phi) * np.sin(th)  # eq. 7
-    yh = -m[:, 1] * np.cos(phi) + m[:, 2] * np.sin(phi)                                                  # eq. 8
-    return wrap_deg(np.arctan2(yh, xh) * R2D + declination_deg)                                          # eq. 9
+    xh = (
+        m[:, 0] * np.cos(th) + m[:, 1] * np.sin(phi) * np.sin(th) + m[:, 2] * np.cos(phi) * np.sin(th)
+    )  # eq. 7
+    yh = -m[:, 1] * np.cos(phi) + m[:, 2] * np.sin(phi)  # eq. 8
+    return wrap_deg(np.arctan2(yh, xh) * R2D + declination_deg)  # eq. 9
 
 
 def accel_mag_euler_deg(accel, mag, declination_deg=0.0):
@@ -105,10 +108,15 @@ def euler_to_quat(euler_deg):
     cr, sr = np.cos(e[:, 0]), np.sin(e[:, 0])
     cp, sp = np.cos(e[:, 1]), np.sin(e[:, 1])
     cy, sy = np.cos(e[:, 2]), np.sin(e[:, 2])
-    return np.stack([cr * cp * cy + sr * sp * sy,
-                     sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy], axis=1)
+    return np.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=1,
+    )
 
 
 def quat_to_euler_deg(q):
@@ -137,20 +145,48 @@ def rotmat_to_quat(r):
         m = r[s]
         if i == 0:
             t = np.sqrt(1 + tr[s]) * 2
-            q[s] = np.stack([t / 4, (m[:, 2, 1] - m[:, 1, 2]) / t, (m[:, 0, 2] - m[:, 2, 0]) / t,
-                             (m[:, 1, 0] - m[:, 0, 1]) / t], 1)
+            q[s] = np.stack(
+                [
+                    t / 4,
+                    (m[:, 2, 1] - m[:, 1, 2]) / t,
+                    (m[:, 0, 2] - m[:, 2, 0]) / t,
+                    (m[:, 1, 0] - m[:, 0, 1]) / t,
+                ],
+                1,
+            )
         elif i == 1:
             t = np.sqrt(1 + m[:, 0, 0] - m[:, 1, 1] - m[:, 2, 2]) * 2
-            q[s] = np.stack([(m[:, 2, 1] - m[:, 1, 2]) / t, t / 4, (m[:, 0, 1] + m[:, 1, 0]) / t,
-                             (m[:, 0, 2] + m[:, 2, 0]) / t], 1)
+            q[s] = np.stack(
+                [
+                    (m[:, 2, 1] - m[:, 1, 2]) / t,
+                    t / 4,
+                    (m[:, 0, 1] + m[:, 1, 0]) / t,
+                    (m[:, 0, 2] + m[:, 2, 0]) / t,
+                ],
+                1,
+            )
         elif i == 2:
             t = np.sqrt(1 + m[:, 1, 1] - m[:, 0, 0] - m[:, 2, 2]) * 2
-            q[s] = np.stack([(m[:, 0, 2] - m[:, 2, 0]) / t, (m[:, 0, 1] + m[:, 1, 0]) / t, t / 4,
-                             (m[:, 1, 2] + m[:, 2, 1]) / t], 1)
+            q[s] = np.stack(
+                [
+                    (m[:, 0, 2] - m[:, 2, 0]) / t,
+                    (m[:, 0, 1] + m[:, 1, 0]) / t,
+                    t / 4,
+                    (m[:, 1, 2] + m[:, 2, 1]) / t,
+                ],
+                1,
+            )
         else:
             t = np.sqrt(1 + m[:, 2, 2] - m[:, 0, 0] - m[:, 1, 1]) * 2
-            q[s] = np.stack([(m[:, 1, 0] - m[:, 0, 1]) / t, (m[:, 0, 2] + m[:, 2, 0]) / t,
-                             (m[:, 1, 2] + m[:, 2, 1]) / t, t / 4], 1)
+            q[s] = np.stack(
+                [
+                    (m[:, 1, 0] - m[:, 0, 1]) / t,
+                    (m[:, 0, 2] + m[:, 2, 0]) / t,
+                    (m[:, 1, 2] + m[:, 2, 1]) / t,
+                    t / 4,
+                ],
+                1,
+            )
     q *= np.where(q[:, :1] < 0, -1.0, 1.0)
     return q
 
@@ -163,8 +199,12 @@ def quat_integration(gyro_dps, dt_s, q0):
     w = np.asarray(gyro_dps, dtype=float) * D2R
     n = len(w)
     ang = np.linalg.norm(w, axis=1) * dt_s
-    axis = np.divide(w, np.linalg.norm(w, axis=1, keepdims=True), out=np.zeros_like(w),
-                     where=np.linalg.norm(w, axis=1, keepdims=True) > 0)
+    axis = np.divide(
+        w,
+        np.linalg.norm(w, axis=1, keepdims=True),
+        out=np.zeros_like(w),
+        where=np.linalg.norm(w, axis=1, keepdims=True) > 0,
+    )
     dq = quat_from_axis_angle(axis, ang)
     out = np.empty((n, 4))
     q = np.asarray(q0, dtype=float).reshape(4)
@@ -173,10 +213,12 @@ def quat_integration(gyro_dps, dt_s, q0):
     qw, qx, qy, qz = q
     for i in range(n):
         dw, dx, dy, dz = dq[i]
-        qw, qx, qy, qz = (qw * dw - qx * dx - qy * dy - qz * dz,
-                          qw * dx + qx * dw + qy * dz - qz * dy,
-                          qw * dy - qx * dz + qy * dw + qz * dx,
-                          qw * dz + qx * dy - qy * dx + qz * dw)
+        qw, qx, qy, qz = (
+            qw * dw - qx * dx - qy * dy - qz * dz,
+            qw * dx + qx * dw + qy * dz - qz * dy,
+            qw * dy - qx * dz + qy * dw + qz * dx,
+            qw * dz + qx * dy - qy * dx + qz * dw,
+        )
         out[i] = (qw, qx, qy, qz)
     return out / np.linalg.norm(out, axis=1, keepdims=True)
 
@@ -222,8 +264,16 @@ def complementary(gyro_dps, meas_deg, dt_s, alpha=0.95, init_deg=None, kinematic
 
 
 # ---- Kalman filter (eqs. 22-33) --------------------------------------------------------------
-def kalman(gyro_dps, meas_deg, dt_s, r_deg2=0.03, q_angle_per_s=0.001, q_bias_per_s=0.003,
-           init_deg=None, kinematic=False):
+def kalman(
+    gyro_dps,
+    meas_deg,
+    dt_s,
+    r_deg2=0.03,
+    q_angle_per_s=0.001,
+    q_bias_per_s=0.003,
+    init_deg=None,
+    kinematic=False,
+):
     """Per-axis two-state Kalman filter x = [angle, gyro bias] (eq. 24) with
     F = [[1, -dt], [0, 1]] (eq. 25), B = [dt, 0] (eq. 26), H = [1, 0] (eq. 27),
     Q = diag(q_angle, q_bias) * dt (the paper's 0.001 dt), R (the paper's 0.03).
@@ -240,18 +290,18 @@ def kalman(gyro_dps, meas_deg, dt_s, r_deg2=0.03, q_angle_per_s=0.001, q_bias_pe
     for i in range(n):
         w = g[i] - bias
         ang = ang + (euler_rates_dps(w, ang) if kinematic else w) * dt_s  # eq. 28
-        p00 = p00 + dt_s * (dt_s * p11 - p01 - p10) + qa                  # eq. 29
+        p00 = p00 + dt_s * (dt_s * p11 - p01 - p10) + qa  # eq. 29
         p01 = p01 - dt_s * p11
         p10 = p10 - dt_s * p11
         p11 = p11 + qb
-        y = z[i] - ang                                                    # eq. 31
+        y = z[i] - ang  # eq. 31
         y[2] = (y[2] + 180.0) % 360.0 - 180.0
         s = p00 + r_deg2
-        k0 = p00 / s                                                      # eq. 33
+        k0 = p00 / s  # eq. 33
         k1 = p10 / s
-        ang = ang + k0 * y                                                # eq. 30
+        ang = ang + k0 * y  # eq. 30
         bias = bias + k1 * y
-        p00n = p00 - k0 * p00                                             # eq. 32
+        p00n = p00 - k0 * p00  # eq. 32
         p01n = p01 - k0 * p01
         p10 = p10 - k1 * p00
         p11 = p11 - k1 * p01
@@ -268,10 +318,14 @@ def euler_to_rotmat(euler_deg):
     cf, sf = np.cos(e[:, 0]), np.sin(e[:, 0])
     ct, st = np.cos(e[:, 1]), np.sin(e[:, 1])
     cp, sp = np.cos(e[:, 2]), np.sin(e[:, 2])
-    return np.stack([
-        np.stack([ct * cp, -cf * sp + sf * st * cp, sf * sp + cf * st * cp], -1),
-        np.stack([ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp], -1),
-        np.stack([-st, sf * ct, cf * ct], -1)], axis=1)
+    return np.stack(
+        [
+            np.stack([ct * cp, -cf * sp + sf * st * cp, sf * sp + cf * st * cp], -1),
+            np.stack([ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp], -1),
+            np.stack([-st, sf * ct, cf * ct], -1),
+        ],
+        axis=1,
+    )
 
 
 def accel_to_ned(accel_mps2, euler_deg=None, quat=None):
@@ -287,15 +341,26 @@ def accel_to_ned(accel_mps2, euler_deg=None, quat=None):
 PAPER = dict(alpha=0.95, r_deg2=0.03, q_angle_per_s=0.001, q_bias_per_s=0.003, movmean_taps=10)
 
 
-def paper_methods(accel_mps2, gyro_dps, mag, dt_s, declination_deg=0.0, alpha=0.95,
-                  r_deg2=0.03, q_angle_per_s=0.001, q_bias_per_s=0.003, movmean_taps=10,
-                  only=None, kinematic=False):
+def paper_methods(
+    accel_mps2,
+    gyro_dps,
+    mag,
+    dt_s,
+    declination_deg=0.0,
+    alpha=0.95,
+    r_deg2=0.03,
+    q_angle_per_s=0.001,
+    q_bias_per_s=0.003,
+    movmean_taps=10,
+    only=None,
+    kinematic=False,
+):
     """Runs the paper's methods over calibrated data; returns {name: euler_deg (n, 3)} and
     'quat_integration' also as quaternion under 'quat_integration_q'. The moving mean
     (§3.1) is applied to all sensor data before the filters, like the firmware.
     `only`: optional set of method names to compute. `kinematic`: the CF predicts with the
     exact Euler kinematics (euler_rates_dps) instead of eq. 2 (docs/tuning.md)."""
-    want = (lambda k: only is None or k in only)
+    want = lambda k: only is None or k in only
     acc = moving_mean(accel_mps2, movmean_taps)
     gyr = moving_mean(gyro_dps, movmean_taps)
     mg = moving_mean(mag, movmean_taps)
@@ -331,7 +396,7 @@ def _align_world_to_ned(q_lib, accel, mag, declination_deg=0.0):
         north = np.cross(down, [0.0, 0.0, 1.0]) if abs(down[2]) < 0.9 else np.array([1.0, 0, 0])
     north /= np.linalg.norm(north)
     east = np.cross(down, north)
-    t = np.stack([north, east, down])          # rows: NED axes in the library frame
+    t = np.stack([north, east, down])  # rows: NED axes in the library frame
     dec = declination_deg * D2R
     rz = np.array([[np.cos(dec), -np.sin(dec), 0], [np.sin(dec), np.cos(dec), 0], [0, 0, 1]])
     r_ned = np.einsum("ij,jk,nkl->nil", rz, t, r)
@@ -347,6 +412,7 @@ def external_methods(accel_mps2, gyro_dps, mag, dt_s, declination_deg=0.0):
     res, skipped = {}, {}
     try:
         import vqf
+
         r = vqf.offlineVQF(gyr, acc, mg, float(dt_s))
         res["vqf"] = _align_world_to_ned(r["quat9D"], acc, mg, declination_deg)
     except ImportError:
@@ -355,9 +421,13 @@ def external_methods(accel_mps2, gyro_dps, mag, dt_s, declination_deg=0.0):
         skipped["vqf"] = f"failed: {exc}"
     try:
         import ahrs
+
         # ahrs' Madgwick MARG model takes the accelerometer as the gravity direction
         # (down, -f), its Mahony as the specific force (+f); checked in tests/host/test_methods.py
-        for name, cls, sgn in (("madgwick", ahrs.filters.Madgwick, -1.0), ("mahony", ahrs.filters.Mahony, 1.0)):
+        for name, cls, sgn in (
+            ("madgwick", ahrs.filters.Madgwick, -1.0),
+            ("mahony", ahrs.filters.Mahony, 1.0),
+        ):
             try:
                 f = cls(gyr=gyr, acc=sgn * acc, mag=mg, frequency=1.0 / dt_s)
                 res[name] = _align_world_to_ned(f.Q, acc, mg, declination_deg)
@@ -367,6 +437,7 @@ def external_methods(accel_mps2, gyro_dps, mag, dt_s, declination_deg=0.0):
         skipped["madgwick"] = skipped["mahony"] = "package ahrs not installed"
     try:
         import imufusion
+
         a = imufusion.Ahrs()
         s = imufusion.AhrsSettings()
         s.convention = imufusion.CONVENTION_NED

@@ -2,6 +2,7 @@
 
 plot_all(log, out_dir, truth_path=None) -> list of written files. Colours follow the
 paper (x red, y cyan, z blue)."""
+
 from __future__ import annotations
 
 import os
@@ -81,8 +82,14 @@ def plot_all(log, out_dir, truth_path=None, rep=None):
     fig, axs = plt.subplots(1, 2, figsize=(11, 5))
     for ax, m, title in ((axs[0], before, "a) before"), (axs[1], after, f"b) after hard iron ({src})")):
         for (i, j), c in zip(((0, 1), (0, 2), (1, 2)), AX_COLORS):
-            ax.plot(m[::_stride(len(m), 5000), i], m[::_stride(len(m), 5000), j], ".", ms=2, color=c,
-                    label=f"{'xyz'[i]}{'xyz'[j]}")
+            ax.plot(
+                m[:: _stride(len(m), 5000), i],
+                m[:: _stride(len(m), 5000), j],
+                ".",
+                ms=2,
+                color=c,
+                label=f"{'xyz'[i]}{'xyz'[j]}",
+            )
         ax.axhline(0, color="k", lw=0.5)
         ax.axvline(0, color="k", lw=0.5)
         ax.set_aspect("equal", adjustable="datalim")
@@ -96,7 +103,11 @@ def plot_all(log, out_dir, truth_path=None, rep=None):
 
     # Fig. 4: time histories of the IMU data
     fig, axs = plt.subplots(3, 1, figsize=(11, 8), sharex=True)
-    for ax, x, unit in ((axs[0], acc, "accel (m/s$^2$)"), (axs[1], gyr, "rate (deg/s)"), (axs[2], mag, "mag (gauss)")):
+    for ax, x, unit in (
+        (axs[0], acc, "accel (m/s$^2$)"),
+        (axs[1], gyr, "rate (deg/s)"),
+        (axs[2], mag, "mag (gauss)"),
+    ):
         for i, c in enumerate(AX_COLORS):
             ax.plot(t[::st], x[::st, i], color=c, lw=0.7, label="xyz"[i])
         ax.set_ylabel(unit)
@@ -137,13 +148,18 @@ def plot_all(log, out_dir, truth_path=None, rep=None):
         fig.suptitle(title)
         _save(fig, os.path.join(out_dir, fname), files)
 
-    angle_fig(("accel_mag", "gyro_integration", "cf"), (("tab:red", "-"), ("tab:green", "-"), ("k", "-")),
-              "Fig. 6 - Roll, pitch, heading from accel/mag, gyro integration and complementary filter",
-              "fig06_euler_methods.png")
-    angle_fig(("cf", "kf", "quat_integration", "onboard_cf", "onboard_kf"),
-              (("tab:red", "-"), ("tab:blue", "-"), ("tab:green", "-"), ("tab:orange", ":"), ("tab:purple", ":")),
-              "Fig. 8 - Sensor fusion (CF, KF) and quaternion integration (float; dotted: onboard)",
-              "fig08_cf_kf_quat.png")
+    angle_fig(
+        ("accel_mag", "gyro_integration", "cf"),
+        (("tab:red", "-"), ("tab:green", "-"), ("k", "-")),
+        "Fig. 6 - Roll, pitch, heading from accel/mag, gyro integration and complementary filter",
+        "fig06_euler_methods.png",
+    )
+    angle_fig(
+        ("cf", "kf", "quat_integration", "onboard_cf", "onboard_kf"),
+        (("tab:red", "-"), ("tab:blue", "-"), ("tab:green", "-"), ("tab:orange", ":"), ("tab:purple", ":")),
+        "Fig. 8 - Sensor fusion (CF, KF) and quaternion integration (float; dotted: onboard)",
+        "fig08_cf_kf_quat.png",
+    )
 
     # Fig. 9: zoom on pitch
     fig, ax = plt.subplots(figsize=(11, 4.5))
@@ -151,8 +167,12 @@ def plot_all(log, out_dir, truth_path=None, rep=None):
     w = slice(max(mid - int(2 * rep["rate_hz"]), 0), min(mid + int(2 * rep["rate_hz"]), n))
     if truth is not None:
         ax.plot(t[w], truth[w, 1], color="0.5", lw=2.5, alpha=0.5, label="ground truth")
-    for k, c in (("cf", "tab:red"), ("kf", "tab:blue"), ("quat_integration", "tab:green"),
-                 ("onboard_kf", "tab:purple")):
+    for k, c in (
+        ("cf", "tab:red"),
+        ("kf", "tab:blue"),
+        ("quat_integration", "tab:green"),
+        ("onboard_kf", "tab:purple"),
+    ):
         if k in E:
             ax.plot(t[w], E[k][w, 1], color=c, lw=1, label=analyze.LABELS.get(k, k))
     ax.set_xlabel("time (s)")
@@ -195,8 +215,13 @@ def plot_all(log, out_dir, truth_path=None, rep=None):
 
     if truth is not None:
         fig, axs = plt.subplots(3, 1, figsize=(11, 8.5), sharex=True)
-        for k, c in (("cf", "tab:red"), ("kf", "tab:blue"), ("onboard_cf", "tab:orange"),
-                     ("onboard_kf", "tab:purple"), ("vqf", "tab:green")):
+        for k, c in (
+            ("cf", "tab:red"),
+            ("kf", "tab:blue"),
+            ("onboard_cf", "tab:orange"),
+            ("onboard_kf", "tab:purple"),
+            ("vqf", "tab:green"),
+        ):
             if k not in E:
                 continue
             err = methods.wrap_deg(E[k] - truth)

@@ -8,6 +8,7 @@ the developer tools; printing and argument parsing stay in strapdown.commands.
 Opening the port resets an Arduino UNO (DTR auto-reset; the bootloader runs ~1.4 s before
 the firmware), so a Device first waits for the firmware's boot banner ('# strapdown ...').
 """
+
 from __future__ import annotations
 
 import os
@@ -27,7 +28,7 @@ BOOT_TIMEOUT_S = 5.0
 # the banner is followed by the sensor and card lines of setup(); the first command goes
 # out once the line has been quiet this long
 BOOT_QUIET_S = 0.3
-BOOT_SETTLE_MAX_S = 2.0                  # ... but not longer than this after the banner
+BOOT_SETTLE_MAX_S = 2.0  # ... but not longer than this after the banner
 BANNER_PREFIX = "# strapdown "
 # onboard calibrations take their time: static 60 s at rest (paper §3.1), mag until
 # `calibrate stop` or 180 s (firmware/src/console.cpp SD_MAG_CAL_MAX_S); with margin
@@ -80,8 +81,9 @@ class PortReader:
             return d
         try:
             waiting = self.ser.in_waiting
-            return self.ser.read(max(1, min(waiting, n)) if waiting else 1) + \
-                (self.ser.read(self.ser.in_waiting) if self.ser.in_waiting else b"")
+            return self.ser.read(max(1, min(waiting, n)) if waiting else 1) + (
+                self.ser.read(self.ser.in_waiting) if self.ser.in_waiting else b""
+            )
         except (serial.SerialException, OSError) as exc:
             raise ConnectionError(str(exc)) from exc
 
@@ -122,12 +124,13 @@ class Device:
     """One connection on the board's port. With reset=True (an UNO with auto-reset) the
     constructor waits for the boot banner; `banner` holds the lines seen."""
 
-    def __init__(self, port, baud=500000, timeout_s=3.0, reset=True, boot_timeout_s=BOOT_TIMEOUT_S,
-                 echo=None):
+    def __init__(
+        self, port, baud=500000, timeout_s=3.0, reset=True, boot_timeout_s=BOOT_TIMEOUT_S, echo=None
+    ):
         self.port = port
         self.baud = baud
         self.timeout_s = timeout_s
-        self.echo = echo                         # callable(line) for '# ' lines seen, or None
+        self.echo = echo  # callable(line) for '# ' lines seen, or None
         self.banner = []
         self.stopped_run = False
         try:
@@ -138,7 +141,7 @@ class Device:
             self.reader.close()
             raise DeviceError(f"{port} is a regular file, not a serial port")
         self.parser = StreamParser()
-        self.keep_blocks = False                 # capture: keep the log blocks that arrive during commands
+        self.keep_blocks = False  # capture: keep the log blocks that arrive during commands
         self.blocks = []
         if reset:
             try:
@@ -176,7 +179,8 @@ class Device:
                     f"no boot banner ('{BANNER_PREFIX.strip()} ...') from {self.port} within {timeout_s:g} s "
                     f"of opening it. Check that the Strapdown firmware is flashed (pio run -e uno -t upload), "
                     f"that --baud matches its 'baud' setting (default 500000), and that the port is the "
-                    f"board's; a board whose auto-reset is disabled does not restart on open: use --no-reset")
+                    f"board's; a board whose auto-reset is disabled does not restart on open: use --no-reset"
+                )
             for i, ln in enumerate(lines):
                 if ln.startswith(BANNER_PREFIX):
                     self.banner = lines[i:]
@@ -250,8 +254,9 @@ class Device:
         self.reader.close()
 
 
-def open_session(port, baud=500000, timeout_s=3.0, reset=True, boot_timeout_s=BOOT_TIMEOUT_S,
-                 idle=True, echo=None):
+def open_session(
+    port, baud=500000, timeout_s=3.0, reset=True, boot_timeout_s=BOOT_TIMEOUT_S, idle=True, echo=None
+):
     """A Device ready for commands: banner awaited (reset=True) and, with idle=True, any
     run or pending autostart stopped (messages through echo)."""
     dev = Device(port, baud, timeout_s, reset=reset, boot_timeout_s=boot_timeout_s, echo=echo)
@@ -277,9 +282,9 @@ class Capture:
         self.last_seq = None
         self.files = []
         self.blocks_before_header = 0
-        self.missing_first_blocks = 0           # sum over files of the first data block's seq
-        self.file_first_seq = {}                # file -> seq of its first data block
-        self.file_header = {}                   # file -> a header block was written to it
+        self.missing_first_blocks = 0  # sum over files of the first data block's seq
+        self.file_first_seq = {}  # file -> seq of its first data block
+        self.file_header = {}  # file -> a header block was written to it
 
     def _open(self, path):
         if self.fh:
@@ -291,9 +296,9 @@ class Capture:
     def block(self, b):
         if b[:4] == MAGIC_HEADER:
             if self.header == b:
-                return                                   # repeated header of the same run
-            if self.header is not None or self.data_blocks:   # a new run (or the first header after
-                self.run += 1                                 # headerless blocks): a new file
+                return  # repeated header of the same run
+            if self.header is not None or self.data_blocks:  # a new run (or the first header after
+                self.run += 1  # headerless blocks): a new file
                 stem, ext = os.path.splitext(self.output)
                 self._open(f"{stem}.run{self.run}{ext}")
                 self.last_seq = None
@@ -329,11 +334,15 @@ class Capture:
         for f in self.files:
             s0 = self.file_first_seq.get(f)
             if s0:
-                out.append(f"FIRST DATA BLOCK MISSING in {f}: it starts at seq {s0}, the run's first {s0} "
-                           "data block(s) were not received")
+                out.append(
+                    f"FIRST DATA BLOCK MISSING in {f}: it starts at seq {s0}, the run's first {s0} "
+                    "data block(s) were not received"
+                )
             if not self.file_header.get(f) and s0 is not None:
-                out.append(f"no header block in {f} (capture started mid-run); restart logging on the "
-                           "device to get one")
+                out.append(
+                    f"no header block in {f} (capture started mid-run); restart logging on the "
+                    "device to get one"
+                )
         return out
 
     def close(self):
@@ -366,13 +375,20 @@ def device_settings(values) -> list:
     calibration: gyro_bias_x/y/z, accel_offset_x/y/z, mag_hard_iron_x/y/z (LSB),
     mag_si_xx..mag_si_zz (4 decimals) and soft_iron 1."""
     out = []
-    for key, name in (("gyro_bias_lsb", "gyro_bias"), ("accel_offset_lsb", "accel_offset"),
-                      ("mag_hard_iron_lsb", "mag_hard_iron")):
+    for key, name in (
+        ("gyro_bias_lsb", "gyro_bias"),
+        ("accel_offset_lsb", "accel_offset"),
+        ("mag_hard_iron_lsb", "mag_hard_iron"),
+    ):
         if key in values:
             out += [(f"{name}_{ax}", str(int(round(v)))) for ax, v in zip("xyz", values[key])]
     if "mag_soft_iron_q14" in values:
         w = [v / 16384.0 for v in values["mag_soft_iron_q14"]]
-        out += [(f"mag_si_{r}{c}", f"{w[3 * i + j]:.4f}") for i, r in enumerate("xyz") for j, c in enumerate("xyz")]
+        out += [
+            (f"mag_si_{r}{c}", f"{w[3 * i + j]:.4f}")
+            for i, r in enumerate("xyz")
+            for j, c in enumerate("xyz")
+        ]
         out.append(("soft_iron", "1"))
     return out
 

@@ -10,8 +10,7 @@ static SdFat sd;
 static void halt() {
   Serial.flush();
   cli();
-  for (;;) {
-  }
+  for (;;) {}
 }
 
 void setup() {

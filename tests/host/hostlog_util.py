@@ -1,6 +1,7 @@
 """Test fixtures of the host-command tests: logs of a known motion whose fused values come
 from the core (strapdown_tools.bench.synthetic_motion / write_synthetic_log), with a truth.npz
 in strapdown.sim's format and a rig-report.json stating the sample timing."""
+
 import json
 import os
 
@@ -26,8 +27,15 @@ def motion_log(dirname, seconds=20.0, seed=5, name="log.bin", rate_hz=250, **kw)
     return path, write_truth(dirname, truth, rate_hz), arrays, truth
 
 
-def rest_log(dirname, seconds=30.0, gyro_bias_lsb=(120, -45, 30), accel_offset_lsb=(300, -200, 150),
-             seed=7, name="rest.bin", move_after_s=None):
+def rest_log(
+    dirname,
+    seconds=30.0,
+    gyro_bias_lsb=(120, -45, 30),
+    accel_offset_lsb=(300, -200, 150),
+    seed=7,
+    name="rest.bin",
+    move_after_s=None,
+):
     """Board level at rest (FRD: accel reads -1 g on z) with known raw offsets; optionally
     moving after `move_after_s`."""
     rng = np.random.default_rng(seed)
@@ -40,8 +48,12 @@ def rest_log(dirname, seconds=30.0, gyro_bias_lsb=(120, -45, 30), accel_offset_l
         gyr[k:] += 131 * 40 * np.sin(2 * np.pi * 0.5 * tt)[:, None]
         acc[k:] += 3000 * np.sin(2 * np.pi * 0.7 * tt)[:, None]
     mag = np.tile([250.0, 0.0, -189.0], (n, 1)) + rng.normal(0, 2, (n, 3))
-    arrays = {"accel": np.round(acc).astype(np.int16), "gyro": np.round(gyr).astype(np.int16),
-              "mag": np.round(mag).astype(np.int16), "mag_fresh": (np.arange(n) % 3 == 0).astype(np.uint8)}
+    arrays = {
+        "accel": np.round(acc).astype(np.int16),
+        "gyro": np.round(gyr).astype(np.int16),
+        "mag": np.round(mag).astype(np.int16),
+        "mag_fresh": (np.arange(n) % 3 == 0).astype(np.uint8),
+    }
     path = os.path.join(dirname, name)
     bench.write_synthetic_log(path, arrays)
     return path, arrays
@@ -50,12 +62,17 @@ def rest_log(dirname, seconds=30.0, gyro_bias_lsb=(120, -45, 30), accel_offset_l
 def mag_rotation_log(dirname, hard_iron_lsb=(80, -120, 45), soft=None, seconds=60.0, seed=8, name="mag.bin"):
     """Board turned through all orientations (random smooth rotation) with known hard iron."""
     from strapdown import methods
+
     rng = np.random.default_rng(seed)
     k = int(seconds * 250) // 3
     ang = np.linspace(0, 2 * np.pi, k, endpoint=False)
     # the paper's procedure (§3.1): a full turn about z (level), then about x, then about y
-    q = np.vstack([methods.quat_from_axis_angle(np.tile(ax, (k, 1)), ang)
-                   for ax in ([0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0])])
+    q = np.vstack(
+        [
+            methods.quat_from_axis_angle(np.tile(ax, (k, 1)), ang)
+            for ax in ([0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0])
+        ]
+    )
     n = len(q)
     r = methods.quat_to_rotmat(q)
     m_b = np.einsum("nji,j->ni", r, np.array([0.183, 0.0, -0.138])) * 1370
@@ -63,8 +80,12 @@ def mag_rotation_log(dirname, hard_iron_lsb=(80, -120, 45), soft=None, seconds=6
         m_b = m_b @ np.asarray(soft).T
     mag = m_b + np.asarray(hard_iron_lsb) + rng.normal(0, 2, (n, 3))
     f = np.einsum("nji,j->ni", r, np.array([0.0, 0.0, -16384.0]))
-    arrays = {"accel": np.round(f).astype(np.int16), "gyro": np.zeros((n, 3), np.int16),
-              "mag": np.round(mag).astype(np.int16), "mag_fresh": np.ones(n, np.uint8)}
+    arrays = {
+        "accel": np.round(f).astype(np.int16),
+        "gyro": np.zeros((n, 3), np.int16),
+        "mag": np.round(mag).astype(np.int16),
+        "mag_fresh": np.ones(n, np.uint8),
+    }
     path = os.path.join(dirname, name)
     bench.write_synthetic_log(path, arrays)
     return path, arrays

@@ -1,4 +1,5 @@
 """Allan deviation, PSD, calibration fits (strapdown.analysis) on synthetic data."""
+
 import numpy as np
 import pytest
 
@@ -7,14 +8,14 @@ from strapdown import analysis
 
 def test_allan_white_noise_slope_and_arw():
     rate = 250.0
-    sigma = 0.05                              # deg/s per sample
+    sigma = 0.05  # deg/s per sample
     x = np.random.default_rng(0).normal(0, sigma, (250 * 600, 1))
     taus, ad = analysis.allan_deviation(x, rate)
     ad = ad[:, 0]
     sel = (taus > 0.05) & (taus < 20)
     slope = np.polyfit(np.log10(taus[sel]), np.log10(ad[sel]), 1)[0]
     assert slope == pytest.approx(-0.5, abs=0.05)
-    n_true = sigma / np.sqrt(rate)            # random walk coefficient, deg/sqrt(s)
+    n_true = sigma / np.sqrt(rate)  # random walk coefficient, deg/sqrt(s)
     p = analysis.allan_noise_params(taus, ad)
     assert p["random_walk"] == pytest.approx(n_true, rel=0.1)
 
@@ -64,7 +65,7 @@ def test_rest_segment_and_static_calibration():
     seg = analysis.find_rest_segment(gyr, acc, rate, min_seconds=30)
     assert seg is not None and seg[0] <= rate and rate * 63 <= seg[1] <= rate * 65
     lsb_dps, lsb_g = 131.0, 16384.0
-    cal = analysis.static_calibration(gyr[seg[0]:seg[1]] * lsb_dps, acc[seg[0]:seg[1]] * lsb_g, lsb_g)
+    cal = analysis.static_calibration(gyr[seg[0] : seg[1]] * lsb_dps, acc[seg[0] : seg[1]] * lsb_g, lsb_g)
     np.testing.assert_allclose(cal["gyro_bias_lsb"], np.array([1.5, -0.7, 0.3]) * lsb_dps, atol=1.0)
     np.testing.assert_allclose(cal["accel_offset_lsb"], np.array([0.02, -0.01, 0.0]) * lsb_g, atol=2.0)
 

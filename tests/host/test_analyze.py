@@ -1,12 +1,11 @@
 """strapdown analyze / plot: the §4 comparison against ground truth for a known motion."""
+
 import json
 
+import hostlog_util as u
 import pytest
 
 from strapdown import cli
-
-import hostlog_util as u
-
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +34,12 @@ def test_rmse_small_for_filters_and_large_for_gyro_integration(motion, capsys, t
 
 def test_sweep_and_presets(motion, capsys):
     path, truth = motion
-    assert cli.main(["analyze", path, "--truth", truth, "--preset", "paper", "--sweep", "--no-external",
-                     "--json"]) == 0
+    assert (
+        cli.main(
+            ["analyze", path, "--truth", truth, "--preset", "paper", "--sweep", "--no-external", "--json"]
+        )
+        == 0
+    )
     rep = json.loads(capsys.readouterr().out)
     assert rep["params"]["alpha"] == 0.95
     alphas = [r["alpha"] for r in rep["sweep"] if r["filter"] == "cf"]

@@ -1,11 +1,12 @@
 """Log format minor 1: the firmware logs the BMP180's raw UP / UT and the reader applies the
 datasheet §3.5 integer compensation with the core's own code (sd_bmp180_compensate)."""
+
 import numpy as np
 import pytest
 
 from strapdown import core
-from strapdown.log import format as lf
 from strapdown.log import Log
+from strapdown.log import format as lf
 from strapdown.log import writer as lw
 
 # BMP180 datasheet §3.5 worked example: calibration, UT, UP (oss 0) -> 15.0 degC, 69964 Pa
@@ -36,7 +37,7 @@ def test_reader_compensates_raw_minor1_logs():
 
 
 def test_ut_above_32767_is_read_unsigned():
-    ut = 40000                                      # a hot sensor: UT > int16 range
+    ut = 40000  # a hot sensor: UT > int16 range
     t_ref, p_ref = core.bmp180_compensate(CALIB, 0, [ut], [UP])
     log = _log(1, UP, np.uint16(ut).view(np.int16), lf.REC_BARO_VALID)
     assert log.baro_temp_c[0] == pytest.approx(t_ref[0] / 10.0)
@@ -46,5 +47,5 @@ def test_ut_above_32767_is_read_unsigned():
 def test_minor0_logs_keep_compensated_values_and_invalid_is_nan():
     log = _log(0, 101325, 215, lf.REC_BARO_VALID)
     assert np.all(log.baro_pa == 101325.0) and np.allclose(log.baro_temp_c, 21.5)
-    log1 = _log(1, UP, 100, 0)                      # no valid reading yet
+    log1 = _log(1, UP, 100, 0)  # no valid reading yet
     assert np.isnan(log1.baro_pa).all() and np.isnan(log1.baro_temp_c).all()

@@ -4,6 +4,7 @@ in docs/budgets.md are measured with the offline build, and the SD image fits on
 them. Every flag on either side is accounted for: the same in both, a PlatformIO default
 that avr.mk states explicitly, or an offline-only option listed below with its reason.
 Every makefile that compiles for the AVR takes its options from avr.mk."""
+
 import configparser
 import re
 from pathlib import Path
@@ -11,13 +12,25 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 AVR_MK = ROOT / "firmware" / "avr.mk"
 FIRMWARE_MK = ROOT / "firmware" / "firmware.mk"
-AVR_MAKEFILES = [FIRMWARE_MK, ROOT / "firmware" / "bench" / "bench.mk",
-                 ROOT / "firmware" / "bench" / "qf" / "qf.mk", ROOT / "rig" / "rig.mk"]
+AVR_MAKEFILES = [
+    FIRMWARE_MK,
+    ROOT / "firmware" / "bench" / "bench.mk",
+    ROOT / "firmware" / "bench" / "qf" / "qf.mk",
+    ROOT / "rig" / "rig.mk",
+]
 
 # What PlatformIO's atmelavr/arduino build adds by itself for board = uno (its builder's
 # CCFLAGS/CXXFLAGS/CPPDEFINES); avr.mk states them because make has no such defaults.
-PIO_DEFAULTS = {"-Os", "-ffunction-sections", "-fdata-sections", "-flto", "-std=gnu11",
-                "-std=gnu++11", "-fno-exceptions", "-fno-threadsafe-statics"}
+PIO_DEFAULTS = {
+    "-Os",
+    "-ffunction-sections",
+    "-fdata-sections",
+    "-flto",
+    "-std=gnu11",
+    "-std=gnu++11",
+    "-fno-exceptions",
+    "-fno-threadsafe-statics",
+}
 # Offline-only options, none of which changes the code of an image:
 OFFLINE_ONLY = {
     "-g": "debug information for the rig's profiler (not in the image)",
@@ -29,7 +42,7 @@ OFFLINE_ONLY = {
 def _mk_vars(overrides=None):
     """Simple-assignment variables of avr.mk + firmware.mk, $(VAR) references expanded;
     overrides as given on a make command line."""
-    vals = {"ROOT": str(ROOT), "BUILD": str(ROOT / "build")}    # what the top Makefile sets
+    vals = {"ROOT": str(ROOT), "BUILD": str(ROOT / "build")}  # what the top Makefile sets
     vals.update(overrides or {})
     for path in (AVR_MK, FIRMWARE_MK):
         text = path.read_text().replace("\\\n", " ")
@@ -87,9 +100,9 @@ def _offline_flags(image):
     flags = set(_mk("AVR_CXXFLAGS")) | set(_mk("AVR_WARN"))
     flags |= {f for f in _mk(switches, over) if not f.startswith("-I")}
     flags |= set(_mk("FW_QF_CORE", over))
-    flags -= set(_mk("AVR_MCU"))                     # board_build.mcu / f_cpu, checked below
-    assert "-mrelax" in _mk("AVR_LDFLAGS")           # what makes the driver pass --relax to ld
-    flags.add("-Wl,--relax")                         # PlatformIO's way to say the same
+    flags -= set(_mk("AVR_MCU"))  # board_build.mcu / f_cpu, checked below
+    assert "-mrelax" in _mk("AVR_LDFLAGS")  # what makes the driver pass --relax to ld
+    flags.add("-Wl,--relax")  # PlatformIO's way to say the same
     return flags
 
 
@@ -154,9 +167,10 @@ def test_library_versions_match():
         spec = _mk("AVR_SDFAT_VERSION")[0]
         if spec.startswith("~"):
             want = spec[1:].split(".")
-            assert version.split(".")[:2] == want[:2] and \
-                tuple(map(int, version.split("."))) >= tuple(map(int, want)), (version, spec)
-        else:                                           # an exact pin
+            assert version.split(".")[:2] == want[:2] and tuple(map(int, version.split("."))) >= tuple(
+                map(int, want)
+            ), (version, spec)
+        else:  # an exact pin
             assert version == spec, (version, spec)
 
 
@@ -181,8 +195,17 @@ def test_every_avr_makefile_uses_avr_mk():
         assert re.search(r"^include .*avr\.mk\s*$", text, re.M), f"{mk.name} does not include avr.mk"
         body = "\n".join(l.split("#")[0] for l in text.splitlines())
         # tools, MCU and clock only through avr.mk's variables (AVR_TOOLCHAIN reaches them all)
-        for word in ("avr-gcc", "avr-g++", "avr-size", "avr-nm", "avr-objcopy", "-mmcu", "F_CPU",
-                     "/usr/share/arduino", ".pio/libdeps"):
+        for word in (
+            "avr-gcc",
+            "avr-g++",
+            "avr-size",
+            "avr-nm",
+            "avr-objcopy",
+            "-mmcu",
+            "F_CPU",
+            "/usr/share/arduino",
+            ".pio/libdeps",
+        ):
             assert word not in body, f"{mk.name} names {word} itself (use firmware/avr.mk)"
 
 

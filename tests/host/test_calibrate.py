@@ -1,17 +1,21 @@
 """strapdown calibrate: known offsets recovered from synthetic rest / rotation logs."""
+
 import json
 
+import hostlog_util as u
 import numpy as np
 
 from strapdown import cli
 
-import hostlog_util as u
-
-
 
 def test_static_recovers_gyro_bias_and_accel_offsets(tmp_path, capsys):
-    path, _ = u.rest_log(str(tmp_path), seconds=40, gyro_bias_lsb=(120, -45, 30),
-                         accel_offset_lsb=(300, -200, 150), move_after_s=25)
+    path, _ = u.rest_log(
+        str(tmp_path),
+        seconds=40,
+        gyro_bias_lsb=(120, -45, 30),
+        accel_offset_lsb=(300, -200, 150),
+        move_after_s=25,
+    )
     out = tmp_path / "calib.json"
     assert cli.main(["calibrate", path, "--static", "-o", str(out)]) == 0
     c = json.loads(out.read_text())
@@ -49,5 +53,5 @@ def test_mag_hard_iron_only(tmp_path):
     out = tmp_path / "calib.json"
     assert cli.main(["calibrate", path, "--mag", "--no-soft-iron", "-o", str(out)]) == 0
     c = json.loads(out.read_text())
-    np.testing.assert_allclose(c["mag_hard_iron_lsb"], [-60, 33, 140], atol=6)   # eq. 10 on sampled extremes
+    np.testing.assert_allclose(c["mag_hard_iron_lsb"], [-60, 33, 140], atol=6)  # eq. 10 on sampled extremes
     assert "mag_soft_iron_q14" not in c

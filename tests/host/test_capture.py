@@ -1,5 +1,6 @@
 """strapdown capture against pseudo-terminals: garbage, text, torn and duplicated blocks,
 a disconnect with reconnection; the output must be an SD-identical log."""
+
 import os
 import subprocess
 import sys
@@ -24,7 +25,7 @@ def _stop(cap):
 def blocks_of(n=30, seed=1):
     rec = logwriter.make_records(n * 10, seed=seed)
     data = logwriter.make_log(rec)
-    return [data[i:i + 512] for i in range(0, len(data), 512)]   # header + n data blocks
+    return [data[i : i + 512] for i in range(0, len(data), 512)]  # header + n data blocks
 
 
 def new_pty():
@@ -45,17 +46,22 @@ class Capturing:
     """strapdown capture in a subprocess; stderr lines collected by a thread."""
 
     def __init__(self, port, out, *extra):
-        self.proc = subprocess.Popen([sys.executable, "-m", "strapdown.cli", "capture", "--port", port, "-o", out,
-                                      *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "strapdown.cli", "capture", "--port", port, "-o", out, *extra],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         self.err = []
-        self.th = threading.Thread(target=lambda: self.err.extend(iter(self.proc.stderr.readline, "")),
-                                   daemon=True)
+        self.th = threading.Thread(
+            target=lambda: self.err.extend(iter(self.proc.stderr.readline, "")), daemon=True
+        )
         self.th.start()
 
     def finish(self, timeout=30):
         """Waits for the process; returns its stdout. stderr stays with the reader thread
         (communicate() would race it for the last lines, e.g. "did not come back")."""
-        self.proc.wait(timeout=timeout)          # (its stdout is a short summary: no pipe stall)
+        self.proc.wait(timeout=timeout)  # (its stdout is a short summary: no pipe stall)
         self.th.join(timeout=timeout)
         return self.proc.stdout.read()
 
@@ -76,17 +82,19 @@ def test_capture_file_input_with_garbage_matches_sd_log(tmp_path, capsys):
     stream = b"boot: strapdown fw\n" + blk[0] + b"ok start\n"
     for i, b in enumerate(blk[1:]):
         if i == 3:
-            stream += bytes(rng.integers(0, 256, 700, dtype=np.uint8)) + b"SDLD" + b"\x00" * 40   # garbage, fake magic
+            stream += (
+                bytes(rng.integers(0, 256, 700, dtype=np.uint8)) + b"SDLD" + b"\x00" * 40
+            )  # garbage, fake magic
         if i == 5:
             bad = bytearray(b)
-            bad[200] ^= 0xFF                                                          # CRC fails: dropped
+            bad[200] ^= 0xFF  # CRC fails: dropped
             stream += bytes(bad)
             continue
         if i == 7:
-            stream += b + b                                                           # duplicate
+            stream += b + b  # duplicate
             continue
         stream += b
-    stream += b[:300]                                                                 # torn last block
+    stream += b[:300]  # torn last block
     src = tmp_path / "stream.bin"
     src.write_bytes(stream)
     out = tmp_path / "cap.bin"
@@ -105,18 +113,29 @@ def test_capture_pty_survives_disconnect(tmp_path):
     m1, s1, p1 = new_pty()
     point(link, p1)
     out = str(tmp_path / "cap.bin")
-    cap = Capturing(link, out, "--blocks", "39", "--reconnect-s", "20", "--idle-s", "20", "--show-text",
-                    "--baud", "115200")
+    cap = Capturing(
+        link,
+        out,
+        "--blocks",
+        "39",
+        "--reconnect-s",
+        "20",
+        "--idle-s",
+        "20",
+        "--show-text",
+        "--baud",
+        "115200",
+    )
     try:
-        cap.wait_for("capture: reading")                       # the port is open (pyserial flushes on open)
+        cap.wait_for("capture: reading")  # the port is open (pyserial flushes on open)
         os.write(m1, b"\x00\xffnoise\n" + blk[0] + b"ok logging\n" + b"".join(blk[1:20]) + blk[20][:100])
         cap.wait_for("device: ok logging")
         time.sleep(0.5)
-        os.close(m1)                                           # unplug: block 20 is torn
+        os.close(m1)  # unplug: block 20 is torn
         os.close(s1)
         cap.wait_for("disconnected")
         m2, s2, p2 = new_pty()
-        point(link, p2)                                        # the device comes back (udev link)
+        point(link, p2)  # the device comes back (udev link)
         cap.wait_for("reopened")
         os.write(m2, b"\x13garbage" + b"".join(blk[21:]))
         stdout = cap.finish(30)
@@ -145,13 +164,14 @@ def test_capture_errors(tmp_path, capsys):
 
 # ---- gaps: missing start, garbage holding the magic, torn block across a reconnect
 
+
 def feed(cap_path, data, chunk=1):
     """capture's own parser + writer over `data` in `chunk`-byte reads (a magic split across reads)."""
-    from strapdown.serial_link import StreamParser
-    from strapdown.serial_link import Capture
+    from strapdown.serial_link import Capture, StreamParser
+
     cap, parser = Capture(cap_path), StreamParser()
     for i in range(0, len(data), chunk):
-        for kind, val in parser.feed(data[i:i + chunk]):
+        for kind, val in parser.feed(data[i : i + chunk]):
             if kind == "block":
                 cap.block(val)
     cap.close()
@@ -161,7 +181,7 @@ def feed(cap_path, data, chunk=1):
 def test_capture_started_mid_run_flags_missing_header_and_first_blocks(tmp_path, capsys):
     blk = blocks_of(10, seed=3)
     src = tmp_path / "late.bin"
-    src.write_bytes(blk[1][200:] + b"ok\n" + b"".join(blk[4:]))      # the stream starts inside seq 0
+    src.write_bytes(blk[1][200:] + b"ok\n" + b"".join(blk[4:]))  # the stream starts inside seq 0
     out = tmp_path / "cap.bin"
     assert cli.main(["capture", "--port", str(src), "-o", str(out)]) == 0
     cap = capsys.readouterr()
@@ -197,24 +217,39 @@ def test_capture_garbage_with_magic_overlapping_real_blocks(tmp_path):
     """False magics (alone, with a plausible block header, with a valid-looking header magic)
     whose 512-byte window overlaps the next real block, and a magic split across reads."""
     blk = blocks_of(8, seed=5)
-    fake_data = b"SDLD" + blk[2][4:100]                 # a real block's first bytes: CRC cannot match
+    fake_data = b"SDLD" + blk[2][4:100]  # a real block's first bytes: CRC cannot match
     fake_hdr = b"SDLH\x01\x00" + b"\x00" * 30
-    stream = (b"SDL" + blk[0] + b"SDLD" + blk[1] + fake_data + blk[2] + fake_hdr + blk[3] + b"SDLDSDLH" +
-              blk[4] + blk[5][:511] + blk[6] + b"SD" + blk[7] + b"LD")
+    stream = (
+        b"SDL"
+        + blk[0]
+        + b"SDLD"
+        + blk[1]
+        + fake_data
+        + blk[2]
+        + fake_hdr
+        + blk[3]
+        + b"SDLDSDLH"
+        + blk[4]
+        + blk[5][:511]
+        + blk[6]
+        + b"SD"
+        + blk[7]
+        + b"LD"
+    )
     for chunk in (1, 7, 512, 100000):
         cap = feed(str(tmp_path / f"c{chunk}.bin"), stream, chunk)
         got = (tmp_path / f"c{chunk}.bin").read_bytes()
-        assert got == b"".join(blk[:5]) + blk[6] + blk[7], chunk        # block 5 torn: the only loss
+        assert got == b"".join(blk[:5]) + blk[6] + blk[7], chunk  # block 5 torn: the only loss
         assert cap.lost_blocks == 1 and cap.missing_first_blocks == 0 and cap.duplicates == 0
     log = read_log(str(tmp_path / "c1.bin"))
-    assert log.integrity.sequence_gaps == [(3, 1)] and not log.integrity.bad_blocks   # blk[5] = seq 4
+    assert log.integrity.sequence_gaps == [(3, 1)] and not log.integrity.bad_blocks  # blk[5] = seq 4
 
 
 def test_capture_new_run_after_reset_goes_to_new_file(tmp_path, capsys):
     a = blocks_of(5, seed=6)
     rec = logwriter.make_records(30, seed=7)
     b = logwriter.make_log(rec, run_number=2)
-    b = [b[i:i + 512] for i in range(0, len(b), 512)]
+    b = [b[i : i + 512] for i in range(0, len(b), 512)]
     src = tmp_path / "s.bin"
     src.write_bytes(b"".join(a) + b"# strapdown boot\n" + b"".join(b))
     out = tmp_path / "cap.bin"
@@ -269,11 +304,15 @@ def test_capture_pty_torn_block_across_reconnect_and_device_reset(tmp_path):
         os.close(fd)
     stderr = "".join(cap.err)
     assert cap.proc.returncode == 0, stderr
-    assert "2 reconnects" in stdout and "1 lost blocks" in stdout and "0 missing at the start" in stdout, stdout
+    assert (
+        "2 reconnects" in stdout and "1 lost blocks" in stdout and "0 missing at the start" in stdout
+    ), stdout
     assert open(out, "rb").read() == b"".join(blk[:11]) + b"".join(blk[12:16])
     assert open(str(tmp_path / "cap.run1.bin"), "rb").read() == run2
     log = read_log(out)
-    assert log.integrity.sequence_gaps == [(9, 1)] and log.integrity.missing_first_blocks == 0   # blk[11] = seq 10
+    assert (
+        log.integrity.sequence_gaps == [(9, 1)] and log.integrity.missing_first_blocks == 0
+    )  # blk[11] = seq 10
 
 
 def test_capture_port_never_comes_back_keeps_data(tmp_path):
@@ -289,13 +328,15 @@ def test_capture_port_never_comes_back_keeps_data(tmp_path):
         # unplug only after the capture has taken the four whole blocks (a fixed pause
         # lost them on a loaded machine: the pty's buffer goes with its close)
         t0 = time.monotonic()
-        while (not os.path.exists(out) or os.path.getsize(out) < 4 * len(blk[0])) and time.monotonic() - t0 < 20:
+        while (
+            not os.path.exists(out) or os.path.getsize(out) < 4 * len(blk[0])
+        ) and time.monotonic() - t0 < 20:
             time.sleep(0.05)
-        time.sleep(0.2)                                        # the torn tail read too, normally
+        time.sleep(0.2)  # the torn tail read too, normally
         os.close(m)
         os.close(s)
-        os.remove(link)                                        # unplugged for good
-        stdout = cap.finish(30)
+        os.remove(link)  # unplugged for good
+        cap.finish(30)
     finally:
         _stop(cap)
     assert cap.proc.returncode == 0
@@ -307,6 +348,7 @@ def _answer_backend(master, backend, stop):
     """A board that sends no log block and answers 'get backend'."""
     buf = b""
     import select
+
     while not stop.is_set():
         r, _, _ = select.select([master], [], [], 0.1)
         if not r:

@@ -1,6 +1,7 @@
 """strapdown card check on card images made by the independent tools (mkfs.vfat, mtools):
 the verdict on an image is the core's own FAT32 mount (the firmware's), the rest (type,
 clusters, free space, logs) is read from the volume."""
+
 import json
 import shutil
 import subprocess
@@ -9,8 +10,9 @@ import pytest
 
 from strapdown import cli
 
-pytestmark = pytest.mark.skipif(not shutil.which("mkfs.vfat") or not shutil.which("mcopy"),
-                                reason="needs dosfstools and mtools")
+pytestmark = pytest.mark.skipif(
+    not shutil.which("mkfs.vfat") or not shutil.which("mcopy"), reason="needs dosfstools and mtools"
+)
 
 
 def _mkfs(path, size_mb, *opts):
@@ -27,7 +29,8 @@ def _check(path, capsys):
 
 def test_a_users_fat32_card_with_logs_is_ready(tmp_path, capsys):
     from strapdown.sim.runner import make_sd_image
-    img = make_sd_image(tmp_path / "card.img")          # 2.5 GiB sparse, FAT32, 32 KiB clusters
+
+    img = make_sd_image(tmp_path / "card.img")  # 2.5 GiB sparse, FAT32, 32 KiB clusters
     for n in (1, 2):
         src = tmp_path / f"LOG0000{n}.BIN"
         src.write_bytes(b"\0" * (1024 * n))
@@ -54,7 +57,7 @@ def test_exfat_boot_sector_is_named(tmp_path, capsys):
     bs[0:3] = b"\xeb\x76\x90"
     bs[3:11] = b"EXFAT   "
     bs[72:80] = (64 << 20 >> 9).to_bytes(8, "little")
-    bs[108], bs[109] = 9, 6                             # 512 B sectors, 32 KiB clusters
+    bs[108], bs[109] = 9, 6  # 512 B sectors, 32 KiB clusters
     bs[510:512] = b"\x55\xaa"
     img.write_bytes(bytes(bs) + b"\0" * (1 << 20))
     rc, info = _check(img, capsys)
@@ -82,7 +85,7 @@ def test_mounted_directory_and_bad_paths(tmp_path, capsys):
     (d / "notes.txt").write_text("x")
     rc, info = _check(d, capsys)
     assert info["source"] == "mounted" and [x["name"] for x in info["logs"]] == ["LOG00007.BIN"]
-    assert info["fs"] not in ("FAT32",) and not info["ok"]   # tmp is no FAT volume
+    assert info["fs"] not in ("FAT32",) and not info["ok"]  # tmp is no FAT volume
     assert cli.main(["card", "check", str(tmp_path / "nope")]) == 1
     assert "no such file" in capsys.readouterr().err
     junk = tmp_path / "junk.img"

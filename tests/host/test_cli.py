@@ -1,12 +1,31 @@
 """Every host command: --help works, and a missing or non-log file gives one clear line."""
+
 import pytest
 
 from strapdown import cli
 
-MINE = ["info", "verify", "export", "plot", "calibrate", "analyze", "noise", "spectrum", "capture", "device", "demo"]
+MINE = [
+    "info",
+    "verify",
+    "export",
+    "plot",
+    "calibrate",
+    "analyze",
+    "noise",
+    "spectrum",
+    "capture",
+    "device",
+    "demo",
+]
 LOG_COMMANDS = {
-    "info": [], "verify": [], "export": ["-o", "x.csv"], "plot": ["-o", "figs"], "calibrate": ["--static"],
-    "analyze": [], "noise": [], "spectrum": [],
+    "info": [],
+    "verify": [],
+    "export": ["-o", "x.csv"],
+    "plot": ["-o", "figs"],
+    "calibrate": ["--static"],
+    "analyze": [],
+    "noise": [],
+    "spectrum": [],
 }
 
 
@@ -42,6 +61,7 @@ def test_missing_and_non_log_files(name, tmp_path, capsys, monkeypatch):
 
 def test_unknown_major_version_is_rejected(tmp_path, capsys):
     from strapdown.log import writer as logwriter
+
     data = logwriter.make_log(logwriter.make_records(20), header=logwriter.header_block(version=(9, 0)))
     p = tmp_path / "v9.bin"
     p.write_bytes(data)
@@ -51,6 +71,7 @@ def test_unknown_major_version_is_rejected(tmp_path, capsys):
 
 def test_info_summary(tmp_path, capsys):
     from strapdown.log import writer as logwriter
+
     p = tmp_path / "a.bin"
     p.write_bytes(logwriter.make_log(logwriter.make_records(95)))
     assert cli.main(["info", str(p)]) == 0
@@ -58,6 +79,7 @@ def test_info_summary(tmp_path, capsys):
     assert "95 in 1 segment" in out and "hmc5883l" in out
     assert cli.main(["info", str(p), "--json"]) == 0
     import json
+
     s = json.loads(capsys.readouterr().out)
     assert s["samples"] == 95 and s["duration_s"] == pytest.approx(95 / 250)
 
@@ -65,11 +87,12 @@ def test_info_summary(tmp_path, capsys):
 @pytest.mark.parametrize("name", ["analyze", "noise", "spectrum", "plot", "calibrate"])
 def test_log_without_header_is_refused_not_guessed(name, tmp_path, capsys):
     from strapdown.log import writer as logwriter
-    data = logwriter.make_log(logwriter.make_records(300))[512:]          # header block cut off
+
+    data = logwriter.make_log(logwriter.make_records(300))[512:]  # header block cut off
     p = tmp_path / "nohdr.bin"
     p.write_bytes(data)
     extra = {"plot": ["-o", str(tmp_path / "f")], "calibrate": ["--static", "-o", str(tmp_path / "c.json")]}
     assert cli.main([name, str(p), *extra.get(name, [])]) == 1
     assert "header block missing" in capsys.readouterr().err
-    assert cli.main(["verify", str(p)]) == 1                               # verify reports it as a failed check
+    assert cli.main(["verify", str(p)]) == 1  # verify reports it as a failed check
     assert "header MISSING" in capsys.readouterr().out

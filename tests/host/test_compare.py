@@ -1,11 +1,12 @@
 """Accuracy of the onboard quaternion filter against ground truth, VQF and
 Madgwick on the same quantised raw data (strapdown.compare), and the fixed-point
 filter against its double reference. Deterministic: scenarios are seeded."""
+
 import numpy as np
 import pytest
 
-from strapdown import core
 from strapdown import compare as qf_eval
+from strapdown import core
 from strapdown.core import CoreError
 
 pytest.importorskip("vqf")
@@ -17,6 +18,7 @@ SCENARIOS = ("slow-rotation", "fast-rotation", "mag-disturbance")
 @pytest.fixture(scope="module")
 def results():
     from strapdown.sim import make_scenario
+
     out = {}
     for name in SCENARIOS:
         sc = make_scenario(name, seed=0, mount="identity")
@@ -57,13 +59,18 @@ def test_magnetic_disturbance_is_rejected_where_others_fail(results):
 
 
 def test_bad_input_is_an_error_not_a_crash():
-    raw = {"rate_hz": 250, "gyro_lsb": np.zeros((3, 3)), "accel_lsb": np.zeros((3, 3)),
-           "mag_lsb": np.zeros((3, 3)), "mag_fresh": np.zeros(3)}
+    raw = {
+        "rate_hz": 250,
+        "gyro_lsb": np.zeros((3, 3)),
+        "accel_lsb": np.zeros((3, 3)),
+        "mag_lsb": np.zeros((3, 3)),
+        "mag_fresh": np.zeros(3),
+    }
     with pytest.raises(core.CoreError, match="rejected"):
         qf_eval.run_qf(raw, True, blob=b"\x01" * 5)
-    q = qf_eval.run_qf(raw, True)          # all-zero sensors: no NaN, a defined quaternion
+    q = qf_eval.run_qf(raw, True)  # all-zero sensors: no NaN, a defined quaternion
     assert np.all(np.isfinite(q))
-    raw["rate_hz"] = 5                     # unsupported rate: flagged, zero output
+    raw["rate_hz"] = 5  # unsupported rate: flagged, zero output
     q, st, _ = qf_eval.run_qf(raw, True, with_status=True)
     assert np.all(q == 0) and np.all(st & 128)
 
@@ -73,8 +80,11 @@ def test_scales_come_from_the_core_table():
     assert qf_eval.gyro_lsb_per_dps(0) == 131.0 and qf_eval.gyro_lsb_per_dps(3) == 16.4
     assert qf_eval.accel_lsb_per_g(0) == 16384.0 and qf_eval.accel_lsb_per_g(3) == 2048.0
     assert [qf_eval.mag_lsb_per_gauss(g) for g in (0, 1, 7)] == [1370.0, 1090.0, 230.0]
-    assert qf_eval.mag_lsb_per_gauss(1, mag_kind=2) == 3000.0          # QMC5883L 8 G
-    for bad in (lambda: qf_eval.gyro_lsb_per_dps(4), lambda: qf_eval.mag_lsb_per_gauss(8),
-                lambda: qf_eval.accel_lsb_per_g(-1)):
+    assert qf_eval.mag_lsb_per_gauss(1, mag_kind=2) == 3000.0  # QMC5883L 8 G
+    for bad in (
+        lambda: qf_eval.gyro_lsb_per_dps(4),
+        lambda: qf_eval.mag_lsb_per_gauss(8),
+        lambda: qf_eval.accel_lsb_per_g(-1),
+    ):
         with pytest.raises(CoreError, match="scale table"):
             bad()

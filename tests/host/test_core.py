@@ -1,4 +1,5 @@
 """strapdown.core: the core library built into the package, and its one binding."""
+
 import importlib.util
 import json
 import os
@@ -15,7 +16,6 @@ from strapdown.log import format as lf
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
-
 def test_default_blob_matches_the_paper():
     blob = core.default_settings_blob()
     assert len(blob) == core.settings_blob_size() == lf.SETTINGS_SIZE
@@ -27,10 +27,12 @@ def test_default_blob_matches_the_paper():
 def test_fixed_replay_is_deterministic_and_close_to_reference():
     rng = np.random.default_rng(0)
     n = 2000
-    d = {"accel": (rng.normal(0, 40, (n, 3)) + [0, 0, -16384]).astype(np.int16),
-         "gyro": rng.normal(0, 7, (n, 3)).astype(np.int16),
-         "mag": (rng.normal(0, 2, (n, 3)) + [250, 0, -190]).astype(np.int16),
-         "mag_fresh": np.ones(n, np.uint8)}
+    d = {
+        "accel": (rng.normal(0, 40, (n, 3)) + [0, 0, -16384]).astype(np.int16),
+        "gyro": rng.normal(0, 7, (n, 3)).astype(np.int16),
+        "mag": (rng.normal(0, 2, (n, 3)) + [250, 0, -190]).astype(np.int16),
+        "mag_fresh": np.ones(n, np.uint8),
+    }
     a = core.replay_fixed(d)
     b = core.replay_fixed(d)
     assert all(np.array_equal(a[k], b[k]) for k in a)
@@ -52,15 +54,15 @@ def test_rebuilds_when_sources_are_newer_and_reports_missing_compiler(tmp_path, 
     monkeypatch.setenv("STRAPDOWN_CORE_SRC", str(src))
     lib1 = core.library_path()
     m1 = os.path.getmtime(lib1)
-    assert core.library_path() == lib1 and os.path.getmtime(lib1) == m1      # up to date: no rebuild
-    os.utime(lib1, (m1 - 100, m1 - 100))              # a source is now newer than the library
+    assert core.library_path() == lib1 and os.path.getmtime(lib1) == m1  # up to date: no rebuild
+    os.utime(lib1, (m1 - 100, m1 - 100))  # a source is now newer than the library
     os.utime(src / "sd_cf.cpp", (m1, m1))
     monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
     with pytest.raises(core.CoreError, match="compiler"):
         core.library_path()
     # (the failed attempt shows it rebuilds when a source is newer; a second real compile
     # would only cost test time)
-    assert os.path.exists(lib1)                        # the old library was not clobbered
+    assert os.path.exists(lib1)  # the old library was not clobbered
     os.remove(lib1)
 
 
@@ -109,15 +111,23 @@ def test_the_core_is_strict_cxx11():
     """No GNU extension outside the guarded AVR / __GNUC__ paths (the wheel is built by
     MSVC on Windows): g++ -std=c++11 -pedantic-errors accepts every core source."""
     cpp = sorted(str(p) for p in (ROOT / "firmware" / "lib" / "strapdown").glob("*.cpp"))
-    r = subprocess.run(["g++", "-std=c++11", "-pedantic-errors", "-Wvla", "-fsyntax-only", *cpp],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        ["g++", "-std=c++11", "-pedantic-errors", "-Wvla", "-fsyntax-only", *cpp],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
 
 
 def test_qf_batch_is_deterministic_and_checks_shapes():
     n = 500
-    raw = {"rate_hz": 250, "accel_lsb": np.tile([0, 0, -16384], (n, 1)), "gyro_lsb": np.zeros((n, 3)),
-           "mag_lsb": np.tile([250, 0, -190], (n, 1)), "mag_fresh": np.ones(n)}
+    raw = {
+        "rate_hz": 250,
+        "accel_lsb": np.tile([0, 0, -16384], (n, 1)),
+        "gyro_lsb": np.zeros((n, 3)),
+        "mag_lsb": np.tile([250, 0, -190], (n, 1)),
+        "mag_fresh": np.ones(n),
+    }
     q1, st1, q14 = core.qf_batch(raw)
     q2, st2, _ = core.qf_batch(raw)
     assert np.array_equal(q1, q2) and np.array_equal(st1, st2) and q14.dtype == np.int16
@@ -139,5 +149,5 @@ def test_the_wheel_smoke_expectations_are_current():
     got.pop("core_library")
     expected = json.loads((ROOT / "tests" / "data" / "golden_v1.replay.json").read_text())
     assert got == expected
-    assert expected["checks"]["blocks"] and expected["checks"]["replay"] is False   # a test vector
+    assert expected["checks"]["blocks"] and expected["checks"]["replay"] is False  # a test vector
     assert any(p is not None for p in expected["baro_pa"])

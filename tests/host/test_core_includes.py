@@ -5,6 +5,7 @@ A cycle (sd_a -> sd_b -> sd_a, through headers or sources) means two concepts th
 be understood, tested or changed apart, so any cycle fails here. The module order of
 docs/architecture.md (each module includes only modules listed above it) is checked too,
 so that table stays true."""
+
 import re
 from pathlib import Path
 

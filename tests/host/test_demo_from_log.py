@@ -1,11 +1,10 @@
 """strapdown demo --log/--truth: the report pipeline without the rig."""
+
 import json
-
-
-from strapdown import cli
 
 import hostlog_util as u
 
+from strapdown import cli
 
 
 def test_demo_report_from_log(tmp_path, capsys):

@@ -1,6 +1,7 @@
 """strapdown device against a fake responder on a pseudo-terminal: the boot banner a
 reset board sends, the one-connection command sequence, 'stop' before commands that need an
 idle board and the retry after 'err busy' (an autostart during the connection)."""
+
 import os
 import threading
 import time
@@ -12,7 +13,6 @@ from strapdown import cli
 from strapdown.log import writer as logwriter
 from strapdown.serial_link import Device, DeviceError
 
-
 RESPONDERS = []
 
 
@@ -23,8 +23,8 @@ class Responder(threading.Thread):
         super().__init__(daemon=True)
         self.master = master
         self.silent = silent
-        self.banner = banner                    # repeat a boot banner until the first line comes
-        self.logging = logging                  # an autostarted run: 'set'/'save' answer err busy
+        self.banner = banner  # repeat a boot banner until the first line comes
+        self.logging = logging  # an autostarted run: 'set'/'save' answer err busy
         self.lines = []
         self.stopped = False
         RESPONDERS.append(self)
@@ -34,13 +34,16 @@ class Responder(threading.Thread):
     def run(self):
         buf = b""
         import select
+
         while True:
-            if self.banner:                     # like a board reset by each open
+            if self.banner:  # like a board reset by each open
                 r, _, _ = select.select([self.master], [], [], 0.5)
-                if self.stopped:                # the fixture closed the pty (its fd may be reused)
+                if self.stopped:  # the fixture closed the pty (its fd may be reused)
                     return
                 if not r:
-                    os.write(self.master, b"# strapdown test-fw reset_cause 2\n# sensors mpu 0x68 mag 1 baro 1\n")
+                    os.write(
+                        self.master, b"# strapdown test-fw reset_cause 2\n# sensors mpu 0x68 mag 1 baro 1\n"
+                    )
                     continue
             if self.stopped:
                 return
@@ -68,8 +71,12 @@ class Responder(threading.Thread):
                 elif w[:1] == ["get"] and len(w) == 2 and w[1] in self.params:
                     rep = f"ok {w[1]} {self.params[w[1]]}\n".encode()
                 elif w[:1] == ["set"] and len(w) == 3:
-                    if w[1] in self.params or w[1][:-2] in ("gyro_bias", "accel_offset", "mag_hard_iron") \
-                            or w[1] == "soft_iron" or w[1].startswith("mag_si_"):
+                    if (
+                        w[1] in self.params
+                        or w[1][:-2] in ("gyro_bias", "accel_offset", "mag_hard_iron")
+                        or w[1] == "soft_iron"
+                        or w[1].startswith("mag_si_")
+                    ):
                         self.params[w[1]] = w[2]
                         rep = f"ok {w[1]} {w[2]}\n".encode()
                     else:
@@ -107,7 +114,7 @@ def test_status_get_set_start(pty_dev, capsys):
     assert cli.main(["device", "--port", port, "set", "cf_alpha_q16", "64880"]) == 0
     assert cli.main(["device", "--port", port, "get", "cf_alpha_q16"]) == 0
     assert "cf_alpha_q16 64880" in capsys.readouterr().out
-    assert cli.main(["device", "--port", port, "start"]) == 0       # a log block before the reply is skipped
+    assert cli.main(["device", "--port", port, "start"]) == 0  # a log block before the reply is skipped
     assert "ok started" in capsys.readouterr().out
     assert cli.main(["device", "--port", port, "set", "bogus", "1"]) == 1
     assert "unknown parameter" in capsys.readouterr().err
@@ -119,8 +126,23 @@ def test_one_session_sequence_waits_for_banner_and_stops_first(pty_dev, capsys):
     m, port = pty_dev
     r = Responder(m)
     r.start()
-    assert cli.main(["device", "--port", port, "set", "gyro_range_dps", "2000",
-                     "set", "declination_deg", "-19.5", "save"]) == 0
+    assert (
+        cli.main(
+            [
+                "device",
+                "--port",
+                port,
+                "set",
+                "gyro_range_dps",
+                "2000",
+                "set",
+                "declination_deg",
+                "-19.5",
+                "save",
+            ]
+        )
+        == 0
+    )
     # nothing was written before the banner; stop first (the commands need an idle board)
     assert r.lines == ["stop", "set gyro_range_dps 2000", "set declination_deg -19.5", "save"]
     out = capsys.readouterr()
@@ -132,8 +154,9 @@ def test_autostarted_run_is_stopped_and_the_command_retried(pty_dev):
     r = Responder(m, banner=False)
     r.start()
     from strapdown.serial_link import open_session
+
     dev = open_session(port, reset=False, idle=False)
-    r.logging = True                            # the autostart fired after the connection began
+    r.logging = True  # the autostart fired after the connection began
     try:
         assert dev.check("set declination_deg -19.5")[-1] == "ok declination_deg -19.5"
     finally:
@@ -161,11 +184,22 @@ def test_no_banner_says_what_to_check(pty_dev, capsys):
 def test_command_words_parse_into_lines():
     from strapdown.commands.device import needs_idle, parse_commands
     from strapdown.errors import UserError
-    assert parse_commands(["set", "alpha", "0.9", "get", "alpha", "get", "save", "start"]) == \
-        ["set alpha 0.9", "get alpha", "get", "save", "start"]
+
+    assert parse_commands(["set", "alpha", "0.9", "get", "alpha", "get", "save", "start"]) == [
+        "set alpha 0.9",
+        "get alpha",
+        "get",
+        "save",
+        "start",
+    ]
     assert parse_commands(["calibrate", "static", "raw", "set", "x", "1"]) == ["calibrate static", "set x 1"]
-    assert parse_commands(["start", "wait", "2.5", "stop", "wait", "status"]) == \
-        ["start", "wait 2.5", "stop", "wait", "status"]
+    assert parse_commands(["start", "wait", "2.5", "stop", "wait", "status"]) == [
+        "start",
+        "wait 2.5",
+        "stop",
+        "wait",
+        "status",
+    ]
     assert needs_idle(["status", "save"]) and not needs_idle(["status", "get", "calibrate stop", "start"])
     for bad in (["set", "alpha"], ["set", "alpha", "save"], ["calibrate", "sideways"], ["frob"], []):
         with pytest.raises(UserError):
@@ -177,8 +211,11 @@ def test_calibration_values_sent_with_device_class(pty_dev):
     r = Responder(m)
     r.start()
     from strapdown.serial_link import send_calibration as send
-    sent = send({"gyro_bias_lsb": [120, -45, 30], "mag_soft_iron_q14": [16384, 0, 0, 0, 16384, 0, 0, 0, 16384]}, port)
-    assert r.lines[0] == "stop"                 # one connection: banner, stop, sets, save
+
+    sent = send(
+        {"gyro_bias_lsb": [120, -45, 30], "mag_soft_iron_q14": [16384, 0, 0, 0, 16384, 0, 0, 0, 16384]}, port
+    )
+    assert r.lines[0] == "stop"  # one connection: banner, stop, sets, save
     assert sent[:3] == ["gyro_bias_x", "gyro_bias_y", "gyro_bias_z"] and sent[-1] == "soft_iron"
     assert "set gyro_bias_y -45" in r.lines and "set mag_si_xx 1.0000" in r.lines and r.lines[-1] == "save"
 

@@ -1,13 +1,12 @@
 """strapdown export: CSV with the paper's columns, NPZ round trip, HDF5 clear error."""
+
 import csv
 
+import hostlog_util as u
 import numpy as np
 import pytest
 
 from strapdown import cli, read_log
-
-import hostlog_util as u
-
 
 
 @pytest.fixture(scope="module")

@@ -2,12 +2,12 @@
 on seeded mutated/truncated logs. The long campaign (`make reliability`) runs >= 1,000,000
 decoder inputs; a failing input found there is saved under build/reliability/fuzz-failures/.
 """
+
 import numpy as np
 import pytest
 
-from strapdown_tools.reliability import fuzz, mutate
-
 import strapdown.log.writer  # noqa: F401
+from strapdown_tools.reliability import fuzz, mutate
 
 
 @pytest.fixture(scope="module")
@@ -16,8 +16,11 @@ def bases():
 
 
 def _describe(st):
-    return "; ".join(f"{'+'.join(f['kinds'])}: {f['unhandled'] or ''} corrupted={f['corrupted']} "
-                     f"lost={f['lost']} ({f['file']})" for f in st["failures"][:5])
+    return "; ".join(
+        f"{'+'.join(f['kinds'])}: {f['unhandled'] or ''} corrupted={f['corrupted']} "
+        f"lost={f['lost']} ({f['file']})"
+        for f in st["failures"][:5]
+    )
 
 
 def test_bases_are_clean_logs(bases):
@@ -38,16 +41,19 @@ def test_mutators_are_bounded_and_deterministic(bases):
 
 def test_intact_block_oracle(bases):
     b = bases[0]
-    cut = b.data[:512 * 3 + 100]
-    assert mutate.intact_blocks(b.blocks, cut) == [0, 1]   # header + 2 data blocks survive (blocks list: data only)
+    cut = b.data[: 512 * 3 + 100]
+    assert mutate.intact_blocks(b.blocks, cut) == [
+        0,
+        1,
+    ]  # header + 2 data blocks survive (blocks list: data only)
 
 
 def test_decoder_fuzz_short(tmp_path):
     st = fuzz.fuzz_chunk("decoder", seed=11, n_cases=3000, fail_dir=str(tmp_path))
     assert st["cases"] == 3000
-    assert st["unhandled"] == 0, _describe(st)           # only LogFormatError, only without a header
-    assert st["corrupted"] == 0, _describe(st)           # never a corrupted sample accepted
-    assert st["recovered"] == st["expected"], _describe(st)   # every intact block recovered
+    assert st["unhandled"] == 0, _describe(st)  # only LogFormatError, only without a header
+    assert st["corrupted"] == 0, _describe(st)  # never a corrupted sample accepted
+    assert st["recovered"] == st["expected"], _describe(st)  # every intact block recovered
     assert st["timeouts"] == 0
 
 
@@ -59,8 +65,8 @@ def test_verify_fuzz_short(tmp_path):
 
 
 def test_verify_accepts_the_unmutated_bases(bases):
-    from strapdown.log import verify
-    from strapdown.log import Log
+    from strapdown.log import Log, verify
+
     for b in bases:
         rep = verify.verify_log(Log.from_bytes(b.data), replay=False)
         assert isinstance(rep, dict) and "ok" in rep

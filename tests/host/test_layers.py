@@ -53,12 +53,7 @@ def imports(path: pathlib.Path):
     mod = _module_name(path)
     pkg = mod if _is_package(path) else mod.rpartition(".")[0]
     top = {id(n) for n in tree.body}
-    top |= {
-        id(n)
-        for s in tree.body
-        if isinstance(s, (ast.If, ast.Try))
-        for n in ast.walk(s)
-    }
+    top |= {id(n) for s in tree.body if isinstance(s, (ast.If, ast.Try)) for n in ast.walk(s)}
     out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -72,10 +67,7 @@ def imports(path: pathlib.Path):
                 name = node.module or ""
             if node.module is None or node.level:
                 # `from . import x`: each name may be a module
-                out += [
-                    (f"{name}.{a.name}", node.lineno, id(node) in top)
-                    for a in node.names
-                ]
+                out += [(f"{name}.{a.name}", node.lineno, id(node) in top) for a in node.names]
             out.append((name, node.lineno, id(node) in top))
     return out
 
@@ -88,11 +80,7 @@ def _rel(p):
     return str(p.relative_to(ROOT))
 
 
-LIBRARY = [
-    p
-    for p in _files(PACKAGE)
-    if not p.is_relative_to(PACKAGE / "commands") and p.name != "cli.py"
-]
+LIBRARY = [p for p in _files(PACKAGE) if not p.is_relative_to(PACKAGE / "commands") and p.name != "cli.py"]
 ALL_FILES = _files(PACKAGE) + _files(TOOLS)
 
 
@@ -102,13 +90,7 @@ def _imports_commands(name: str) -> bool:
 
 @pytest.mark.parametrize("path", LIBRARY + _files(TOOLS), ids=_rel)
 def test_library_and_tools_do_not_import_commands(path):
-    bad = sorted(
-        {
-            f"line {ln}: {name}"
-            for name, ln, _ in imports(path)
-            if _imports_commands(name)
-        }
-    )
+    bad = sorted({f"line {ln}: {name}" for name, ln, _ in imports(path) if _imports_commands(name)})
     assert not bad, f"{_rel(path)} imports the command layer: " + "; ".join(bad)
 
 
@@ -141,9 +123,7 @@ def test_the_checker_sees_relative_and_nested_imports(tmp_path, monkeypatch):
     pkg = tmp_path / "strapdown" / "sim"
     pkg.mkdir(parents=True)
     f = pkg / "x.py"
-    f.write_text(
-        "import os\n\ndef g():\n    from ..commands import verify\n    import pandas\n"
-    )
+    f.write_text("import os\n\ndef g():\n    from ..commands import verify\n    import pandas\n")
     monkeypatch.setattr(f"{__name__}.PACKAGE", tmp_path / "strapdown")
     got = imports(f)
     assert ("os", 1, True) in got

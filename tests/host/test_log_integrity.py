@@ -1,5 +1,6 @@
 """Integrity classes of the log library: identity, header trust, header field checks, the
 verdicts of `verify`, every command showing integrity, bounded memory, no tracebacks."""
+
 import json
 import math
 import os
@@ -22,7 +23,7 @@ N = 95
 
 
 def fix_crc(b: bytearray, off: int = 0):
-    struct.pack_into("<I", b, off + 508, zlib.crc32(bytes(b[off:off + 508])))
+    struct.pack_into("<I", b, off + 508, zlib.crc32(bytes(b[off : off + 508])))
 
 
 @pytest.fixture
@@ -41,8 +42,11 @@ def checks(rep):
 
 # ---- identity ---------------------------------------------------------------------------
 
+
 def test_serial_runs_of_run_number_0_are_not_merged():
-    a = lw.make_log(lw.make_records(40, seed=1), run_number=0, end=False, header_kwargs=dict(storage_backend=2))
+    a = lw.make_log(
+        lw.make_records(40, seed=1), run_number=0, end=False, header_kwargs=dict(storage_backend=2)
+    )
     b = lw.make_log(lw.make_records(40, seed=2), run_number=0, header_kwargs=dict(storage_backend=2))
     log = Log.from_bytes(a + b"ok start\n" + b)
     assert len(log.records) == 40 and log.integrity.extra_headers == 1
@@ -51,7 +55,7 @@ def test_serial_runs_of_run_number_0_are_not_merged():
 
 
 def test_blocks_before_the_header_are_an_earlier_run():
-    late = lw.make_log(lw.make_records(30, seed=1), run_number=0)[B:]       # no header: a late capture
+    late = lw.make_log(lw.make_records(30, seed=1), run_number=0)[B:]  # no header: a late capture
     new = lw.make_log(lw.make_records(30, seed=2), run_number=0)
     log = Log.from_bytes(late + new)
     np.testing.assert_array_equal(log.records, lw.make_records(30, seed=2))
@@ -59,7 +63,7 @@ def test_blocks_before_the_header_are_an_earlier_run():
 
 
 def test_reversed_blocks_decode_in_sequence_order(good, recs):
-    bl = [good[i:i + B] for i in range(0, len(good), B)]
+    bl = [good[i : i + B] for i in range(0, len(good), B)]
     log = Log.from_bytes(bl[0] + b"".join(reversed(bl[1:])))
     np.testing.assert_array_equal(log.records, recs)
     assert log.integrity.reordered_blocks > 0 and np.all(np.diff(log.time_s) > 0)
@@ -67,9 +71,10 @@ def test_reversed_blocks_decode_in_sequence_order(good, recs):
 
 # ---- header trust -----------------------------------------------------------------------
 
+
 def test_bad_crc_header_contributes_nothing_and_every_command_warns(good, tmp_path, capsys):
     d = bytearray(good)
-    d[96 + 24] ^= 0x04                 # a calibration word (gyro bias): plausible, CRC now wrong
+    d[96 + 24] ^= 0x04  # a calibration word (gyro bias): plausible, CRC now wrong
     p = tmp_path / "badhdr.bin"
     p.write_bytes(bytes(d))
     log = strapdown.read_log(p)
@@ -90,29 +95,34 @@ def test_bad_crc_header_contributes_nothing_and_every_command_warns(good, tmp_pa
     assert "integrity     FAIL" in out and "damaged (CRC mismatch), not used" in out
 
 
-@pytest.mark.parametrize("field,off,size,value,qty", [
-    ("accel_scale", 52, 4, 8192, "accel"),            # contradicts range code 0
-    ("gyro_scale", 48, 4, 65500, "gyro"),
-    ("mag_scale", 56, 4, 1370, "mag"),                # gain 0 of the settings: 1370; header says 1090 -> swap
-    ("mag_kind", 46, 1, 7, "mag"),
-    ("accel_range", 45, 1, 9, "accel"),
-    ("layout", 30, 1, 11, "accel"),
-    ("rate", 40, 2, 0, "rate"),
-    ("rate", 40, 2, 65535, "rate"),
-    ("temp_scale", 60, 2, 34001, "temp"),
-    ("settings_mismatch", 99, 1, 2, "settings"),     # blob accel_range
-])
+@pytest.mark.parametrize(
+    "field,off,size,value,qty",
+    [
+        ("accel_scale", 52, 4, 8192, "accel"),  # contradicts range code 0
+        ("gyro_scale", 48, 4, 65500, "gyro"),
+        ("mag_scale", 56, 4, 1370, "mag"),  # gain 0 of the settings: 1370; header says 1090 -> swap
+        ("mag_kind", 46, 1, 7, "mag"),
+        ("accel_range", 45, 1, 9, "accel"),
+        ("layout", 30, 1, 11, "accel"),
+        ("rate", 40, 2, 0, "rate"),
+        ("rate", 40, 2, 65535, "rate"),
+        ("temp_scale", 60, 2, 34001, "temp"),
+        ("settings_mismatch", 99, 1, 2, "settings"),  # blob accel_range
+    ],
+)
 def test_crc_valid_header_fields_are_checked(field, off, size, value, qty):
     blob = lw.default_settings_blob()
     s = lf.decode_settings(blob)
-    s["mag_gain"] = 1                                 # header scale 1090
+    s["mag_gain"] = 1  # header scale 1090
     h = bytearray(lw.header_block(settings_blob=lf.encode_settings(s)))
-    if int.from_bytes(h[off:off + size], "little") == value:
+    if int.from_bytes(h[off : off + size], "little") == value:
         value ^= 1
-    h[off:off + size] = value.to_bytes(size, "little")
+    h[off : off + size] = value.to_bytes(size, "little")
     fix_crc(h)
-    log = Log.from_bytes(bytes(h) + lw.make_log(lw.make_records(30), header_kwargs=dict(
-        settings_blob=lf.encode_settings(s)))[B:])
+    log = Log.from_bytes(
+        bytes(h)
+        + lw.make_log(lw.make_records(30), header_kwargs=dict(settings_blob=lf.encode_settings(s)))[B:]
+    )
     assert log.integrity.header_ok and log.integrity.header_errors, log.integrity.header_flags
     assert field in [n for n, _ in log.integrity.header_errors]
     assert qty in log.header.unknown and not log.known(qty)
@@ -131,6 +141,7 @@ def test_a_clean_header_has_no_errors_or_flags(good):
 
 # ---- verify verdicts ----------------------------------------------------------------------
 
+
 def verdict_codes(log):
     return {c: lvl for lvl, c, _ in log.integrity.verdicts()}
 
@@ -140,7 +151,7 @@ def test_verdict_stopped_cleanly(good):
 
 
 def test_verdict_power_cut_is_warn_with_what_was_recovered(recs):
-    data = lw.make_log(recs, end=False) + b"\xff" * (B * 8)            # preallocated, no END
+    data = lw.make_log(recs, end=False) + b"\xff" * (B * 8)  # preallocated, no END
     log = Log.from_bytes(data)
     v = verdict_codes(log)
     assert v == {"no_end": "WARN"}
@@ -151,14 +162,14 @@ def test_verdict_power_cut_is_warn_with_what_was_recovered(recs):
 
 def test_verdict_truncated_at_a_block_boundary_fails(good):
     for k in (2, 5, len(good) // B - 1):
-        log = Log.from_bytes(good[:k * B])          # an SD file copied short: no erased tail, no END
+        log = Log.from_bytes(good[: k * B])  # an SD file copied short: no erased tail, no END
         assert verdict_codes(log)["truncated"] == "FAIL"
         assert not verify_log(log, replay=False)["ok"]
 
 
 @pytest.mark.parametrize("cut", [1, 2, 3, 300])
 def test_verdict_torn_tail_even_1_to_3_bytes(good, cut):
-    log = Log.from_bytes(good + good[B:B + cut])
+    log = Log.from_bytes(good + good[B : B + cut])
     assert log.integrity.torn_tail and log.integrity.torn_tail_bytes == cut
     assert verdict_codes(log)["torn_tail"] == "WARN"
 
@@ -187,10 +198,10 @@ def test_verdict_end_in_the_middle_v12():
 def test_verdict_foreign_blocks_mixed_in_fail_stale_tail_warns():
     a = lw.make_log(lw.make_records(60, seed=1), run_id=0xAAAA0001, end=False)
     b = lw.make_log(lw.make_records(80, seed=2), run_id=0xBBBB0002)
-    mixed = a[:3 * B] + b[3 * B:4 * B] + a[4 * B:]
+    mixed = a[: 3 * B] + b[3 * B : 4 * B] + a[4 * B :]
     log = Log.from_bytes(mixed)
     assert verdict_codes(log)["foreign"] == "FAIL" and log.integrity.foreign_blocks == 1
-    tail = a + b[len(a):]
+    tail = a + b[len(a) :]
     log = Log.from_bytes(tail)
     assert verdict_codes(log)["stale_tail"] == "WARN" and len(log.records) == 60
 
@@ -208,9 +219,16 @@ def _timed_log(shift_after_us=0.0, ppm=0.0, n=5000):
         if i < 2000 < j:
             j = 2000
         t = idx[i] * 4000.0 * (1 + ppm * 1e-6) + (-shift_after_us if idx[i] >= 2100 else 0)
-        blocks.append(lw.data_block(recs[i:j], seq=seq, first_sample_index=int(idx[i]),
-                                    mcu_time_us=int(round(t)), lost_samples=100 if idx[i] >= 2100 else 0,
-                                    block_type=lf.BLOCK_END if j == n else lf.BLOCK_DATA))
+        blocks.append(
+            lw.data_block(
+                recs[i:j],
+                seq=seq,
+                first_sample_index=int(idx[i]),
+                mcu_time_us=int(round(t)),
+                lost_samples=100 if idx[i] >= 2100 else 0,
+                block_type=lf.BLOCK_END if j == n else lf.BLOCK_DATA,
+            )
+        )
         i, seq = j, seq + 1
     return Log.from_bytes(hdr + b"".join(blocks))
 
@@ -218,16 +236,17 @@ def _timed_log(shift_after_us=0.0, ppm=0.0, n=5000):
 def test_timestamp_check_fails_on_a_shift_after_an_outage():
     good = checks(verify_log(_timed_log(0.0, ppm=100.0), replay=False))["timestamps"]
     assert good["ok"] and good["jitter_max_us"] < 5
-    for ppm in (0.0, 509.0):                          # the outage finding: +509 ppm, ~1.4 ms jitter
+    for ppm in (0.0, 509.0):  # the outage finding: +509 ppm, ~1.4 ms jitter
         bad = _timed_log(2700.0, ppm=ppm)
         c = checks(verify_log(bad, replay=False))["timestamps"]
-        assert len(bad.records) == 5000               # the reader keeps them: the firmware's word
+        assert len(bad.records) == 5000  # the reader keeps them: the firmware's word
         assert not c["ok"] and "not the sample instants" in c["detail"]
         assert c["jitter_max_us"] > 1000 > c["tolerance_us"]
         assert c["tolerance_us"] == pytest.approx(100 + abs(c["rate_ppm"]) * 1e-6 * 85 * 4000, rel=1e-6)
 
 
 # ---- command behaviour ------------------------------------------------------------------
+
 
 @pytest.fixture
 def log_file(tmp_path, good):
@@ -244,8 +263,11 @@ def test_option_values_are_validated(log_file, value, capsys):
 
 
 def test_export_output_traps_are_one_line(log_file, tmp_path, capsys):
-    for out, what in ((str(tmp_path), "is a directory"), (str(tmp_path / "no" / "x.csv"), "does not exist"),
-                      (str(log_file), "refusing to overwrite")):
+    for out, what in (
+        (str(tmp_path), "is a directory"),
+        (str(tmp_path / "no" / "x.csv"), "does not exist"),
+        (str(log_file), "refusing to overwrite"),
+    ):
         assert cli.main(["export", str(log_file), "-o", out]) == 1
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and what in err, err
@@ -268,16 +290,31 @@ def test_pipes_and_stdin_are_read(log_file, tmp_path, good):
     os.mkfifo(fifo)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     writer = subprocess.Popen(["sh", "-c", f"cat '{log_file}' > '{fifo}'"])
-    cp = subprocess.run([sys.executable, "-m", "strapdown.cli", "info", "--json", str(fifo)],
-                        capture_output=True, text=True, env=env, timeout=60)
+    cp = subprocess.run(
+        [sys.executable, "-m", "strapdown.cli", "info", "--json", str(fifo)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     writer.wait(timeout=60)
     assert cp.returncode == 0, cp.stderr
     assert json.loads(cp.stdout)["samples"] == N
-    cp = subprocess.run([sys.executable, "-m", "strapdown.cli", "info", "--json", "-"], input=good,
-                        capture_output=True, env=env, timeout=60)
+    cp = subprocess.run(
+        [sys.executable, "-m", "strapdown.cli", "info", "--json", "-"],
+        input=good,
+        capture_output=True,
+        env=env,
+        timeout=60,
+    )
     assert cp.returncode == 0 and json.loads(cp.stdout)["samples"] == N
-    cp = subprocess.run([sys.executable, "-m", "strapdown.cli", "info", "-"], input=b"",
-                        capture_output=True, env=env, timeout=60)
+    cp = subprocess.run(
+        [sys.executable, "-m", "strapdown.cli", "info", "-"],
+        input=b"",
+        capture_output=True,
+        env=env,
+        timeout=60,
+    )
     assert cp.returncode == 1 and b"empty" in cp.stderr and cp.stderr.count(b"\n") == 1
 
 
@@ -296,14 +333,17 @@ def test_info_prints_the_integrity_summary(log_file, capsys):
 
 # ---- bounded memory ---------------------------------------------------------------------
 
+
 def test_sparse_card_image_is_read_in_bounded_memory(tmp_path, good):
     img = tmp_path / "card.img"
     with open(img, "wb") as fh:
         fh.write(good)
-        fh.truncate(4 << 30)                      # 4 GiB, sparse
-    code = ("import resource, strapdown; l = strapdown.read_log(%r); "
-            "print(len(l.records), l.integrity.trailing_erased_blocks, "
-            "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)" % str(img))
+        fh.truncate(4 << 30)  # 4 GiB, sparse
+    code = (
+        "import resource, strapdown; l = strapdown.read_log(%r); "
+        "print(len(l.records), l.integrity.trailing_erased_blocks, "
+        "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)" % str(img)
+    )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     cp = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     n, erased, rss_kib = map(int, cp.stdout.split())
@@ -312,9 +352,10 @@ def test_sparse_card_image_is_read_in_bounded_memory(tmp_path, good):
 
 
 def test_chunked_reading_equals_reading_at_once(good, recs):
-    data = good + b"ok\n" + good[B:3 * B] + b"\xff" * 3000
+    data = good + b"ok\n" + good[B : 3 * B] + b"\xff" * 3000
     a = Log.from_bytes(data)
     import io
+
     b = Log(path="x", _fh=io.BytesIO(data), chunk_bytes=700)
     np.testing.assert_array_equal(a.records, b.records)
     assert a.integrity.to_dict() == b.integrity.to_dict()
@@ -330,25 +371,41 @@ def test_to_xarray_and_pandas(good):
     assert len(df) == N and df.attrs["integrity"] == "OK"
 
 
-
 def test_a_gap_counted_in_the_block_finished_early_is_the_firmwares_way():
     """The firmware finishes the block at a gap early and its lost counter may already hold
     the gap (seen on the rig after an MPU outage): nothing is rejected, nothing flagged."""
     r = lw.make_records(34)
     h = lw.header_block(run_number=1)
-    blocks = [lw.data_block(r[0:10], seq=0, first_sample_index=0, mcu_time_us=0),
-              lw.data_block(r[10:14], seq=1, first_sample_index=10, mcu_time_us=40000, lost_samples=63,
-                            status=lf.BLK_MPU_MISSING),
-              lw.data_block(r[14:24], seq=2, first_sample_index=77, mcu_time_us=77 * 4000, lost_samples=63),
-              lw.data_block(r[24:34], seq=3, first_sample_index=87, mcu_time_us=87 * 4000, lost_samples=63,
-                            block_type=lf.BLOCK_END)]
+    blocks = [
+        lw.data_block(r[0:10], seq=0, first_sample_index=0, mcu_time_us=0),
+        lw.data_block(
+            r[10:14],
+            seq=1,
+            first_sample_index=10,
+            mcu_time_us=40000,
+            lost_samples=63,
+            status=lf.BLK_MPU_MISSING,
+        ),
+        lw.data_block(r[14:24], seq=2, first_sample_index=77, mcu_time_us=77 * 4000, lost_samples=63),
+        lw.data_block(
+            r[24:34],
+            seq=3,
+            first_sample_index=87,
+            mcu_time_us=87 * 4000,
+            lost_samples=63,
+            block_type=lf.BLOCK_END,
+        ),
+    ]
     log = Log.from_bytes(h + b"".join(blocks))
     assert len(log.records) == 34 and log.integrity.inconsistent_blocks == 0
     assert log.integrity.lost_counter_mismatch == 0 and log.integrity.missing_samples == 63
     # the same counter on a FULL block cannot have been counted ahead: that block is not the firmware's
     blocks[1] = lw.data_block(r[10:20], seq=1, first_sample_index=10, mcu_time_us=40000, lost_samples=63)
-    log = Log.from_bytes(h + b"".join(blocks[:2]) + lw.data_block(r[20:30], seq=2, first_sample_index=20,
-                                                                   mcu_time_us=80000, lost_samples=63))
+    log = Log.from_bytes(
+        h
+        + b"".join(blocks[:2])
+        + lw.data_block(r[20:30], seq=2, first_sample_index=20, mcu_time_us=80000, lost_samples=63)
+    )
     assert log.integrity.inconsistent_blocks >= 1
 
 
@@ -358,14 +415,20 @@ def _shifted_index_log(block, shift, minor):
     n = 127
     r = lw.make_records(n, seed=9)
     idx = np.arange(n, dtype=np.int64)
-    idx[45:] += 13                                 # 13 samples lost, counted: a genuine gap
+    idx[45:] += 13  # 13 samples lost, counted: a genuine gap
     kw = dict(version=(1, minor), run_number=7)
-    good = lw.make_log(r, sample_index=idx, t0_us=1_000_000, run_number=7, header_kwargs=kw,
-                       run_id=0x5EED0001 if minor >= lf.MINOR_RUN_ID else None)
+    good = lw.make_log(
+        r,
+        sample_index=idx,
+        t0_us=1_000_000,
+        run_number=7,
+        header_kwargs=kw,
+        run_id=0x5EED0001 if minor >= lf.MINOR_RUN_ID else None,
+    )
     b = bytearray(good)
     o = (1 + block) * B
-    first = int.from_bytes(b[o + 8:o + 12], "little")
-    b[o + 8:o + 12] = ((first + shift) & 0xFFFFFFFF).to_bytes(4, "little")
+    first = int.from_bytes(b[o + 8 : o + 12], "little")
+    b[o + 8 : o + 12] = ((first + shift) & 0xFFFFFFFF).to_bytes(4, "little")
     fix_crc(b, o)
     return good, bytes(b), dict(zip(idx.tolist(), (bytes(x) for x in r.view(np.uint8).reshape(n, -1))))
 

@@ -1,17 +1,18 @@
 """strapdown.log.Log: round trip with the Python writer and every recovery case of
 docs/log-format.md §8 (torn tail, erased tail, bad blocks, cut files, serial garbage,
 duplicates, foreign runs, not-a-log, unknown major version)."""
+
 import numpy as np
 import pytest
 
 import strapdown
-from strapdown.log import format as lf
-from strapdown.log import writer as lw
 from strapdown.errors import LogFormatError
 from strapdown.log import Log
+from strapdown.log import format as lf
+from strapdown.log import writer as lw
 
 B = lf.BLOCK_SIZE
-N = 95                     # 10 data blocks: 9 full + 1 partial END block
+N = 95  # 10 data blocks: 9 full + 1 partial END block
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +26,7 @@ def good(recs):
 
 
 def blocks_of(data):
-    return [data[i:i + B] for i in range(0, len(data), B)]
+    return [data[i : i + B] for i in range(0, len(data), B)]
 
 
 def test_round_trip_file(tmp_path, recs, good):
@@ -49,7 +50,7 @@ def test_round_trip_file(tmp_path, recs, good):
 
 def test_clock_fit_recovers_a_crystal_error_across_the_32bit_wrap(recs):
     # MPU clock 0.3 % fast, micros() starts 30 ms before its wrap.
-    data = lw.make_log(lw.make_records(2000), rate_hz=250.75, t0_us=2 ** 32 - 30000)
+    data = lw.make_log(lw.make_records(2000), rate_hz=250.75, t0_us=2**32 - 30000)
     log = Log.from_bytes(data)
     assert log.clock["rate_hz"] == pytest.approx(250.75, rel=1e-6)
     assert log.clock["residual_max_us"] < 1.0
@@ -82,7 +83,7 @@ def test_torn_last_block(good, recs):
 
 def test_corrupted_block_in_the_middle_is_named(good, recs):
     d = bytearray(good)
-    d[4 * B + 200] ^= 0x40                     # data block seq 3 (file block 4)
+    d[4 * B + 200] ^= 0x40  # data block seq 3 (file block 4)
     log = Log.from_bytes(bytes(d))
     assert log.integrity.bad_blocks == [(4, 4 * B, "crc mismatch")]
     assert log.integrity.sequence_gaps == [(2, 1)]
@@ -93,8 +94,8 @@ def test_corrupted_block_in_the_middle_is_named(good, recs):
 
 def test_garbage_and_erased_blocks_in_the_middle(good, recs):
     bl = blocks_of(good)
-    bl[2] = b"\x55" * B                        # no magic at all
-    bl[5] = b"\xff" * B                        # never written
+    bl[2] = b"\x55" * B  # no magic at all
+    bl[5] = b"\xff" * B  # never written
     log = Log.from_bytes(b"".join(bl))
     reasons = {i: r for i, _, r in log.integrity.bad_blocks}
     assert reasons[2].startswith("no block magic")
@@ -105,21 +106,21 @@ def test_garbage_and_erased_blocks_in_the_middle(good, recs):
 
 def test_header_damaged_data_still_decoded_but_header_contributes_nothing(good, recs):
     d = bytearray(good)
-    d[10] ^= 0xFF                              # firmware version text: CRC fails, scales still consistent
+    d[10] ^= 0xFF  # firmware version text: CRC fails, scales still consistent
     log = Log.from_bytes(bytes(d))
     np.testing.assert_array_equal(log.records, recs)
     assert not log.integrity.header_ok and log.header is None and not log.damaged_header.crc_ok
     assert log.integrity.header_crc_bad and not log.integrity.header_missing
     assert log.integrity.bad_blocks == [(0, 0, "header block crc mismatch")]
     with pytest.raises(LogFormatError, match="damaged"):
-        _ = log.accel_g                        # even a plausible damaged header is not used
+        _ = log.accel_g  # even a plausible damaged header is not used
     assert np.isnan(log.baro_pa).all() and log.integrity.verdict() == "FAIL"
 
 
 @pytest.mark.parametrize("pos,val", [(48, 0), (52, 0), (30, 11), (44, 9)])
 def test_implausible_damaged_header_is_not_used_for_units(good, recs, pos, val):
     d = bytearray(good)
-    d[pos:pos + 4] = bytes([val, 0, 0, 0])     # scale factor / layout / range code garbage, CRC fails
+    d[pos : pos + 4] = bytes([val, 0, 0, 0])  # scale factor / layout / range code garbage, CRC fails
     log = Log.from_bytes(bytes(d))
     np.testing.assert_array_equal(log.records, recs)
     assert log.header is None and log.damaged_header is not None
@@ -130,17 +131,17 @@ def test_implausible_damaged_header_is_not_used_for_units(good, recs, pos, val):
 
 def test_damaged_header_with_a_foreign_major_byte_keeps_the_data(good, recs):
     d = bytearray(good)
-    d[4] = 9                                   # major version byte hit, CRC fails
+    d[4] = 9  # major version byte hit, CRC fails
     log = Log.from_bytes(bytes(d))
     np.testing.assert_array_equal(log.records, recs)
     assert log.header is None
 
 
 def test_header_missing_raw_data_kept_units_refused(good, recs):
-    log = Log.from_bytes(good[B:])             # capture started after the header block
+    log = Log.from_bytes(good[B:])  # capture started after the header block
     np.testing.assert_array_equal(log.records, recs)
     assert log.header is None and not log.integrity.header_ok
-    np.testing.assert_allclose(log.cf_deg, recs["cf"].astype(float) * 180 / 32768)     # needs no header
+    np.testing.assert_allclose(log.cf_deg, recs["cf"].astype(float) * 180 / 32768)  # needs no header
     with pytest.raises(LogFormatError, match="header block missing"):
         _ = log.accel_mps2
 
@@ -162,7 +163,18 @@ def test_serial_capture_with_a_damaged_block_and_a_lost_stretch(good, recs):
     bl = blocks_of(good)
     damaged = bytearray(bl[3])
     damaged[100] ^= 1
-    stream = b"xx" + bl[0] + bl[1] + b"\n" + bl[2] + bytes(damaged) + b"junk" + bl[4][:200] + bl[5] + b"".join(bl[6:])
+    stream = (
+        b"xx"
+        + bl[0]
+        + bl[1]
+        + b"\n"
+        + bl[2]
+        + bytes(damaged)
+        + b"junk"
+        + bl[4][:200]
+        + bl[5]
+        + b"".join(bl[6:])
+    )
     log = Log.from_bytes(stream)
     offs = {r: o for _, o, r in log.integrity.bad_blocks}
     assert offs["crc mismatch"] == 2 + 3 * B + 1
@@ -173,7 +185,7 @@ def test_serial_capture_with_a_damaged_block_and_a_lost_stretch(good, recs):
 
 def test_duplicated_blocks_are_dropped_and_reported(good, recs):
     bl = blocks_of(good)
-    data = b"".join(bl[:6] + bl[4:6] + bl[6:])          # a reconnect replayed two blocks
+    data = b"".join(bl[:6] + bl[4:6] + bl[6:])  # a reconnect replayed two blocks
     log = Log.from_bytes(data)
     np.testing.assert_array_equal(log.records, recs)
     assert [(i, s) for i, _, s in log.integrity.duplicate_blocks] == [(6, 3), (7, 4)]
@@ -182,7 +194,7 @@ def test_duplicated_blocks_are_dropped_and_reported(good, recs):
 
 def test_stale_blocks_of_another_run_are_not_mixed_in(good, recs):
     old = lw.make_log(lw.make_records(200, seed=9), run_number=6)
-    data = good + old[len(good):]                       # old run's blocks behind the new ones
+    data = good + old[len(good) :]  # old run's blocks behind the new ones
     log = Log.from_bytes(data)
     np.testing.assert_array_equal(log.records, recs)
     assert log.integrity.other_run_blocks == 10
@@ -192,9 +204,17 @@ def test_stale_blocks_of_another_run_are_not_mixed_in(good, recs):
 def test_firmware_counters_and_status_flags():
     r = lw.make_records(30)
     data = lw.header_block(run_number=1) + b"".join(
-        lw.data_block(r[i * 10:(i + 1) * 10], seq=i, first_sample_index=i * 13, mcu_time_us=i * 13 * 4000,
-                      status=lf.BLK_BARO_MISSING if i == 1 else 0, lost_samples=3 * i, fifo_overflows=i)
-        for i in range(3))
+        lw.data_block(
+            r[i * 10 : (i + 1) * 10],
+            seq=i,
+            first_sample_index=i * 13,
+            mcu_time_us=i * 13 * 4000,
+            status=lf.BLK_BARO_MISSING if i == 1 else 0,
+            lost_samples=3 * i,
+            fifo_overflows=i,
+        )
+        for i in range(3)
+    )
     rep = Log.from_bytes(data).integrity
     assert rep.lost_samples == 6 and rep.fifo_overflows == 2
     assert rep.to_dict()["status_flag_names"] == ["baro_missing"]
@@ -203,12 +223,15 @@ def test_firmware_counters_and_status_flags():
 
 def test_empty_end_block_is_valid():
     data = lw.make_log(lw.make_records(20), end=False) + lw.data_block(
-        [], seq=2, first_sample_index=20, mcu_time_us=80000, block_type=lf.BLOCK_END)
+        [], seq=2, first_sample_index=20, mcu_time_us=80000, block_type=lf.BLOCK_END
+    )
     log = Log.from_bytes(data)
     assert len(log.records) == 20 and log.integrity.stopped_cleanly and log.integrity.bad_blocks == []
 
 
-@pytest.mark.parametrize("payload", [b"hello world\n" * 100, bytes(4096), b"\xff" * 2048, b"SDLD" + bytes(600)])
+@pytest.mark.parametrize(
+    "payload", [b"hello world\n" * 100, bytes(4096), b"\xff" * 2048, b"SDLD" + bytes(600)]
+)
 def test_not_a_log_is_a_clear_error(tmp_path, payload):
     p = tmp_path / "x.bin"
     p.write_bytes(payload)
@@ -249,18 +272,28 @@ def test_every_cut_point_decodes_every_complete_block(good, recs):
         assert log.integrity.valid_blocks == full
         n = min(10 * full, N)
         np.testing.assert_array_equal(log.records, recs[:n])
-        assert log.integrity.torn_tail == (cut % B > 0)       # even 1-3 bytes of a block
+        assert log.integrity.torn_tail == (cut % B > 0)  # even 1-3 bytes of a block
 
 
 def test_to_pandas(good):
     pd = pytest.importorskip("pandas")
     df = Log.from_bytes(good).to_pandas()
     assert isinstance(df, pd.DataFrame) and len(df) == N
-    assert {"time_s", "ax_mps2", "gz_dps", "cf_roll_deg", "kf_heading_deg", "qw", "valid", "block_status"} <= set(df.columns)
+    assert {
+        "time_s",
+        "ax_mps2",
+        "gz_dps",
+        "cf_roll_deg",
+        "kf_heading_deg",
+        "qw",
+        "valid",
+        "block_status",
+    } <= set(df.columns)
 
 
 def test_integrity_dict_is_json_serialisable(good):
     import json
+
     rep = Log.from_bytes(good[:-100]).integrity
     d = json.loads(json.dumps(rep.to_dict()))
     assert d["torn_tail"] and "bad_blocks" in d and d["ok"] is False

@@ -1,12 +1,14 @@
 """Property tests (hypothesis): mutated, truncated and spliced logs never crash the reader,
 never yield a record that was not written, and never lose a block that is intact."""
-import numpy as np
-from hypothesis import HealthCheck, given, settings, strategies as st
 
-from strapdown.log import format as lf
-from strapdown.log import writer as lw
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
 from strapdown.errors import LogFormatError
 from strapdown.log import Log
+from strapdown.log import format as lf
+from strapdown.log import writer as lw
 
 B = lf.BLOCK_SIZE
 RECS = lw.make_records(120, seed=11)
@@ -63,7 +65,7 @@ def test_serial_splices_keep_every_block(chunks):
     parts = []
     for k in range(NBLK):
         parts.append(ins.get(k, b""))
-        parts.append(GOOD[k * B:(k + 1) * B])
+        parts.append(GOOD[k * B : (k + 1) * B])
     log = check(b"".join(parts))
     assert log is not None
     assert log.integrity.valid_blocks == NBLK - 1

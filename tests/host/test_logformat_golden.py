@@ -1,5 +1,6 @@
 """Golden files: the Python reader decodes, and the Python writer reproduces, the bytes the
 C builder (firmware/lib/strapdown/sd_log.cpp, tests/native/test_log) wrote."""
+
 import json
 import pathlib
 import zlib
@@ -53,8 +54,19 @@ def test_golden_header_decodes_to_expected_values():
     assert h.mpu_whoami == e["mpu_whoami"] and h.mag_id == bytes(e["mag_id"])
     assert h.baro_present and h.baro_oss == e["baro_oss"]
     # BMP180 datasheet example coefficients with their signedness.
-    assert h.bmp180_calib == {"AC1": 408, "AC2": -72, "AC3": -14383, "AC4": 32741, "AC5": 32757,
-                              "AC6": 23153, "B1": 6190, "B2": 4, "MB": -32768, "MC": -8711, "MD": 2868}
+    assert h.bmp180_calib == {
+        "AC1": 408,
+        "AC2": -72,
+        "AC3": -14383,
+        "AC4": 32741,
+        "AC5": 32757,
+        "AC6": 23153,
+        "B1": 6190,
+        "B2": 4,
+        "MB": -32768,
+        "MC": -8711,
+        "MD": 2868,
+    }
     for k, v in EXP["settings"].items():
         assert h.settings[k] == v, k
     assert h.settings["declination_deg"] == pytest.approx(-19.48, abs=0.006)
@@ -68,8 +80,17 @@ def test_golden_records_and_blocks_decode_to_expected_values():
     for name in lf.RECORD_DTYPE.names:
         np.testing.assert_array_equal(log.records[name], np.array([r[name] for r in recs]), err_msg=name)
     np.testing.assert_array_equal(log.sample_index, [r["sample_index"] for r in recs])
-    for name in ("seq", "first_sample_index", "mcu_time_us", "record_count", "block_type", "status",
-                 "lost_samples", "fifo_overflows", "run_number"):
+    for name in (
+        "seq",
+        "first_sample_index",
+        "mcu_time_us",
+        "record_count",
+        "block_type",
+        "status",
+        "lost_samples",
+        "fifo_overflows",
+        "run_number",
+    ):
         np.testing.assert_array_equal(log.blocks[name], [b[name] for b in EXP["blocks"]], err_msg=name)
     rep = log.integrity
     assert rep.bad_blocks == [] and not rep.torn_tail
@@ -100,8 +121,12 @@ def test_golden_physical_units():
     np.testing.assert_allclose(log.quat[0], np.array(r0["quat"]) / 16384)
     if tuple(EXP["header"]["format_version"]) >= (1, lf.MINOR_BARO_RAW):
         # raw UP / UT in the file: the reader compensates with the core (datasheet §3.5)
-        t10, pa = core.bmp180_compensate(EXP["header"]["bmp180_calib"], EXP["header"]["baro_oss"],
-                                         [r0["baro_temp_c10"] & 0xFFFF], [r0["baro_pa"]])
+        t10, pa = core.bmp180_compensate(
+            EXP["header"]["bmp180_calib"],
+            EXP["header"]["baro_oss"],
+            [r0["baro_temp_c10"] & 0xFFFF],
+            [r0["baro_pa"]],
+        )
         assert log.baro_pa[0] == float(pa[0])
         assert log.baro_temp_c[0] == pytest.approx(t10[0] / 10)
     else:
@@ -114,15 +139,29 @@ def test_python_writer_reproduces_the_c_bytes():
     blob = lf.encode_settings(EXP["settings"])
     assert blob == data[96:192]
     hdr = logwriter.header_block(
-        firmware_version=e["firmware_version"], run_number=e["run_number"], reset_cause=e["reset_cause"],
-        storage_backend=e["storage_backend"], start_mcu_time_us=e["start_mcu_time_us"],
-        start_uptime_ms=e["start_uptime_ms"], sample_rate_hz=e["sample_rate_hz"], smplrt_div=e["smplrt_div"],
-        dlpf_cfg=e["dlpf_cfg"], settings_blob=blob, gyro_lsb_per_kdps=e["gyro_lsb_per_kdps"],
-        accel_lsb_per_g=e["accel_lsb_per_g"], mag_lsb_per_gauss=e["mag_lsb_per_gauss"],
-        temp_lsb_per_c100=e["temp_lsb_per_c100"], temp_offset_c100=e["temp_offset_c100"],
-        mpu_whoami=e["mpu_whoami"], mag_id=bytes(e["mag_id"]), baro_present=e["baro_present"],
-        baro_chip_id=e["baro_chip_id"], baro_oss=e["baro_oss"], bmp180_calib=e["bmp180_calib"],
-        version=tuple(e["format_version"]))
+        firmware_version=e["firmware_version"],
+        run_number=e["run_number"],
+        reset_cause=e["reset_cause"],
+        storage_backend=e["storage_backend"],
+        start_mcu_time_us=e["start_mcu_time_us"],
+        start_uptime_ms=e["start_uptime_ms"],
+        sample_rate_hz=e["sample_rate_hz"],
+        smplrt_div=e["smplrt_div"],
+        dlpf_cfg=e["dlpf_cfg"],
+        settings_blob=blob,
+        gyro_lsb_per_kdps=e["gyro_lsb_per_kdps"],
+        accel_lsb_per_g=e["accel_lsb_per_g"],
+        mag_lsb_per_gauss=e["mag_lsb_per_gauss"],
+        temp_lsb_per_c100=e["temp_lsb_per_c100"],
+        temp_offset_c100=e["temp_offset_c100"],
+        mpu_whoami=e["mpu_whoami"],
+        mag_id=bytes(e["mag_id"]),
+        baro_present=e["baro_present"],
+        baro_chip_id=e["baro_chip_id"],
+        baro_oss=e["baro_oss"],
+        bmp180_calib=e["bmp180_calib"],
+        version=tuple(e["format_version"]),
+    )
     assert hdr == data[:512]
     recs = np.zeros(len(EXP["records"]), lf.RECORD_DTYPE)
     for i, r in enumerate(EXP["records"]):
@@ -131,16 +170,32 @@ def test_python_writer_reproduces_the_c_bytes():
     out, k = [hdr], 0
     for b in EXP["blocks"]:
         n = b["record_count"]
-        out.append(logwriter.data_block(recs[k:k + n], seq=b["seq"], first_sample_index=b["first_sample_index"],
-                                        mcu_time_us=b["mcu_time_us"], run_number=b["run_number"],
-                                        block_type=b["block_type"], status=b["status"],
-                                        lost_samples=b["lost_samples"], fifo_overflows=b["fifo_overflows"]))
+        out.append(
+            logwriter.data_block(
+                recs[k : k + n],
+                seq=b["seq"],
+                first_sample_index=b["first_sample_index"],
+                mcu_time_us=b["mcu_time_us"],
+                run_number=b["run_number"],
+                block_type=b["block_type"],
+                status=b["status"],
+                lost_samples=b["lost_samples"],
+                fifo_overflows=b["fifo_overflows"],
+            )
+        )
         k += n
     assert b"".join(out) == data
     # make_log splits at the gap exactly like the firmware.
     idx = [r["sample_index"] for r in EXP["records"]]
-    whole = logwriter.make_log(recs, sample_index=idx, header=hdr, rate_hz=250.0, t0_us=e["start_mcu_time_us"],
-                               run_number=e["run_number"], lost_samples=[0] * 10 + [5] * 14)
+    whole = logwriter.make_log(
+        recs,
+        sample_index=idx,
+        header=hdr,
+        rate_hz=250.0,
+        t0_us=e["start_mcu_time_us"],
+        run_number=e["run_number"],
+        lost_samples=[0] * 10 + [5] * 14,
+    )
     got = strapdown.log.Log.from_bytes(whole)
     np.testing.assert_array_equal(got.blocks["mcu_time_us"], [b["mcu_time_us"] for b in EXP["blocks"]])
     np.testing.assert_array_equal(got.records, recs)
@@ -158,12 +213,16 @@ def test_settings_blob_decoder_matches_the_core_pack():
 
 def _c_enum(text, prefix):
     import re
-    return {m.group(1): int(m.group(2)) for m in re.finditer(prefix + r"([A-Z_]+)\s*=\s*1u\s*<<\s*(\d+)", text)}
+
+    return {
+        m.group(1): int(m.group(2)) for m in re.finditer(prefix + r"([A-Z_]+)\s*=\s*1u\s*<<\s*(\d+)", text)
+    }
 
 
 def test_flag_bits_and_offsets_agree_with_the_c_header():
     """strapdown/log/format.py and sd_log.h/.cpp name the same bits and offsets (no silent drift)."""
     import re
+
     core = pathlib.Path(__file__).resolve().parents[2] / "firmware" / "lib" / "strapdown"
     h = (core / "sd_log.h").read_text()
     cpp = (core / "sd_log.cpp").read_text()
@@ -174,26 +233,57 @@ def test_flag_bits_and_offsets_agree_with_the_c_header():
     py_blk = {k: v for k, v in vars(lf).items() if k.startswith("BLK_")}
     assert {f"BLK_{k}": 1 << b for k, b in blk.items()} == py_blk
     # Header block offsets (enum H_* in sd_log.cpp) against the numpy dtype.
-    names = {"MAGIC": "magic", "VER_MAJOR": "version_major", "VER_MINOR": "version_minor",
-             "BLOCK_SIZE": "block_size", "FW_VERSION": "firmware_version", "RUN": "run_number",
-             "RESET": "reset_cause", "BACKEND": "storage_backend", "RECS_PER_BLOCK": "records_per_block",
-             "REC_SIZE": "record_size", "START_US": "start_mcu_time_us", "START_MS": "start_uptime_ms",
-             "RATE": "sample_rate_hz", "SMPLRT_DIV": "smplrt_div", "DLPF": "dlpf_cfg",
-             "GYRO_RANGE": "gyro_range", "ACCEL_RANGE": "accel_range", "MAG_KIND": "mag_kind",
-             "MAG_GAIN": "mag_gain", "GYRO_SCALE": "gyro_lsb_per_kdps", "ACCEL_SCALE": "accel_lsb_per_g",
-             "MAG_SCALE": "mag_lsb_per_gauss", "TEMP_SCALE": "temp_lsb_per_c100",
-             "TEMP_OFFSET": "temp_offset_c100", "WHOAMI": "mpu_whoami", "MAG_ID": "mag_id",
-             "BARO_PRESENT": "baro_present", "BARO_ID": "baro_chip_id", "BARO_OSS": "baro_oss",
-             "BMP_CALIB": "bmp180_calib", "SETTINGS": "settings_blob", "SETTINGS_SIZE": "settings_size",
-             "RUN_ID": "run_id", "BOOT_COUNT": "boot_count"}
+    names = {
+        "MAGIC": "magic",
+        "VER_MAJOR": "version_major",
+        "VER_MINOR": "version_minor",
+        "BLOCK_SIZE": "block_size",
+        "FW_VERSION": "firmware_version",
+        "RUN": "run_number",
+        "RESET": "reset_cause",
+        "BACKEND": "storage_backend",
+        "RECS_PER_BLOCK": "records_per_block",
+        "REC_SIZE": "record_size",
+        "START_US": "start_mcu_time_us",
+        "START_MS": "start_uptime_ms",
+        "RATE": "sample_rate_hz",
+        "SMPLRT_DIV": "smplrt_div",
+        "DLPF": "dlpf_cfg",
+        "GYRO_RANGE": "gyro_range",
+        "ACCEL_RANGE": "accel_range",
+        "MAG_KIND": "mag_kind",
+        "MAG_GAIN": "mag_gain",
+        "GYRO_SCALE": "gyro_lsb_per_kdps",
+        "ACCEL_SCALE": "accel_lsb_per_g",
+        "MAG_SCALE": "mag_lsb_per_gauss",
+        "TEMP_SCALE": "temp_lsb_per_c100",
+        "TEMP_OFFSET": "temp_offset_c100",
+        "WHOAMI": "mpu_whoami",
+        "MAG_ID": "mag_id",
+        "BARO_PRESENT": "baro_present",
+        "BARO_ID": "baro_chip_id",
+        "BARO_OSS": "baro_oss",
+        "BMP_CALIB": "bmp180_calib",
+        "SETTINGS": "settings_blob",
+        "SETTINGS_SIZE": "settings_size",
+        "RUN_ID": "run_id",
+        "BOOT_COUNT": "boot_count",
+    }
     c_off = {m.group(1): int(m.group(2)) for m in re.finditer(r"\bH_([A-Z_]+) = (\d+)", cpp)}
     assert set(c_off) == set(names)
     for c, py in names.items():
         assert lf.HEADER_BLOCK_DTYPE.fields[py][1] == c_off[c], c
     b_off = {m.group(1).lower(): int(m.group(2)) for m in re.finditer(r"\bB_([A-Z_]+) = (\d+)", cpp)}
-    alias = {"first": "first_sample_index", "time": "mcu_time_us", "count": "record_count", "type": "block_type",
-             "lost": "lost_samples", "overflows": "fifo_overflows", "run": "run_number",
-             "run_id": "fifo_overflows"}   # format 1.2: u32 run_id where 1.1 had the two u16
+    alias = {
+        "first": "first_sample_index",
+        "time": "mcu_time_us",
+        "count": "record_count",
+        "type": "block_type",
+        "lost": "lost_samples",
+        "overflows": "fifo_overflows",
+        "run": "run_number",
+        "run_id": "fifo_overflows",
+    }  # format 1.2: u32 run_id where 1.1 had the two u16
     for c, off in b_off.items():
         assert lf.BLOCK_HEADER_DTYPE.fields[alias.get(c, c)][1] == off, c
     r_off = {m.group(1).lower(): int(m.group(2)) for m in re.finditer(r"\bR_([A-Z_]+) = (\d+)", cpp)}

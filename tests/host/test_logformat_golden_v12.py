@@ -3,6 +3,7 @@ host writer (strapdown.log.writer) from golden_v12.json and checked here against
 spec (docs/log-format.md §3-4) by bytes computed by hand. The firmware's C builder
 (sd_log) is checked against the same file by the native tests.
 Regenerate after an intended change: STRAPDOWN_GOLDEN_REGEN=1 pytest this file."""
+
 import json
 import os
 import pathlib
@@ -25,15 +26,31 @@ def build() -> bytes:
     e = EXP["header"]
     blob = lf.encode_settings(EXP["settings"])
     hdr = writer.header_block(
-        firmware_version=e["firmware_version"], run_number=e["run_number"], reset_cause=e["reset_cause"],
-        storage_backend=e["storage_backend"], start_mcu_time_us=e["start_mcu_time_us"],
-        start_uptime_ms=e["start_uptime_ms"], sample_rate_hz=e["sample_rate_hz"], smplrt_div=e["smplrt_div"],
-        dlpf_cfg=e["dlpf_cfg"], settings_blob=blob, gyro_lsb_per_kdps=e["gyro_lsb_per_kdps"],
-        accel_lsb_per_g=e["accel_lsb_per_g"], mag_lsb_per_gauss=e["mag_lsb_per_gauss"],
-        temp_lsb_per_c100=e["temp_lsb_per_c100"], temp_offset_c100=e["temp_offset_c100"],
-        mpu_whoami=e["mpu_whoami"], mag_id=bytes(e["mag_id"]), baro_present=e["baro_present"],
-        baro_chip_id=e["baro_chip_id"], baro_oss=e["baro_oss"], bmp180_calib=e["bmp180_calib"],
-        version=tuple(e["format_version"]), run_id=e["run_id"], boot_count=e["boot_count"])
+        firmware_version=e["firmware_version"],
+        run_number=e["run_number"],
+        reset_cause=e["reset_cause"],
+        storage_backend=e["storage_backend"],
+        start_mcu_time_us=e["start_mcu_time_us"],
+        start_uptime_ms=e["start_uptime_ms"],
+        sample_rate_hz=e["sample_rate_hz"],
+        smplrt_div=e["smplrt_div"],
+        dlpf_cfg=e["dlpf_cfg"],
+        settings_blob=blob,
+        gyro_lsb_per_kdps=e["gyro_lsb_per_kdps"],
+        accel_lsb_per_g=e["accel_lsb_per_g"],
+        mag_lsb_per_gauss=e["mag_lsb_per_gauss"],
+        temp_lsb_per_c100=e["temp_lsb_per_c100"],
+        temp_offset_c100=e["temp_offset_c100"],
+        mpu_whoami=e["mpu_whoami"],
+        mag_id=bytes(e["mag_id"]),
+        baro_present=e["baro_present"],
+        baro_chip_id=e["baro_chip_id"],
+        baro_oss=e["baro_oss"],
+        bmp180_calib=e["bmp180_calib"],
+        version=tuple(e["format_version"]),
+        run_id=e["run_id"],
+        boot_count=e["boot_count"],
+    )
     recs = np.zeros(len(EXP["records"]), lf.RECORD_DTYPE)
     for i, r in enumerate(EXP["records"]):
         for name in lf.RECORD_DTYPE.names:
@@ -41,10 +58,19 @@ def build() -> bytes:
     out, k = [hdr], 0
     for b in EXP["blocks"]:
         n = b["record_count"]
-        out.append(writer.data_block(recs[k:k + n], seq=b["seq"], first_sample_index=b["first_sample_index"],
-                                     mcu_time_us=b["mcu_time_us"], block_type=b["block_type"],
-                                     status=b["status_flags"], lost_samples=b["lost_samples"],
-                                     fifo_overflows=b["fifo_overflows"], run_id=b["run_id"]))
+        out.append(
+            writer.data_block(
+                recs[k : k + n],
+                seq=b["seq"],
+                first_sample_index=b["first_sample_index"],
+                mcu_time_us=b["mcu_time_us"],
+                block_type=b["block_type"],
+                status=b["status_flags"],
+                lost_samples=b["lost_samples"],
+                fifo_overflows=b["fifo_overflows"],
+                run_id=b["run_id"],
+            )
+        )
         k += n
     return b"".join(out)
 
@@ -60,17 +86,17 @@ def test_golden_v12_is_what_the_writer_builds():
 def test_golden_v12_bytes_by_hand():
     d = BIN.read_bytes()
     assert len(d) == 4 * 512
-    assert d[0:4] == b"SDLH" and d[4] == 1 and d[5] == 2                 # version 1.2
-    assert d[194:196] == b"\0\0"                                        # reserved
-    assert d[196:200] == bytes([0x7B, 0x18, 0xA5, 0x35])                # run_id 0x35A5187B, little-endian
-    assert d[200:204] == bytes([7, 0, 0, 0])                            # boot_count 7
+    assert d[0:4] == b"SDLH" and d[4] == 1 and d[5] == 2  # version 1.2
+    assert d[194:196] == b"\0\0"  # reserved
+    assert d[196:200] == bytes([0x7B, 0x18, 0xA5, 0x35])  # run_id 0x35A5187B, little-endian
+    assert d[200:204] == bytes([7, 0, 0, 0])  # boot_count 7
     assert d[204:508] == bytes(304)
     for k in range(4):
-        blk = d[512 * k:512 * (k + 1)]
+        blk = d[512 * k : 512 * (k + 1)]
         assert blk[508:512] == struct.pack("<I", zlib.crc32(blk[:508]))
-    b1, b2, b3 = (d[512 * k:512 * (k + 1)] for k in (1, 2, 3))
+    b1, b2, b3 = (d[512 * k : 512 * (k + 1)] for k in (1, 2, 3))
     for b in (b1, b2, b3):
-        assert b[:4] == b"SDLD" and b[24:28] == bytes([0x7B, 0x18, 0xA5, 0x35])   # run_id in every block
+        assert b[:4] == b"SDLD" and b[24:28] == bytes([0x7B, 0x18, 0xA5, 0x35])  # run_id in every block
     assert b1[18:20] == bytes([0x00, 0x00])
     # block 2: baro_missing (4) | fifo_overflow (16) = 0x14; cumulative overflow count 1 in bits 8..15
     assert b2[18:20] == bytes([0x14, 0x01])
@@ -95,7 +121,7 @@ def test_golden_v12_decodes():
 def test_foreign_block_of_another_run_id_is_rejected_whatever_its_sequence():
     d = bytearray(BIN.read_bytes())
     other = bytearray(d[1024:1536])
-    other[24:28] = struct.pack("<I", 0xA5C3F00E)                       # same seq / index, another run
+    other[24:28] = struct.pack("<I", 0xA5C3F00E)  # same seq / index, another run
     other[508:512] = struct.pack("<I", zlib.crc32(bytes(other[:508])))
     log = strapdown.log.Log.from_bytes(bytes(d[:1024] + other + d[1536:]))
     assert log.integrity.foreign_blocks == 1 and len(log.records) == len(EXP["records"]) - 10
@@ -105,8 +131,17 @@ def test_foreign_block_of_another_run_id_is_rejected_whatever_its_sequence():
 def test_fifo_count_unwraps_across_256():
     r = writer.make_records(40)
     h = writer.header_block(version=(1, 2), run_id=7)
-    blocks = [writer.data_block(r[i * 10:(i + 1) * 10], seq=i, first_sample_index=i * 10, mcu_time_us=i * 40000,
-                                run_id=7, fifo_overflows=c) for i, c in enumerate((250, 255, 3, 4))]
+    blocks = [
+        writer.data_block(
+            r[i * 10 : (i + 1) * 10],
+            seq=i,
+            first_sample_index=i * 10,
+            mcu_time_us=i * 40000,
+            run_id=7,
+            fifo_overflows=c,
+        )
+        for i, c in enumerate((250, 255, 3, 4))
+    ]
     log = strapdown.log.Log.from_bytes(h + b"".join(blocks))
     # 250, 255, 259 (3 + 256), 260: the reader takes consecutive blocks < 256 overflows apart
     assert log.blocks["fifo_overflows"].tolist() == [250, 255, 259, 260]

@@ -1,4 +1,5 @@
 """The paper's float methods (strapdown.methods) against known motions."""
+
 import numpy as np
 import pytest
 
@@ -25,8 +26,8 @@ def test_euler_quat_roundtrip_and_rotmat_consistency():
 
 def test_accel_mag_angles_recover_static_attitude():
     e = np.array([[10.0, -20.0, 35.0], [-60.0, 40.0, -150.0], [0, 0, 90.0]])
-    f = body_vectors(e, [0, 0, -G])            # specific force at rest
-    m = body_vectors(e, [0.18, 0.0, -0.14])    # field: north and up (southern hemisphere)
+    f = body_vectors(e, [0, 0, -G])  # specific force at rest
+    m = body_vectors(e, [0.18, 0.0, -0.14])  # field: north and up (southern hemisphere)
     got = methods.accel_mag_euler_deg(f, m)
     np.testing.assert_allclose(got, e, atol=1e-9)
     got = methods.accel_mag_euler_deg(f, m, declination_deg=-19.5)
@@ -41,8 +42,9 @@ def test_moving_mean():
 
 def _motion(n=5000, dt=0.004):
     t = np.arange(n) * dt
-    e = np.column_stack([25 * np.sin(2 * np.pi * 0.2 * t), 15 * np.sin(2 * np.pi * 0.13 * t + 0.5),
-                         methods.wrap_deg(40 * t)])
+    e = np.column_stack(
+        [25 * np.sin(2 * np.pi * 0.2 * t), 15 * np.sin(2 * np.pi * 0.13 * t + 0.5), methods.wrap_deg(40 * t)]
+    )
     return t, e
 
 
@@ -121,4 +123,4 @@ def test_external_methods_align_to_ned():
     q_true = methods.euler_to_quat(e)
     for k, q in res.items():
         err = methods.quat_angle_deg(q[1000:], q_true[1000:])
-        assert np.sqrt(np.mean(err ** 2)) < 5.0, k
+        assert np.sqrt(np.mean(err**2)) < 5.0, k

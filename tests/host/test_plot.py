@@ -1,12 +1,11 @@
 """strapdown plot: the paper's figures as readable PNG files."""
+
 import os
 
+import hostlog_util as u
 import pytest
 
 from strapdown import cli
-
-import hostlog_util as u
-
 
 
 @pytest.fixture(scope="module")
@@ -21,9 +20,17 @@ def test_plot_writes_the_papers_figures(motion, tmp_path, capsys):
     out = tmp_path / "figs"
     assert cli.main(["plot", path, "-o", str(out), "--truth", truth]) == 0
     names = sorted(os.listdir(out))
-    for f in ("fig03_mag_hard_iron.png", "fig04_raw_time_histories.png", "fig05_gyro_moving_mean.png",
-              "fig06_euler_methods.png", "fig08_cf_kf_quat.png", "fig09_pitch_zoom.png",
-              "fig10_sensors_vs_treated.png", "fig11_accel_ned.png", "fig12_error_vs_truth.png"):
+    for f in (
+        "fig03_mag_hard_iron.png",
+        "fig04_raw_time_histories.png",
+        "fig05_gyro_moving_mean.png",
+        "fig06_euler_methods.png",
+        "fig08_cf_kf_quat.png",
+        "fig09_pitch_zoom.png",
+        "fig10_sensors_vs_treated.png",
+        "fig11_accel_ned.png",
+        "fig12_error_vs_truth.png",
+    ):
         assert f in names
         with open(out / f, "rb") as fh:
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"

@@ -59,17 +59,13 @@ def _grep(pattern: str, where: str = ".") -> list:
     return [ln for ln in r.stdout.splitlines() if ln.split(":", 1)[0] not in EXEMPT]
 
 
-@pytest.mark.parametrize(
-    ("pattern", "what"), PROCESS_WORDS, ids=[w for _, w in PROCESS_WORDS]
-)
+@pytest.mark.parametrize(("pattern", "what"), PROCESS_WORDS, ids=[w for _, w in PROCESS_WORDS])
 def test_no_process_words(pattern, what):
     hits = _grep(pattern)
     assert not hits, f"{len(hits)} line(s) name {what}:\n" + "\n".join(hits[:60])
 
 
-@pytest.mark.parametrize(
-    ("pattern", "where", "why"), CONTRADICTIONS, ids=[p for p, _, _ in CONTRADICTIONS]
-)
+@pytest.mark.parametrize(("pattern", "where", "why"), CONTRADICTIONS, ids=[p for p, _, _ in CONTRADICTIONS])
 def test_no_known_contradiction(pattern, where, why):
     hits = _grep(pattern, where)
     assert not hits, f"contradicts the code ({why}):\n" + "\n".join(hits)
@@ -79,8 +75,6 @@ def test_the_patterns_catch_what_they_should():
     assert re.search(PROCESS_WORDS[0][0], "the goal of issue 7", re.I)
     assert re.search(PROCESS_WORDS[0][0], "(issue #6)", re.I)
     assert re.search(PROCESS_WORDS[1][0], "shared by 8 sessions (load", re.I)
-    assert not re.search(
-        PROCESS_WORDS[1][0], "def pytest_sessionfinish(session, exitstatus):", re.I
-    )
+    assert not re.search(PROCESS_WORDS[1][0], "def pytest_sessionfinish(session, exitstatus):", re.I)
     assert not re.search(PROCESS_WORDS[1][0], "session.exitstatus = 1", re.I)
     assert re.search(PROCESS_WORDS[2][0], "Owner: firmware", re.I)

@@ -4,6 +4,7 @@ budget is asserted: <= 12,000 cycles per sample in steady state (mean and worst 
 the hardware-multiplier / shift asm must give exactly the portable C results. The flash of
 the fixed-point part, linked with the firmware's flags (qf_size.py), is deterministic too
 and is held below its measured size plus a small margin (a regression guard)."""
+
 import json
 import os
 import shutil
@@ -22,9 +23,16 @@ def cycles(tmp_path_factory):
         pytest.skip("libsimavr-dev not installed")
     build = str(tmp_path_factory.mktemp("qfbench"))
     mk = os.path.join(ROOT, "firmware", "bench", "qf", "qf.mk")
-    elf, sim = os.path.join(build, "bench", "qf", "bench_qf.elf"), os.path.join(build, "bench", "qf", "qf-bench-sim")
-    subprocess.run(["make", "-s", "-f", mk, f"ROOT={ROOT}", f"BUILD={build}", elf, sim], check=True,
-                   capture_output=True, text=True)
+    elf, sim = (
+        os.path.join(build, "bench", "qf", "bench_qf.elf"),
+        os.path.join(build, "bench", "qf", "qf-bench-sim"),
+    )
+    subprocess.run(
+        ["make", "-s", "-f", mk, f"ROOT={ROOT}", f"BUILD={build}", elf, sim],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     out = os.path.join(build, "qf.json")
     proc = subprocess.run([sim, elf, "--json", out], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -42,9 +50,16 @@ def flash(tmp_path_factory):
         pytest.skip("avr-g++ not installed")
     build = str(tmp_path_factory.mktemp("qfsize"))
     out = os.path.join(build, "bench", "qf", "qf-size.json")
-    mk = [os.path.join(ROOT, "firmware", "firmware.mk"), os.path.join(ROOT, "firmware", "bench", "qf", "qf.mk")]
-    subprocess.run(["make", "-s", "-f", mk[0], "-f", mk[1], f"ROOT={ROOT}", f"BUILD={build}", out],
-                   check=True, capture_output=True, text=True)
+    mk = [
+        os.path.join(ROOT, "firmware", "firmware.mk"),
+        os.path.join(ROOT, "firmware", "bench", "qf", "qf.mk"),
+    ]
+    subprocess.run(
+        ["make", "-s", "-f", mk[0], "-f", mk[1], f"ROOT={ROOT}", f"BUILD={build}", out],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     with open(out) as fh:
         return json.load(fh)["quat_flash_bytes_avr"]
 

@@ -1,13 +1,14 @@
 """The oracle of the rig's clock-wrap run (strapdown_tools.reliability.wrap.check_wrap_run) on
 synthetic logs: a clean log across the 2^32 us wrap passes; a timestamp glitch, a log that
 does not cross the wrap, a lost block, or a rate that does not match the MPU clock fail."""
+
 import zlib
 
 import numpy as np
 
+from strapdown.log import Log
 from strapdown.log import format as lf
 from strapdown.log import writer as logwriter
-from strapdown.log import Log
 from strapdown_tools.reliability import wrap
 
 PPM = 100.0
@@ -22,16 +23,19 @@ def make(n=2500, t0_us=(1 << 32) - 4_000_000, rate=RATE, drop=None, glitch=None)
     if drop is not None:
         keep = (idx < drop) | (idx >= drop + 10)
         rec, idx = rec[keep], idx[keep]
-    data = bytearray(logwriter.make_log(rec, sample_index=idx, rate_hz=rate, t0_us=t0_us,
-                                        run_number=wrap.PRESET_RUN_NUMBER))
-    if glitch is not None:                          # one block's timestamp off by `us`
+    data = bytearray(
+        logwriter.make_log(
+            rec, sample_index=idx, rate_hz=rate, t0_us=t0_us, run_number=wrap.PRESET_RUN_NUMBER
+        )
+    )
+    if glitch is not None:  # one block's timestamp off by `us`
         blk, us = glitch
         o = (blk + 1) * 512
-        t = int.from_bytes(data[o + 12:o + 16], "little")
-        b = bytearray(data[o:o + 512])
+        t = int.from_bytes(data[o + 12 : o + 16], "little")
+        b = bytearray(data[o : o + 512])
         b[12:16] = ((t + us) & 0xFFFFFFFF).to_bytes(4, "little")
-        data[o:o + 512] = b
-        data[o + 508:o + 512] = (zlib.crc32(bytes(data[o:o + 508])) & 0xFFFFFFFF).to_bytes(4, "little")
+        data[o : o + 512] = b
+        data[o + 508 : o + 512] = (zlib.crc32(bytes(data[o : o + 508])) & 0xFFFFFFFF).to_bytes(4, "little")
     return Log.from_bytes(bytes(data))
 
 

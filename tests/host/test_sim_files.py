@@ -1,4 +1,5 @@
 """`.rigin` and `truth.npz` round trips, clear errors, truth alignment to log records."""
+
 import json
 import struct
 
@@ -37,12 +38,15 @@ def test_write_rigin_refuses_bad_rows(tmp_path):
     assert not (tmp_path / "a.rigin").exists()
 
 
-@pytest.mark.parametrize("damage,msg", [
-    (lambda b: b"XXXXXXXX" + b[8:], "not a .rigin"),
-    (lambda b: b[:8] + struct.pack("<I", 2) + b[12:], "version 2"),
-    (lambda b: b[:-4], "rows"),
-    (lambda b: b[:30], "too short"),
-])
+@pytest.mark.parametrize(
+    "damage,msg",
+    [
+        (lambda b: b"XXXXXXXX" + b[8:], "not a .rigin"),
+        (lambda b: b[:8] + struct.pack("<I", 2) + b[12:], "version 2"),
+        (lambda b: b[:-4], "rows"),
+        (lambda b: b[:30], "too short"),
+    ],
+)
 def test_read_rigin_errors(tmp_path, damage, msg):
     p = tmp_path / "s.rigin"
     sim.write_rigin(p, np.ones((10, 11)))
@@ -58,8 +62,16 @@ def test_truth_round_trip(tmp_path):
     rigin, truth = sc.write(tmp_path)
     assert rigin.endswith("scenario.rigin") and truth.endswith("truth.npz")
     with np.load(truth) as z:
-        for k in ("t_s", "quat_wxyz", "euler_deg", "rate_dps", "accel_ned_mps2",
-                  "specific_force_g", "mag_gauss", "meta_json"):
+        for k in (
+            "t_s",
+            "quat_wxyz",
+            "euler_deg",
+            "rate_dps",
+            "accel_ned_mps2",
+            "specific_force_g",
+            "mag_gauss",
+            "meta_json",
+        ):
             assert k in z.files
         meta = json.loads(str(z["meta_json"]))
     assert meta["scenario"] == "riser" and meta["seed"] == 4
@@ -109,7 +121,7 @@ def test_truth_at_uses_the_rig_report_and_explicit_values(tmp_path):
     tr2 = sim.truth_at(log, sc, t_first_s=0.25, period_s=0.004)
     assert tr2["t_s"][0] == 0.25
     # beyond the truth: NaN, never a silently held value
-    tr3 = sim.truth_at({"sample_index": np.array([0, 10 ** 6])}, sc, t_first_s=0.0, period_s=0.004)
+    tr3 = sim.truth_at({"sample_index": np.array([0, 10**6])}, sc, t_first_s=0.0, period_s=0.004)
     assert np.isnan(tr3["euler_deg"][1]).all() and not np.isnan(tr3["euler_deg"][0]).any()
 
 
@@ -130,15 +142,19 @@ def test_interpolated_quaternion_matches_the_truth_at_row_times():
 def test_truth_at_prefers_the_mcu_clock_and_cross_checks_with_gyro():
     sc = sim.make_scenario("random", seconds=15, seed=2, errors="none")
     log = _fake_log(sc, 1.1, 0.004, 2500)
-    log["mcu_time_us"] = (1.1 - 0.0008 + np.arange(2500) * 0.004) * 1e6     # micros() starts late
+    log["mcu_time_us"] = (1.1 - 0.0008 + np.arange(2500) * 0.004) * 1e6  # micros() starts late
     tr = sim.truth_at(log, sc, report={"mpu": {"fifo_first_sample_s": 9.0, "sample_period_s": 0.004}})
     a = tr["alignment"]
     assert a["t_first_s"] == pytest.approx(1.1, abs=5e-5) and "MCU clock, refined" in a["method"]
     assert a["mcu_clock_t_first_s"] == pytest.approx(1.0992, abs=1e-9)
     # at rest there is nothing to match: the MCU clock is used as it is
     st = sim.make_scenario("static", seconds=5, errors="none")
-    lg = {"sample_index": np.arange(100), "gyro_dps": np.zeros((100, 3)), "sample_rate_hz": 250,
-          "mcu_time_us": 2e6 + np.arange(100) * 4000.0}
+    lg = {
+        "sample_index": np.arange(100),
+        "gyro_dps": np.zeros((100, 3)),
+        "sample_rate_hz": 250,
+        "mcu_time_us": 2e6 + np.arange(100) * 4000.0,
+    }
     assert sim.truth_at(lg, st)["alignment"]["t_first_s"] == pytest.approx(2.0)
 
 
@@ -146,8 +162,12 @@ def test_truth_at_snaps_the_mcu_clock_to_the_rig_sample_grid():
     st = sim.make_scenario("static", seconds=5, errors="none")
     rep = {"mpu": {"first_sample_s": 0.126375, "sample_period_s": 0.004, "fifo_first_sample_s": 4.0}}
     t0 = 0.126375 + 300 * 0.004
-    lg = {"sample_index": np.arange(10, 200), "gyro_dps": np.zeros((190, 3)), "sample_rate_hz": 250,
-          "mcu_time_us": (t0 - 0.0009 + np.arange(10, 200) * 0.004) * 1e6}
+    lg = {
+        "sample_index": np.arange(10, 200),
+        "gyro_dps": np.zeros((190, 3)),
+        "sample_rate_hz": 250,
+        "mcu_time_us": (t0 - 0.0009 + np.arange(10, 200) * 0.004) * 1e6,
+    }
     a = sim.truth_at(lg, st, report=rep)["alignment"]
     assert a["t_first_s"] == pytest.approx(t0, abs=1e-12) and "snapped" in a["method"]
 
@@ -156,11 +176,11 @@ def test_truth_at_trusts_the_data_when_timestamps_are_off_by_a_sample():
     sc = sim.make_scenario("random", seconds=15, seed=2, errors="none")
     t0 = 0.126375 + 100 * 0.004
     log = _fake_log(sc, t0, 0.004, 2500)
-    log["mcu_time_us"] = (t0 + 0.004 - 0.0008 + np.arange(2500) * 0.004) * 1e6    # one sample late
+    log["mcu_time_us"] = (t0 + 0.004 - 0.0008 + np.arange(2500) * 0.004) * 1e6  # one sample late
     rep = {"mpu": {"first_sample_s": 0.126375, "sample_period_s": 0.004}}
     a = sim.truth_at(log, sc, report=rep)["alignment"]
     assert a["t_first_s"] == pytest.approx(t0, abs=1e-12)
     assert "disagree with the data by +4.000 ms" in a["warning"]
-    log["mcu_time_us"] -= 4000.0                                                    # consistent again
+    log["mcu_time_us"] -= 4000.0  # consistent again
     a = sim.truth_at(log, sc, report=rep)["alignment"]
     assert a["t_first_s"] == pytest.approx(t0, abs=1e-12) and "warning" not in a

@@ -1,6 +1,7 @@
 """The harder scenarios of strapdown.sim (docs/scenarios.md "Harder scenarios") are what their
 descriptions say: the linear accelerations, the magnet's field, the vibration and shocks, the
 absence of rest; and the riser family spans its heave amplitudes and frequencies."""
+
 import numpy as np
 import pytest
 
@@ -19,9 +20,9 @@ def test_translation_has_tens_of_seconds_of_1_to_3_g_with_rest_around():
     sc = sim.make_scenario("translation", seed=0, errors="none")
     a = np.linalg.norm(sc.accel_ned_mps2, axis=1) / G
     assert 2.3 < a.max() < 2.7
-    assert (a > 1.0).sum() / sc.row_rate_hz > 20.0           # seconds above 1 g (measured 23.8)
+    assert (a > 1.0).sum() / sc.row_rate_hz > 20.0  # seconds above 1 g (measured 23.8)
     moving = sc.t_s[a > 0.2]
-    assert moving[-1] - moving[0] > 30.0                     # tens of seconds of strong motion
+    assert moving[-1] - moving[0] > 30.0  # tens of seconds of strong motion
     assert _still(sc, 0.0, 8.0) and _still(sc, 42.0, 50.0)
     assert sc.meta["firmware_settings"] == ["set accel_range_g 4"]
 
@@ -32,22 +33,24 @@ def test_magnet_approaches_stays_inhomogeneous_and_leaves():
     earth = np.linalg.norm(sc.meta["field_ned_gauss"])
     assert d[sc.t_s < 15].max() == 0 and d[sc.t_s > 53].max() == 0
     near = d > earth
-    assert near.sum() / sc.row_rate_hz > 15.0                 # the magnet's field exceeds Earth's for > 15 s
+    assert near.sum() / sc.row_rate_hz > 15.0  # the magnet's field exceeds Earth's for > 15 s
     stay = (sc.t_s > 23) & (sc.t_s < 44)
-    assert d[stay].std() > 0.02                               # varies while it stays (gradient, drift)
+    assert d[stay].std() > 0.02  # varies while it stays (gradient, drift)
     rise = np.flatnonzero(d > 0.01)
-    assert sc.t_s[rise[0]] > 15 and sc.t_s[np.flatnonzero(d > earth)[0]] - sc.t_s[rise[0]] > 2.0   # slow approach
+    assert (
+        sc.t_s[rise[0]] > 15 and sc.t_s[np.flatnonzero(d > earth)[0]] - sc.t_s[rise[0]] > 2.0
+    )  # slow approach
 
 
 def test_shocks_and_vibration():
     sc = sim.make_scenario("shocks", seed=0, errors="none")
     f = np.linalg.norm(sc.specific_force_g, axis=1)
-    assert f.max() > 4.0                                      # shocks beyond the +-4 g range
+    assert f.max() > 4.0  # shocks beyond the +-4 g range
     m = (sc.t_s > 10) & (sc.t_s < 30)
     x = sc.accel_ned_mps2[m, 0] - sc.accel_ned_mps2[m, 0].mean()
     spec = np.abs(np.fft.rfft(x))
     fr = np.fft.rfftfreq(len(x), 1.0 / sc.row_rate_hz)
-    assert 25.0 <= fr[np.argmax(spec)] <= 60.0                # the machine vibration dominates
+    assert 25.0 <= fr[np.argmax(spec)] <= 60.0  # the machine vibration dominates
     assert _still(sc, 0.0, 4.0)
 
 
@@ -55,7 +58,7 @@ def test_long_motion_never_rests():
     sc = sim.make_scenario("long-motion", seconds=120, seed=0, errors="none")
     r = np.linalg.norm(sc.rate_dps, axis=1)
     win = sc.row_rate_hz
-    slow = [r[i:i + win].max() < 2.0 for i in range(win, len(r) - win, win)]
+    slow = [r[i : i + win].max() < 2.0 for i in range(win, len(r) - win, win)]
     assert not any(slow)
     assert sc.meta["peak_rate_dps"] > 100 and sc.meta["peak_disturbance_gauss"] > 0.1
 

@@ -1,5 +1,6 @@
 """strapdown.sim.run and `strapdown sim` plumbing against a stand-in rig (no simavr):
 command line, outputs, log extraction from a noisy serial stream, report, clear errors."""
+
 import json
 import os
 import stat
@@ -25,7 +26,7 @@ def block(magic, seq, fill=0):
     return bytes(b)
 
 
-FAKE_RIG = r'''#!{python}
+FAKE_RIG = r"""#!{python}
 import json, os, sys, zlib
 a = sys.argv[1:]
 opt = {{}}
@@ -67,7 +68,7 @@ rep = {{"sim_seconds": s, "wall_seconds": s / 4, "speed_ratio": 4.0, "cpu_load":
 with open(os.path.join(out, "rig-report.json"), "w") as fh:
     json.dump(rep, fh)
 sys.exit(int(opt.get("--mpu-ppm", "0")) and 3)
-'''
+"""
 
 
 @pytest.fixture
@@ -81,15 +82,26 @@ def fake(tmp_path):
 
 
 def test_extract_logs_resynchronises_on_magic_and_crc(tmp_path):
-    data = (b"hello\n" + block(b"SDLD", 7) + block(b"SDLH", 0) + b"ok\n" + block(b"SDLD", 0)
-            + b"x" * 37 + block(b"SDLD", 1)[:-1] + b"\n" + block(b"SDLD", 2) + block(b"SDLH", 0)
-            + block(b"SDLD", 0, 5) + block(b"SDLD", 1)[:200])
+    data = (
+        b"hello\n"
+        + block(b"SDLD", 7)
+        + block(b"SDLH", 0)
+        + b"ok\n"
+        + block(b"SDLD", 0)
+        + b"x" * 37
+        + block(b"SDLD", 1)[:-1]
+        + b"\n"
+        + block(b"SDLD", 2)
+        + block(b"SDLH", 0)
+        + block(b"SDLD", 0, 5)
+        + block(b"SDLD", 1)[:200]
+    )
     p = tmp_path / "serial.bin"
     p.write_bytes(data)
     logs = runner.extract_logs(p, tmp_path)
     assert [os.path.basename(x) for x in logs] == ["log.bin", "log-2.bin"]
     one = (tmp_path / "log.bin").read_bytes()
-    assert one == block(b"SDLH", 0) + block(b"SDLD", 0) + block(b"SDLD", 2)   # damaged block 1 dropped
+    assert one == block(b"SDLH", 0) + block(b"SDLD", 0) + block(b"SDLD", 2)  # damaged block 1 dropped
     assert (tmp_path / "log-2.bin").read_bytes() == block(b"SDLH", 0) + block(b"SDLD", 0, 5)
     assert (tmp_path / "serial-text.txt").read_text().splitlines()[:2] == ["hello", "ok"]
 
@@ -102,20 +114,38 @@ def test_scan_blocks_gives_offsets():
 def test_run_with_stand_in_rig(tmp_path, fake):
     rig, fw = fake
     out = tmp_path / "out"
-    res = sim.run("paper", seconds=2, seed=3, out_dir=out, firmware=fw, rig=rig,
-                  faults=["sd-stall:t=1,ms=250"], mag="qmc", mpu_whoami="0x70", baro=False)
+    res = sim.run(
+        "paper",
+        seconds=2,
+        seed=3,
+        out_dir=out,
+        firmware=fw,
+        rig=rig,
+        faults=["sd-stall:t=1,ms=250"],
+        mag="qmc",
+        mpu_whoami="0x70",
+        baro=False,
+    )
     for f in ("scenario.rigin", "truth.npz", "serial.bin", "rig-report.json", "report.txt", "log.bin"):
         assert (out / f).is_file(), f
     argv = json.loads((out / "argv.json").read_text())
     assert argv[:2] == ["--firmware", str(fw)]
-    for pair in (["--input", str(out / "scenario.rigin")], ["--out", str(out)], ["--seconds", "2"],
-                 ["--mag", "qmc"], ["--mpu-whoami", "0x70"], ["--baro", "none"], ["--sd", "none"],
-                 ["--fault", "sd-stall:t=1,ms=250"], ["--uart-in", str(out / "uart-in.txt")]):
+    for pair in (
+        ["--input", str(out / "scenario.rigin")],
+        ["--out", str(out)],
+        ["--seconds", "2"],
+        ["--mag", "qmc"],
+        ["--mpu-whoami", "0x70"],
+        ["--baro", "none"],
+        ["--sd", "none"],
+        ["--fault", "sd-stall:t=1,ms=250"],
+        ["--uart-in", str(out / "uart-in.txt")],
+    ):
         i = argv.index(pair[0])
-        assert argv[i:i + 2] == pair
+        assert argv[i : i + 2] == pair
     assert res.returncode == 0
     assert (out / "uart-in.txt").read_text() == "@0.05 start\n"
-    assert (out / "log.bin").stat().st_size == 3 * 512          # header + 2 good data blocks
+    assert (out / "log.bin").stat().st_size == 3 * 512  # header + 2 good data blocks
     assert res.log_path == str(out / "log.bin")
     assert res.report["speed_sim_per_wall"] == 4.0
     assert res.rig_report["mpu"]["first_sample_s"] == 0.25
@@ -159,7 +189,9 @@ def test_run_errors_are_clear(tmp_path, fake):
     with pytest.raises(runner.SimError, match="unknown scenario"):
         sim.run("nope", out_dir=tmp_path, firmware=fw, rig=rig)
     silent = tmp_path / "silent-rig"
-    silent.write_text(f"#!{sys.executable}\nimport sys\nprint('boom: cannot load ELF', file=sys.stderr)\nsys.exit(2)\n")
+    silent.write_text(
+        f"#!{sys.executable}\nimport sys\nprint('boom: cannot load ELF', file=sys.stderr)\nsys.exit(2)\n"
+    )
     silent.chmod(0o755)
     with pytest.raises(runner.SimError, match="exited with 2.*\n.*boom"):
         sim.run("static", seconds=1, out_dir=tmp_path, firmware=fw, rig=silent)
@@ -182,22 +214,41 @@ def test_stale_artefact_is_reported_not_silently_rebuilt(tmp_path):
 
 def test_cli_sim(tmp_path, fake, capsys):
     rig, fw = fake
-    rc = cli.main(["sim", "taps", "--seconds", "2", "--seed", "5", "--firmware", str(fw), "--rig", str(rig),
-                   "-o", str(tmp_path / "o"), "--no-progress", "--json"])
+    rc = cli.main(
+        [
+            "sim",
+            "taps",
+            "--seconds",
+            "2",
+            "--seed",
+            "5",
+            "--firmware",
+            str(fw),
+            "--rig",
+            str(rig),
+            "-o",
+            str(tmp_path / "o"),
+            "--no-progress",
+            "--json",
+        ]
+    )
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert out["scenario"] == "taps" and out["seed"] == 5
     assert (tmp_path / "o" / "log.bin").is_file()
 
 
-@pytest.mark.parametrize("argv,code,msg", [
-    (["sim", "nope", "-o", "x"], 1, "unknown scenario 'nope'"),
-    (["sim", "paper"], 1, "-o DIR"),
-    (["sim"], 1, "give a SCENARIO"),
-    (["sim", "paper", "-o", "x", "--seconds", "-2"], 2, "seconds must be > 0"),
-    (["sim", "paper", "-o", "x", "--mpu-whoami", "zz"], 2, "expected 0x68"),
-    (["sim", "paper", "-o", "x", "--mag", "abc"], 2, "invalid choice"),
-])
+@pytest.mark.parametrize(
+    "argv,code,msg",
+    [
+        (["sim", "nope", "-o", "x"], 1, "unknown scenario 'nope'"),
+        (["sim", "paper"], 1, "-o DIR"),
+        (["sim"], 1, "give a SCENARIO"),
+        (["sim", "paper", "-o", "x", "--seconds", "-2"], 2, "seconds must be > 0"),
+        (["sim", "paper", "-o", "x", "--mpu-whoami", "zz"], 2, "expected 0x68"),
+        (["sim", "paper", "-o", "x", "--mag", "abc"], 2, "invalid choice"),
+    ],
+)
 def test_cli_errors(argv, code, msg, capsys):
     if code == 2:
         with pytest.raises(SystemExit) as e:
@@ -209,25 +260,39 @@ def test_cli_errors(argv, code, msg, capsys):
 
 
 def test_cli_help_and_list():
-    r = subprocess.run([sys.executable, "-m", "strapdown.cli", "sim", "--help"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "strapdown.cli", "sim", "--help"], capture_output=True, text=True
+    )
     assert r.returncode == 0 and "SCENARIO" in r.stdout and "--fault" in r.stdout
-    r = subprocess.run([sys.executable, "-m", "strapdown.cli", "sim", "--list"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "strapdown.cli", "sim", "--list"], capture_output=True, text=True
+    )
     assert r.returncode == 0
     for name in sim.scenario_names():
         assert name in r.stdout
 
 
-@pytest.mark.skipif(not (runner.shutil.which("mcopy") and (runner.shutil.which("mkfs.vfat") or
-                         os.path.exists("/sbin/mkfs.vfat") or os.path.exists("/usr/sbin/mkfs.vfat"))),
-                    reason="mtools / dosfstools not installed")
+@pytest.mark.skipif(
+    not (
+        runner.shutil.which("mcopy")
+        and (
+            runner.shutil.which("mkfs.vfat")
+            or os.path.exists("/sbin/mkfs.vfat")
+            or os.path.exists("/usr/sbin/mkfs.vfat")
+        )
+    ),
+    reason="mtools / dosfstools not installed",
+)
 def test_run_with_sd_card_takes_the_log_from_the_fat_image(tmp_path, fake):
     rig, fw = fake
     res = sim.run("static", seconds=1, out_dir=tmp_path, firmware=fw, rig=rig, sd=True)
     argv = json.loads((tmp_path / "argv.json").read_text())
     assert argv[argv.index("--sd-image") + 1] == str(tmp_path / "sd.img")
     assert res.log_path == str(tmp_path / "sd-log.bin")
-    assert (tmp_path / "sd-log.bin").read_bytes() == block(b"SDLH", 0) + block(b"SDLD", 0, 7) + block(b"SDLD", 1, 8)
-    assert (tmp_path / "log.bin").is_file()          # the serial stream is extracted too
+    assert (tmp_path / "sd-log.bin").read_bytes() == block(b"SDLH", 0) + block(b"SDLD", 0, 7) + block(
+        b"SDLD", 1, 8
+    )
+    assert (tmp_path / "log.bin").is_file()  # the serial stream is extracted too
 
 
 def test_stale_artefact_is_rebuilt_visibly(tmp_path, capfd):

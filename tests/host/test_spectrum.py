@@ -1,12 +1,11 @@
 """strapdown spectrum: a known oscillation frequency is found in angles and NED accelerations."""
+
 import json
 
+import hostlog_util as u
 import pytest
 
 from strapdown import cli
-
-import hostlog_util as u
-
 
 
 def test_spectrum_finds_known_frequency(tmp_path, capsys):

@@ -1,17 +1,16 @@
 """strapdown verify: integrity checks and bit-exact replay on good and damaged logs."""
+
 import json
 import struct
 import zlib
 
+import hostlog_util as u
 import numpy as np
 import pytest
 
 from strapdown import cli, core, read_log
 from strapdown.commands import verify
 from strapdown.log import Log
-
-import hostlog_util as u
-
 
 
 @pytest.fixture(scope="module")
@@ -54,12 +53,12 @@ def test_text_output_and_exit_code(good, capsys):
 
 def test_flipped_fused_value_is_detected_and_located(good, tmp_path, capsys):
     data = bytearray(open(good, "rb").read())
-    blk = 7                                           # data block 6 (file block 7), record 3
-    off = blk * 512 + 28 + 3 * 48 + 28 + 2            # cf pitch of record 3
+    blk = 7  # data block 6 (file block 7), record 3
+    off = blk * 512 + 28 + 3 * 48 + 28 + 2  # cf pitch of record 3
     data[off] ^= 0x01
-    b = bytearray(data[blk * 512:(blk + 1) * 512])
+    b = bytearray(data[blk * 512 : (blk + 1) * 512])
     rewrite_crc(b)
-    data[blk * 512:(blk + 1) * 512] = b
+    data[blk * 512 : (blk + 1) * 512] = b
     p = tmp_path / "flip.bin"
     p.write_bytes(bytes(data))
     rc, rep = run_json(capsys, p)
@@ -68,12 +67,12 @@ def test_flipped_fused_value_is_detected_and_located(good, tmp_path, capsys):
     assert r["mismatches"] == 1
     m = r["segments"][0]["first_mismatches"][0]
     assert m["sample"] == 63 and m["block"] == blk and m["fields"] == ["cf"]
-    assert checks(rep)["blocks"]["ok"]                 # the CRC is valid: only the replay sees it
+    assert checks(rep)["blocks"]["ok"]  # the CRC is valid: only the replay sees it
 
 
 def test_corrupted_middle_block_is_located_and_rest_not_replayable(good, tmp_path, capsys):
     data = bytearray(open(good, "rb").read())
-    data[20 * 512 + 100] ^= 0xFF                       # CRC now wrong in file block 20
+    data[20 * 512 + 100] ^= 0xFF  # CRC now wrong in file block 20
     p = tmp_path / "bad.bin"
     p.write_bytes(bytes(data))
     rc, rep = run_json(capsys, p)
@@ -108,7 +107,7 @@ def test_torn_tail_and_erased_tail(good, tmp_path, capsys):
 def test_saturation_and_stuck_sensor_fail(tmp_path, capsys):
     arrays, _ = u.bench.synthetic_motion(8, seed=3)
     arrays["accel"][100:110, 0] = 32767
-    arrays["gyro"][1000:1400] = arrays["gyro"][1000]   # 1.6 s frozen
+    arrays["gyro"][1000:1400] = arrays["gyro"][1000]  # 1.6 s frozen
     p = tmp_path / "sat.bin"
     u.bench.write_synthetic_log(str(p), arrays)
     rc, rep = run_json(capsys, p)
@@ -131,7 +130,7 @@ def test_mag_freshness_fails_when_readings_stop(tmp_path, capsys):
 def test_timestamp_wrap_is_monotonic(tmp_path, capsys):
     arrays, _ = u.bench.synthetic_motion(8, seed=3)
     p = tmp_path / "wrap.bin"
-    u.bench.write_synthetic_log(str(p), arrays, t0_us=(1 << 32) - 3_000_000)   # wraps after 3 s
+    u.bench.write_synthetic_log(str(p), arrays, t0_us=(1 << 32) - 3_000_000)  # wraps after 3 s
     rc, rep = run_json(capsys, p)
     c = checks(rep)["timestamps"]
     assert rc == 0 and c["ok"] and c["wraps"] == 1 and c["rate_hz"] == pytest.approx(250, abs=1e-6)
@@ -150,20 +149,23 @@ def test_not_a_log_and_missing_file(tmp_path, capsys):
 def test_replay_binding_matches_logged_values_directly(good):
     log = read_log(good)
     fx = core.replay_fixed(log)
-    assert np.array_equal(fx["cf_bam16"], log.records["cf"]) and np.array_equal(fx["kf_bam16"], log.records["kf"])
+    assert np.array_equal(fx["cf_bam16"], log.records["cf"]) and np.array_equal(
+        fx["kf_bam16"], log.records["kf"]
+    )
     rf = core.replay_ref(log)
     assert np.max(np.abs(rf["cf_deg"] - log.cf_deg)) < 0.5
     with pytest.raises(core.CoreError):
         core.replay_fixed(log, settings_blob=b"\x00" * 10)
 
 
-from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(cut=st.integers(min_value=1, max_value=3000 * 48), flips=st.lists(st.integers(0, 10 ** 6), max_size=4))
+@given(cut=st.integers(min_value=1, max_value=3000 * 48), flips=st.lists(st.integers(0, 10**6), max_size=4))
 def test_mutated_or_truncated_logs_never_crash(good, tmp_path, capsys, cut, flips):
-    data = bytearray(open(good, "rb").read()[:cut + 512])
+    data = bytearray(open(good, "rb").read()[: cut + 512])
     for f in flips:
         data[f % len(data)] ^= 0x5A
     p = tmp_path / "m.bin"
@@ -182,7 +184,7 @@ def test_samples_lost_before_the_filter_replay_across_the_gap(tmp_path, capsys):
     """The firmware's filter never saw lost samples: the replay continues over the gap."""
     arrays, _ = u.bench.synthetic_motion(6, seed=4)
     keep = np.ones(len(arrays["accel"]), bool)
-    keep[500:537] = False                                      # a FIFO overflow dropped 37 samples
+    keep[500:537] = False  # a FIFO overflow dropped 37 samples
     kept = {k: v[keep] for k, v in arrays.items()}
     p = tmp_path / "lost.bin"
     u.bench.write_synthetic_log(str(p), kept, sample_index=np.flatnonzero(keep))
@@ -196,14 +198,15 @@ def test_samples_lost_before_the_filter_replay_across_the_gap(tmp_path, capsys):
 
 # ---- a log missing its header or its first data block (seq 0) is flagged, never silent
 
+
 def test_missing_first_data_block_fails_sequence(good, tmp_path, capsys):
     data = open(good, "rb").read()
     p = tmp_path / "nofirst.bin"
-    p.write_bytes(data[:512] + data[3 * 512:])                  # header kept, seq 0 and 1 cut out
+    p.write_bytes(data[:512] + data[3 * 512 :])  # header kept, seq 0 and 1 cut out
     rc, rep = run_json(capsys, p)
     c = checks(rep)
     assert rc == 1 and not rep["ok"]
-    assert c["blocks"]["ok"]                                      # every present block is fine
+    assert c["blocks"]["ok"]  # every present block is fine
     s = c["sequence"]
     assert not s["ok"] and s["first_seq"] == 2 and s["missing_first_blocks"] == 2 and s["sequence_gaps"] == []
     assert "FIRST DATA BLOCK MISSING" in s["detail"] and "seq 2" in s["detail"] and "sample 20" in s["detail"]
@@ -240,7 +243,7 @@ def test_log_cut_at_any_byte_of_its_start_is_flagged(good, tmp_path, capsys):
     for o in (1, 511, 512, 513, 700, 1023, 1024, 1500, 2048 + 17):
         log = read_log_bytes(data[o:])
         rep = log.integrity
-        first_whole = -(-o // 512)                              # file block index of the first intact block
+        first_whole = -(-o // 512)  # file block index of the first intact block
         assert rep.header_missing and not rep.ok, o
         assert rep.missing_first_blocks == max(first_whole - 1, 0), o
         assert len(log.records) == 3000 - 10 * max(first_whole - 1, 0), o

@@ -4,6 +4,7 @@ the CLI prints it, the firmware's version string and CHANGELOG.md's newest relea
 import importlib.metadata
 import pathlib
 import re
+
 import tomllib
 
 import strapdown
@@ -25,9 +26,7 @@ def test_package_metadata_and_cli_read_the_one_source(capsys):
 def test_pyproject_does_not_type_the_version_again():
     meta = tomllib.loads((ROOT / "host" / "pyproject.toml").read_text())
     assert "version" not in meta["project"] and "version" in meta["project"]["dynamic"]
-    assert meta["tool"]["setuptools"]["dynamic"]["version"] == {
-        "attr": "strapdown._version.__version__"
-    }
+    assert meta["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "strapdown._version.__version__"}
 
 
 def test_firmware_version_string_matches():

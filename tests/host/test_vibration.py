@@ -1,14 +1,14 @@
 """The vibration quantity (analysis.vibration_check, `analyze --truth`): NED acceleration error
 per axis and whether the true vibration frequencies are found, on synthetic signals with known
 answers and on a log with ground truth."""
+
 import json
 
+import hostlog_util as u
 import numpy as np
 import pytest
 
 from strapdown import analysis, cli, core
-
-import hostlog_util as u
 
 RATE = 250.0
 T = np.arange(0, 60, 1 / RATE)
@@ -17,7 +17,7 @@ T = np.arange(0, 60, 1 / RATE)
 def _true_ned():
     n = 0.3 * np.sin(2 * np.pi * 0.5 * T) + 0.1 * np.sin(2 * np.pi * 1.7 * T)
     e = 0.2 * np.sin(2 * np.pi * 0.8 * T)
-    d = np.zeros_like(T)                                 # no vertical vibration
+    d = np.zeros_like(T)  # no vertical vibration
     return np.column_stack([n, e, d])
 
 
@@ -28,7 +28,7 @@ def test_a_close_estimate_finds_the_true_frequencies():
     assert v["found"] is True
     assert np.allclose(v["rms_error_mps2"], 0.02, atol=0.003)
     ax = {a["axis"]: a for a in v["axes"]}
-    assert ax["down"]["found"] is None                   # nothing to find on a still axis
+    assert ax["down"]["found"] is None  # nothing to find on a still axis
     assert any(abs(f - 0.5) < 0.05 for f in ax["north"]["true_hz"])
     assert any(abs(f - 1.7) < 0.1 for f in ax["north"]["true_hz"])
 
@@ -36,7 +36,7 @@ def test_a_close_estimate_finds_the_true_frequencies():
 def test_leaked_gravity_with_a_spurious_dominant_peak_is_not_found():
     tru = _true_ned()
     est = tru.copy()
-    est[:, 0] += 2.0 * np.sin(2 * np.pi * 0.11 * T)      # a tilt error oscillating at 0.11 Hz leaks g
+    est[:, 0] += 2.0 * np.sin(2 * np.pi * 0.11 * T)  # a tilt error oscillating at 0.11 Hz leaks g
     v = analysis.vibration_check(est, tru, RATE)
     assert v["found"] is False
     assert v["rms_error_mps2"][0] > 1.3

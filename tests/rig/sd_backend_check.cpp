@@ -49,8 +49,7 @@ static void run(uint32_t blocks) {
   if (!ok) return;
   for (uint32_t k = 0; k < blocks && sdcard::logging(); k++) {
     fill(n, k);
-    while (sdcard::busy()) {
-    }
+    while (sdcard::busy()) {}
     sdcard::write(g_block);
   }
   const uint32_t t2 = clock::micros();
@@ -58,7 +57,7 @@ static void run(uint32_t blocks) {
   sdcard::close(g_block);
   const uint32_t t3 = clock::micros();
   kv(PSTR("SDB_CLOSE"), sdcard::status(), (uint8_t)sdcard::fs_error(), 0);
-  kv(PSTR("SDB_TIME_US"), t0, t1, t2);   // open start, streaming start, streaming end
+  kv(PSTR("SDB_TIME_US"), t0, t1, t2);  // open start, streaming start, streaming end
   kv(PSTR("SDB_CLOSE_US"), t3, 0, 0);
 }
 
@@ -67,7 +66,7 @@ int main() {
   uart::begin(500000);
   sei();
   sdcard::begin(10, g_block);
-  wdt_disable();        // begin leaves the firmware's 1 s watchdog on; this check sleeps at the end
+  wdt_disable();  // begin leaves the firmware's 1 s watchdog on; this check sleeps at the end
   kv(PSTR("SDB_BEGIN"), sdcard::status(), sdcard::card(), 0);
   run(CHECK_BLOCKS);
   run(5);
@@ -76,6 +75,5 @@ int main() {
   cli();
   sleep_enable();
   sleep_cpu();
-  for (;;) {
-  }
+  for (;;) {}
 }

@@ -7,6 +7,7 @@ The goal of <= 3,000 cycles per fusion step is not met yet: it is a figure of `m
 (fusion_step_goal_cycles beside fusion_step_cycles_fixed) and of docs/budgets.md, not a test.
 simavr cycle counts are deterministic, so asserting them is allowed (no wall clock).
 """
+
 import json
 import os
 import shutil
@@ -18,8 +19,8 @@ ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 BUILD = os.path.join(ROOT, "build", "bench")
 SIM = os.path.join(BUILD, "bench-core-sim")
 ELF = os.path.join(BUILD, "bench_core.elf")
-CEILING_CYCLES = 9200         # regression ceiling: measured 8,398 (docs/filters.md)
-CEILING_NOMAG_CYCLES = 7000   # mag not fresh: measured 6,384 (no heading, no pitch sin/cos)
+CEILING_CYCLES = 9200  # regression ceiling: measured 8,398 (docs/filters.md)
+CEILING_NOMAG_CYCLES = 7000  # mag not fresh: measured 6,384 (no heading, no pitch sin/cos)
 
 
 @pytest.fixture(scope="module")
@@ -27,13 +28,19 @@ def cycles(tmp_path_factory):
     if shutil.which("avr-g++") is None:
         pytest.skip("avr-g++ (gcc-avr) not installed")
     try:
-        subprocess.run(["make", "-s", "-C", ROOT, SIM, ELF], check=True,
-                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=300)
+        subprocess.run(
+            ["make", "-s", "-C", ROOT, SIM, ELF],
+            check=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            timeout=300,
+        )
     except subprocess.CalledProcessError as e:
         pytest.fail("building the core bench failed:\n" + e.stdout.decode(errors="replace"))
     out = tmp_path_factory.mktemp("bench") / "core-cycles.json"
-    run = subprocess.run([SIM, ELF, "--json", str(out)], stdout=subprocess.PIPE,
-                         stderr=subprocess.STDOUT, timeout=300)
+    run = subprocess.run(
+        [SIM, ELF, "--json", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=300
+    )
     text = run.stdout.decode(errors="replace")
     assert out.exists(), text
     data = json.loads(out.read_text())
@@ -67,4 +74,3 @@ def test_step_without_fresh_mag_skips_heading_work(cycles):
     # sin/cos(pitch) and the heading run only when the magnetometer sample is fresh
     assert cycles["fusion_step_nomag_fresh_cycles_fixed"] <= CEILING_NOMAG_CYCLES
     assert cycles["fusion_step_nomag_fresh_cycles_fixed"] < cycles["fusion_step_cycles_fixed"]
-

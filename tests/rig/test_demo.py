@@ -1,7 +1,7 @@
 """make demo's job: the rig runs the firmware through the paper scenario, then verify,
 analyze --truth and plot write DIR/report.md and the figures."""
+
 import json
-import os
 
 import pytest
 
@@ -11,6 +11,7 @@ from strapdown import cli
 def _rig_ready():
     try:
         from strapdown import sim
+
         sim.locate_firmware(build=False)
         sim.locate_rig(build=False)
         return True, ""
@@ -30,7 +31,7 @@ def test_demo_short_paper_run(tmp_path, capsys):
     assert "## verify" in report and "## analyze --truth" in report and "## Figures" in report
     v = json.loads((out / "verify.json").read_text())
     checks = {c["name"]: c for c in v["checks"]}
-    assert checks["replay"]["ok"], checks["replay"]["detail"]          # bit-exact on the rig's log
+    assert checks["replay"]["ok"], checks["replay"]["detail"]  # bit-exact on the rig's log
     assert checks["blocks"]["ok"] and checks["samples"]["ok"]
     a = json.loads((out / "analyze.json").read_text())
     for k in ("onboard_cf", "onboard_kf"):

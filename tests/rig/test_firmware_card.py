@@ -4,6 +4,7 @@ FAT32 with clusters below 8 KiB, a full card and an unreadable one. The card ima
 built here: mkfs.vfat (FAT16, FAT32), an exFAT volume behind an MBR as the SD Association's
 formatter lays out an SDXC card (by mkfs.exfat, and as a bare exFAT boot sector), an erased
 card, a FAT32 whose free clusters are all marked bad (full). Needs the SdFat copy; skipped with the reason otherwise."""
+
 import shutil
 import struct
 import subprocess
@@ -11,14 +12,13 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from test_firmware_helpers import FW_SD_ELF, SDFAT_DIR, run, text_lines
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "rig"))
 import rigtools as rt  # noqa: E402
 
 F_CPU = 16e6
-CYCLE_S = 64 * 65536e-6             # main.cpp: LED codes repeat every 64 steps of 65.5 ms (4.19 s)
+CYCLE_S = 64 * 65536e-6  # main.cpp: LED codes repeat every 64 steps of 65.5 ms (4.19 s)
 ADVICE = ", format FAT32 32K clusters"
 
 
@@ -58,16 +58,33 @@ def _exfat(path, mkfs=True):
         boot = vol.read_bytes()[:512]
     else:
         b = bytearray(512)
-        b[0:3] = b"\xEB\x76\x90"
+        b[0:3] = b"\xeb\x76\x90"
         b[3:11] = b"EXFAT   "
-        struct.pack_into("<QQIIIIIIHHBBBB", b, 64, part_lba, sectors, 128, 256, 1024, (sectors - 1024) // 64, 4,
-                         0x12345678, 0x0100, 0, 9, 6, 1, 0x80)
-        b[510:512] = b"\x55\xAA"
+        struct.pack_into(
+            "<QQIIIIIIHHBBBB",
+            b,
+            64,
+            part_lba,
+            sectors,
+            128,
+            256,
+            1024,
+            (sectors - 1024) // 64,
+            4,
+            0x12345678,
+            0x0100,
+            0,
+            9,
+            6,
+            1,
+            0x80,
+        )
+        b[510:512] = b"\x55\xaa"
         boot = bytes(b)
     with open(path, "r+b") as fh:
         mbr = bytearray(512)
         struct.pack_into("<B3xBxxxII", mbr, 446, 0, 0x07, part_lba, sectors)
-        mbr[510:512] = b"\x55\xAA"
+        mbr[510:512] = b"\x55\xaa"
         fh.write(mbr)
         fh.seek(part_lba * 512)
         fh.write(boot)
@@ -78,6 +95,7 @@ def _fat32_full(path):
     """FAT32 (32 KiB clusters) whose every free cluster is marked bad (0x0FFFFFF7): no
     contiguous 1 MiB for a log file."""
     from strapdown.sim.runner import make_sd_image
+
     img = make_sd_image(path)
     with open(img, "r+b") as fh:
         bpb = fh.read(512)
@@ -88,7 +106,7 @@ def _fat32_full(path):
         entries = bytearray(struct.pack("<I", 0x0FFFFFF7) * (clusters + 2))
         for k in range(n_fats):
             fh.seek((reserved + k * fat_sz) * 512)
-            head = bytearray(fh.read(12))          # media, reserved, root directory's end of chain
+            head = bytearray(fh.read(12))  # media, reserved, root directory's end of chain
             entries[:12] = head
             fh.seek((reserved + k * fat_sz) * 512)
             fh.write(entries)
@@ -106,13 +124,13 @@ def _card_run(tmp_path, name, image, lines=((0.5, "version"),), seconds=8.6):
     return res, card, rises
 
 
-CASES = {   # name: (card image builder, `# card:` line, LED flashes per 4.2 s)
+CASES = {  # name: (card image builder, `# card:` line, LED flashes per 4.2 s)
     "none": (None, "# card: none, insert one", 1),
     "fat16": (lambda p: _mkfs(p, 512, "-F", "16"), "# card: FAT16" + ADVICE, 3),
     "exfat": (_exfat, "# card: exFAT" + ADVICE, 4),
     "exfat_boot_sector": (lambda p: _exfat(p, mkfs=False), "# card: exFAT" + ADVICE, 4),
     "2k_clusters": (lambda p: _mkfs(p, 512, "-F", "32", "-s", "4"), "# card: clusters < 8K" + ADVICE, 5),
-    "erased": (lambda p: _sparse(p, 64), "# card: error 03" + ADVICE, 6),     # no 0x55AA signature
+    "erased": (lambda p: _sparse(p, 64), "# card: error 03" + ADVICE, 6),  # no 0x55AA signature
 }
 
 
@@ -121,17 +139,17 @@ def test_each_card_fault_has_its_message_and_led_code(tmp_path, name):
     build, line, flashes = CASES[name]
     image = build(tmp_path / f"{name}.img") if build else None
     res, card, rises = _card_run(tmp_path, name, image)
-    assert card and card[0] == line, card                 # at boot, before any run
+    assert card and card[0] == line, card  # at boot, before any run
     assert len(rises) == flashes, rises
     # n flashes 262 ms apart at the start of the cycle, then dark
     assert all(abs(b - a - 0.262) < 0.01 for a, b in zip(rises, rises[1:])), rises
-    assert res.log_path is None                           # no run began (autostart cancelled)
+    assert res.log_path is None  # no run began (autostart cancelled)
 
 
 def test_full_card_is_reported_at_the_start_and_the_run_goes_to_serial(tmp_path):
     img = _fat32_full(tmp_path / "full.img")
     res, card, rises = _card_run(tmp_path, "full", img, lines=((0.5, "start"),))
-    assert card == ["# card: ok", "# card: full, delete logs"], card    # boot, then the start
+    assert card == ["# card: ok", "# card: full, delete logs"], card  # boot, then the start
     assert len(rises) == 2, rises
     log = __import__("strapdown").read_log(res.log_path)
     assert log.header.storage_backend == "serial" and len(log.records) > 500
@@ -139,6 +157,7 @@ def test_full_card_is_reported_at_the_start_and_the_run_goes_to_serial(tmp_path)
 
 def test_good_card_says_ok_and_the_led_is_steady(tmp_path):
     from strapdown.sim.runner import make_sd_image
+
     res, card, rises = _card_run(tmp_path, "ok", make_sd_image(tmp_path / "ok.img"))
     assert card == ["# card: ok"]
     assert rises == [] and res.rig_report["stages"]["led"]["level_end"] == 1

@@ -1,8 +1,8 @@
 """Text commands on the firmware's serial line (docs/commands.md): calibration, status,
 start/stop with an END block; replies never break the block stream."""
+
 import numpy as np
 import pytest
-
 from test_firmware_helpers import read, run, text_lines
 
 
@@ -10,8 +10,10 @@ from test_firmware_helpers import read, run, text_lines
 def cmd_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("fw")
     uart = d / "uart-in.txt"
-    uart.write_text("@0.05 calibrate static\n@1.3 calibrate stop\n@1.4 get gyro_bias_x\n"
-                    "@1.5 get accel_offset_z\n@1.6 start\n@2.6 status\n@3.2 stop\n")
+    uart.write_text(
+        "@0.05 calibrate static\n@1.3 calibrate stop\n@1.4 get gyro_bias_x\n"
+        "@1.5 get accel_offset_z\n@1.6 start\n@2.6 status\n@3.2 stop\n"
+    )
     return run(d, "cmd", "static", seconds=3.5, uart_in=str(uart))
 
 

@@ -1,5 +1,5 @@
 """Shared helpers of the firmware rig tests (tests/rig/test_firmware_*.py; no tests here)."""
-import os
+
 import subprocess
 from pathlib import Path
 
@@ -32,21 +32,32 @@ def need_rig():
 
 def sim():
     import strapdown.sim as sim_mod
+
     return sim_mod
 
 
 def run(tmp_path, name, scenario="static", seconds=3.0, firmware=None, **opts):
     need_rig()
     out = tmp_path / name
-    res = sim().run(scenario, seconds=seconds, seed=opts.pop("seed", 1), out_dir=str(out),
-                    firmware=str(firmware or FW_ELF), rig=str(RIG_BIN), build=False, progress=False,
-                    timeout_s=120, **opts)
+    res = sim().run(
+        scenario,
+        seconds=seconds,
+        seed=opts.pop("seed", 1),
+        out_dir=str(out),
+        firmware=str(firmware or FW_ELF),
+        rig=str(RIG_BIN),
+        build=False,
+        progress=False,
+        timeout_s=120,
+        **opts,
+    )
     assert res.rig_report.get("crashed") is False, res.rig_report
     return res
 
 
 def read(res):
     import strapdown
+
     assert res.log_path, f"no log in {res.out_dir} (see report.txt)"
     return strapdown.read_log(res.log_path)
 
@@ -91,4 +102,5 @@ def assert_realtime(res):
     st = res.rig_report["stages"]["storage"]
     assert st["mean_pulse_cycles"] <= STORAGE_STAGE_REALTIME_MAX_CYCLES or not st["pulses"], (
         "storage stage %.1f ms per block (sd_crc32 on the AVR): the 250 Hz loop falls behind; "
-        "see docs/budgets.md" % (st["mean_pulse_cycles"] / 16e3))
+        "see docs/budgets.md" % (st["mean_pulse_cycles"] / 16e3)
+    )

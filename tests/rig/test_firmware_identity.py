@@ -2,12 +2,12 @@
 run has its own identity in the header and in every data block, serial runs too; the
 header states the settings the sensors hold, read back at `start` (docs/firmware.md
 "Start of a run")."""
+
 import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
-
 from test_firmware_helpers import read, run, text_lines
 
 HDR_RUN_ID, HDR_BOOT_COUNT, BLK_RUN_ID = 196, 200, 24
@@ -18,8 +18,11 @@ def _ids(path):
     data = Path(path).read_bytes()
     assert data[:4] == b"SDLH" and data[5] == 2, "not a format 1.2 header"
     run_id, boot = struct.unpack_from("<II", data, HDR_RUN_ID)
-    blocks = [struct.unpack_from("<I", data, o + BLK_RUN_ID)[0]
-              for o in range(512, len(data) - 511, 512) if data[o:o + 4] == b"SDLD"]
+    blocks = [
+        struct.unpack_from("<I", data, o + BLK_RUN_ID)[0]
+        for o in range(512, len(data) - 511, 512)
+        if data[o : o + 4] == b"SDLD"
+    ]
     return run_id, boot, blocks
 
 
@@ -32,22 +35,24 @@ def _uart(tmp_path, lines):
 def test_serial_runs_of_one_boot_have_distinct_identities(tmp_path):
     """Three runs on the serial line in one boot (same run number: the boot counter): each
     header has a non-zero run_id that all its blocks carry, and no two runs share one."""
-    uart = _uart(tmp_path, [(0.05, "start"), (0.9, "stop"), (1.1, "start"), (1.9, "stop"),
-                            (2.1, "start"), (2.9, "stop")])
+    uart = _uart(
+        tmp_path,
+        [(0.05, "start"), (0.9, "stop"), (1.1, "start"), (1.9, "stop"), (2.1, "start"), (2.9, "stop")],
+    )
     res = run(tmp_path, "three", "static", seconds=3.2, uart_in=uart)
     logs = [res.log_path] + list(res.extra_logs)
     assert len(logs) == 3, logs
     seen = []
     for p in logs:
         run_id, boot, blocks = _ids(p)
-        assert run_id != 0                               # boot: 0 on an erased EEPROM
+        assert run_id != 0  # boot: 0 on an erased EEPROM
         assert blocks and all(b == run_id for b in blocks), (hex(run_id), {hex(b) for b in blocks})
         log = read(type(res)(**{**res.__dict__, "log_path": p}))
         assert log.integrity.bad_blocks == [] and log.integrity.stopped_cleanly
         seen.append((run_id, boot, log.header.run_number))
-    assert len({s[0] for s in seen}) == 3, seen              # three identities
-    assert len({s[1] for s in seen}) == 1                    # one boot
-    assert len({s[2] for s in seen}) == 1                    # one run number
+    assert len({s[0] for s in seen}) == 3, seen  # three identities
+    assert len({s[1] for s in seen}) == 1  # one boot
+    assert len({s[2] for s in seen}) == 1  # one run number
 
 
 def test_a_block_of_another_run_is_refused_by_identity(tmp_path):
@@ -63,13 +68,14 @@ def test_a_block_of_another_run_is_refused_by_identity(tmp_path):
     assert _ids(other.log_path)[1] == 6
     a, b = bytearray(Path(res.log_path).read_bytes()), Path(other.log_path).read_bytes()
     assert _ids(res.log_path)[0] != _ids(other.log_path)[0]
-    a[3 * 512:4 * 512] = b[3 * 512:4 * 512]                  # same seq, same index, other run
+    a[3 * 512 : 4 * 512] = b[3 * 512 : 4 * 512]  # same seq, same index, other run
     spliced = tmp_path / "spliced.bin"
     spliced.write_bytes(bytes(a))
     import strapdown
+
     log = strapdown.read_log(str(spliced))
     assert log.integrity.other_run_blocks == 1
-    assert (log.blocks["seq"] == 2).sum() == 0               # the foreign block is not data
+    assert (log.blocks["seq"] == 2).sum() == 0  # the foreign block is not data
 
 
 def _gain_run(tmp_path, gain):

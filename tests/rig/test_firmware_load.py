@@ -1,13 +1,13 @@
 """CPU load of the serial image at 250 Hz on the virtual rig (docs/budgets.md). Cycle
 counts from simavr are deterministic, so the budgets here are exact regressions guards,
 not timings: the load is 1 - sleep / cycles from the rig's own sleep accounting."""
-import pytest
 
+import pytest
 from test_firmware_helpers import assert_lossless_run, read, run
 
 RATE_HZ = 250
 SECONDS = 11.0
-STEADY_LOAD_BUDGET = 0.25     # the load budget; measured 0.246 (make bench-firmware)
+STEADY_LOAD_BUDGET = 0.25  # the load budget; measured 0.246 (make bench-firmware)
 TRANSIENT_LOAD_CEILING = 0.42  # measured 0.394 over the first 7 s after the start
 
 
@@ -18,6 +18,7 @@ def load_run(tmp_path_factory):
 
 def _window_loads(res):
     from strapdown.sim.runner import run_loads
+
     return run_loads(res.rig_report, read(res).header.start_mcu_time_us / 1e6, SECONDS)
 
 
@@ -31,6 +32,7 @@ def test_steady_state_takes_every_magnetometer_reading(load_run):
     # the batches (3 samples, 83 a second) read the slow sensors once each: in steady
     # state that is every one of the HMC5883L's 75 Hz readings
     from strapdown.sim.runner import KF_TRANSIENT_S
+
     log = read(load_run)
     t = log.sample_index / RATE_HZ + log.header.start_mcu_time_us / 1e6
     steady = t >= log.header.start_mcu_time_us / 1e6 + KF_TRANSIENT_S
@@ -43,7 +45,7 @@ def test_steady_state_load_within_the_budget(load_run):
     assert steady is not None and transient is not None
     assert steady <= STEADY_LOAD_BUDGET, steady
     assert transient <= TRANSIENT_LOAD_CEILING, transient
-    assert transient > steady            # the KF covariance steps are real work
+    assert transient > steady  # the KF covariance steps are real work
 
 
 def test_busy_pin_does_not_hide_running_time(load_run):
@@ -58,15 +60,21 @@ def test_profile_maps_running_cycles_to_functions(tmp_path, monkeypatch):
     # the development profiler (rig/README.md "Profiling"): only running cycles are sampled
     import subprocess
     import sys
+
     from test_firmware_helpers import FW_ELF, ROOT
+
     prof = tmp_path / "prof.txt"
     monkeypatch.setenv("RIG_PROFILE", str(prof))
     monkeypatch.setenv("RIG_PROFILE_FROM_S", "0.5")
     res = run(tmp_path, "prof", "static", seconds=1.5)
-    out = subprocess.run([sys.executable, str(ROOT / "rig" / "profile.py"), str(FW_ELF), str(prof)],
-                         capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "rig" / "profile.py"), str(FW_ELF), str(prof)],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     total = int(next(l for l in out.splitlines() if "total cycles" in l).split()[0])
-    awake = 1.0 - res.rig_report["sleep_fraction"]         # of the whole 1.5 s
+    awake = 1.0 - res.rig_report["sleep_fraction"]  # of the whole 1.5 s
     assert "sd_fusion_step" in out or "process_packet" in out
     assert 0 < total <= awake * 1.5 * 16e6
     # the deepest stack sampled, with the call chain found above it

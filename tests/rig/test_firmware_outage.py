@@ -4,9 +4,9 @@ answers again (nothing lost while the outage is shorter than the FIFO's 340 ms),
 a longer one counts the overflow and exactly the samples the FIFO could not hold. Sample
 indices and record times stay on the MPU's sample grid throughout (docs/firmware.md
 "MPU outages")."""
+
 import numpy as np
 import pytest
-
 from test_firmware_helpers import read, run, text_lines
 
 REC_AFTER_GAP, BLK_MPU_MISSING, BLK_FIFO_OVERFLOW = 1 << 8, 1, 1 << 4
@@ -25,9 +25,9 @@ def grid_residual_us(log, report):
     period = float(mpu["sample_period_s"])
     grid0 = float(mpu["first_sample_s"])
     bl = log.blocks
-    t = np.unwrap(bl["mcu_time_us"].astype(np.float64), period=2.0 ** 32) * 1e-6
+    t = np.unwrap(bl["mcu_time_us"].astype(np.float64), period=2.0**32) * 1e-6
     idx = bl["first_sample_index"].astype(np.float64)
-    j0 = np.round(np.median(t - grid0 - idx * period) / period)   # grid sample of index 0
+    j0 = np.round(np.median(t - grid0 - idx * period) / period)  # grid sample of index 0
     r = (t - (grid0 + (idx + j0) * period)) * 1e6
     return r - np.median(r), period
 
@@ -37,10 +37,13 @@ def outage_run(tmp_path, name, fault, seconds=3.0):
     return res, read(res)
 
 
-@pytest.mark.parametrize("name,fault", [
-    ("nack100", "nack:mpu@1.0+100"),      # 100 ms of NACKs: drop, retries 20, 40, 80 ms apart
-    ("sdalow50", "sda-low@1.0+50"),       # 50 ms held SDA: timeouts, bus recovery
-])
+@pytest.mark.parametrize(
+    "name,fault",
+    [
+        ("nack100", "nack:mpu@1.0+100"),  # 100 ms of NACKs: drop, retries 20, 40, 80 ms apart
+        ("sdalow50", "sda-low@1.0+50"),  # 50 ms held SDA: timeouts, bus recovery
+    ],
+)
 def test_short_outage_loses_nothing_and_keeps_time(tmp_path, name, fault):
     res, log = outage_run(tmp_path, name, fault)
     integ = log.integrity
@@ -49,7 +52,7 @@ def test_short_outage_loses_nothing_and_keeps_time(tmp_path, name, fault):
     assert idx[0] == 0 and np.all(np.diff(idx) == 1)
     assert not np.any(log.records["flags"] & REC_AFTER_GAP)
     rep = res.rig_report
-    assert rep["mpu"]["fifo_overflows"] == 0 and rep["mpu"]["resets"] == 2   # boot + start only
+    assert rep["mpu"]["fifo_overflows"] == 0 and rep["mpu"]["resets"] == 2  # boot + start only
     assert rep["faults"][0]["applied"] > 0, "the fault never hit: the test tests nothing"
     lines = text_lines(res)
     assert "# mpu lost" in lines and "# mpu back" in lines
@@ -87,7 +90,7 @@ def test_long_outage_counts_the_overflow_and_exactly_the_loss(tmp_path):
     assert rep["mpu"]["fifo_overflows"] == 1
     assert integ.fifo_overflows == 1
     assert np.any(log.blocks["status"] & BLK_FIFO_OVERFLOW)
-    assert rep["mpu"]["resets"] == 2                 # never re-initialised
+    assert rep["mpu"]["resets"] == 2  # never re-initialised
     r, _ = grid_residual_us(log, rep)
     print(f"nack1000: time residual {r.min():+.1f} .. {r.max():+.1f} us")
     assert np.abs(r).max() <= TIME_TOL_US

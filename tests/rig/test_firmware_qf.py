@@ -12,23 +12,24 @@ would give it). simavr is cycle-exact, so the figures are deterministic.
 Stack: the qf image leaves 179 B never touched (floor here 128 B, goal 256 B):
 test_stack_headroom asserts the floor and reports the figure (docs/quaternion-filter.md).
 """
+
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-
 from test_firmware_helpers import RIG_BIN, ROOT, TAIL_RECORDS_MAX
+
 from strapdown import core
 
 QF_ELF = ROOT / "build" / "firmware-qf" / "strapdown.elf"
 RATE_HZ = 250
-SKIP_S = 5.0                       # start-up excluded from the RMSE (as qf_eval)
+SKIP_S = 5.0  # start-up excluded from the RMSE (as qf_eval)
 # scenario -> (simulated seconds, RMSE bound in deg). Bounds = 1.5 x the on-board RMSE measured
 # on 17 Dec 2026 (seed 0; docs/quaternion-filter.md): slow 0.722, fast 0.713, mag-disturbance 0.650.
 SCENARIOS = {"slow-rotation": (12.0, 1.08), "fast-rotation": (10.0, 1.07), "mag-disturbance": (20.0, 0.98)}
-STACK_FREE_MIN_B = 128             # this test's floor; the budget's goal is 256 B (docs/budgets.md)
-Q14_NORM_TOL = 4.0 / 16384         # |q| within a few LSB of 1 (Q14 rounding of each component)
+STACK_FREE_MIN_B = 128  # this test's floor; the budget's goal is 256 B (docs/budgets.md)
+Q14_NORM_TOL = 4.0 / 16384  # |q| within a few LSB of 1 (Q14 rounding of each component)
 
 
 @pytest.fixture(scope="module")
@@ -37,8 +38,12 @@ def qf_image():
     if not RIG_BIN.is_file():
         pytest.skip(f"{RIG_BIN} missing: run `make rig`")
     try:
-        p = subprocess.run(["make", "--no-print-directory", "-C", str(ROOT), "firmware-qf"],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=600)
+        p = subprocess.run(
+            ["make", "--no-print-directory", "-C", str(ROOT), "firmware-qf"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            timeout=600,
+        )
     except FileNotFoundError:
         pytest.skip("make not installed")
     text = p.stdout.decode(errors="replace")
@@ -53,9 +58,11 @@ def qf_image():
 def qf_run(out, name):
     """One on-board run of scenario `name`: (SimResult, log, truth, qf_eval figures, seconds)."""
     from strapdown_tools import qf_eval
+
     seconds = SCENARIOS[name][0]
-    res, log, tr, ev, replies = qf_eval.onboard_run(name, seconds, out / name, firmware=QF_ELF, rig=RIG_BIN,
-                                                    seed=0, skip_s=SKIP_S, timeout_s=300)
+    res, log, tr, ev, replies = qf_eval.onboard_run(
+        name, seconds, out / name, firmware=QF_ELF, rig=RIG_BIN, seed=0, skip_s=SKIP_S, timeout_s=300
+    )
     assert res.rig_report.get("crashed") is False, res.rig_report
     # every calibration `set` and the `start` answered ok (docs/commands.md)
     assert len(replies) == len(qf_eval.calibration_commands(res.scenario.meta)) + 1, replies
@@ -67,6 +74,7 @@ def qf_run(out, name):
 def qf_runs(qf_image, tmp_path_factory):
     """The three rig runs, two at a time (each rig is one process; <= 2 cores in use)."""
     from concurrent.futures import ThreadPoolExecutor
+
     with ThreadPoolExecutor(max_workers=2) as pool:
         # longest first: one worker takes mag-disturbance (20 s), the other slow + fast (22 s)
         order = sorted(SCENARIOS, key=lambda n: -SCENARIOS[n][0])
@@ -81,7 +89,7 @@ def onboard(request, qf_runs):
 
 def test_image_fits_the_uno(qf_image):
     rc, text = qf_image
-    assert rc == 0, text[-2000:]          # flash <= 32,256 B, static RAM <= 1,700 B (firmware.mk)
+    assert rc == 0, text[-2000:]  # flash <= 32,256 B, static RAM <= 1,700 B (firmware.mk)
 
 
 def test_image_has_the_filter(qf_image):
@@ -99,7 +107,7 @@ def test_lossless_and_counts_every_sample(onboard):
     si = log.sample_index
     assert si[0] == 0 and np.all(np.diff(si) == 1)
     t0 = log.header.start_mcu_time_us / 1e6
-    assert 0.3 < t0 < 1.0                            # `start` after the calibration commands
+    assert 0.3 < t0 < 1.0  # `start` after the calibration commands
     expected = RATE_HZ * (seconds - t0)
     assert expected - TAIL_RECORDS_MAX <= len(si) <= expected + 1, (len(si), expected)
     assert res.rig_report["mpu"]["measured_rate_hz"] == pytest.approx(RATE_HZ, rel=1e-6)
@@ -112,7 +120,7 @@ def test_calibration_reached_the_core(onboard):
     meta = res.scenario.meta
     gb = np.round(np.asarray(meta["true_errors_body"]["gyro_bias_dps"]) * log.header.lsb_per_dps)
     np.testing.assert_array_equal(st["gyro_bias_lsb"], gb)
-    assert st["soft_iron"] and bytes(st["qf"])[0] == 1       # qf settings blob: enabled (qf_eval.BLOB_FIELDS)
+    assert st["soft_iron"] and bytes(st["qf"])[0] == 1  # qf settings blob: enabled (qf_eval.BLOB_FIELDS)
 
 
 def test_quaternion_is_nonzero_and_unit(onboard):
@@ -121,8 +129,8 @@ def test_quaternion_is_nonzero_and_unit(onboard):
     assert np.all(np.any(q != 0, axis=1)), "zero quaternion logged (filter off or not initialised)"
     norm = np.sqrt(np.sum(q.astype(float) ** 2, axis=1)) / 16384.0
     assert np.max(np.abs(norm - 1.0)) < Q14_NORM_TOL, np.max(np.abs(norm - 1.0))
-    assert np.all(q[:, 0] >= 0)                       # sign convention w >= 0
-    assert len(np.unique(q, axis=0)) > len(q) // 10   # it moves with the board
+    assert np.all(q[:, 0] >= 0)  # sign convention w >= 0
+    assert len(np.unique(q, axis=0)) > len(q) // 10  # it moves with the board
 
 
 def test_host_replay_is_bit_exact_and_verify_passes(onboard):
@@ -133,8 +141,12 @@ def test_host_replay_is_bit_exact_and_verify_passes(onboard):
     np.testing.assert_array_equal(fixed["kf_bam16"], log.records["kf"])
     # qf_eval's sd_qf_batch on the calibrated logged raw data sees what the firmware's qf saw
     assert ev["qf_replay_equal"] == 1
-    p = subprocess.run([sys.executable, "-m", "strapdown.cli", "verify", str(onboard[0].log_path)],
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "strapdown.cli", "verify", str(onboard[0].log_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stdout + p.stderr
 
 
@@ -145,7 +157,7 @@ def test_accuracy_against_truth_and_other_filters(onboard, record_property):
     print(name, {k: round(float(v), 3) for k, v in ev.items()})
     bound = SCENARIOS[name][1]
     assert ev["qf_onboard"] < bound, ev
-    assert ev["qf_onboard_vs_ref"] < 0.1, ev          # fixed point vs its double reference
+    assert ev["qf_onboard_vs_ref"] < 0.1, ev  # fixed point vs its double reference
     # same logged raw data in float: within 1.25x of VQF and of Madgwick (measured 0.20-1.09x);
     # with passing ferrous objects the heading-only correction rejects what they follow
     if name == "mag-disturbance":
@@ -168,4 +180,5 @@ def test_stack_headroom(onboard, record_property):
     # the floor of this image; the 256 B goal is a figure of make bench and docs/budgets.md
     assert free >= STACK_FREE_MIN_B, (
         f"qf image: only {free} B of stack never touched (< {STACK_FREE_MIN_B} B floor): the qf's "
-        "call chain on the fusion path, see docs/quaternion-filter.md 'On the UNO (virtual rig)'")
+        "call chain on the fusion path, see docs/quaternion-filter.md 'On the UNO (virtual rig)'"
+    )

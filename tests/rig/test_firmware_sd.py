@@ -10,13 +10,14 @@ replays bit-exactly, and every block that reached the card readable after a powe
 Needs the git-ignored SdFat copy and build/firmware/strapdown-sd.elf; skipped with the
 reason otherwise (CI has no SdFat). The backend alone is also tested by
 tests/rig/test_rig_sd.py::test_sd_backend_* with a small check firmware."""
+
 import shutil
 import subprocess
 
 import numpy as np
 import pytest
-
 from test_firmware_helpers import FW_SD_ELF, SDFAT_DIR, assert_lossless_run, fsck_clean, read, run
+
 from strapdown import core
 
 RATE_HZ = 250
@@ -44,9 +45,18 @@ def _uart(tmp_path, name, lines):
 def _sd_run(tmp_path, name, scenario, seconds, lines, **opts):
     _need_sd_build()
     from strapdown.sim.runner import make_sd_image
+
     img = make_sd_image(tmp_path / f"{name}.img")
-    res = run(tmp_path, name, scenario, seconds=seconds, firmware=FW_SD_ELF, sd_image=str(img),
-              uart_in=_uart(tmp_path, name, lines), **opts)
+    res = run(
+        tmp_path,
+        name,
+        scenario,
+        seconds=seconds,
+        firmware=FW_SD_ELF,
+        sd_image=str(img),
+        uart_in=_uart(tmp_path, name, lines),
+        **opts,
+    )
     return res, img
 
 
@@ -58,11 +68,13 @@ def _files(img):
 def _file(img, name, dst):
     subprocess.run(["mcopy", "-o", "-i", str(img), f"::{name}", str(dst)], check=True, capture_output=True)
     import strapdown
+
     return strapdown.read_log(str(dst))
 
 
 def _verify(log):
     from strapdown.log.verify import verify_log
+
     rep = verify_log(log)
     return rep["ok"], "; ".join(f"{c['name']}: {c['detail']}" for c in rep["checks"] if c["ok"] is False)
 
@@ -76,9 +88,14 @@ def sd_static(tmp_path_factory):
 @pytest.fixture(scope="module")
 def sd_paper_both(tmp_path_factory):
     t = tmp_path_factory.mktemp("sd")
-    return _sd_run(t, "paper", "paper", 4.0,
-                   [(0.05, "set backend both"), (0.1, "start"), (3.4, "stop")],
-                   scenario_options={"errors": "none"})
+    return _sd_run(
+        t,
+        "paper",
+        "paper",
+        4.0,
+        [(0.05, "set backend both"), (0.1, "start"), (3.4, "stop")],
+        scenario_options={"errors": "none"},
+    )
 
 
 def test_one_fsck_clean_file_per_run_that_is_the_whole_log(sd_static):
@@ -109,13 +126,14 @@ def test_sd_run_is_lossless_and_counts_every_sample(sd_static):
 def test_sd_file_and_serial_stream_carry_the_same_blocks(sd_paper_both):
     res, _ = sd_paper_both
     import strapdown
+
     log = read(res)
     assert log.header.storage_backend == "both"
     assert len(log.records) > 500
-    ser = strapdown.read_log(f"{res.out_dir}/log.bin")           # the serial stream
+    ser = strapdown.read_log(f"{res.out_dir}/log.bin")  # the serial stream
     np.testing.assert_array_equal(ser.sample_index, log.sample_index)
     np.testing.assert_array_equal(ser.records, log.records)
-    assert ser._header_raw == log._header_raw and len(log._header_raw) == 512   # the header block too
+    assert ser._header_raw == log._header_raw and len(log._header_raw) == 512  # the header block too
 
 
 def test_sd_raw_records_match_ground_truth_and_fusion_replays(sd_paper_both):
@@ -136,8 +154,9 @@ def test_sd_raw_records_match_ground_truth_and_fusion_replays(sd_paper_both):
 def test_a_250ms_card_stall_loses_nothing(tmp_path):
     # the SD specification's maximum write-busy time; the MPU FIFO (85 samples, 340 ms)
     # holds the samples meanwhile (docs/firmware.md "buffering")
-    res, img = _sd_run(tmp_path, "stall", "static", 4.0, [(0.05, "start"), (3.4, "stop")],
-                       faults=["sd-stall@2.0+250"])
+    res, img = _sd_run(
+        tmp_path, "stall", "static", 4.0, [(0.05, "start"), (3.4, "stop")], faults=["sd-stall@2.0+250"]
+    )
     assert res.rig_report["sd"]["stalls_applied"] == 1
     log = read(res)
     integ = log.integrity
@@ -148,8 +167,9 @@ def test_a_250ms_card_stall_loses_nothing(tmp_path):
 
 
 def test_each_run_gets_the_next_file(tmp_path):
-    res, img = _sd_run(tmp_path, "runs", "static", 4.0,
-                       [(0.05, "start"), (1.5, "stop"), (2.0, "start"), (3.4, "stop")])
+    res, img = _sd_run(
+        tmp_path, "runs", "static", 4.0, [(0.05, "start"), (1.5, "stop"), (2.0, "start"), (3.4, "stop")]
+    )
     assert _files(img) == ["LOG00001.BIN", "LOG00002.BIN"]
     ok, out = fsck_clean(img)
     assert ok, out
@@ -170,7 +190,7 @@ def test_power_cut_keeps_every_block_that_reached_the_card(tmp_path):
     log = read(res)
     integ = log.integrity
     assert integ.bad_blocks == [] and integ.lost_samples == 0 and integ.sample_gaps == []
-    assert integ.trailing_erased_blocks > 0          # the unused preallocation reads erased
+    assert integ.trailing_erased_blocks > 0  # the unused preallocation reads erased
     written = res.rig_report["sd"]["blocks_written"]
     # data blocks + header in the file; the rest of the card writes were FAT/dir/FSInfo
     assert 0 < integ.valid_blocks <= written
@@ -183,8 +203,7 @@ def test_after_a_power_cut_the_logger_starts_the_next_file_by_itself(tmp_path):
     # autostarts (autostart_s 5 s, default) into LOG00002.BIN with the reset cause in its
     # header, and LOG00001.BIN still holds every block of run 1
     res1, img = _sd_run(tmp_path, "before", "static", 2.5, [(0.05, "start")])
-    res2 = run(tmp_path, "after", "static", seconds=8.0, firmware=FW_SD_ELF, sd_image=str(img),
-               start="autostart")
+    run(tmp_path, "after", "static", seconds=8.0, firmware=FW_SD_ELF, sd_image=str(img), start="autostart")
     assert _files(img) == ["LOG00001.BIN", "LOG00002.BIN"]
     ok, out = fsck_clean(img)
     assert ok, out
@@ -193,7 +212,7 @@ def test_after_a_power_cut_the_logger_starts_the_next_file_by_itself(tmp_path):
     assert first.header.run_number == 1 and second.header.run_number == 2
     assert second.header.reset_cause_names == ["power-on"]
     t0 = second.header.start_mcu_time_us / 1e6
-    assert 5.0 <= t0 < 5.0 + SD_START_OFFSET_MAX_S             # autostart after 5 s
+    assert 5.0 <= t0 < 5.0 + SD_START_OFFSET_MAX_S  # autostart after 5 s
     for log in (first, second):
         assert log.integrity.lost_samples == 0 and log.integrity.sample_gaps == []
         assert log.integrity.bad_blocks == []
@@ -207,6 +226,7 @@ def test_sd_image_load_within_the_budget(tmp_path):
     # covariance transient), the product image logging to the card (default backend sd);
     # 1 - sleep / cycles from the rig (strapdown.sim.runner.cpu_load). Measured 0.246.
     from strapdown.sim.runner import run_loads
+
     res, img = _sd_run(tmp_path, "load", "paper", 11.5, [(0.05, "start"), (11.2, "stop")])
     log = _file(img, "LOG00001.BIN", tmp_path / "load.bin")
     assert log.integrity.lost_samples == 0 and log.integrity.fifo_overflows == 0

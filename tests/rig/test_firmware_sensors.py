@@ -1,25 +1,29 @@
 """Firmware on the virtual rig with every sensor combination and with sensor faults:
 identification, fresh/held flags, missing sensors reported and picked up again
 (docs/firmware.md "Sensors")."""
+
 import numpy as np
 import pytest
-
 from test_firmware_helpers import read, run, text_lines
 
 REC_MAG_FRESH, REC_BARO_FRESH, REC_MAG_ERROR, REC_BARO_ERROR = 1, 4, 16, 32
 BLK_MAG_MISSING, BLK_BARO_MISSING = 2, 4
 
 
-@pytest.mark.parametrize("mag,whoami,baro", [
-    ("qmc", "0x68", True),
-    ("hmc", "0x70", True),
-    ("hmc", "0x72", True),
-    ("hmc", "0x98", False),
-    ("none", "0x68", False),
-])
+@pytest.mark.parametrize(
+    "mag,whoami,baro",
+    [
+        ("qmc", "0x68", True),
+        ("hmc", "0x70", True),
+        ("hmc", "0x72", True),
+        ("hmc", "0x98", False),
+        ("none", "0x68", False),
+    ],
+)
 def test_boot_with_sensor_combination(tmp_path, mag, whoami, baro):
-    res = run(tmp_path, f"{mag}-{whoami}-{baro}", "static", seconds=1.5, mag=mag,
-              mpu_whoami=whoami, baro=baro)
+    res = run(
+        tmp_path, f"{mag}-{whoami}-{baro}", "static", seconds=1.5, mag=mag, mpu_whoami=whoami, baro=baro
+    )
     log = read(res)
     h = log.header
     assert h.mpu_whoami == int(whoami, 16)
@@ -74,7 +78,7 @@ def test_no_mpu_is_reported_and_start_refused(tmp_path):
 def test_unplugged_magnetometer_is_flagged_and_picked_up_again(tmp_path):
     res = run(tmp_path, "unplug", "static", seconds=3.5, faults=["unplug:mag@1.0-1.6"])
     log = read(res)
-    assert log.integrity.lost_samples == 0            # the MPU goes on
+    assert log.integrity.lost_samples == 0  # the MPU goes on
     flags = log.records["flags"]
     t = log.sample_index / 250.0 + log.header.start_mcu_time_us / 1e6
     err = (flags & REC_MAG_ERROR) != 0
@@ -103,14 +107,18 @@ REC_AFTER_GAP, BLK_MPU_MISSING = 1 << 8, 1
 
 
 # (A NACK or held-bus outage shorter than the FIFO loses nothing: test_firmware_outage.py.)
-@pytest.mark.parametrize("name,fault,max_lost", [
-    ("unplug", "unplug:mpu@1.0-1.5", 230),    # 0.5 s unplugged + the back-off (<= 320 ms)
-])
+@pytest.mark.parametrize(
+    "name,fault,max_lost",
+    [
+        ("unplug", "unplug:mpu@1.0-1.5", 230),  # 0.5 s unplugged + the back-off (<= 320 ms)
+    ],
+)
 def test_mpu_outage_is_counted_flagged_and_short(tmp_path, name, fault, max_lost):
     """The samples the sensor clock produced while the MPU was gone are counted as lost
     (sample index advanced, lost counter, AFTER_GAP flag), the block spanning the outage
     names the MPU, and retries come soon (first after 20 ms, back-off to 500 ms)."""
     from strapdown_tools.reliability.rigrun import SILENT_TOLERANCE, silent_loss
+
     res = run(tmp_path, name, "static", seconds=3.0, faults=[fault])
     log = read(res)
     lost = log.integrity.lost_samples

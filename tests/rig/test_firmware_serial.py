@@ -1,11 +1,18 @@
 """Firmware end to end on the virtual rig over the serial backend: lossless 250 Hz logging,
 sample count, raw records against the rig's ground truth, fused angles against the core
 (docs/firmware.md "Tests")."""
+
 import numpy as np
 import pytest
+from test_firmware_helpers import (
+    START_OFFSET_MAX_S,
+    assert_lossless_run,
+    assert_realtime,
+    read,
+    run,
+    text_lines,
+)
 
-from test_firmware_helpers import (START_OFFSET_MAX_S, assert_lossless_run, read, assert_realtime, run,
-                            text_lines)
 from strapdown import core
 
 RATE_HZ = 250
@@ -19,8 +26,9 @@ def static_run(tmp_path_factory):
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory):
     # no sensor errors: the raw records must equal the re-quantised ground truth
-    return run(tmp_path_factory.mktemp("fw"), "paper", "paper", seconds=4.0,
-               scenario_options={"errors": "none"})
+    return run(
+        tmp_path_factory.mktemp("fw"), "paper", "paper", seconds=4.0, scenario_options={"errors": "none"}
+    )
 
 
 def test_header_describes_the_run(static_run):
@@ -29,7 +37,7 @@ def test_header_describes_the_run(static_run):
     assert h.format_version[0] == 1
     assert h.firmware_version.startswith("strapdown-")
     assert h.sample_rate_hz == RATE_HZ and h.smplrt_div == 3
-    assert h.dlpf_cfg == 2                      # 98 Hz gyro bandwidth < 125 Hz Nyquist
+    assert h.dlpf_cfg == 2  # 98 Hz gyro bandwidth < 125 Hz Nyquist
     assert h.lsb_per_dps == pytest.approx(131.0) and h.lsb_per_g == 16384
     assert h.mpu_whoami == 0x68 and h.mag_kind == "hmc5883l" and h.baro_present
     assert h.reset_cause_names == ["power-on"]
@@ -96,7 +104,7 @@ def test_fused_angles_are_the_cores(paper_run):
     for key_f, key_r in (("cf", "cf_deg"), ("kf", "kf_deg")):
         d = core.bam16_to_deg(log.records[key_f]) - ref[key_r]
         d = (d + 180.0) % 360.0 - 180.0
-        assert np.max(np.abs(d[:, :2])) < 0.5, key_f     # roll, pitch
+        assert np.max(np.abs(d[:, :2])) < 0.5, key_f  # roll, pitch
 
 
 def test_image_publishes_the_constants_the_tools_read():
@@ -104,15 +112,19 @@ def test_image_publishes_the_constants_the_tools_read():
     them (firmware/bench/bench_firmware.py) instead of copies, and the host's own views of
     the same numbers must agree with the image."""
     import sys
+
     from test_firmware_helpers import FW_ELF, ROOT
+
     sys.path.insert(0, str(ROOT / "firmware" / "bench"))
     import bench_firmware
     import rigtools
+
     from strapdown.log import format as lf
     from strapdown_tools.reliability import wrap
+
     c = bench_firmware.firmware_constants(str(FW_ELF))
     assert c["f_cpu_hz"] == rigtools.F_CPU
     assert c["records_per_block"] == lf.RECORDS_PER_BLOCK
-    assert c["fifo_packets"] == 1024 // 12          # MPU-6050 FIFO / accel+gyro packet
+    assert c["fifo_packets"] == 1024 // 12  # MPU-6050 FIFO / accel+gyro packet
     assert 1 <= c["acq_batch"] < c["fifo_packets"] - c["records_per_block"]
     assert c["eeprom_boot_count_addr"] == wrap.EEPROM_BOOT_COUNT_ADDR

@@ -9,10 +9,8 @@ goal) and under its regression bound (measured + 10 %, docs/quaternion-filter.md
 the scenario ends at rest, a standing error after the motion below 3 deg (the goal) and its
 regression bound, and rest detected again after the motion.
 """
-import os
 
 import pytest
-
 from test_firmware_helpers import RIG_BIN
 from test_firmware_qf import QF_ELF, qf_image  # noqa: F401 (fixture)
 
@@ -20,11 +18,15 @@ from test_firmware_qf import QF_ELF, qf_image  # noqa: F401 (fixture)
 # measured on the rig (17 Dec 2026, current firmware) qf / VQF / qf standing: translation
 # 0.848 / 0.844 / 0.851, magnet 0.722 / 2.126 / 0.707, shocks 0.882 / 0.958 / 0.882,
 # long-motion (90 s) 0.931 / 0.822 / -; bounds = measured + 10 %
-HARD = {"translation": (50.0, 0.94, 0.93, 0.94), "magnet": (60.0, 0.80, 2.34, 0.78),
-        "shocks": (40.0, 0.98, 1.06, 0.98), "long-motion": (90.0, 1.03, 0.91, None)}
-QF_VS_VQF_MAX = 1.25                 # the goal: total RMSE <= 1.25 x VQF on the same samples
-STANDING_MAX_DEG = 3.0               # the goal: no standing error above 3 deg after the motion
-REST_AFTER_MOTION_MIN = 0.5          # measured 0.65-0.77 of the rest after the motion
+HARD = {
+    "translation": (50.0, 0.94, 0.93, 0.94),
+    "magnet": (60.0, 0.80, 2.34, 0.78),
+    "shocks": (40.0, 0.98, 1.06, 0.98),
+    "long-motion": (90.0, 1.03, 0.91, None),
+}
+QF_VS_VQF_MAX = 1.25  # the goal: total RMSE <= 1.25 x VQF on the same samples
+STANDING_MAX_DEG = 3.0  # the goal: no standing error above 3 deg after the motion
+REST_AFTER_MOTION_MIN = 0.5  # measured 0.65-0.77 of the rest after the motion
 
 
 @pytest.fixture(scope="module")
@@ -32,15 +34,19 @@ def hard(qf_image, tmp_path_factory):  # noqa: F811
     pytest.importorskip("vqf")
     pytest.importorskip("ahrs")
     from concurrent.futures import ThreadPoolExecutor
+
     from strapdown import evaluate as E
     from strapdown.sim import make_scenario
+
     data = tmp_path_factory.mktemp("hard")
     out = tmp_path_factory.mktemp("rig")
     for name, (secs, *_) in HARD.items():
         make_scenario(name, seconds=secs, seed=0).write(str(data / name))
     with ThreadPoolExecutor(max_workers=2) as pool:
-        futs = {n: pool.submit(E.evaluate_recording, str(data / n), True, str(out / n), str(QF_ELF), str(RIG_BIN))
-                for n in sorted(HARD, key=lambda n: -HARD[n][0])}
+        futs = {
+            n: pool.submit(E.evaluate_recording, str(data / n), True, str(out / n), str(QF_ELF), str(RIG_BIN))
+            for n in sorted(HARD, key=lambda n: -HARD[n][0])
+        }
         return {n: f.result() for n, f in futs.items()}
 
 
@@ -72,8 +78,11 @@ def test_standing_error_and_rest_after_the_motion(run):
     name, r = run
     bound = HARD[name][3]
     if bound is None:
-        assert r["rest_true_fraction"] < 0.02, r["rest_true_fraction"]       # long-motion: no rest at all
+        assert r["rest_true_fraction"] < 0.02, r["rest_true_fraction"]  # long-motion: no rest at all
         return
     end = r["methods"]["qf_onboard"]["end_standing_deg"]
     assert end < min(bound, STANDING_MAX_DEG), (name, r["methods"]["qf_onboard"])
-    assert r["qf_rest_detected_after_motion"] > REST_AFTER_MOTION_MIN, (name, r["qf_rest_detected_after_motion"])
+    assert r["qf_rest_detected_after_motion"] > REST_AFTER_MOTION_MIN, (
+        name,
+        r["qf_rest_detected_after_motion"],
+    )

@@ -14,20 +14,28 @@ and V_300_Sequencia1 (1.23 x). Not met: V1000_Sequencia4 (1.63 x; 1.22 x on the 
 the filter was tuned on, same filter) and eV50p_Sequencia2 (1.39 x; slow linear moves in the
 disturbed field near the robot); docs/quaternion-filter.md.
 """
+
 import os
 
 import pytest
-
 from test_firmware_helpers import RIG_BIN, ROOT
 from test_firmware_qf import QF_ELF, qf_image  # noqa: F401 (fixture)
 
 EXCERPTS = ROOT / "tests" / "data" / "recordings"
-QF_BOUND_DEG = {"V1000_Sequencia3": 4.6, "V1000_Sequencia4": 12.5, "V_300_Sequencia1": 8.1,
-                "eV50p_Sequencia2": 4.0}
+QF_BOUND_DEG = {
+    "V1000_Sequencia3": 4.6,
+    "V1000_Sequencia4": 12.5,
+    "V_300_Sequencia1": 8.1,
+    "eV50p_Sequencia2": 4.0,
+}
 # the goal (1.25 x VQF) where the current firmware meets it (V_300_Sequencia1 at 1.232 x)
 QF_VS_VQF_MAX = {"V1000_Sequencia3": 1.25, "V_300_Sequencia1": 1.25}
-VQF_BOUND_DEG = {"V1000_Sequencia3": 6.6, "V1000_Sequencia4": 7.7, "V_300_Sequencia1": 6.6,
-                 "eV50p_Sequencia2": 2.9}
+VQF_BOUND_DEG = {
+    "V1000_Sequencia3": 6.6,
+    "V1000_Sequencia4": 7.7,
+    "V_300_Sequencia1": 6.6,
+    "eV50p_Sequencia2": 2.9,
+}
 # measured 0.013 / 0.011 / 0.236 / 0.008 deg rms. V_300_Sequencia1: the fixed point and its
 # double reference decide a magnetometer disturbance differently on a few readings
 # (docs/quaternion-filter.md: the largest of the 24 public recordings); + 25 %
@@ -39,15 +47,21 @@ def recorded(qf_image, tmp_path_factory):  # noqa: F811
     pytest.importorskip("vqf")
     pytest.importorskip("ahrs")
     from concurrent.futures import ThreadPoolExecutor
+
     from strapdown import evaluate as E
     from strapdown.sim import recordings as R
+
     data = tmp_path_factory.mktemp("recordings")
     R.convert_folder("excerpt", str(EXCERPTS), str(data), log=lambda s: None)
     out = tmp_path_factory.mktemp("rig")
     dirs = E.find_recordings(str(data))
     with ThreadPoolExecutor(max_workers=2) as pool:
-        futs = {os.path.basename(d): pool.submit(E.evaluate_recording, d, True, str(out / os.path.basename(d)),
-                                                 str(QF_ELF), str(RIG_BIN)) for d in dirs}
+        futs = {
+            os.path.basename(d): pool.submit(
+                E.evaluate_recording, d, True, str(out / os.path.basename(d)), str(QF_ELF), str(RIG_BIN)
+            )
+            for d in dirs
+        }
         return {n: f.result() for n, f in futs.items()}
 
 

@@ -1,4 +1,5 @@
 """Virtual rig fault hooks (rig/README.md), observed through the probe firmware."""
+
 import sys
 from pathlib import Path
 
@@ -7,7 +8,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "rig"))
 import rigtools as rt  # noqa: E402
 
-NACK = str(0x20)     # TWSR after a NACKed SLA+W
+NACK = str(0x20)  # TWSR after a NACKed SLA+W
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -30,14 +31,14 @@ def run(tmp_path, rigin, *faults, name="o", extra=()):
 def test_nack_always(tmp_path, rigin):
     r = run(tmp_path, rigin, "nack:mpu")
     assert r.probe()["MPU_WHOAMI"] == ["ERR", NACK]
-    assert "MAG_NONE" in r.probe()                    # bypass never enabled
+    assert "MAG_NONE" in r.probe()  # bypass never enabled
     assert r.report["i2c"]["devices"]["mpu"]["fault_nacks"] >= 1
     assert r.report["faults"][0]["applied"] >= 1
 
 
 def test_nack_burst_window(tmp_path, rigin):
     ok = run(tmp_path, rigin, name="ok")
-    t_bmp = rt.edges(ok.pins(), 7, 0)[0] / rt.F_CPU    # LED falls just before probe_sd()
+    t_bmp = rt.edges(ok.pins(), 7, 0)[0] / rt.F_CPU  # LED falls just before probe_sd()
     # a burst that covers the whole BMP180 section, and one that ends before it
     hit = run(tmp_path, rigin, f"nack:baro@0+{t_bmp * 1000 + 1:.3f}", name="hit")
     miss = run(tmp_path, rigin, "nack:baro@0+1", name="miss")
@@ -67,9 +68,9 @@ def test_absent_and_unplugged(tmp_path, rigin):
 def test_sda_held_low_blocks_start_then_bus_recovers(tmp_path, rigin):
     r = run(tmp_path, rigin, "sda-low@0+50")
     p = r.probe()
-    assert p["MPU_WHOAMI"] == ["ERR", "-1"]           # probe's TWINT timeout fired
+    assert p["MPU_WHOAMI"] == ["ERR", "-1"]  # probe's TWINT timeout fired
     assert r.report["i2c"]["starts_blocked_sda_low"] >= 1
-    assert p["BMP_ID"] == ["55"]                      # after the window the bus works
+    assert p["BMP_ID"] == ["55"]  # after the window the bus works
     assert "PROBE_DONE" in p
 
 
@@ -85,11 +86,31 @@ def test_power_cut_at_time_and_cycle(tmp_path, rigin):
 
 def test_fault_specs_are_validated(tmp_path, rigin):
     import subprocess
-    for bad in ("nack:mpu@1", "nack:mpu~2", "sda-low@1", "power-cut@-1", "unplug:mag@2-1",
-                "sd-write-error@1x0", "bogus"):
-        p = subprocess.run([str(rt.RIG), "--firmware", str(rt.PROBE), "--input", str(rigin),
-                            "--out", str(tmp_path / "x"), "--fault", bad],
-                           capture_output=True, text=True)
+
+    for bad in (
+        "nack:mpu@1",
+        "nack:mpu~2",
+        "sda-low@1",
+        "power-cut@-1",
+        "unplug:mag@2-1",
+        "sd-write-error@1x0",
+        "bogus",
+    ):
+        p = subprocess.run(
+            [
+                str(rt.RIG),
+                "--firmware",
+                str(rt.PROBE),
+                "--input",
+                str(rigin),
+                "--out",
+                str(tmp_path / "x"),
+                "--fault",
+                bad,
+            ],
+            capture_output=True,
+            text=True,
+        )
         assert p.returncode == 2 and "bad --fault" in p.stderr, bad
 
 
@@ -100,8 +121,7 @@ def test_unplug_replug_brings_the_part_back_with_power_on_defaults(tmp_path):
     fw = rt.BUILD / "probe_wdt.elf"
     ok = rt.run_rig(tmp_path / "ok", rigin, "--sd", "none", firmware=fw)
     t_reset = [c for c, p, l in ok.pins() if p == 2 and l == 1]
-    r = rt.run_rig(tmp_path / "u", rigin, "--sd", "none", "--fault", "unplug:mpu@0.040-0.041",
-                   firmware=fw)
+    r = rt.run_rig(tmp_path / "u", rigin, "--sd", "none", "--fault", "unplug:mpu@0.040-0.041", firmware=fw)
     assert r.lines[2] == "BOOT 1 wdt"
     assert int(r.lines[1].split()[1]) >= 5 and r.lines[3] == "INT 0"
     assert r.report["mpu"]["sleeping"] is True

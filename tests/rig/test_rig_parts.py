@@ -1,5 +1,6 @@
 """Virtual rig: each simulated GY-87 part against its datasheet, through the probe
 firmware (rig/probe/probe.c) running in strapdown-rig. Builds with `make rig`."""
+
 import json
 import math
 import subprocess
@@ -70,7 +71,7 @@ def test_mpu_absent_nacks_and_hides_magnetometer(tmp_path):
     rigin = rt.constant_rigin(tmp_path / "s.rigin", seconds=0.2)
     run = rt.run_rig(tmp_path / "o", rigin, "--mpu-whoami", "none", "--sd", "none")
     p = run.probe()
-    assert p["MPU_WHOAMI"] == ["ERR", str(0x20)]       # SLA+W NACK
+    assert p["MPU_WHOAMI"] == ["ERR", str(0x20)]  # SLA+W NACK
     assert "MAG_NONE" in p
     assert run.report["i2c"]["devices"]["mpu"]["nacks"] >= 1
 
@@ -80,7 +81,7 @@ def test_data_ready_period_follows_smplrt_div_and_ppm(tmp_path, ppm):
     rigin = rt.constant_rigin(tmp_path / "s.rigin", seconds=0.5)
     run = rt.run_rig(tmp_path / "o", rigin, "--mpu-ppm", ppm, "--sd", "none", "--mag", "none")
     pins = run.pins()
-    (w0, w1), = rt.high_windows(pins, 4)           # D4: probe runs SMPLRT_DIV = 9
+    ((w0, w1),) = rt.high_windows(pins, 4)  # D4: probe runs SMPLRT_DIV = 9
     rises = [c for c in rt.edges(pins, 2) if w0 <= c <= w1]
     assert len(rises) >= 9
     period = (rises[-1] - rises[0]) / (len(rises) - 1)
@@ -112,7 +113,7 @@ def test_fifo_count_overflow_and_reset(base):
 
 def test_magnetometer_only_reachable_with_bypass(base):
     p = base.probe()
-    assert p["MAG_PRE"] == ["32", "32"]       # 0x20: SLA+W NACK for HMC and QMC
+    assert p["MAG_PRE"] == ["32", "32"]  # 0x20: SLA+W NACK for HMC and QMC
     assert p["HMC_ID"] == ["H43"]
     assert p["MAG_POST"] == ["32"]
 
@@ -121,16 +122,16 @@ def test_hmc_data_order_gain_and_status(base):
     x, z, y, sr = base.probe()["HMC_DATA"]
     # X, Z, Y big-endian; gain 1090 LSB/G (CRB 0x20)
     assert (int(x), int(z), int(y)) == (218, 436, -109)
-    assert int(sr, 16) & 1                    # RDY
+    assert int(sr, 16) & 1  # RDY
     x, z, y = map(int, base.probe()["HMC_DATA230"])
-    assert (x, z, y) == (46, 92, -23)         # gain 230 LSB/G
+    assert (x, z, y) == (46, 92, -23)  # gain 230 LSB/G
 
 
 def test_hmc_overflow_reads_minus_4096(tmp_path):
     rigin = rt.constant_rigin(tmp_path / "s.rigin", mag=(2.0, -0.1, 0.4))
     run = rt.run_rig(tmp_path / "o", rigin, "--sd", "none")
     x, z, y, _ = run.probe()["HMC_DATA"]
-    assert (int(x), int(z), int(y)) == (-4096, 436, -109)   # 2.0 G * 1090 > 2047
+    assert (int(x), int(z), int(y)) == (-4096, 436, -109)  # 2.0 G * 1090 > 2047
     x, z, y = map(int, run.probe()["HMC_DATA230"])
     assert (x, z, y) == (460, 92, -23)
     assert run.report["mag"]["overflow_readings"] >= 1
@@ -142,13 +143,14 @@ def test_qmc5883l_clone(tmp_path):
     p = run.probe()
     assert "QMC_ID" in p and "HMC_ID" not in p
     x, y, z, st_before, st_after = p["QMC_DATA"]
-    assert (int(x), int(y), int(z)) == (600, -300, 1200)    # 8 G range: 3000 LSB/G, X Y Z LE
-    assert int(st_before, 16) & 1 and not int(st_after, 16) & 1   # DRDY cleared by data read
+    assert (int(x), int(y), int(z)) == (600, -300, 1200)  # 8 G range: 3000 LSB/G, X Y Z LE
+    assert int(st_before, 16) & 1 and not int(st_after, 16) & 1  # DRDY cleared by data read
 
 
 def test_bmp180_datasheet_worked_example():
-    out = subprocess.run([str(rt.RIG), "--bmp180-compensate", "27898,23843,0"],
-                         capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [str(rt.RIG), "--bmp180-compensate", "27898,23843,0"], capture_output=True, text=True, check=True
+    ).stdout
     r = json.loads(out)
     assert r["t_c10"] == 150 and r["p_pa"] == 69964
     assert (r["inverse_ut"], r["inverse_up"]) == (27898, 23843)
@@ -157,13 +159,25 @@ def test_bmp180_datasheet_worked_example():
 def test_bmp180_in_rig_matches_worked_example(base):
     p = base.probe()
     assert p["BMP_ID"] == ["55"]
-    assert list(map(int, p["BMP_CAL"])) == [408, -72, -14383, 32741, 32757, 23153, 6190, 4, -32768, -8711, 2868]
+    assert list(map(int, p["BMP_CAL"])) == [
+        408,
+        -72,
+        -14383,
+        32741,
+        32757,
+        23153,
+        6190,
+        4,
+        -32768,
+        -8711,
+        2868,
+    ]
     assert p["BMP_UT"][0] == "27898"
     oss0 = p["BMP_P"]
     lines = [ln.split()[1:] for ln in base.lines if ln.startswith("BMP_P ")]
     assert [ln[0] for ln in lines] == ["0", "1", "2", "3"]
     assert lines[0][1] == "23843"
-    for oss, up, wait, t, pa in lines:
+    for _oss, _up, _wait, t, pa in lines:
         assert (int(t), int(pa)) == (150, 69964)
     assert oss0  # noqa
 
@@ -178,9 +192,12 @@ def test_bmp180_conversion_times_scale_with_oss(base):
 
 def test_bmp180_inverts_other_conditions(tmp_path):
     rigin = rt.constant_rigin(tmp_path / "s.rigin", temp_c=27.34, pressure_pa=101325.0)
-    lines = [ln.split()[1:] for ln in rt.run_rig(tmp_path / "o", rigin, "--sd", "none").lines
-             if ln.startswith("BMP_P ")]
-    for oss, up, wait, t, pa in lines:
+    lines = [
+        ln.split()[1:]
+        for ln in rt.run_rig(tmp_path / "o", rigin, "--sd", "none").lines
+        if ln.startswith("BMP_P ")
+    ]
+    for _oss, _up, _wait, t, pa in lines:
         assert int(t) == 273
         assert abs(int(pa) - 101325) <= 2
 
@@ -188,7 +205,7 @@ def test_bmp180_inverts_other_conditions(tmp_path):
 def test_markers_led_stack_and_uart(base):
     st = base.report["stages"]
     assert st["acquire"]["pulses"] == 3
-    assert abs(st["acquire"]["mean_pulse_cycles"] - 1600) < 20      # _delay_us(100)
+    assert abs(st["acquire"]["mean_pulse_cycles"] - 1600) < 20  # _delay_us(100)
     assert base.report["led_transitions"] == 4
     assert st["busy"]["pulses"] == 1 and 0.9 < base.report["cpu_load"] <= 1.0
     assert 0 < base.report["stack_free_min_bytes"] < 2048
@@ -217,8 +234,9 @@ def test_eeprom_persists_between_runs(tmp_path):
 def test_uart_raw_input(tmp_path):
     rigin = rt.constant_rigin(tmp_path / "s.rigin", seconds=0.1)
     (tmp_path / "in.bin").write_bytes(b"raw\x01bytes\n")
-    p = rt.run_rig(tmp_path / "o", rigin, "--uart-in", tmp_path / "in.bin", "--sd", "none",
-                   "--mpu-whoami", "none").probe()
+    p = rt.run_rig(
+        tmp_path / "o", rigin, "--uart-in", tmp_path / "in.bin", "--sd", "none", "--mpu-whoami", "none"
+    ).probe()
     assert p["RX_LINE"] == ["raw\x01bytes"]
 
 
@@ -238,11 +256,24 @@ def test_bad_inputs_are_rejected_clearly(tmp_path):
         (["--input", good, "--sd-image", tmp_path / "missing.img"], "cannot open"),
     ]
     for args, msg in cases:
-        cmd = [str(rt.RIG), "--firmware", str(rt.PROBE), "--out", str(tmp_path / "o")] + [str(a) for a in args]
+        cmd = [str(rt.RIG), "--firmware", str(rt.PROBE), "--out", str(tmp_path / "o")] + [
+            str(a) for a in args
+        ]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
         assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)
-    r = subprocess.run([str(rt.RIG), "--firmware", str(tmp_path / "nofw.elf"), "--input", str(good),
-                        "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            str(rt.RIG),
+            "--firmware",
+            str(tmp_path / "nofw.elf"),
+            "--input",
+            str(good),
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and "firmware" in r.stderr
 
 
@@ -253,7 +284,7 @@ def test_watchdog_reset_keeps_the_sensors_running(tmp_path):
     run = rt.run_rig(tmp_path / "o", rigin, "--sd", "none", firmware=rt.BUILD / "probe_wdt.elf")
     assert run.lines[0] == "BOOT 0 power" and run.lines[2] == "BOOT 1 wdt"
     n0, n1 = int(run.lines[1].split()[1]), int(run.lines[3].split()[1])
-    assert n0 >= 5 and abs(n1 - n0) <= 1          # 250 Hz INT before and after the reset
+    assert n0 >= 5 and abs(n1 - n0) <= 1  # 250 Hz INT before and after the reset
     assert run.lines[4] == "DONE"
     assert run.report["resets"] == 1
 
@@ -261,7 +292,7 @@ def test_watchdog_reset_keeps_the_sensors_running(tmp_path):
 def test_i2c_runs_at_the_programmed_400khz(base):
     """TWBR = 12 -> SCL = 16 MHz / (16 + 2 * 12) = 400 kHz (ATmega328P 22.5.2): a burst read
     of 14 bytes is START, SLA+W, reg, rep. START, SLA+R, 14 data = 17 bytes of 9 SCL."""
-    (r, f), = rt.high_windows(base.pins(), 5)
+    ((r, f),) = rt.high_windows(base.pins(), 5)
     bus_cycles = 17 * 9 * 40 + 2 * 40
     assert bus_cycles <= f - r <= bus_cycles * 1.25
 
@@ -273,8 +304,12 @@ def test_bmp180_inversion_round_trips_over_the_operating_range():
     for t_c in (-20.0, 21.37, 59.9):
         for p_pa in (30000.0, 101325.0, 110000.0):
             for oss in range(4):
-                out = subprocess.run([str(rt.RIG), "--bmp180-invert", f"{t_c},{p_pa},{oss}"],
-                                     capture_output=True, text=True, check=True).stdout
+                out = subprocess.run(
+                    [str(rt.RIG), "--bmp180-invert", f"{t_c},{p_pa},{oss}"],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                ).stdout
                 r = json.loads(out)
                 assert r["t_c10"] == round(t_c * 10), (t_c, p_pa, oss, r)
                 assert abs(r["p_pa"] - p_pa) <= 1, (t_c, p_pa, oss, r)

@@ -2,6 +2,7 @@
 decoded with strapdown.read_log and compared with the ground truth (docs/scenarios.md).
 Needs build/rig/strapdown-rig and build/firmware/strapdown.elf (`make test` builds both
 first); skips with the reason otherwise."""
+
 import json
 import os
 import subprocess
@@ -26,8 +27,18 @@ pytestmark = [
 
 
 def sim_cli(*args):
-    cmd = [sys.executable, "-m", "strapdown.cli", "sim", *args, "--firmware", str(FW), "--rig", str(RIG),
-           "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "strapdown.cli",
+        "sim",
+        *args,
+        "--firmware",
+        str(FW),
+        "--rig",
+        str(RIG),
+        "--no-progress",
+    ]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
 
 
@@ -49,7 +60,15 @@ def paper_run(tmp_path_factory):
 def test_cli_writes_every_output(paper_run):
     out, r = paper_run
     assert r.returncode == 0, r.stderr + r.stdout
-    for f in ("scenario.rigin", "truth.npz", "serial.bin", "pins.bin", "rig-report.json", "report.txt", "log.bin"):
+    for f in (
+        "scenario.rigin",
+        "truth.npz",
+        "serial.bin",
+        "pins.bin",
+        "rig-report.json",
+        "report.txt",
+        "log.bin",
+    ):
         assert (out / f).is_file(), f
     text = (out / "report.txt").read_text()
     assert "simulated s per wall s" in text and "CPU load" in text and "lost samples" in text
@@ -113,8 +132,18 @@ def test_logged_axes_are_the_body_axes(paper_run):
 
 
 def test_api_run_with_clone_parts_and_datasheet_errors(tmp_path):
-    res = sim.run("static", seconds=3, seed=2, out_dir=tmp_path, firmware=FW, rig=RIG,
-                  mag="qmc", mpu_whoami="0x70", faults=["absent:baro"], progress=False)
+    res = sim.run(
+        "static",
+        seconds=3,
+        seed=2,
+        out_dir=tmp_path,
+        firmware=FW,
+        rig=RIG,
+        mag="qmc",
+        mpu_whoami="0x70",
+        faults=["absent:baro"],
+        progress=False,
+    )
     assert res.returncode == 0
     assert res.rig_report["mpu"]["whoami"] == 0x70
     assert "absent:baro" in json.dumps(res.rig_report["faults"])
@@ -131,19 +160,37 @@ def test_api_run_with_clone_parts_and_datasheet_errors(tmp_path):
 
 
 def test_missing_firmware_is_a_clear_error(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "strapdown.cli", "sim", "static", "--seconds", "1",
-                        "--firmware", str(tmp_path / "none.elf"), "-o", str(tmp_path)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "strapdown.cli",
+            "sim",
+            "static",
+            "--seconds",
+            "1",
+            "--firmware",
+            str(tmp_path / "none.elf"),
+            "-o",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 1 and "none.elf not found" in r.stderr
 
 
 FW_SD = Path(os.environ.get("STRAPDOWN_FIRMWARE_SD") or ROOT / "build" / "firmware" / "strapdown-sd.elf")
 
 
-@pytest.mark.skipif(not FW_SD.is_file() and not (ROOT / ".pio" / "libdeps" / "uno" / "SdFat").is_dir(),
-                    reason="SdFat not installed in .pio/libdeps/uno/SdFat: no SD image (make firmware-sd)")
+@pytest.mark.skipif(
+    not FW_SD.is_file() and not (ROOT / ".pio" / "libdeps" / "uno" / "SdFat").is_dir(),
+    reason="SdFat not installed in .pio/libdeps/uno/SdFat: no SD image (make firmware-sd)",
+)
 def test_sd_run_takes_the_log_off_the_fat_image(tmp_path):
-    res = sim.run("static", seconds=4, seed=3, out_dir=tmp_path, firmware=FW_SD, rig=RIG, sd=True, progress=False)
+    res = sim.run(
+        "static", seconds=4, seed=3, out_dir=tmp_path, firmware=FW_SD, rig=RIG, sd=True, progress=False
+    )
     assert res.returncode == 0
     assert res.log_path == str(tmp_path / "sd-log.bin"), (tmp_path / "report.txt").read_text()
     log = strapdown.read_log(res.log_path)

@@ -8,6 +8,7 @@ run and on the same file:
   verify_1h_seconds         the whole `verify` (integrity checks + bit-exact replay + ref)
 Wall-clock figures: a benchmark, never a test.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,8 +27,9 @@ from strapdown.log.verify import verify_log
 from .benchresults import merge
 
 
-def synthetic_motion(seconds, rate_hz=250, seed=5, amp_deg=(20.0, 10.0, 30.0), freq_hz=(0.05, 0.031, 0.02),
-                     noise=True):
+def synthetic_motion(
+    seconds, rate_hz=250, seed=5, amp_deg=(20.0, 10.0, 30.0), freq_hz=(0.05, 0.031, 0.02), noise=True
+):
     """A known smooth motion (ZYX Euler angles, body FRD -> NED) and the ideal sensor values
     in raw LSB at the paper's ranges (+-250 deg/s, +-2 g, HMC5883L gain 0), plus noise.
     Returns (arrays for the core replay, truth dict with t_s, euler_deg, quat_wxyz, ...)."""
@@ -44,30 +46,41 @@ def synthetic_motion(seconds, rate_hz=250, seed=5, amp_deg=(20.0, 10.0, 30.0), f
     axis = dq[:, 1:] / np.maximum(np.linalg.norm(dq[:, 1:], axis=1, keepdims=True), 1e-15)
     w_dps = axis * (ang * rate_hz)[:, None] * methods.R2D
     f_g = np.einsum("nji,j->ni", r[:n], np.array([0.0, 0.0, -1.0]))
-    m_ned = np.array([0.183, 0.0, -0.138])                 # 0.229 G, inclination -37 deg
+    m_ned = np.array([0.183, 0.0, -0.138])  # 0.229 G, inclination -37 deg
     m_g = np.einsum("nji,j->ni", r[:n], m_ned)
     lpm = lf.mag_lsb_per_gauss(1, 0)
     acc = f_g * 16384
     gyr = w_dps * 131.0
     mag = m_g * lpm
     if noise:
-        acc = acc + rng.normal(0, 40, acc.shape)              # ~2.4 mg, MPU-6050 §6.2 order
-        gyr = gyr + rng.normal(0, 7, gyr.shape)               # ~0.05 deg/s, §6.1
+        acc = acc + rng.normal(0, 40, acc.shape)  # ~2.4 mg, MPU-6050 §6.2 order
+        gyr = gyr + rng.normal(0, 7, gyr.shape)  # ~0.05 deg/s, §6.1
         mag = mag + rng.normal(0, 2, mag.shape)
-    fresh = (np.arange(n) % 3 == 0).astype(np.uint8)          # ~83 Hz magnetometer
+    fresh = (np.arange(n) % 3 == 0).astype(np.uint8)  # ~83 Hz magnetometer
     # the magnetometer holds its value between fresh readings, as the firmware logs it
     hold = np.maximum.accumulate(np.where(fresh == 1, np.arange(n), 0))
     mag = mag[hold]
-    arrays = {"accel": np.clip(np.round(acc), -32768, 32767).astype(np.int16),
-              "gyro": np.clip(np.round(gyr), -32768, 32767).astype(np.int16),
-              "mag": np.clip(np.round(mag), -32768, 32767).astype(np.int16), "mag_fresh": fresh}
-    truth = {"t_s": t[:n], "euler_deg": e[:n], "quat_wxyz": q[:n], "rate_dps": w_dps,
-             "accel_ned_mps2": np.zeros((n, 3)), "specific_force_g": f_g, "mag_gauss": m_g}
+    arrays = {
+        "accel": np.clip(np.round(acc), -32768, 32767).astype(np.int16),
+        "gyro": np.clip(np.round(gyr), -32768, 32767).astype(np.int16),
+        "mag": np.clip(np.round(mag), -32768, 32767).astype(np.int16),
+        "mag_fresh": fresh,
+    }
+    truth = {
+        "t_s": t[:n],
+        "euler_deg": e[:n],
+        "quat_wxyz": q[:n],
+        "rate_dps": w_dps,
+        "accel_ned_mps2": np.zeros((n, 3)),
+        "specific_force_g": f_g,
+        "mag_gauss": m_g,
+    }
     return arrays, truth
 
 
-def write_synthetic_log(path, arrays, settings_blob=None, rate_hz=250, sample_index=None, fused=None,
-                        t0_us=0):
+def write_synthetic_log(
+    path, arrays, settings_blob=None, rate_hz=250, sample_index=None, fused=None, t0_us=0
+):
     """Records from raw arrays with fused values from the core (bit-exact as the firmware
     would log them), written with strapdown.log.writer. Returns the records array."""
     blob = settings_blob if settings_blob is not None else core.default_settings_blob()
@@ -111,16 +124,25 @@ def scenario_log(name, out_dir, seconds=None, seed=1, rate_hz=250, calibrate=Tru
     tuning and tests when the firmware/rig are not built; the rig is the reference."""
     sc = sim.make_scenario(name, seconds=seconds, seed=seed)
     imu = sc.imu_samples(rate_hz=rate_hz, mag_lsb_per_gauss=1370.0)
-    arrays = {"accel": imu["accel_lsb"], "gyro": imu["gyro_lsb"], "mag": imu["mag_lsb"],
-              "mag_fresh": imu["mag_fresh"].astype(np.uint8)}
+    arrays = {
+        "accel": imu["accel_lsb"],
+        "gyro": imu["gyro_lsb"],
+        "mag": imu["mag_lsb"],
+        "mag_fresh": imu["mag_fresh"].astype(np.uint8),
+    }
     os.makedirs(out_dir, exist_ok=True)
     log_path = os.path.join(out_dir, "log.bin")
     blob = calibrated_blob(sc.meta) if calibrate else None
     write_synthetic_log(log_path, arrays, settings_blob=blob, rate_hz=rate_hz)
     _, truth_path = sc.write(out_dir)
     with open(os.path.join(out_dir, "rig-report.json"), "w") as fh:
-        json.dump({"mpu": {"first_sample_s": 0.0, "sample_period_s": 1.0 / rate_hz},
-                   "note": "no rig: strapdown_tools.bench.scenario_log"}, fh)
+        json.dump(
+            {
+                "mpu": {"first_sample_s": 0.0, "sample_period_s": 1.0 / rate_hz},
+                "note": "no rig: strapdown_tools.bench.scenario_log",
+            },
+            fh,
+        )
     return log_path, truth_path
 
 
@@ -150,16 +172,27 @@ def tuning_report(out_md, workdir, use_rig=False, scenarios=TUNING_SCENARIOS, se
             src = "strapdown_tools.bench.scenario_log (scenario samples replayed through the core; ideal calibration)"
         rep = analyze.compute(read_log(log_path), truth_path, external=False, sweep=True)
         parts.append(f"### `{name}` (seed {seed}; {src})\n\n" + analyze.sweep_markdown(rep["sweep"]) + "\n")
-        summary[name] = {(r["filter"], r.get("alpha"), r.get("r_deg2"), r.get("q_angle_per_s")): r["mean"]
-                         for r in rep["sweep"]}
+        summary[name] = {
+            (r["filter"], r.get("alpha"), r.get("r_deg2"), r.get("q_angle_per_s")): r["mean"]
+            for r in rep["sweep"]
+        }
     keys = list(next(iter(summary.values())).keys())
-    lines = ["| filter | constants | " + " | ".join(scenarios) + " | mean |", "|---|---|" + "---:|" * (len(scenarios) + 1)]
+    lines = [
+        "| filter | constants | " + " | ".join(scenarios) + " | mean |",
+        "|---|---|" + "---:|" * (len(scenarios) + 1),
+    ]
     for k in keys:
         vals = [summary[s][k] for s in scenarios]
         c = f"alpha {k[1]}" if k[0].startswith("cf") else f"R {k[2]}, Q_angle {k[3]} dt"
-        lines.append(f"| {k[0].upper()} | {c} | " + " | ".join(f"{v:.2f}" for v in vals) + f" | {np.mean(vals):.2f} |")
-    text = ("## Summary: mean of roll/pitch/heading RMSE (deg) per scenario\n\n" + "\n".join(lines) +
-            "\n\n## Per scenario\n\n" + "\n".join(parts))
+        lines.append(
+            f"| {k[0].upper()} | {c} | " + " | ".join(f"{v:.2f}" for v in vals) + f" | {np.mean(vals):.2f} |"
+        )
+    text = (
+        "## Summary: mean of roll/pitch/heading RMSE (deg) per scenario\n\n"
+        + "\n".join(lines)
+        + "\n\n## Per scenario\n\n"
+        + "\n".join(parts)
+    )
     with open(out_md, "w") as fh:
         fh.write(text)
     return text
@@ -175,8 +208,11 @@ def _best(fn, repeat=3):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m strapdown_tools.bench", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m strapdown_tools.bench",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--results", help="merge figures into this flat JSON (build/bench/results.json)")
     ap.add_argument("--seconds", type=float, default=3600.0, help="log length (default 1 h)")
     ap.add_argument("--workdir", default=None, help="where to put the log (default build/bench)")
@@ -204,18 +240,23 @@ def main(argv=None):
         log = read_log(path)
         log.records[-1], log.sample_index[-1]
         return log
+
     t_dec = _best(decode, args.repeat)
     rep = {}
 
     def verify():
         rep["r"] = verify_log(read_log(path))
+
     t_ver = _best(verify, args.repeat)
     replay = [c for c in rep["r"]["checks"] if c["name"] == "replay"][0]
-    res = {"verify_1h_seconds": round(t_ver * 3600.0 / args.seconds, 3),
-           "decode_mb_per_s": round(size_mb / t_dec, 1),
-           "numpy_fromfile_mb_per_s": round(size_mb / t_np, 1),
-           "verify_1h_samples": n, "verify_1h_bit_exact": bool(replay["ok"]),
-           "bench_log_mb": round(size_mb, 2)}
+    res = {
+        "verify_1h_seconds": round(t_ver * 3600.0 / args.seconds, 3),
+        "decode_mb_per_s": round(size_mb / t_dec, 1),
+        "numpy_fromfile_mb_per_s": round(size_mb / t_np, 1),
+        "verify_1h_samples": n,
+        "verify_1h_bit_exact": bool(replay["ok"]),
+        "bench_log_mb": round(size_mb, 2),
+    }
     print(f"bench log: {n} samples, {size_mb:.1f} MB (made in {t_make:.1f} s)")
     print(f"numpy.fromfile  {res['numpy_fromfile_mb_per_s']:8.1f} MB/s")
     print(f"read_log decode {res['decode_mb_per_s']:8.1f} MB/s")

@@ -1,4 +1,5 @@
 """build/bench/results.json: one flat JSON object that every benchmark merges into."""
+
 from __future__ import annotations
 
 import json
@@ -35,8 +36,10 @@ def _parse_value(text: str):
 if __name__ == "__main__":
     # python -m strapdown_tools.benchresults RESULTS.json key=value ... | --from FILE.json
     if len(sys.argv) < 3:
-        print("usage: python -m strapdown_tools.benchresults RESULTS.json key=value ... | --from FILE.json",
-              file=sys.stderr)
+        print(
+            "usage: python -m strapdown_tools.benchresults RESULTS.json key=value ... | --from FILE.json",
+            file=sys.stderr,
+        )
         sys.exit(2)
     target, rest = sys.argv[1], sys.argv[2:]
     vals = {}

@@ -16,6 +16,7 @@ quantised and saturated, after the static calibration the logger applies (accele
 offset, magnetometer hard/soft iron, gyro turn-on bias; see `make_raw`). The gyro bias
 drift (temperature, Gauss-Markov) is left in.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,26 +38,48 @@ from strapdown.compare import (
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 _REPO = os.path.abspath(os.path.join(_HERE, "..", ".."))
-ONBOARD_COLUMNS = ("qf_onboard", "qf_ref", "qf_onboard_vs_ref", "vqf", "madgwick", "paper_cf", "paper_kf",
-                   "onboard_cf", "onboard_kf")
+ONBOARD_COLUMNS = (
+    "qf_onboard",
+    "qf_ref",
+    "qf_onboard_vs_ref",
+    "vqf",
+    "madgwick",
+    "paper_cf",
+    "paper_kf",
+    "onboard_cf",
+    "onboard_kf",
+)
 
 
 def table_onboard(results: dict) -> str:
-    lines = ["| scenario | " + " | ".join(ONBOARD_COLUMNS) + " | qf/vqf | qf/madgwick |",
-             "|---" * (len(ONBOARD_COLUMNS) + 3) + "|"]
+    lines = [
+        "| scenario | " + " | ".join(ONBOARD_COLUMNS) + " | qf/vqf | qf/madgwick |",
+        "|---" * (len(ONBOARD_COLUMNS) + 3) + "|",
+    ]
     for name, r in results.items():
         rv = r["qf_onboard"] / r["vqf"] if r.get("vqf") else float("nan")
         rm = r["qf_onboard"] / r["madgwick"] if r.get("madgwick") else float("nan")
-        lines.append(f"| {name} | " + " | ".join(f"{r.get(c, float('nan')):.3f}" for c in ONBOARD_COLUMNS)
-                     + f" | {rv:.2f} | {rm:.2f} |")
+        lines.append(
+            f"| {name} | "
+            + " | ".join(f"{r.get(c, float('nan')):.3f}" for c in ONBOARD_COLUMNS)
+            + f" | {rv:.2f} | {rm:.2f} |"
+        )
     return "\n".join(lines)
 
 
 ONBOARD_SCENARIOS = {"slow-rotation": 12.0, "fast-rotation": 10.0, "mag-disturbance": 20.0}
 
 
-def onboard_run(name: str, seconds: float, out_dir, firmware=None, rig=None, seed: int = 0,
-                skip_s: float = 5.0, timeout_s: float = 300):
+def onboard_run(
+    name: str,
+    seconds: float,
+    out_dir,
+    firmware=None,
+    rig=None,
+    seed: int = 0,
+    skip_s: float = 5.0,
+    timeout_s: float = 300,
+):
     """Runs scenario `name` with the qf image (build/firmware-qf/strapdown.elf, `make firmware-qf`)
     on the virtual rig: the scenario's static calibration and declination are sent as `set`
     commands, then `start`; returns (SimResult, log, truth at the records, evaluate_log dict,
@@ -70,8 +93,17 @@ def onboard_run(name: str, seconds: float, out_dir, firmware=None, rig=None, see
         fh.write("".join(f"@{ONBOARD_CMD_T0_S + ONBOARD_CMD_DT_S * i:.2f} {c}\n" for i, c in enumerate(cmds)))
     firmware = firmware or os.path.join(_REPO, "build", "firmware-qf", "strapdown.elf")
     rig = rig or os.path.join(_REPO, "build", "rig", "strapdown-rig")
-    res = sim.run(sc, seed=seed, out_dir=out_dir, firmware=str(firmware), rig=str(rig), build=False,
-                  progress=False, uart_in=uart, timeout_s=timeout_s)
+    res = sim.run(
+        sc,
+        seed=seed,
+        out_dir=out_dir,
+        firmware=str(firmware),
+        rig=str(rig),
+        build=False,
+        progress=False,
+        uart_in=uart,
+        timeout_s=timeout_s,
+    )
     with open(res.serial_path, "rb") as fh:
         data = fh.read()
     replies = []
@@ -85,7 +117,7 @@ def onboard_run(name: str, seconds: float, out_dir, firmware=None, rig=None, see
         raise RuntimeError(f"no log from the rig run in {out_dir} (see report.txt)")
     log = strapdown.read_log(res.log_path)
     tr = sim.truth_at(log, res.truth_path, res.rig_report)
-    return res, log, tr, evaluate_log(log, tr["quat_wxyz"], skip_s=skip_s), replies[:len(cmds)]
+    return res, log, tr, evaluate_log(log, tr["quat_wxyz"], skip_s=skip_s), replies[: len(cmds)]
 
 
 DEFAULT_SCENARIOS = ("random", "slow-rotation", "fast-rotation", "mag-disturbance", "taps")
@@ -93,12 +125,14 @@ COLUMNS = ("qf_fixed", "qf_ref", "qf_fixed_vs_ref", "vqf", "madgwick", "paper_cf
 
 
 def table(results: dict) -> str:
-    lines = ["| scenario | " + " | ".join(COLUMNS) + " | qf/vqf |",
-             "|---" * (len(COLUMNS) + 2) + "|"]
+    lines = ["| scenario | " + " | ".join(COLUMNS) + " | qf/vqf |", "|---" * (len(COLUMNS) + 2) + "|"]
     for name, r in results.items():
         ratio = r["qf_fixed"] / r["vqf"] if r.get("vqf") else float("nan")
-        lines.append(f"| {name} | " + " | ".join(f"{r.get(c, float('nan')):.3f}" for c in COLUMNS)
-                     + f" | {ratio:.2f} |")
+        lines.append(
+            f"| {name} | "
+            + " | ".join(f"{r.get(c, float('nan')):.3f}" for c in COLUMNS)
+            + f" | {ratio:.2f} |"
+        )
     return "\n".join(lines)
 
 
@@ -109,40 +143,64 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip", type=float, default=5.0, help="start-up seconds excluded from RMSE")
     ap.add_argument("--uncalibrated-gyro", action="store_true", help="leave the gyro turn-on bias in")
-    ap.add_argument("--calibrate-matrix", action="store_true",
-                    help="also remove accel/gyro scale and misalignment (6-position calibration)")
+    ap.add_argument(
+        "--calibrate-matrix",
+        action="store_true",
+        help="also remove accel/gyro scale and misalignment (6-position calibration)",
+    )
     ap.add_argument("--seeds", type=int, default=1, help="pool the RMSE over this many seeds")
-    ap.add_argument("--onboard", metavar="DIR", default=None,
-                    help="run the qf image (make firmware-qf) on the virtual rig on slow-rotation, "
-                         "fast-rotation and mag-disturbance (rig outputs in DIR) and print the "
-                         "RMSE table of the logged on-board outputs")
+    ap.add_argument(
+        "--onboard",
+        metavar="DIR",
+        default=None,
+        help="run the qf image (make firmware-qf) on the virtual rig on slow-rotation, "
+        "fast-rotation and mag-disturbance (rig outputs in DIR) and print the "
+        "RMSE table of the logged on-board outputs",
+    )
     a = ap.parse_args(argv)
     if a.onboard:
         results = {}
         for name, secs in ONBOARD_SCENARIOS.items():
-            res, log, tr, ev, _ = onboard_run(name, a.seconds or secs, os.path.join(a.onboard, name), seed=a.seed,
-                                             skip_s=a.skip)
+            res, log, tr, ev, _ = onboard_run(
+                name, a.seconds or secs, os.path.join(a.onboard, name), seed=a.seed, skip_s=a.skip
+            )
             ev["stack_free_min_bytes"] = res.rig_report.get("stack_free_min_bytes")
             ev["lost_samples"] = log.integrity.lost_samples
             results[name] = ev
-            print(f"{name}: {len(log.records)} records, lost {ev['lost_samples']}, stack never touched "
-                  f"{ev['stack_free_min_bytes']} B, replay bit-exact {ev['qf_replay_equal']}; truth alignment: "
-                  f"{tr['alignment'].get('method')} {tr['alignment'].get('warning', '')}")
-        print("on-board (virtual rig) total orientation RMSE in deg, first %.0f s excluded, seed %d"
-              % (a.skip, a.seed))
+            print(
+                f"{name}: {len(log.records)} records, lost {ev['lost_samples']}, stack never touched "
+                f"{ev['stack_free_min_bytes']} B, replay bit-exact {ev['qf_replay_equal']}; truth alignment: "
+                f"{tr['alignment'].get('method')} {tr['alignment'].get('warning', '')}"
+            )
+        print(
+            "on-board (virtual rig) total orientation RMSE in deg, first %.0f s excluded, seed %d"
+            % (a.skip, a.seed)
+        )
         print(table_onboard(results))
         return 0
     results = {}
     for name in a.scenarios.split(","):
         per = []
         for seed in range(a.seed, a.seed + a.seeds):
-            raw = scenario_raw(name, seconds=a.seconds, seed=seed, calibrate_gyro=not a.uncalibrated_gyro,
-                               calibrate_matrix=a.calibrate_matrix)
+            raw = scenario_raw(
+                name,
+                seconds=a.seconds,
+                seed=seed,
+                calibrate_gyro=not a.uncalibrated_gyro,
+                calibrate_matrix=a.calibrate_matrix,
+            )
             per.append(evaluate(raw, a.skip))
         results[name] = {k: float(np.sqrt(np.mean([p[k] ** 2 for p in per]))) for k in per[0]}
-    print("total orientation RMSE in deg (angle of q_est^-1 q_true), first %.0f s excluded, seeds %d..%d%s%s"
-          % (a.skip, a.seed, a.seed + a.seeds - 1, ", accel/gyro matrix calibrated" if a.calibrate_matrix else "",
-             ", gyro turn-on bias NOT calibrated" if a.uncalibrated_gyro else ""))
+    print(
+        "total orientation RMSE in deg (angle of q_est^-1 q_true), first %.0f s excluded, seeds %d..%d%s%s"
+        % (
+            a.skip,
+            a.seed,
+            a.seed + a.seeds - 1,
+            ", accel/gyro matrix calibrated" if a.calibrate_matrix else "",
+            ", gyro turn-on bias NOT calibrated" if a.uncalibrated_gyro else "",
+        )
+    )
     print(table(results))
     return 0
 

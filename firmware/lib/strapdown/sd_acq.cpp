@@ -19,8 +19,8 @@ __attribute__((noinline)) static void acq_lose(sd_acq_t *a, uint32_t n, uint8_t 
   a->events |= (uint8_t)(SD_ACQ_EV_LOST | ev);
 }
 
-sd_acq_action_t sd_acq_on_fifo_count(sd_acq_t *a, uint16_t fifo_bytes, uint8_t overflow,
-                                     uint32_t produced, uint8_t produced_valid) {
+sd_acq_action_t sd_acq_on_fifo_count(sd_acq_t *a, uint16_t fifo_bytes, uint8_t overflow, uint32_t produced,
+                                     uint8_t produced_valid) {
   const uint16_t n = (uint16_t)(fifo_bytes / SD_ACQ_PACKET_BYTES);
   a->pending = 0;
   // The FIFO writes whole packets; 1024 is not a multiple of 12, so once more than 85
@@ -33,7 +33,7 @@ sd_acq_action_t sd_acq_on_fifo_count(sd_acq_t *a, uint16_t fifo_bytes, uint8_t o
     return SD_ACQ_RESET_FIFO;
   }
   if (n == 0) return SD_ACQ_NONE;
-  const uint32_t est_first = produced - n;     // index of the oldest packet per INT count
+  const uint32_t est_first = produced - n;  // index of the oldest packet per INT count
   if (!a->synced) {
     if (!a->started) {
       // first data: the edge counter was zeroed with the first FIFO reset; a race of one
@@ -42,8 +42,10 @@ sd_acq_action_t sd_acq_on_fifo_count(sd_acq_t *a, uint16_t fifo_bytes, uint8_t o
       a->started = 1;
     } else if (produced_valid) {
       const int32_t d = (int32_t)(est_first - a->next_index);
-      if (d > 0) acq_lose(a, (uint32_t)d, SD_ACQ_EV_RESYNC);
-      else a->events |= SD_ACQ_EV_RESYNC;
+      if (d > 0)
+        acq_lose(a, (uint32_t)d, SD_ACQ_EV_RESYNC);
+      else
+        a->events |= SD_ACQ_EV_RESYNC;
     } else {
       // no data-ready count: the discarded packets plus at least the one overwritten
       acq_lose(a, (uint32_t)a->reset_packets + 1u, SD_ACQ_EV_LOST_BOUND);
@@ -51,7 +53,7 @@ sd_acq_action_t sd_acq_on_fifo_count(sd_acq_t *a, uint16_t fifo_bytes, uint8_t o
     a->synced = 1;
   } else if (produced_valid) {
     const int32_t d = (int32_t)(est_first - a->next_index);
-    if (d > 1) acq_lose(a, (uint32_t)d, 0);   // +-1: race between FIFO_COUNT and INT count
+    if (d > 1) acq_lose(a, (uint32_t)d, 0);  // +-1: race between FIFO_COUNT and INT count
   }
   a->pending = n;
   return SD_ACQ_READ;
@@ -85,8 +87,8 @@ uint8_t sd_acq_take_events(sd_acq_t *a) {
   return e;
 }
 
-uint8_t sd_acq_poll_due(uint8_t int_ok, uint32_t edges_since_poll, uint32_t since_poll_us,
-                        uint16_t period_us, uint8_t batch) {
+uint8_t sd_acq_poll_due(uint8_t int_ok, uint32_t edges_since_poll, uint32_t since_poll_us, uint16_t period_us,
+                        uint8_t batch) {
   if (!int_ok) return since_poll_us >= period_us;
   return edges_since_poll >= batch || since_poll_us >= (uint32_t)batch * period_us;
 }
@@ -101,8 +103,8 @@ sd_acq_action_t sd_acq_on_fifo_poll(sd_acq_t *a, uint16_t fifo_bytes, uint32_t p
   return sd_acq_on_fifo_count(a, fifo_bytes, 0, produced_after, produced_valid);
 }
 
-void sd_acq_stamp(const sd_acq_t *a, sd_acq_stamp_t *s, uint8_t int_ok, uint32_t produced,
-                  uint32_t edge_us, uint32_t now_us) {
+void sd_acq_stamp(const sd_acq_t *a, sd_acq_stamp_t *s, uint8_t int_ok, uint32_t produced, uint32_t edge_us,
+                  uint32_t now_us) {
   s->newest_index = int_ok ? produced - 1u : a->next_index + a->pending - 1u;
   s->newest_us = int_ok ? edge_us : now_us;
 }
@@ -118,7 +120,7 @@ void sd_acq_divider_init(sd_acq_divider_t *d, uint16_t slow_hz, uint16_t sample_
 }
 
 uint8_t sd_acq_divider_tick(sd_acq_divider_t *d) {
-  if (d->slow_hz >= d->sample_hz) return 1;         // slow part at least as fast: every sample
+  if (d->slow_hz >= d->sample_hz) return 1;  // slow part at least as fast: every sample
   d->acc = (uint16_t)(d->acc + d->slow_hz);
   if (d->acc >= d->sample_hz) {
     d->acc = (uint16_t)(d->acc - d->sample_hz);
@@ -134,8 +136,6 @@ void sd_acq_health_init(sd_acq_health_t *h, uint8_t present, uint32_t now_us) {
   h->backoff = SD_ACQ_RETRY_BACKOFF_MAX;
   h->retry_us = now_us + SD_ACQ_RETRY_US;
 }
-
-
 
 uint8_t sd_acq_health_result(sd_acq_health_t *h, uint8_t ok, uint32_t now_us) {
   if (ok) {
@@ -191,7 +191,7 @@ sd_acq_baro_action_t sd_acq_baro_poll(sd_acq_baro_t *b, uint32_t now_us) {
 }
 
 void sd_acq_baro_done(sd_acq_baro_t *b, uint8_t ok, uint32_t now_us) {
-  if (!ok) {                      // start over after a bus error, retry soon
+  if (!ok) {  // start over after a bus error, retry soon
     b->state = SD_ACQ_BARO_START_T;
     b->due_us = now_us + kBaroConvT_us;
     return;
@@ -201,11 +201,11 @@ void sd_acq_baro_done(sd_acq_baro_t *b, uint8_t ok, uint32_t now_us) {
       b->state = SD_ACQ_BARO_READ_T;
       b->due_us = now_us + kBaroConvT_us;
       break;
-    case SD_ACQ_BARO_READ_T:      // the glue started the pressure conversion right after
+    case SD_ACQ_BARO_READ_T:  // the glue started the pressure conversion right after
       b->state = SD_ACQ_BARO_READ_P;
       b->due_us = now_us + sd_flash_u16(&kBaroConvP_us[b->oss & 3]);
       break;
-    default:                      // READ_P; the glue started the next temperature conversion
+    default:  // READ_P; the glue started the next temperature conversion
       b->state = SD_ACQ_BARO_READ_T;
       b->due_us = now_us + kBaroConvT_us;
       break;

@@ -9,20 +9,29 @@ void sd_norm3_16(const int32_t in[3], int16_t out[3], int16_t limit) {
     uint32_t a = in[i] < 0 ? (uint32_t)0 - (uint32_t)in[i] : (uint32_t)in[i];
     if (a > mx) mx = a;
   }
-  if (mx == 0) { out[0] = out[1] = out[2] = 0; return; }
+  if (mx == 0) {
+    out[0] = out[1] = out[2] = 0;
+    return;
+  }
   const uint32_t lim = (uint32_t)limit;
   if (mx > lim - 1) {
     // right shift until mx >> s <= limit - 1, which keeps round(x / 2^s) <= limit
     uint8_t s = 0;
-    while (mx > lim - 1) { mx >>= 1; ++s; }
+    while (mx > lim - 1) {
+      mx >>= 1;
+      ++s;
+    }
     // floor(x / 2^s + 1/2) = (floor(x / 2^(s-1)) + 1) >> 1: one variable shift per value
     const uint8_t s1 = (uint8_t)(s - 1);
     for (uint8_t i = 0; i < 3; ++i) out[i] = (int16_t)(((in[i] >> s1) + 1) >> 1);
     return;
   }
-  uint8_t l = 0;                               // left shift small vectors for precision
-  uint16_t m16 = (uint16_t)mx;                 // mx <= limit - 1 here: 16-bit shifts suffice
-  while ((uint16_t)(m16 << 1) <= (uint16_t)limit && m16 < 0x8000u) { m16 = (uint16_t)(m16 << 1); ++l; }
+  uint8_t l = 0;                // left shift small vectors for precision
+  uint16_t m16 = (uint16_t)mx;  // mx <= limit - 1 here: 16-bit shifts suffice
+  while ((uint16_t)(m16 << 1) <= (uint16_t)limit && m16 < 0x8000u) {
+    m16 = (uint16_t)(m16 << 1);
+    ++l;
+  }
   for (uint8_t i = 0; i < 3; ++i) out[i] = (int16_t)(uint16_t)((uint16_t)(int16_t)in[i] << l);
 }
 
@@ -36,8 +45,8 @@ void sd_accel_roll_pitch(const int32_t f[3], sd_tilt_t *t) {
   int32_t horiz = -(sd_mul16_ss(v[1], t->sin_roll_q15) + sd_mul16_ss(v[2], t->cos_roll_q15));
   if (horiz < 0) horiz = 0;
   t->roll_bam32 = roll;
-  t->pitch_bam32 = sd_atan2_bam32(sd_mul16_su(v[0], 32768u), horiz);   // eqs. 4 / 20
-  t->sin_pitch_q15 = 0;                        // not yet: sd_tilt_pitch_trig
+  t->pitch_bam32 = sd_atan2_bam32(sd_mul16_su(v[0], 32768u), horiz);  // eqs. 4 / 20
+  t->sin_pitch_q15 = 0;                                               // not yet: sd_tilt_pitch_trig
   t->cos_pitch_q15 = 32767;
 }
 
@@ -53,16 +62,16 @@ void sd_accel_tilt(const int32_t f[3], sd_tilt_t *t) {
 int32_t sd_tilt_heading_bam32(const int16_t m_in[3], const sd_tilt_t *t, int16_t declination_bam16) {
   int32_t m32[3] = {m_in[0], m_in[1], m_in[2]};
   int16_t m[3];
-  sd_norm3_16(m32, m, 16383);                  // headroom: |m_y s + m_z c| <= 23170
+  sd_norm3_16(m32, m, 16383);  // headroom: |m_y s + m_z c| <= 23170
   int16_t v = sd_round_q15_to_16(sd_mul16_ss(m[1], t->sin_roll_q15) + sd_mul16_ss(m[2], t->cos_roll_q15));
   int32_t xh = sd_mul16_ss(m[0], t->cos_pitch_q15) + sd_mul16_ss(v, t->sin_pitch_q15);   // eq. 7
-  int32_t yh = sd_mul16_ss(m[2], t->sin_roll_q15) - sd_mul16_ss(m[1], t->cos_roll_q15);   // eq. 8
-  int32_t psi = sd_atan2_bam32(yh, xh);                                             // eq. 9
+  int32_t yh = sd_mul16_ss(m[2], t->sin_roll_q15) - sd_mul16_ss(m[1], t->cos_roll_q15);  // eq. 8
+  int32_t psi = sd_atan2_bam32(yh, xh);                                                  // eq. 9
   return (int32_t)((uint32_t)psi + ((uint32_t)(uint16_t)declination_bam16 << 16));
 }
 
 void sd_euler_to_dcm_q14(int16_t roll, int16_t pitch, int16_t heading, int16_t r[9]) {
-  int16_t sf, cf, st, ct, sp, cp;              // Q15
+  int16_t sf, cf, st, ct, sp, cp;  // Q15
   sd_sincos_bam16((uint16_t)roll, &sf, &cf);
   sd_sincos_bam16((uint16_t)pitch, &st, &ct);
   sd_sincos_bam16((uint16_t)heading, &sp, &cp);
@@ -105,9 +114,15 @@ void sd_euler_to_dcm_ref(double roll_deg, double pitch_deg, double heading_deg, 
   double sf = sin(roll_deg / k_rad2deg), cf = cos(roll_deg / k_rad2deg);
   double st = sin(pitch_deg / k_rad2deg), ct = cos(pitch_deg / k_rad2deg);
   double sp = sin(heading_deg / k_rad2deg), cp = cos(heading_deg / k_rad2deg);
-  r[0] = ct * cp; r[1] = -cf * sp + sf * st * cp; r[2] = sf * sp + cf * st * cp;
-  r[3] = ct * sp; r[4] = cf * cp + sf * st * sp;  r[5] = -sf * cp + cf * st * sp;
-  r[6] = -st;     r[7] = sf * ct;                 r[8] = cf * ct;
+  r[0] = ct * cp;
+  r[1] = -cf * sp + sf * st * cp;
+  r[2] = sf * sp + cf * st * cp;
+  r[3] = ct * sp;
+  r[4] = cf * cp + sf * st * sp;
+  r[5] = -sf * cp + cf * st * sp;
+  r[6] = -st;
+  r[7] = sf * ct;
+  r[8] = cf * ct;
 }
 void sd_body_to_ned_ref(const double r[9], const double f[3], double a[3]) {
   for (int i = 0; i < 3; ++i) a[i] = r[3 * i] * f[0] + r[3 * i + 1] * f[1] + r[3 * i + 2] * f[2];

@@ -41,8 +41,7 @@ static inline int32_t sd_gyro_integrate_bam32(int32_t angle_bam32, int32_t delta
 
 // Euler (roll, pitch, heading as bam16) -> body-to-NED rotation matrix, eq. 12, Q14
 // row-major (16384 = 1.0). |error| <= 3 LSB per element.
-void sd_euler_to_dcm_q14(int16_t roll_bam16, int16_t pitch_bam16, int16_t heading_bam16,
-                         int16_t r_q14[9]);
+void sd_euler_to_dcm_q14(int16_t roll_bam16, int16_t pitch_bam16, int16_t heading_bam16, int16_t r_q14[9]);
 // Body specific force (milli-g) -> NED kinematic acceleration (milli-g), eq. 11:
 // a_ned = R f_body + g, g = (0, 0, +1000 mg) in NED (at rest a_ned = 0). Saturated.
 void sd_body_to_ned_mg(const int16_t r_q14[9], const int16_t f_body_mg[3], int16_t a_ned_mg[3]);

@@ -15,13 +15,11 @@ int sd_bmp180_parse_calib(sd_bmp180_calib_t *c, const uint8_t raw[22]) {
 
 // (a * b) >> sh with an arithmetic shift, as the datasheet's "/ 2^n" steps are coded in
 // Bosch's reference driver. Not inlined (9 uses).
-__attribute__((noinline)) static int32_t mul_shr(int32_t a, int32_t b, uint8_t sh) {
-  return (a * b) >> sh;
-}
+__attribute__((noinline)) static int32_t mul_shr(int32_t a, int32_t b, uint8_t sh) { return (a * b) >> sh; }
 
 // Datasheet §3.5 "Calculating pressure and temperature", integer version.
-void sd_bmp180_compensate(const sd_bmp180_calib_t *c, int32_t ut, int32_t up, uint8_t oss,
-                          int16_t *temp_c10, int32_t *pressure_pa) {
+void sd_bmp180_compensate(const sd_bmp180_calib_t *c, int32_t ut, int32_t up, uint8_t oss, int16_t *temp_c10,
+                          int32_t *pressure_pa) {
   oss &= 3;
   int32_t x1 = mul_shr(ut - (int32_t)c->ac6, (int32_t)c->ac5, 15);
   const int32_t den = x1 + (int32_t)c->md;
@@ -40,17 +38,20 @@ void sd_bmp180_compensate(const sd_bmp180_calib_t *c, int32_t ut, int32_t up, ui
   const uint32_t b4 = ((uint32_t)c->ac4 * (uint32_t)(x3 + 32768)) >> 15;
   const uint32_t b7 = ((uint32_t)up - (uint32_t)b3) * (uint32_t)(50000u >> oss);
   int32_t p;
-  if (b4 == 0) p = 0;
-  else if (b7 < 0x80000000u) p = (int32_t)((b7 * 2u) / b4);
-  else p = (int32_t)((b7 / b4) * 2u);
+  if (b4 == 0)
+    p = 0;
+  else if (b7 < 0x80000000u)
+    p = (int32_t)((b7 * 2u) / b4);
+  else
+    p = (int32_t)((b7 / b4) * 2u);
   x1 = mul_shr(p >> 8, p >> 8, 0);
   x1 = mul_shr(x1, 3038, 16);
   x2 = mul_shr(-7357, p, 16);
   *pressure_pa = p + ((x1 + x2 + 3791) >> 4);
 }
 
-void sd_bmp180_compensate_ref(const sd_bmp180_calib_t *c, double ut, double up, uint8_t oss,
-                              double *temp_c, double *pressure_pa) {
+void sd_bmp180_compensate_ref(const sd_bmp180_calib_t *c, double ut, double up, uint8_t oss, double *temp_c,
+                              double *pressure_pa) {
   oss &= 3;
   double x1 = (ut - c->ac6) * c->ac5 / 32768.0;
   double x2 = c->mc * 2048.0 / (x1 + c->md);

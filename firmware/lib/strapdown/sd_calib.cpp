@@ -20,9 +20,9 @@ void sd_calib_offset3(const int16_t raw[3], const int16_t off[3], int16_t out[3]
 }
 
 void sd_calib_soft_iron(const int16_t m[3], const int16_t s[9], int16_t out[3]) {
-  int16_t in[3] = {m[0], m[1], m[2]};          // allows out == m
+  int16_t in[3] = {m[0], m[1], m[2]};  // allows out == m
   for (uint8_t i = 0; i < 3; ++i) {
-    int32_t acc = 0;                          // |each product| <= 2^30: add saturating
+    int32_t acc = 0;  // |each product| <= 2^30: add saturating
     for (uint8_t j = 0; j < 3; ++j) acc = sd_add_sat32(acc, (int32_t)s[3 * i + j] * in[j]);
     out[i] = sd_sat16(sd_rshift_round32(acc, 14));
   }
@@ -39,8 +39,8 @@ __attribute__((noinline)) static int16_t mean_round(int32_t sum, uint32_t n) {
   return (int16_t)((sum >= 0 ? sum + h : sum - h) / (int32_t)n);
 }
 
-void sd_calib_static(const int32_t sum[6], uint32_t n, uint16_t lsb_per_g,
-                     int16_t gyro_bias_lsb[3], int16_t accel_offset_lsb[3]) {
+void sd_calib_static(const int32_t sum[6], uint32_t n, uint16_t lsb_per_g, int16_t gyro_bias_lsb[3],
+                     int16_t accel_offset_lsb[3]) {
   if (n == 0) return;
   uint8_t down = 0;
   int32_t best = -1;
@@ -67,7 +67,7 @@ int32_t sd_gyro_mdps(int16_t lsb, uint8_t r) {
 }
 int16_t sd_accel_mg(int16_t lsb, uint8_t r) {
   if (r > 3) return 0;
-  return sd_sat16(sd_rshift_round32((int32_t)lsb * 1000, (uint8_t)(14 - r)));   // 2^14 >> r LSB/g
+  return sd_sat16(sd_rshift_round32((int32_t)lsb * 1000, (uint8_t)(14 - r)));  // 2^14 >> r LSB/g
 }
 int32_t sd_mag_ugauss(int16_t lsb, uint8_t kind, uint8_t gain) {
   uint16_t k = sd_mag_lsb_per_gauss(kind, gain);
@@ -88,11 +88,14 @@ int sd_gyro_delta_scale(uint8_t gyro_range, uint16_t fs, uint8_t taps, uint16_t 
   // mant = round(10 * 2^(32+s) / den), den = 360 * lsb_x10 * fs * taps = 8 * d2, is the
   // same as round(10 * 2^(30+s) / (2 * d2)) (half up): sd_udiv_round_shl, a long division
   // with a 32-bit remainder, no 64-bit code (init only).
-  const uint32_t e = 90ul * taps * lx10 * fs;        // 2 * d2 <= 1.9e9 < 2^31
+  const uint32_t e = 90ul * taps * lx10 * fs;  // 2 * d2 <= 1.9e9 < 2^31
   uint8_t s = 0;
   uint32_t q;
   while ((q = sd_udiv_round_shl(10u, e, (uint8_t)(30 + s))) < 32768u && s < 40) ++s;
-  if (q > 65535u) { q = (q + 1) >> 1; --s; }
+  if (q > 65535u) {
+    q = (q + 1) >> 1;
+    --s;
+  }
   if (q > 65535u || s < 2 || s > 16) return -1;
   *mant = (uint16_t)q;
   *pre_shift = (uint8_t)(16 - s);

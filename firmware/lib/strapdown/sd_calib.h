@@ -28,12 +28,12 @@ void sd_hard_iron_from_minmax(const int16_t min_lsb[3], const int16_t max_lsb[3]
 // sd_raw_sample_t). Gyro bias = mean;
 // accelerometer offset = mean, minus 1 g (lsb_per_g) on the axis that points down (the
 // axis with the largest mean magnitude, sign kept). Means rounded half away from zero.
-void sd_calib_static(const int32_t sum[6], uint32_t n, uint16_t lsb_per_g,
-                     int16_t gyro_bias_lsb[3], int16_t accel_offset_lsb[3]);
+void sd_calib_static(const int32_t sum[6], uint32_t n, uint16_t lsb_per_g, int16_t gyro_bias_lsb[3],
+                     int16_t accel_offset_lsb[3]);
 
 // Physical units in integers (rounded half up, saturated):
-int32_t sd_gyro_mdps(int16_t lsb, uint8_t gyro_range);        // milli-deg/s (+-0.5 + 1e-6 rel.)
-int16_t sd_accel_mg(int16_t lsb, uint8_t accel_range);        // milli-g
+int32_t sd_gyro_mdps(int16_t lsb, uint8_t gyro_range);                   // milli-deg/s (+-0.5 + 1e-6 rel.)
+int16_t sd_accel_mg(int16_t lsb, uint8_t accel_range);                   // milli-g
 int32_t sd_mag_ugauss(int16_t lsb, uint8_t mag_kind, uint8_t mag_gain);  // micro-gauss
 
 // Gyro LSB sum -> bam32 angle increment per sample (eq. 2: phi_k = phi_{k-1} + w dt):
@@ -42,10 +42,10 @@ int32_t sd_mag_ugauss(int16_t lsb, uint8_t mag_kind, uint8_t mag_gain);  // micr
 // (moving-mean taps): scale relative error <= 2^-16. For every valid setting
 // |sum << pre_shift| < 2^30 (|sum| <= taps * 32768 and taps * K <= 14549).
 // Returns 0, or -1 if the combination is out of the supported range (50..1000 Hz).
-int sd_gyro_delta_scale(uint8_t gyro_range, uint16_t sample_rate_hz, uint8_t taps,
-                        uint16_t *mant, uint8_t *pre_shift);
+int sd_gyro_delta_scale(uint8_t gyro_range, uint16_t sample_rate_hz, uint8_t taps, uint16_t *mant,
+                        uint8_t *pre_shift);
 static inline int32_t sd_gyro_delta_bam32(int32_t sum_lsb, uint16_t mant, uint8_t pre_shift) {
-  return sd_mul_s32_u16_q16((int32_t)((uint32_t)sum_lsb << pre_shift), mant);   // no overflow: see above
+  return sd_mul_s32_u16_q16((int32_t)((uint32_t)sum_lsb << pre_shift), mant);  // no overflow: see above
 }
 
 // float references

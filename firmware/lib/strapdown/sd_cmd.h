@@ -10,30 +10,30 @@
 #include <stdint.h>
 #include "sd_params.h"
 
-#define SD_CMD_LINE_MAX 48                // characters per line, without the line end
+#define SD_CMD_LINE_MAX 48  // characters per line, without the line end
 
 enum sd_cmd_action_t {
-  SD_CMD_NONE = 0,                        // no complete line yet (or an empty line)
-  SD_CMD_DONE,                            // handled; the reply is written
-  SD_CMD_STATUS,                          // caller prints '#' status lines, then "ok status"
-  SD_CMD_START,                           // caller starts logging ("ok start" / "err ...")
+  SD_CMD_NONE = 0,  // no complete line yet (or an empty line)
+  SD_CMD_DONE,      // handled; the reply is written
+  SD_CMD_STATUS,    // caller prints '#' status lines, then "ok status"
+  SD_CMD_START,     // caller starts logging ("ok start" / "err ...")
   SD_CMD_STOP,
-  SD_CMD_SAVE,                            // caller writes sd_params_save() image to EEPROM
-  SD_CMD_CAL_STATIC,                      // caller runs the 60 s rest calibration (paper §3.1)
-  SD_CMD_CAL_MAG,                         // caller runs the hard-iron rotation calibration (eq. 10)
-  SD_CMD_CAL_STOP,                        // caller ends a running calibration
+  SD_CMD_SAVE,        // caller writes sd_params_save() image to EEPROM
+  SD_CMD_CAL_STATIC,  // caller runs the 60 s rest calibration (paper §3.1)
+  SD_CMD_CAL_MAG,     // caller runs the hard-iron rotation calibration (eq. 10)
+  SD_CMD_CAL_STOP,    // caller ends a running calibration
 };
 
 typedef void (*sd_cmd_put_fn)(void *ctx, char c);
 
 struct sd_cmd_t {
-  sd_params_t *params;                    // edited in place by set/defaults/preset (RAM copy)
-  sd_cmd_put_fn put;                      // reply output (one char at a time)
+  sd_params_t *params;  // edited in place by set/defaults/preset (RAM copy)
+  sd_cmd_put_fn put;    // reply output (one char at a time)
   void *put_ctx;
-  const char *firmware_version;           // SD_FLASH string for `version` (may be 0; sd_flash.h)
-  uint8_t logging;                        // set by the caller: 1 while logging (set/save refused)
-  uint8_t len;                            // characters in line
-  uint8_t state;                          // internal: 0 normal, 1 too long, 2 bad character
+  const char *firmware_version;  // SD_FLASH string for `version` (may be 0; sd_flash.h)
+  uint8_t logging;               // set by the caller: 1 while logging (set/save refused)
+  uint8_t len;                   // characters in line
+  uint8_t state;                 // internal: 0 normal, 1 too long, 2 bad character
   char line[SD_CMD_LINE_MAX + 1];
 };
 

@@ -10,16 +10,16 @@
 #pragma GCC optimize("no-tree-loop-optimize", "no-split-wide-types")
 #endif
 
-#define TRY(x)                 \
-  do {                         \
-    int8_t e_ = (x);           \
-    if (e_) return e_;         \
+#define TRY(x)         \
+  do {                 \
+    int8_t e_ = (x);   \
+    if (e_) return e_; \
   } while (0)
 #define SD_FAT32_NOINLINE __attribute__((noinline))
 
 static const uint32_t kNoSector = 0xFFFFFFFFUL;
-static const uint32_t kEoc = 0x0FFFFFFFUL;       // end-of-chain value written
-static const uint32_t kUnknown = 0xFFFFFFFFUL;   // FSInfo "unknown" free count
+static const uint32_t kEoc = 0x0FFFFFFFUL;      // end-of-chain value written
+static const uint32_t kUnknown = 0xFFFFFFFFUL;  // FSInfo "unknown" free count
 // 2020-01-01 00:00:00: date = (year - 1980) << 9 | month << 5 | day (fatgen103 section 6)
 static const uint16_t kDate = (40u << 9) | (1u << 5) | 1u;
 
@@ -100,7 +100,7 @@ SD_FAT32_NOINLINE static int8_t fsinfo(sd_fat32_t *v, int32_t delta, uint32_t ne
   uint32_t n = rd32(b + 488);
   if (n != kUnknown) {
     n += (uint32_t)delta;
-    if (n > v->max_cluster - 1) n = kUnknown;       // inconsistent before: say unknown
+    if (n > v->max_cluster - 1) n = kUnknown;  // inconsistent before: say unknown
   }
   wr32(b + 488, n);
   wr32(b + 492, next);
@@ -110,8 +110,7 @@ SD_FAT32_NOINLINE static int8_t fsinfo(sd_fat32_t *v, int32_t delta, uint32_t ne
 static bool has_signature(const uint8_t *b) { return rd16(b + 510) == 0xAA55u; }
 static bool is_exfat(const uint8_t *b) { return b[3] == 'E' && b[4] == 'X' && b[5] == 'F'; }  // "EXFAT   "
 
-int8_t sd_fat32_mount(sd_fat32_t *v, sd_fat32_read_fn rd, sd_fat32_write_fn wr, void *ctx,
-                      uint8_t *buf512) {
+int8_t sd_fat32_mount(sd_fat32_t *v, sd_fat32_read_fn rd, sd_fat32_write_fn wr, void *ctx, uint8_t *buf512) {
   v->read = rd;
   v->write = wr;
   v->ctx = ctx;
@@ -124,10 +123,10 @@ int8_t sd_fat32_mount(sd_fat32_t *v, sd_fat32_read_fn rd, sd_fat32_write_fn wr, 
   // A boot sector starts with a jump (EB xx / E9 xx xx) and states 512 bytes/sector, or
   // is exFAT (BPB zeroed); anything else is read as an MBR.
   if (!((b[0] == 0xEB || b[0] == 0xE9) && (rd16(b + 11) == 512 || is_exfat(b)))) {
-    const uint8_t *p = b + 446;                                // 4 partition entries
+    const uint8_t *p = b + 446;  // 4 partition entries
     for (; p < b + 510; p += 16)
-      if (p[4] == 0x0B || p[4] == 0x0C) break;                 // FAT32 (CHS / LBA)
-    if (p == b + 510) p = b + 446;                             // else the first: its boot sector says what it is
+      if (p[4] == 0x0B || p[4] == 0x0C) break;  // FAT32 (CHS / LBA)
+    if (p == b + 510) p = b + 446;              // else the first: its boot sector says what it is
     if (!p[4] || !(vol = rd32(p + 8))) return SD_FAT32_E_NO_PARTITION;
     TRY(load(v, vol));
     if (!has_signature(b)) return SD_FAT32_E_NO_SIGNATURE;
@@ -140,7 +139,7 @@ int8_t sd_fat32_mount(sd_fat32_t *v, sd_fat32_read_fn rd, sd_fat32_write_fn wr, 
   v->fat_sectors = rd32(b + 36);
   if (!v->fat_sectors || !reserved) return SD_FAT32_E_NOT_FAT32;
   uint8_t l = 0;
-  while (l < 8 && (uint8_t)(1u << l) != b[13]) l++;              // sectors per cluster 2^l
+  while (l < 8 && (uint8_t)(1u << l) != b[13]) l++;  // sectors per cluster 2^l
   v->spc_log2 = l;
   v->n_fats = b[16];
   // at most 2^21 FAT sectors = 2^28 entries: cluster numbers stay 28-bit, no overflow
@@ -154,7 +153,7 @@ int8_t sd_fat32_mount(sd_fat32_t *v, sd_fat32_read_fn rd, sd_fat32_write_fn wr, 
   v->data_lba = vol + data_rel;
   if (total <= data_rel) return SD_FAT32_E_GEOMETRY;
   uint32_t clusters = shr(total - data_rel, l), fat_max = shl(v->fat_sectors, 7) - 2;
-  if (clusters > fat_max) clusters = fat_max;                     // the FAT is shorter
+  if (clusters > fat_max) clusters = fat_max;  // the FAT is shorter
   v->max_cluster = clusters + 1;
   v->root_cluster = rd32(b + 44);
   if (!clusters || v->root_cluster < 2 || v->root_cluster > v->max_cluster) return SD_FAT32_E_GEOMETRY;
@@ -190,7 +189,7 @@ static int8_t scan_dir(sd_fat32_t *v) {
       TRY(load(v, lba));
       const uint8_t *e = v->buf;
       for (uint8_t i = 0; i < 16; i++, e += 32) {
-        if (e[0] == 0x00 || e[0] == 0xE5) {          // end of directory / deleted
+        if (e[0] == 0x00 || e[0] == 0xE5) {  // end of directory / deleted
           if (!v->dir_lba) {
             v->dir_lba = lba;
             v->dir_slot = i;
@@ -225,7 +224,7 @@ static int8_t find_run(sd_fat32_t *v, uint32_t want, uint32_t *len) {
         p = fat_entry(v, c);
         if (!p) return SD_FAT32_E_READ;
       }
-      run = (p[0] | p[1] | p[2] | (p[3] & 0x0F)) ? 0 : run + 1;   // 28-bit entry 0 = free
+      run = (p[0] | p[1] | p[2] | (p[3] & 0x0F)) ? 0 : run + 1;  // 28-bit entry 0 = free
       if (run > best) {
         best = run;
         v->first_cluster = c + 1 - run;
@@ -247,17 +246,17 @@ int8_t sd_fat32_create(sd_fat32_t *v, uint8_t *buf512, uint32_t want_sectors, ui
   // 1. root directory: next number and a free entry
   TRY(scan_dir(v));
   uint8_t j = 5;
-  while (j && ++v->digits[j - 1] > '9') v->digits[--j] = '0';   // + 1 in ASCII
-  if (!j) return SD_FAT32_E_NAMES;                                // 99999 + 1
+  while (j && ++v->digits[j - 1] > '9') v->digits[--j] = '0';  // + 1 in ASCII
+  if (!j) return SD_FAT32_E_NAMES;                             // 99999 + 1
   if (!v->dir_lba) return SD_FAT32_E_DIR_FULL;
 
   // 2. a contiguous free run, halving `want` until one exists
-  if (want_sectors > 0x007FFFFFUL) want_sectors = 0x007FFFFFUL;   // size field < 4 GiB
+  if (want_sectors > 0x007FFFFFUL) want_sectors = 0x007FFFFFUL;  // size field < 4 GiB
   uint32_t want = shr(want_sectors, l), min = shr(min_sectors, l), best;
   if (!want) want = 1;
   if (!min) min = 1;
   v->first_cluster = 2;
-  TRY(fsinfo(v, 0, 0));                                           // hint
+  TRY(fsinfo(v, 0, 0));  // hint
   TRY(find_run(v, want, &best));
   while (want > best) want >>= 1;
   if (want < min) return SD_FAT32_E_NO_SPACE;
@@ -275,11 +274,11 @@ int8_t sd_fat32_create(sd_fat32_t *v, uint8_t *buf512, uint32_t want_sectors, ui
   e[8] = 'B';
   e[9] = 'I';
   e[10] = 'N';
-  e[11] = 0x20;                                       // archive
-  wr16(e + 16, kDate);                                // created (time 0 = 00:00:00)
-  wr16(e + 18, kDate);                                // accessed
+  e[11] = 0x20;         // archive
+  wr16(e + 16, kDate);  // created (time 0 = 00:00:00)
+  wr16(e + 18, kDate);  // accessed
   wr16(e + 20, (uint16_t)(first >> 16));
-  wr16(e + 24, kDate);                                // written
+  wr16(e + 24, kDate);  // written
   wr16(e + 26, (uint16_t)first);
   v->sectors = shl(want, l);
   wr32(e + 28, shl(v->sectors, 9));
@@ -300,7 +299,7 @@ int8_t sd_fat32_close(sd_fat32_t *v, uint8_t *buf512, uint32_t bytes) {
   begin_call(v, buf512);
   const uint8_t s = (uint8_t)(v->spc_log2 + 9);
   uint32_t used = shr(bytes, s);
-  if (shl(used, s) != bytes) used++;                 // a partly used last cluster
+  if (shl(used, s) != bytes) used++;  // a partly used last cluster
   if (used > v->clusters) return SD_FAT32_E_STATE;
   TRY(load(v, v->dir_lba));
   uint8_t *e = buf512 + v->dir_slot * 32u;
@@ -311,7 +310,7 @@ int8_t sd_fat32_close(sd_fat32_t *v, uint8_t *buf512, uint32_t bytes) {
   }
   TRY(store(v, v->dir_lba));
   if (used < v->clusters) {
-    uint32_t first = v->first_cluster, keep = first + used;   // first cluster freed
+    uint32_t first = v->first_cluster, keep = first + used;  // first cluster freed
     uint32_t eoc = used ? keep - 1 : 0;                      // 0: none, all freed
     TRY(fat_set(v, used ? eoc : first, first + v->clusters - 1, eoc));
     TRY(fsinfo(v, (int32_t)(v->clusters - used), keep));

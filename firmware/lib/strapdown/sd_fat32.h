@@ -36,19 +36,19 @@
 
 enum sd_fat32_status_t {
   SD_FAT32_OK = 0,
-  SD_FAT32_E_READ = -1,          // the read callback failed
-  SD_FAT32_E_WRITE = -2,         // the write callback failed
-  SD_FAT32_E_NO_SIGNATURE = -3,  // sector 0 (or the partition's boot sector) lacks 0x55AA
-  SD_FAT32_E_NO_PARTITION = -4,  // an MBR with no partition at all
-  SD_FAT32_E_NOT_FAT32 = -5,     // NTFS or another file system (FAT12/16 and exFAT: below)
-  SD_FAT32_E_GEOMETRY = -6,      // FAT32 boot sector with values not supported / not sane
-  SD_FAT32_E_NAMES = -7,         // LOG99999.BIN exists: no next file number
-  SD_FAT32_E_DIR_FULL = -8,      // no free entry in the root directory's clusters
-  SD_FAT32_E_NO_SPACE = -9,      // no contiguous free run of the minimum size
-  SD_FAT32_E_CHAIN = -10,        // the root directory's cluster chain is broken
-  SD_FAT32_E_STATE = -11,        // not mounted / no file open / close beyond the file
-  SD_FAT32_E_FAT16 = -12,        // a FAT12 or FAT16 volume (the SD formatter's choice <= 2 GB)
-  SD_FAT32_E_EXFAT = -13,        // an exFAT volume (the SD formatter's choice >= 64 GB)
+  SD_FAT32_E_READ = -1,            // the read callback failed
+  SD_FAT32_E_WRITE = -2,           // the write callback failed
+  SD_FAT32_E_NO_SIGNATURE = -3,    // sector 0 (or the partition's boot sector) lacks 0x55AA
+  SD_FAT32_E_NO_PARTITION = -4,    // an MBR with no partition at all
+  SD_FAT32_E_NOT_FAT32 = -5,       // NTFS or another file system (FAT12/16 and exFAT: below)
+  SD_FAT32_E_GEOMETRY = -6,        // FAT32 boot sector with values not supported / not sane
+  SD_FAT32_E_NAMES = -7,           // LOG99999.BIN exists: no next file number
+  SD_FAT32_E_DIR_FULL = -8,        // no free entry in the root directory's clusters
+  SD_FAT32_E_NO_SPACE = -9,        // no contiguous free run of the minimum size
+  SD_FAT32_E_CHAIN = -10,          // the root directory's cluster chain is broken
+  SD_FAT32_E_STATE = -11,          // not mounted / no file open / close beyond the file
+  SD_FAT32_E_FAT16 = -12,          // a FAT12 or FAT16 volume (the SD formatter's choice <= 2 GB)
+  SD_FAT32_E_EXFAT = -13,          // an exFAT volume (the SD formatter's choice >= 64 GB)
   SD_FAT32_E_SMALL_CLUSTERS = -14  // FAT32, clusters below SD_FAT32_MIN_CLUSTER_LOG2 (sd_fat32_suits)
 };
 
@@ -69,34 +69,33 @@ struct sd_fat32_t {
   sd_fat32_read_fn read;
   sd_fat32_write_fn write;
   void *ctx;
-  uint8_t *buf;             // lent buffer of the current call
-  uint32_t buf_lba;         // sector now in buf (0xFFFFFFFF: none)
-  uint32_t fat_lba;         // first sector of FAT copy 0
-  uint32_t fat_sectors;     // sectors per FAT copy
-  uint32_t data_lba;        // first sector of cluster 2
-  uint32_t max_cluster;     // highest usable cluster number
-  uint32_t root_cluster;    // first cluster of the root directory
-  uint32_t fsinfo_lba;      // FSInfo sector, 0 = none
+  uint8_t *buf;           // lent buffer of the current call
+  uint32_t buf_lba;       // sector now in buf (0xFFFFFFFF: none)
+  uint32_t fat_lba;       // first sector of FAT copy 0
+  uint32_t fat_sectors;   // sectors per FAT copy
+  uint32_t data_lba;      // first sector of cluster 2
+  uint32_t max_cluster;   // highest usable cluster number
+  uint32_t root_cluster;  // first cluster of the root directory
+  uint32_t fsinfo_lba;    // FSInfo sector, 0 = none
   uint8_t n_fats;
-  uint8_t spc_log2;         // log2(sectors per cluster)
-  uint8_t state;            // 0 unmounted, 1 mounted, 2 file open
-  uint8_t dir_slot;         // entry index (0..15) of the open file in dir_lba
-  uint8_t digits[5];        // nnnnn of the file (ASCII); during create: the highest seen
-  uint32_t dir_lba;         // sector holding the open file's directory entry
+  uint8_t spc_log2;   // log2(sectors per cluster)
+  uint8_t state;      // 0 unmounted, 1 mounted, 2 file open
+  uint8_t dir_slot;   // entry index (0..15) of the open file in dir_lba
+  uint8_t digits[5];  // nnnnn of the file (ASCII); during create: the highest seen
+  uint32_t dir_lba;   // sector holding the open file's directory entry
   // the open file (valid after sd_fat32_create until sd_fat32_close)
-  uint32_t file_number;     // nnnnn of LOGnnnnn.BIN (1..99999)
+  uint32_t file_number;  // nnnnn of LOGnnnnn.BIN (1..99999)
   uint32_t first_cluster;
-  uint32_t clusters;        // preallocated clusters
-  uint32_t first_lba;       // first data sector of the file (absolute on the device)
-  uint32_t sectors;         // preallocated sectors (the directory entry says sectors * 512)
+  uint32_t clusters;   // preallocated clusters
+  uint32_t first_lba;  // first data sector of the file (absolute on the device)
+  uint32_t sectors;    // preallocated sectors (the directory entry says sectors * 512)
 };
 
 // Reads sector 0: an MBR (first partition of type 0x0B/0x0C, else the first partition
 // at all, so its boot sector tells what it holds) or a boot sector (superfloppy),
 // validates the volume. SD_FAT32_OK or a negative sd_fat32_status_t: FAT12/16 and exFAT
 // have their own codes (what the user must change).
-int8_t sd_fat32_mount(sd_fat32_t *v, sd_fat32_read_fn rd, sd_fat32_write_fn wr, void *ctx,
-                      uint8_t *buf512);
+int8_t sd_fat32_mount(sd_fat32_t *v, sd_fat32_read_fn rd, sd_fat32_write_fn wr, void *ctx, uint8_t *buf512);
 // Whether a mounted volume suits the logger: SD_FAT32_OK, or SD_FAT32_E_SMALL_CLUSTERS
 // (the volume is usable, but start and stop are slow: SD_FAT32_MIN_CLUSTER_LOG2).
 int8_t sd_fat32_suits(const sd_fat32_t *v);

@@ -15,7 +15,7 @@
 #define SD_FIXED_H
 #include <stdint.h>
 
-#define SD_BAM32_PER_DEG 11930464.7111   // 2^32 / 360 (reference/test use only)
+#define SD_BAM32_PER_DEG 11930464.7111  // 2^32 / 360 (reference/test use only)
 
 #if defined(__GNUC__)
 #define SD_INLINE static inline __attribute__((always_inline))
@@ -44,7 +44,7 @@ SD_INLINE int32_t sd_sub_sat32(int32_t a, int32_t b) {
 #else
 SD_INLINE int32_t sd_add_sat32(int32_t a, int32_t b) {
   int32_t r = (int32_t)((uint32_t)a + (uint32_t)b);
-  if (((a ^ r) & (b ^ r)) < 0) return a < 0 ? INT32_MIN : INT32_MAX;   // sign overflow
+  if (((a ^ r) & (b ^ r)) < 0) return a < 0 ? INT32_MIN : INT32_MAX;  // sign overflow
   return r;
 }
 SD_INLINE int32_t sd_sub_sat32(int32_t a, int32_t b) {
@@ -61,14 +61,14 @@ SD_INLINE int16_t sd_sub_sat16(int16_t a, int16_t b) { return sd_sat16((int32_t)
 // shifts compile to byte moves on the AVR (a variable shift is a bit loop there).
 SD_INLINE int32_t sd_rshift_round32(int32_t x, uint8_t s) {
   if (s == 0) return x;
-  return (x >> s) + ((x & ((int32_t)1 << (s - 1))) ? 1 : 0);   // bit test, not a shift
+  return (x >> s) + ((x & ((int32_t)1 << (s - 1))) ? 1 : 0);  // bit test, not a shift
 }
 
 // floor(x / 256 + 1/2) for every int32 x (never overflows: |result| <= 2^23), by byte
 // moves: avr-gcc -Os compiles a 32-bit shift by 8 as a bit loop. Equals sd_rshift_round32(x, 8).
 union sd_b32_t {
   int32_t s;
-  uint8_t b[4];                                // little-endian (AVR and the x86/ARM hosts)
+  uint8_t b[4];  // little-endian (AVR and the x86/ARM hosts)
 };
 SD_INLINE int32_t sd_rshift8_round32(int32_t x) {
   sd_b32_t in, q;
@@ -90,8 +90,14 @@ SD_INLINE int32_t sd_rshift8_round32(int32_t x) {
 union sd_w32_t {
   int32_t s;
   uint32_t u;
-  struct { uint16_t lo; int16_t hi; } h;
-  struct { uint16_t lo; uint16_t hi; } uh;
+  struct {
+    uint16_t lo;
+    int16_t hi;
+  } h;
+  struct {
+    uint16_t lo;
+    uint16_t hi;
+  } uh;
 };
 #if defined(__AVR__) && !defined(SD_NO_AVR_ASM)
 // The ATmega328P hardware multiplier (MUL/MULS/MULSU, 2 cycles each) used directly,
@@ -100,35 +106,41 @@ union sd_w32_t {
 // bench checks AVR == host bit for bit (firmware/bench/bench_check.h).
 SD_INLINE uint32_t sd_mul16_uu(uint16_t a, uint16_t b) {
   uint32_t r;
-  __asm__("mul  %A1, %A2 \n\t movw %A0, r0 \n\t"
-          "mul  %B1, %B2 \n\t movw %C0, r0 \n\t"
-          "mul  %B1, %A2 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t eor r1, r1 \n\t adc %D0, r1 \n\t"
-          "mul  %A1, %B2 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t eor r1, r1 \n\t adc %D0, r1"
-          : "=&r"(r) : "r"(a), "r"(b));
+  __asm__(
+      "mul  %A1, %A2 \n\t movw %A0, r0 \n\t"
+      "mul  %B1, %B2 \n\t movw %C0, r0 \n\t"
+      "mul  %B1, %A2 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t eor r1, r1 \n\t adc %D0, r1 \n\t"
+      "mul  %A1, %B2 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t eor r1, r1 \n\t adc %D0, r1"
+      : "=&r"(r)
+      : "r"(a), "r"(b));
   return r;
 }
 SD_INLINE int32_t sd_mul16_su(int16_t a, uint16_t b) {
   int32_t r;
   uint8_t z;
-  __asm__("clr   %1 \n\t"
-          "mulsu %B2, %B3 \n\t movw %C0, r0 \n\t"
-          "mul   %A2, %A3 \n\t movw %A0, r0 \n\t"
-          "mulsu %B2, %A3 \n\t sbc %D0, %1 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t adc %D0, %1 \n\t"
-          "mul   %A2, %B3 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t adc %D0, %1 \n\t"
-          "clr   r1"
-          : "=&r"(r), "=&r"(z) : "a"(a), "a"(b));
+  __asm__(
+      "clr   %1 \n\t"
+      "mulsu %B2, %B3 \n\t movw %C0, r0 \n\t"
+      "mul   %A2, %A3 \n\t movw %A0, r0 \n\t"
+      "mulsu %B2, %A3 \n\t sbc %D0, %1 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t adc %D0, %1 \n\t"
+      "mul   %A2, %B3 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t adc %D0, %1 \n\t"
+      "clr   r1"
+      : "=&r"(r), "=&r"(z)
+      : "a"(a), "a"(b));
   return r;
 }
 SD_INLINE int32_t sd_mul16_ss(int16_t a, int16_t b) {
   int32_t r;
   uint8_t z;
-  __asm__("clr   %1 \n\t"
-          "muls  %B2, %B3 \n\t movw %C0, r0 \n\t"
-          "mul   %A2, %A3 \n\t movw %A0, r0 \n\t"
-          "mulsu %B2, %A3 \n\t sbc %D0, %1 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t adc %D0, %1 \n\t"
-          "mulsu %B3, %A2 \n\t sbc %D0, %1 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t adc %D0, %1 \n\t"
-          "clr   r1"
-          : "=&r"(r), "=&r"(z) : "a"(a), "a"(b));
+  __asm__(
+      "clr   %1 \n\t"
+      "muls  %B2, %B3 \n\t movw %C0, r0 \n\t"
+      "mul   %A2, %A3 \n\t movw %A0, r0 \n\t"
+      "mulsu %B2, %A3 \n\t sbc %D0, %1 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t adc %D0, %1 \n\t"
+      "mulsu %B3, %A2 \n\t sbc %D0, %1 \n\t add %B0, r0 \n\t adc %C0, r1 \n\t adc %D0, %1 \n\t"
+      "clr   r1"
+      : "=&r"(r), "=&r"(z)
+      : "a"(a), "a"(b));
   return r;
 }
 #else
@@ -144,7 +156,7 @@ SD_INLINE uint16_t sd_mulhi_uu16(uint16_t a, uint16_t b) {
 }
 SD_INLINE int16_t sd_mulhi_su16(int16_t a, uint16_t b) {
   sd_w32_t w;
-  w.s = sd_mul16_su(a, b) + 0x8000;            // |a b| < 2^31 - 2^15: no overflow
+  w.s = sd_mul16_su(a, b) + 0x8000;  // |a b| < 2^31 - 2^15: no overflow
   return w.h.hi;
 }
 
@@ -209,15 +221,11 @@ static inline int16_t sd_bam32_to_bam16(int32_t a_bam32) {
   return (int16_t)(uint16_t)(((uint32_t)a_bam32 + 0x8000u) >> 16);
 }
 // Wrapped difference a - b of two bam32 angles, in (-180, 180] deg.
-static inline int32_t sd_bam32_diff(int32_t a, int32_t b) {
-  return (int32_t)((uint32_t)a - (uint32_t)b);
-}
-static inline int32_t sd_bam32_add(int32_t a, int32_t b) {
-  return (int32_t)((uint32_t)a + (uint32_t)b);
-}
+static inline int32_t sd_bam32_diff(int32_t a, int32_t b) { return (int32_t)((uint32_t)a - (uint32_t)b); }
+static inline int32_t sd_bam32_add(int32_t a, int32_t b) { return (int32_t)((uint32_t)a + (uint32_t)b); }
 
 // ---- float references (tests, host replay; never used by the fixed-point path) ----
-double sd_wrap_deg_ref(double deg);              // to (-180, 180]
+double sd_wrap_deg_ref(double deg);  // to (-180, 180]
 double sd_bam32_to_deg_ref(int32_t a_bam32);
-int32_t sd_deg_to_bam32_ref(double deg);         // wraps
+int32_t sd_deg_to_bam32_ref(double deg);  // wraps
 #endif

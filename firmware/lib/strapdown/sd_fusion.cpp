@@ -15,19 +15,19 @@
 // ---- settings -----------------------------------------------------------------------
 void sd_fusion_settings_default(sd_fusion_settings_t *s) {
   memset(s, 0, sizeof(*s));
-  s->sample_rate_hz = 250;                   // paper §4.1
-  s->gyro_range = SD_GYRO_250DPS;            // paper Table 1
+  s->sample_rate_hz = 250;         // paper §4.1
+  s->gyro_range = SD_GYRO_250DPS;  // paper Table 1
   s->accel_range = SD_ACCEL_2G;
   s->mag_kind = SD_MAG_HMC5883L;
-  s->mag_gain = 0;                           // 1370 LSB/gauss, the factor the paper used (§4.1)
-  s->movmean_taps = 10;                      // paper §3.1
+  s->mag_gain = 0;       // 1370 LSB/gauss, the factor the paper used (§4.1)
+  s->movmean_taps = 10;  // paper §3.1
   s->flags = 0;
-  s->cf_alpha_q16 = 62259;                   // 0.95 (paper §3.1.3, §4.2.1)
-  s->kf_r_udeg2 = 30000;                     // R = 0.03 deg^2 (§4.2.1)
-  s->kf_q_angle_udeg2_per_s = 1000;          // Q_angle = 0.001 * dt (§4.2.1)
-  s->kf_q_bias_udps2_per_s = 3000;           // Q_bias = 0.003 * dt (our choice, docs/filters.md)
+  s->cf_alpha_q16 = 62259;           // 0.95 (paper §3.1.3, §4.2.1)
+  s->kf_r_udeg2 = 30000;             // R = 0.03 deg^2 (§4.2.1)
+  s->kf_q_angle_udeg2_per_s = 1000;  // Q_angle = 0.001 * dt (§4.2.1)
+  s->kf_q_bias_udps2_per_s = 3000;   // Q_bias = 0.003 * dt (our choice, docs/filters.md)
   s->declination_bam16 = 0;
-  for (int i = 0; i < 3; ++i) s->mag_soft_iron_q14[4 * i] = 16384;   // identity
+  for (int i = 0; i < 3; ++i) s->mag_soft_iron_q14[4 * i] = 16384;  // identity
   sd_qf_settings_default(&s->qf);
 }
 
@@ -42,15 +42,20 @@ int sd_fusion_settings_check(const sd_fusion_settings_t *s) {
   if (s->movmean_taps < 1 || s->movmean_taps > SD_MOVMEAN_MAX_TAPS) return SD_FUSION_E_TAPS;
   if (s->flags & ~SD_FUSION_FLAG_SOFT_IRON) return SD_FUSION_E_FLAGS;
   if (s->kf_r_udeg2 < 1 || s->kf_r_udeg2 > 1000000ul) return SD_FUSION_E_KF;
-  if (s->kf_q_angle_udeg2_per_s > 1000000ul || s->kf_q_bias_udps2_per_s > 1000000ul)
-    return SD_FUSION_E_KF;
+  if (s->kf_q_angle_udeg2_per_s > 1000000ul || s->kf_q_bias_udps2_per_s > 1000000ul) return SD_FUSION_E_KF;
   return 0;
 }
 
-#define SD_FUSION_BLOB_QF_OFFSET 60   // blob offset of the qf settings
+#define SD_FUSION_BLOB_QF_OFFSET 60  // blob offset of the qf settings
 #if !defined(__AVR__)
-static void put16(uint8_t *p, uint16_t v) { p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); }
-static void put32(uint8_t *p, uint32_t v) { put16(p, (uint16_t)v); put16(p + 2, (uint16_t)(v >> 16)); }
+static void put16(uint8_t *p, uint16_t v) {
+  p[0] = (uint8_t)v;
+  p[1] = (uint8_t)(v >> 8);
+}
+static void put32(uint8_t *p, uint32_t v) {
+  put16(p, (uint16_t)v);
+  put16(p + 2, (uint16_t)(v >> 16));
+}
 static uint16_t get16(const uint8_t *p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
 static uint32_t get32(const uint8_t *p) { return get16(p) | ((uint32_t)get16(p + 2) << 16); }
 #endif
@@ -70,8 +75,12 @@ void sd_fusion_settings_pack(const sd_fusion_settings_t *s, uint8_t out[SD_FUSIO
   memcpy(out, s, SD_FUSION_BLOB_QF_OFFSET);
 #else
   put16(out + 0, s->sample_rate_hz);
-  out[2] = s->gyro_range; out[3] = s->accel_range; out[4] = s->mag_kind; out[5] = s->mag_gain;
-  out[6] = s->movmean_taps; out[7] = s->flags;
+  out[2] = s->gyro_range;
+  out[3] = s->accel_range;
+  out[4] = s->mag_kind;
+  out[5] = s->mag_gain;
+  out[6] = s->movmean_taps;
+  out[7] = s->flags;
   put16(out + 8, s->cf_alpha_q16);
   put32(out + 10, s->kf_r_udeg2);
   put32(out + 14, s->kf_q_angle_udeg2_per_s);
@@ -89,10 +98,11 @@ void sd_fusion_settings_pack(const sd_fusion_settings_t *s, uint8_t out[SD_FUSIO
 typedef char sd_settings_layout_fits[(60 + SD_QF_SETTINGS_SIZE <= SD_FUSION_SETTINGS_SIZE) ? 1 : -1];
 
 #if defined(__AVR__)
-static_assert(offsetof(sd_fusion_settings_t, cf_alpha_q16) == 8 && offsetof(sd_fusion_settings_t, kf_r_udeg2) == 10 &&
-              offsetof(sd_fusion_settings_t, declination_bam16) == 22 &&
-              offsetof(sd_fusion_settings_t, mag_soft_iron_q14) == 42 &&
-              offsetof(sd_fusion_settings_t, qf) == SD_FUSION_BLOB_QF_OFFSET,
+static_assert(offsetof(sd_fusion_settings_t, cf_alpha_q16) == 8 &&
+                  offsetof(sd_fusion_settings_t, kf_r_udeg2) == 10 &&
+                  offsetof(sd_fusion_settings_t, declination_bam16) == 22 &&
+                  offsetof(sd_fusion_settings_t, mag_soft_iron_q14) == 42 &&
+                  offsetof(sd_fusion_settings_t, qf) == SD_FUSION_BLOB_QF_OFFSET,
               "AVR settings struct must equal the blob layout");
 #endif
 int sd_fusion_settings_unpack(sd_fusion_settings_t *s, const uint8_t in[SD_FUSION_SETTINGS_SIZE]) {
@@ -103,8 +113,12 @@ int sd_fusion_settings_unpack(sd_fusion_settings_t *s, const uint8_t in[SD_FUSIO
   memcpy(&t, in, SD_FUSION_BLOB_QF_OFFSET);
 #else
   t.sample_rate_hz = get16(in + 0);
-  t.gyro_range = in[2]; t.accel_range = in[3]; t.mag_kind = in[4]; t.mag_gain = in[5];
-  t.movmean_taps = in[6]; t.flags = in[7];
+  t.gyro_range = in[2];
+  t.accel_range = in[3];
+  t.mag_kind = in[4];
+  t.mag_gain = in[5];
+  t.movmean_taps = in[6];
+  t.flags = in[7];
   t.cf_alpha_q16 = get16(in + 8);
   t.kf_r_udeg2 = get32(in + 10);
   t.kf_q_angle_udeg2_per_s = get32(in + 14);
@@ -119,23 +133,24 @@ int sd_fusion_settings_unpack(sd_fusion_settings_t *s, const uint8_t in[SD_FUSIO
 #endif
   sd_qf_settings_unpack(&t.qf, in + SD_FUSION_BLOB_QF_OFFSET);
   int rc = sd_fusion_settings_check(&t);
-  if (rc) return rc;                          // *s untouched on error
+  if (rc) return rc;  // *s untouched on error
   *s = t;
   return 0;
 }
 
 // ---- calibration shared by the fixed step and the reference ------------------------
 static uint8_t calibrate(const sd_fusion_settings_t *s, const sd_raw_sample_t *in, sd_raw_sample_t *cal) {
-  sd_calib_offset3(in->accel_lsb, s->accel_offset_lsb, cal->accel_lsb);   // eq. 3
-  sd_calib_offset3(in->gyro_lsb, s->gyro_bias_lsb, cal->gyro_lsb);        // eq. 1
+  sd_calib_offset3(in->accel_lsb, s->accel_offset_lsb, cal->accel_lsb);  // eq. 3
+  sd_calib_offset3(in->gyro_lsb, s->gyro_bias_lsb, cal->gyro_lsb);       // eq. 1
   uint8_t fresh = 0;
   if (s->mag_kind != SD_MAG_NONE) {
     fresh = in->mag_fresh ? 1 : 0;
     // an HMC5883L overflow (-4096 on a chip axis, +-4096 in body axes: sd_mag_overflow3)
     // is never used as a heading
     if (sd_mag_overflow3(in->mag_lsb, s->mag_kind)) fresh = 0;
-    sd_calib_offset3(in->mag_lsb, s->mag_hard_iron_lsb, cal->mag_lsb);     // eq. 10
-    if (s->flags & SD_FUSION_FLAG_SOFT_IRON) sd_calib_soft_iron(cal->mag_lsb, s->mag_soft_iron_q14, cal->mag_lsb);
+    sd_calib_offset3(in->mag_lsb, s->mag_hard_iron_lsb, cal->mag_lsb);  // eq. 10
+    if (s->flags & SD_FUSION_FLAG_SOFT_IRON)
+      sd_calib_soft_iron(cal->mag_lsb, s->mag_soft_iron_q14, cal->mag_lsb);
     if ((cal->mag_lsb[0] | cal->mag_lsb[1] | cal->mag_lsb[2]) == 0) fresh = 0;
   } else {
     cal->mag_lsb[0] = cal->mag_lsb[1] = cal->mag_lsb[2] = 0;
@@ -147,8 +162,8 @@ static uint8_t calibrate(const sd_fusion_settings_t *s, const sd_raw_sample_t *i
 // ---- the quaternion filter's sensor configuration ---------------------------------
 void sd_fusion_qf_sensor(const sd_fusion_settings_t *s, sd_qf_sensor_t *out) {
   out->sample_rate_hz = s->sample_rate_hz;
-  out->gyro_lsb_per_dps_x10 = sd_gyro_lsb_per_dps_x10(s->gyro_range);   // 0: invalid range
-  out->mag_lsb_per_gauss = sd_mag_lsb_per_gauss(s->mag_kind, s->mag_gain);   // 0: none
+  out->gyro_lsb_per_dps_x10 = sd_gyro_lsb_per_dps_x10(s->gyro_range);       // 0: invalid range
+  out->mag_lsb_per_gauss = sd_mag_lsb_per_gauss(s->mag_kind, s->mag_gain);  // 0: none
   out->declination_bam16 = s->declination_bam16;
   // 1 g = 16384 >> AFS_SEL LSB (sd_accel_lsb_per_g); 0 (invalid) for another range
   out->accel_lsb_per_g_log2 = s->accel_range <= SD_ACCEL_16G ? (uint8_t)(14 - s->accel_range) : 0;
@@ -159,8 +174,10 @@ void sd_fusion_init(sd_fusion_t *f, const sd_fusion_settings_t *s) {
   // `s` may point at f->settings (re-init in place): settings are the first member, so
   // clear only the state behind them, and copy only from elsewhere.
   const bool ok = sd_fusion_settings_check(s) == 0;
-  if (!ok) sd_fusion_settings_default(&f->settings);
-  else if (s != &f->settings) f->settings = *s;
+  if (!ok)
+    sd_fusion_settings_default(&f->settings);
+  else if (s != &f->settings)
+    f->settings = *s;
   memset(reinterpret_cast<uint8_t *>(f) + sizeof(f->settings), 0, sizeof(*f) - sizeof(f->settings));
   if (!ok) f->status = SD_FUSION_ST_BAD_SETTINGS;
   const sd_fusion_settings_t *st = &f->settings;
@@ -175,7 +192,7 @@ void sd_fusion_init(sd_fusion_t *f, const sd_fusion_settings_t *s) {
   sd_fusion_qf_sensor(st, &f->qf_sensor);
   sd_qf_init(&f->qf, &st->qf, &f->qf_sensor);
 #else
-  f->settings.qf.enabled = 0;                            // not in this build (sd_fusion.h)
+  f->settings.qf.enabled = 0;  // not in this build (sd_fusion.h)
 #endif
 }
 
@@ -184,50 +201,53 @@ void sd_fusion_step(sd_fusion_t *f, const sd_raw_sample_t *in, sd_fused_t *out) 
   sd_raw_sample_t cal;
   uint8_t mag_fresh = calibrate(s, in, &cal);
 #if SD_FUSION_QF
-  sd_qf_update(&f->qf, &s->qf, &f->qf_sensor, &cal, out->quat_q14);   // before the mean
+  sd_qf_update(&f->qf, &s->qf, &f->qf_sensor, &cal, out->quat_q14);  // before the mean
 #else
   out->quat_q14[0] = out->quat_q14[1] = out->quat_q14[2] = out->quat_q14[3] = 0;
 #endif
 
-  sd_movmean3_push(&f->accel_mm, cal.accel_lsb);         // §3.1
+  sd_movmean3_push(&f->accel_mm, cal.accel_lsb);  // §3.1
   sd_movmean3_push(&f->gyro_mm, cal.gyro_lsb);
 
   sd_tilt_t tilt;
-  sd_accel_roll_pitch(f->accel_mm.sum, &tilt);           // eqs. 4-5 / 19-20 (scale free)
+  sd_accel_roll_pitch(f->accel_mm.sum, &tilt);  // eqs. 4-5 / 19-20 (scale free)
   uint8_t new_heading = 0;
   if (mag_fresh) {
-    sd_tilt_pitch_trig(&tilt);                           // only the heading needs it
+    sd_tilt_pitch_trig(&tilt);  // only the heading needs it
     f->heading_meas_bam32 = sd_tilt_heading_bam32(cal.mag_lsb, &tilt, s->declination_bam16);  // eqs. 7-9
     new_heading = 1;
   }
 
-  if (!(f->status & SD_FUSION_ST_INIT)) {                // §3.1.1 initialisation
+  if (!(f->status & SD_FUSION_ST_INIT)) {  // §3.1.1 initialisation
     f->cf_bam32[0] = tilt.roll_bam32;
     f->cf_bam32[1] = tilt.pitch_bam32;
     f->cf_bam32[2] = new_heading ? f->heading_meas_bam32 : 0;
     for (int i = 0; i < 3; ++i) sd_kf_axis_init(&f->kf[i], f->cf_bam32[i]);
     f->status |= (uint8_t)(SD_FUSION_ST_INIT | (new_heading ? SD_FUSION_ST_HEADING : 0));
   } else {
-    if (new_heading && !(f->status & SD_FUSION_ST_HEADING)) {   // first magnetometer reading
+    if (new_heading && !(f->status & SD_FUSION_ST_HEADING)) {  // first magnetometer reading
       f->cf_bam32[2] = f->heading_meas_bam32;
       sd_kf_axis_init(&f->kf[2], f->heading_meas_bam32);
       f->status |= SD_FUSION_ST_HEADING;
     }
     int32_t delta[3];
-    for (int i = 0; i < 3; ++i) delta[i] = sd_gyro_delta_bam32(f->gyro_mm.sum[i], f->gyro_mant, f->gyro_shift);
+    for (int i = 0; i < 3; ++i)
+      delta[i] = sd_gyro_delta_bam32(f->gyro_mm.sum[i], f->gyro_mant, f->gyro_shift);
     const uint8_t have_heading = (f->status & SD_FUSION_ST_HEADING) != 0;
     // complementary filter, eqs. 19-21
     f->cf_bam32[0] = sd_cf_step_bam32(f->cf_bam32[0], delta[0], tilt.roll_bam32, f->cf_gain_q16);
     f->cf_bam32[1] = sd_cf_step_bam32(f->cf_bam32[1], delta[1], tilt.pitch_bam32, f->cf_gain_q16);
     f->cf_bam32[2] = have_heading
-        ? sd_cf_step_bam32(f->cf_bam32[2], delta[2], f->heading_meas_bam32, f->cf_gain_q16)
-        : sd_cf_predict_bam32(f->cf_bam32[2], delta[2]);
+                         ? sd_cf_step_bam32(f->cf_bam32[2], delta[2], f->heading_meas_bam32, f->cf_gain_q16)
+                         : sd_cf_predict_bam32(f->cf_bam32[2], delta[2]);
     // Kalman filter, eqs. 22-33
     sd_kf_cov_step(&f->kf_cov);
     sd_kf_axis_step(&f->kf[0], &f->kf_cov, delta[0], tilt.roll_bam32);
     sd_kf_axis_step(&f->kf[1], &f->kf_cov, delta[1], tilt.pitch_bam32);
-    if (have_heading) sd_kf_axis_step(&f->kf[2], &f->kf_cov, delta[2], f->heading_meas_bam32);
-    else sd_kf_axis_predict(&f->kf[2], delta[2]);
+    if (have_heading)
+      sd_kf_axis_step(&f->kf[2], &f->kf_cov, delta[2], f->heading_meas_bam32);
+    else
+      sd_kf_axis_predict(&f->kf[2], delta[2]);
   }
   for (int i = 0; i < 3; ++i) {
     out->cf_bam16[i] = sd_bam32_to_bam16(f->cf_bam32[i]);
@@ -240,8 +260,10 @@ void sd_fusion_ref_init(sd_fusion_ref_t *f, const sd_fusion_settings_t *s) {
   // `s` may point at f->settings (re-init in place): settings are the first member, so
   // clear only the state behind them, and copy only from elsewhere.
   const bool ok = sd_fusion_settings_check(s) == 0;
-  if (!ok) sd_fusion_settings_default(&f->settings);
-  else if (s != &f->settings) f->settings = *s;
+  if (!ok)
+    sd_fusion_settings_default(&f->settings);
+  else if (s != &f->settings)
+    f->settings = *s;
   memset(reinterpret_cast<uint8_t *>(f) + sizeof(f->settings), 0, sizeof(*f) - sizeof(f->settings));
   if (!ok) f->status = SD_FUSION_ST_BAD_SETTINGS;
   sd_movmean3_ref_init(&f->accel_mm, f->settings.movmean_taps);
@@ -250,14 +272,14 @@ void sd_fusion_ref_init(sd_fusion_ref_t *f, const sd_fusion_settings_t *s) {
   sd_fusion_qf_sensor(&f->settings, &f->qf_sensor);
   sd_qf_ref_init(&f->qf, &f->settings.qf, &f->qf_sensor);
 #else
-  f->settings.qf.enabled = 0;                            // not in this build (sd_fusion.h)
+  f->settings.qf.enabled = 0;  // not in this build (sd_fusion.h)
 #endif
 }
 
 void sd_fusion_ref_step(sd_fusion_ref_t *f, const sd_raw_sample_t *in, sd_fused_ref_t *out) {
   const sd_fusion_settings_t *s = &f->settings;
   sd_raw_sample_t cal;
-  uint8_t mag_fresh = calibrate(s, in, &cal);            // validity rules shared
+  uint8_t mag_fresh = calibrate(s, in, &cal);  // validity rules shared
 #if SD_FUSION_QF
   sd_qf_ref_update(&f->qf, &s->qf, &f->qf_sensor, &cal, out->quat);
 #else
@@ -286,7 +308,8 @@ void sd_fusion_ref_step(sd_fusion_ref_t *f, const sd_raw_sample_t *in, sd_fused_
     new_heading = 1;
   }
   const double dt = 1.0 / s->sample_rate_hz;
-  const double r = s->kf_r_udeg2 * 1e-6, qa = s->kf_q_angle_udeg2_per_s * 1e-6, qb = s->kf_q_bias_udps2_per_s * 1e-6;
+  const double r = s->kf_r_udeg2 * 1e-6, qa = s->kf_q_angle_udeg2_per_s * 1e-6,
+               qb = s->kf_q_bias_udps2_per_s * 1e-6;
   if (!(f->status & SD_FUSION_ST_INIT)) {
     f->cf_deg[0] = roll;
     f->cf_deg[1] = pitch;
@@ -311,8 +334,10 @@ void sd_fusion_ref_step(sd_fusion_ref_t *f, const sd_raw_sample_t *in, sd_fused_
                                 : sd_wrap_deg_ref(f->cf_deg[2] + rate[2] * dt);
     sd_kf_ref_step(&f->kf[0], rate[0], roll);
     sd_kf_ref_step(&f->kf[1], rate[1], pitch);
-    if (have_heading) sd_kf_ref_step(&f->kf[2], rate[2], f->heading_meas_deg);
-    else sd_kf_ref_predict(&f->kf[2], rate[2]);
+    if (have_heading)
+      sd_kf_ref_step(&f->kf[2], rate[2], f->heading_meas_deg);
+    else
+      sd_kf_ref_predict(&f->kf[2], rate[2]);
   }
   for (int i = 0; i < 3; ++i) {
     out->cf_deg[i] = f->cf_deg[i];

@@ -4,14 +4,14 @@
 
 static int32_t micro_to_q30(uint32_t v_micro, uint16_t per_hz) {
   // round(v * 2^30 / (1e6 * per_hz)), saturated (init only); per_hz <= 1000 (settings check)
-  if (per_hz > 2000) per_hz = 2000;                // keeps 1e6 * per_hz <= 2^31
+  if (per_hz > 2000) per_hz = 2000;  // keeps 1e6 * per_hz <= 2^31
   const uint32_t q = sd_udiv_round_shl(v_micro, 1000000ul * per_hz, 30);
   return q > (uint32_t)INT32_MAX ? INT32_MAX : (int32_t)q;
 }
 
 void sd_kf_cov_init(sd_kf_cov_t *c, uint32_t r, uint32_t qa, uint32_t qb, uint16_t fs) {
   if (fs == 0) fs = 1;
-  c->p00_q30 = c->p01_q30 = c->p11_q30 = 0;             // P0 = 0: angles start from eq. 4-9
+  c->p00_q30 = c->p01_q30 = c->p11_q30 = 0;  // P0 = 0: angles start from eq. 4-9
   c->k0_q30 = c->kb_q30 = 0;
   c->k0_mant = c->kb_mant = 0;
   c->k0_exp = c->kb_exp = 0;
@@ -30,14 +30,28 @@ void sd_kf_cov_init(sd_kf_cov_t *c, uint32_t r, uint32_t qa, uint32_t qb, uint16
 // |K| (Q30, >= 0) -> mant * 2^-(16 + exp), mant in [2^15, 2^16) (0 for K == 0);
 // gains >= 1 saturate to mant 65535, exp 0 (0.99998). Transient only.
 __attribute__((noinline)) static void split_gain(int32_t k_q30, uint16_t *mant, uint8_t *exp) {
-  if (k_q30 <= 0) { *mant = 0; *exp = 0; return; }
-  if (k_q30 >= (1l << 30)) { *mant = 0xFFFFu; *exp = 0; return; }
+  if (k_q30 <= 0) {
+    *mant = 0;
+    *exp = 0;
+    return;
+  }
+  if (k_q30 >= (1l << 30)) {
+    *mant = 0xFFFFu;
+    *exp = 0;
+    return;
+  }
   uint8_t e = 0;
-  uint32_t v = (uint32_t)k_q30;                // K * 2^30
-  while (v < (1ul << 29) && e < 31) { v <<= 1; ++e; }
+  uint32_t v = (uint32_t)k_q30;  // K * 2^30
+  while (v < (1ul << 29) && e < 31) {
+    v <<= 1;
+    ++e;
+  }
   // now v = K * 2^(30 + e) in [2^29, 2^30): mant = round(v / 2^14)
   uint32_t m = (v + (1ul << 13)) >> 14;
-  if (m > 0xFFFFu) { m >>= 1; --e; }
+  if (m > 0xFFFFu) {
+    m >>= 1;
+    --e;
+  }
   *mant = (uint16_t)m;
   *exp = e;
 }
@@ -75,7 +89,7 @@ void sd_kf_cov_step(sd_kf_cov_t *c) {
   // gain, eq. 33 (standard form: prior covariance)
   int32_t s = add_sat(p00, c->r_q30);
   int32_t k0 = sd_div_q30(p00, s);
-  int32_t k1 = sd_div_q30(p01, s);                      // 1/s, Q30
+  int32_t k1 = sd_div_q30(p01, s);  // 1/s, Q30
   // posterior, eq. 32
   int32_t n00 = sub_sat(p00, sd_mul_q30(k0, p00));
   int32_t n01 = sub_sat(p01, sd_mul_q30(k0, p01));
@@ -111,8 +125,8 @@ void sd_kf_axis_predict(sd_kf_axis_t *a, int32_t delta) {
 
 void sd_kf_axis_step(sd_kf_axis_t *a, const sd_kf_cov_t *c, int32_t delta, int32_t meas) {
   sd_kf_axis_predict(a, delta);
-  int32_t y = sd_bam32_diff(meas, a->angle_bam32);       // eq. 31, wrapped innovation
-  a->angle_bam32 = sd_bam32_add(a->angle_bam32, apply_gain(y, c->k0_mant, c->k0_exp));   // eq. 30 std
+  int32_t y = sd_bam32_diff(meas, a->angle_bam32);  // eq. 31, wrapped innovation
+  a->angle_bam32 = sd_bam32_add(a->angle_bam32, apply_gain(y, c->k0_mant, c->k0_exp));  // eq. 30 std
   int32_t db = apply_gain(y, c->kb_mant, c->kb_exp);
   a->bias_q8 = c->kb_neg ? sd_sub_sat32(a->bias_q8, db) : sd_add_sat32(a->bias_q8, db);
 }

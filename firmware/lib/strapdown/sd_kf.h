@@ -24,25 +24,25 @@
 #include <stdint.h>
 
 struct sd_kf_cov_t {
-  int32_t p00_q30, p01_q30, p11_q30;   // posterior covariance
-  int32_t k0_q30;                      // angle gain
-  int32_t kb_q30;                      // bias-per-sample gain: K1*dt*256 (bias state units)
+  int32_t p00_q30, p01_q30, p11_q30;  // posterior covariance
+  int32_t k0_q30;                     // angle gain
+  int32_t kb_q30;                     // bias-per-sample gain: K1*dt*256 (bias state units)
   // the gains as used per sample: |K| = mant * 2^-(16 + exp), mant in [2^15, 2^16)
   // (16-bit mantissa, relative precision 2^-16), applied as one 32x16 multiply + shift
   uint16_t k0_mant, kb_mant;
   uint8_t k0_exp, kb_exp;
-  uint8_t kb_neg;                      // sign of Kb (normally negative)
-  int32_t r_q30, qa_q30, qb_q30;       // R, Q_angle, Q_bias (per step)
-  int32_t dt_q32;                      // 2^32 / sample rate
-  int32_t k0_ref_q30, kb_ref_q30;      // gains at the start of the stability window
-  uint16_t stable_steps;               // steps the gains stayed within 2^-12 of the refs
-  uint8_t converged;                   // 1 once the gains are stationary (see above)
+  uint8_t kb_neg;                  // sign of Kb (normally negative)
+  int32_t r_q30, qa_q30, qb_q30;   // R, Q_angle, Q_bias (per step)
+  int32_t dt_q32;                  // 2^32 / sample rate
+  int32_t k0_ref_q30, kb_ref_q30;  // gains at the start of the stability window
+  uint16_t stable_steps;           // steps the gains stayed within 2^-12 of the refs
+  uint8_t converged;               // 1 once the gains are stationary (see above)
 };
-#define SD_KF_STABLE_STEPS 1024        // gains within 2^-12 this long => steady state
+#define SD_KF_STABLE_STEPS 1024  // gains within 2^-12 this long => steady state
 
 struct sd_kf_axis_t {
   int32_t angle_bam32;
-  int32_t bias_q8;                     // gyro bias * dt in bam32 / 256 per sample
+  int32_t bias_q8;  // gyro bias * dt in bam32 / 256 per sample
 };
 
 // r_udeg2: R in micro-deg^2; q_*_per_s: Q per second of dt in micro units (sd_fusion.h).
@@ -62,10 +62,10 @@ int32_t sd_kf_bias_udps(const sd_kf_axis_t *a, uint16_t sample_rate_hz);
 struct sd_kf_ref_t {
   double angle_deg, bias_dps;
   double p00, p01, p11;
-  double r, q_angle, q_bias, dt;       // R deg^2, Q per step, dt s
+  double r, q_angle, q_bias, dt;  // R deg^2, Q per step, dt s
 };
 void sd_kf_ref_init(sd_kf_ref_t *k, double angle_deg, double r_deg2, double q_angle_deg2_per_s,
                     double q_bias_dps2_per_s, double dt_s);
-void sd_kf_ref_step(sd_kf_ref_t *k, double rate_dps, double meas_deg);   // meas wrapped
+void sd_kf_ref_step(sd_kf_ref_t *k, double rate_dps, double meas_deg);  // meas wrapped
 void sd_kf_ref_predict(sd_kf_ref_t *k, double rate_dps);
 #endif

@@ -8,9 +8,15 @@
 #include "sd_crc.h"
 
 namespace {
-inline void put16(uint8_t *p, uint16_t v) { p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); }
+inline void put16(uint8_t *p, uint16_t v) {
+  p[0] = (uint8_t)v;
+  p[1] = (uint8_t)(v >> 8);
+}
 inline void put32(uint8_t *p, uint32_t v) {
-  p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); p[2] = (uint8_t)(v >> 16); p[3] = (uint8_t)(v >> 24);
+  p[0] = (uint8_t)v;
+  p[1] = (uint8_t)(v >> 8);
+  p[2] = (uint8_t)(v >> 16);
+  p[3] = (uint8_t)(v >> 24);
 }
 inline uint16_t get16(const uint8_t *p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
 inline uint32_t get32(const uint8_t *p) {
@@ -28,36 +34,86 @@ inline void write_crc(uint8_t *b) { put32(b + SD_LOG_CRC_OFFSET, sd_crc32(b, SD_
 
 // Header block offsets (docs/log-format.md §3).
 enum {
-  H_MAGIC = 0, H_VER_MAJOR = 4, H_VER_MINOR = 5, H_BLOCK_SIZE = 6, H_FW_VERSION = 8,
-  H_RUN = 24, H_RESET = 28, H_BACKEND = 29, H_RECS_PER_BLOCK = 30, H_REC_SIZE = 31,
-  H_START_US = 32, H_START_MS = 36, H_RATE = 40, H_SMPLRT_DIV = 42, H_DLPF = 43,
-  H_GYRO_RANGE = 44, H_ACCEL_RANGE = 45, H_MAG_KIND = 46, H_MAG_GAIN = 47,
-  H_GYRO_SCALE = 48, H_ACCEL_SCALE = 52, H_MAG_SCALE = 56, H_TEMP_SCALE = 60, H_TEMP_OFFSET = 62,
-  H_WHOAMI = 64, H_MAG_ID = 65, H_BARO_PRESENT = 68, H_BARO_ID = 69, H_BARO_OSS = 70,
-  H_BMP_CALIB = 72, H_SETTINGS = 96, H_SETTINGS_SIZE = 192, H_RUN_ID = 196, H_BOOT_COUNT = 200,
+  H_MAGIC = 0,
+  H_VER_MAJOR = 4,
+  H_VER_MINOR = 5,
+  H_BLOCK_SIZE = 6,
+  H_FW_VERSION = 8,
+  H_RUN = 24,
+  H_RESET = 28,
+  H_BACKEND = 29,
+  H_RECS_PER_BLOCK = 30,
+  H_REC_SIZE = 31,
+  H_START_US = 32,
+  H_START_MS = 36,
+  H_RATE = 40,
+  H_SMPLRT_DIV = 42,
+  H_DLPF = 43,
+  H_GYRO_RANGE = 44,
+  H_ACCEL_RANGE = 45,
+  H_MAG_KIND = 46,
+  H_MAG_GAIN = 47,
+  H_GYRO_SCALE = 48,
+  H_ACCEL_SCALE = 52,
+  H_MAG_SCALE = 56,
+  H_TEMP_SCALE = 60,
+  H_TEMP_OFFSET = 62,
+  H_WHOAMI = 64,
+  H_MAG_ID = 65,
+  H_BARO_PRESENT = 68,
+  H_BARO_ID = 69,
+  H_BARO_OSS = 70,
+  H_BMP_CALIB = 72,
+  H_SETTINGS = 96,
+  H_SETTINGS_SIZE = 192,
+  H_RUN_ID = 196,
+  H_BOOT_COUNT = 200,
 };
 // Data block header offsets (docs/log-format.md §4).
 enum {
-  B_MAGIC = 0, B_SEQ = 4, B_FIRST = 8, B_TIME = 12, B_COUNT = 16, B_TYPE = 17, B_STATUS = 18,
-  B_LOST = 20, B_RUN_ID = 24,
+  B_MAGIC = 0,
+  B_SEQ = 4,
+  B_FIRST = 8,
+  B_TIME = 12,
+  B_COUNT = 16,
+  B_TYPE = 17,
+  B_STATUS = 18,
+  B_LOST = 20,
+  B_RUN_ID = 24,
 };
 // Record offsets (docs/log-format.md §5).
 enum {
-  R_ACCEL = 0, R_TEMP = 6, R_GYRO = 8, R_MAG = 14, R_BARO_PA = 20, R_BARO_T = 24, R_FLAGS = 26,
-  R_CF = 28, R_KF = 34, R_QUAT = 40,
+  R_ACCEL = 0,
+  R_TEMP = 6,
+  R_GYRO = 8,
+  R_MAG = 14,
+  R_BARO_PA = 20,
+  R_BARO_T = 24,
+  R_FLAGS = 26,
+  R_CF = 28,
+  R_KF = 34,
+  R_QUAT = 40,
 };
 }  // namespace
 
 #if defined(__AVR__)
-#define SD_LOG_INFO_AT(f, h) (offsetof(sd_log_header_info_t, f) - offsetof(sd_log_header_info_t, firmware_version) == (h) - H_FW_VERSION)
-static_assert(offsetof(sd_log_header_info_t, firmware_version) == 0 && SD_LOG_INFO_AT(run_number, H_RUN) &&
-              SD_LOG_INFO_AT(reset_cause, H_RESET) && SD_LOG_INFO_AT(storage_backend, H_BACKEND) &&
-              offsetof(sd_log_header_info_t, start_uptime_ms) - offsetof(sd_log_header_info_t, start_mcu_time_us) == H_START_MS - H_START_US &&
-              offsetof(sd_log_header_info_t, dlpf_cfg) - offsetof(sd_log_header_info_t, start_mcu_time_us) == H_DLPF - H_START_US &&
-              offsetof(sd_log_header_info_t, mag_lsb_per_gauss) - offsetof(sd_log_header_info_t, gyro_lsb_per_kdps) == H_MAG_SCALE - H_GYRO_SCALE &&
-              offsetof(sd_log_header_info_t, mag_id) - offsetof(sd_log_header_info_t, gyro_lsb_per_kdps) == H_MAG_ID - H_GYRO_SCALE &&
-              offsetof(sd_log_header_info_t, baro_oss) - offsetof(sd_log_header_info_t, gyro_lsb_per_kdps) == H_BARO_OSS - H_GYRO_SCALE,
-              "AVR header info struct must match the header block runs");
+#define SD_LOG_INFO_AT(f, h) \
+  (offsetof(sd_log_header_info_t, f) - offsetof(sd_log_header_info_t, firmware_version) == (h)-H_FW_VERSION)
+static_assert(
+    offsetof(sd_log_header_info_t, firmware_version) == 0 && SD_LOG_INFO_AT(run_number, H_RUN) &&
+        SD_LOG_INFO_AT(reset_cause, H_RESET) && SD_LOG_INFO_AT(storage_backend, H_BACKEND) &&
+        offsetof(sd_log_header_info_t, start_uptime_ms) - offsetof(sd_log_header_info_t, start_mcu_time_us) ==
+            H_START_MS - H_START_US &&
+        offsetof(sd_log_header_info_t, dlpf_cfg) - offsetof(sd_log_header_info_t, start_mcu_time_us) ==
+            H_DLPF - H_START_US &&
+        offsetof(sd_log_header_info_t, mag_lsb_per_gauss) -
+                offsetof(sd_log_header_info_t, gyro_lsb_per_kdps) ==
+            H_MAG_SCALE - H_GYRO_SCALE &&
+        offsetof(sd_log_header_info_t, mag_id) - offsetof(sd_log_header_info_t, gyro_lsb_per_kdps) ==
+            H_MAG_ID - H_GYRO_SCALE &&
+        offsetof(sd_log_header_info_t, baro_oss) - offsetof(sd_log_header_info_t, gyro_lsb_per_kdps) ==
+            H_BARO_OSS - H_GYRO_SCALE,
+    "AVR header info struct must match the header block runs");
 #undef SD_LOG_INFO_AT
 #endif
 int sd_log_build_header(uint8_t *b, const sd_log_header_info_t *in) {
@@ -75,7 +131,8 @@ int sd_log_build_header(uint8_t *b, const sd_log_header_info_t *in) {
   const uint8_t *src = (const uint8_t *)in;
   memcpy(b + H_FW_VERSION, src, H_RECS_PER_BLOCK - H_FW_VERSION);
   memcpy(b + H_START_US, src + offsetof(sd_log_header_info_t, start_mcu_time_us), H_GYRO_RANGE - H_START_US);
-  memcpy(b + H_GYRO_SCALE, src + offsetof(sd_log_header_info_t, gyro_lsb_per_kdps), H_BARO_OSS + 1 - H_GYRO_SCALE);
+  memcpy(b + H_GYRO_SCALE, src + offsetof(sd_log_header_info_t, gyro_lsb_per_kdps),
+         H_BARO_OSS + 1 - H_GYRO_SCALE);
   memcpy(b + H_BMP_CALIB, src + offsetof(sd_log_header_info_t, bmp180_calib), 2 * SD_LOG_BMP180_CALIB_WORDS);
 #else
   memcpy(b + H_FW_VERSION, in->firmware_version, SD_LOG_FW_VERSION_LEN);
@@ -142,7 +199,7 @@ int sd_log_parse_header(const uint8_t *b, sd_log_header_info_t *o, sd_fusion_set
   o->baro_chip_id = b[H_BARO_ID];
   o->baro_oss = b[H_BARO_OSS];
   for (uint8_t i = 0; i < SD_LOG_BMP180_CALIB_WORDS; ++i) o->bmp180_calib[i] = get16(b + H_BMP_CALIB + 2 * i);
-  if (b[H_VER_MINOR] >= SD_LOG_MINOR_RUN_ID) {               // reserved 0 before minor 2
+  if (b[H_VER_MINOR] >= SD_LOG_MINOR_RUN_ID) {  // reserved 0 before minor 2
     o->run_id = get32(b + H_RUN_ID);
     o->boot_count = get32(b + H_BOOT_COUNT);
   }
@@ -166,10 +223,10 @@ void sd_log_block_begin(uint8_t *b, uint32_t seq, uint32_t first_sample_index, u
 
 #if defined(__AVR__)
 static_assert(offsetof(sd_raw_sample_t, mag_lsb) == offsetof(sd_raw_sample_t, gyro_lsb) + 6 &&
-              offsetof(sd_log_record_t, baro_temp_c10) == offsetof(sd_log_record_t, baro_pa) + 4 &&
-              offsetof(sd_fused_t, kf_bam16) == 6 && offsetof(sd_fused_t, quat_q14) == 12 &&
-              sizeof(sd_fused_t) == 20 && R_MAG == R_GYRO + 6 && R_BARO_T == R_BARO_PA + 4 &&
-              R_KF == R_CF + 6 && R_QUAT == R_CF + 12,
+                  offsetof(sd_log_record_t, baro_temp_c10) == offsetof(sd_log_record_t, baro_pa) + 4 &&
+                  offsetof(sd_fused_t, kf_bam16) == 6 && offsetof(sd_fused_t, quat_q14) == 12 &&
+                  sizeof(sd_fused_t) == 20 && R_MAG == R_GYRO + 6 && R_BARO_T == R_BARO_PA + 4 &&
+                  R_KF == R_CF + 6 && R_QUAT == R_CF + 12,
               "AVR record struct runs must match the record layout");
 #endif
 uint8_t sd_log_block_append(uint8_t *b, const sd_log_record_t *rec) {
@@ -180,9 +237,9 @@ uint8_t sd_log_block_append(uint8_t *b, const sd_log_record_t *rec) {
   // AVR (no padding, little-endian): five runs of the struct are the record's bytes
   memcpy(p + R_ACCEL, rec->raw.accel_lsb, 6);
   memcpy(p + R_TEMP, &rec->temp_lsb, 2);
-  memcpy(p + R_GYRO, rec->raw.gyro_lsb, 12);                 // gyro[3], mag[3]
-  memcpy(p + R_BARO_PA, &rec->baro_pa, 6);                   // baro_pa, baro_temp_c10
-  memcpy(p + R_CF, &rec->fused, 20);                         // cf[3], kf[3], quat[4]
+  memcpy(p + R_GYRO, rec->raw.gyro_lsb, 12);  // gyro[3], mag[3]
+  memcpy(p + R_BARO_PA, &rec->baro_pa, 6);    // baro_pa, baro_temp_c10
+  memcpy(p + R_CF, &rec->fused, 20);          // cf[3], kf[3], quat[4]
 #else
   put_i16s(p + R_ACCEL, rec->raw.accel_lsb, 3);
   put16(p + R_TEMP, (uint16_t)rec->temp_lsb);
@@ -207,13 +264,13 @@ void sd_log_block_finish(uint8_t *b, uint8_t block_type, uint16_t status, uint32
   memset(b + used, 0, SD_LOG_CRC_OFFSET - used);
   b[B_TYPE] = block_type;
   b[B_STATUS] = (uint8_t)(status & SD_LOG_STATUS_FLAGS_MASK);
-  b[B_STATUS + 1] = (uint8_t)fifo_overflows;                 // modulo 256 (bits 8..15)
+  b[B_STATUS + 1] = (uint8_t)fifo_overflows;  // modulo 256 (bits 8..15)
   put32(b + B_LOST, lost_samples);
   write_crc(b);
 }
 
 uint32_t sd_log_header_seal(uint8_t *b, uint32_t boot_count, uint32_t entropy) {
-  put32(b + H_BOOT_COUNT, boot_count);         // run_id: still 0 (sd_log_build_header)
+  put32(b + H_BOOT_COUNT, boot_count);  // run_id: still 0 (sd_log_build_header)
   uint32_t id = sd_crc32(b, SD_LOG_CRC_OFFSET) ^ entropy;
   if (!id) id = 1;
   put32(b + H_RUN_ID, id);
@@ -276,9 +333,9 @@ uint8_t sd_log_chip_to_body(int16_t v[3]) {
   uint8_t sat = 0;
   for (uint8_t i = 0; i < 3; ++i) {
     uint16_t c = (uint16_t)v[i];
-    if ((uint16_t)(c - 0x7FFFu) <= 1u) sat = 1;           // +32767 or -32768: the rails
+    if ((uint16_t)(c - 0x7FFFu) <= 1u) sat = 1;  // +32767 or -32768: the rails
     if (i) {
-      if (c == 0x8000u) c = 0x8001u;                       // -(-32768) saturates to +32767
+      if (c == 0x8000u) c = 0x8001u;  // -(-32768) saturates to +32767
       v[i] = (int16_t)(uint16_t)(0u - c);
     }
   }

@@ -25,7 +25,7 @@ void sd_movmean3_push(sd_movmean3_t *m, const int16_t in[3]) {
   }
   int16_t *slot = m->hist[m->pos];
   for (uint8_t i = 0; i < 3; ++i) {
-    m->sum[i] += (int32_t)in[i] - slot[i];   // |sum| <= 16 * 32768: never overflows
+    m->sum[i] += (int32_t)in[i] - slot[i];  // |sum| <= 16 * 32768: never overflows
     slot[i] = in[i];
   }
   if (++m->pos >= m->taps) m->pos = 0;
@@ -33,7 +33,7 @@ void sd_movmean3_push(sd_movmean3_t *m, const int16_t in[3]) {
 
 int16_t sd_movmean_mean(int32_t sum, uint8_t taps) {
   taps = clamp_taps(taps);
-  int32_t n = sum + taps / 2;                 // floor((sum + taps/2) / taps)
+  int32_t n = sum + taps / 2;  // floor((sum + taps/2) / taps)
   int32_t q = n / taps;
   if ((n % taps) != 0 && n < 0) --q;
   return (int16_t)q;

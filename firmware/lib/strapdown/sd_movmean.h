@@ -7,14 +7,14 @@
 #define SD_MOVMEAN_H
 #include <stdint.h>
 
-#define SD_MOVMEAN_MAX_TAPS 16     // taps of the moving mean, 1..16 (the settings' movmean_taps)
+#define SD_MOVMEAN_MAX_TAPS 16  // taps of the moving mean, 1..16 (the settings' movmean_taps)
 
 struct sd_movmean3_t {
   int16_t hist[SD_MOVMEAN_MAX_TAPS][3];
-  int32_t sum[3];          // sum of the last `taps` samples, LSB
-  uint8_t taps;            // 1..SD_MOVMEAN_MAX_TAPS
-  uint8_t pos;             // next slot to overwrite
-  uint8_t primed;          // 0 until the first push pre-filled the window
+  int32_t sum[3];  // sum of the last `taps` samples, LSB
+  uint8_t taps;    // 1..SD_MOVMEAN_MAX_TAPS
+  uint8_t pos;     // next slot to overwrite
+  uint8_t primed;  // 0 until the first push pre-filled the window
 };
 
 // taps outside 1..SD_MOVMEAN_MAX_TAPS are clamped into that range.

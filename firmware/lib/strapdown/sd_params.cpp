@@ -12,17 +12,18 @@
 namespace {
 // Image offsets (docs/commands.md "EEPROM image"); the header (bytes 0..7) is two u32 words.
 enum { P_MAGIC = 0, P_VERSION = 4, P_BLOB = 8, P_FW = 104, P_BAUD = 112, P_CRC = 124 };
-const uint32_t k_magic = 0x4D504453UL;   // "SDPM" little-endian
+const uint32_t k_magic = 0x4D504453UL;  // "SDPM" little-endian
 const uint32_t k_version_size = (uint32_t)SD_PARAMS_VERSION | (uint32_t)SD_PARAMS_IMAGE_SIZE << 16;
-const uint32_t k_version_size_mask = 0xFFFF00FFUL;   // byte 5 is reserved (not checked on load)
+const uint32_t k_version_size_mask = 0xFFFF00FFUL;  // byte 5 is reserved (not checked on load)
 // version 1: the same layout with bytes 110..111 reserved (written 0 = max_duration_s off)
 const uint32_t k_version1_size = 1u | (uint32_t)SD_PARAMS_IMAGE_SIZE << 16;
 static_assert(SD_PARAMS_MAGIC[0] == 'S' && SD_PARAMS_MAGIC[1] == 'D' && SD_PARAMS_MAGIC[2] == 'P' &&
-              SD_PARAMS_MAGIC[3] == 'M', "k_magic");
+                  SD_PARAMS_MAGIC[3] == 'M',
+              "k_magic");
 // bytes 104..111 of the image are sd_fw_settings_t's first eight bytes as they lie in RAM
 static_assert(offsetof(sd_fw_settings_t, stream) == 1 && offsetof(sd_fw_settings_t, autostart_s) == 2 &&
-              offsetof(sd_fw_settings_t, sd_cs_pin) == 4 && offsetof(sd_fw_settings_t, dlpf_cfg) == 5 &&
-              offsetof(sd_fw_settings_t, max_duration_s) == 6 && P_BAUD - P_FW == 8,
+                  offsetof(sd_fw_settings_t, sd_cs_pin) == 4 && offsetof(sd_fw_settings_t, dlpf_cfg) == 5 &&
+                  offsetof(sd_fw_settings_t, max_duration_s) == 6 && P_BAUD - P_FW == 8,
               "image bytes 104..111");
 uint32_t get32(const uint8_t *p) {
   uint32_t v;
@@ -31,11 +32,11 @@ uint32_t get32(const uint8_t *p) {
 }
 
 void fw_default(sd_fw_settings_t *fw) {
-  fw->backend = SD_BACKEND_SD;             // stream, max_duration_s: 0 (sd_params_default clears all)
+  fw->backend = SD_BACKEND_SD;  // stream, max_duration_s: 0 (sd_params_default clears all)
   fw->autostart_s = 5;
   fw->sd_cs_pin = 10;
-  fw->dlpf_cfg = 2;                       // MPU-6050 register map §4.3: 94 Hz accel / 98 Hz gyro
-  fw->serial_baud = 500000UL;             // 250 Hz x 512/10 B = 12.8 kB/s needs > 128 kbaud
+  fw->dlpf_cfg = 2;            // MPU-6050 register map §4.3: 94 Hz accel / 98 Hz gyro
+  fw->serial_baud = 500000UL;  // 250 Hz x 512/10 B = 12.8 kB/s needs > 128 kbaud
 }
 
 // Presets: the defaults' filter settings; what belongs to the board and the site
@@ -48,8 +49,8 @@ void filter_preset(sd_fusion_settings_t *s, bool recommended) {
   const size_t from = offsetof(sd_fusion_settings_t, declination_bam16);
   const size_t to = offsetof(sd_fusion_settings_t, mag_soft_iron_q14) + sizeof(s->mag_soft_iron_q14);
   static_assert(to - from == sizeof(s->declination_bam16) + sizeof(s->gyro_bias_lsb) +
-                                  sizeof(s->accel_offset_lsb) + sizeof(s->mag_hard_iron_lsb) +
-                                  sizeof(s->mag_soft_iron_q14),
+                                 sizeof(s->accel_offset_lsb) + sizeof(s->mag_hard_iron_lsb) +
+                                 sizeof(s->mag_soft_iron_q14),
                 "the kept fields are one block (a field added between them would be kept too)");
   memcpy((uint8_t *)&d + from, (const uint8_t *)s + from, to - from);
   // Recommended (docs/tuning.md, measured over the rig scenarios with truth): the paper's

@@ -22,7 +22,6 @@
 #include <stddef.h>
 #include <string.h>
 
-
 // ---------------------------------------------------------------------------------
 // shared tables and settings
 // Sensor scales (LSB per 10 deg/s, LSB per gauss): the one table in sd_calib.
@@ -31,17 +30,17 @@ void sd_qf_settings_default(sd_qf_settings_t *qs) {
   memset(qs, 0, sizeof(*qs));
   qs->enabled = 1;
   qs->options = SD_QF_OPT_REST_BIAS | SD_QF_OPT_MAG | SD_QF_OPT_MAG_REJECT;
-  qs->acc_tau_ms = 2000;       // per stage (2^8 samples at 125 Hz): -3 dB near VQF's tau_acc 3 s
-  qs->mag_tau_ms = 9000;       // VQF default tau_mag
+  qs->acc_tau_ms = 2000;  // per stage (2^8 samples at 125 Hz): -3 dB near VQF's tau_acc 3 s
+  qs->mag_tau_ms = 9000;  // VQF default tau_mag
   qs->bias_forget_ms = 4000;
-  qs->rest_th_mdps = 500;      // tighter than VQF's 2 deg/s: slow rotations are not rest
-  qs->rest_time_ms = 1500;     // VQF default restMinT 1.5 s
+  qs->rest_th_mdps = 500;   // tighter than VQF's 2 deg/s: slow rotations are not rest
+  qs->rest_time_ms = 1500;  // VQF default restMinT 1.5 s
   qs->rest_tau_ms = 2000;
   qs->bias_max_mdps = 10000;
-  qs->mag_norm_th_pct = 10;    // VQF default magNormTh 0.1
-  qs->mag_dip_th_deg = 10;     // VQF default magDipTh 10 deg
-  qs->mag_reject_max_s = 60;   // VQF default magMaxRejectionTime 60 s
-  qs->mag_ref_tau_s = 20;      // VQF default magRefTau 20 s
+  qs->mag_norm_th_pct = 10;   // VQF default magNormTh 0.1
+  qs->mag_dip_th_deg = 10;    // VQF default magDipTh 10 deg
+  qs->mag_reject_max_s = 60;  // VQF default magMaxRejectionTime 60 s
+  qs->mag_ref_tau_s = 20;     // VQF default magRefTau 20 s
 }
 
 // The packed layout is the struct's own on little-endian targets without padding (AVR,
@@ -54,10 +53,17 @@ static void qf_set_copy(void *dst, const void *src) {
   memcpy(dst, src, QF_SET_USED);
   memset((uint8_t *)dst + QF_SET_USED, 0, SD_QF_SETTINGS_SIZE - QF_SET_USED);
 }
-void sd_qf_settings_pack(const sd_qf_settings_t *qs, uint8_t out[SD_QF_SETTINGS_SIZE]) { qf_set_copy(out, qs); }
-void sd_qf_settings_unpack(sd_qf_settings_t *qs, const uint8_t in[SD_QF_SETTINGS_SIZE]) { qf_set_copy(qs, in); }
+void sd_qf_settings_pack(const sd_qf_settings_t *qs, uint8_t out[SD_QF_SETTINGS_SIZE]) {
+  qf_set_copy(out, qs);
+}
+void sd_qf_settings_unpack(sd_qf_settings_t *qs, const uint8_t in[SD_QF_SETTINGS_SIZE]) {
+  qf_set_copy(qs, in);
+}
 #else
-static void put16(uint8_t *p, uint16_t v) { p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); }
+static void put16(uint8_t *p, uint16_t v) {
+  p[0] = (uint8_t)v;
+  p[1] = (uint8_t)(v >> 8);
+}
 static uint16_t get16(const uint8_t *p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
 
 void sd_qf_settings_pack(const sd_qf_settings_t *qs, uint8_t out[SD_QF_SETTINGS_SIZE]) {
@@ -115,13 +121,14 @@ uint8_t sd_qf_mag_shift(uint16_t lsb_per_gauss) {
 // Disturbance thresholds: norm fraction in Q8 (VQF magNormTh), dip^2 in rad^2 * 2^16
 // ((pi/180)^2 * 65536 = 19.96 ~ 20 per deg^2).
 uint16_t sd_qf_norm_th_q8(uint8_t pct) { return pct > 50 ? 128 : (uint16_t)(pct * 256u / 100u); }
-uint16_t sd_qf_dip2_q16(uint8_t deg) { if (deg > 45) deg = 45; return (uint16_t)(deg * deg * 20u); }
+uint16_t sd_qf_dip2_q16(uint8_t deg) {
+  if (deg > 45) deg = 45;
+  return (uint16_t)(deg * deg * 20u);
+}
 
 // Bias clamp in gyro LSB * 2^16: mdps * S10 / 10000 * 65536 ~ (mdps * S10 / 16) * 105 / 2^0
 // (65536 / 10000 = 6.5536 ~ 105 / 16, 0.15 % low).
-uint32_t sd_qf_bias_max_q16(uint16_t mdps, uint16_t s10) {
-  return (((uint32_t)mdps * s10) >> 4) * 105u;
-}
+uint32_t sd_qf_bias_max_q16(uint16_t mdps, uint16_t s10) { return (((uint32_t)mdps * s10) >> 4) * 105u; }
 
 // Rest threshold in gyro LSB: mdps * S10 / 10000 rounded, in [1, 2^14] (qf_near16).
 int16_t sd_qf_rest_th_lsb(uint16_t mdps, uint16_t s10) {
@@ -134,7 +141,7 @@ int16_t sd_qf_rest_th_lsb(uint16_t mdps, uint16_t s10) {
 // the heading gain to at least 2^-max(that, 4).
 uint8_t sd_qf_boost_shift(uint8_t n) {
   uint8_t l = 0;
-  for (uint16_t x = (uint16_t)(n + 1u); x > 1; x >>= 1) l++;   // floor(log2(n + 1)) <= 8
+  for (uint16_t x = (uint16_t)(n + 1u); x > 1; x >>= 1) l++;  // floor(log2(n + 1)) <= 8
   return l;
 }
 
@@ -168,13 +175,15 @@ static QF_CALL void qf_add_vq(int32_t q[4], const int16_t q16[4], const int32_t 
     int32_t acc = 0;
     for (uint8_t j = 0; j < 4; j++, sign >>= 1) {
       uint8_t k = (uint8_t)(i ^ j);
-      uint8_t n = left ? j : k;                            // component of (0, v); 0 is the zero
+      uint8_t n = left ? j : k;  // component of (0, v); 0 is the zero
       if (!n) continue;
       int32_t t = qf_mulhi(v[n - 1], q16[left ? k : j]);
-      if (sign & 1) acc -= t;
-      else acc += t;
+      if (sign & 1)
+        acc -= t;
+      else
+        acc += t;
     }
-    q[i] += acc * 4;                                       // Q28 -> Q30
+    q[i] += acc * 4;  // Q28 -> Q30
   }
 }
 
@@ -188,7 +197,7 @@ static QF_CALL void qf_turn(int32_t q[4], int32_t a_bam32, const int16_t u[3]) {
   int16_t sc[2], q16[4];
   int32_t d[3];
   qf_sincos32(a_bam32, sc);
-  for (uint8_t i = 0; i < 3; i++) d[i] = qf_mul16(sc[0], u[i]);   // Q30
+  for (uint8_t i = 0; i < 3; i++) d[i] = qf_mul16(sc[0], u[i]);  // Q30
   qf_to_q14(q, q16);
   for (uint8_t i = 0; i < 4; i++) q[i] = qf_mulhi(q[i], sc[1]) * 2;
   qf_add_vq(q, q16, d, 1);
@@ -196,10 +205,10 @@ static QF_CALL void qf_turn(int32_t q[4], int32_t a_bam32, const int16_t u[3]) {
 
 // Scratch shared by the steps of one update (on the stack of sd_qf_update).
 struct qf_work_t {
-  int16_t q16[4];              // q in Q14 (products)
-  int16_t R[9];                // R(q16), body -> world, Q14
-  int32_t d[3];                // small world-frame correction, Q30 half-angle
-  uint8_t large;               // an exact alignment was applied (q changed a lot)
+  int16_t q16[4];  // q in Q14 (products)
+  int16_t R[9];    // R(q16), body -> world, Q14
+  int32_t d[3];    // small world-frame correction, Q30 half-angle
+  uint8_t large;   // an exact alignment was applied (q changed a lot)
 };
 
 // 0. q16 = q in Q14, optionally renormalise q (one Newton step on |q|^2:
@@ -212,12 +221,12 @@ static QF_CALL void qf_attitude(sd_qf_t *qf, qf_work_t *w, uint8_t renorm) {
   int32_t *q = qf->q_q30;
   int16_t *p = w->q16, *R = w->R;
   qf_to_q14(q, p);
-  int16_t v[5] = {p[1], p[2], p[3], p[1], p[2]};         // x y z x y: v + k = (q_k, q_i1, q_i2)
-  int32_t T = (int32_t)qf_sumsq(v, 3);                     // x^2 + y^2 + z^2, Q28
+  int16_t v[5] = {p[1], p[2], p[3], p[1], p[2]};  // x y z x y: v + k = (q_k, q_i1, q_i2)
+  int32_t T = (int32_t)qf_sumsq(v, 3);            // x^2 + y^2 + z^2, Q28
   if (renorm) {
     int32_t en = qf_clamp(((int32_t)1 << 28) - (T + qf_mul16(p[0], p[0])), (int32_t)1 << 27);  // Q28
-    int16_t e = (int16_t)((en * 8) >> 16);                              // Q15
-    for (uint8_t i = 0; i < 4; i++) q[i] += qf_mul16(p[i], e);         // q e / 2 in Q30
+    int16_t e = (int16_t)((en * 8) >> 16);                                                     // Q15
+    for (uint8_t i = 0; i < 4; i++) q[i] += qf_mul16(p[i], e);  // q e / 2 in Q30
   }
   for (uint8_t k = 0; k < 3; k++) {
     const int16_t *u = v + k;
@@ -243,7 +252,10 @@ static QF_CALL uint8_t qf_gain_shift(const sd_qf_t *qf, uint8_t sh, uint8_t floo
 void sd_qf_init(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn) {
   memset(qf, 0, sizeof(*qf));
   qf->q_q30[0] = (int32_t)1 << 30;
-  if (!sd_qf_sensor_ok(sn)) { qf->status = SD_QF_ST_BAD_CONFIG; return; }
+  if (!sd_qf_sensor_ok(sn)) {
+    qf->status = SD_QF_ST_BAD_CONFIG;
+    return;
+  }
   uint16_t fs = sn->sample_rate_hz;
   uint16_t s10 = sn->gyro_lsb_per_dps_x10;
   // Gains as mant * 2^(exp - 16) (qf_mulhi_shl), from sd_div_q30 (Q30 quotient, init only).
@@ -252,7 +264,7 @@ void sd_qf_init(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *s
   uint32_t fs_s10 = qf_mulu16(fs, s10);
   qf_mant_exp(sd_div_q30((int32_t)355 << 13, (int32_t)(fs_s10 * 1017u)), -27 + 16, &qf->gyro_k_mant,
               &qf->gyro_k_exp);
-  qf->sh_acc = sd_qf_tau_shift(qs->acc_tau_ms, fs / 2);   // updated every 2nd sample
+  qf->sh_acc = sd_qf_tau_shift(qs->acc_tau_ms, fs / 2);  // updated every 2nd sample
   qf->sh_mag = sd_qf_tau_shift(qs->mag_tau_ms, fs);
   qf->sh_rest = sd_qf_tau_shift(qs->rest_tau_ms, fs);
   qf->sh_mag_ref = sd_qf_tau_shift((uint32_t)qs->mag_ref_tau_s * 1000u, fs);
@@ -273,7 +285,8 @@ void sd_qf_init(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *s
 static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_log2, uint8_t st,
                                    qf_work_t *w) {
   uint8_t sat = 0;
-  for (uint8_t i = 0; i < 3; i++) if ((uint16_t)(a[i] + 31999) >= 63999u) sat = SD_QF_ST_ACC_SAT;
+  for (uint8_t i = 0; i < 3; i++)
+    if ((uint16_t)(a[i] + 31999) >= 63999u) sat = SD_QF_ST_ACC_SAT;
   st |= sat;
   if (sat && qf->init_count < 255) return st;
   if (!(st & SD_QF_ST_TILT_INIT)) {
@@ -292,7 +305,7 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
     s2[i] = qf_lp(s2[i], s1[i], sh);
   }
   int16_t v16[3];
-  qf_narrow(v16, s2, 3, g_log2, 0);   // 1 g -> 2^14
+  qf_narrow(v16, s2, 3, g_log2, 0);  // 1 g -> 2^14
   uint32_t h2 = qf_sumsq(v16, 2);
   uint32_t z2 = (uint32_t)qf_mul16(v16[2], v16[2]);
   if ((st & SD_QF_ST_TILT_INIT) && s2[2] < 0 && h2 <= (z2 >> 6)) {
@@ -314,12 +327,13 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
   // about the horizontal axis u = (-a_y, a_x, 0) / |a_h| = (cos phi, sin phi, 0) by
   // theta = atan2(|a_h|, -a_z), |a_h| = u . (-a_y, a_x)  (sd_fixed atan2 / sincos).
   // Up to 180 deg in one turn (the half-angle stays within 90 deg).
-  int32_t ay = s2[1], az = s2[2];                          // (both zero: atan2 0, no turn)
+  int32_t ay = s2[1], az = s2[2];  // (both zero: atan2 0, no turn)
   int16_t u[3] = {32767, 0, 0};
-  sd_sincos_bam16((uint16_t)sd_bam32_to_bam16(sd_atan2_bam32(s2[0], -ay)), &u[1], &u[0]);   // u = (cos, sin, 0)
+  sd_sincos_bam16((uint16_t)sd_bam32_to_bam16(sd_atan2_bam32(s2[0], -ay)), &u[1],
+                  &u[0]);  // u = (cos, sin, 0)
   int32_t ah = (qf_mulhi(s2[0], u[1]) - qf_mulhi(ay, u[0])) * 2;
   qf_turn(qf->q_q30, (int32_t)((uint32_t)sd_atan2_bam32(ah, -az) >> 1), u);
-  memset(s1, 0, 6 * sizeof(int32_t));                     // acc1, acc2 = (0, 0, -1 g)
+  memset(s1, 0, 6 * sizeof(int32_t));  // acc1, acc2 = (0, 0, -1 g)
   s1[2] = s2[2] = qf_shl(-1, (int8_t)(14 + g_log2));
   w->large = 1;
   return (uint8_t)(st | SD_QF_ST_TILT_INIT);
@@ -328,9 +342,9 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
 // 2. heading (magnetometer turn, `age` samples since the last reading): disturbance test
 // against the learned reference, then the exact first heading or the heading-only
 // correction d_z. Returns the new status.
-static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn, const int16_t mag[3],
-                                   uint8_t age, uint8_t st, qf_work_t *w) {
-  if (w->large) qf_attitude(qf, w, 0);                     // tilt just initialised: new R
+static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn,
+                                   const int16_t mag[3], uint8_t age, uint8_t st, qf_work_t *w) {
+  if (w->large) qf_attitude(qf, w, 0);  // tilt just initialised: new R
   int16_t m[3], mw[3];
   int32_t t[3];
   for (uint8_t i = 0; i < 3; i++) m[i] = qf_sat16(qf_shl(mag[i], (int8_t)qf->mag_shift));
@@ -359,7 +373,7 @@ static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, cons
       uint16_t back = (uint16_t)(2 * age);
       qf->mag_dist_count = qf->mag_dist_count > back ? (uint16_t)(qf->mag_dist_count - back) : 0;
       uint16_t u = (uint16_t)(qf->mag_undist_count + age);
-      qf->mag_undist_count = u < age ? (uint16_t)65535u : u;     // saturating
+      qf->mag_undist_count = u < age ? (uint16_t)65535u : u;  // saturating
       if (qf->mag_ref_ok && qf->mag_undist_count < (sn->sample_rate_hz >> SD_QF_MAG_MIN_UNDIST_SH))
         return (uint8_t)(st | SD_QF_ST_MAG_DIST);
       if (qf->mag_undist_count >= qf_mulu16(SD_QF_MAG_CONFIRM_S, sn->sample_rate_hz)) qf->mag_ref_ok = 1;
@@ -368,14 +382,14 @@ static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, cons
     } else {
       qf->mag_undist_count = 0;
       uint16_t cnt = (uint16_t)(qf->mag_dist_count + age);
-      qf->mag_dist_count = cnt < age ? (uint16_t)65535u : cnt;   // saturating
-      if (qf->mag_dist_count >= qf_mulu16(qf->mag_ref_ok ? qs->mag_reject_max_s : SD_QF_MAG_NEW_FIRST_S,
-                                          sn->sample_rate_hz)) {
-        fresh_ref = 1;                                     // disturbed too long: a new field
+      qf->mag_dist_count = cnt < age ? (uint16_t)65535u : cnt;  // saturating
+      if (qf->mag_dist_count >=
+          qf_mulu16(qf->mag_ref_ok ? qs->mag_reject_max_s : SD_QF_MAG_NEW_FIRST_S, sn->sample_rate_hz)) {
+        fresh_ref = 1;  // disturbed too long: a new field
         qf->mag_dist_count = 0;
       } else {
         st |= SD_QF_ST_MAG_DIST;
-        if (qf->mag_ref_ok) return st;                     // (a provisional reference: used anyway)
+        if (qf->mag_ref_ok) return st;  // (a provisional reference: used anyway)
       }
     }
   }
@@ -391,9 +405,9 @@ static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, cons
   t[1] = qf_mul16(mw[1], dcos) - qf_mul16(mw[0], dsin);
   qf_narrow(hxy, t, 2, 15, 0);
   uint32_t h2 = qf_sumsq(hxy, 2);
-  if (h2 < n2u / 64u) return st;                           // (n2u >= 2^18: h2 = 0 included)
-  int32_t e = sd_atan2_bam32(hxy[1], hxy[0]);             // heading error, bam32
-  if (!(st & SD_QF_ST_HEAD_INIT)) {                        // exact: rotate by -e about z
+  if (h2 < n2u / 64u) return st;               // (n2u >= 2^18: h2 = 0 included)
+  int32_t e = sd_atan2_bam32(hxy[1], hxy[0]);  // heading error, bam32
+  if (!(st & SD_QF_ST_HEAD_INIT)) {            // exact: rotate by -e about z
     int16_t u[3] = {0, 0, 32767};
     qf_turn(qf->q_q30, -(e >> 1), u);
     w->large = 1;
@@ -428,28 +442,30 @@ static QF_CALL uint8_t qf_rest_step(sd_qf_t *qf, const sd_qf_settings_t *qs, con
                                     const sd_raw_sample_t *c, uint8_t st, uint8_t opt) {
   static_assert(offsetof(sd_raw_sample_t, gyro_lsb) == offsetof(sd_raw_sample_t, accel_lsb) + 6, "layout");
   int16_t *lp = qf->rest_lp, b16[3], x[6];
-  memcpy(x, c->accel_lsb, sizeof(x));                      // accel 0..2, gyro 3..5 (as rest_lp)
+  memcpy(x, c->accel_lsb, sizeof(x));  // accel 0..2, gyro 3..5 (as rest_lp)
   int16_t th = qf->rest_th_lsb;
   uint8_t gl = sn->accel_lsb_per_g_log2;
   uint8_t still = qf_near16(x + 3, lp + 3, (int16_t)(th * SD_QF_REST_DEV_X)) &
                   qf_near16(x, lp, (int16_t)(1 << (gl - SD_QF_REST_ACC_DEV_SH)));
-  if (!qf->init_count) memcpy(lp, x, sizeof(x));           // the first sample starts them
-  for (uint8_t i = 0; i < 6; i++)                          // lp += x / 32 - lp / 32 (floors)
+  if (!qf->init_count) memcpy(lp, x, sizeof(x));  // the first sample starts them
+  for (uint8_t i = 0; i < 6; i++)                 // lp += x / 32 - lp / 32 (floors)
     lp[i] = (int16_t)(lp[i] + (x[i] >> SD_QF_REST_LP_SH) - (lp[i] >> SD_QF_REST_LP_SH));
   uint16_t n = qf->rest_count;
-  if (n) still &= qf_near16(lp + 3, qf->rest_ref + 3, th) &
-                  qf_near16(lp, qf->rest_ref, (int16_t)(1 << (gl - SD_QF_REST_LATCH_ACC_SH)));
-  if (!still) n = 0;
+  if (n)
+    still &= qf_near16(lp + 3, qf->rest_ref + 3, th) &
+             qf_near16(lp, qf->rest_ref, (int16_t)(1 << (gl - SD_QF_REST_LATCH_ACC_SH)));
+  if (!still)
+    n = 0;
   else {
-    if (!n) memcpy(qf->rest_ref, lp, sizeof(qf->rest_ref));       // latch lp(a), lp(gyro)
-    if (n < 65534u) n = (uint16_t)(n + 2);                         // samples (tested every 2nd)
+    if (!n) memcpy(qf->rest_ref, lp, sizeof(qf->rest_ref));  // latch lp(a), lp(gyro)
+    if (n < 65534u) n = (uint16_t)(n + 2);                   // samples (tested every 2nd)
   }
   qf->rest_count = n;
   uint32_t n1000 = qf_mulu16(n, 1000);
   uint16_t fs = sn->sample_rate_hz;
   st &= (uint8_t)~SD_QF_ST_REST;
   if (n1000 >= qf_mulu16(qs->rest_time_ms, fs) && (opt & SD_QF_OPT_REST_BIAS)) {
-    for (uint8_t i = 0; i < 3; i++) b16[i] = (int16_t)((qf->bias_q16[i] + 0x8000) >> 16);   // round(bias)
+    for (uint8_t i = 0; i < 3; i++) b16[i] = (int16_t)((qf->bias_q16[i] + 0x8000) >> 16);  // round(bias)
     if (n1000 >= qf_mulu16(qs->bias_forget_ms, fs) || qf_near16(lp + 3, b16, th)) st |= SD_QF_ST_REST;
   }
   return st;
@@ -458,15 +474,16 @@ static QF_CALL uint8_t qf_rest_step(sd_qf_t *qf, const sd_qf_settings_t *qs, con
 // 3b. corrections in body axes (eb = R^T d, Q28), gyro bias (low-pass at rest),
 // 4. strapdown integration q += q (x) (0, h), h = (gyro - bias) dt/2 + eb (eqs. 13-18).
 // Returns the new status.
-static QF_CALL uint8_t qf_gyro_step(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn, const int16_t g[3],
-                                    uint8_t st, qf_work_t *w) {
+static QF_CALL uint8_t qf_gyro_step(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn,
+                                    const int16_t g[3], uint8_t st, qf_work_t *w) {
   int32_t eb[3] = {0, 0, 0};
   int32_t *bias = qf->bias_q16;
   if (!w->large)
     for (uint8_t i = 0; i < 3; i++) {
       int32_t di = w->d[i];
       const int16_t *r = w->R + 3 * i;
-      if (di) for (uint8_t j = 0; j < 3; j++) eb[j] += qf_mulhi(di, r[j]);
+      if (di)
+        for (uint8_t j = 0; j < 3; j++) eb[j] += qf_mulhi(di, r[j]);
     }
   uint8_t rest = st & SD_QF_ST_REST;
   int32_t bmax = (int32_t)sd_qf_bias_max_q16(qs->bias_max_mdps, sn->gyro_lsb_per_dps_x10);
@@ -478,12 +495,12 @@ static QF_CALL uint8_t qf_gyro_step(sd_qf_t *qf, const sd_qf_settings_t *qs, con
     eb[i] = qf_mulhi_shl(r_q12, qf->gyro_k_mant, qf->gyro_k_exp) + eb[i] * 4;  // h, Q30 half-angle
   }
   if (w->large) qf_to_q14(qf->q_q30, w->q16);
-  qf_add_vq(qf->q_q30, w->q16, eb, 0);                     // q += q (x) (0, h)
+  qf_add_vq(qf->q_q30, w->q16, eb, 0);  // q += q (x) (0, h)
   return st;
 }
 
-void sd_qf_update(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn,
-                  const sd_raw_sample_t *c, int16_t quat_q14[4]) {
+void sd_qf_update(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn, const sd_raw_sample_t *c,
+                  int16_t quat_q14[4]) {
   if (!qs->enabled || (qf->status & SD_QF_ST_BAD_CONFIG)) {
     memset(quat_q14, 0, 4 * sizeof(int16_t));
     return;
@@ -492,7 +509,7 @@ void sd_qf_update(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t 
   memset(&w, 0, sizeof(w));
   uint8_t st = qf->status & (uint8_t)~SD_QF_ST_ACC_SAT;  // REST holds between rest tests
   uint8_t opt = qs->options;
-  if (st & SD_QF_ST_NO_MAG) opt &= (uint8_t)~(SD_QF_OPT_MAG | SD_QF_OPT_MAG_REJECT);
+  if (st & SD_QF_ST_NO_MAG) opt &= (uint8_t) ~(SD_QF_OPT_MAG | SD_QF_OPT_MAG_REJECT);
   // The accelerometer is used on even samples, the magnetometer on odd ones (a reading
   // that arrives on an even sample waits one sample): halves the worst-case cycles.
   // q is renormalised on the accelerometer turns (the norm error of one first-order
@@ -500,8 +517,8 @@ void sd_qf_update(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t 
   uint8_t acc_turn = !(st & SD_QF_ST_TILT_INIT) || !(st & SD_QF_ST_PHASE);
   qf_attitude(qf, &w, acc_turn);
   if (acc_turn) st = qf_acc_step(qf, c->accel_lsb, sn->accel_lsb_per_g_log2, st, &w);
-  if (opt & SD_QF_OPT_MAG) {       // held between 75 Hz readings: gain x age
-    uint8_t a = qf->mag_age;                               // bit 7: a reading is pending
+  if (opt & SD_QF_OPT_MAG) {  // held between 75 Hz readings: gain x age
+    uint8_t a = qf->mag_age;  // bit 7: a reading is pending
     if ((a & 0x7F) != 127) a++;
     if (c->mag_fresh) a |= 0x80;
     qf->mag_age = a;

@@ -24,13 +24,16 @@
 #endif
 // Portable forms (host, and the reference for the AVR self-test).
 static inline int32_t qf_mul16_c(int16_t a, int16_t b) {
-  QF_OPAQUE(a); QF_OPAQUE(b);
+  QF_OPAQUE(a);
+  QF_OPAQUE(b);
   return (int32_t)a * b;
 }
 static inline int32_t qf_mulhi_c(int32_t a, int16_t b) {
   int16_t ah = (int16_t)(a >> 16);
   uint16_t al = (uint16_t)a;
-  QF_OPAQUE(ah); QF_OPAQUE(al); QF_OPAQUE(b);
+  QF_OPAQUE(ah);
+  QF_OPAQUE(al);
+  QF_OPAQUE(b);
   return (int32_t)ah * b + (((int32_t)al * b) >> 16);
 }
 #if defined(__AVR__) && defined(__AVR_HAVE_MUL__)
@@ -55,9 +58,7 @@ static inline int32_t qf_sar_c(int32_t x, uint8_t s) {
   return x;
 }
 // max(-lim, min(lim, x)), 0 <= lim < 2^31
-static inline int32_t qf_clamp_c(int32_t x, int32_t lim) {
-  return x > lim ? lim : (x < -lim ? -lim : x);
-}
+static inline int32_t qf_clamp_c(int32_t x, int32_t lim) { return x > lim ? lim : (x < -lim ? -lim : x); }
 #if defined(__AVR__)
 extern "C" int32_t qf_sar_avr(int32_t x, uint8_t s);
 extern "C" int16_t qf_sat16_avr(int32_t x);

@@ -6,7 +6,10 @@
 void sd_qf_ref_init(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn) {
   memset(f, 0, sizeof(*f));
   f->q[0] = 1.0;
-  if (!sd_qf_sensor_ok(sn)) { f->status = SD_QF_ST_BAD_CONFIG; return; }
+  if (!sd_qf_sensor_ok(sn)) {
+    f->status = SD_QF_ST_BAD_CONFIG;
+    return;
+  }
   uint16_t fs = sn->sample_rate_hz;
   const uint16_t s10 = sn->gyro_lsb_per_dps_x10;
   double sens = s10 / 10.0;
@@ -20,12 +23,12 @@ void sd_qf_ref_init(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_sens
   f->mag_reject_max = (uint32_t)qs->mag_reject_max_s * fs;
   double p = sd_qf_norm_th_q8(qs->mag_norm_th_pct) / 256.0;
   f->mag_norm_th = p;
-  f->mag_dip_th = sd_qf_dip2_q16(qs->mag_dip_th_deg) / 65536.0;   // (dip in rad)^2, as the fixed point
+  f->mag_dip_th = sd_qf_dip2_q16(qs->mag_dip_th_deg) / 65536.0;  // (dip in rad)^2, as the fixed point
   uint16_t lpg = sn->mag_lsb_per_gauss;
   f->mag_scale = lpg ? (double)(1 << sd_qf_mag_shift(lpg)) : 0.0;
   f->lsb_per_g = (double)(1L << sn->accel_lsb_per_g_log2);
   f->options = qs->options;
-  if (!lpg) f->options &= (uint8_t)~(SD_QF_OPT_MAG | SD_QF_OPT_MAG_REJECT);
+  if (!lpg) f->options &= (uint8_t) ~(SD_QF_OPT_MAG | SD_QF_OPT_MAG_REJECT);
   double decl = sn->declination_bam16 * (M_PI / 32768.0);
   f->decl_cos = cos(decl);
   f->decl_sin = sin(decl);
@@ -36,7 +39,10 @@ static void ref_left_small(double q[4], const double p[4], const double d[3]) {
   double x = d[0] * p[0] + d[1] * p[3] - d[2] * p[2];
   double y = d[1] * p[0] + d[2] * p[1] - d[0] * p[3];
   double z = d[2] * p[0] + d[0] * p[2] - d[1] * p[1];
-  q[0] += w; q[1] += x; q[2] += y; q[3] += z;
+  q[0] += w;
+  q[1] += x;
+  q[2] += y;
+  q[3] += z;
 }
 static void ref_left_large(double q[4], double dw, const double d[3]) {
   double p[4] = {q[0], q[1], q[2], q[3]};
@@ -46,9 +52,15 @@ static void ref_left_large(double q[4], double dw, const double d[3]) {
 static void ref_dcm(const double q[4], double R[9]) {
   double xx = q[1] * q[1], yy = q[2] * q[2], zz = q[3] * q[3], xy = q[1] * q[2], xz = q[1] * q[3];
   double yz = q[2] * q[3], wx = q[0] * q[1], wy = q[0] * q[2], wz = q[0] * q[3];
-  R[0] = 1 - 2 * (yy + zz); R[1] = 2 * (xy - wz); R[2] = 2 * (xz + wy);
-  R[3] = 2 * (xy + wz); R[4] = 1 - 2 * (xx + zz); R[5] = 2 * (yz - wx);
-  R[6] = 2 * (xz - wy); R[7] = 2 * (yz + wx); R[8] = 1 - 2 * (xx + yy);
+  R[0] = 1 - 2 * (yy + zz);
+  R[1] = 2 * (xy - wz);
+  R[2] = 2 * (xz + wy);
+  R[3] = 2 * (xy + wz);
+  R[4] = 1 - 2 * (xx + zz);
+  R[5] = 2 * (yz - wx);
+  R[6] = 2 * (xz - wy);
+  R[7] = 2 * (yz + wx);
+  R[8] = 1 - 2 * (xx + yy);
 }
 static double ref_clamp(double x, double lim) { return x > lim ? lim : (x < -lim ? -lim : x); }
 
@@ -68,10 +80,12 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
   if (acc_turn) {
     const int16_t *a = c->accel_lsb;
     int sat = 0;
-    for (int i = 0; i < 3; i++) if (a[i] >= 32000 || a[i] <= -32000) sat = 1;
+    for (int i = 0; i < 3; i++)
+      if (a[i] >= 32000 || a[i] <= -32000) sat = 1;
     if (sat) st |= SD_QF_ST_ACC_SAT;
-    double a2 = ((double)a[0] * a[0] + (double)a[1] * a[1] + (double)a[2] * a[2]) / (f->lsb_per_g * f->lsb_per_g);
-    int first_ok = (st & SD_QF_ST_TILT_INIT) || (a2 >= 0.5625 && a2 < 1.5625);   // 0.75..1.25 g
+    double a2 =
+        ((double)a[0] * a[0] + (double)a[1] * a[1] + (double)a[2] * a[2]) / (f->lsb_per_g * f->lsb_per_g);
+    int first_ok = (st & SD_QF_ST_TILT_INIT) || (a2 >= 0.5625 && a2 < 1.5625);  // 0.75..1.25 g
     if ((!sat || f->init_count >= 255) && first_ok) {
       double aw[3], *s1 = f->acc1, *s2 = f->acc2;
       for (int i = 0; i < 3; i++)
@@ -88,23 +102,30 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
       }
       double h2 = s2[0] * s2[0] + s2[1] * s2[1], z2 = s2[2] * s2[2];
       if ((st & SD_QF_ST_TILT_INIT) && s2[2] < 0 && h2 * 64 <= z2) {
-          d[0] = -s2[1] / 2;            // |acc2| taken as 1 g, as the fixed point
-          d[1] = s2[0] / 2;
-          s2[0] = s2[1] = 0;
-          double x = s1[0], y = s1[1], z = s1[2];
-          s1[0] += 2 * d[1] * z;
-          s1[1] -= 2 * d[0] * z;
-          s1[2] += 2 * (d[0] * y - d[1] * x);
+        d[0] = -s2[1] / 2;  // |acc2| taken as 1 g, as the fixed point
+        d[1] = s2[0] / 2;
+        s2[0] = s2[1] = 0;
+        double x = s1[0], y = s1[1], z = s1[2];
+        s1[0] += 2 * d[1] * z;
+        s1[1] -= 2 * d[0] * z;
+        s1[2] += 2 * (d[0] * y - d[1] * x);
       } else if (h2 + z2 > 0) {
-          double n = sqrt(h2 + z2), vx = s2[0] / n, vy = s2[1] / n, vz = s2[2] / n;
-          double W = (1 - vz) / 2, dw, dl[3] = {0, 0, 0};
-          if (W < 1024.0 / 1073741824.0) { dw = 0; dl[0] = 1; }
-          else { double r = sqrt(W); dw = r; dl[0] = -vy / (2 * r); dl[1] = vx / (2 * r); }
-          ref_left_large(q, dw, dl);
-          s1[0] = s1[1] = s2[0] = s2[1] = 0;
-          s1[2] = s2[2] = -1;
-          st |= SD_QF_ST_TILT_INIT;
-          large = 1;
+        double n = sqrt(h2 + z2), vx = s2[0] / n, vy = s2[1] / n, vz = s2[2] / n;
+        double W = (1 - vz) / 2, dw, dl[3] = {0, 0, 0};
+        if (W < 1024.0 / 1073741824.0) {
+          dw = 0;
+          dl[0] = 1;
+        } else {
+          double r = sqrt(W);
+          dw = r;
+          dl[0] = -vy / (2 * r);
+          dl[1] = vx / (2 * r);
+        }
+        ref_left_large(q, dw, dl);
+        s1[0] = s1[1] = s2[0] = s2[1] = 0;
+        s1[2] = s2[2] = -1;
+        st |= SD_QF_ST_TILT_INIT;
+        large = 1;
       }
     }
   }
@@ -138,11 +159,13 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
           if (!dist) {
             f->mag_dist_count = f->mag_dist_count > 2 * age ? f->mag_dist_count - 2 * age : 0;
             f->mag_undist_count = f->mag_undist_count + age > 65535ul ? 65535ul : f->mag_undist_count + age;
-            if (f->mag_ref_ok && f->mag_undist_count < (uint32_t)(sn->sample_rate_hz >> SD_QF_MAG_MIN_UNDIST_SH)) {
+            if (f->mag_ref_ok &&
+                f->mag_undist_count < (uint32_t)(sn->sample_rate_hz >> SD_QF_MAG_MIN_UNDIST_SH)) {
               st |= SD_QF_ST_MAG_DIST;
               use = 0;
             } else {
-              if (f->mag_undist_count >= (uint32_t)SD_QF_MAG_CONFIRM_S * sn->sample_rate_hz) f->mag_ref_ok = 1;
+              if (f->mag_undist_count >= (uint32_t)SD_QF_MAG_CONFIRM_S * sn->sample_rate_hz)
+                f->mag_ref_ok = 1;
               st &= (uint8_t)~SD_QF_ST_MAG_DIST;
               f->mag_ref_n2 += f->k_mag_ref * (n2 - f->mag_ref_n2);
               f->mag_ref_z += f->k_mag_ref * (mw[2] - f->mag_ref_z);
@@ -150,7 +173,8 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
           } else {
             f->mag_undist_count = 0;
             f->mag_dist_count = f->mag_dist_count + age > 65535ul ? 65535ul : f->mag_dist_count + age;
-            if (f->mag_dist_count >= (f->mag_ref_ok ? f->mag_reject_max : (uint32_t)SD_QF_MAG_NEW_FIRST_S * sn->sample_rate_hz)) {
+            if (f->mag_dist_count >=
+                (f->mag_ref_ok ? f->mag_reject_max : (uint32_t)SD_QF_MAG_NEW_FIRST_S * sn->sample_rate_hz)) {
               f->mag_ref_ok = 0;
               f->mag_ref_n2 = n2;
               f->mag_ref_z = mw[2];
@@ -170,19 +194,30 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
           if (!(st & SD_QF_ST_HEAD_INIT)) {
             if (cos_e < 0) {
               double t0 = q[0];
-              q[0] = -q[3]; q[3] = t0; t0 = q[1]; q[1] = -q[2]; q[2] = t0;
-              cos_e = -cos_e; sin_e = -sin_e;
+              q[0] = -q[3];
+              q[3] = t0;
+              t0 = q[1];
+              q[1] = -q[2];
+              q[2] = t0;
+              cos_e = -cos_e;
+              sin_e = -sin_e;
             }
             double W = (1 + cos_e) / 2, dw, dl[3] = {0, 0, 0};
-            if (W < 1024.0 / 1073741824.0) { dw = 0; dl[2] = 1; }
-            else { double r = sqrt(W); dw = r; dl[2] = -sin_e / (2 * r); }
+            if (W < 1024.0 / 1073741824.0) {
+              dw = 0;
+              dl[2] = 1;
+            } else {
+              double r = sqrt(W);
+              dw = r;
+              dl[2] = -sin_e / (2 * r);
+            }
             ref_left_large(q, dw, dl);
             st |= SD_QF_ST_HEAD_INIT;
             large = 1;
           } else {
             double e = atan2(sin_e, cos_e);
             double k = f->k_mag;
-            if (age > 16) age = 16;                   // a late reading: at most 16 samples
+            if (age > 16) age = 16;  // a late reading: at most 16 samples
             if (f->init_count < 255) {
               uint8_t b = sd_qf_boost_shift((uint8_t)f->init_count);
               k = fmax(k, ldexp(1.0, -(b < 4 ? 4 : b)));
@@ -197,10 +232,11 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
   if (!large && (d[0] != 0 || d[1] != 0 || d[2] != 0)) {
     for (int j = 0; j < 3; j++) eb[j] = d[0] * R[j] + d[1] * R[3 + j] + d[2] * R[6 + j];
   }
-  if (acc_turn) {   // rest test, as the fixed point (integer low-passes in LSB)
+  if (acc_turn) {  // rest test, as the fixed point (integer low-passes in LSB)
     const int16_t *x[2] = {c->gyro_lsb, c->accel_lsb};
     double *lp = f->rest_lp;
-    double th[2] = {(double)(int16_t)(f->rest_th_lsb * SD_QF_REST_DEV_X), ldexp(f->lsb_per_g, -SD_QF_REST_ACC_DEV_SH)};
+    double th[2] = {(double)(int16_t)(f->rest_th_lsb * SD_QF_REST_DEV_X),
+                    ldexp(f->lsb_per_g, -SD_QF_REST_ACC_DEV_SH)};
     int still = 1;
     for (int k = 0; k < 2; k++)
       for (int i = 0; i < 3; i++) {
@@ -209,16 +245,19 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
       }
     for (int k = 0; k < 2; k++)
       for (int i = 0; i < 3; i++)
-        lp[3 * k + i] = f->init_count ?
-            lp[3 * k + i] + floor(ldexp(x[k][i], -SD_QF_REST_LP_SH)) - floor(ldexp(lp[3 * k + i], -SD_QF_REST_LP_SH)) : x[k][i];
+        lp[3 * k + i] = f->init_count ? lp[3 * k + i] + floor(ldexp(x[k][i], -SD_QF_REST_LP_SH)) -
+                                            floor(ldexp(lp[3 * k + i], -SD_QF_REST_LP_SH))
+                                      : x[k][i];
     if (f->rest_count)
       for (int i = 0; i < 3; i++) {
         if (fabs(lp[i] - f->rest_ref[i]) >= f->rest_th_lsb) still = 0;
         if (fabs(lp[3 + i] - f->rest_ref[3 + i]) >= ldexp(f->lsb_per_g, -SD_QF_REST_LATCH_ACC_SH)) still = 0;
       }
-    if (!still) f->rest_count = 0;
+    if (!still)
+      f->rest_count = 0;
     else {
-      if (!f->rest_count) for (int i = 0; i < 6; i++) f->rest_ref[i] = lp[i];
+      if (!f->rest_count)
+        for (int i = 0; i < 6; i++) f->rest_ref[i] = lp[i];
       if (f->rest_count < 65534u) f->rest_count += 2;
     }
     uint32_t n1000 = f->rest_count * 1000u;

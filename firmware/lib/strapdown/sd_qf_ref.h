@@ -10,11 +10,11 @@
 struct sd_qf_ref_t {
   double q[4];
   double bias_lsb[3];
-  double acc1[3], acc2[3];     // world-frame accel, g
-  double rest_lp[6], rest_ref[6];   // as sd_qf_t, but gyro 0..2, accel 3..5 (integer values, LSB)
+  double acc1[3], acc2[3];         // world-frame accel, g
+  double rest_lp[6], rest_ref[6];  // as sd_qf_t, but gyro 0..2, accel 3..5 (integer values, LSB)
   double mag_ref_n2, mag_ref_z;
   double decl_cos, decl_sin;
-  double gyro_k;               // half-angle rad per (LSB)
+  double gyro_k;  // half-angle rad per (LSB)
   double k_acc, k_mag, k_rest, k_mag_ref;
   double rest_th_lsb, bias_max_lsb, mag_scale;
   double lsb_per_g, mag_norm_th, mag_dip_th;

@@ -14,8 +14,8 @@ static int load_settings(const uint8_t *blob, size_t len, sd_fusion_settings_t *
   return sd_fusion_settings_unpack(s, blob);
 }
 
-static void load_sample(size_t i, const int16_t *a, const int16_t *g, const int16_t *m,
-                        const uint8_t *fresh, sd_raw_sample_t *in) {
+static void load_sample(size_t i, const int16_t *a, const int16_t *g, const int16_t *m, const uint8_t *fresh,
+                        sd_raw_sample_t *in) {
   for (int k = 0; k < 3; ++k) {
     in->accel_lsb[k] = a[3 * i + k];
     in->gyro_lsb[k] = g[3 * i + k];
@@ -24,15 +24,14 @@ static void load_sample(size_t i, const int16_t *a, const int16_t *g, const int1
   in->mag_fresh = (m && fresh) ? fresh[i] : 0;
 }
 
-extern "C" int sd_replay_fixed(const uint8_t *blob, size_t blob_len, size_t n,
-                               const int16_t *accel, const int16_t *gyro, const int16_t *mag,
-                               const uint8_t *mag_fresh,
-                               int16_t *cf, int16_t *kf, int16_t *quat) {
+extern "C" int sd_replay_fixed(const uint8_t *blob, size_t blob_len, size_t n, const int16_t *accel,
+                               const int16_t *gyro, const int16_t *mag, const uint8_t *mag_fresh, int16_t *cf,
+                               int16_t *kf, int16_t *quat) {
   sd_fusion_settings_t s;
   int rc = load_settings(blob, blob_len, &s);
   if (rc) return rc;
   if (n && (!accel || !gyro || !cf || !kf || !quat)) return SD_FUSION_E_NULL;
-  sd_fusion_t local;                         // thread safe: no static state
+  sd_fusion_t local;  // thread safe: no static state
   sd_fusion_t *fp = &local;
   sd_fusion_init(fp, &s);
   for (size_t i = 0; i < n; ++i) {
@@ -40,16 +39,18 @@ extern "C" int sd_replay_fixed(const uint8_t *blob, size_t blob_len, size_t n,
     sd_fused_t out;
     load_sample(i, accel, gyro, mag, mag_fresh, &in);
     sd_fusion_step(fp, &in, &out);
-    for (int k = 0; k < 3; ++k) { cf[3 * i + k] = out.cf_bam16[k]; kf[3 * i + k] = out.kf_bam16[k]; }
+    for (int k = 0; k < 3; ++k) {
+      cf[3 * i + k] = out.cf_bam16[k];
+      kf[3 * i + k] = out.kf_bam16[k];
+    }
     for (int k = 0; k < 4; ++k) quat[4 * i + k] = out.quat_q14[k];
   }
   return 0;
 }
 
-extern "C" int sd_replay_ref(const uint8_t *blob, size_t blob_len, size_t n,
-                             const int16_t *accel, const int16_t *gyro, const int16_t *mag,
-                             const uint8_t *mag_fresh,
-                             double *cf, double *kf, double *quat) {
+extern "C" int sd_replay_ref(const uint8_t *blob, size_t blob_len, size_t n, const int16_t *accel,
+                             const int16_t *gyro, const int16_t *mag, const uint8_t *mag_fresh, double *cf,
+                             double *kf, double *quat) {
   sd_fusion_settings_t s;
   int rc = load_settings(blob, blob_len, &s);
   if (rc) return rc;
@@ -61,7 +62,10 @@ extern "C" int sd_replay_ref(const uint8_t *blob, size_t blob_len, size_t n,
     sd_fused_ref_t out;
     load_sample(i, accel, gyro, mag, mag_fresh, &in);
     sd_fusion_ref_step(&f, &in, &out);
-    for (int k = 0; k < 3; ++k) { cf[3 * i + k] = out.cf_deg[k]; kf[3 * i + k] = out.kf_deg[k]; }
+    for (int k = 0; k < 3; ++k) {
+      cf[3 * i + k] = out.cf_deg[k];
+      kf[3 * i + k] = out.kf_deg[k];
+    }
     for (int k = 0; k < 4; ++k) quat[4 * i + k] = out.quat[k];
   }
   return 0;
@@ -78,7 +82,9 @@ extern "C" int sd_settings_default_blob(uint8_t *out, size_t len) {
 }
 
 static bool code_ok(int c) { return c >= 0 && c <= 255; }
-extern "C" int sd_scale_gyro_lsb_per_dps_x10(int r) { return code_ok(r) ? sd_gyro_lsb_per_dps_x10((uint8_t)r) : 0; }
+extern "C" int sd_scale_gyro_lsb_per_dps_x10(int r) {
+  return code_ok(r) ? sd_gyro_lsb_per_dps_x10((uint8_t)r) : 0;
+}
 extern "C" int sd_scale_accel_lsb_per_g(int r) { return code_ok(r) ? sd_accel_lsb_per_g((uint8_t)r) : 0; }
 extern "C" int sd_scale_mag_lsb_per_gauss(int kind, int gain) {
   return code_ok(kind) && code_ok(gain) ? sd_mag_lsb_per_gauss((uint8_t)kind, (uint8_t)gain) : 0;
@@ -89,9 +95,17 @@ extern "C" int sd_bmp180_batch(const uint16_t *calib11, uint8_t oss, size_t n, c
   if (n && (!calib11 || !ut || !up || !temp_c10 || !pressure_pa)) return -1;
   sd_bmp180_calib_t c;
   const uint16_t *w = calib11;
-  c.ac1 = (int16_t)w[0]; c.ac2 = (int16_t)w[1]; c.ac3 = (int16_t)w[2];
-  c.ac4 = w[3]; c.ac5 = w[4]; c.ac6 = w[5];
-  c.b1 = (int16_t)w[6]; c.b2 = (int16_t)w[7]; c.mb = (int16_t)w[8]; c.mc = (int16_t)w[9]; c.md = (int16_t)w[10];
+  c.ac1 = (int16_t)w[0];
+  c.ac2 = (int16_t)w[1];
+  c.ac3 = (int16_t)w[2];
+  c.ac4 = w[3];
+  c.ac5 = w[4];
+  c.ac6 = w[5];
+  c.b1 = (int16_t)w[6];
+  c.b2 = (int16_t)w[7];
+  c.mb = (int16_t)w[8];
+  c.mc = (int16_t)w[9];
+  c.md = (int16_t)w[10];
   for (size_t i = 0; i < n; ++i) sd_bmp180_compensate(&c, ut[i], up[i], oss, &temp_c10[i], &pressure_pa[i]);
   return 0;
 }
@@ -108,11 +122,12 @@ extern "C" int sd_qf_default_blob(uint8_t *out, size_t len) {
 extern "C" int sd_qf_state_size(void) { return (int)sizeof(sd_qf_t); }
 
 extern "C" int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, uint16_t sample_rate_hz,
-                uint8_t gyro_range, uint8_t accel_range, uint8_t mag_kind, uint8_t mag_gain,
-                int16_t declination_bam16, size_t n, const int16_t *accel_lsb,
-                const int16_t *gyro_lsb, const int16_t *mag_lsb, const uint8_t *mag_fresh,
-                int16_t *quat_q14, double *quat, uint8_t *status) {
-  if (!qf_blob || blob_len != SD_QF_SETTINGS_SIZE || (n && (!accel_lsb || !gyro_lsb || !mag_lsb || !mag_fresh)))
+                           uint8_t gyro_range, uint8_t accel_range, uint8_t mag_kind, uint8_t mag_gain,
+                           int16_t declination_bam16, size_t n, const int16_t *accel_lsb,
+                           const int16_t *gyro_lsb, const int16_t *mag_lsb, const uint8_t *mag_fresh,
+                           int16_t *quat_q14, double *quat, uint8_t *status) {
+  if (!qf_blob || blob_len != SD_QF_SETTINGS_SIZE ||
+      (n && (!accel_lsb || !gyro_lsb || !mag_lsb || !mag_fresh)))
     return -1;
   if (fixed ? !quat_q14 : !quat) return -1;
   sd_fusion_settings_t s;
@@ -128,8 +143,10 @@ extern "C" int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, u
   sd_fusion_qf_sensor(&s, &sn);
   sd_qf_t fx;
   sd_qf_ref_t fr;
-  if (fixed) sd_qf_init(&fx, &s.qf, &sn);
-  else sd_qf_ref_init(&fr, &s.qf, &sn);
+  if (fixed)
+    sd_qf_init(&fx, &s.qf, &sn);
+  else
+    sd_qf_ref_init(&fr, &s.qf, &sn);
   for (size_t k = 0; k < n; k++) {
     sd_raw_sample_t c;
     for (int i = 0; i < 3; i++) {

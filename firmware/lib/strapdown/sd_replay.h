@@ -10,21 +10,19 @@
 #ifdef __cplusplus
 extern "C" {
 #endif
-int sd_replay_fixed(const uint8_t *settings_blob, size_t blob_len, size_t n,
-                    const int16_t *accel_lsb, const int16_t *gyro_lsb, const int16_t *mag_lsb,
-                    const uint8_t *mag_fresh,
+int sd_replay_fixed(const uint8_t *settings_blob, size_t blob_len, size_t n, const int16_t *accel_lsb,
+                    const int16_t *gyro_lsb, const int16_t *mag_lsb, const uint8_t *mag_fresh,
                     int16_t *cf_bam16, int16_t *kf_bam16, int16_t *quat_q14);
 // Same inputs; outputs in double: degrees (n x 3) and unit quaternion (n x 4).
-int sd_replay_ref(const uint8_t *settings_blob, size_t blob_len, size_t n,
-                  const int16_t *accel_lsb, const int16_t *gyro_lsb, const int16_t *mag_lsb,
-                  const uint8_t *mag_fresh,
-                  double *cf_deg, double *kf_deg, double *quat);
-int sd_settings_blob_size(void);    // SD_FUSION_SETTINGS_SIZE
+int sd_replay_ref(const uint8_t *settings_blob, size_t blob_len, size_t n, const int16_t *accel_lsb,
+                  const int16_t *gyro_lsb, const int16_t *mag_lsb, const uint8_t *mag_fresh, double *cf_deg,
+                  double *kf_deg, double *quat);
+int sd_settings_blob_size(void);  // SD_FUSION_SETTINGS_SIZE
 // BMP180 datasheet §3.5 integer compensation (sd_bmp180_compensate) over n raw readings:
 // calib = the 11 header words AC1..MD as stored (uint16), ut/up raw, oss 0..3. Writes
 // 0.1 degC and Pa. Returns 0, or -1 for a null pointer.
-int sd_bmp180_batch(const uint16_t *calib11, uint8_t oss, size_t n, const int32_t *ut,
-                    const int32_t *up, int16_t *temp_c10, int32_t *pressure_pa);
+int sd_bmp180_batch(const uint16_t *calib11, uint8_t oss, size_t n, const int32_t *ut, const int32_t *up,
+                    int16_t *temp_c10, int32_t *pressure_pa);
 // Writes the default (paper) settings blob; returns its size.
 int sd_settings_default_blob(uint8_t *out, size_t len);
 
@@ -43,9 +41,9 @@ int sd_scale_mag_lsb_per_gauss(int mag_kind, int mag_gain);
 // status (n, may be null) receives the status byte. Returns 0, or -1 on null pointers / bad blob size.
 int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, uint16_t sample_rate_hz,
                 uint8_t gyro_range, uint8_t accel_range, uint8_t mag_kind, uint8_t mag_gain,
-                int16_t declination_bam16, size_t n, const int16_t *accel_lsb,
-                const int16_t *gyro_lsb, const int16_t *mag_lsb, const uint8_t *mag_fresh,
-                int16_t *quat_q14, double *quat, uint8_t *status);
+                int16_t declination_bam16, size_t n, const int16_t *accel_lsb, const int16_t *gyro_lsb,
+                const int16_t *mag_lsb, const uint8_t *mag_fresh, int16_t *quat_q14, double *quat,
+                uint8_t *status);
 int sd_qf_default_blob(uint8_t *out, size_t len);
 int sd_qf_state_size(void);
 

@@ -26,7 +26,7 @@ static void count_overflow(sd_ring_t *r) {
 }
 
 uint8_t *sd_ring_slot_write(sd_ring_t *r) {
-  if (!r->storage || sd_ring_count(r) > r->mask) {   // full (or unusable ring)
+  if (!r->storage || sd_ring_count(r) > r->mask) {  // full (or unusable ring)
     count_overflow(r);
     return 0;
   }

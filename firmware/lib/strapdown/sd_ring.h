@@ -16,12 +16,12 @@
 #define SD_RING_MAX_CAPACITY 128
 
 struct sd_ring_t {
-  uint8_t *storage;                 // capacity * item_size bytes, caller-owned
-  uint16_t item_size;               // bytes per item
-  uint8_t mask;                     // capacity - 1
-  volatile uint8_t head;            // items pushed (mod 256), written by the producer only
-  volatile uint8_t tail;            // items popped (mod 256), written by the consumer only
-  volatile uint16_t overflows;      // refused pushes (saturates at 65535), producer only
+  uint8_t *storage;             // capacity * item_size bytes, caller-owned
+  uint16_t item_size;           // bytes per item
+  uint8_t mask;                 // capacity - 1
+  volatile uint8_t head;        // items pushed (mod 256), written by the producer only
+  volatile uint8_t tail;        // items popped (mod 256), written by the consumer only
+  volatile uint16_t overflows;  // refused pushes (saturates at 65535), producer only
 };
 
 // Returns 0, or -1 if a pointer is null, item_size is 0 or capacity is not a power of two
@@ -35,11 +35,11 @@ static inline uint8_t sd_ring_free(const sd_ring_t *r) {
 static inline bool sd_ring_empty(const sd_ring_t *r) { return r->head == r->tail; }
 
 // Producer side.
-bool sd_ring_push(sd_ring_t *r, const void *item);   // false (and overflows++) when full
-uint8_t *sd_ring_slot_write(sd_ring_t *r);           // free slot to fill, or 0 (overflows++) when full
-void sd_ring_commit(sd_ring_t *r);                   // publishes the slot from sd_ring_slot_write
+bool sd_ring_push(sd_ring_t *r, const void *item);  // false (and overflows++) when full
+uint8_t *sd_ring_slot_write(sd_ring_t *r);          // free slot to fill, or 0 (overflows++) when full
+void sd_ring_commit(sd_ring_t *r);                  // publishes the slot from sd_ring_slot_write
 // Consumer side.
-bool sd_ring_pop(sd_ring_t *r, void *item);          // false when empty
-const uint8_t *sd_ring_peek(const sd_ring_t *r);     // oldest item in place, or 0 when empty
-void sd_ring_drop(sd_ring_t *r);                     // removes the oldest item (after peek)
+bool sd_ring_pop(sd_ring_t *r, void *item);       // false when empty
+const uint8_t *sd_ring_peek(const sd_ring_t *r);  // oldest item in place, or 0 when empty
+void sd_ring_drop(sd_ring_t *r);                  // removes the oldest item (after peek)
 #endif

@@ -20,14 +20,14 @@ enum sd_accel_range_t { SD_ACCEL_2G = 0, SD_ACCEL_4G = 1, SD_ACCEL_8G = 2, SD_AC
 enum sd_mag_kind_t { SD_MAG_NONE = 0, SD_MAG_HMC5883L = 1, SD_MAG_QMC5883L = 2 };
 
 // 0 for a code outside the table.
-uint16_t sd_gyro_lsb_per_dps_x10(uint8_t gyro_range);   // 1310, 655, 328, 164
-uint16_t sd_accel_lsb_per_g(uint8_t accel_range);       // 16384 .. 2048
+uint16_t sd_gyro_lsb_per_dps_x10(uint8_t gyro_range);               // 1310, 655, 328, 164
+uint16_t sd_accel_lsb_per_g(uint8_t accel_range);                   // 16384 .. 2048
 uint16_t sd_mag_lsb_per_gauss(uint8_t mag_kind, uint8_t mag_gain);  // 0 also for SD_MAG_NONE
 
-struct sd_raw_sample_t {            // one MPU sample as read, after axis mapping
+struct sd_raw_sample_t {  // one MPU sample as read, after axis mapping
   int16_t accel_lsb[3];
   int16_t gyro_lsb[3];
-  int16_t mag_lsb[3];               // x, y, z in magnetometer LSB (gain from settings)
-  uint8_t mag_fresh;                // 1 if a new magnetometer reading arrived with this sample
+  int16_t mag_lsb[3];  // x, y, z in magnetometer LSB (gain from settings)
+  uint8_t mag_fresh;   // 1 if a new magnetometer reading arrived with this sample
 };
 #endif

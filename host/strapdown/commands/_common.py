@@ -1,4 +1,5 @@
 """Helpers shared by the command modules (not a command itself: the name starts with _)."""
+
 from __future__ import annotations
 
 import argparse
@@ -44,7 +45,9 @@ def warn_if_not_clean(log, command: str, stream=None) -> bool:
     Returns True when it warned."""
     line = log.integrity.warning_line()
     if line:
-        print(f"strapdown {command}: warning: {getattr(log, 'path', 'log')}: {line}", file=stream or sys.stderr)
+        print(
+            f"strapdown {command}: warning: {getattr(log, 'path', 'log')}: {line}", file=stream or sys.stderr
+        )
     return bool(line)
 
 
@@ -103,8 +106,7 @@ def scales(log):
 
 def progress(iterable=None, total=None, desc=None, unit="it"):
     """tqdm progress bar on a TTY, silent otherwise."""
-    return tqdm(iterable, total=total, desc=desc, unit=unit, disable=not sys.stderr.isatty(),
-                leave=False)
+    return tqdm(iterable, total=total, desc=desc, unit=unit, disable=not sys.stderr.isatty(), leave=False)
 
 
 def write_json(obj, fh=None):

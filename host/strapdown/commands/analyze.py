@@ -19,6 +19,7 @@ The analysis runs over the longest gap-free segment.
 stored in the log header; paper: alpha 0.95, R 0.03, Q 0.001 dt; recommended: see
 docs/tuning.md). --sweep adds an RMSE table over a small grid of alpha and KF R/Q.
 """
+
 from __future__ import annotations
 
 from ..analyze import LABELS, compute, markdown, sweep_markdown
@@ -33,12 +34,18 @@ DESCRIPTION = __doc__
 def add_arguments(p):
     p.add_argument("log", metavar="LOG", help="log file")
     p.add_argument("--truth", metavar="FILE", help="ground truth truth.npz from strapdown.sim")
-    p.add_argument("--preset", choices=("log", "paper", "recommended"), default="log",
-                   help="constants of the float CF/KF (default: the log's own settings)")
+    p.add_argument(
+        "--preset",
+        choices=("log", "paper", "recommended"),
+        default="log",
+        help="constants of the float CF/KF (default: the log's own settings)",
+    )
     p.add_argument("--declination-deg", type=float, help="override the log's declination")
     p.add_argument("--skip-s", type=float, default=0.0, help="leave the first seconds out of the RMSE")
     p.add_argument("--no-external", action="store_true", help="skip VQF/Madgwick/Mahony/Fusion")
-    p.add_argument("--sweep", action="store_true", help="RMSE over a grid of CF alpha and KF R/Q (needs --truth)")
+    p.add_argument(
+        "--sweep", action="store_true", help="RMSE over a grid of CF alpha and KF R/Q (needs --truth)"
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     p.add_argument("-o", "--output", metavar="FILE", help="write a Markdown report")
 
@@ -48,15 +55,39 @@ def run(args) -> int:
         raise UserError("--sweep needs --truth")
     log = open_log(args.log)
     warn_if_not_clean(log, NAME)
-    rep = compute(log, args.truth, args.preset, args.declination_deg, args.skip_s,
-                  external=not args.no_external, sweep=args.sweep)
+    rep = compute(
+        log,
+        args.truth,
+        args.preset,
+        args.declination_deg,
+        args.skip_s,
+        external=not args.no_external,
+        sweep=args.sweep,
+    )
     if args.output:
         with open(args.output, "w") as fh:
             fh.write(markdown(rep, args.log, args.truth))
     if args.json:
-        write_json({k: v for k, v in rep.items() if k in ("segment", "samples", "rate_hz", "preset", "params",
-                                                          "declination_deg", "skipped", "rmse",
-                                                          "truth_alignment", "sweep", "vibration")})
+        write_json(
+            {
+                k: v
+                for k, v in rep.items()
+                if k
+                in (
+                    "segment",
+                    "samples",
+                    "rate_hz",
+                    "preset",
+                    "params",
+                    "declination_deg",
+                    "skipped",
+                    "rmse",
+                    "truth_alignment",
+                    "sweep",
+                    "vibration",
+                )
+            }
+        )
         return 0
     print(f"analyze: {rep['samples']} samples at {rep['rate_hz']:.3f} Hz, preset {rep['preset']}")
     for k, v in rep.get("skipped", {}).items():
@@ -64,10 +95,14 @@ def run(args) -> int:
     if "rmse" in rep:
         print(f"{'method':<38} {'roll':>8} {'pitch':>8} {'heading':>8} {'total':>8}   (RMSE, deg)")
         for k, v in rep["rmse"].items():
-            print(f"{LABELS.get(k, k):<38} {v['roll']:8.3f} {v['pitch']:8.3f} {v['heading']:8.3f} {v['total_rms']:8.3f}")
+            print(
+                f"{LABELS.get(k, k):<38} {v['roll']:8.3f} {v['pitch']:8.3f} {v['heading']:8.3f} {v['total_rms']:8.3f}"
+            )
         if rep.get("vibration"):
-            print(f"{'method':<38} {'north':>8} {'east':>8} {'down':>8}   (NED acceleration error rms, m/s^2)"
-                  "  true frequencies found")
+            print(
+                f"{'method':<38} {'north':>8} {'east':>8} {'down':>8}   (NED acceleration error rms, m/s^2)"
+                "  true frequencies found"
+            )
             for k, v in rep["vibration"].items():
                 e = v["rms_error_mps2"]
                 f = {True: "yes", False: "no", None: "-"}[v["found"]]

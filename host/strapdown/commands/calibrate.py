@@ -13,6 +13,7 @@ All values are raw sensor LSB (what the firmware subtracts, sd_fusion_settings_t
 connection (the port open resets an UNO: the connection waits for the boot banner and stops an
 autostarted run first; --no-reset for a board without auto-reset).
 """
+
 from __future__ import annotations
 
 import json
@@ -37,14 +38,28 @@ def add_arguments(p):
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--static", action="store_true", help="rest segment: gyro bias, accel offsets")
     g.add_argument("--mag", action="store_true", help="rotation log: hard iron (eq. 10), soft iron fit")
-    p.add_argument("-o", "--output", default="calib.json", metavar="FILE",
-                   help="calibration file to write (default calib.json)")
-    p.add_argument("--min-rest-s", type=float, default=10.0,
-                   help="shortest acceptable rest segment in seconds (default 10; the paper uses 60)")
+    p.add_argument(
+        "-o",
+        "--output",
+        default="calib.json",
+        metavar="FILE",
+        help="calibration file to write (default calib.json)",
+    )
+    p.add_argument(
+        "--min-rest-s",
+        type=float,
+        default=10.0,
+        help="shortest acceptable rest segment in seconds (default 10; the paper uses 60)",
+    )
     p.add_argument("--no-soft-iron", action="store_true", help="hard iron only (the paper's choice)")
-    p.add_argument("--send", metavar="PORT", help="set the values on the board over this serial port and save them")
-    p.add_argument("--no-reset", action="store_true",
-                   help="with --send: the board does not reset when the port opens (auto-reset disabled)")
+    p.add_argument(
+        "--send", metavar="PORT", help="set the values on the board over this serial port and save them"
+    )
+    p.add_argument(
+        "--no-reset",
+        action="store_true",
+        help="with --send: the board does not reset when the port opens (auto-reset disabled)",
+    )
 
 
 def static_from_log(log, min_rest_s=10.0):
@@ -55,8 +70,10 @@ def static_from_log(log, min_rest_s=10.0):
     gyr = np.asarray(rec["gyro"], dtype=float)
     seg = analysis.find_rest_segment(gyr / lpd, acc / lpg, rate, min_seconds=min_rest_s)
     if seg is None:
-        raise UserError(f"no rest segment of at least {min_rest_s:g} s in the log (keep the board "
-                        "still on a level surface; the paper uses 60 s)")
+        raise UserError(
+            f"no rest segment of at least {min_rest_s:g} s in the log (keep the board "
+            "still on a level surface; the paper uses 60 s)"
+        )
     a, b = seg
     # drop a margin at both ends (the board was just put down / is about to move)
     m = min(int(rate), (b - a) // 10)
@@ -75,14 +92,17 @@ def mag_from_log(log, soft_iron=True):
     rec = log.records
     fresh = np.asarray(log.mag_fresh, dtype=bool)
     m = np.asarray(rec["mag"], dtype=float)[fresh] if fresh.any() else np.asarray(rec["mag"], dtype=float)
-    ok = np.all(np.abs(m) < 4095, axis=1)                  # HMC5883L overflow reads -4096
+    ok = np.all(np.abs(m) < 4095, axis=1)  # HMC5883L overflow reads -4096
     m = m[ok]
     if len(m) < 20:
         raise UserError("fewer than 20 valid magnetometer readings in the log")
     span = m.max(axis=0) - m.min(axis=0)
     hi = analysis.hard_iron(m)
-    res = {"mag_hard_iron_lsb": [int(round(v)) for v in hi], "readings": int(len(m)),
-           "span_lsb": span.tolist()}
+    res = {
+        "mag_hard_iron_lsb": [int(round(v)) for v in hi],
+        "readings": int(len(m)),
+        "span_lsb": span.tolist(),
+    }
     r = np.linalg.norm(m - hi, axis=1)
     res["hard_iron_radius_rel_std"] = float(r.std() / r.mean())
     if soft_iron:
@@ -91,9 +111,13 @@ def mag_from_log(log, soft_iron=True):
         except ValueError as exc:
             raise UserError(f"soft-iron fit failed: {exc}; use --no-soft-iron") from exc
         w = fit["soft_iron"]
-        res.update(mag_soft_iron_q14=[int(round(v * 16384)) for v in w.ravel()],
-                   ellipsoid_center_lsb=fit["center"].tolist(), ellipsoid_radius_lsb=fit["radius"],
-                   ellipsoid_axis_ratio=fit["axis_ratio"], fit_residual_rel_rms=fit["residual_rel_rms"])
+        res.update(
+            mag_soft_iron_q14=[int(round(v * 16384)) for v in w.ravel()],
+            ellipsoid_center_lsb=fit["center"].tolist(),
+            ellipsoid_radius_lsb=fit["radius"],
+            ellipsoid_axis_ratio=fit["axis_ratio"],
+            fit_residual_rel_rms=fit["residual_rel_rms"],
+        )
         res["_fit"] = fit
     res["_points"] = m
     return res
@@ -101,8 +125,10 @@ def mag_from_log(log, soft_iron=True):
 
 def plot_mag_fit(res, path):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     m = res["_points"]
     hi = np.asarray(res["mag_hard_iron_lsb"], dtype=float)
     fit = res.get("_fit")
@@ -141,7 +167,7 @@ def run(args) -> int:
     if os.path.exists(args.output):
         try:
             with open(args.output) as fh:
-                calib = json.load(fh)                 # keep the other half of an earlier run
+                calib = json.load(fh)  # keep the other half of an earlier run
         except ValueError:
             calib = {}
     if args.static:
@@ -149,10 +175,14 @@ def run(args) -> int:
         calib["gyro_bias_lsb"] = [int(round(v)) for v in r["gyro_bias_lsb"]]
         calib["accel_offset_lsb"] = [int(round(v)) for v in r["accel_offset_lsb"]]
         calib["static"] = {k: v for k, v in r.items()}
-        print(f"rest segment   {r['rest_segment_s'][0]:.1f} .. {r['rest_segment_s'][1]:.1f} s "
-              f"({r['samples']} samples), gravity on {'-' if r['gravity_sign'] < 0 else '+'}{r['gravity_axis']}")
+        print(
+            f"rest segment   {r['rest_segment_s'][0]:.1f} .. {r['rest_segment_s'][1]:.1f} s "
+            f"({r['samples']} samples), gravity on {'-' if r['gravity_sign'] < 0 else '+'}{r['gravity_axis']}"
+        )
         print(f"gyro bias      {calib['gyro_bias_lsb']} LSB  (std {np.round(r['gyro_std_lsb'], 1).tolist()})")
-        print(f"accel offsets  {calib['accel_offset_lsb']} LSB  (std {np.round(r['accel_std_lsb'], 1).tolist()})")
+        print(
+            f"accel offsets  {calib['accel_offset_lsb']} LSB  (std {np.round(r['accel_std_lsb'], 1).tolist()})"
+        )
         if "note" in r:
             print(f"note           {r['note']}")
     else:
@@ -167,17 +197,26 @@ def run(args) -> int:
         calib["mag"] = {k: v for k, v in r.items() if not k.startswith("_")}
         print(f"hard iron      {r['mag_hard_iron_lsb']} LSB (eq. 10) from {r['readings']} readings")
         if "mag_soft_iron_q14" in r:
-            print(f"soft iron      {r['mag_soft_iron_q14']} (q14, row-major), ellipsoid centre "
-                  f"{np.round(r['ellipsoid_center_lsb'], 1).tolist()}, axis ratio {r['ellipsoid_axis_ratio']:.3f},"
-                  f" residual {r['fit_residual_rel_rms'] * 100:.2f} % rms")
+            print(
+                f"soft iron      {r['mag_soft_iron_q14']} (q14, row-major), ellipsoid centre "
+                f"{np.round(r['ellipsoid_center_lsb'], 1).tolist()}, axis ratio {r['ellipsoid_axis_ratio']:.3f},"
+                f" residual {r['fit_residual_rel_rms'] * 100:.2f} % rms"
+            )
         print(f"figure         {fig}")
     with open(args.output, "w") as fh:
         json.dump(calib, fh, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
         fh.write("\n")
     print(f"calibration    -> {args.output}")
     if args.send:
-        vals = {k: calib[k] for k in (("gyro_bias_lsb", "accel_offset_lsb") if args.static else
-                                       ("mag_hard_iron_lsb", "mag_soft_iron_q14")) if k in calib}
+        vals = {
+            k: calib[k]
+            for k in (
+                ("gyro_bias_lsb", "accel_offset_lsb")
+                if args.static
+                else ("mag_hard_iron_lsb", "mag_soft_iron_q14")
+            )
+            if k in calib
+        }
         sent = send(vals, args.send, reset=not args.no_reset)
         print(f"sent           {', '.join(sent)} to {args.send}")
     return 0

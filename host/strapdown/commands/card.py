@@ -15,6 +15,7 @@ What the firmware accepts: FAT32 with 512-byte sectors (MBR with a FAT32 partiti
 superfloppy). Recommended: an SDHC card of 4-32 GB, FAT32, 32 KiB clusters (README.md
 "SD card").
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -38,17 +39,23 @@ LOG_NAME = re.compile(r"^LOG(\d{5})\.BIN$", re.I)
 PREALLOC_WANT_BYTES = 256 << 20
 PREALLOC_MIN_BYTES = 1 << 20
 RECOMMENDED_CLUSTER_BYTES = 32 << 10
-SMALL_CLUSTER_BYTES = 512 << 4         # the firmware refuses smaller clusters (SD_FAT32_MIN_CLUSTER_LOG2, sd_fat32.h)
-SDHC_MIN_BYTES = 2 << 30               # SD Association: SDSC <= 2 GB, SDHC 2-32 GB, SDXC > 32 GB
+SMALL_CLUSTER_BYTES = (
+    512 << 4
+)  # the firmware refuses smaller clusters (SD_FAT32_MIN_CLUSTER_LOG2, sd_fat32.h)
+SDHC_MIN_BYTES = 2 << 30  # SD Association: SDSC <= 2 GB, SDHC 2-32 GB, SDXC > 32 GB
 SDHC_MAX_BYTES = 32 << 30
 # sd_fat32_status_t (firmware/lib/strapdown/sd_fat32.h)
-MOUNT_ERRORS = {-1: "read failed", -3: "no 0x55AA boot signature", -4: "MBR without any partition",
-                -5: "not FAT32 (NTFS or another file system)",
-                -12: "FAT12/FAT16 (the SD formatter's choice on cards of 2 GB and less): format FAT32",
-                -13: "exFAT (the SD formatter's choice on cards of 64 GB and more): format FAT32",
-                -14: "FAT32 with clusters below 8 KiB: format with 32 KiB clusters",
-                -6: "FAT32 with a geometry the logger does not support (sector size not 512 B, "
-                    "cluster size not a power of two, or broken totals)"}
+MOUNT_ERRORS = {
+    -1: "read failed",
+    -3: "no 0x55AA boot signature",
+    -4: "MBR without any partition",
+    -5: "not FAT32 (NTFS or another file system)",
+    -12: "FAT12/FAT16 (the SD formatter's choice on cards of 2 GB and less): format FAT32",
+    -13: "exFAT (the SD formatter's choice on cards of 64 GB and more): format FAT32",
+    -14: "FAT32 with clusters below 8 KiB: format with 32 KiB clusters",
+    -6: "FAT32 with a geometry the logger does not support (sector size not 512 B, "
+    "cluster size not a power of two, or broken totals)",
+}
 
 
 def add_arguments(p):
@@ -64,8 +71,11 @@ class Raw:
         try:
             self.fh = open(path, "rb")
         except OSError as exc:
-            hint = " (read access to the device: run as root, or add yourself to the 'disk' group)" \
-                if path.startswith("/dev/") else ""
+            hint = (
+                " (read access to the device: run as root, or add yourself to the 'disk' group)"
+                if path.startswith("/dev/")
+                else ""
+            )
             raise UserError(f"{path}: cannot open: {exc.strerror}{hint}") from exc
         self.fh.seek(0, os.SEEK_END)
         self.size = self.fh.tell()
@@ -83,10 +93,14 @@ def _volume_start(raw):
     s0 = raw.read(0)
     if len(s0) < SECTOR or s0[510:512] != b"\x55\xaa":
         return 0, None
-    if s0[3:11] in (b"EXFAT   ", b"NTFS    ") or s0[0] in (0xEB, 0xE9) and struct.unpack_from("<H", s0, 11)[0] in (512, 1024, 2048, 4096):
-        return 0, None                                  # a boot sector at 0: superfloppy
+    if (
+        s0[3:11] in (b"EXFAT   ", b"NTFS    ")
+        or s0[0] in (0xEB, 0xE9)
+        and struct.unpack_from("<H", s0, 11)[0] in (512, 1024, 2048, 4096)
+    ):
+        return 0, None  # a boot sector at 0: superfloppy
     for i in range(4):
-        e = s0[446 + 16 * i:462 + 16 * i]
+        e = s0[446 + 16 * i : 462 + 16 * i]
         ptype, lba = e[4], struct.unpack_from("<I", e, 8)[0]
         if ptype:
             return lba, ptype
@@ -110,10 +124,17 @@ def inspect_raw(raw):
         info["fs"] = "NTFS"
         return info
     bps, spc, rsvd, nfats, root_ent, tot16, fatsz16, tot32, fatsz32, root_clus = (
-        struct.unpack_from("<H", bs, 11)[0], bs[13], struct.unpack_from("<H", bs, 14)[0], bs[16],
-        struct.unpack_from("<H", bs, 17)[0], struct.unpack_from("<H", bs, 19)[0],
-        struct.unpack_from("<H", bs, 22)[0], struct.unpack_from("<I", bs, 32)[0],
-        struct.unpack_from("<I", bs, 36)[0], struct.unpack_from("<I", bs, 44)[0])
+        struct.unpack_from("<H", bs, 11)[0],
+        bs[13],
+        struct.unpack_from("<H", bs, 14)[0],
+        bs[16],
+        struct.unpack_from("<H", bs, 17)[0],
+        struct.unpack_from("<H", bs, 19)[0],
+        struct.unpack_from("<H", bs, 22)[0],
+        struct.unpack_from("<I", bs, 32)[0],
+        struct.unpack_from("<I", bs, 36)[0],
+        struct.unpack_from("<I", bs, 44)[0],
+    )
     if not bps or not spc or not nfats:
         info["fs"] = "unknown"
         return info
@@ -122,17 +143,22 @@ def inspect_raw(raw):
     root_secs = (root_ent * 32 + bps - 1) // bps
     data_lba = start + rsvd + nfats * fatsz + root_secs
     clusters = (total - (data_lba - start)) // spc
-    fat32 = fatsz16 == 0 and root_ent == 0              # fatgen103, as sd_fat32 and Linux decide
-    info.update(fs="FAT32" if fat32 else ("FAT16" if clusters >= 4085 else "FAT12"),
-                cluster_bytes=bps * spc, volume_bytes=total * bps, clusters=clusters, sector_bytes=bps)
+    fat32 = fatsz16 == 0 and root_ent == 0  # fatgen103, as sd_fat32 and Linux decide
+    info.update(
+        fs="FAT32" if fat32 else ("FAT16" if clusters >= 4085 else "FAT12"),
+        cluster_bytes=bps * spc,
+        volume_bytes=total * bps,
+        clusters=clusters,
+        sector_bytes=bps,
+    )
     if bps != SECTOR:
         return info
     fat_lba = start + rsvd
     if fat32:
-        fat = np.frombuffer(raw.read(fat_lba, fatsz)[:(clusters + 2) * 4], dtype="<u4") & 0x0FFFFFFF
+        fat = np.frombuffer(raw.read(fat_lba, fatsz)[: (clusters + 2) * 4], dtype="<u4") & 0x0FFFFFFF
     else:
-        fat = np.frombuffer(raw.read(fat_lba, fatsz)[:(clusters + 2) * 2], dtype="<u2").astype(np.uint32)
-    free = fat[2:clusters + 2] == 0
+        fat = np.frombuffer(raw.read(fat_lba, fatsz)[: (clusters + 2) * 2], dtype="<u2").astype(np.uint32)
+    free = fat[2 : clusters + 2] == 0
     info["free_bytes"] = int(free.sum()) * bps * spc
     info["largest_free_run_bytes"] = _longest_run(free) * bps * spc
     # root directory: FAT32 follows its chain, FAT12/16 have a fixed area
@@ -159,7 +185,7 @@ def _longest_run(mask):
 def _logs_in_dir(entries):
     logs = []
     for off in range(0, len(entries) - 31, 32):
-        e = entries[off:off + 32]
+        e = entries[off : off + 32]
         if e[0] == 0:
             break
         if e[0] == 0xE5 or e[11] == 0x0F or e[11] & 0x18:
@@ -201,18 +227,27 @@ def inspect_mounted(path):
     info = {"source": "mounted"}
     if hasattr(os, "statvfs"):
         st = os.statvfs(path)
-        info.update(cluster_bytes=st.f_bsize, volume_bytes=st.f_blocks * st.f_frsize,
-                    free_bytes=st.f_bavail * st.f_frsize)
+        info.update(
+            cluster_bytes=st.f_bsize,
+            volume_bytes=st.f_blocks * st.f_frsize,
+            free_bytes=st.f_bavail * st.f_frsize,
+        )
         info["clusters"] = st.f_blocks * st.f_frsize // st.f_bsize if st.f_bsize else 0
-    else:                                               # Windows
+    else:  # Windows
         free, total = ctypes.c_ulonglong(), ctypes.c_ulonglong()
         spc, bps, nfree, nclus = (ctypes.c_ulong() for _ in range(4))
         root = os.path.splitdrive(os.path.abspath(path))[0] + "\\"
-        k32 = ctypes.windll.kernel32                    # type: ignore[attr-defined]
-        k32.GetDiskFreeSpaceW(root, ctypes.byref(spc), ctypes.byref(bps), ctypes.byref(nfree), ctypes.byref(nclus))
+        k32 = ctypes.windll.kernel32  # type: ignore[attr-defined]
+        k32.GetDiskFreeSpaceW(
+            root, ctypes.byref(spc), ctypes.byref(bps), ctypes.byref(nfree), ctypes.byref(nclus)
+        )
         k32.GetDiskFreeSpaceExW(root, ctypes.byref(free), ctypes.byref(total), None)
-        info.update(cluster_bytes=spc.value * bps.value, volume_bytes=total.value, free_bytes=free.value,
-                    clusters=nclus.value)
+        info.update(
+            cluster_bytes=spc.value * bps.value,
+            volume_bytes=total.value,
+            free_bytes=free.value,
+            clusters=nclus.value,
+        )
         name = ctypes.create_unicode_buffer(64)
         k32.GetVolumeInformationW(root, None, 0, None, None, None, name, 64)
         info["os_fs"] = name.value
@@ -222,16 +257,25 @@ def inspect_mounted(path):
     t = info.get("os_fs", "").lower()
     if t in ("vfat", "msdos", "fat", "fat32", "fat16"):
         # FAT32 or FAT16 is decided by the cluster count (fatgen103: >= 65525 is FAT32)
-        info["fs"] = "FAT32" if t == "fat32" or info.get("clusters", 0) >= 65525 else (
-            "FAT16" if t == "fat16" else "FAT32 or FAT16")
+        info["fs"] = (
+            "FAT32"
+            if t == "fat32" or info.get("clusters", 0) >= 65525
+            else ("FAT16" if t == "fat16" else "FAT32 or FAT16")
+        )
     elif t == "exfat":
         info["fs"] = "exFAT"
     elif t in ("ntfs", "ntfs3", "fuseblk"):
         info["fs"] = "NTFS" if t != "fuseblk" else "unknown (fuse)"
     else:
         info["fs"] = t or "unknown"
-    info["logs"] = sorted(({"name": f.upper(), "bytes": os.path.getsize(os.path.join(path, f))}
-                           for f in os.listdir(path) if LOG_NAME.match(f)), key=lambda x: x["name"])
+    info["logs"] = sorted(
+        (
+            {"name": f.upper(), "bytes": os.path.getsize(os.path.join(path, f))}
+            for f in os.listdir(path)
+            if LOG_NAME.match(f)
+        ),
+        key=lambda x: x["name"],
+    )
     return info
 
 
@@ -244,30 +288,42 @@ def advice(info):
     if m is not None and m != 0:
         problems.append(f"the logger cannot use this card: {MOUNT_ERRORS.get(m, f'mount error {m}')}")
     if fs == "exFAT":
-        problems.append("exFAT (cards of 64 GB and more come formatted so; the SD Association's formatter "
-                        "also makes exFAT there): the logger needs FAT32")
-        tips.append("use a 4-32 GB SDHC card, or format this one FAT32 with a tool that allows it on big "
-                    "cards (README.md \"SD card\"); the logger never uses more than the first 4 GiB of a file")
+        problems.append(
+            "exFAT (cards of 64 GB and more come formatted so; the SD Association's formatter "
+            "also makes exFAT there): the logger needs FAT32"
+        )
+        tips.append(
+            "use a 4-32 GB SDHC card, or format this one FAT32 with a tool that allows it on big "
+            'cards (README.md "SD card"); the logger never uses more than the first 4 GiB of a file'
+        )
     elif fs in ("FAT16", "FAT12"):
-        problems.append(f"{fs} (cards of 2 GB and less, and the SD Association's formatter there): the logger "
-                        "needs FAT32")
-        tips.append("format it FAT32 (`mkfs.vfat -F 32 -s 64`, Windows `format X: /FS:FAT32 /A:32K`, macOS "
-                    "`diskutil eraseDisk FAT32 LOGGER MBRFormat diskN`), or better use a 4-32 GB SDHC card")
+        problems.append(
+            f"{fs} (cards of 2 GB and less, and the SD Association's formatter there): the logger "
+            "needs FAT32"
+        )
+        tips.append(
+            "format it FAT32 (`mkfs.vfat -F 32 -s 64`, Windows `format X: /FS:FAT32 /A:32K`, macOS "
+            "`diskutil eraseDisk FAT32 LOGGER MBRFormat diskN`), or better use a 4-32 GB SDHC card"
+        )
     elif fs == "NTFS" or (fs not in ("FAT32", "FAT32 or FAT16") and m is None):
         problems.append(f"file system {fs}: the logger needs FAT32")
-        tips.append("format the card FAT32 with 32 KiB clusters (README.md \"SD card\")")
+        tips.append('format the card FAT32 with 32 KiB clusters (README.md "SD card")')
     cb = info.get("cluster_bytes")
     if fs.startswith("FAT32") and cb:
         if cb < SMALL_CLUSTER_BYTES:
-            problems.append(f"clusters of {cb} B: the logger refuses them (every run start would write a FAT "
-                            f"chain of {PREALLOC_WANT_BYTES // cb} entries: seconds before the file is safe)")
+            problems.append(
+                f"clusters of {cb} B: the logger refuses them (every run start would write a FAT "
+                f"chain of {PREALLOC_WANT_BYTES // cb} entries: seconds before the file is safe)"
+            )
             tips.append("reformat with 32 KiB clusters (mkfs.vfat -F 32 -s 64; Windows /A:32K)")
         elif cb != RECOMMENDED_CLUSTER_BYTES:
             tips.append(f"clusters of {cb // 1024} KiB work; 32 KiB is the recommended size")
     vol = info.get("volume_bytes") or info.get("capacity_bytes")
     if vol and vol < SDHC_MIN_BYTES:
-        tips.append("a card of 2 GB or less is SDSC: slower and formatted FAT16 by most tools; 4-32 GB SDHC is "
-                    "recommended")
+        tips.append(
+            "a card of 2 GB or less is SDSC: slower and formatted FAT16 by most tools; 4-32 GB SDHC is "
+            "recommended"
+        )
     elif vol and vol > SDHC_MAX_BYTES and fs.startswith("FAT32"):
         tips.append("a card over 32 GB is SDXC: it works as FAT32, but Windows' own format offers only exFAT")
     run = info.get("largest_free_run_bytes")
@@ -276,20 +332,26 @@ def advice(info):
         problems.append("no contiguous free 1 MiB: the logger cannot create a file (card full)")
         tips.append("copy the logs off and delete them (or reformat)")
     elif run is not None and run < PREALLOC_WANT_BYTES:
-        tips.append(f"the largest contiguous free space is {run / 2**20:.0f} MiB: runs are limited to that "
-                    "(a full run preallocates 256 MiB: 5.8 h at 250 Hz, 12.8 kB/s); free space or reformat")
+        tips.append(
+            f"the largest contiguous free space is {run / 2**20:.0f} MiB: runs are limited to that "
+            "(a full run preallocates 256 MiB: 5.8 h at 250 Hz, 12.8 kB/s); free space or reformat"
+        )
     elif free is not None and free < PREALLOC_WANT_BYTES:
         tips.append(f"{free / 2**20:.0f} MiB free: less than one full run (256 MiB)")
     logs = info.get("logs") or []
     if len(logs) >= 500:
-        tips.append(f"{len(logs)} log files in the root directory: copy them off and delete them (the root "
-                    "directory is not extended; 1024 entries with 32 KiB clusters)")
+        tips.append(
+            f"{len(logs)} log files in the root directory: copy them off and delete them (the root "
+            "directory is not extended; 1024 entries with 32 KiB clusters)"
+        )
     if logs and logs[-1]["name"] == "LOG99999.BIN":
         problems.append("LOG99999.BIN exists: no next file number")
     if info.get("source") == "mounted" and m is None:
-        tips.append("a mounted card is checked from what the OS reports; for the logger's own mount check "
-                    f"pass the device{' ' + info['device'] if info.get('device', '').startswith('/dev/') else ''}"
-                    " (read access needed)")
+        tips.append(
+            "a mounted card is checked from what the OS reports; for the logger's own mount check "
+            f"pass the device{' ' + info['device'] if info.get('device', '').startswith('/dev/') else ''}"
+            " (read access needed)"
+        )
     return not problems, problems, tips
 
 
@@ -301,7 +363,7 @@ def check(path):
         dev = info.get("device", "")
         if dev.startswith("/dev/") and info["fs"].startswith(("FAT", "exFAT")):
             try:
-                raw = Raw(dev)                          # the full check where the device is readable
+                raw = Raw(dev)  # the full check where the device is readable
             except UserError:
                 raw = None
             if raw is not None:
@@ -336,20 +398,29 @@ def run(args) -> int:
         write_json(info)
         return 0 if info["ok"] else 1
     print(f"card            {info['path']} ({'mounted' if info['source'] == 'mounted' else 'raw sectors'})")
-    print(f"file system     {info.get('fs', 'unknown')}" +
-          (f" (OS: {info['os_fs']})" if info.get("os_fs") else ""))
+    print(
+        f"file system     {info.get('fs', 'unknown')}"
+        + (f" (OS: {info['os_fs']})" if info.get("os_fs") else "")
+    )
     m = info.get("firmware_mount")
     if m is not None:
         print(f"logger's mount  {'OK' if m == 0 else 'FAILS: ' + MOUNT_ERRORS.get(m, str(m))}")
     if info.get("cluster_bytes"):
-        print(f"cluster size    {info['cluster_bytes'] // 1024 if info['cluster_bytes'] >= 1024 else info['cluster_bytes']}"
-              f" {'KiB' if info['cluster_bytes'] >= 1024 else 'B'}")
+        print(
+            f"cluster size    {info['cluster_bytes'] // 1024 if info['cluster_bytes'] >= 1024 else info['cluster_bytes']}"
+            f" {'KiB' if info['cluster_bytes'] >= 1024 else 'B'}"
+        )
     if info.get("volume_bytes"):
         print(f"size            {_mib(info['volume_bytes'])}")
     if info.get("free_bytes") is not None:
-        print(f"free            {_mib(info['free_bytes'])}" +
-              (f", largest contiguous {_mib(info['largest_free_run_bytes'])}"
-               if info.get("largest_free_run_bytes") is not None else ""))
+        print(
+            f"free            {_mib(info['free_bytes'])}"
+            + (
+                f", largest contiguous {_mib(info['largest_free_run_bytes'])}"
+                if info.get("largest_free_run_bytes") is not None
+                else ""
+            )
+        )
     logs = info.get("logs") or []
     if logs:
         tot = sum(x["bytes"] for x in logs)
@@ -362,4 +433,3 @@ def run(args) -> int:
         print(f"advice          {t}")
     print("verdict         " + ("ready for the logger" if info["ok"] else "NOT usable as it is"))
     return 0 if info["ok"] else 1
-

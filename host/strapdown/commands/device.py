@@ -31,6 +31,7 @@ mag` when Ctrl-C is pressed (the connection sends `calibrate stop`) or after 180
 --no-reset: for a board whose auto-reset is disabled (or a port that does not reset it):
 no banner is awaited.
 """
+
 from __future__ import annotations
 
 import re
@@ -54,22 +55,48 @@ DESCRIPTION = __doc__
 # commands the firmware refuses while logging ('err busy: stop logging first')
 NEEDS_IDLE = ("set", "save", "defaults", "preset", "calibrate")
 # (word, number of arguments); get takes 0 or 1, raw the rest of the line
-ARITY = {"status": 0, "version": 0, "help": 0, "save": 0, "defaults": 0, "start": 0, "stop": 0,
-         "set": 2, "preset": 1, "calibrate": 1}
+ARITY = {
+    "status": 0,
+    "version": 0,
+    "help": 0,
+    "save": 0,
+    "defaults": 0,
+    "start": 0,
+    "stop": 0,
+    "set": 2,
+    "preset": 1,
+    "calibrate": 1,
+}
+
+
 def add_arguments(p):
     p.add_argument("--port", required=True, help="serial port of the board (or a pty)")
     p.add_argument("--baud", type=int, default=500000, help="baud rate (default 500000, docs/commands.md)")
     p.add_argument("--timeout", type=float, default=3.0, help="reply timeout in seconds (default 3)")
-    p.add_argument("--no-reset", action="store_true",
-                   help="the board does not reset when the port opens (auto-reset disabled): "
-                        "do not wait for its boot banner")
-    p.add_argument("--boot-timeout", type=float, default=BOOT_TIMEOUT_S,
-                   help=f"seconds to wait for the boot banner after opening (default {BOOT_TIMEOUT_S:g})")
-    p.add_argument("--keep-running", action="store_true",
-                   help="do not send 'stop' first even when the commands need an idle board")
-    p.add_argument("commands", nargs="+", metavar="COMMAND",
-                   help="status | version | help | get [NAME] | set NAME VALUE | save | defaults | "
-                        "preset NAME | calibrate static|mag|stop | start | stop | wait [SECONDS] | raw LINE...")
+    p.add_argument(
+        "--no-reset",
+        action="store_true",
+        help="the board does not reset when the port opens (auto-reset disabled): "
+        "do not wait for its boot banner",
+    )
+    p.add_argument(
+        "--boot-timeout",
+        type=float,
+        default=BOOT_TIMEOUT_S,
+        help=f"seconds to wait for the boot banner after opening (default {BOOT_TIMEOUT_S:g})",
+    )
+    p.add_argument(
+        "--keep-running",
+        action="store_true",
+        help="do not send 'stop' first even when the commands need an idle board",
+    )
+    p.add_argument(
+        "commands",
+        nargs="+",
+        metavar="COMMAND",
+        help="status | version | help | get [NAME] | set NAME VALUE | save | defaults | "
+        "preset NAME | calibrate static|mag|stop | start | stop | wait [SECONDS] | raw LINE...",
+    )
 
 
 def parse_commands(words):
@@ -80,7 +107,7 @@ def parse_commands(words):
         if w == "raw":
             if i + 1 >= len(words):
                 raise UserError("usage: device raw LINE")
-            out.append(" ".join(words[i + 1:]))
+            out.append(" ".join(words[i + 1 :]))
             break
         if w == "wait":
             if i + 1 < len(words) and re.fullmatch(r"\d+(\.\d*)?", words[i + 1]):
@@ -91,8 +118,11 @@ def parse_commands(words):
                 i += 1
             continue
         if w == "get":
-            if i + 1 < len(words) and words[i + 1].lower() not in ARITY and \
-                    words[i + 1].lower() not in ("get", "raw", "wait"):
+            if (
+                i + 1 < len(words)
+                and words[i + 1].lower() not in ARITY
+                and words[i + 1].lower() not in ("get", "raw", "wait")
+            ):
                 out.append(f"get {words[i + 1]}")
                 i += 2
             else:
@@ -100,13 +130,18 @@ def parse_commands(words):
                 i += 1
             continue
         if w not in ARITY:
-            raise UserError(f"unknown command '{words[i]}' (status, version, help, get, set, save, defaults, "
-                            "preset, calibrate, start, stop, wait, raw)")
+            raise UserError(
+                f"unknown command '{words[i]}' (status, version, help, get, set, save, defaults, "
+                "preset, calibrate, start, stop, wait, raw)"
+            )
         n = ARITY[w]
-        args = words[i + 1:i + 1 + n]
+        args = words[i + 1 : i + 1 + n]
         if len(args) != n or any(a.lower() in ARITY or a.lower() in ("get", "raw", "wait") for a in args):
-            usage = {"set": "set NAME VALUE", "preset": "preset paper|recommended",
-                     "calibrate": "calibrate static|mag|stop"}.get(w, w)
+            usage = {
+                "set": "set NAME VALUE",
+                "preset": "preset paper|recommended",
+                "calibrate": "calibrate static|mag|stop",
+            }.get(w, w)
             raise UserError(f"usage: device {usage}")
         if w == "calibrate" and args[0].lower() not in ("static", "mag", "stop"):
             raise UserError("usage: device calibrate static|mag|stop")
@@ -125,8 +160,12 @@ def wait(dev, seconds=None):
     """Keeps the connection open (the board is not reset) until Enter / Ctrl-C, or `seconds`;
     '# ' lines from the board are shown, log blocks skipped."""
     end = time.monotonic() + seconds if seconds is not None else None
-    print("strapdown device: waiting" + (f" {seconds:g} s" if seconds is not None else
-                                        " (Enter or Ctrl-C to go on)"), file=sys.stderr, flush=True)
+    print(
+        "strapdown device: waiting"
+        + (f" {seconds:g} s" if seconds is not None else " (Enter or Ctrl-C to go on)"),
+        file=sys.stderr,
+        flush=True,
+    )
     stdin_ok = seconds is None and sys.stdin is not None and sys.stdin.isatty()
     try:
         while end is None or time.monotonic() < end:
@@ -135,7 +174,7 @@ def wait(dev, seconds=None):
             if stdin_ok:
                 try:
                     r, _, _ = select.select([sys.stdin], [], [], 0)
-                except (OSError, ValueError):       # Windows consoles: Ctrl-C only
+                except (OSError, ValueError):  # Windows consoles: Ctrl-C only
                     r, stdin_ok = [], False
                 if r:
                     sys.stdin.readline()
@@ -147,8 +186,12 @@ def wait(dev, seconds=None):
 def calibrate(dev, line, timeout_s):
     """A calibration command; Ctrl-C ends it with 'calibrate stop' (the results are kept)."""
     if line.lower() == "calibrate mag":
-        print("strapdown device: rotate the board 360 deg about each axis, then Ctrl-C "
-              "(ends by itself after 180 s)", file=sys.stderr, flush=True)
+        print(
+            "strapdown device: rotate the board 360 deg about each axis, then Ctrl-C "
+            "(ends by itself after 180 s)",
+            file=sys.stderr,
+            flush=True,
+        )
     try:
         return dev.command(line, timeout_s)
     except KeyboardInterrupt:
@@ -159,22 +202,32 @@ def calibrate(dev, line, timeout_s):
 def run(args) -> int:
     lines = parse_commands(args.commands)
     idle = needs_idle(lines) and not args.keep_running
-    dev = open_session(args.port, args.baud, args.timeout, reset=not args.no_reset,
-                       boot_timeout_s=args.boot_timeout, idle=idle,
-                       echo=lambda ln: print(ln, file=sys.stderr))
+    dev = open_session(
+        args.port,
+        args.baud,
+        args.timeout,
+        reset=not args.no_reset,
+        boot_timeout_s=args.boot_timeout,
+        idle=idle,
+        echo=lambda ln: print(ln, file=sys.stderr),
+    )
     try:
         for line in lines:
             word = line.split()[0].lower()
             if word == "wait":
                 wait(dev, float(line.split()[1]) if len(line.split()) > 1 else None)
                 continue
+
             def send(word=word, line=line):
                 if word == "calibrate" and line.lower() != "calibrate stop":
                     return calibrate(dev, line, max(args.timeout, CALIBRATE_TIMEOUT_S))
                 return dev.command(line, args.timeout)
+
             ok, reply = send()
             if not ok and reply[-1].startswith("err busy") and not args.keep_running:
-                print(f"strapdown device: the board is logging; sending 'stop' before '{line}'", file=sys.stderr)
+                print(
+                    f"strapdown device: the board is logging; sending 'stop' before '{line}'", file=sys.stderr
+                )
                 dev.stop_run()
                 ok, reply = send()
             for ln in reply:

@@ -1,4 +1,5 @@
 """strapdown export LOG -o FILE: CSV (the paper's columns), NPZ or HDF5."""
+
 from __future__ import annotations
 
 import os
@@ -11,19 +12,44 @@ from ._common import check_output, open_log, warn_if_not_clean, writing
 NAME = "export"
 HELP = "export a log to CSV (the paper's columns), NPZ or HDF5"
 
-CSV_COLUMNS = ["time_s", "sample_index",
-               "ax_mps2", "ay_mps2", "az_mps2", "gx_dps", "gy_dps", "gz_dps",
-               "mx_gauss", "my_gauss", "mz_gauss", "temp_c", "baro_pa",
-               "cf_roll_deg", "cf_pitch_deg", "cf_heading_deg",
-               "kf_roll_deg", "kf_pitch_deg", "kf_heading_deg",
-               "qw", "qx", "qy", "qz", "flags", "block_status", "valid"]
+CSV_COLUMNS = [
+    "time_s",
+    "sample_index",
+    "ax_mps2",
+    "ay_mps2",
+    "az_mps2",
+    "gx_dps",
+    "gy_dps",
+    "gz_dps",
+    "mx_gauss",
+    "my_gauss",
+    "mz_gauss",
+    "temp_c",
+    "baro_pa",
+    "cf_roll_deg",
+    "cf_pitch_deg",
+    "cf_heading_deg",
+    "kf_roll_deg",
+    "kf_pitch_deg",
+    "kf_heading_deg",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "flags",
+    "block_status",
+    "valid",
+]
 
 
 def add_arguments(p):
     p.add_argument("log", metavar="LOG", help="log file ('-' reads standard input)")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file")
-    p.add_argument("--format", choices=("csv", "npz", "hdf5"),
-                   help="output format (default: from the file extension, else csv)")
+    p.add_argument(
+        "--format",
+        choices=("csv", "npz", "hdf5"),
+        help="output format (default: from the file extension, else csv)",
+    )
 
 
 def columns(log) -> dict:
@@ -66,14 +92,18 @@ def run(args) -> int:
                     fmts.append("%.6f")
                 else:
                     fmts.append("%.4f")
-            data = np.column_stack([cols[c].astype(float) for c in CSV_COLUMNS]) if n else \
-                np.zeros((0, len(CSV_COLUMNS)))
+            data = (
+                np.column_stack([cols[c].astype(float) for c in CSV_COLUMNS])
+                if n
+                else np.zeros((0, len(CSV_COLUMNS)))
+            )
             np.savetxt(args.output, data, delimiter=",", fmt=fmts, header=",".join(CSV_COLUMNS), comments="")
         elif fmt == "npz":
             extra = {"raw_" + k: np.asarray(log.records[k]) for k in log.records.dtype.names}
             with open(args.output, "wb") as fh:
-                np.savez_compressed(fh, settings_blob=blob, integrity=np.array(log.integrity.verdict()),
-                                    **cols, **extra)
+                np.savez_compressed(
+                    fh, settings_blob=blob, integrity=np.array(log.integrity.verdict()), **cols, **extra
+                )
         else:
             with h5py.File(args.output, "w") as f:
                 g = f.create_group("strapdown")

@@ -1,4 +1,5 @@
 """strapdown info LOG: integrity summary, header, duration, samples, gaps, sensors, parameters."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,9 +40,15 @@ def summary(log) -> dict:
         "blocks_bad": integ.bad_block_count,
         "integrity": integ.verdict(),
         "integrity_verdicts": [{"level": a, "code": b, "text": c} for a, b, c in integ.verdicts()],
-        "header_state": ("missing" if integ.header_missing else "damaged (CRC mismatch), not used"
-                         if integ.header_crc_bad else "errors: " + ", ".join(n for n, _ in integ.header_errors)
-                         if integ.header_errors else "ok"),
+        "header_state": (
+            "missing"
+            if integ.header_missing
+            else "damaged (CRC mismatch), not used"
+            if integ.header_crc_bad
+            else "errors: " + ", ".join(n for n, _ in integ.header_errors)
+            if integ.header_errors
+            else "ok"
+        ),
         "identity": integ.identity,
         "gyro_lsb_per_dps": hget(h, "lsb_per_dps"),
         "accel_lsb_per_g": hget(h, "lsb_per_g"),
@@ -66,16 +73,24 @@ def run(args) -> int:
     print(f"integrity     {s['integrity']}")
     for v in s["integrity_verdicts"]:
         print(f"  {v['level']:<4}        {v['text']}")
-    print(f"header        {s['header_state']}"
-          + (f", identity {s['identity']['kind']} {s['identity']['value']:#x}" if s["identity"] else ""))
-    print(f"format        {s['format_version']}   firmware {s['firmware_version']}   run {s['run_number']}"
-          f"   reset cause {s['reset_cause']}")
+    print(
+        f"header        {s['header_state']}"
+        + (f", identity {s['identity']['kind']} {s['identity']['value']:#x}" if s["identity"] else "")
+    )
+    print(
+        f"format        {s['format_version']}   firmware {s['firmware_version']}   run {s['run_number']}"
+        f"   reset cause {s['reset_cause']}"
+    )
     print(f"rate          nominal {s['nominal_rate_hz']} Hz, fitted {s['fitted_rate_hz']} Hz")
-    print(f"samples       {s['samples']} in {s['segments']} segment(s), {s['missing_samples']} missing,"
-          f" duration {s['duration_s']} s")
+    print(
+        f"samples       {s['samples']} in {s['segments']} segment(s), {s['missing_samples']} missing,"
+        f" duration {s['duration_s']} s"
+    )
     print(f"blocks        {s['blocks_total']} total, {s['blocks_valid']} valid, {s['blocks_bad']} bad")
-    print(f"sensors       MPU WHO_AM_I {('0x%02x' % who) if isinstance(who, int) else who},"
-          f" mag {s['mag_kind']} ({s['mag_lsb_per_gauss']} LSB/gauss), baro {s['baro_present']}")
+    print(
+        f"sensors       MPU WHO_AM_I {('0x%02x' % who) if isinstance(who, int) else who},"
+        f" mag {s['mag_kind']} ({s['mag_lsb_per_gauss']} LSB/gauss), baro {s['baro_present']}"
+    )
     print(f"scales        gyro {s['gyro_lsb_per_dps']} LSB/(deg/s), accel {s['accel_lsb_per_g']} LSB/g")
     st = s["settings"]
     if st:

@@ -6,6 +6,7 @@ filter's process noise for the angle state per second is Q_angle = N^2 (deg^2/s)
 bias state Q_bias ~ B^2 / tau_B; the measurement noise R is the variance of the
 accelerometer angles (after the moving mean the filter sees) over the rest segment.
 """
+
 from __future__ import annotations
 
 import os
@@ -41,8 +42,9 @@ def noise_report(log, start_s=None, stop_s=None):
     else:
         seg = analysis.find_rest_segment(d["gyro_dps"], d["accel_mps2"], rate, min_seconds=2.0)
         if seg is None:
-            raise UserError("no rest segment of at least 2 s found (keep the board still, or give "
-                            "--start-s/--stop-s)")
+            raise UserError(
+                "no rest segment of at least 2 s found (keep the board still, or give " "--start-s/--stop-s)"
+            )
     a, b = seg
     if b - a < 16:
         raise UserError("rest segment too short for an Allan deviation")
@@ -50,8 +52,14 @@ def noise_report(log, start_s=None, stop_s=None):
     acc = d["accel_mps2"][a:b]
     taus, ad_g = analysis.allan_deviation(g, rate)
     _, ad_a = analysis.allan_deviation(acc, rate)
-    out = {"rest_segment_s": [a / rate, b / rate], "samples": int(b - a), "taus_s": taus,
-           "gyro_adev_dps": ad_g, "accel_adev_mps2": ad_a, "axes": {}}
+    out = {
+        "rest_segment_s": [a / rate, b / rate],
+        "samples": int(b - a),
+        "taus_s": taus,
+        "gyro_adev_dps": ad_g,
+        "accel_adev_mps2": ad_a,
+        "axes": {},
+    }
     q_angle, q_bias = [], []
     for i, ax in enumerate("xyz"):
         pg = analysis.allan_noise_params(taus, ad_g[:, i])
@@ -74,11 +82,15 @@ def noise_report(log, start_s=None, stop_s=None):
     ang_raw = methods.accel_angles_deg(acc)
     r = float(np.mean(ang.var(axis=0)))
     out["kalman"] = {
-        "R_deg2": r, "R_deg2_without_movmean": float(np.mean(ang_raw.var(axis=0))),
-        "Q_angle_deg2_per_s": float(np.mean(q_angle)), "Q_bias_dps2_per_s": float(np.mean(q_bias)),
-        "settings": {"kf_r_udeg2": int(round(r * 1e6)),
-                     "kf_q_angle_udeg2_per_s": int(round(np.mean(q_angle) * 1e6)),
-                     "kf_q_bias_udps2_per_s": int(round(np.mean(q_bias) * 1e6))},
+        "R_deg2": r,
+        "R_deg2_without_movmean": float(np.mean(ang_raw.var(axis=0))),
+        "Q_angle_deg2_per_s": float(np.mean(q_angle)),
+        "Q_bias_dps2_per_s": float(np.mean(q_bias)),
+        "settings": {
+            "kf_r_udeg2": int(round(r * 1e6)),
+            "kf_q_angle_udeg2_per_s": int(round(np.mean(q_angle) * 1e6)),
+            "kf_q_bias_udps2_per_s": int(round(np.mean(q_bias) * 1e6)),
+        },
         "paper": {"R_deg2": 0.03, "Q_angle_deg2_per_s": 0.001},
     }
     return out
@@ -107,22 +119,35 @@ def run(args) -> int:
     if args.png:
         plot_allan(rep, args.png)
     if args.json:
-        write_json({k: v for k, v in rep.items() if k not in ("taus_s", "gyro_adev_dps", "accel_adev_mps2")}
-                   | {"allan": {"taus_s": rep["taus_s"], "gyro_dps": rep["gyro_adev_dps"],
-                                "accel_mps2": rep["accel_adev_mps2"]}})
+        write_json(
+            {k: v for k, v in rep.items() if k not in ("taus_s", "gyro_adev_dps", "accel_adev_mps2")}
+            | {
+                "allan": {
+                    "taus_s": rep["taus_s"],
+                    "gyro_dps": rep["gyro_adev_dps"],
+                    "accel_mps2": rep["accel_adev_mps2"],
+                }
+            }
+        )
         return 0
     s = rep["rest_segment_s"]
     print(f"rest segment  {s[0]:.2f} .. {s[1]:.2f} s ({rep['samples']} samples)")
     print("axis  gyro ARW       gyro bias instab.     gyro std   accel VRW        accel std")
     for ax, v in rep["axes"].items():
-        print(f"{ax}     {v['gyro_arw_deg_per_sqrt_h']:7.3f} deg/rt-h  {v['gyro_bias_instability_deg_per_h']:8.2f} deg/h"
-              f" @{v['gyro_bias_instability_tau_s']:6.1f} s  {v['gyro_std_dps']:.4f} dps"
-              f"  {v['accel_vrw_mps_per_sqrt_s']:.5f} m/s/rt-s  {v['accel_std_mps2']:.4f} m/s2")
+        print(
+            f"{ax}     {v['gyro_arw_deg_per_sqrt_h']:7.3f} deg/rt-h  {v['gyro_bias_instability_deg_per_h']:8.2f} deg/h"
+            f" @{v['gyro_bias_instability_tau_s']:6.1f} s  {v['gyro_std_dps']:.4f} dps"
+            f"  {v['accel_vrw_mps_per_sqrt_s']:.5f} m/s/rt-s  {v['accel_std_mps2']:.4f} m/s2"
+        )
     k = rep["kalman"]
-    print(f"Kalman R      {k['R_deg2']:.4g} deg^2 (accel angles after the moving mean; "
-          f"{k['R_deg2_without_movmean']:.4g} without; paper 0.03)")
-    print(f"Kalman Q      angle {k['Q_angle_deg2_per_s']:.4g} deg^2/s (x dt per step; paper 0.001),"
-          f" bias {k['Q_bias_dps2_per_s']:.3g} (deg/s)^2/s")
+    print(
+        f"Kalman R      {k['R_deg2']:.4g} deg^2 (accel angles after the moving mean; "
+        f"{k['R_deg2_without_movmean']:.4g} without; paper 0.03)"
+    )
+    print(
+        f"Kalman Q      angle {k['Q_angle_deg2_per_s']:.4g} deg^2/s (x dt per step; paper 0.001),"
+        f" bias {k['Q_bias_dps2_per_s']:.3g} (deg/s)^2/s"
+    )
     print("settings      " + " ".join(f"{a}={b}" for a, b in k["settings"].items()))
     if args.png:
         print(f"figure        {os.path.abspath(args.png)}")

@@ -5,8 +5,8 @@ fig05 gyro with/without moving mean (Fig. 5), fig06 Euler angles from accel/mag,
 integration and CF (Fig. 6), fig08/fig09 CF vs KF vs quaternion and a pitch zoom
 (Figs. 8-9), fig10 sensors only vs treated (Fig. 10), fig11 accelerations in sensor and
 NED frames (Fig. 11); with --truth also fig12, the error against ground truth."""
-from __future__ import annotations
 
+from __future__ import annotations
 
 from .. import plots
 from ._common import check_output, open_log, warn_if_not_clean, writing

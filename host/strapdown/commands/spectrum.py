@@ -3,6 +3,7 @@ with the dominant frequencies (what a flow-induced-vibration study wants).
 
 Angles are the onboard Kalman filter's (logged); NED accelerations are the calibrated
 specific force rotated with those angles (eq. 11-12), gravity removed."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,22 +33,32 @@ def spectrum_report(log, nperseg=None, peaks=3, fmin=0.05, angles="kf"):
     segs = log.segments()
     if not segs:
         raise UserError("log has no samples")
-    a, b = max(segs, key=lambda s: s[1] - s[0])      # PSD needs uniform sampling: longest segment
+    a, b = max(segs, key=lambda s: s[1] - s[0])  # PSD needs uniform sampling: longest segment
     if b - a < 16:
         raise UserError("longest gap-free segment is shorter than 16 samples")
     ang = np.asarray(log.kf_deg if angles == "kf" else log.cf_deg, dtype=float)[a:b]
     ang = np.column_stack([ang[:, 0], ang[:, 1], np.unwrap(ang[:, 2] * np.pi / 180) * 180 / np.pi])
     d = log.calibrated()
     ned = methods.accel_to_ned(d["accel_mps2"][a:b], euler_deg=ang)
-    chans = {"roll_deg": ang[:, 0], "pitch_deg": ang[:, 1], "heading_deg": ang[:, 2],
-             "accel_north_mps2": ned[:, 0], "accel_east_mps2": ned[:, 1], "accel_down_mps2": ned[:, 2]}
+    chans = {
+        "roll_deg": ang[:, 0],
+        "pitch_deg": ang[:, 1],
+        "heading_deg": ang[:, 2],
+        "accel_north_mps2": ned[:, 0],
+        "accel_east_mps2": ned[:, 1],
+        "accel_down_mps2": ned[:, 2],
+    }
     out = {"rate_hz": rate, "segment": [int(a), int(b)], "channels": {}}
     f = None
     for k, x in chans.items():
         f, p = analysis.welch_psd(x, rate, nperseg=nperseg)
-        out["channels"][k] = {"psd": p, "rms": float(np.std(x)),
-                              "peaks": [{"freq_hz": fr, "psd": pw}
-                                        for fr, pw in analysis.dominant_frequencies(f, p, peaks, fmin)]}
+        out["channels"][k] = {
+            "psd": p,
+            "rms": float(np.std(x)),
+            "peaks": [
+                {"freq_hz": fr, "psd": pw} for fr, pw in analysis.dominant_frequencies(f, p, peaks, fmin)
+            ],
+        }
     out["freqs_hz"] = f
     return out
 
@@ -58,7 +69,9 @@ def plot_spectrum(rep, path):
     f = rep["freqs_hz"]
     for k, c in zip(("roll_deg", "pitch_deg", "heading_deg"), ("tab:red", "tab:cyan", "tab:blue")):
         axs[0].semilogy(f[1:], rep["channels"][k]["psd"][1:], color=c, label=k.replace("_deg", ""))
-    for k, c in zip(("accel_north_mps2", "accel_east_mps2", "accel_down_mps2"), ("tab:red", "tab:cyan", "tab:blue")):
+    for k, c in zip(
+        ("accel_north_mps2", "accel_east_mps2", "accel_down_mps2"), ("tab:red", "tab:cyan", "tab:blue")
+    ):
         axs[1].semilogy(f[1:], rep["channels"][k]["psd"][1:], color=c, label=k.replace("_mps2", ""))
     axs[0].set_ylabel("PSD (deg$^2$/Hz)")
     axs[1].set_ylabel("PSD ((m/s$^2$)$^2$/Hz)")
@@ -76,11 +89,18 @@ def run(args) -> int:
     if args.png:
         plot_spectrum(rep, args.png)
     if args.json:
-        write_json({"rate_hz": rep["rate_hz"], "segment": rep["segment"],
-                    "channels": {k: {"rms": v["rms"], "peaks": v["peaks"]} for k, v in rep["channels"].items()}})
+        write_json(
+            {
+                "rate_hz": rep["rate_hz"],
+                "segment": rep["segment"],
+                "channels": {k: {"rms": v["rms"], "peaks": v["peaks"]} for k, v in rep["channels"].items()},
+            }
+        )
         return 0
-    print(f"spectrum: {rep['segment'][1] - rep['segment'][0]} samples at {rep['rate_hz']:.3f} Hz, "
-          f"resolution {rep['freqs_hz'][1]:.4f} Hz")
+    print(
+        f"spectrum: {rep['segment'][1] - rep['segment'][0]} samples at {rep['rate_hz']:.3f} Hz, "
+        f"resolution {rep['freqs_hz'][1]:.4f} Hz"
+    )
     for k, v in rep["channels"].items():
         pk = ", ".join(f"{p['freq_hz']:.3f} Hz" for p in v["peaks"]) or "none"
         print(f"{k:<18} rms {v['rms']:10.4f}   dominant: {pk}")

@@ -9,6 +9,7 @@ scanner, the reader (`Log`), the writer, the integrity report and `verify`.
 
 docs/host.md ("Python API") has the examples, docs/log-format.md the bytes.
 """
+
 from . import format  # noqa: F401
 from .integrity import IntegrityReport  # noqa: F401
 from .reader import Log, LogHeader, unwrap_u32  # noqa: F401
@@ -18,5 +19,7 @@ from .scanner import BlockScanner, block_ok, iter_blocks, scan_bytes  # noqa: F4
 def read_log(path, **kwargs) -> Log:
     """Open a Strapdown log (SD file, card image, serial capture, pipe, '-' for stdin)."""
     return Log.open(path, **kwargs)
+
+
 from . import verify  # noqa: E402,F401
 from .verify import verify_log  # noqa: E402,F401

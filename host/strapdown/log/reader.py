@@ -13,6 +13,7 @@ next one, with this run's identity (1.2: run_id; 1.0/1.1: run number), forming o
 consistent chain (sequence up, sample index and MCU time moving together, counters never
 going back); everything else is counted, never merged.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -25,12 +26,12 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
+from .. import core
+from ..errors import LogFormatError, UserError
 from . import format as lf
 from . import integrity as ig
 from .integrity import IntegrityReport
 from .scanner import CHUNK_BYTES, BlockScanner, scan_file
-from .. import core
-from ..errors import LogFormatError, UserError
 
 _U32 = np.dtype("<u4")
 
@@ -45,7 +46,7 @@ _U32 = np.dtype("<u4")
 CHAIN_RATE_TOL = 0.002
 CHAIN_TIME_TOL_PERIODS = 1.5
 CHAIN_TIME_TOL_US = 10000.0
-CHAIN_MAX_CHECKED_US = 1 << 30       # longer steps: the 32-bit micros() difference is ambiguous
+CHAIN_MAX_CHECKED_US = 1 << 30  # longer steps: the 32-bit micros() difference is ambiguous
 
 
 def unwrap_u32(values) -> np.ndarray:
@@ -55,7 +56,7 @@ def unwrap_u32(values) -> np.ndarray:
     if len(v) < 2:
         return v
     d = np.diff(v)
-    d = (d + 2 ** 31) % 2 ** 32 - 2 ** 31
+    d = (d + 2**31) % 2**32 - 2**31
     return v[0] + np.concatenate(([0], np.cumsum(d)))
 
 
@@ -67,14 +68,19 @@ BARO_TEMP_C_RANGE = (-40.0, 85.0)
 
 
 def _baro_range(p, t):
-    out = (p < BARO_PA_RANGE[0]) | (p > BARO_PA_RANGE[1]) | (t < BARO_TEMP_C_RANGE[0]) | (t > BARO_TEMP_C_RANGE[1])
+    out = (
+        (p < BARO_PA_RANGE[0])
+        | (p > BARO_PA_RANGE[1])
+        | (t < BARO_TEMP_C_RANGE[0])
+        | (t > BARO_TEMP_C_RANGE[1])
+    )
     p[out] = np.nan
     t[out] = np.nan
     return p, t
 
 
 def _s32(d):
-    return (np.asarray(d, np.int64) + 2 ** 31) % 2 ** 32 - 2 ** 31
+    return (np.asarray(d, np.int64) + 2**31) % 2**32 - 2**31
 
 
 @dataclasses.dataclass
@@ -109,15 +115,15 @@ class LogHeader:
     settings_blob: bytes
     crc_ok: bool = True
     offset: int = 0
-    run_id: Optional[int] = None          # format 1.2: the run identity
-    boot_count: Optional[int] = None      # format 1.2
-    errors: List[Tuple[str, str]] = dataclasses.field(default_factory=list)   # check_header errors
-    flags: List[Tuple[str, str]] = dataclasses.field(default_factory=list)    # check_header flags
-    unknown: List[str] = dataclasses.field(default_factory=list)              # quantities not decodable
+    run_id: Optional[int] = None  # format 1.2: the run identity
+    boot_count: Optional[int] = None  # format 1.2
+    errors: List[Tuple[str, str]] = dataclasses.field(default_factory=list)  # check_header errors
+    flags: List[Tuple[str, str]] = dataclasses.field(default_factory=list)  # check_header flags
+    unknown: List[str] = dataclasses.field(default_factory=list)  # quantities not decodable
 
     @classmethod
-    def from_block(cls, block: bytes, offset: int = 0, crc_ok: bool = True) -> "LogHeader":
-        h = np.frombuffer(bytes(block[:lf.BLOCK_SIZE]), lf.HEADER_BLOCK_DTYPE)[0]
+    def from_block(cls, block: bytes, offset: int = 0, crc_ok: bool = True) -> LogHeader:
+        h = np.frombuffer(bytes(block[: lf.BLOCK_SIZE]), lf.HEADER_BLOCK_DTYPE)[0]
         gr, ar, mk = int(h["gyro_range"]), int(h["accel_range"]), int(h["mag_kind"])
         blob = bytes(h["settings_blob"].tobytes())
         minor = int(h["version_minor"])
@@ -132,7 +138,9 @@ class LogHeader:
             run_number=int(h["run_number"]),
             reset_cause=int(h["reset_cause"]),
             reset_cause_names=[n for b, n in lf.RESET_CAUSES.items() if int(h["reset_cause"]) & b],
-            storage_backend=lf.BACKENDS.get(int(h["storage_backend"]), f"unknown({int(h['storage_backend'])})"),
+            storage_backend=lf.BACKENDS.get(
+                int(h["storage_backend"]), f"unknown({int(h['storage_backend'])})"
+            ),
             start_mcu_time_us=int(h["start_mcu_time_us"]),
             start_uptime_ms=int(h["start_uptime_ms"]),
             sample_rate_hz=int(h["sample_rate_hz"]),
@@ -159,7 +167,9 @@ class LogHeader:
             offset=offset,
             run_id=int(h["run_id"]) if minor >= lf.MINOR_RUN_ID else None,
             boot_count=int(h["boot_count"]) if minor >= lf.MINOR_RUN_ID else None,
-            errors=errors, flags=flags, unknown=sorted(unknown),
+            errors=errors,
+            flags=flags,
+            unknown=sorted(unknown),
         )
 
     def to_dict(self) -> dict:
@@ -194,18 +204,18 @@ class _Collector:
 
     def __init__(self, rep: IntegrityReport):
         self.rep = rep
-        self.header_raw = None          # first CRC-valid header block of major 1
+        self.header_raw = None  # first CRC-valid header block of major 1
         self.header_off = None
-        self.next_header_off = None     # a later valid header: the run ends there
+        self.next_header_off = None  # a later valid header: the run ends there
         self.unknown_major = None
-        self.header0_damaged = None     # offset 0 holds a header magic with a bad CRC
-        self.hdr = bytearray()          # 28-byte headers of the data blocks kept
-        self.rec = bytearray()          # their 480-byte record areas (become Log.records)
+        self.header0_damaged = None  # offset 0 holds a header magic with a bad CRC
+        self.hdr = bytearray()  # 28-byte headers of the data blocks kept
+        self.rec = bytearray()  # their 480-byte record areas (become Log.records)
         self.offsets = []
-        self.pre_header = 0             # kept data blocks before the first header
-        self.key = None                 # on-the-fly identity filter (u16 at 26) once known
+        self.pre_header = 0  # kept data blocks before the first header
+        self.key = None  # on-the-fly identity filter (u16 at 26) once known
         self.last_kept_end = 0
-        self.foreign_since_kept = 0     # foreign blocks after the last stored data block
+        self.foreign_since_kept = 0  # foreign blocks after the last stored data block
         self.text_budget = 1 << 16
 
     def event(self, e):
@@ -217,7 +227,7 @@ class _Collector:
             off, b = e[1], e[2]
             if off % lf.BLOCK_SIZE:
                 rep.resynced = True
-            if b[3] == 0x48:            # 'H'
+            if b[3] == 0x48:  # 'H'
                 self._header(off, b)
             else:
                 self._data(off, b)
@@ -231,7 +241,7 @@ class _Collector:
             else:
                 rep.add_bad(off, reason)
                 k = n // lf.BLOCK_SIZE
-                if k > 1:                      # a run of garbage slots: one entry, every slot counted
+                if k > 1:  # a run of garbage slots: one entry, every slot counted
                     rep.bad_block_count += k - 1
                     rep.bad_reason_counts[reason] += k - 1
         elif kind == "erased":
@@ -268,7 +278,7 @@ class _Collector:
             if self.offsets:
                 n = len(self.offsets)
                 self.rep.foreign_blocks += n
-                for o in self.offsets[:ig.LIST_MAX]:
+                for o in self.offsets[: ig.LIST_MAX]:
                     self.rep.add_bad(o, ig.REASON_OTHER_RUN)
                 self.hdr, self.rec = bytearray(), bytearray()
                 self.offsets = []
@@ -278,7 +288,7 @@ class _Collector:
         self.rep.extra_headers += 1
 
     def _data(self, off, b):
-        if self.next_header_off is not None:            # after a second header: another run
+        if self.next_header_off is not None:  # after a second header: another run
             self._foreign(off)
             return
         if self.header_raw is not None and self.key is None:
@@ -288,7 +298,11 @@ class _Collector:
             else:
                 self.key = ("u16", int(hh["run_number"]) & 0xFFFF)
         if self.key is not None:
-            v = int.from_bytes(b[24:28], "little") if self.key[0] == "u32" else int.from_bytes(b[26:28], "little")
+            v = (
+                int.from_bytes(b[24:28], "little")
+                if self.key[0] == "u32"
+                else int.from_bytes(b[26:28], "little")
+            )
             if v != self.key[1]:
                 self._foreign(off)
                 return
@@ -298,8 +312,8 @@ class _Collector:
 
     def _store(self, b, n):
         a = np.frombuffer(b, np.uint8).reshape(n, lf.BLOCK_SIZE)
-        self.hdr += a[:, :lf.BLOCK_HEADER_SIZE].tobytes()
-        self.rec += a[:, lf.BLOCK_HEADER_SIZE:lf.CRC_OFFSET].tobytes()
+        self.hdr += a[:, : lf.BLOCK_HEADER_SIZE].tobytes()
+        self.rec += a[:, lf.BLOCK_HEADER_SIZE : lf.CRC_OFFSET].tobytes()
 
     def _data_run(self, off, b):
         """A run of aligned data blocks: kept at once when all carry this run's identity."""
@@ -307,15 +321,18 @@ class _Collector:
         if off % lf.BLOCK_SIZE:
             self.rep.resynced = True
         if self.next_header_off is None and self.header_raw is not None and self.key is None:
-            self._data(off, b[:lf.BLOCK_SIZE])          # sets the key
-            off, b, n = off + lf.BLOCK_SIZE, b[lf.BLOCK_SIZE:], n - 1
+            self._data(off, b[: lf.BLOCK_SIZE])  # sets the key
+            off, b, n = off + lf.BLOCK_SIZE, b[lf.BLOCK_SIZE :], n - 1
         if self.next_header_off is None and n:
             if self.key is None:
                 match = True
             else:
                 a = np.frombuffer(b, np.uint8).reshape(n, lf.BLOCK_SIZE)
-                v = a[:, 24:28].copy().view("<u4").reshape(-1) if self.key[0] == "u32" else \
-                    a[:, 26:28].copy().view("<u2").reshape(-1)
+                v = (
+                    a[:, 24:28].copy().view("<u4").reshape(-1)
+                    if self.key[0] == "u32"
+                    else a[:, 26:28].copy().view("<u2").reshape(-1)
+                )
                 match = bool(np.all(v == self.key[1]))
             if match:
                 self._store(b, n)
@@ -323,7 +340,7 @@ class _Collector:
                 self.foreign_since_kept = 0
                 return
         for i in range(n):
-            self._data(off + i * lf.BLOCK_SIZE, b[i * lf.BLOCK_SIZE:(i + 1) * lf.BLOCK_SIZE])
+            self._data(off + i * lf.BLOCK_SIZE, b[i * lf.BLOCK_SIZE : (i + 1) * lf.BLOCK_SIZE])
 
     def _foreign(self, off):
         self.rep.foreign_blocks += 1
@@ -334,8 +351,15 @@ class _Collector:
 class Log:
     """A decoded Strapdown log; see docs/architecture.md §4. Open with `strapdown.read_log(path)`."""
 
-    def __init__(self, data=None, path: Optional[str] = None, *, _fh=None, _seekable=False,
-                 chunk_bytes: int = CHUNK_BYTES):
+    def __init__(
+        self,
+        data=None,
+        path: Optional[str] = None,
+        *,
+        _fh=None,
+        _seekable=False,
+        chunk_bytes: int = CHUNK_BYTES,
+    ):
         self.path = path
         self._cache = {}
         if _fh is None:
@@ -346,11 +370,13 @@ class Log:
 
     # ---- construction ---------------------------------------------------------------
     @classmethod
-    def open(cls, path, chunk_bytes: int = CHUNK_BYTES) -> "Log":
+    def open(cls, path, chunk_bytes: int = CHUNK_BYTES) -> Log:
         path = os.fspath(path)
         fh, name, seekable = _open_source(path)
         try:
-            return cls(path=path if path != "-" else name, _fh=fh, _seekable=seekable, chunk_bytes=chunk_bytes)
+            return cls(
+                path=path if path != "-" else name, _fh=fh, _seekable=seekable, chunk_bytes=chunk_bytes
+            )
         except OSError as exc:
             raise LogFormatError(f"{name}: cannot read ({exc.strerror or exc})") from exc
         finally:
@@ -358,7 +384,7 @@ class Log:
                 fh.close()
 
     @classmethod
-    def from_bytes(cls, data: bytes, name: str = "<bytes>") -> "Log":
+    def from_bytes(cls, data: bytes, name: str = "<bytes>") -> Log:
         if len(data) == 0:
             raise LogFormatError(f"{name}: not a Strapdown log (empty)")
         return cls(bytes(data), path=name)
@@ -391,12 +417,13 @@ class Log:
             rep.header_flags = list(self.header.flags)
             rep.unknown_quantities = list(self.header.unknown)
             rep.storage_backend = self.header.storage_backend
-            if rep.header_crc_bad:      # offset 0 damaged, a later header valid: that one counts
+            if rep.header_crc_bad:  # offset 0 damaged, a later header valid: that one counts
                 rep.header_crc_bad = False
         elif col.unknown_major is not None:
             raise LogFormatError(
                 f"{name}: unsupported Strapdown log format version {col.unknown_major[0]}.{col.unknown_major[1]} "
-                f"(this reader understands {lf.VERSION_MAJOR}.x)")
+                f"(this reader understands {lf.VERSION_MAJOR}.x)"
+            )
         if self.header is None:
             rep.unknown_quantities = list(lf.QUANTITIES)
             if rep.header_crc_bad and col.header0_damaged:
@@ -408,15 +435,22 @@ class Log:
 
         # 2. the data blocks that may be this run's
         nb = len(col.offsets)
-        hdr = np.frombuffer(col.hdr, np.uint8).reshape(nb, lf.BLOCK_HEADER_SIZE) if nb else \
-            np.zeros((0, lf.BLOCK_HEADER_SIZE), np.uint8)
-        recs = np.frombuffer(col.rec, np.uint8).reshape(nb, lf.CRC_OFFSET - lf.BLOCK_HEADER_SIZE) if nb else \
-            np.zeros((0, lf.CRC_OFFSET - lf.BLOCK_HEADER_SIZE), np.uint8)
+        hdr = (
+            np.frombuffer(col.hdr, np.uint8).reshape(nb, lf.BLOCK_HEADER_SIZE)
+            if nb
+            else np.zeros((0, lf.BLOCK_HEADER_SIZE), np.uint8)
+        )
+        recs = (
+            np.frombuffer(col.rec, np.uint8).reshape(nb, lf.CRC_OFFSET - lf.BLOCK_HEADER_SIZE)
+            if nb
+            else np.zeros((0, lf.CRC_OFFSET - lf.BLOCK_HEADER_SIZE), np.uint8)
+        )
         col.hdr = col.rec = None
         offs = np.asarray(col.offsets, np.int64)
         blocks = hdr.view(lf.BLOCK_HEADER_DTYPE).reshape(-1)
         field_ok = (blocks["record_count"] <= lf.RECORDS_PER_BLOCK) & (
-            (blocks["block_type"] == lf.BLOCK_DATA) | (blocks["block_type"] == lf.BLOCK_END))
+            (blocks["block_type"] == lf.BLOCK_DATA) | (blocks["block_type"] == lf.BLOCK_END)
+        )
         for o in offs[~field_ok].tolist():
             rep.add_bad(o, ig.REASON_FIELD)
         minor = self._minor_for_blocks(blocks["status"][field_ok], rep.header_crc_bad)
@@ -447,7 +481,7 @@ class Log:
             # ties keep file order, so the first copy of a duplicate comes first
             useq = unwrap_u32(blocks["seq"][cand])
             back = np.flatnonzero(np.diff(useq) < 0)
-            for i in back[:ig.LIST_MAX].tolist():
+            for i in back[: ig.LIST_MAX].tolist():
                 rep.sequence_reorders.append((int(useq[i]), int(useq[i + 1])))
             rep.reordered_blocks = len(back)
             cand = cand[np.argsort(useq, kind="stable")]
@@ -469,18 +503,20 @@ class Log:
             if col.unknown_major is not None:
                 raise LogFormatError(
                     f"{name}: unsupported Strapdown log format version {col.unknown_major[0]}."
-                    f"{col.unknown_major[1]} (this reader understands {lf.VERSION_MAJOR}.x)")
+                    f"{col.unknown_major[1]} (this reader understands {lf.VERSION_MAJOR}.x)"
+                )
             raise LogFormatError(f"{name}: not a Strapdown log (no header block and no valid data block)")
         if len(keep_idx) == len(blocks) and np.array_equal(keep_idx, np.arange(len(blocks))):
-            vb, vrec = blocks, recs                        # the common case: no copy
+            vb, vrec = blocks, recs  # the common case: no copy
         else:
             vb, vrec = blocks[keep_idx], recs[keep_idx]
         last_off = int(offs[keep_idx[-1]]) if len(keep_idx) else -1
         # rejected blocks after this run's last block: a stale tail (reused card)
         rep.foreign_after_last = col.foreign_since_kept + int(np.sum(late_foreign & (offs > last_off)))
-        rep.stale_tail_blocks = rep.foreign_after_last + sum(1 for i, r in rejects
-                                                             if r != "duplicate" and offs[i] > last_off)
-        rep.ends_at_block_boundary = (len(keep_idx) > 0 and last_off + lf.BLOCK_SIZE == rep.file_size)
+        rep.stale_tail_blocks = rep.foreign_after_last + sum(
+            1 for i, r in rejects if r != "duplicate" and offs[i] > last_off
+        )
+        rep.ends_at_block_boundary = len(keep_idx) > 0 and last_off + lf.BLOCK_SIZE == rep.file_size
 
         # 4. records. The firmware zeroes the slots past record_count and never logs an
         # all-zero record (accel, temp, gyro, mag, baro all exactly 0): such a record is
@@ -494,8 +530,11 @@ class Log:
             sample_index = first.reshape(-1)
         else:
             mask = np.arange(lf.RECORDS_PER_BLOCK)[None, :] < counts[:, None]
-            records = np.ascontiguousarray(
-                rec_bytes.reshape(len(vb), lf.RECORDS_PER_BLOCK, lf.RECORD_SIZE)[mask]).view(lf.RECORD_DTYPE).reshape(-1)
+            records = (
+                np.ascontiguousarray(rec_bytes.reshape(len(vb), lf.RECORDS_PER_BLOCK, lf.RECORD_SIZE)[mask])
+                .view(lf.RECORD_DTYPE)
+                .reshape(-1)
+            )
             sample_index = first[mask]
         if len(records):
             head = records.view(np.uint8).reshape(-1, lf.RECORD_SIZE)[:, :24].view("<u4")
@@ -518,10 +557,16 @@ class Log:
             status = status & lf.STATUS_FLAGS_MASK
         else:
             fifo = vb["fifo_overflows"].astype(np.int64)
-        hdr_fields = [n for n, _ in lf.BLOCK_HEADER_FIELDS if n not in ("magic", "fifo_overflows", "run_number")]
-        bl = np.zeros(len(vb), np.dtype([(n, lf.BLOCK_HEADER_DTYPE[n]) for n in hdr_fields]
-                                        + [("fifo_overflows", "<i8"), ("run_number", "<u2"), ("run_id", "<u4"),
-                                           ("offset", "<i8")]))
+        hdr_fields = [
+            n for n, _ in lf.BLOCK_HEADER_FIELDS if n not in ("magic", "fifo_overflows", "run_number")
+        ]
+        bl = np.zeros(
+            len(vb),
+            np.dtype(
+                [(n, lf.BLOCK_HEADER_DTYPE[n]) for n in hdr_fields]
+                + [("fifo_overflows", "<i8"), ("run_number", "<u2"), ("run_id", "<u4"), ("offset", "<i8")]
+            ),
+        )
         for n in hdr_fields:
             bl[n] = vb[n]
         bl["status"] = status
@@ -532,7 +577,7 @@ class Log:
             bl["run_number"] = ident[keep_idx] >> 16
         bl["offset"] = offs[keep_idx]
         self.blocks = bl
-        self.record_block = np.repeat(np.arange(len(vb)), counts)    # block of every record
+        self.record_block = np.repeat(np.arange(len(vb)), counts)  # block of every record
         self.block_status = status[self.record_block] if len(vb) else np.zeros(0, np.int64)
 
         # 5. continuity and counters
@@ -541,7 +586,7 @@ class Log:
         if len(vb):
             s = unwrap_u32(bl["seq"])
             d = np.diff(s)
-            for i in np.flatnonzero(d > 1).tolist()[:ig.LIST_MAX]:
+            for i in np.flatnonzero(d > 1).tolist()[: ig.LIST_MAX]:
                 rep.sequence_gaps.append((int(s[i]), int(d[i] - 1)))
             rep.lost_samples = int(bl["lost_samples"][-1])
             rep.fifo_overflows = int(fifo[-1])
@@ -572,7 +617,7 @@ class Log:
             d = np.diff(sample_index)
             gi = np.flatnonzero(d > 1)
             rep.sample_gap_count = len(gi)
-            for i in gi[:ig.LIST_MAX].tolist():
+            for i in gi[: ig.LIST_MAX].tolist():
                 rep.sample_gaps.append((int(sample_index[i] + 1), int(sample_index[i + 1])))
             rep.missing_samples = int(np.sum(d[gi] - 1))
         rep.bad_blocks.sort(key=lambda t: t[1])
@@ -643,8 +688,8 @@ class Log:
             pre_b = 0
             if not end[a]:
                 if between > dl + (ds - 1) * lf.RECORDS_PER_BLOCK:
-                    return "inconsistent", 0          # more skipped than counted lost
-                if between < dl:                      # counted ahead by b, finished early at a gap
+                    return "inconsistent", 0  # more skipped than counted lost
+                if between < dl:  # counted ahead by b, finished early at a gap
                     if cnt[b] >= lf.RECORDS_PER_BLOCK:
                         return "inconsistent", 0
                     pre_b = dl - between
@@ -672,8 +717,8 @@ class Log:
             seen = {int(seq[a])}
             trefs = [a if cnt[a] > 0 else None]
             pres = [0]
-            exacts = [False]                # keep[i]'s index fixed exactly by keep[i - 1]
-            rest = cand[start + 1:].tolist()
+            exacts = [False]  # keep[i]'s index fixed exactly by keep[i - 1]
+            rest = cand[start + 1 :].tolist()
             for j, b in enumerate(rest):
                 r, pre = why_not(a, b, trefs[-1], pres[-1])
                 drop_b_too = False
@@ -728,11 +773,25 @@ class Log:
             di = _s32(idx[b] - idx[a])
             dt = _s32(t[b] - t[a])
             exp = di * period
-            tok = (cnt[a] == 0) | (cnt[b] == 0) | (np.abs(exp) >= CHAIN_MAX_CHECKED_US) | \
-                (np.abs(dt - exp) <= CHAIN_RATE_TOL * np.abs(exp) + tol0)
-            pair_ok = (ds >= 1) & (di >= cnt[a]) & (lost[b] >= lost[a]) & tok & \
-                (end[a] | ((di - cnt[a] >= lost[b] - lost[a]) &
-                           (di - cnt[a] <= lost[b] - lost[a] + (ds - 1) * lf.RECORDS_PER_BLOCK)))
+            tok = (
+                (cnt[a] == 0)
+                | (cnt[b] == 0)
+                | (np.abs(exp) >= CHAIN_MAX_CHECKED_US)
+                | (np.abs(dt - exp) <= CHAIN_RATE_TOL * np.abs(exp) + tol0)
+            )
+            pair_ok = (
+                (ds >= 1)
+                & (di >= cnt[a])
+                & (lost[b] >= lost[a])
+                & tok
+                & (
+                    end[a]
+                    | (
+                        (di - cnt[a] >= lost[b] - lost[a])
+                        & (di - cnt[a] <= lost[b] - lost[a] + (ds - 1) * lf.RECORDS_PER_BLOCK)
+                    )
+                )
+            )
             # (a loss counted ahead in a block finished early takes the scalar path below)
             if old_format:
                 pair_ok &= ~end[a]
@@ -759,15 +818,22 @@ class Log:
         return np.asarray(best[1], np.int64), best[2]
 
     # ---- physical units ---------------------------------------------------------------
-    _WHAT = {"accel": "accelerometer scale", "gyro": "gyro scale", "mag": "magnetometer scale",
-             "temp": "temperature scale", "baro": "barometer calibration", "settings": "settings and calibration",
-             "rate": "nominal sample rate"}
+    _WHAT = {
+        "accel": "accelerometer scale",
+        "gyro": "gyro scale",
+        "mag": "magnetometer scale",
+        "temp": "temperature scale",
+        "baro": "barometer calibration",
+        "settings": "settings and calibration",
+        "rate": "nominal sample rate",
+    }
 
-    def _need_header(self, what: str) -> "LogHeader":
+    def _need_header(self, what: str) -> LogHeader:
         if self.header is None:
             why = "damaged (CRC mismatch)" if self.integrity.header_crc_bad else "missing"
-            raise LogFormatError(f"{self.path}: header block {why}, {what} unknown "
-                                 "(raw integer fields are still available)")
+            raise LogFormatError(
+                f"{self.path}: header block {why}, {what} unknown " "(raw integer fields are still available)"
+            )
         return self.header
 
     def known(self, quantity: str) -> bool:
@@ -775,13 +841,15 @@ class Log:
         settings, rate): CRC-valid and its fields for it pass docs/log-format.md §3.1."""
         return self.header is not None and quantity not in self.header.unknown
 
-    def _require(self, quantity: str) -> "LogHeader":
+    def _require(self, quantity: str) -> LogHeader:
         what = self._WHAT[quantity]
         h = self._need_header(what)
         if quantity in h.unknown:
             errs = "; ".join(m for n, m in h.errors)
-            raise LogFormatError(f"{self.path}: header field error, {what} unknown ({errs}); "
-                                 "raw integer fields are still available")
+            raise LogFormatError(
+                f"{self.path}: header field error, {what} unknown ({errs}); "
+                "raw integer fields are still available"
+            )
         return h
 
     def _scale(self, what: str) -> float:
@@ -789,10 +857,14 @@ class Log:
         bad CRC, or its field contradicts its range code)."""
         qty = {v: k for k, v in self._WHAT.items()}[what]
         h = self._require(qty)
-        value = {"accel": h.lsb_per_g, "gyro": h.lsb_per_dps, "mag": h.lsb_per_gauss,
-                 "temp": h.temp_lsb_per_c}[qty]
+        value = {
+            "accel": h.lsb_per_g,
+            "gyro": h.lsb_per_dps,
+            "mag": h.lsb_per_gauss,
+            "temp": h.temp_lsb_per_c,
+        }[qty]
         if qty == "mag" and value == 0:
-            return 0.0                         # no magnetometer: NaN view
+            return 0.0  # no magnetometer: NaN view
         return float(value)
 
     def _cached(self, key, fn):
@@ -827,6 +899,7 @@ class Log:
             bad = (self.records["flags"] & (lf.REC_MAG_OVERFLOW | lf.REC_MAG_ERROR)) != 0
             m[bad] = np.nan
             return m
+
         return self._cached("m", f)
 
     @property
@@ -838,11 +911,12 @@ class Log:
     def _baro(self) -> tuple:
         """(pressure Pa, temperature degC) as float arrays, held between fresh readings, NaN
         before the first reading, on error, or when a raw log cannot be compensated here."""
+
         def f():
             fl = self.records["flags"]
             bad = ((fl & lf.REC_BARO_VALID) == 0) | ((fl & lf.REC_BARO_ERROR) != 0)
             h = self.header
-            if h is None or not self.known("baro"):   # the baro fields' meaning is unknown
+            if h is None or not self.known("baro"):  # the baro fields' meaning is unknown
                 nan = np.full(len(self.records), np.nan)
                 return nan, nan.copy()
             if h.format_version[1] >= lf.MINOR_BARO_RAW:
@@ -853,17 +927,18 @@ class Log:
                 if ok.any():
                     try:
                         ut = self.records["baro_temp_c10"][ok].astype(np.int32) & 0xFFFF
-                        words = [h.bmp180_calib[n] for n in lf.BMP180_CALIB_NAMES]   # core masks to uint16
+                        words = [h.bmp180_calib[n] for n in lf.BMP180_CALIB_NAMES]  # core masks to uint16
                         tc10, pa = core.bmp180_compensate(words, h.baro_oss, ut, self.records["baro_pa"][ok])
                         p[ok], t[ok] = pa, tc10 / 10.0
-                    except (UserError, OSError) as exc:   # no C++ compiler: the rest still decodes
-                        warnings.warn(f"barometer left uncompensated (NaN): {exc}")
+                    except (UserError, OSError) as exc:  # no C++ compiler: the rest still decodes
+                        warnings.warn(f"barometer left uncompensated (NaN): {exc}", stacklevel=2)
                 return p, t
             p = self.records["baro_pa"].astype(np.float64)
             t = self.records["baro_temp_c10"] / 10.0
             p[bad] = np.nan
             t[bad] = np.nan
             return _baro_range(p, t)
+
         return self._cached("baro", f)
 
     @property
@@ -916,11 +991,17 @@ class Log:
         if len(bl) < 2:
             t0 = float(bl["mcu_time_us"][0]) if len(bl) else 0.0
             i0 = float(bl["first_sample_index"][0]) if len(bl) else 0.0
-            return {"rate_hz": nominal, "offset_us": t0 - i0 * 1e6 / nominal, "residual_rms_us": 0.0,
-                    "residual_max_us": 0.0, "fitted": False, "blocks": len(bl)}
+            return {
+                "rate_hz": nominal,
+                "offset_us": t0 - i0 * 1e6 / nominal,
+                "residual_rms_us": 0.0,
+                "residual_max_us": 0.0,
+                "fitted": False,
+                "blocks": len(bl),
+            }
         t = bl["mcu_time_us"].astype(np.int64)
         d = np.diff(t)
-        d = (d + 2 ** 31) % 2 ** 32 - 2 ** 31           # signed 32-bit difference: unwraps micros()
+        d = (d + 2**31) % 2**32 - 2**31  # signed 32-bit difference: unwraps micros()
         tu = t[0] + np.concatenate(([0], np.cumsum(d))).astype(np.float64)
         x = unwrap_u32(bl["first_sample_index"]).astype(np.float64)
         xm, tm = x.mean(), tu.mean()
@@ -933,8 +1014,14 @@ class Log:
             slope = 1e6 / nominal
         offset = tm - slope * xm
         res = tu - (offset + slope * x)
-        return {"rate_hz": 1e6 / slope, "offset_us": float(offset), "residual_rms_us": float(np.sqrt(np.mean(res ** 2))),
-                "residual_max_us": float(np.max(np.abs(res))), "fitted": True, "blocks": len(bl)}
+        return {
+            "rate_hz": 1e6 / slope,
+            "offset_us": float(offset),
+            "residual_rms_us": float(np.sqrt(np.mean(res**2))),
+            "residual_max_us": float(np.max(np.abs(res))),
+            "fitted": True,
+            "blocks": len(bl),
+        }
 
     @property
     def nominal_rate_hz(self) -> Optional[float]:
@@ -1025,12 +1112,15 @@ class Log:
                 if strict:
                     raise
                 return np.full(shape, np.nan)
+
         acc = get(lambda: self.accel_mps2, (n, 3))
         gyr = get(lambda: self.gyro_dps, (n, 3))
         mag = get(lambda: self.mag_gauss, (n, 3))
         temp = get(lambda: self.temp_c, (n,))
-        cols = {"time_s": np.asarray(self.time_s, dtype=float),
-                "sample_index": np.asarray(self.sample_index, dtype=np.int64)}
+        cols = {
+            "time_s": np.asarray(self.time_s, dtype=float),
+            "sample_index": np.asarray(self.sample_index, dtype=np.int64),
+        }
         for arr, pre, unit in ((acc, "a", "mps2"), (gyr, "g", "dps"), (mag, "m", "gauss")):
             for i, ax in enumerate("xyz"):
                 cols[f"{pre}{ax}_{unit}"] = arr[:, i] if arr.ndim == 2 else nan3[:, i]

@@ -18,6 +18,7 @@ Events (a list per call, in stream order; offsets are absolute stream offsets):
 Erased runs are reported as soon as something follows them; a run still pending at
 `finish()` is the stream's erased tail: ("erased_tail", offset, nbytes).
 """
+
 from __future__ import annotations
 
 import os
@@ -40,8 +41,9 @@ REASON_TORN = "torn block (bytes lost, next block follows)"
 
 def block_ok(b) -> bool:
     """Magic and CRC of one 512-byte block."""
-    return len(b) == BLOCK_SIZE and bytes(b[:3]) == _PREFIX and b[3] in _TAILS and \
-        zlib.crc32(b) == CRC_RESIDUE
+    return (
+        len(b) == BLOCK_SIZE and bytes(b[:3]) == _PREFIX and b[3] in _TAILS and zlib.crc32(b) == CRC_RESIDUE
+    )
 
 
 def _erased_slot_mask(view: memoryview, nslots: int) -> np.ndarray:
@@ -61,22 +63,22 @@ class BlockScanner:
 
     def __init__(self):
         self.buf = bytearray()
-        self.base = 0                # stream offset of buf[0]
-        self.pos = 0                 # buf index: everything before it is accounted for
-        self.search = 0              # buf index: no block magic starts in [pos, search) unchecked
-        self.pending_bad = []        # buf indices of magics whose CRC failed, inside [pos, search)
-        self.erased_start = None     # stream offset of a pending erased run
+        self.base = 0  # stream offset of buf[0]
+        self.pos = 0  # buf index: everything before it is accounted for
+        self.search = 0  # buf index: no block magic starts in [pos, search) unchecked
+        self.pending_bad = []  # buf indices of magics whose CRC failed, inside [pos, search)
+        self.erased_start = None  # stream offset of a pending erased run
         self.erased_bytes = 0
         self.total = 0
 
     # ---- input -------------------------------------------------------------------------
-    FEED_PIECE = 1 << 20     # scanned per step: bounds the candidate list of crafted input
+    FEED_PIECE = 1 << 20  # scanned per step: bounds the candidate list of crafted input
 
     def feed(self, data) -> list:
         ev = []
         mv = memoryview(data)
         for i in range(0, len(mv), self.FEED_PIECE):
-            piece = mv[i:i + self.FEED_PIECE]
+            piece = mv[i : i + self.FEED_PIECE]
             self.buf += piece
             self.total += len(piece)
             self._scan(ev, final=False)
@@ -117,7 +119,7 @@ class BlockScanner:
     # ---- machinery ---------------------------------------------------------------------
     def _compact(self):
         if self.pos > (1 << 18) or (self.pos and self.pos == len(self.buf)):
-            del self.buf[:self.pos]
+            del self.buf[: self.pos]
             self.base += self.pos
             self.search -= self.pos
             self.pending_bad = [p - self.pos for p in self.pending_bad]
@@ -138,20 +140,24 @@ class BlockScanner:
         mv = memoryview(buf)
         try:
             while True:
-                if self.search == self.pos and (self.base + self.pos) % BLOCK_SIZE == 0 and not self.erased_bytes:
+                if (
+                    self.search == self.pos
+                    and (self.base + self.pos) % BLOCK_SIZE == 0
+                    and not self.erased_bytes
+                ):
                     k = self._aligned_run(mv)
                     if k:
                         p = self.pos
-                        ev.append(("blocks", self.base + p, bytes(mv[p:p + k * BLOCK_SIZE])))
+                        ev.append(("blocks", self.base + p, bytes(mv[p : p + k * BLOCK_SIZE])))
                         self.pos = self.search = p + k * BLOCK_SIZE
                         self.pending_bad = []
                         continue
                 p = self._next_magic(self.search)
                 if p >= 0 and p + BLOCK_SIZE <= len(buf):
-                    if zlib.crc32(mv[p:p + BLOCK_SIZE]) == CRC_RESIDUE:
+                    if zlib.crc32(mv[p : p + BLOCK_SIZE]) == CRC_RESIDUE:
                         self._gap(ev, p, complete=True, mv=mv)
                         self._flush_erased(ev)
-                        ev.append(("block", self.base + p, bytes(mv[p:p + BLOCK_SIZE])))
+                        ev.append(("block", self.base + p, bytes(mv[p : p + BLOCK_SIZE])))
                         self.pos = self.search = p + BLOCK_SIZE
                         self.pending_bad = []
                     else:
@@ -161,13 +167,13 @@ class BlockScanner:
                 # No complete candidate: no valid block starts before `safe`.
                 if final:
                     if p >= 0:
-                        self.pending_bad.append(p)      # a magic without its 512 bytes: torn
+                        self.pending_bad.append(p)  # a magic without its 512 bytes: torn
                     self.search = len(buf)
                     self._gap(ev, len(buf), complete=True, mv=mv, at_end=True)
                 else:
                     if p >= 0:
                         safe = p
-                    else:   # hold back only a possible start of a magic at the very end
+                    else:  # hold back only a possible start of a magic at the very end
                         hold = next((m for m in (3, 2, 1) if buf.endswith(_PREFIX[:m])), 0)
                         safe = max(self.search, len(buf) - hold)
                     self.search = max(self.search, safe)
@@ -182,14 +188,20 @@ class BlockScanner:
         n = (len(self.buf) - self.pos) // BLOCK_SIZE
         if n < 2:
             return 0
-        a = np.frombuffer(mv[self.pos:self.pos + n * BLOCK_SIZE], np.uint8).reshape(n, BLOCK_SIZE)
+        a = np.frombuffer(mv[self.pos : self.pos + n * BLOCK_SIZE], np.uint8).reshape(n, BLOCK_SIZE)
         magic = a[:, :4].copy().view("<u4").reshape(-1) == _MAGIC_DATA_U32
         k = int(np.argmin(magic)) if not magic.all() else n
         if k == 0:
             return 0
         p = self.pos
-        ok = np.fromiter(map(zlib.crc32, (mv[p + i * BLOCK_SIZE:p + (i + 1) * BLOCK_SIZE] for i in range(k))),
-                         np.uint32, count=k) == CRC_RESIDUE
+        ok = (
+            np.fromiter(
+                map(zlib.crc32, (mv[p + i * BLOCK_SIZE : p + (i + 1) * BLOCK_SIZE] for i in range(k))),
+                np.uint32,
+                count=k,
+            )
+            == CRC_RESIDUE
+        )
         return int(np.argmin(ok)) if not ok.all() else k
 
     def _flush_erased(self, ev):
@@ -199,7 +211,7 @@ class BlockScanner:
 
     def _erased(self, ev, offset, n):
         if self.erased_start is None or self.erased_start + self.erased_bytes != offset:
-            self._flush_erased(ev)             # a new run (the previous one is reported)
+            self._flush_erased(ev)  # a new run (the previous one is reported)
             self.erased_start, self.erased_bytes = offset, 0
         self.erased_bytes += n
 
@@ -217,9 +229,9 @@ class BlockScanner:
             if off % BLOCK_SIZE == 0 and q + BLOCK_SIZE <= limit:
                 # aligned slots (an SD file): judged slot by slot, erased runs vectorised
                 n = min((limit - q) // BLOCK_SIZE, 1 << 14)
-                m = _erased_slot_mask(mv[q:q + n * BLOCK_SIZE], n)
+                m = _erased_slot_mask(mv[q : q + n * BLOCK_SIZE], n)
                 live = np.flatnonzero(~m)
-                text = _printable_slots(mv[q:q + n * BLOCK_SIZE], n) if len(live) else m
+                text = _printable_slots(mv[q : q + n * BLOCK_SIZE], n) if len(live) else m
                 # slots that are neither erased, text nor a magic: garbage, taken in runs
                 junk = ~m & ~text
                 if bi < len(bad):
@@ -235,8 +247,15 @@ class BlockScanner:
                     offk = self.base + qq
                     if bi < len(bad) and bad[bi] == qq:
                         self._flush_erased(ev)
-                        ev.append(("bad", offk, BLOCK_SIZE, REASON_CRC,
-                                   bytes(mv[qq:qq + BLOCK_SIZE]) if offk == 0 else b""))
+                        ev.append(
+                            (
+                                "bad",
+                                offk,
+                                BLOCK_SIZE,
+                                REASON_CRC,
+                                bytes(mv[qq : qq + BLOCK_SIZE]) if offk == 0 else b"",
+                            )
+                        )
                         k += 1
                         continue
                     if m[k]:
@@ -250,7 +269,7 @@ class BlockScanner:
                         continue
                     self._flush_erased(ev)
                     if text[k]:
-                        ev.append(("text", offk, bytes(mv[qq:qq + BLOCK_SIZE])))
+                        ev.append(("text", offk, bytes(mv[qq : qq + BLOCK_SIZE])))
                         k += 1
                         continue
                     j = int(np.searchsorted(junk_idx, k))
@@ -267,7 +286,15 @@ class BlockScanner:
             if nxt == q:
                 if q + BLOCK_SIZE <= limit:
                     self._flush_erased(ev)
-                    ev.append(("bad", off, BLOCK_SIZE, REASON_CRC, bytes(mv[q:q + BLOCK_SIZE]) if off == 0 else b""))
+                    ev.append(
+                        (
+                            "bad",
+                            off,
+                            BLOCK_SIZE,
+                            REASON_CRC,
+                            bytes(mv[q : q + BLOCK_SIZE]) if off == 0 else b"",
+                        )
+                    )
                     q += BLOCK_SIZE
                     continue
                 if not complete:
@@ -285,13 +312,18 @@ class BlockScanner:
             if off % BLOCK_SIZE == 0:
                 slot_end = q + BLOCK_SIZE
             if stop - q >= BLOCK_SIZE and slot_end < stop:
-                stop = slot_end               # realign: the next slot may be judged whole
-            if not complete and stop == limit and bi >= len(bad) and off % BLOCK_SIZE == 0 \
-                    and limit - q < BLOCK_SIZE:
+                stop = slot_end  # realign: the next slot may be judged whole
+            if (
+                not complete
+                and stop == limit
+                and bi >= len(bad)
+                and off % BLOCK_SIZE == 0
+                and limit - q < BLOCK_SIZE
+            ):
                 # a partial aligned slot: wait for the rest (an SD slot is judged whole),
                 # except complete text lines (a reply on a serial link must not wait)
                 nl = bytes(mv[q:limit]).rfind(b"\n")
-                if nl < 0 or not _printable(mv[q:q + nl + 1]):
+                if nl < 0 or not _printable(mv[q : q + nl + 1]):
                     break
                 stop = q + nl + 1
             chunk = mv[q:stop]
@@ -322,12 +354,12 @@ def _printable(s) -> bool:
 def _printable_slots(view: memoryview, nslots: int) -> np.ndarray:
     """Per slot: printable ASCII lines (see _printable), vectorised."""
     a = np.frombuffer(view, np.uint8, count=nslots * BLOCK_SIZE).reshape(nslots, BLOCK_SIZE)
-    lo_ok = (a.min(axis=1) >= 9)
+    lo_ok = a.min(axis=1) >= 9
     if not lo_ok.any():
         return lo_ok
     out = np.zeros(nslots, bool)
     for i in np.flatnonzero(lo_ok & (a.max(axis=1) < 127)).tolist():
-        out[i] = _printable(view[i * BLOCK_SIZE:(i + 1) * BLOCK_SIZE])
+        out[i] = _printable(view[i * BLOCK_SIZE : (i + 1) * BLOCK_SIZE])
     return out
 
 
@@ -353,7 +385,7 @@ def iter_blocks(data):
             yield e[1], e[2]
         elif e[0] == "blocks":
             for i in range(0, len(e[2]), BLOCK_SIZE):
-                yield e[1] + i, e[2][i:i + BLOCK_SIZE]
+                yield e[1] + i, e[2][i : i + BLOCK_SIZE]
 
 
 CHUNK_BYTES = 8 << 20
@@ -374,7 +406,7 @@ def scan_file(fh, chunk: int = CHUNK_BYTES, seekable: bool = True, scanner: Bloc
                 break
             try:
                 data_at = os.lseek(fd, pos, os.SEEK_DATA)
-            except OSError:            # ENXIO: only a hole up to the end
+            except OSError:  # ENXIO: only a hole up to the end
                 data_at = size
             if data_at > pos:
                 yield s.feed_zeros(data_at - pos)
@@ -407,7 +439,7 @@ class StreamSplitter:
 
     def __init__(self):
         self.scanner = BlockScanner()
-        self.pending = bytearray()      # text not yet ended by a newline
+        self.pending = bytearray()  # text not yet ended by a newline
         self.garbage_bytes = 0
 
     def feed(self, data) -> list:
@@ -417,7 +449,7 @@ class StreamSplitter:
     def buf(self) -> bytes:
         """Bytes received but not yet part of an event (a partial block or line)."""
         sc = self.scanner
-        return bytes(self.pending) + bytes(sc.buf[sc.pos:])
+        return bytes(self.pending) + bytes(sc.buf[sc.pos :])
 
     def finish(self) -> list:
         out = self._events(self.scanner.finish())
@@ -461,7 +493,7 @@ class StreamSplitter:
             elif kind == "blocks":
                 self._flush(out)
                 b = e[2]
-                out.extend(("block", b[i:i + BLOCK_SIZE]) for i in range(0, len(b), BLOCK_SIZE))
+                out.extend(("block", b[i : i + BLOCK_SIZE]) for i in range(0, len(b), BLOCK_SIZE))
             else:
                 self._flush(out)
                 self._garbage(out, e[2])

@@ -19,6 +19,7 @@ Checks (each PASS / WARN / FAIL):
                re-run over the raw samples reproduces every logged CF/KF (and quaternion)
                value exactly; difference to the core's double reference reported
 """
+
 from __future__ import annotations
 
 import math
@@ -65,14 +66,20 @@ def _check(name, ok, detail, level=None, **data):
     failure, but not clean either)."""
     if level is None:
         level = {True: "PASS", False: "FAIL", None: "----"}[None if ok is None else bool(ok)]
-    d = {"name": name, "ok": None if ok is None and level == "----" else level != "FAIL", "level": level,
-         "detail": detail}
+    d = {
+        "name": name,
+        "ok": None if ok is None and level == "----" else level != "FAIL",
+        "level": level,
+        "detail": detail,
+    }
     d.update(data)
     return d
 
 
 def _level(verdicts, codes):
-    lv = [v[0] for v in verdicts if v[1] in codes or any(v[1].startswith(c) for c in codes if c.endswith("_"))]
+    lv = [
+        v[0] for v in verdicts if v[1] in codes or any(v[1].startswith(c) for c in codes if c.endswith("_"))
+    ]
     if ig.FAIL in lv:
         return "FAIL"
     return "WARN" if ig.WARN in lv else "PASS"
@@ -127,19 +134,46 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
             htxt += "; flagged: " + "; ".join(f"{n}: {m}" for n, m in integ.header_flags)
         if integ.identity:
             htxt += f"; identity {integ.identity['kind']} {integ.identity['value']:#x}"
-    checks.append(_check("header", None, htxt, level=_level(verd, ("header_missing", "header_crc", "header_field",
-                                                                   "header_flag")),
-                         header_ok=header_ok, header_missing=integ.header_missing,
-                         header_crc_bad=integ.header_crc_bad, header_errors=integ.header_errors,
-                         header_flags=integ.header_flags, identity=integ.identity))
-    run_codes = ("stopped_cleanly", "no_end", "truncated", "torn_tail", "end_in_middle", "foreign", "stale_tail",
-                 "more_runs", "empty")
+    checks.append(
+        _check(
+            "header",
+            None,
+            htxt,
+            level=_level(verd, ("header_missing", "header_crc", "header_field", "header_flag")),
+            header_ok=header_ok,
+            header_missing=integ.header_missing,
+            header_crc_bad=integ.header_crc_bad,
+            header_errors=integ.header_errors,
+            header_flags=integ.header_flags,
+            identity=integ.identity,
+        )
+    )
+    run_codes = (
+        "stopped_cleanly",
+        "no_end",
+        "truncated",
+        "torn_tail",
+        "end_in_middle",
+        "foreign",
+        "stale_tail",
+        "more_runs",
+        "empty",
+    )
     run_txt = "; ".join(t for lvl, c, t in verd if c in run_codes)
-    checks.append(_check("run", None, run_txt, level=_level(verd, run_codes),
-                         verdicts=[{"level": lvl, "code": c, "text": t} for lvl, c, t in verd if c in run_codes],
-                         stopped_cleanly=integ.stopped_cleanly, foreign_blocks=integ.foreign_blocks,
-                         inconsistent_blocks=integ.inconsistent_blocks, stale_tail_blocks=integ.stale_tail_blocks,
-                         end_in_middle=integ.end_in_middle))
+    checks.append(
+        _check(
+            "run",
+            None,
+            run_txt,
+            level=_level(verd, run_codes),
+            verdicts=[{"level": lvl, "code": c, "text": t} for lvl, c, t in verd if c in run_codes],
+            stopped_cleanly=integ.stopped_cleanly,
+            foreign_blocks=integ.foreign_blocks,
+            inconsistent_blocks=integ.inconsistent_blocks,
+            stale_tail_blocks=integ.stale_tail_blocks,
+            end_in_middle=integ.end_in_middle,
+        )
+    )
 
     bad_list = [{"index": i, "offset": o, "reason": r} for i, o, r in integ.bad_blocks if r in DAMAGE_REASONS]
     n_damaged = sum(integ.bad_reason_counts.get(r, 0) for r in DAMAGE_REASONS)
@@ -154,13 +188,31 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
         detail += f"; torn tail ({integ.torn_tail_bytes} bytes cut off)"
     if erased:
         detail += f"; {erased} trailing erased block(s) (normal end of a pre-allocated file)"
-    checks.append(_check("blocks", None, detail, level="FAIL" if n_damaged else "WARN" if integ.torn_tail else "PASS",
-                         bad_blocks=bad_list, damaged_blocks=n_damaged, torn_tail=integ.torn_tail,
-                         trailing_erased_blocks=erased, header_ok=header_ok, header_missing=integ.header_missing))
+    checks.append(
+        _check(
+            "blocks",
+            None,
+            detail,
+            level="FAIL" if n_damaged else "WARN" if integ.torn_tail else "PASS",
+            bad_blocks=bad_list,
+            damaged_blocks=n_damaged,
+            torn_tail=integ.torn_tail,
+            trailing_erased_blocks=erased,
+            header_ok=header_ok,
+            header_missing=integ.header_missing,
+        )
+    )
     st = [(lvl, t) for lvl, c, t in verd if c.startswith("status_")]
-    checks.append(_check("status", None, "; ".join(t for _, t in st) if st else "no block flagged by the firmware",
-                         level=_level(verd, ("status_",)), status_flag_blocks=integ.status_flag_blocks,
-                         status_flag_samples=integ.status_flag_samples))
+    checks.append(
+        _check(
+            "status",
+            None,
+            "; ".join(t for _, t in st) if st else "no block flagged by the firmware",
+            level=_level(verd, ("status_",)),
+            status_flag_blocks=integ.status_flag_blocks,
+            status_flag_samples=integ.status_flag_samples,
+        )
+    )
 
     seq_gaps = list(hget(integ, "sequence_gaps", []) or [])
     dups = [None] * integ.duplicate_block_count
@@ -173,13 +225,22 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
     if reorders:
         seq_detail += f", {len(reorders)} out-of-order step(s)"
     if head_missing:
-        seq_detail = (f"FIRST DATA BLOCK MISSING: the log starts at seq {first_seq}, sample "
-                      f"{hget(integ, 'missing_first_samples', '?')} ({head_missing} data block(s) of the run "
-                      f"before it are not in the log); " + seq_detail)
-    checks.append(_check("sequence", not seq_gaps and not dups and not reorders and not head_missing, seq_detail,
-                         sequence_gaps=[list(map(int, g)) if not isinstance(g, dict) else g
-                                        for g in seq_gaps], duplicated_blocks=len(dups),
-                         first_seq=first_seq, missing_first_blocks=head_missing))
+        seq_detail = (
+            f"FIRST DATA BLOCK MISSING: the log starts at seq {first_seq}, sample "
+            f"{hget(integ, 'missing_first_samples', '?')} ({head_missing} data block(s) of the run "
+            f"before it are not in the log); " + seq_detail
+        )
+    checks.append(
+        _check(
+            "sequence",
+            not seq_gaps and not dups and not reorders and not head_missing,
+            seq_detail,
+            sequence_gaps=[list(map(int, g)) if not isinstance(g, dict) else g for g in seq_gaps],
+            duplicated_blocks=len(dups),
+            first_seq=first_seq,
+            missing_first_blocks=head_missing,
+        )
+    )
 
     idx = np.asarray(log.sample_index, dtype=np.int64)
     n = len(idx)
@@ -187,22 +248,30 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
     if n > 1:
         d = np.diff(idx)
         for i in np.flatnonzero(d != 1):
-            gaps.append({"after_sample": int(idx[i]), "next_sample": int(idx[i + 1]),
-                         "missing": int(d[i] - 1)})
+            gaps.append(
+                {"after_sample": int(idx[i]), "next_sample": int(idx[i + 1]), "missing": int(d[i] - 1)}
+            )
     missing = sum(g["missing"] for g in gaps if g["missing"] > 0)
     first = int(idx[0]) if n else None
-    checks.append(_check("samples", not gaps and n > 0,
-                         (f"{n} samples from index {first}" if n else "no samples") +
-                         (f"; {len(gaps)} discontinuit(ies), {missing} samples missing" if gaps else
-                          ", continuous"),
-                         samples=n, first_sample_index=first, gaps=gaps[:100], missing_samples=missing))
+    checks.append(
+        _check(
+            "samples",
+            not gaps and n > 0,
+            (f"{n} samples from index {first}" if n else "no samples")
+            + (f"; {len(gaps)} discontinuit(ies), {missing} samples missing" if gaps else ", continuous"),
+            samples=n,
+            first_sample_index=first,
+            gaps=gaps[:100],
+            missing_samples=missing,
+        )
+    )
 
     blocks = log.blocks
     nonempty = blocks[blocks["record_count"] > 0] if len(blocks) else blocks
     t_us = _field(nonempty, "mcu_time_us", "time_us")
     b_idx = _field(nonempty, "first_sample_index", "sample_index")
     if t_us is not None and b_idx is not None and len(t_us) >= 2:
-        dt = (np.diff(t_us.astype(np.int64)) % (1 << 32))
+        dt = np.diff(t_us.astype(np.int64)) % (1 << 32)
         back = np.flatnonzero(dt >= (1 << 31))
         t_un = np.r_[0, np.cumsum(np.where(dt >= (1 << 31), dt - (1 << 32), dt))].astype(np.float64)
         wraps = int(np.sum(np.diff(t_us.astype(np.int64)) < 0)) - len(back)
@@ -214,25 +283,37 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
         fit_rate = 1e6 / us_per_sample if us_per_sample > 0 else float("nan")
         ppm = (fit_rate / rate_nominal - 1) * 1e6 if rate_nominal else float("nan")
         jmax = float(np.abs(resid).max())
-        tol_us = TIMESTAMP_BASE_US + (abs(ppm) * 1e-6 if math.isfinite(ppm) else 0.0) * TIMESTAMP_FIFO_SAMPLES * \
-            (1e6 / rate_nominal if rate_nominal else 4000.0)
+        tol_us = TIMESTAMP_BASE_US + (
+            abs(ppm) * 1e-6 if math.isfinite(ppm) else 0.0
+        ) * TIMESTAMP_FIFO_SAMPLES * (1e6 / rate_nominal if rate_nominal else 4000.0)
         rate_ok = math.isfinite(ppm) and abs(ppm) <= TIMESTAMP_RATE_TOL_PPM
         problems = []
         if len(back):
             problems.append(f"{len(back)} backward step(s)")
         if jmax > tol_us:
-            problems.append(f"residual {jmax:.0f} us > tolerance {tol_us:.0f} us: the timestamps are not the "
-                            "sample instants")
+            problems.append(
+                f"residual {jmax:.0f} us > tolerance {tol_us:.0f} us: the timestamps are not the "
+                "sample instants"
+            )
         if not rate_ok:
             problems.append(f"rate {ppm:+.0f} ppm outside the MPU clock's +-{TIMESTAMP_RATE_TOL_PPM:.0f} ppm")
-        checks.append(_check(
-            "timestamps", not problems,
-            f"{'monotonic' if not len(back) else f'{len(back)} backward step(s)'}, {max(wraps, 0)} "
-            f"32-bit wrap(s); true rate {fit_rate:.4f} Hz ({ppm:+.0f} ppm vs {rate_nominal:g} Hz), "
-            f"jitter {resid.std():.1f} us rms, {jmax:.1f} us max (tolerance {tol_us:.0f} us)"
-            + ("; " + "; ".join(problems) if problems else ""),
-            backward_steps=[int(i) for i in back[:20]], wraps=max(wraps, 0), rate_hz=fit_rate,
-            rate_ppm=ppm, jitter_rms_us=float(resid.std()), jitter_max_us=jmax, tolerance_us=tol_us))
+        checks.append(
+            _check(
+                "timestamps",
+                not problems,
+                f"{'monotonic' if not len(back) else f'{len(back)} backward step(s)'}, {max(wraps, 0)} "
+                f"32-bit wrap(s); true rate {fit_rate:.4f} Hz ({ppm:+.0f} ppm vs {rate_nominal:g} Hz), "
+                f"jitter {resid.std():.1f} us rms, {jmax:.1f} us max (tolerance {tol_us:.0f} us)"
+                + ("; " + "; ".join(problems) if problems else ""),
+                backward_steps=[int(i) for i in back[:20]],
+                wraps=max(wraps, 0),
+                rate_hz=fit_rate,
+                rate_ppm=ppm,
+                jitter_rms_us=float(resid.std()),
+                jitter_max_us=jmax,
+                tolerance_us=tol_us,
+            )
+        )
     else:
         checks.append(_check("timestamps", None, "fewer than 2 data blocks: no timing fit"))
 
@@ -240,9 +321,15 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
     ovf = _field(blocks, "fifo_overflows")
     lost_n = int(lost.max()) if lost is not None and len(lost) else 0
     ovf_n = int(ovf.max()) if ovf is not None and len(ovf) else 0
-    checks.append(_check("lost", lost_n == 0 and ovf_n == 0,
-                         f"firmware counters: {lost_n} lost samples, {ovf_n} FIFO overflows",
-                         lost_samples=lost_n, fifo_overflows=ovf_n))
+    checks.append(
+        _check(
+            "lost",
+            lost_n == 0 and ovf_n == 0,
+            f"firmware counters: {lost_n} lost samples, {ovf_n} FIFO overflows",
+            lost_samples=lost_n,
+            fifo_overflows=ovf_n,
+        )
+    )
 
     rec = log.records
     flags = np.asarray(rec["flags"]).astype(np.int64) if n else np.zeros(0, np.int64)
@@ -251,17 +338,24 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
     def saturated(x, flag):
         fl = (flags & flag) != 0
         if n and x.min() > SAT_LIMITS[0] and x.max() < SAT_LIMITS[1]:
-            return fl                                  # fast path: nothing at the limits
+            return fl  # fast path: nothing at the limits
         at = (x == SAT_LIMITS[0]) | (x == SAT_LIMITS[1])
         return at[:, 0] | at[:, 1] | at[:, 2] | fl
+
     a_sat = saturated(a, REC_ACCEL_SAT)
     g_sat = saturated(g, REC_GYRO_SAT)
     sat_first = int(idx[np.flatnonzero(a_sat | g_sat)[0]]) if np.any(a_sat | g_sat) else None
-    checks.append(_check("saturation", not np.any(a_sat | g_sat),
-                         f"{int(a_sat.sum())} accel and {int(g_sat.sum())} gyro samples at the ADC limits"
-                         + (f", first at sample {sat_first}" if sat_first is not None else ""),
-                         accel_saturated=int(a_sat.sum()), gyro_saturated=int(g_sat.sum()),
-                         first_sample=sat_first))
+    checks.append(
+        _check(
+            "saturation",
+            not np.any(a_sat | g_sat),
+            f"{int(a_sat.sum())} accel and {int(g_sat.sum())} gyro samples at the ADC limits"
+            + (f", first at sample {sat_first}" if sat_first is not None else ""),
+            accel_saturated=int(a_sat.sum()),
+            gyro_saturated=int(g_sat.sum()),
+            first_sample=sat_first,
+        )
+    )
 
     limit = max(int(stuck_s * rate_nominal), 2)
     stuck = {}
@@ -271,7 +365,7 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
             stuck[name] = {"samples": ln, "from_sample": int(idx[st])}
     fresh = np.asarray(log.mag_fresh, dtype=bool)
     kind = hget(log.header, "mag_kind", None)
-    if kind is None:                                   # no header: judge from the data
+    if kind is None:  # no header: judge from the data
         has_mag = bool(fresh.any())
     else:
         has_mag = kind not in ("none", "", 0)
@@ -283,10 +377,16 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
         ln, st = _longest_run(m, mlimit)
         if ln >= mlimit:
             stuck["mag"] = {"readings": ln, "from_sample": int(idx[np.flatnonzero(fresh)[st]])}
-    checks.append(_check("stuck", not stuck,
-                         "no stuck sensor" if not stuck else
-                         "stuck: " + ", ".join(f"{k} from sample {v['from_sample']}" for k, v in stuck.items()),
-                         stuck=stuck))
+    checks.append(
+        _check(
+            "stuck",
+            not stuck,
+            "no stuck sensor"
+            if not stuck
+            else "stuck: " + ", ".join(f"{k} from sample {v['from_sample']}" for k, v in stuck.items()),
+            stuck=stuck,
+        )
+    )
 
     if has_mag:
         fi = idx[fresh]
@@ -297,11 +397,18 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
             max_gap = float(np.diff(edges).max()) / rate_nominal
             errs = int(np.sum((flags & REC_MAG_ERROR) != 0))
             rate = len(fi) / max(n / rate_nominal, 1e-9)
-            checks.append(_check("mag", max_gap <= mag_max_gap_s and errs == 0,
-                                 f"{len(fi)} fresh readings ({rate:.1f} Hz), longest gap {max_gap:.3f} s,"
-                                 f" {errs} samples with read errors",
-                                 fresh_readings=int(len(fi)), fresh_rate_hz=rate, max_gap_s=max_gap,
-                                 error_samples=errs))
+            checks.append(
+                _check(
+                    "mag",
+                    max_gap <= mag_max_gap_s and errs == 0,
+                    f"{len(fi)} fresh readings ({rate:.1f} Hz), longest gap {max_gap:.3f} s,"
+                    f" {errs} samples with read errors",
+                    fresh_readings=int(len(fi)),
+                    fresh_rate_hz=rate,
+                    max_gap_s=max_gap,
+                    error_samples=errs,
+                )
+            )
     else:
         checks.append(_check("mag", None, "no magnetometer in this log"))
     return checks
@@ -310,8 +417,11 @@ def integrity_checks(log, rate_nominal, stuck_s=1.0, mag_max_gap_s=0.5):
 def _compare(fx, cf_l, kf_l, q_l):
     """Per-record mismatch masks (fast path when everything is equal)."""
     n = len(cf_l)
-    same = np.array_equal(fx["cf_bam16"], cf_l) and np.array_equal(fx["kf_bam16"], kf_l) and \
-        (q_l is None or np.array_equal(fx["quat_q14"], q_l))
+    same = (
+        np.array_equal(fx["cf_bam16"], cf_l)
+        and np.array_equal(fx["kf_bam16"], kf_l)
+        and (q_l is None or np.array_equal(fx["quat_q14"], q_l))
+    )
     if same:
         z = np.zeros(n, bool)
         return z, z, z, z
@@ -327,7 +437,7 @@ def _max_wrapped_diff(ref_deg, logged_bam16):
     d = ref_deg - logged_bam16 * (180.0 / 32768.0)
     np.abs(d, out=d)
     m = float(d.max())
-    if m > 180.0:                                     # both within +-180 deg: wrap the difference
+    if m > 180.0:  # both within +-180 deg: wrap the difference
         m = float(np.minimum(d, 360.0 - d).max())
     return m
 
@@ -357,7 +467,7 @@ def replay_check(log):
     offsets = _field(log.blocks, "offset", "file_offset")
     quat_logged = bool(np.any(np.asarray(rec["quat"]) != 0))
     try:
-        acc, gyr, mag, fresh, blob = core._inputs(log)              # contiguous once, both replays
+        acc, gyr, mag, fresh, blob = core._inputs(log)  # contiguous once, both replays
         arrays = {"accel": acc, "gyro": gyr, "mag": mag, "mag_fresh": fresh, "settings_blob": blob}
         full = core.replay_fixed(arrays)
         ref = core.replay_ref(arrays)
@@ -390,15 +500,25 @@ def replay_check(log):
         must_match = k == 0 and idx[a] == 0
         nbad = int(bad.sum())
         if nbad and not must_match:
-            seg.update(replayable=False, reason=(
-                "starts after a gap: the onboard filter state there is unknown" if k > 0 else
-                f"log starts at sample {int(idx[a])}, not 0: the filter state there is unknown"))
+            seg.update(
+                replayable=False,
+                reason=(
+                    "starts after a gap: the onboard filter state there is unknown"
+                    if k > 0
+                    else f"log starts at sample {int(idx[a])}, not 0: the filter state there is unknown"
+                ),
+            )
             res["segments"].append(seg)
             if k == 0:
                 all_ok = False
             continue
-        seg.update(replayable=True, mode=mode, cf_mismatches=int(bad_cf.sum()), kf_mismatches=int(bad_kf.sum()),
-                   mismatches=nbad)
+        seg.update(
+            replayable=True,
+            mode=mode,
+            cf_mismatches=int(bad_cf.sum()),
+            kf_mismatches=int(bad_kf.sum()),
+            mismatches=nbad,
+        )
         if quat_logged:
             seg["quat_mismatches"] = int(bad_q.sum())
         if nbad:
@@ -432,17 +552,28 @@ def replay_check(log):
     if rep_segs:
         if total_mism:
             first = next(s for s in rep_segs if s["mismatches"])["first_mismatches"][0]
-            detail_parts.append(f"{total_mism} of {verified} replayed samples differ (first at sample "
-                                f"{first['sample']}, block {first.get('block', '?')}: {'/'.join(first['fields'])})")
+            detail_parts.append(
+                f"{total_mism} of {verified} replayed samples differ (first at sample "
+                f"{first['sample']}, block {first.get('block', '?')}: {'/'.join(first['fields'])})"
+            )
         else:
             detail_parts.append(f"{verified} samples in {len(rep_segs)} segment(s) bit-exact ({what})")
         detail_parts.append(f"vs float reference max |diff| CF {ref_cf:.4f} deg, KF {ref_kf:.4f} deg")
     if not_rep:
-        detail_parts.append(f"{len(not_rep)} segment(s), {sum(s['records'] for s in not_rep)} samples "
-                            "not replayable (filter state unknown after a gap)")
-    res.update(verified_samples=int(verified), mismatches=int(total_mism),
-               not_replayable_samples=int(sum(s["records"] for s in not_rep)),
-               ref_max_abs_diff_deg={"cf": ref_cf, "kf": ref_kf, **({"quat_component": ref_q} if quat_logged else {})})
+        detail_parts.append(
+            f"{len(not_rep)} segment(s), {sum(s['records'] for s in not_rep)} samples "
+            "not replayable (filter state unknown after a gap)"
+        )
+    res.update(
+        verified_samples=int(verified),
+        mismatches=int(total_mism),
+        not_replayable_samples=int(sum(s["records"] for s in not_rep)),
+        ref_max_abs_diff_deg={
+            "cf": ref_cf,
+            "kf": ref_kf,
+            **({"quat_component": ref_q} if quat_logged else {}),
+        },
+    )
     return _check("replay", all_ok and verified > 0, "; ".join(detail_parts), **res)
 
 
@@ -457,8 +588,12 @@ def verify_log(log, replay=True, stuck_s=1.0, mag_max_gap_s=0.5):
         checks.append(replay_check(log))
     ok = all(c["ok"] is not False for c in checks)
     warn = any(c.get("level") == "WARN" for c in checks)
-    return {"ok": ok, "verdict": "FAIL" if not ok else "WARN" if warn else "OK", "checks": checks,
-            "integrity": log.integrity.verdicts()}
+    return {
+        "ok": ok,
+        "verdict": "FAIL" if not ok else "WARN" if warn else "OK",
+        "checks": checks,
+        "integrity": log.integrity.verdicts(),
+    }
 
 
 def _rate_from_blocks(log):

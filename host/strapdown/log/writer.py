@@ -4,6 +4,7 @@ Produces the same bytes as the firmware's C builder (sd_log_build_header / sd_lo
 for the same inputs; tests/host/test_logformat_golden.py checks it on tests/data/golden_v1.*
 and tests/data/golden_v12.* (format 1.2: the run identity in every block).
 """
+
 from __future__ import annotations
 
 import zlib
@@ -15,29 +16,58 @@ from . import format as lf
 
 
 def _crc(block: bytearray) -> bytes:
-    block[lf.CRC_OFFSET:lf.BLOCK_SIZE] = zlib.crc32(bytes(block[:lf.CRC_OFFSET])).to_bytes(4, "little")
+    block[lf.CRC_OFFSET : lf.BLOCK_SIZE] = zlib.crc32(bytes(block[: lf.CRC_OFFSET])).to_bytes(4, "little")
     return bytes(block)
 
 
 def default_settings_blob(sample_rate_hz: int = 250) -> bytes:
     """The paper's settings (sd_fusion_settings_default) as a blob, for tests without the core."""
-    return lf.encode_settings({
-        "sample_rate_hz": sample_rate_hz, "gyro_range": 0, "accel_range": 0, "mag_kind": 1, "mag_gain": 0,
-        "movmean_taps": 10, "flags": 0, "cf_alpha_q16": 62259, "kf_r_udeg2": 30000,
-        "kf_q_angle_udeg2_per_s": 1000, "kf_q_bias_udps2_per_s": 3000, "declination_bam16": 0,
-        "mag_soft_iron_q14": [16384, 0, 0, 0, 16384, 0, 0, 0, 16384],
-    })
+    return lf.encode_settings(
+        {
+            "sample_rate_hz": sample_rate_hz,
+            "gyro_range": 0,
+            "accel_range": 0,
+            "mag_kind": 1,
+            "mag_gain": 0,
+            "movmean_taps": 10,
+            "flags": 0,
+            "cf_alpha_q16": 62259,
+            "kf_r_udeg2": 30000,
+            "kf_q_angle_udeg2_per_s": 1000,
+            "kf_q_bias_udps2_per_s": 3000,
+            "declination_bam16": 0,
+            "mag_soft_iron_q14": [16384, 0, 0, 0, 16384, 0, 0, 0, 16384],
+        }
+    )
 
 
-def header_block(*, firmware_version: str = "py-writer", run_number: int = 1, reset_cause: int = 1,
-                 storage_backend: int = 1, start_mcu_time_us: int = 0, start_uptime_ms: int = 0,
-                 sample_rate_hz: Optional[int] = None, smplrt_div: Optional[int] = None, dlpf_cfg: int = 2,
-                 settings_blob: Optional[bytes] = None, gyro_lsb_per_kdps: Optional[int] = None,
-                 accel_lsb_per_g: Optional[int] = None, mag_lsb_per_gauss: Optional[int] = None,
-                 temp_lsb_per_c100: int = 34000, temp_offset_c100: int = 3653, mpu_whoami: int = 0x68,
-                 mag_id: bytes = b"H43", baro_present: int = 1, baro_chip_id: int = 0x55, baro_oss: int = 0,
-                 bmp180_calib: Iterable[int] = (0,) * 11, version: tuple = (lf.VERSION_MAJOR, lf.VERSION_MINOR),
-                 run_id: int = 0, boot_count: int = 0) -> bytes:
+def header_block(
+    *,
+    firmware_version: str = "py-writer",
+    run_number: int = 1,
+    reset_cause: int = 1,
+    storage_backend: int = 1,
+    start_mcu_time_us: int = 0,
+    start_uptime_ms: int = 0,
+    sample_rate_hz: Optional[int] = None,
+    smplrt_div: Optional[int] = None,
+    dlpf_cfg: int = 2,
+    settings_blob: Optional[bytes] = None,
+    gyro_lsb_per_kdps: Optional[int] = None,
+    accel_lsb_per_g: Optional[int] = None,
+    mag_lsb_per_gauss: Optional[int] = None,
+    temp_lsb_per_c100: int = 34000,
+    temp_offset_c100: int = 3653,
+    mpu_whoami: int = 0x68,
+    mag_id: bytes = b"H43",
+    baro_present: int = 1,
+    baro_chip_id: int = 0x55,
+    baro_oss: int = 0,
+    bmp180_calib: Iterable[int] = (0,) * 11,
+    version: tuple = (lf.VERSION_MAJOR, lf.VERSION_MINOR),
+    run_id: int = 0,
+    boot_count: int = 0,
+) -> bytes:
     """One 512-byte header block. Ranges, mag kind/gain come from the settings blob (as in C);
     scale factors default to the datasheet values for those ranges."""
     blob = settings_blob if settings_blob is not None else default_settings_blob(sample_rate_hz or 250)
@@ -46,7 +76,7 @@ def header_block(*, firmware_version: str = "py-writer", run_number: int = 1, re
     h["magic"] = lf.MAGIC_HEADER
     h["version_major"], h["version_minor"] = version
     h["block_size"] = lf.BLOCK_SIZE
-    fw = firmware_version.encode("ascii")[:lf.FW_VERSION_LEN]
+    fw = firmware_version.encode("ascii")[: lf.FW_VERSION_LEN]
     h["firmware_version"] = fw
     h["run_number"] = run_number
     h["reset_cause"] = reset_cause
@@ -61,10 +91,17 @@ def header_block(*, firmware_version: str = "py-writer", run_number: int = 1, re
     h["dlpf_cfg"] = dlpf_cfg
     h["gyro_range"], h["accel_range"] = s["gyro_range"], s["accel_range"]
     h["mag_kind"], h["mag_gain"] = s["mag_kind"], s["mag_gain"]
-    h["gyro_lsb_per_kdps"] = gyro_lsb_per_kdps if gyro_lsb_per_kdps is not None else lf.gyro_lsb_per_kdps(s["gyro_range"] & 3)
-    h["accel_lsb_per_g"] = accel_lsb_per_g if accel_lsb_per_g is not None else lf.accel_lsb_per_g(s["accel_range"] & 3)
-    h["mag_lsb_per_gauss"] = (mag_lsb_per_gauss if mag_lsb_per_gauss is not None
-                              else lf.mag_lsb_per_gauss(s["mag_kind"], s["mag_gain"]))
+    h["gyro_lsb_per_kdps"] = (
+        gyro_lsb_per_kdps if gyro_lsb_per_kdps is not None else lf.gyro_lsb_per_kdps(s["gyro_range"] & 3)
+    )
+    h["accel_lsb_per_g"] = (
+        accel_lsb_per_g if accel_lsb_per_g is not None else lf.accel_lsb_per_g(s["accel_range"] & 3)
+    )
+    h["mag_lsb_per_gauss"] = (
+        mag_lsb_per_gauss
+        if mag_lsb_per_gauss is not None
+        else lf.mag_lsb_per_gauss(s["mag_kind"], s["mag_gain"])
+    )
     h["temp_lsb_per_c100"] = temp_lsb_per_c100
     h["temp_offset_c100"] = temp_offset_c100
     h["mpu_whoami"] = mpu_whoami
@@ -81,9 +118,19 @@ def header_block(*, firmware_version: str = "py-writer", run_number: int = 1, re
     return _crc(bytearray(h.tobytes()))
 
 
-def data_block(records, *, seq: int, first_sample_index: int, mcu_time_us: int, run_number: int = 1,
-               block_type: int = lf.BLOCK_DATA, status: int = 0, lost_samples: int = 0,
-               fifo_overflows: int = 0, run_id: Optional[int] = None) -> bytes:
+def data_block(
+    records,
+    *,
+    seq: int,
+    first_sample_index: int,
+    mcu_time_us: int,
+    run_number: int = 1,
+    block_type: int = lf.BLOCK_DATA,
+    status: int = 0,
+    lost_samples: int = 0,
+    fifo_overflows: int = 0,
+    run_id: Optional[int] = None,
+) -> bytes:
     """One 512-byte data block holding 0..10 records (RECORD_DTYPE array).
 
     `run_id` given: format 1.2 (u32 run identity at 24; status bits 8..15 carry the
@@ -105,10 +152,12 @@ def data_block(records, *, seq: int, first_sample_index: int, mcu_time_us: int, 
         b["fifo_overflows"] = min(fifo_overflows, 0xFFFF)
         b["run_number"] = run_number & 0xFFFF
     else:
-        b["status"] = (status & lf.STATUS_FLAGS_MASK) | ((fifo_overflows & 0xFF) << lf.STATUS_FIFO_COUNT_SHIFT)
+        b["status"] = (status & lf.STATUS_FLAGS_MASK) | (
+            (fifo_overflows & 0xFF) << lf.STATUS_FIFO_COUNT_SHIFT
+        )
         b["fifo_overflows"] = run_id & 0xFFFF
         b["run_number"] = (run_id >> 16) & 0xFFFF
-    b["records"][0, :len(records)] = records
+    b["records"][0, : len(records)] = records
     return _crc(bytearray(b.tobytes()))
 
 
@@ -130,9 +179,20 @@ def make_records(n: int, seed: int = 0) -> np.ndarray:
     return r
 
 
-def make_log(records, *, sample_index=None, header: Optional[bytes] = None, rate_hz: float = 250.0,
-             t0_us: int = 0, run_number: int = 1, end: bool = True, lost_samples=None,
-             header_kwargs: Optional[dict] = None, run_id: Optional[int] = None, status=None) -> bytes:
+def make_log(
+    records,
+    *,
+    sample_index=None,
+    header: Optional[bytes] = None,
+    rate_hz: float = 250.0,
+    t0_us: int = 0,
+    run_number: int = 1,
+    end: bool = True,
+    lost_samples=None,
+    header_kwargs: Optional[dict] = None,
+    run_id: Optional[int] = None,
+    status=None,
+) -> bytes:
     """A whole log: header block + data blocks (10 records each; a sample-index gap starts a new
     block, as the firmware does). mcu_time_us of a block = t0_us + index * 1e6 / rate_hz (mod 2^32).
     `lost_samples` (per record) defaults to the firmware's count: every sample index
@@ -160,13 +220,23 @@ def make_log(records, *, sample_index=None, header: Optional[bytes] = None, rate
         starts.append((0, 0))
     for seq, (a, b) in enumerate(starts):
         first = int(idx[a]) if b > a else (int(idx[-1]) + 1 if n else 0)
-        if lost_samples is None:      # as the firmware counts: every index skipped is lost
+        if lost_samples is None:  # as the firmware counts: every index skipped is lost
             lost = int(idx[min(a, n - 1)] - idx[0] - min(a, n - 1)) if n else 0
         else:
             lost = int(lost_samples[min(a, n - 1)]) if n else 0
-        out.append(data_block(records[a:b], seq=seq, first_sample_index=first,
-                              mcu_time_us=int(round(t0_us + first * 1e6 / rate_hz)) & 0xFFFFFFFF,
-                              run_number=run_number, lost_samples=lost, run_id=run_id,
-                              status=int(np.bitwise_or.reduce(np.asarray(status)[a:b])) if status is not None and b > a else 0,
-                              block_type=lf.BLOCK_END if (end and seq == len(starts) - 1) else lf.BLOCK_DATA))
+        out.append(
+            data_block(
+                records[a:b],
+                seq=seq,
+                first_sample_index=first,
+                mcu_time_us=int(round(t0_us + first * 1e6 / rate_hz)) & 0xFFFFFFFF,
+                run_number=run_number,
+                lost_samples=lost,
+                run_id=run_id,
+                status=int(np.bitwise_or.reduce(np.asarray(status)[a:b]))
+                if status is not None and b > a
+                else 0,
+                block_type=lf.BLOCK_END if (end and seq == len(starts) - 1) else lf.BLOCK_DATA,
+            )
+        )
     return b"".join(out)

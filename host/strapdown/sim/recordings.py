@@ -46,6 +46,7 @@ Conversion (`convert`):
     vertical and magnetic north, declination 0). The residuals of steps 2-4 are written to
     recording.json as the alignment's quality.
 """
+
 from __future__ import annotations
 
 import glob
@@ -70,24 +71,28 @@ from .scenarios import ROW_RATE_HZ, Scenario
 from .sensors import MOUNT_GY87
 
 G0_MPS2 = 9.80665
-NOMINAL_FIELD_GAUSS = 0.5          # RepoIMU's normalised magnetometer (1 = local field) in gauss
-MAX_GAP_S = 0.05                    # a longer interval between samples is a drop-out
-REST_GYRO_DPS = 1.5                 # rest: |gyro - median| below this ...
-REST_MIN_S = 1.0                    # ... for at least this long (first rest -> gyro bias)
+NOMINAL_FIELD_GAUSS = 0.5  # RepoIMU's normalised magnetometer (1 = local field) in gauss
+MAX_GAP_S = 0.05  # a longer interval between samples is a drop-out
+REST_GYRO_DPS = 1.5  # rest: |gyro - median| below this ...
+REST_MIN_S = 1.0  # ... for at least this long (first rest -> gyro bias)
 GYRO_RANGES_DPS = (250, 500, 1000, 2000)
 ACCEL_RANGES_G = (2, 4, 8, 16)
-MAX_RATE_FIT = 0.35                 # alignment refused when the gyro fits the reference rate worse
-RANGE_MARGIN = 1.1                  # the chosen range exceeds the recording's peak by 10 %
+MAX_RATE_FIT = 0.35  # alignment refused when the gyro fits the reference rate worse
+RANGE_MARGIN = 1.1  # the chosen range exceeds the recording's peak by 10 %
 TEMP_C, PRESSURE_PA = 25.0, 101325.0
 SOURCES = {
-    "repoimu": {"title": "RepoIMU pendulum recordings (Szczesna et al. 2016, ICCVG, LNCS 9972, "
-                         "doi:10.1007/978-3-319-46418-3_45), repackaged in "
-                         "github.com/anonymous-sup-material/ring_supplementary_material data/repoIMU_dataset",
-                "licence": "no licence stated by the repackaging repository: usable for evaluation, "
-                           "not redistributed here"},
-    "imu_dataset": {"title": "miguelrasteiro/IMU_dataset (Rasteiro et al. 2015, ICCE-TW): MPU-6050 + "
-                             "RM3100 on an ABB industrial robot, robot reference",
-                    "licence": "MIT (c) 2015 Miguel Rasteiro"},
+    "repoimu": {
+        "title": "RepoIMU pendulum recordings (Szczesna et al. 2016, ICCVG, LNCS 9972, "
+        "doi:10.1007/978-3-319-46418-3_45), repackaged in "
+        "github.com/anonymous-sup-material/ring_supplementary_material data/repoIMU_dataset",
+        "licence": "no licence stated by the repackaging repository: usable for evaluation, "
+        "not redistributed here",
+    },
+    "imu_dataset": {
+        "title": "miguelrasteiro/IMU_dataset (Rasteiro et al. 2015, ICCE-TW): MPU-6050 + "
+        "RM3100 on an ABB industrial robot, robot reference",
+        "licence": "MIT (c) 2015 Miguel Rasteiro",
+    },
 }
 
 
@@ -100,10 +105,17 @@ class RecordingError(UserError):
 
 
 def _rec(name, source, t, gyro_dps, accel_g, mag_gauss, ref_t, ref_q, notes) -> dict:
-    return {"name": name, "source": source, "t_s": np.asarray(t, float),
-            "gyro_dps": np.asarray(gyro_dps, float), "accel_g": np.asarray(accel_g, float),
-            "mag_gauss": np.asarray(mag_gauss, float), "ref_t_s": np.asarray(ref_t, float),
-            "ref_quat": qnormalize(np.asarray(ref_q, float)), "notes": list(notes)}
+    return {
+        "name": name,
+        "source": source,
+        "t_s": np.asarray(t, float),
+        "gyro_dps": np.asarray(gyro_dps, float),
+        "accel_g": np.asarray(accel_g, float),
+        "mag_gauss": np.asarray(mag_gauss, float),
+        "ref_t_s": np.asarray(ref_t, float),
+        "ref_quat": qnormalize(np.asarray(ref_q, float)),
+        "notes": list(notes),
+    }
 
 
 def read_repoimu_csv(path) -> dict:
@@ -121,20 +133,41 @@ def read_repoimu_csv(path) -> dict:
     imu = d[:, 5:14]
     # IMU rows repeat between IMU samples: keep each sample at the first time it appears
     new = np.r_[True, np.any(np.diff(imu, axis=0) != 0, axis=1)]
-    return _rec(name, "repoimu", t[new], np.degrees(imu[new, 3:6]), imu[new, 0:3] / G0_MPS2,
-                imu[new, 6:9] * NOMINAL_FIELD_GAUSS, t, q,
-                [f"{int((~new).sum())} repeated IMU rows dropped"])
+    return _rec(
+        name,
+        "repoimu",
+        t[new],
+        np.degrees(imu[new, 3:6]),
+        imu[new, 0:3] / G0_MPS2,
+        imu[new, 6:9] * NOMINAL_FIELD_GAUSS,
+        t,
+        q,
+        [f"{int((~new).sum())} repeated IMU rows dropped"],
+    )
 
 
 def read_imu_dataset_mat(path, name: Optional[str] = None) -> dict:
     """One `MPU6050RM3100.mat` (or another sensor's .mat with SENSgyro/acc/mag) of IMU_dataset."""
     if sio is None:
-        raise RecordingError("reading IMU_dataset .mat files needs scipy (pip install -e \"host[recordings]\")") from None
+        raise RecordingError(
+            'reading IMU_dataset .mat files needs scipy (pip install -e "host[recordings]")'
+        ) from None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            m = sio.loadmat(path, squeeze_me=True, variable_names=(
-                "MATLABtime", "SENSgyro", "SENSacc", "SENSmag", "ABBquaternion", "ABBtime", "TokenPosition"))
+            m = sio.loadmat(
+                path,
+                squeeze_me=True,
+                variable_names=(
+                    "MATLABtime",
+                    "SENSgyro",
+                    "SENSacc",
+                    "SENSmag",
+                    "ABBquaternion",
+                    "ABBtime",
+                    "TokenPosition",
+                ),
+            )
     except (OSError, ValueError, NotImplementedError) as exc:
         raise RecordingError(f"cannot read {path}: {exc}") from None
     for k in ("MATLABtime", "SENSgyro", "SENSacc", "SENSmag", "ABBquaternion", "ABBtime", "TokenPosition"):
@@ -152,9 +185,17 @@ def read_imu_dataset_mat(path, name: Optional[str] = None) -> dict:
     nk = min(len(knot), len(ref_t))
     knot, ref_t = knot[:nk], ref_t[:nk]
     ok = (knot >= 0) & (knot < len(q_all))
-    return _rec(name, "imu_dataset", t, np.asarray(m["SENSgyro"], float).T, np.asarray(m["SENSacc"], float).T,
-                np.asarray(m["SENSmag"], float).T / 100.0, ref_t[ok], q_all[knot[ok]],
-                [f"reference: the {int(ok.sum())} robot samples (TokenPosition, ABBtime)"])
+    return _rec(
+        name,
+        "imu_dataset",
+        t,
+        np.asarray(m["SENSgyro"], float).T,
+        np.asarray(m["SENSacc"], float).T,
+        np.asarray(m["SENSmag"], float).T / 100.0,
+        ref_t[ok],
+        q_all[knot[ok]],
+        [f"reference: the {int(ok.sum())} robot samples (TokenPosition, ABBtime)"],
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -163,9 +204,14 @@ def read_imu_dataset_mat(path, name: Optional[str] = None) -> dict:
 
 def _longest_clean(rec: dict) -> dict:
     t = rec["t_s"]
-    ok = np.all(np.isfinite(rec["gyro_dps"]), 1) & np.all(np.isfinite(rec["accel_g"]), 1) \
-        & np.all(np.isfinite(rec["mag_gauss"]), 1) & np.isfinite(t) \
-        & (np.linalg.norm(rec["mag_gauss"], axis=1) > 0) & (np.linalg.norm(rec["accel_g"], axis=1) > 0)
+    ok = (
+        np.all(np.isfinite(rec["gyro_dps"]), 1)
+        & np.all(np.isfinite(rec["accel_g"]), 1)
+        & np.all(np.isfinite(rec["mag_gauss"]), 1)
+        & np.isfinite(t)
+        & (np.linalg.norm(rec["mag_gauss"], axis=1) > 0)
+        & (np.linalg.norm(rec["accel_g"], axis=1) > 0)
+    )
     idx = np.flatnonzero(ok)
     if len(idx) < 10:
         raise RecordingError(f"{rec['name']}: fewer than 10 valid samples")
@@ -175,7 +221,7 @@ def _longest_clean(rec: dict) -> dict:
     stops = np.r_[brk + 1, len(idx)]
     dur = tt[stops - 1] - tt[starts]
     k = int(np.argmax(dur))
-    sel = idx[starts[k]:stops[k]]
+    sel = idx[starts[k] : stops[k]]
     out = dict(rec)
     for key in ("t_s", "gyro_dps", "accel_g", "mag_gauss"):
         out[key] = rec[key][sel]
@@ -183,9 +229,11 @@ def _longest_clean(rec: dict) -> dict:
     rt, rq = rec["ref_t_s"][rq_ok], rec["ref_quat"][rq_ok]
     order = np.r_[True, np.diff(rt) > 0]
     out["ref_t_s"], out["ref_quat"] = rt[order], rq[order]
-    out["notes"] = rec["notes"] + [f"kept samples {sel[0]}..{sel[-1]} of {len(t)} "
-                                   f"({tt[stops[k] - 1] - tt[starts[k]]:.2f} s, the longest stretch "
-                                   f"without drop-outs > {MAX_GAP_S * 1e3:.0f} ms)"]
+    out["notes"] = rec["notes"] + [
+        f"kept samples {sel[0]}..{sel[-1]} of {len(t)} "
+        f"({tt[stops[k] - 1] - tt[starts[k]]:.2f} s, the longest stretch "
+        f"without drop-outs > {MAX_GAP_S * 1e3:.0f} ms)"
+    ]
     return out
 
 
@@ -291,7 +339,7 @@ def _align(rec: dict) -> dict:
     # smooth the reference rate over ~0.1 s (robot: 15 Hz, the finite differences are noisy)
     k = max(1, int(round(0.1 / max(np.median(np.diff(tm)), 1e-3))))
     if k > 1:
-        k |= 1                                           # odd: centred, no delay
+        k |= 1  # odd: centred, no delay
         ker = np.ones(k) / k
         w_ref = np.stack([np.convolve(w_ref[:, i], ker, mode="same") for i in range(3)], -1)
     wn_ref = np.linalg.norm(w_ref, axis=1)
@@ -310,14 +358,18 @@ def _align(rec: dict) -> dict:
     g_at = np.stack([np.interp(grid, t, gyro[:, i]) for i in range(3)], -1) - np.median(gyro, axis=0)
     mv = np.linalg.norm(w_at, axis=1) > 10.0
     if mv.sum() < 20:
-        raise RecordingError(f"{rec['name']}: too little rotation (> 10 deg/s) to align the IMU to the reference")
+        raise RecordingError(
+            f"{rec['name']}: too little rotation (> 10 deg/s) to align the IMU to the reference"
+        )
     r_s = _kabsch(g_at[mv], w_at[mv])
     rate_resid = float(np.sqrt(np.mean(np.sum((g_at[mv] @ r_s.T - w_at[mv]) ** 2, 1))))
     rate_rms = float(np.sqrt(np.mean(np.sum(w_at[mv] ** 2, 1))))
     if rate_resid > MAX_RATE_FIT * rate_rms:
-        raise RecordingError(f"{rec['name']}: the gyro does not fit the reference's rate (residual "
-                             f"{rate_resid:.0f} of {rate_rms:.0f} deg/s rms; saturated gyro or a reference "
-                             f"that does not follow the IMU)")
+        raise RecordingError(
+            f"{rec['name']}: the gyro does not fit the reference's rate (residual "
+            f"{rate_resid:.0f} of {rate_rms:.0f} deg/s rms; saturated gyro or a reference "
+            f"that does not follow the IMU)"
+        )
     # IMU -> reference world at the IMU samples
     q_ref_t = _qinterp(rt, rq, t + dt_ref)
     inside = (t + dt_ref >= rt[0]) & (t + dt_ref <= rt[-1])
@@ -328,16 +380,23 @@ def _align(rec: dict) -> dict:
     up = f_w.mean(0)
     up_norm = float(np.linalg.norm(up))
     up = up / up_norm
-    tilt_spread = float(np.degrees(np.sqrt(np.mean(np.arccos(np.clip(
-        (f_w / np.linalg.norm(f_w, axis=1, keepdims=True)) @ up, -1, 1)) ** 2))))
+    tilt_spread = float(
+        np.degrees(
+            np.sqrt(
+                np.mean(
+                    np.arccos(np.clip((f_w / np.linalg.norm(f_w, axis=1, keepdims=True)) @ up, -1, 1)) ** 2
+                )
+            )
+        )
+    )
     # 4. magnetometer axes, hard iron and the world field (linear least squares)
     mag = rec["mag_gauss"][inside]
-    r_wi = _dcm_batch(q_wi[inside])                     # (n, 3, 3) imu -> world
+    r_wi = _dcm_batch(q_wi[inside])  # (n, 3, 3) imu -> world
     best = None
     for p in _signed_perms():
         if np.linalg.det(p) < 0:
             continue
-        m_i = mag @ p.T                                  # candidate magnetometer -> IMU axes
+        m_i = mag @ p.T  # candidate magnetometer -> IMU axes
         # m_i = R^T m_w + b  ->  [R^T  I] [m_w; b]
         a = np.concatenate([np.transpose(r_wi, (0, 2, 1)), np.broadcast_to(np.eye(3), r_wi.shape)], 2)
         a2 = a.reshape(-1, 6)
@@ -351,15 +410,26 @@ def _align(rec: dict) -> dict:
     down = -up
     north /= np.linalg.norm(north)
     east = np.cross(down, north)
-    r_nw = np.stack([north, east, down])                 # world -> NED (rows)
+    r_nw = np.stack([north, east, down])  # world -> NED (rows)
     q_nw = _dcm_to_quat(r_nw)
     m_ned = r_nw @ m_w
     dip = float(np.degrees(np.arctan2(m_ned[2], np.hypot(m_ned[0], m_ned[1]))))
-    return {"dt_ref_s": dt_ref, "r_s": r_s, "q_s": q_s, "q_nw": q_nw, "mag_axes": p_mag,
-            "hard_iron_gauss": hard_iron, "field_ned_gauss": m_ned, "dip_deg": dip,
-            "rate_fit_rms_dps": rate_resid, "rate_rms_dps": rate_rms,
-            "mean_specific_force_g": up_norm, "tilt_spread_deg": tilt_spread,
-            "mag_fit_rms_gauss": mag_resid, "field_gauss": float(np.linalg.norm(m_w))}
+    return {
+        "dt_ref_s": dt_ref,
+        "r_s": r_s,
+        "q_s": q_s,
+        "q_nw": q_nw,
+        "mag_axes": p_mag,
+        "hard_iron_gauss": hard_iron,
+        "field_ned_gauss": m_ned,
+        "dip_deg": dip,
+        "rate_fit_rms_dps": rate_resid,
+        "rate_rms_dps": rate_rms,
+        "mean_specific_force_g": up_norm,
+        "tilt_spread_deg": tilt_spread,
+        "mag_fit_rms_gauss": mag_resid,
+        "field_gauss": float(np.linalg.norm(m_w)),
+    }
 
 
 def _dcm_batch(q):
@@ -403,7 +473,7 @@ def convert(rec: dict, row_rate_hz: int = ROW_RATE_HZ) -> Scenario:
     rec = _longest_clean(rec)
     al = align(rec)
     t = rec["t_s"]
-    rt = rec["ref_t_s"] - al["dt_ref_s"]                 # reference time on the IMU clock
+    rt = rec["ref_t_s"] - al["dt_ref_s"]  # reference time on the IMU clock
     t0 = max(t[0], rt[0])
     t1 = min(t[-1], rt[-1])
     n = int(np.floor((t1 - t0) * row_rate_hz))
@@ -425,9 +495,9 @@ def convert(rec: dict, row_rate_hz: int = ROW_RATE_HZ) -> Scenario:
     tm, w = _ref_rate_dps(ts, q)
     rate = np.stack([np.interp(ts, tm, w[:, i]) for i in range(3)], -1)
     m_body = qrot(qconj(q), np.broadcast_to(al["field_ned_gauss"], (n, 3)))
-    f_body = acc @ MOUNT_GY87                          # measured specific force, body axes
+    f_body = acc @ MOUNT_GY87  # measured specific force, body axes
     grav = np.array([0.0, 0.0, G0_MPS2])
-    acc_ned = qrot(q, f_body * G0_MPS2) + grav          # a = C f + g (the recording's accelerometer)
+    acc_ned = qrot(q, f_body * G0_MPS2) + grav  # a = C f + g (the recording's accelerometer)
     bias, rest = _first_rest_bias(t, rec["gyro_dps"])
     g_peak = float(np.abs(rec["gyro_dps"]).max())
     a_peak = float(np.abs(rec["accel_g"]).max())
@@ -437,29 +507,48 @@ def convert(rec: dict, row_rate_hz: int = ROW_RATE_HZ) -> Scenario:
     lsb_dps = core.gyro_lsb_per_dps(GYRO_RANGES_DPS.index(g_range))
     bias_body = None
     if bias is not None:
-        bias_body = MOUNT_GY87.T @ bias                # chip -> body (the firmware's axes)
+        bias_body = MOUNT_GY87.T @ bias  # chip -> body (the firmware's axes)
         cmds += [f"set gyro_bias_{ax} {int(round(v * lsb_dps))}" for ax, v in zip("xyz", bias_body)]
     src = SOURCES[rec["source"]]
     meta = {
-        "generator": "strapdown.sim.recordings", "scenario": rec["name"], "seed": 0,
-        "seconds": n / float(row_rate_hz), "row_rate_hz": row_rate_hz, "n_rows": n,
+        "generator": "strapdown.sim.recordings",
+        "scenario": rec["name"],
+        "seed": 0,
+        "seconds": n / float(row_rate_hz),
+        "row_rate_hz": row_rate_hz,
+        "n_rows": n,
         "description": f"recorded: {src['title']}",
         "time_axis": "row k and truth sample k are at t_s = k / row_rate_hz; rig time 0 = row 0",
-        "frames": {"world": "NED (magnetic north, estimated)", "body": "x forward, y right, z down",
-                   "quat": "body->NED, w x y z", "euler": "ZYX: roll, pitch, heading (deg)",
-                   "rigin": "chip axes = the recording's IMU axes; chip = mount @ body"},
-        "mount_body_to_chip": MOUNT_GY87.tolist(), "mount_body_to_mag_chip": MOUNT_GY87.tolist(),
+        "frames": {
+            "world": "NED (magnetic north, estimated)",
+            "body": "x forward, y right, z down",
+            "quat": "body->NED, w x y z",
+            "euler": "ZYX: roll, pitch, heading (deg)",
+            "rigin": "chip axes = the recording's IMU axes; chip = mount @ body",
+        },
+        "mount_body_to_chip": MOUNT_GY87.tolist(),
+        "mount_body_to_mag_chip": MOUNT_GY87.tolist(),
         "environment": {"declination_deg": 0.0, "temperature_c": TEMP_C},
         "field_ned_gauss": al["field_ned_gauss"].tolist(),
-        "true_errors_body": {"gyro_bias_dps": (bias_body if bias_body is not None else np.zeros(3)).tolist(),
-                             "accel_bias_g": [0.0, 0.0, 0.0], "mag_hard_iron_gauss": [0.0, 0.0, 0.0]},
-        "disturbances": [], "taps": [],
-        "peak_rate_dps": g_peak, "peak_specific_force_g": a_peak,
+        "true_errors_body": {
+            "gyro_bias_dps": (bias_body if bias_body is not None else np.zeros(3)).tolist(),
+            "accel_bias_g": [0.0, 0.0, 0.0],
+            "mag_hard_iron_gauss": [0.0, 0.0, 0.0],
+        },
+        "disturbances": [],
+        "taps": [],
+        "peak_rate_dps": g_peak,
+        "peak_specific_force_g": a_peak,
         "recording": {
-            "source": rec["source"], "source_title": src["title"], "licence": src["licence"],
-            "t0_in_recording_s": float(t0), "notes": rec["notes"],
-            "gyro_range_dps": g_range, "accel_range_g": a_range,
-            "first_rest_s": rest, "first_rest_gyro_bias_body_dps": None if bias_body is None else bias_body.tolist(),
+            "source": rec["source"],
+            "source_title": src["title"],
+            "licence": src["licence"],
+            "t0_in_recording_s": float(t0),
+            "notes": rec["notes"],
+            "gyro_range_dps": g_range,
+            "accel_range_g": a_range,
+            "first_rest_s": rest,
+            "first_rest_gyro_bias_body_dps": None if bias_body is None else bias_body.tolist(),
             "commands": cmds,
             "alignment": {
                 "reference_time_offset_s": al["dt_ref_s"],
@@ -468,15 +557,34 @@ def convert(rec: dict, row_rate_hz: int = ROW_RATE_HZ) -> Scenario:
                 "reference_world_to_ned_quat": al["q_nw"].tolist(),
                 "magnetometer_to_imu_axes": al["mag_axes"].tolist(),
                 "mag_hard_iron_removed_gauss": al["hard_iron_gauss"].tolist(),
-                "field_gauss": al["field_gauss"], "dip_deg": al["dip_deg"],
-                "rate_fit_rms_dps": al["rate_fit_rms_dps"], "rate_rms_dps": al["rate_rms_dps"],
+                "field_gauss": al["field_gauss"],
+                "dip_deg": al["dip_deg"],
+                "rate_fit_rms_dps": al["rate_fit_rms_dps"],
+                "rate_rms_dps": al["rate_rms_dps"],
                 "mean_specific_force_g": al["mean_specific_force_g"],
-                "mag_fit_rms_gauss": al["mag_fit_rms_gauss"]},
+                "mag_fit_rms_gauss": al["mag_fit_rms_gauss"],
+            },
         },
     }
     zeros = np.zeros((n, 3))
-    return Scenario(rec["name"], 0, row_rate_hz, ts - t0, q, quat_to_euler_deg(q), rate, acc_ned,
-                    f_body, m_body, zeros, np.full(n, TEMP_C), np.full(n, PRESSURE_PA), np.zeros(n), rows, meta)
+    return Scenario(
+        rec["name"],
+        0,
+        row_rate_hz,
+        ts - t0,
+        q,
+        quat_to_euler_deg(q),
+        rate,
+        acc_ned,
+        f_body,
+        m_body,
+        zeros,
+        np.full(n, TEMP_C),
+        np.full(n, PRESSURE_PA),
+        np.zeros(n),
+        rows,
+        meta,
+    )
 
 
 def write_recording(sc: Scenario, out_dir) -> str:
@@ -500,13 +608,23 @@ def save_excerpt(rec: dict, path, t0_s: Optional[float] = None, t1_s: Optional[f
     b = t[-1] if t1_s is None else t1_s
     m = (t >= a) & (t <= b)
     mr = (rec["ref_t_s"] >= a - 0.5) & (rec["ref_t_s"] <= b + 0.5)
-    meta = {"format": EXCERPT_FORMAT, "name": rec["name"], "source": rec["source"],
-            "notes": rec["notes"] + [f"excerpt {a:.3f}..{b:.3f} s of the recording"]}
+    meta = {
+        "format": EXCERPT_FORMAT,
+        "name": rec["name"],
+        "source": rec["source"],
+        "notes": rec["notes"] + [f"excerpt {a:.3f}..{b:.3f} s of the recording"],
+    }
     with open(path, "wb") as fh:
-        np.savez_compressed(fh, t_s=t[m], gyro_dps=rec["gyro_dps"][m].astype("<f4"),
-                            accel_g=rec["accel_g"][m].astype("<f4"), mag_gauss=rec["mag_gauss"][m].astype("<f4"),
-                            ref_t_s=rec["ref_t_s"][mr], ref_quat=rec["ref_quat"][mr],
-                            meta_json=np.array(json.dumps(meta)))
+        np.savez_compressed(
+            fh,
+            t_s=t[m],
+            gyro_dps=rec["gyro_dps"][m].astype("<f4"),
+            accel_g=rec["accel_g"][m].astype("<f4"),
+            mag_gauss=rec["mag_gauss"][m].astype("<f4"),
+            ref_t_s=rec["ref_t_s"][mr],
+            ref_quat=rec["ref_quat"][mr],
+            meta_json=np.array(json.dumps(meta)),
+        )
     return str(path)
 
 
@@ -519,8 +637,17 @@ def read_excerpt_npz(path) -> dict:
         raise RecordingError(f"cannot read recording excerpt {path}: {exc}") from None
     if meta.get("format") != EXCERPT_FORMAT:
         raise RecordingError(f"{path}: not a recording excerpt (format {meta.get('format')!r})")
-    return _rec(meta["name"], meta["source"], d["t_s"], d["gyro_dps"], d["accel_g"], d["mag_gauss"],
-                d["ref_t_s"], d["ref_quat"], meta.get("notes", []))
+    return _rec(
+        meta["name"],
+        meta["source"],
+        d["t_s"],
+        d["gyro_dps"],
+        d["accel_g"],
+        d["mag_gauss"],
+        d["ref_t_s"],
+        d["ref_quat"],
+        meta.get("notes", []),
+    )
 
 
 def find_sources(kind: str, src_dir) -> List[str]:
@@ -529,7 +656,9 @@ def find_sources(kind: str, src_dir) -> List[str]:
         return sorted(glob.glob(os.path.join(src_dir, "**", "Pendulum_*.csv"), recursive=True))
     if kind == "imu_dataset":
         # one sensor (the MPU-6050 + RM3100, the GY-87's accelerometer/gyro), the per-path files
-        return sorted(glob.glob(os.path.join(src_dir, "**", "Sequencia*", "MPU6050RM3100.mat"), recursive=True))
+        return sorted(
+            glob.glob(os.path.join(src_dir, "**", "Sequencia*", "MPU6050RM3100.mat"), recursive=True)
+        )
     if kind == "excerpt":
         return sorted(glob.glob(os.path.join(src_dir, "**", "*.npz"), recursive=True))
     raise RecordingError(f"unknown recording format {kind!r} (known: {', '.join(FORMATS)})")
@@ -560,11 +689,18 @@ def convert_folder(kind: str, src_dir, out_dir, log=print) -> Dict[str, dict]:
             continue
         d = write_recording(sc, os.path.join(out_dir, sc.name))
         a = sc.meta["recording"]["alignment"]
-        out[sc.name] = {"dir": d, "seconds": sc.seconds, "peak_rate_dps": sc.meta["peak_rate_dps"],
-                        "peak_specific_force_g": sc.meta["peak_specific_force_g"], **a}
-        log(f"{sc.name}: {sc.seconds:.1f} s, peak {sc.meta['peak_rate_dps']:.0f} deg/s "
+        out[sc.name] = {
+            "dir": d,
+            "seconds": sc.seconds,
+            "peak_rate_dps": sc.meta["peak_rate_dps"],
+            "peak_specific_force_g": sc.meta["peak_specific_force_g"],
+            **a,
+        }
+        log(
+            f"{sc.name}: {sc.seconds:.1f} s, peak {sc.meta['peak_rate_dps']:.0f} deg/s "
             f"{sc.meta['peak_specific_force_g']:.2f} g, rate fit {a['rate_fit_rms_dps']:.1f} of "
             f"{a['rate_rms_dps']:.0f} deg/s rms, ref offset {a['reference_time_offset_s'] * 1e3:+.0f} ms, "
             f"mean |f| {a['mean_specific_force_g']:.3f} g, field {a['field_gauss']:.3f} G dip {a['dip_deg']:.0f} deg, "
-            f"mag fit {a['mag_fit_rms_gauss'] * 1e3:.1f} mG")
+            f"mag fit {a['mag_fit_rms_gauss'] * 1e3:.1f} mG"
+        )
     return out

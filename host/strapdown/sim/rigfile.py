@@ -5,6 +5,7 @@ zero padding; then n_rows rows of 11 little-endian float32:
 gyro_dps[3], accel_g[3], mag_gauss[3], temp_c, pressure_pa, in the sensors' own axes
 (chip frames), errors applied except quantization and range saturation.
 """
+
 from __future__ import annotations
 
 import os
@@ -18,8 +19,19 @@ MAGIC = b"SDRIGIN1"
 VERSION = 1
 HEADER_SIZE = 64
 N_COLUMNS = 11
-COLUMNS = ("gyro_x_dps", "gyro_y_dps", "gyro_z_dps", "accel_x_g", "accel_y_g", "accel_z_g",
-           "mag_x_gauss", "mag_y_gauss", "mag_z_gauss", "temp_c", "pressure_pa")
+COLUMNS = (
+    "gyro_x_dps",
+    "gyro_y_dps",
+    "gyro_z_dps",
+    "accel_x_g",
+    "accel_y_g",
+    "accel_z_g",
+    "mag_x_gauss",
+    "mag_y_gauss",
+    "mag_z_gauss",
+    "temp_c",
+    "pressure_pa",
+)
 _HEAD = struct.Struct("<8sIII")
 
 
@@ -29,9 +41,13 @@ class RigFileError(UserError):
 
 def pack_rows(gyro_dps, accel_g, mag_gauss, temp_c, pressure_pa) -> np.ndarray:
     """Stack the columns into the (n, 11) float32 row array."""
-    cols = [np.asarray(gyro_dps, float).reshape(-1, 3), np.asarray(accel_g, float).reshape(-1, 3),
-            np.asarray(mag_gauss, float).reshape(-1, 3), np.asarray(temp_c, float).reshape(-1, 1),
-            np.asarray(pressure_pa, float).reshape(-1, 1)]
+    cols = [
+        np.asarray(gyro_dps, float).reshape(-1, 3),
+        np.asarray(accel_g, float).reshape(-1, 3),
+        np.asarray(mag_gauss, float).reshape(-1, 3),
+        np.asarray(temp_c, float).reshape(-1, 1),
+        np.asarray(pressure_pa, float).reshape(-1, 1),
+    ]
     n = {len(c) for c in cols}
     if len(n) != 1:
         raise RigFileError(f"rigin columns have different lengths: {sorted(n)}")
@@ -45,7 +61,7 @@ def write_rigin(path, rows, row_rate_hz: int = 1000) -> str:
         raise RigFileError(f"rigin rows must have shape (n, {N_COLUMNS}), got {rows.shape}")
     if len(rows) == 0:
         raise RigFileError("rigin needs at least one row")
-    if not (isinstance(row_rate_hz, (int, np.integer)) and 0 < row_rate_hz < 2 ** 32):
+    if not (isinstance(row_rate_hz, (int, np.integer)) and 0 < row_rate_hz < 2**32):
         raise RigFileError(f"row_rate_hz must be a positive integer, got {row_rate_hz!r}")
     rows32 = rows.astype("<f4")
     if not np.all(np.isfinite(rows32)):

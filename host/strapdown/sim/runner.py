@@ -6,6 +6,7 @@ Outputs in DIR: scenario.rigin, truth.npz, serial.bin, pins.bin, rig-report.json
 rig's), log.bin (the log extracted from the serial stream, or from the SD image when the
 firmware wrote one there), report.txt (human summary), rig-stderr.txt.
 """
+
 from __future__ import annotations
 
 import errno
@@ -42,15 +43,15 @@ class SimError(UserError):
 @dataclass
 class SimResult:
     out_dir: str
-    log_path: Optional[str]          # None when no complete block was captured
+    log_path: Optional[str]  # None when no complete block was captured
     truth_path: str
     rigin_path: str
     serial_path: str
     rig_report_path: Optional[str]
-    report: dict                     # summary (also in report.txt); report["rig"] = rig-report.json
+    report: dict  # summary (also in report.txt); report["rig"] = rig-report.json
     returncode: int
     scenario: Optional[Scenario] = None
-    extra_logs: List[str] = field(default_factory=list)   # later runs in the stream (reboots)
+    extra_logs: List[str] = field(default_factory=list)  # later runs in the stream (reboots)
 
     @property
     def rig_report(self) -> dict:
@@ -79,8 +80,11 @@ def _newest(paths) -> tuple:
         if base.is_file():
             cands = [base]
         elif base.is_dir():
-            cands = [p for p in base.rglob("*") if p.is_file() and p.suffix in
-                     (".c", ".cpp", ".h", ".hpp", ".S", ".mk", ".ino")]
+            cands = [
+                p
+                for p in base.rglob("*")
+                if p.is_file() and p.suffix in (".c", ".cpp", ".h", ".hpp", ".S", ".mk", ".ino")
+            ]
         else:
             cands = []
         for c in cands:
@@ -94,22 +98,28 @@ def _say(msg: str) -> None:
     print(f"strapdown sim: {msg}", file=sys.stderr, flush=True)
 
 
-def _ensure_built(target: str, artefact: Path, sources: Sequence[Path], root: Path,
-                  build: bool) -> Path:
+def _ensure_built(target: str, artefact: Path, sources: Sequence[Path], root: Path, build: bool) -> Path:
     newest, src = _newest(sources)
     if artefact.is_file() and artefact.stat().st_mtime >= newest:
         return artefact
-    why = ("is missing" if not artefact.is_file()
-           else f"is older than {src.relative_to(root) if src else 'its sources'}")
+    why = (
+        "is missing"
+        if not artefact.is_file()
+        else f"is older than {src.relative_to(root) if src else 'its sources'}"
+    )
     rel = artefact.relative_to(root) if str(artefact).startswith(str(root)) else artefact
     if not build:
         raise SimError(f"{rel} {why}; run `make {target}` first (or pass the file explicitly)")
     _say(f"{rel} {why}: running `make {target}`")
     # output captured (the caller's sys.stderr may be a pytest capture without a file descriptor)
-    proc = subprocess.run(["make", "--no-print-directory", "-C", str(root), target],
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.run(
+        ["make", "--no-print-directory", "-C", str(root), target],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     if proc.stdout:
-        sys.stderr.write(proc.stdout)          # visible, as if make had written there itself
+        sys.stderr.write(proc.stdout)  # visible, as if make had written there itself
         sys.stderr.flush()
     if proc.returncode != 0 or not artefact.is_file():
         tail = "\n".join((proc.stdout or "").strip().splitlines()[-15:])
@@ -126,9 +136,17 @@ def locate_firmware(firmware=None, build: bool = True) -> Path:
     root = repo_root()
     if root is None:
         raise SimError("not in a Strapdown checkout: give the firmware ELF with --firmware")
-    return _ensure_built("firmware", root / "build" / "firmware" / "strapdown.elf",
-                         [root / "firmware" / "src", root / "firmware" / "lib" / "strapdown",
-                          root / "firmware" / "firmware.mk"], root, build)
+    return _ensure_built(
+        "firmware",
+        root / "build" / "firmware" / "strapdown.elf",
+        [
+            root / "firmware" / "src",
+            root / "firmware" / "lib" / "strapdown",
+            root / "firmware" / "firmware.mk",
+        ],
+        root,
+        build,
+    )
 
 
 def locate_rig(rig=None, build: bool = True) -> Path:
@@ -189,12 +207,14 @@ def _extract_sd_log(image: Path, out_dir: str) -> Optional[str]:
     if not shutil.which("mdir") or not image.is_file():
         return None
     try:
-        listing = subprocess.run(["mdir", "-b", "-i", str(image), "::"], capture_output=True,
-                                 text=True, timeout=30).stdout
+        listing = subprocess.run(
+            ["mdir", "-b", "-i", str(image), "::"], capture_output=True, text=True, timeout=30
+        ).stdout
     except (OSError, subprocess.TimeoutExpired):
         return None
-    names = sorted(l.strip().lstrip(":/") for l in listing.splitlines()
-                   if re.search(r"LOG\d*\.BIN$", l.strip(), re.I))
+    names = sorted(
+        l.strip().lstrip(":/") for l in listing.splitlines() if re.search(r"LOG\d*\.BIN$", l.strip(), re.I)
+    )
     if not names:
         return None
     dst = os.path.join(out_dir, "sd-log.bin")
@@ -202,7 +222,7 @@ def _extract_sd_log(image: Path, out_dir: str) -> Optional[str]:
     return dst if os.path.isfile(dst) else None
 
 
-extract_sd_log = _extract_sd_log          # public name (reliability campaigns use it)
+extract_sd_log = _extract_sd_log  # public name (reliability campaigns use it)
 
 
 def make_sd_image(path: Path, size_mb: int = 2560, cluster_kib: int = 32) -> Path:
@@ -216,13 +236,19 @@ def make_sd_image(path: Path, size_mb: int = 2560, cluster_kib: int = 32) -> Pat
     """
     with open(path, "wb") as fh:
         fh.truncate(size_mb * 1024 * 1024)
-    mkfs = (shutil.which("mkfs.vfat") or shutil.which("mkfs.fat")
-            or next((p for p in ("/usr/sbin/mkfs.vfat", "/sbin/mkfs.vfat") if os.path.exists(p)), None))
+    mkfs = (
+        shutil.which("mkfs.vfat")
+        or shutil.which("mkfs.fat")
+        or next((p for p in ("/usr/sbin/mkfs.vfat", "/sbin/mkfs.vfat") if os.path.exists(p)), None)
+    )
     if mkfs is None:
         _say(f"warning: mkfs.vfat (dosfstools) not found: {path} stays unformatted")
         return path
-    r = subprocess.run([mkfs, "-F", "32", "-s", str(cluster_kib * 2), "-n", "STRAPDOWN", str(path)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [mkfs, "-F", "32", "-s", str(cluster_kib * 2), "-n", "STRAPDOWN", str(path)],
+        capture_output=True,
+        text=True,
+    )
     if r.returncode != 0:
         raise SimError(f"mkfs.vfat failed on {path}: {r.stderr.strip() or r.stdout.strip()}")
     return path
@@ -241,10 +267,10 @@ def sd_image_data(path, chunk_bytes: int = 64 << 20):
                 start = os.lseek(fd, off, os.SEEK_DATA)
                 end = os.lseek(fd, start, os.SEEK_HOLE)
             except OSError as exc:
-                if exc.errno == errno.ENXIO:     # no data after off
+                if exc.errno == errno.ENXIO:  # no data after off
                     return
                 start, end = off, size
-            except AttributeError:               # pragma: no cover - no SEEK_DATA here
+            except AttributeError:  # pragma: no cover - no SEEK_DATA here
                 start, end = off, size
             start -= start % 512
             end = min(size, end + (-end) % 512)
@@ -269,9 +295,11 @@ def copy_sd_image(src, dst) -> str:
 # running
 
 
-_PROGRESS_RES = [re.compile(r"^progress\s+([0-9.]+)"),          # strapdown-rig --progress
-                 re.compile(r"(?:t|time|sim)\s*[=:]\s*([0-9.]+)\s*(?:/\s*([0-9.]+))?\s*s", re.I),
-                 re.compile(r"([0-9.]+)\s*/\s*([0-9.]+)\s*s\b")]
+_PROGRESS_RES = [
+    re.compile(r"^progress\s+([0-9.]+)"),  # strapdown-rig --progress
+    re.compile(r"(?:t|time|sim)\s*[=:]\s*([0-9.]+)\s*(?:/\s*([0-9.]+))?\s*s", re.I),
+    re.compile(r"([0-9.]+)\s*/\s*([0-9.]+)\s*s\b"),
+]
 
 
 def _parse_progress(line: str) -> Optional[float]:
@@ -286,8 +314,7 @@ def _parse_progress(line: str) -> Optional[float]:
 
 
 def _rig_command(rig: Path, fw: Path, rigin: str, out_dir: str, seconds: float, opts: dict) -> List[str]:
-    cmd = [str(rig), "--firmware", str(fw), "--input", rigin, "--out", out_dir,
-           "--seconds", f"{seconds:g}"]
+    cmd = [str(rig), "--firmware", str(fw), "--input", rigin, "--out", out_dir, "--seconds", f"{seconds:g}"]
     if opts.get("mpu_whoami") is not None:
         w = opts["mpu_whoami"]
         cmd += ["--mpu-whoami", w if isinstance(w, str) else f"0x{int(w):02x}"]
@@ -320,8 +347,9 @@ def _run_rig(cmd: List[str], sim_seconds: float, out_dir: str, progress, timeout
     errlog = open(os.path.join(out_dir, "rig-stderr.txt"), "w")
     t0 = time.monotonic()
     cpu0 = _children_cpu_s()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            errors="replace", bufsize=1)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors="replace", bufsize=1
+    )
     state = {"t": 0.0}
 
     def reader():
@@ -337,9 +365,15 @@ def _run_rig(cmd: List[str], sim_seconds: float, out_dir: str, progress, timeout
     th.start()
     bar = None
     if progress:
-        bar = tqdm(total=round(sim_seconds, 1), unit="sim s", desc="rig", file=sys.stderr,
-                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s "
-                              "[{elapsed}<{remaining}]", leave=False)
+        bar = tqdm(
+            total=round(sim_seconds, 1),
+            unit="sim s",
+            desc="rig",
+            file=sys.stderr,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s "
+            "[{elapsed}<{remaining}]",
+            leave=False,
+        )
     try:
         while True:
             try:
@@ -371,20 +405,40 @@ def _children_cpu_s() -> float:
     """User + system CPU time of finished children (the rig), robust to a busy machine."""
     try:
         import resource  # POSIX only: the rig runs on Linux, the package imports anywhere
+
         ru = resource.getrusage(resource.RUSAGE_CHILDREN)
         return ru.ru_utime + ru.ru_stime
-    except (ImportError, OSError):     # pragma: no cover - not on POSIX
+    except (ImportError, OSError):  # pragma: no cover - not on POSIX
         return 0.0
 
 
-def run(scenario, seconds: Optional[float] = None, seed: int = 0, out_dir="build/sim", *,
-        firmware=None, rig=None, build: bool = True, faults: Sequence[str] = (),
-        mag: Optional[str] = None, mpu_whoami=None, mpu_ppm=None, baro: Optional[bool] = None,
-        sd: bool = False, sd_image=None, sd_busy_us=None, eeprom=None, uart_in=None,
-        rig_seconds: Optional[float] = None, progress: Optional[bool] = None,
-        start: str = "command", start_at_s: float = 0.05,
-        timeout_s: Optional[float] = None, extra_args: Sequence[str] = (),
-        scenario_options: Optional[dict] = None) -> SimResult:
+def run(
+    scenario,
+    seconds: Optional[float] = None,
+    seed: int = 0,
+    out_dir="build/sim",
+    *,
+    firmware=None,
+    rig=None,
+    build: bool = True,
+    faults: Sequence[str] = (),
+    mag: Optional[str] = None,
+    mpu_whoami=None,
+    mpu_ppm=None,
+    baro: Optional[bool] = None,
+    sd: bool = False,
+    sd_image=None,
+    sd_busy_us=None,
+    eeprom=None,
+    uart_in=None,
+    rig_seconds: Optional[float] = None,
+    progress: Optional[bool] = None,
+    start: str = "command",
+    start_at_s: float = 0.05,
+    timeout_s: Optional[float] = None,
+    extra_args: Sequence[str] = (),
+    scenario_options: Optional[dict] = None,
+) -> SimResult:
     """Write DIR/scenario.rigin + DIR/truth.npz, run the rig with the firmware, extract
     DIR/log.bin and write DIR/report.txt. `scenario` is a name (make_scenario with
     seconds, seed and scenario_options) or a Scenario. `rig_seconds` (default: the
@@ -411,10 +465,19 @@ def run(scenario, seconds: Optional[float] = None, seed: int = 0, out_dir="build
     if uart_in is None and start == "command":
         uart_in = os.path.join(out_dir, "uart-in.txt")
         with open(uart_in, "w") as fh:
-            fh.write(f"@{start_at_s:g} start\n")        # rig/README.md: UART input format
-    opts = dict(faults=list(faults), mag=mag, mpu_whoami=mpu_whoami, mpu_ppm=mpu_ppm, baro=baro,
-                sd_busy_us=sd_busy_us, eeprom=eeprom, uart_in=uart_in, extra_args=extra_args,
-                rig_seed=int(seed) + 1)      # probabilistic faults follow the scenario seed
+            fh.write(f"@{start_at_s:g} start\n")  # rig/README.md: UART input format
+    opts = dict(
+        faults=list(faults),
+        mag=mag,
+        mpu_whoami=mpu_whoami,
+        mpu_ppm=mpu_ppm,
+        baro=baro,
+        sd_busy_us=sd_busy_us,
+        eeprom=eeprom,
+        uart_in=uart_in,
+        extra_args=extra_args,
+        rig_seed=int(seed) + 1,
+    )  # probabilistic faults follow the scenario seed
     image = None
     if sd or sd_image:
         image = Path(sd_image) if sd_image else make_sd_image(Path(out_dir) / "sd.img")
@@ -422,9 +485,18 @@ def run(scenario, seconds: Optional[float] = None, seed: int = 0, out_dir="build
     else:
         opts["sd"] = "none"
     sim_s = float(rig_seconds if rig_seconds is not None else sc.seconds)
-    for stale in ("serial.bin", "rig-report.json", "pins.bin", "log.bin", "log-*.bin", "sd-log.bin",
-                  "report.txt", "sim-summary.json", "serial-text.txt"):
-        for p in glob.glob(os.path.join(out_dir, stale)):     # outputs of an earlier run
+    for stale in (
+        "serial.bin",
+        "rig-report.json",
+        "pins.bin",
+        "log.bin",
+        "log-*.bin",
+        "sd-log.bin",
+        "report.txt",
+        "sim-summary.json",
+        "serial-text.txt",
+    ):
+        for p in glob.glob(os.path.join(out_dir, stale)):  # outputs of an earlier run
             os.remove(p)
     if progress is None:
         progress = sys.stderr.isatty() and sim_s >= 5
@@ -442,8 +514,10 @@ def run(scenario, seconds: Optional[float] = None, seed: int = 0, out_dir="build
             raise SimError(f"rig-report.json is not valid JSON: {exc}") from None
     else:
         tail = _tail(os.path.join(out_dir, "rig-stderr.txt"))
-        raise SimError(f"the rig {_exit_text(rc)} and wrote no rig-report.json"
-                       + (f":\n{tail}" if tail else " (no output)"))
+        raise SimError(
+            f"the rig {_exit_text(rc)} and wrote no rig-report.json"
+            + (f":\n{tail}" if tail else " (no output)")
+        )
 
     serial_path = os.path.join(out_dir, "serial.bin")
     logs = extract_logs(serial_path, out_dir) if os.path.isfile(serial_path) else []
@@ -455,8 +529,9 @@ def run(scenario, seconds: Optional[float] = None, seed: int = 0, out_dir="build
     with open(os.path.join(out_dir, "sim-summary.json"), "w") as fh:
         json.dump({k: v for k, v in summary.items() if k != "rig"}, fh, indent=1, default=str)
     summary["rig"] = rig_report
-    return SimResult(out_dir, log_path, truth_path, rigin_path, serial_path, rep_path, summary,
-                     rc, sc, logs[1:])
+    return SimResult(
+        out_dir, log_path, truth_path, rigin_path, serial_path, rep_path, summary, rc, sc, logs[1:]
+    )
 
 
 def _exit_text(rc: int) -> str:
@@ -511,8 +586,8 @@ def cpu_load(rig_report: dict, t0_s: float, t1_s: float) -> Optional[float]:
     if not bins or not width:
         return None
     per_s = f_cpu / float(width)
-    b0 = int(-(-t0_s * per_s // 1))                  # first whole bin
-    b1 = min(int(t1_s * per_s), len(bins))           # one past the last whole bin
+    b0 = int(-(-t0_s * per_s // 1))  # first whole bin
+    b1 = min(int(t1_s * per_s), len(bins))  # one past the last whole bin
     if b1 <= b0:
         return None
     return 1.0 - float(sum(bins[b0:b1])) / ((b1 - b0) * width)
@@ -545,7 +620,9 @@ def _stage_stats(rig_report: dict) -> dict:
                     break
         elif isinstance(pins, list):
             for item in pins:
-                if isinstance(item, dict) and (item.get("name") in (name, pin) or item.get("pin") in (pin, pin[1:])):
+                if isinstance(item, dict) and (
+                    item.get("name") in (name, pin) or item.get("pin") in (pin, pin[1:])
+                ):
                     st = item
                     break
         if st is not None:
@@ -559,10 +636,13 @@ def _log_figures(log_path: Optional[str]) -> dict:
     size = os.path.getsize(log_path)
     try:
         log = Log.open(log_path)
-    except (UserError, OSError, ValueError) as exc:     # a damaged log: count blocks ourselves
+    except (UserError, OSError, ValueError) as exc:  # a damaged log: count blocks ourselves
         n = size // BLOCK_SIZE
-        return {"blocks": n, "records_estimate": max(0, n - 1) * 10,
-                "note": f"strapdown.read_log unavailable ({type(exc).__name__}: {exc})"}
+        return {
+            "blocks": n,
+            "records_estimate": max(0, n - 1) * 10,
+            "note": f"strapdown.read_log unavailable ({type(exc).__name__}: {exc})",
+        }
     integ = log.integrity
     fig = {"blocks": size // BLOCK_SIZE, "records": int(len(log.records))}
     for attr in ("lost_samples", "fifo_overflows", "bad_blocks", "sequence_gaps", "missing_samples"):
@@ -590,19 +670,22 @@ def _truth_check(log_path: Optional[str], sc: Scenario, rig_report: dict) -> dic
         ok = ~np.isnan(tr["rate_dps"][:, 0])
         dg = np.asarray(log.gyro_dps)[ok] - tr["rate_dps"][ok]
         da = np.asarray(log.accel_g)[ok] - tr["specific_force_g"][ok]
-        return {"alignment": tr["alignment"],
-                "gyro_minus_truth_mean_dps": np.round(dg.mean(0), 4).tolist(),
-                "gyro_minus_truth_std_dps": np.round(dg.std(0), 4).tolist(),
-                "accel_minus_truth_mean_g": np.round(da.mean(0), 5).tolist(),
-                "accel_minus_truth_std_g": np.round(da.std(0), 5).tolist(),
-                "true_gyro_bias_body_dps": np.round(sc.meta["true_errors_body"]["gyro_bias_dps"], 4).tolist(),
-                "true_accel_bias_body_g": np.round(sc.meta["true_errors_body"]["accel_bias_g"], 5).tolist()}
-    except (UserError, OSError, ValueError) as exc:     # the summary must not fail on a damaged log
+        return {
+            "alignment": tr["alignment"],
+            "gyro_minus_truth_mean_dps": np.round(dg.mean(0), 4).tolist(),
+            "gyro_minus_truth_std_dps": np.round(dg.std(0), 4).tolist(),
+            "accel_minus_truth_mean_g": np.round(da.mean(0), 5).tolist(),
+            "accel_minus_truth_std_g": np.round(da.std(0), 5).tolist(),
+            "true_gyro_bias_body_dps": np.round(sc.meta["true_errors_body"]["gyro_bias_dps"], 4).tolist(),
+            "true_accel_bias_body_g": np.round(sc.meta["true_errors_body"]["accel_bias_g"], 5).tolist(),
+        }
+    except (UserError, OSError, ValueError) as exc:  # the summary must not fail on a damaged log
         return {"error": f"{type(exc).__name__}: {exc}"}
 
 
-def summarize(sc: Scenario, rig_report: dict, log_path, wall_s, rc, cmd, logs, sd_log,
-              cpu_s: float = 0.0) -> dict:
+def summarize(
+    sc: Scenario, rig_report: dict, log_path, wall_s, rc, cmd, logs, sd_log, cpu_s: float = 0.0
+) -> dict:
     sim_s = _find(rig_report, "sim_seconds", "simulated_seconds", "sim_s", "time.sim_s")
     rig_wall = _find(rig_report, "wall_seconds", "wall_s", "time.wall_s")
     speed = _find(rig_report, "speed_ratio", "speed", "sim_per_wall")
@@ -610,29 +693,51 @@ def summarize(sc: Scenario, rig_report: dict, log_path, wall_s, rc, cmd, logs, s
         speed = float(sim_s) / float(rig_wall) if rig_wall else None
     cpu_load = _find(rig_report, "cpu_load", "busy_fraction", "pins.busy.fraction", "pins.D6.fraction")
     return {
-        "scenario": sc.name, "seed": sc.seed, "scenario_seconds": sc.seconds,
-        "command": " ".join(cmd), "returncode": rc,
-        "sim_seconds": sim_s, "wall_seconds_rig": rig_wall, "wall_seconds_total": round(wall_s, 3),
-        "speed_sim_per_wall": speed if speed is not None else
-        (float(sim_s) / wall_s if sim_s and wall_s else None),
+        "scenario": sc.name,
+        "seed": sc.seed,
+        "scenario_seconds": sc.seconds,
+        "command": " ".join(cmd),
+        "returncode": rc,
+        "sim_seconds": sim_s,
+        "wall_seconds_rig": rig_wall,
+        "wall_seconds_total": round(wall_s, 3),
+        "speed_sim_per_wall": speed
+        if speed is not None
+        else (float(sim_s) / wall_s if sim_s and wall_s else None),
         "rig_cpu_seconds": round(cpu_s, 3) if cpu_s > 0 else None,
         "speed_sim_per_cpu": (float(sim_s) / cpu_s) if sim_s and cpu_s > 0 else None,
-        "cpu_load": cpu_load, "stages": _stage_stats(rig_report),
-        "log": _log_figures(log_path), "log_path": log_path, "runs_in_stream": len(logs),
+        "cpu_load": cpu_load,
+        "stages": _stage_stats(rig_report),
+        "log": _log_figures(log_path),
+        "log_path": log_path,
+        "runs_in_stream": len(logs),
         "truth_check": _truth_check(log_path, sc, rig_report),
         "sd_log_path": sd_log,
         "faults": _find(rig_report, "faults", "faults_applied", default=[]),
         "crashed": _find(rig_report, "crashed", "firmware_crashed", "cpu_state"),
         "end_reason": _find(rig_report, "end_reason"),
         "resets": _find(rig_report, "resets"),
-        "mpu": {k: _find(rig_report, f"mpu.{k}") for k in
-                ("whoami", "samples", "measured_rate_hz", "fifo_overflows", "fifo_bytes_dropped",
-                 "saturated_accel", "saturated_gyro")},
-        "i2c": {name: {k: d.get(k) for k in ("part", "transactions", "nacks", "fault_nacks")}
-                for name, d in (_find(rig_report, "i2c.devices", default={}) or {}).items()
-                if isinstance(d, dict)},
-        "sd": {k: _find(rig_report, f"sd.{k}") for k in
-               ("present", "blocks_written", "write_errors", "stalls_applied")},
+        "mpu": {
+            k: _find(rig_report, f"mpu.{k}")
+            for k in (
+                "whoami",
+                "samples",
+                "measured_rate_hz",
+                "fifo_overflows",
+                "fifo_bytes_dropped",
+                "saturated_accel",
+                "saturated_gyro",
+            )
+        },
+        "i2c": {
+            name: {k: d.get(k) for k in ("part", "transactions", "nacks", "fault_nacks")}
+            for name, d in (_find(rig_report, "i2c.devices", default={}) or {}).items()
+            if isinstance(d, dict)
+        },
+        "sd": {
+            k: _find(rig_report, f"sd.{k}")
+            for k in ("present", "blocks_written", "write_errors", "stalls_applied")
+        },
         "uart_tx_bytes": _find(rig_report, "uart.tx_bytes"),
         "stack_free_min_bytes": _find(rig_report, "stack_free_min_bytes", "stack.free_min_bytes"),
     }
@@ -647,18 +752,21 @@ def _fmt(v, unit=""):
 
 
 def format_report(s: dict) -> str:
-    lines = [f"strapdown sim: scenario {s['scenario']} (seed {s['seed']}, {s['scenario_seconds']:g} s)",
-             f"rig command: {s['command']}",
-             f"rig exit code: {s['returncode']}" + ("" if s["returncode"] == 0 else "  (NOT 0)"),
-             f"simulated: {_fmt(s['sim_seconds'], ' s')}   wall (rig): {_fmt(s['wall_seconds_rig'], ' s')}"
-             f"   wall (total): {_fmt(s['wall_seconds_total'], ' s')}",
-             f"speed: {_fmt(s['speed_sim_per_wall'])} simulated s per wall s "
-             f"({_fmt(s.get('speed_sim_per_cpu'))} per CPU s of the rig process)",
-             f"end: {_fmt(s.get('end_reason'))}   crashed: {_fmt(s.get('crashed'))}   "
-             f"resets: {_fmt(s.get('resets'))}",
-             f"CPU load (D6 busy fraction): {_fmt(s['cpu_load'])}",
-             f"stack free (min): {_fmt(s['stack_free_min_bytes'], ' B')}",
-             "", "per-stage marker pins (cycles at 16 MHz):"]
+    lines = [
+        f"strapdown sim: scenario {s['scenario']} (seed {s['seed']}, {s['scenario_seconds']:g} s)",
+        f"rig command: {s['command']}",
+        f"rig exit code: {s['returncode']}" + ("" if s["returncode"] == 0 else "  (NOT 0)"),
+        f"simulated: {_fmt(s['sim_seconds'], ' s')}   wall (rig): {_fmt(s['wall_seconds_rig'], ' s')}"
+        f"   wall (total): {_fmt(s['wall_seconds_total'], ' s')}",
+        f"speed: {_fmt(s['speed_sim_per_wall'])} simulated s per wall s "
+        f"({_fmt(s.get('speed_sim_per_cpu'))} per CPU s of the rig process)",
+        f"end: {_fmt(s.get('end_reason'))}   crashed: {_fmt(s.get('crashed'))}   "
+        f"resets: {_fmt(s.get('resets'))}",
+        f"CPU load (D6 busy fraction): {_fmt(s['cpu_load'])}",
+        f"stack free (min): {_fmt(s['stack_free_min_bytes'], ' B')}",
+        "",
+        "per-stage marker pins (cycles at 16 MHz):",
+    ]
     if s["stages"]:
         lines.append(f"  {'stage':<9} {'pulses':>8} {'mean':>9} {'max':>9} {'total':>13} {'fraction':>9}")
         for name, st in s["stages"].items():
@@ -667,41 +775,59 @@ def format_report(s: dict) -> str:
             mx = _find(st, "max_cycles", "max", "max_pulse_cycles")
             tot = _find(st, "high_cycles", "total_cycles", "total_high_cycles")
             frac = _find(st, "fraction", "busy_fraction", "duty")
-            lines.append(f"  {name:<9} {_fmt(pulses):>8} {_fmt(mean):>9} {_fmt(mx):>9} {_fmt(tot):>13} {_fmt(frac):>9}")
+            lines.append(
+                f"  {name:<9} {_fmt(pulses):>8} {_fmt(mean):>9} {_fmt(mx):>9} {_fmt(tot):>13} {_fmt(frac):>9}"
+            )
     else:
         lines.append("  (the rig report has no marker-pin statistics)")
     mpu = s.get("mpu") or {}
-    lines += ["", f"MPU-6050: {_fmt(mpu.get('samples'))} samples at {_fmt(mpu.get('measured_rate_hz'), ' Hz')}, "
-              f"FIFO overflows {_fmt(mpu.get('fifo_overflows'))} ({_fmt(mpu.get('fifo_bytes_dropped'))} bytes "
-              f"dropped), saturated accel/gyro samples {_fmt(mpu.get('saturated_accel'))}/"
-              f"{_fmt(mpu.get('saturated_gyro'))}"]
+    lines += [
+        "",
+        f"MPU-6050: {_fmt(mpu.get('samples'))} samples at {_fmt(mpu.get('measured_rate_hz'), ' Hz')}, "
+        f"FIFO overflows {_fmt(mpu.get('fifo_overflows'))} ({_fmt(mpu.get('fifo_bytes_dropped'))} bytes "
+        f"dropped), saturated accel/gyro samples {_fmt(mpu.get('saturated_accel'))}/"
+        f"{_fmt(mpu.get('saturated_gyro'))}",
+    ]
     for name, d in (s.get("i2c") or {}).items():
-        lines.append(f"I2C {name} ({d.get('part')}): {_fmt(d.get('transactions'))} transactions, "
-                     f"{_fmt(d.get('nacks'))} NACKs ({_fmt(d.get('fault_nacks'))} injected)")
+        lines.append(
+            f"I2C {name} ({d.get('part')}): {_fmt(d.get('transactions'))} transactions, "
+            f"{_fmt(d.get('nacks'))} NACKs ({_fmt(d.get('fault_nacks'))} injected)"
+        )
     sd = s.get("sd") or {}
     if sd.get("present"):
-        lines.append(f"SD: {_fmt(sd.get('blocks_written'))} blocks written, {_fmt(sd.get('write_errors'))} "
-                     f"write errors, {_fmt(sd.get('stalls_applied'))} stalls")
+        lines.append(
+            f"SD: {_fmt(sd.get('blocks_written'))} blocks written, {_fmt(sd.get('write_errors'))} "
+            f"write errors, {_fmt(sd.get('stalls_applied'))} stalls"
+        )
     lines.append(f"UART TX: {_fmt(s.get('uart_tx_bytes'))} bytes")
     lg = s["log"]
-    lines += ["", f"log: {s['log_path'] or 'none'}"
-              + (f"  ({s['runs_in_stream']} runs in the serial stream)" if s["runs_in_stream"] > 1 else "")]
+    lines += [
+        "",
+        f"log: {s['log_path'] or 'none'}"
+        + (f"  ({s['runs_in_stream']} runs in the serial stream)" if s["runs_in_stream"] > 1 else ""),
+    ]
     for k, v in lg.items():
         lines.append(f"  {k}: {v}")
-    lines.append(f"lost samples: {_fmt(lg.get('lost_samples'))}   sample-index gaps: "
-                 f"{_fmt(lg.get('index_gap_samples'))}")
+    lines.append(
+        f"lost samples: {_fmt(lg.get('lost_samples'))}   sample-index gaps: "
+        f"{_fmt(lg.get('index_gap_samples'))}"
+    )
     tc = s.get("truth_check") or {}
     if tc.get("alignment"):
         al = tc["alignment"]
-        lines += ["", f"truth alignment: sample 0 at {al['t_first_s']:.6f} s, period {al['period_s'] * 1e3:.6f} ms "
-                      f"({al['method']})"]
+        lines += [
+            "",
+            f"truth alignment: sample 0 at {al['t_first_s']:.6f} s, period {al['period_s'] * 1e3:.6f} ms "
+            f"({al['method']})",
+        ]
         if al.get("warning"):
             lines.append(f"  WARNING: {al['warning']}")
         lines += [
-                  f"  gyro - truth (body, deg/s): mean {tc['gyro_minus_truth_mean_dps']} "
-                  f"(true bias {tc['true_gyro_bias_body_dps']}), std {tc['gyro_minus_truth_std_dps']}",
-                  f"  accel - truth (body, g): mean {tc['accel_minus_truth_mean_g']} "
-                  f"(true bias {tc['true_accel_bias_body_g']}), std {tc['accel_minus_truth_std_g']}"]
+            f"  gyro - truth (body, deg/s): mean {tc['gyro_minus_truth_mean_dps']} "
+            f"(true bias {tc['true_gyro_bias_body_dps']}), std {tc['gyro_minus_truth_std_dps']}",
+            f"  accel - truth (body, g): mean {tc['accel_minus_truth_mean_g']} "
+            f"(true bias {tc['true_accel_bias_body_g']}), std {tc['accel_minus_truth_std_g']}",
+        ]
     elif tc.get("error"):
         lines += ["", f"truth alignment: not possible ({tc['error']})"]
     if s["faults"]:

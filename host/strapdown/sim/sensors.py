@@ -17,6 +17,7 @@ Sources (datasheet facts, see docs/scenarios.md for the full table):
 Quantization and range saturation are NOT applied here: the rig's parts do them with the
 ranges the firmware programmed (docs/architecture.md §3).
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
@@ -24,7 +25,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-GRAVITY_MPS2 = 9.80665          # standard gravity (CGPM 1901), used for g <-> m/s^2
+GRAVITY_MPS2 = 9.80665  # standard gravity (CGPM 1901), used for g <-> m/s^2
 
 
 @dataclass
@@ -36,13 +37,14 @@ class Environment:
     and total intensity 0.229 G (22 900 nT) are approximations of the World Magnetic
     Model 2020 for that site in 2021 (rounded; not from the paper).
     """
+
     gravity_mps2: float = GRAVITY_MPS2
     field_total_gauss: float = 0.229
-    inclination_deg: float = -37.0      # positive = field points below the horizon (down)
-    declination_deg: float = -19.48     # magnetic north east of true north is positive
+    inclination_deg: float = -37.0  # positive = field points below the horizon (down)
+    declination_deg: float = -19.48  # magnetic north east of true north is positive
     temperature_c: float = 25.0
-    temperature_slope_c_per_s: float = 0.0   # linear warm-up/cool-down (gyro drift test)
-    site_altitude_m: float = 4.0        # Joinville is near sea level
+    temperature_slope_c_per_s: float = 0.0  # linear warm-up/cool-down (gyro drift test)
+    site_altitude_m: float = 4.0  # Joinville is near sea level
     sea_level_pa: float = 101325.0
 
     def field_ned_gauss(self) -> np.ndarray:
@@ -76,33 +78,34 @@ MOUNTS = {"gy87": MOUNT_GY87, "identity": np.eye(3)}
 @dataclass
 class SensorErrors:
     """Error-model parameters. `None` for a bias/matrix means "draw from the sigma"."""
+
     # MPU-6050 gyroscope (§6.1)
     gyro_noise_density_dps_rthz: float = 0.005
-    noise_bandwidth_hz: float = 100.0         # DLPFCFG=2: the datasheet's total-RMS condition
-    gyro_bias_sigma_dps: float = 1.0          # turn-on bias draw (spec bound +-20 deg/s)
+    noise_bandwidth_hz: float = 100.0  # DLPFCFG=2: the datasheet's total-RMS condition
+    gyro_bias_sigma_dps: float = 1.0  # turn-on bias draw (spec bound +-20 deg/s)
     gyro_bias_dps: Optional[Sequence[float]] = None
-    gyro_bias_instability_dps: float = 0.01   # Gauss-Markov sigma (typical, not in datasheet)
+    gyro_bias_instability_dps: float = 0.01  # Gauss-Markov sigma (typical, not in datasheet)
     gyro_bias_tau_s: float = 100.0
     gyro_bias_tempco_dps_per_c: float = 0.02  # per axis sign drawn; spec: +-20 deg/s over 125 C
-    gyro_scale_sigma: float = 0.01            # spec +-3 %
-    gyro_cross_axis_sigma: float = 0.005      # spec +-2 %
+    gyro_scale_sigma: float = 0.01  # spec +-3 %
+    gyro_cross_axis_sigma: float = 0.005  # spec +-2 %
     # MPU-6050 accelerometer (§6.2)
     accel_noise_density_g_rthz: float = 400e-6
-    accel_bias_sigma_g: float = 0.02          # spec +-50 mg X/Y, +-80 mg Z
+    accel_bias_sigma_g: float = 0.02  # spec +-50 mg X/Y, +-80 mg Z
     accel_bias_g: Optional[Sequence[float]] = None
     accel_bias_instability_g: float = 0.0005  # typical, not in datasheet
     accel_bias_tau_s: float = 100.0
-    accel_scale_sigma: float = 0.01           # spec +-3 %
-    accel_cross_axis_sigma: float = 0.005     # spec +-2 %
+    accel_scale_sigma: float = 0.01  # spec +-3 %
+    accel_cross_axis_sigma: float = 0.005  # spec +-2 %
     # HMC5883L + board iron
-    mag_noise_gauss: float = 0.002            # noise floor 2 mG
+    mag_noise_gauss: float = 0.002  # noise floor 2 mG
     mag_hard_iron_sigma_gauss: float = 0.05
     mag_hard_iron_gauss: Optional[Sequence[float]] = None
-    mag_soft_iron_sigma: float = 0.02         # symmetric perturbation of identity
+    mag_soft_iron_sigma: float = 0.02  # symmetric perturbation of identity
     mag_soft_iron: Optional[Sequence[Sequence[float]]] = None
-    mag_scale_sigma: float = 0.02             # gain tolerance +-5 %
+    mag_scale_sigma: float = 0.02  # gain tolerance +-5 %
     # BMP180 (Table 3) and temperatures
-    baro_noise_pa: float = 3.0                # 0.03 hPa RMS at oss 3 (the firmware's setting)
+    baro_noise_pa: float = 3.0  # 0.03 hPa RMS at oss 3 (the firmware's setting)
     # The temperature column is the board temperature both chips convert: noise on it would
     # reach the BMP180 pressure through its compensation (0.05 degC -> ~12 Pa, measured in
     # the rig) on top of the datasheet's total pressure noise, so the default is 0.
@@ -142,7 +145,9 @@ class SensorErrors:
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        return {k: (np.asarray(v).tolist() if v is not None and not np.isscalar(v) else v) for k, v in d.items()}
+        return {
+            k: (np.asarray(v).tolist() if v is not None and not np.isscalar(v) else v) for k, v in d.items()
+        }
 
 
 def _rng_streams(seed: int):
@@ -164,12 +169,12 @@ def _gauss_markov(rng, n, dt, sigma, tau):
     if sigma <= 0 or n == 0:
         return np.zeros((n, 3))
     a = np.exp(-dt / tau)
-    x0 = rng.normal(0.0, sigma, 3)                   # drawn first: same prefix for any n
+    x0 = rng.normal(0.0, sigma, 3)  # drawn first: same prefix for any n
     w = rng.normal(0.0, sigma * np.sqrt(1 - a * a), (n, 3))
     w[0] = x0
     # x_k = a x_{k-1} + w_k, done blockwise by a vectorised recursion (powers of a)
     out = np.empty((n, 3))
-    block = int(max(1, min(4096, 30.0 * tau / dt)))   # keeps a**-k well inside float range
+    block = int(max(1, min(4096, 30.0 * tau / dt)))  # keeps a**-k well inside float range
     x = np.zeros(3)
     for s in range(0, n, block):
         e = min(n, s + block)
@@ -185,7 +190,7 @@ def _iir1(x: np.ndarray, a: float) -> np.ndarray:
     out = np.empty_like(x, dtype=float)
     if n == 0:
         return out
-    block = int(max(1, min(4096, 500.0 / max(1e-12, -np.log(a)))))   # a**-block < 1e217
+    block = int(max(1, min(4096, 500.0 / max(1e-12, -np.log(a)))))  # a**-block < 1e217
     y = np.zeros(x.shape[1:])
     for s in range(0, n, block):
         e = min(n, s + block)
@@ -195,8 +200,9 @@ def _iir1(x: np.ndarray, a: float) -> np.ndarray:
     return out
 
 
-def band_limited_noise(rng: np.random.Generator, shape, sigma: float, bandwidth_hz: float,
-                       row_rate_hz: float) -> np.ndarray:
+def band_limited_noise(
+    rng: np.random.Generator, shape, sigma: float, bandwidth_hz: float, row_rate_hz: float
+) -> np.ndarray:
     """Gaussian noise of RMS `sigma` and equivalent noise bandwidth `bandwidth_hz`:
     white noise through two identical one-pole low-passes (the MPU's DLPF stands behind
     the datasheet's RMS figure), f_c = 4 B / pi so that B = pi f_c / 4. Smooth between
@@ -206,18 +212,19 @@ def band_limited_noise(rng: np.random.Generator, shape, sigma: float, bandwidth_
     n = shape[0]
     fc = min(4.0 * bandwidth_hz / np.pi, 0.45 * row_rate_hz)
     a = float(np.exp(-2.0 * np.pi * fc / row_rate_hz))
-    warm = int(np.ceil(20.0 / (1.0 - a)))          # start in the stationary state
+    warm = int(np.ceil(20.0 / (1.0 - a)))  # start in the stationary state
     w = rng.normal(0.0, 1.0, (warm + n,) + shape[1:])
     if sigma == 0 or n == 0:
         return np.zeros(shape)
     y = _iir1(_iir1(w, a), a)[warm:]
-    gain = (1 - a) ** 4 * (1 + a * a) / (1 - a * a) ** 3     # sum of h_k^2 of the cascade
+    gain = (1 - a) ** 4 * (1 + a * a) / (1 - a * a) ** 3  # sum of h_k^2 of the cascade
     return y * (sigma / np.sqrt(gain))
 
 
 @dataclass
 class RealizedErrors:
     """One draw of the error model (true values recorded in truth meta_json)."""
+
     gyro_bias_dps: np.ndarray
     gyro_matrix: np.ndarray
     gyro_tempco_dps_per_c: np.ndarray
@@ -235,7 +242,7 @@ def realize(errors: SensorErrors, rng: np.random.Generator, temp_ref_c: float) -
     e = errors
 
     def vec(fixed, sigma):
-        draw = rng.normal(0.0, 1.0, 3) * sigma      # always draw: keeps the stream aligned
+        draw = rng.normal(0.0, 1.0, 3) * sigma  # always draw: keeps the stream aligned
         return np.asarray(fixed, dtype=float) if fixed is not None else draw
 
     gb = vec(e.gyro_bias_dps, e.gyro_bias_sigma_dps)
@@ -251,9 +258,17 @@ def realize(errors: SensorErrors, rng: np.random.Generator, temp_ref_c: float) -
     return RealizedErrors(gb, gm, tc, ab, am, hi, soft, float(temp_ref_c))
 
 
-def apply_errors(errors: SensorErrors, real: RealizedErrors, streams: dict, dt_s: float,
-                 gyro_dps: np.ndarray, accel_g: np.ndarray, mag_gauss: np.ndarray,
-                 temp_c: np.ndarray, pressure_pa: np.ndarray):
+def apply_errors(
+    errors: SensorErrors,
+    real: RealizedErrors,
+    streams: dict,
+    dt_s: float,
+    gyro_dps: np.ndarray,
+    accel_g: np.ndarray,
+    mag_gauss: np.ndarray,
+    temp_c: np.ndarray,
+    pressure_pa: np.ndarray,
+):
     """Measured = matrix * true + bias (+ drift) + white noise, per sensor (paper eqs. 1, 3, 6).
 
     Noise has the RMS the datasheet gives for the DLPF noise bandwidth
@@ -273,13 +288,20 @@ def apply_errors(errors: SensorErrors, real: RealizedErrors, streams: dict, dt_s
     def noise(name, shape, sigma):
         return band_limited_noise(streams[name], shape, sigma, B, fs)
 
-    gyro = (gyro_dps @ real.gyro_matrix.T + real.gyro_bias_dps + g_drift
-            + dtemp * real.gyro_tempco_dps_per_c
-            + noise("gyro", (n, 3), e.gyro_noise_density_dps_rthz * bw))
-    accel = (accel_g @ real.accel_matrix.T + real.accel_bias_g + a_drift
-             + noise("accel", (n, 3), e.accel_noise_density_g_rthz * bw))
-    mag = (mag_gauss @ real.mag_matrix.T + real.mag_hard_iron_gauss
-           + noise("mag", (n, 3), e.mag_noise_gauss))
+    gyro = (
+        gyro_dps @ real.gyro_matrix.T
+        + real.gyro_bias_dps
+        + g_drift
+        + dtemp * real.gyro_tempco_dps_per_c
+        + noise("gyro", (n, 3), e.gyro_noise_density_dps_rthz * bw)
+    )
+    accel = (
+        accel_g @ real.accel_matrix.T
+        + real.accel_bias_g
+        + a_drift
+        + noise("accel", (n, 3), e.accel_noise_density_g_rthz * bw)
+    )
+    mag = mag_gauss @ real.mag_matrix.T + real.mag_hard_iron_gauss + noise("mag", (n, 3), e.mag_noise_gauss)
     temp = np.asarray(temp_c) + noise("temp", (n,), e.temp_noise_c)
     pres = np.asarray(pressure_pa) + noise("baro", (n,), e.baro_noise_pa)
     return gyro, accel, mag, temp, pres, g_drift, a_drift

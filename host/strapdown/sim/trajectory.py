@@ -19,6 +19,7 @@ special case where only one alpha_i changes at a time; a ZYX Euler trajectory is
 chain (z, psi), (y, theta), (x, phi). The chain has no singularity (pitch through 90 deg
 is fine), only the Euler read-out of the truth does.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -44,8 +45,10 @@ from ..quat import (  # noqa: F401 (re-exported)
 
 def euler_to_quat(roll_rad, pitch_rad, heading_rad) -> np.ndarray:
     """ZYX Euler -> body->NED quaternion, q = Rz(heading) Ry(pitch) Rx(roll)."""
-    return qmul(qmul(axis_angle_quat((0, 0, 1), heading_rad), axis_angle_quat((0, 1, 0), pitch_rad)),
-                axis_angle_quat((1, 0, 0), roll_rad))
+    return qmul(
+        qmul(axis_angle_quat((0, 0, 1), heading_rad), axis_angle_quat((0, 1, 0), pitch_rad)),
+        axis_angle_quat((1, 0, 0), roll_rad),
+    )
 
 
 def integrate_gyro(q0: np.ndarray, rate_rad_s: np.ndarray, dt_s: float) -> np.ndarray:
@@ -64,9 +67,13 @@ def integrate_gyro(q0: np.ndarray, rate_rad_s: np.ndarray, dt_s: float) -> np.nd
     out = np.empty((len(w), 4))
     qw, qx, qy, qz = (float(c) for c in qnormalize(np.asarray(q0, dtype=float)))
     out[0] = (qw, qx, qy, qz)
-    for k, (bw, bx, by, bz) in enumerate(dq.tolist(), start=1):   # plain floats: fast loop
-        qw, qx, qy, qz = (qw * bw - qx * bx - qy * by - qz * bz, qw * bx + qx * bw + qy * bz - qz * by,
-                          qw * by - qx * bz + qy * bw + qz * bx, qw * bz + qx * by - qy * bx + qz * bw)
+    for k, (bw, bx, by, bz) in enumerate(dq.tolist(), start=1):  # plain floats: fast loop
+        qw, qx, qy, qz = (
+            qw * bw - qx * bx - qy * by - qz * bz,
+            qw * bx + qx * bw + qy * bz - qz * by,
+            qw * by - qx * bz + qy * bw + qz * bx,
+            qw * bz + qx * by - qy * bx + qz * bw,
+        )
         out[k] = (qw, qx, qy, qz)
     return qnormalize(out)
 
@@ -95,6 +102,7 @@ class Const(Profile):
 @dataclass
 class Ramp(Profile):
     """Constant rate: value0 + rate * t (e.g. a slowly wandering heading)."""
+
     value0: float = 0.0
     rate: float = 0.0
 
@@ -107,6 +115,7 @@ class Ramp(Profile):
 class SmoothStep(Profile):
     """Move by `delta` between t0 and t0+duration with a raised-cosine rate
     (zero rate and zero angular acceleration at both ends)."""
+
     t0: float
     duration: float
     delta: float
@@ -124,6 +133,7 @@ class SmoothStep(Profile):
 class Sines(Profile):
     """offset + sum A_i sin(2 pi f_i t + p_i), optionally faded in/out over `fade_s`
     (smooth window so the motion starts and ends at rest)."""
+
     amps: Sequence[float]
     freqs_hz: Sequence[float]
     phases: Sequence[float]
@@ -147,10 +157,14 @@ class Sines(Profile):
 
 def _fade(t, fade_s, t_end):
     """Window 0 -> 1 over [0, fade_s] and 1 -> 0 over [t_end - fade_s, t_end] (C1)."""
+
     def rise(x):
         u = np.clip(x / fade_s, 0.0, 1.0)
         inside = (x > 0) & (x < fade_s)
-        return (u - np.sin(2 * np.pi * u) / (2 * np.pi)), np.where(inside, (1 - np.cos(2 * np.pi * u)) / fade_s, 0.0)
+        return (u - np.sin(2 * np.pi * u) / (2 * np.pi)), np.where(
+            inside, (1 - np.cos(2 * np.pi * u)) / fade_s, 0.0
+        )
+
     g1, d1 = rise(t)
     if t_end > 0:
         g2, d2 = rise(t_end - t)
@@ -161,6 +175,7 @@ def _fade(t, fade_s, t_end):
 @dataclass
 class Delayed(Profile):
     """profile(t - t0): a faded Sines then moves only on [t0, t0 + its t_end]."""
+
     profile: Profile
     t0: float = 0.0
 
@@ -189,6 +204,7 @@ class Sum(Profile):
 @dataclass
 class Translation:
     """Sum of sinusoids per NED axis: pos_i = sum A sin(2 pi f t + p) (metres)."""
+
     terms: List[Tuple[int, float, float, float]] = field(default_factory=list)  # (axis, A_m, f_hz, phase)
 
     def __call__(self, t):
@@ -226,6 +242,7 @@ def _window(t, t0, t1, edge_s):
 class WindowedTranslation(Translation):
     """A Translation active only on [t_start, t_end] with raised-cosine edges of edge_s:
     pos = w s, vel = w' s + w s', acc = w'' s + 2 w' s' + w s'' (analytic)."""
+
     t_start: float = 0.0
     t_end: float = 0.0
     edge_s: float = 1.0
@@ -241,6 +258,7 @@ class WindowedTranslation(Translation):
 @dataclass
 class TranslationSum:
     """Several translations added."""
+
     parts: List[Translation] = field(default_factory=list)
 
     def __call__(self, t):
@@ -256,6 +274,7 @@ class TranslationSum:
 @dataclass
 class Trajectory:
     """q(t) = q0 * prod_i R(axis_i, profile_i(t)); position(t) in NED."""
+
     q0: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
     chain: List[Tuple[Sequence[float], Profile]] = field(default_factory=list)
     translation: Translation = field(default_factory=Translation)

@@ -14,6 +14,7 @@ MCU time and refines it by matching |gyro| to |rate| within +-50 ms when the sce
 last to the |gyro| match alone (frame-independent, exact to well under one sample for any
 moving scenario).
 """
+
 from __future__ import annotations
 
 import json
@@ -24,10 +25,20 @@ import numpy as np
 from ..errors import UserError
 from .trajectory import qnormalize, quat_to_euler_deg
 
-ARRAYS = ("t_s", "quat_wxyz", "euler_deg", "rate_dps", "accel_ned_mps2", "specific_force_g",
-          "mag_gauss", "mag_disturbance_gauss", "temp_c", "pressure_pa", "altitude_m")
-REQUIRED = ("t_s", "quat_wxyz", "euler_deg", "rate_dps", "accel_ned_mps2", "specific_force_g",
-            "mag_gauss")
+ARRAYS = (
+    "t_s",
+    "quat_wxyz",
+    "euler_deg",
+    "rate_dps",
+    "accel_ned_mps2",
+    "specific_force_g",
+    "mag_gauss",
+    "mag_disturbance_gauss",
+    "temp_c",
+    "pressure_pa",
+    "altitude_m",
+)
+REQUIRED = ("t_s", "quat_wxyz", "euler_deg", "rate_dps", "accel_ned_mps2", "specific_force_g", "mag_gauss")
 
 
 class Truth(dict):
@@ -74,7 +85,7 @@ def read_truth(path) -> Truth:
 def _as_truth(truth) -> Truth:
     if isinstance(truth, Truth):
         return truth
-    if hasattr(truth, "truth_arrays"):          # a Scenario
+    if hasattr(truth, "truth_arrays"):  # a Scenario
         t = Truth(truth.truth_arrays())
         t["_meta"] = truth.meta
         return t
@@ -125,7 +136,7 @@ def _rig_timing(report: Optional[dict]):
         return None, None
     mpu = report.get("mpu") if isinstance(report.get("mpu"), dict) else {}
     first = None
-    for key in ("fifo_first_sample_s", "first_sample_s"):     # index 0 = first FIFO sample
+    for key in ("fifo_first_sample_s", "first_sample_s"):  # index 0 = first FIFO sample
         for src in (mpu, report):
             if first is None and isinstance(src.get(key), (int, float)):
                 first = float(src[key])
@@ -142,9 +153,15 @@ def _rig_timing(report: Optional[dict]):
     return first, period
 
 
-def estimate_offset(log_gyro_dps: np.ndarray, sample_index: np.ndarray, period_s: float, truth,
-                    search_s: Optional[float] = None, around: Optional[float] = None,
-                    half_width_s: float = 0.05) -> float:
+def estimate_offset(
+    log_gyro_dps: np.ndarray,
+    sample_index: np.ndarray,
+    period_s: float,
+    truth,
+    search_s: Optional[float] = None,
+    around: Optional[float] = None,
+    half_width_s: float = 0.05,
+) -> float:
     """Scenario time of sample index 0, by matching |gyro| of the log to |rate| of the truth
     (least squares over a grid of 1 ms, then refined to 0.1 ms)."""
     tr = _as_truth(truth)
@@ -159,7 +176,7 @@ def estimate_offset(log_gyro_dps: np.ndarray, sample_index: np.ndarray, period_s
     if hi <= 0:
         hi = min(1.0, tt[-1])
 
-    step = max(1, len(si) // 20000)          # <= 20000 samples per evaluation (long logs)
+    step = max(1, len(si) // 20000)  # <= 20000 samples per evaluation (long logs)
     si_s, g_s = si[::step], g[::step]
 
     def cost(off):
@@ -185,8 +202,8 @@ def estimate_offset(log_gyro_dps: np.ndarray, sample_index: np.ndarray, period_s
     fc = np.array([cost(o) for o in fine])
     i = int(np.argmin(fc))
     best = float(fine[i])
-    if 0 < i < len(fc) - 1 and np.all(np.isfinite(fc[i - 1:i + 2])):
-        den = fc[i - 1] - 2 * fc[i] + fc[i + 1]            # parabola through the minimum
+    if 0 < i < len(fc) - 1 and np.all(np.isfinite(fc[i - 1 : i + 2])):
+        den = fc[i - 1] - 2 * fc[i] + fc[i + 1]  # parabola through the minimum
         if den > 0:
             best += 0.5 * 0.0001 * (fc[i - 1] - fc[i + 1]) / den
     return float(best)
@@ -195,13 +212,14 @@ def estimate_offset(log_gyro_dps: np.ndarray, sample_index: np.ndarray, period_s
 def _attr(obj, name):
     try:
         v = getattr(obj, name, None)
-    except (UserError, ValueError, ArithmeticError):     # a lazily computed view that cannot be built
+    except (UserError, ValueError, ArithmeticError):  # a lazily computed view that cannot be built
         return None
     return None if callable(v) else v
 
 
-def truth_at(log, truth, report=None, t_first_s: Optional[float] = None,
-             period_s: Optional[float] = None) -> dict:
+def truth_at(
+    log, truth, report=None, t_first_s: Optional[float] = None, period_s: Optional[float] = None
+) -> dict:
     """Truth resampled at every record of `log` (a strapdown Log, or a dict with
     'sample_index' and optionally 'gyro_dps', 'sample_rate_hz').
 
@@ -211,7 +229,7 @@ def truth_at(log, truth, report=None, t_first_s: Optional[float] = None,
     `estimate_offset`. Returns the `interpolate` dict plus 'sample_index' and
     'alignment' (how the times were found)."""
     tr = _as_truth(truth)
-    if hasattr(report, "rig_report"):           # a SimResult
+    if hasattr(report, "rig_report"):  # a SimResult
         report = report.rig_report
     if isinstance(report, (str, bytes)) or hasattr(report, "__fspath__"):
         with open(report) as fh:
@@ -258,8 +276,10 @@ def truth_at(log, truth, report=None, t_first_s: Optional[float] = None,
             how[-1] = "first-sample time from the MCU clock, snapped to the rig's MPU sample grid"
             if gm is not None and abs(gm - t_first_s) > 0.5e-3:
                 t_data = grid0 + round((gm - grid0) / r_period) * r_period
-                warning = (f"record timestamps disagree with the data by {(t_first_s - t_data) * 1e3:+.3f} ms "
-                           f"(firmware time stamp or sample index off?): aligned by the data")
+                warning = (
+                    f"record timestamps disagree with the data by {(t_first_s - t_data) * 1e3:+.3f} ms "
+                    f"(firmware time stamp or sample index off?): aligned by the data"
+                )
                 t_first_s = t_data
                 how[-1] = "first-sample time from |gyro| vs |rate|, snapped to the rig's MPU sample grid"
         elif gm is not None:
@@ -268,8 +288,10 @@ def truth_at(log, truth, report=None, t_first_s: Optional[float] = None,
             t_first_s = gm
             how[-1] = "first-sample time from the MCU clock, refined by |gyro| vs |rate|"
             if abs(gm - t_mcu) > 2e-3:
-                warning = (f"record timestamps disagree with the data by {(t_mcu - gm) * 1e3:+.3f} ms "
-                           f"(more than the ~1 ms late start of micros())")
+                warning = (
+                    f"record timestamps disagree with the data by {(t_mcu - gm) * 1e3:+.3f} ms "
+                    f"(more than the ~1 ms late start of micros())"
+                )
         check = {"mcu_clock": t_mcu} if gm is None else {"mcu_clock": t_mcu, "gyro_match": gm}
     if t_first_s is None and r_first is not None:
         t_first_s = r_first
@@ -284,8 +306,11 @@ def truth_at(log, truth, report=None, t_first_s: Optional[float] = None,
         how.append("no motion to match: offset 0")
     out = interpolate(tr, t_first_s + si * period_s)
     out["sample_index"] = si
-    out["alignment"] = {"t_first_s": float(t_first_s), "period_s": float(period_s),
-                        "method": "; ".join(h for h in how if h)}
+    out["alignment"] = {
+        "t_first_s": float(t_first_s),
+        "period_s": float(period_s),
+        "method": "; ".join(h for h in how if h),
+    }
     if check:
         out["alignment"].update({f"{k}_t_first_s": float(v) for k, v in check.items()})
     if warning:

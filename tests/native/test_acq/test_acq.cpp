@@ -10,9 +10,9 @@ namespace {
 // Fake sensor: produces samples on its own clock into a 1024-byte FIFO that, like the part
 // (register map §4.33), drops the oldest BYTES when full; counts data-ready edges.
 struct FakeMpu {
-  uint32_t produced = 0;        // data-ready edges
-  uint32_t fifo_bytes = 0;      // bytes in the FIFO (saturates at 1024)
-  uint32_t oldest = 0;          // index of the oldest whole packet in the FIFO
+  uint32_t produced = 0;    // data-ready edges
+  uint32_t fifo_bytes = 0;  // bytes in the FIFO (saturates at 1024)
+  uint32_t oldest = 0;      // index of the oldest whole packet in the FIFO
   bool overflowed = false;
   void tick(uint32_t n = 1) {
     for (uint32_t i = 0; i < n; i++) {
@@ -79,7 +79,7 @@ TEST(Acq, BacklogWithinFifoCapacityLosesNothing) {
   h.mpu.tick(3);
   h.drain();
   h.mpu.tick(63);
-  h.drain(10);          // partial drains (one block at a time)
+  h.drain(10);  // partial drains (one block at a time)
   h.mpu.tick(2);
   for (int i = 0; i < 10; i++) h.drain(10);
   EXPECT_EQ(h.acq.lost_samples, 0u);
@@ -89,7 +89,7 @@ TEST(Acq, BacklogWithinFifoCapacityLosesNothing) {
 
 TEST(Acq, FullFifoIsReadNotReset) {
   Harness h;
-  h.mpu.tick(SD_ACQ_FIFO_PACKETS);      // exactly 1020 bytes: full, nothing lost yet
+  h.mpu.tick(SD_ACQ_FIFO_PACKETS);  // exactly 1020 bytes: full, nothing lost yet
   h.drain();
   EXPECT_EQ(h.acq.overflows, 0u);
   EXPECT_EQ(h.given.size(), (size_t)SD_ACQ_FIFO_PACKETS);
@@ -98,9 +98,9 @@ TEST(Acq, FullFifoIsReadNotReset) {
 TEST(Acq, OverflowResetsAndCountsExactLossWithInterruptCount) {
   Harness h;
   h.mpu.tick(5);
-  h.drain();                            // indices 0..4
-  h.mpu.tick(100);                      // overflow: FIFO holds 1024 bytes, misaligned
-  h.drain();                            // -> reset
+  h.drain();        // indices 0..4
+  h.mpu.tick(100);  // overflow: FIFO holds 1024 bytes, misaligned
+  h.drain();        // -> reset
   EXPECT_EQ(h.acq.overflows, 1u);
   EXPECT_TRUE(h.acq.events & SD_ACQ_EV_OVERFLOW);
   h.mpu.tick(4);
@@ -138,7 +138,7 @@ TEST(Acq, SilentJumpDetectedFromInterruptCount) {
   h.mpu.tick(10);
   h.drain();
   h.mpu.tick(7);
-  h.mpu.reset();                        // 7 samples vanish without an overflow
+  h.mpu.reset();  // 7 samples vanish without an overflow
   h.mpu.tick(3);
   h.drain();
   EXPECT_EQ(h.acq.lost_samples, 7u);
@@ -152,7 +152,7 @@ TEST(Acq, OneSampleRaceBetweenCountAndInterruptIsNotALoss) {
   ASSERT_EQ(sd_acq_on_fifo_count(&a, 24, 0, 2, 1), SD_ACQ_READ);
   sd_acq_take(&a);
   sd_acq_take(&a);
-  ASSERT_EQ(sd_acq_on_fifo_count(&a, 24, 0, 5, 1), SD_ACQ_READ);   // est first = 3 = next + 1
+  ASSERT_EQ(sd_acq_on_fifo_count(&a, 24, 0, 5, 1), SD_ACQ_READ);  // est first = 3 = next + 1
   EXPECT_EQ(a.lost_samples, 0u);
   EXPECT_EQ(sd_acq_take(&a), 2u);
   // the other way round: packet in the FIFO before the ISR ran
@@ -172,7 +172,7 @@ TEST(Acq, EmptyFifoDoesNothing) {
   sd_acq_t a;
   sd_acq_init(&a);
   EXPECT_EQ(sd_acq_on_fifo_count(&a, 0, 0, 0, 1), SD_ACQ_NONE);
-  EXPECT_EQ(sd_acq_on_fifo_count(&a, 11, 0, 1, 1), SD_ACQ_NONE);   // partial packet
+  EXPECT_EQ(sd_acq_on_fifo_count(&a, 11, 0, 1, 1), SD_ACQ_NONE);  // partial packet
 }
 
 TEST(Acq, IndexCounterWrapsWithoutFalseLoss) {
@@ -193,11 +193,11 @@ TEST(Acq, IndexCounterWrapsWithoutFalseLoss) {
 // ---- the glue's FIFO poll: due, dead INT line, re-anchoring, sample times ----
 
 TEST(Poll, DueOnABatchOfEdgesOrAfterABatchOfPeriods) {
-  const uint16_t period = 4000;                       // 250 Hz
+  const uint16_t period = 4000;  // 250 Hz
   EXPECT_FALSE(sd_acq_poll_due(1, 2, 11999, period, 3));
-  EXPECT_TRUE(sd_acq_poll_due(1, 3, 0, period, 3));   // the 3rd edge since the last poll
-  EXPECT_TRUE(sd_acq_poll_due(1, 7, 0, period, 3));   // a backlog of edges
-  EXPECT_TRUE(sd_acq_poll_due(1, 0, 12000, period, 3));   // edges missing: a stalled MPU is noticed
+  EXPECT_TRUE(sd_acq_poll_due(1, 3, 0, period, 3));      // the 3rd edge since the last poll
+  EXPECT_TRUE(sd_acq_poll_due(1, 7, 0, period, 3));      // a backlog of edges
+  EXPECT_TRUE(sd_acq_poll_due(1, 0, 12000, period, 3));  // edges missing: a stalled MPU is noticed
   // without the INT line: once per period, whatever the (frozen) edge count says
   EXPECT_FALSE(sd_acq_poll_due(0, 100, 3999, period, 3));
   EXPECT_TRUE(sd_acq_poll_due(0, 0, 4000, period, 3));
@@ -206,7 +206,7 @@ TEST(Poll, DueOnABatchOfEdgesOrAfterABatchOfPeriods) {
 TEST(Poll, IntLineDeadOnlyWithoutAnyEdgeAndFourPackets) {
   EXPECT_FALSE(sd_acq_int_dead(0, 3 * SD_ACQ_PACKET_BYTES));
   EXPECT_TRUE(sd_acq_int_dead(0, 4 * SD_ACQ_PACKET_BYTES));
-  EXPECT_FALSE(sd_acq_int_dead(1, 40 * SD_ACQ_PACKET_BYTES));   // edges were seen: the line works
+  EXPECT_FALSE(sd_acq_int_dead(1, 40 * SD_ACQ_PACKET_BYTES));  // edges were seen: the line works
 }
 
 TEST(Poll, NoAnchorFromACountThatAnEdgeStraddled) {
@@ -231,8 +231,8 @@ TEST(Poll, NoAnchorFromACountThatAnEdgeStraddled) {
   EXPECT_EQ(sd_acq_on_fifo_poll(&a, SD_ACQ_PACKET_BYTES, 20, 21, 1), SD_ACQ_NONE);
   EXPECT_EQ(a.lost_samples, 0u);
   ASSERT_EQ(sd_acq_on_fifo_poll(&a, 2 * SD_ACQ_PACKET_BYTES, 22, 22, 1), SD_ACQ_READ);
-  EXPECT_EQ(a.next_index, 20u);                      // oldest in the FIFO = 22 - 2
-  EXPECT_EQ(a.lost_samples, 15u);                    // 5..19 gone with the reset
+  EXPECT_EQ(a.next_index, 20u);    // oldest in the FIFO = 22 - 2
+  EXPECT_EQ(a.lost_samples, 15u);  // 5..19 gone with the reset
 }
 
 TEST(Poll, WithoutTheIntLineTheSnapshotsDoNotMatter) {
@@ -254,7 +254,7 @@ TEST(Poll, PollsWithTheRaceNeverMisAnchor) {
     mpu.tick();
     const uint32_t before = mpu.produced;
     const uint16_t bytes = (uint16_t)mpu.fifo_bytes;
-    if (k % 3 == 0) mpu.tick();                      // an edge straddles the count read
+    if (k % 3 == 0) mpu.tick();  // an edge straddles the count read
     const uint32_t after = mpu.produced;
     if (!sd_acq_poll_due(1, before - last_seen, 0, 4000, 1)) continue;
     last_seen = after;
@@ -275,7 +275,7 @@ TEST(Stamp, TimesFromTheLatestEdgeOnTheSensorClock) {
   sd_acq_init(&a);
   ASSERT_EQ(sd_acq_on_fifo_poll(&a, 3 * SD_ACQ_PACKET_BYTES, 3, 3, 1), SD_ACQ_READ);
   sd_acq_stamp_t s;
-  sd_acq_stamp(&a, &s, 1, 3, 1000000u, 1003000u);   // newest (index 2) at the latest edge
+  sd_acq_stamp(&a, &s, 1, 3, 1000000u, 1003000u);  // newest (index 2) at the latest edge
   EXPECT_EQ(s.newest_index, 2u);
   EXPECT_EQ(sd_acq_sample_us(&s, 2, 4000), 1000000u);
   EXPECT_EQ(sd_acq_sample_us(&s, 0, 4000), 992000u);  // two periods older
@@ -292,7 +292,7 @@ TEST(Stamp, WithoutTheIntLineTheNewestPendingPacketIsNow) {
   a.next_index = 100;
   ASSERT_EQ(sd_acq_on_fifo_poll(&a, 5 * SD_ACQ_PACKET_BYTES, 0, 0, 0), SD_ACQ_READ);
   sd_acq_stamp_t s;
-  sd_acq_stamp(&a, &s, 0, 0, 777u, 50000u);          // the edge time is ignored
+  sd_acq_stamp(&a, &s, 0, 0, 777u, 50000u);  // the edge time is ignored
   EXPECT_EQ(s.newest_index, 104u);
   EXPECT_EQ(s.newest_us, 50000u);
   EXPECT_EQ(sd_acq_sample_us(&s, 100, 4000), 34000u);
@@ -313,7 +313,7 @@ TEST(Divider, MagnetometerAt75HzOn250HzClock) {
       gap = 0;
     }
   }
-  EXPECT_EQ(due, 750);                  // exactly 75 per 250 samples
+  EXPECT_EQ(due, 750);  // exactly 75 per 250 samples
   EXPECT_LE(max_gap, 4);
 }
 
@@ -326,7 +326,7 @@ TEST(Divider, FasterPartIsDueEverySample) {
 TEST(Deadline, WrapSafe) {
   EXPECT_TRUE(sd_acq_due(10, 5));
   EXPECT_FALSE(sd_acq_due(5, 10));
-  EXPECT_TRUE(sd_acq_due(3, 0xFFFFFFF0u));     // after the 32-bit wrap
+  EXPECT_TRUE(sd_acq_due(3, 0xFFFFFFF0u));  // after the 32-bit wrap
   EXPECT_FALSE(sd_acq_due(0xFFFFFFF0u, 3));
 }
 
@@ -334,10 +334,10 @@ TEST(Health, DroppedAfterThreeFailuresRetriedSoonThenBackingOffTo500ms) {
   sd_acq_health_t h;
   sd_acq_health_init(&h, 1, 0);
   EXPECT_EQ(sd_acq_health_result(&h, 0, 100), 0);
-  EXPECT_EQ(sd_acq_health_result(&h, 1, 200), 0);   // a success clears the streak
+  EXPECT_EQ(sd_acq_health_result(&h, 1, 200), 0);  // a success clears the streak
   EXPECT_EQ(sd_acq_health_result(&h, 0, 300), 0);
   EXPECT_EQ(sd_acq_health_result(&h, 0, 400), 0);
-  EXPECT_EQ(sd_acq_health_result(&h, 0, 500), 1);   // third in a row: absent
+  EXPECT_EQ(sd_acq_health_result(&h, 0, 500), 1);  // third in a row: absent
   EXPECT_EQ(h.present, 0);
   EXPECT_EQ(h.errors, 4u);
   // first retry 20 ms after the drop (a 50 ms bus fault fits the 340 ms FIFO), then the
@@ -345,7 +345,7 @@ TEST(Health, DroppedAfterThreeFailuresRetriedSoonThenBackingOffTo500ms) {
   EXPECT_EQ(sd_acq_health_retry_due(&h, 500 + 19999), 0);
   uint32_t t = 500 + 20000;
   EXPECT_EQ(sd_acq_health_retry_due(&h, t), 1);
-  EXPECT_EQ(sd_acq_health_retry_due(&h, t + 1), 0);   // re-armed
+  EXPECT_EQ(sd_acq_health_retry_due(&h, t + 1), 0);  // re-armed
   const uint32_t expect_ms[] = {40, 80, 160, 320, 500, 500, 500};
   for (uint32_t ms : expect_ms) {
     EXPECT_EQ(sd_acq_health_retry_due(&h, t + ms * 1000u - 1u), 0) << ms;
@@ -388,9 +388,9 @@ TEST(Outage, SamplesOfTheOutageAreCountedFromTheMcuClock) {
   // the glue reloads its data-ready counter with `next`; 3 samples arrive
   ASSERT_EQ(sd_acq_on_fifo_count(&a, 3 * SD_ACQ_PACKET_BYTES, 0, next + 3, 1), SD_ACQ_READ);
   const uint8_t ev = sd_acq_take_events(&a);
-  EXPECT_TRUE(ev & SD_ACQ_EV_LOST);                // first record after the gap is flagged
+  EXPECT_TRUE(ev & SD_ACQ_EV_LOST);  // first record after the gap is flagged
   EXPECT_EQ(sd_acq_take(&a), next);
-  EXPECT_EQ(a.lost_samples, 153u);                 // nothing counted twice
+  EXPECT_EQ(a.lost_samples, 153u);  // nothing counted twice
 }
 
 TEST(Outage, RoundsToWholePeriodsAndIsWrapSafe) {
@@ -399,10 +399,10 @@ TEST(Outage, RoundsToWholePeriodsAndIsWrapSafe) {
     sd_acq_init(&a);
     a.started = 1;
     a.synced = 1;
-    a.next_index = 0xFFFFFFF0u;                     // index wraps too
-    EXPECT_EQ(sd_acq_outage(&a, last_us, last_us + 1999, 4000), 0xFFFFFFF0u);   // < half: 0
+    a.next_index = 0xFFFFFFF0u;                                                // index wraps too
+    EXPECT_EQ(sd_acq_outage(&a, last_us, last_us + 1999, 4000), 0xFFFFFFF0u);  // < half: 0
     EXPECT_EQ(a.lost_samples, 0u);
-    EXPECT_EQ(a.synced, 0);                          // re-anchored on the next read anyway
+    EXPECT_EQ(a.synced, 0);  // re-anchored on the next read anyway
     EXPECT_EQ(sd_acq_outage(&a, last_us, last_us + 2000 + 20 * 4000, 4000), 0xFFFFFFF0u + 21u);
     EXPECT_EQ(a.lost_samples, 21u);
   }
@@ -424,14 +424,14 @@ TEST(Baro, SequenceInterleavesWithoutWaiting) {
   sd_acq_baro_init(&b, 3, 1000);
   EXPECT_EQ(sd_acq_baro_poll(&b, 1000), SD_ACQ_BARO_START_T);
   sd_acq_baro_done(&b, 1, 1000);
-  EXPECT_EQ(sd_acq_baro_poll(&b, 1000 + 4499), SD_ACQ_BARO_NONE);   // 4.5 ms conversion
+  EXPECT_EQ(sd_acq_baro_poll(&b, 1000 + 4499), SD_ACQ_BARO_NONE);  // 4.5 ms conversion
   EXPECT_EQ(sd_acq_baro_poll(&b, 1000 + 5000), SD_ACQ_BARO_READ_T);
   sd_acq_baro_done(&b, 1, 6000);
   EXPECT_EQ(sd_acq_baro_poll(&b, 6000 + 25499), SD_ACQ_BARO_NONE);  // oss 3: 25.5 ms
   EXPECT_EQ(sd_acq_baro_poll(&b, 6000 + 26000), SD_ACQ_BARO_READ_P);
   sd_acq_baro_done(&b, 1, 32000);
   EXPECT_EQ(sd_acq_baro_poll(&b, 32000 + 5000), SD_ACQ_BARO_READ_T);
-  sd_acq_baro_done(&b, 0, 37000);                                    // bus error: restart
+  sd_acq_baro_done(&b, 0, 37000);  // bus error: restart
   EXPECT_EQ(sd_acq_baro_poll(&b, 37000 + 5000), SD_ACQ_BARO_START_T);
 }
 

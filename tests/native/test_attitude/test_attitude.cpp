@@ -15,7 +15,11 @@ static double deg(int32_t b) { return sd_bam32_to_deg_ref(b); }
 static void force(double roll, double pitch, double g_lsb, int32_t f[3], double fd[3]) {
   double r[9];
   sd_euler_to_dcm_ref(roll, pitch, 0, r);
-  for (int i = 0; i < 3; ++i) { fd[i] = -r[6 + i] * g_lsb; f[i] = (int32_t)llround(fd[i]); fd[i] = f[i]; }
+  for (int i = 0; i < 3; ++i) {
+    fd[i] = -r[6 + i] * g_lsb;
+    f[i] = (int32_t)llround(fd[i]);
+    fd[i] = f[i];
+  }
 }
 
 TEST(Attitude, AccelTiltAnalytic) {
@@ -24,16 +28,16 @@ TEST(Attitude, AccelTiltAnalytic) {
   sd_accel_tilt(level, &t);
   EXPECT_EQ(t.roll_bam32, 0);
   EXPECT_NEAR(deg(t.pitch_bam32), 0, 1e-6);
-  int32_t nose_up[3] = {16384, 0, 0};            // pitch +90: x forward points up
+  int32_t nose_up[3] = {16384, 0, 0};  // pitch +90: x forward points up
   sd_accel_tilt(nose_up, &t);
   EXPECT_NEAR(deg(t.pitch_bam32), 90, 0.002);
-  int32_t right_down[3] = {0, -16384, 0};        // roll +90: right wing down
+  int32_t right_down[3] = {0, -16384, 0};  // roll +90: right wing down
   sd_accel_tilt(right_down, &t);
   EXPECT_NEAR(deg(t.roll_bam32), 90, 0.002);
   int32_t upside_down[3] = {0, 0, 16384};
   sd_accel_tilt(upside_down, &t);
   EXPECT_NEAR(fabs(deg(t.roll_bam32)), 180, 0.002);
-  int32_t zero[3] = {0, 0, 0};                   // free fall / no data: defined, no crash
+  int32_t zero[3] = {0, 0, 0};  // free fall / no data: defined, no crash
   sd_accel_tilt(zero, &t);
   EXPECT_EQ(t.roll_bam32, 0);
   EXPECT_EQ(t.pitch_bam32, 0);
@@ -47,7 +51,7 @@ TEST(Attitude, AccelTiltMatchesReferenceFullRange) {
     double roll = ur(rng), pitch = up(rng);
     int32_t f[3];
     double fd[3];
-    force(roll, pitch, 16384 * 10 * sc(rng), f, fd);     // moving-mean sums up to 16 g * 10
+    force(roll, pitch, 16384 * 10 * sc(rng), f, fd);  // moving-mean sums up to 16 g * 10
     sd_tilt_t t;
     sd_accel_tilt(f, &t);
     double rr, rp;
@@ -57,7 +61,8 @@ TEST(Attitude, AccelTiltMatchesReferenceFullRange) {
     EXPECT_NEAR(t.sin_roll_q15 / 32768.0, sin(rr * sdtest::kDeg), 2e-4);
     EXPECT_NEAR(t.cos_pitch_q15 / 32768.0, cos(rp * sdtest::kDeg), 2e-4);
   }
-  printf("[bound] sd_accel_tilt vs double: roll %.5f deg (|pitch| < 85), pitch %.5f deg\n", worst_roll, worst_pitch);
+  printf("[bound] sd_accel_tilt vs double: roll %.5f deg (|pitch| < 85), pitch %.5f deg\n", worst_roll,
+         worst_pitch);
   EXPECT_LE(worst_roll, 0.005);
   EXPECT_LE(worst_pitch, 0.005);
 }
@@ -72,7 +77,7 @@ TEST(Attitude, TiltHeadingMatchesReferenceAndTruth) {
     double lsb = gains[i % 3];
     double r[9];
     sd_euler_to_dcm_ref(roll, pitch, heading, r);
-    const double fn = 0.2, fdn = 0.4;            // field N, D (gauss)
+    const double fn = 0.2, fdn = 0.4;  // field N, D (gauss)
     int16_t m[3];
     double md[3];
     int32_t f[3];
@@ -91,7 +96,8 @@ TEST(Attitude, TiltHeadingMatchesReferenceAndTruth) {
     double want = sd_tilt_heading_ref(md, rr, rp, decl_bam16 * 180.0 / 32768.0);
     double got = deg(sd_tilt_heading_bam32(m, &t, decl_bam16));
     worst_ref = std::max(worst_ref, fabs(wrapdiff(got, want)));
-    if (lsb > 1000) worst_truth = std::max(worst_truth, fabs(wrapdiff(want, heading + decl_bam16 * 180.0 / 32768.0)));
+    if (lsb > 1000)
+      worst_truth = std::max(worst_truth, fabs(wrapdiff(want, heading + decl_bam16 * 180.0 / 32768.0)));
   }
   printf("[bound] sd_tilt_heading vs double: %.5f deg; double vs true heading (quantised field): %.4f deg\n",
          worst_ref, worst_truth);
@@ -112,18 +118,20 @@ TEST(Attitude, HeadingCardinalPointsAndWrap) {
   }
   int16_t south[3] = {-300, 0, 400};
   // declination +10 deg from 175 deg magnetic wraps to -175 deg true
-  int16_t m175[3] = {(int16_t)lround(300 * cos(175 * sdtest::kDeg)), (int16_t)lround(-300 * sin(175 * sdtest::kDeg)), 400};
+  int16_t m175[3] = {(int16_t)lround(300 * cos(175 * sdtest::kDeg)),
+                     (int16_t)lround(-300 * sin(175 * sdtest::kDeg)), 400};
   EXPECT_NEAR(deg(sd_tilt_heading_bam32(m175, &t, (int16_t)(10 * 32768 / 180))), -175, 0.3);
   EXPECT_NEAR(fabs(deg(sd_tilt_heading_bam32(south, &t, 0))), 180, 0.01);
 }
 
-TEST(Attitude, DcmAndBodyToNed) {   // eqs. 11-12
+TEST(Attitude, DcmAndBodyToNed) {  // eqs. 11-12
   std::mt19937 rng(8);
   std::uniform_real_distribution<double> u(-180, 180), up(-90, 90);
   int worst = 0;
   for (int i = 0; i < 100000; ++i) {
     double roll = u(rng), pitch = up(rng), heading = u(rng);
-    int16_t rb = (int16_t)lround(roll / 180 * 32768) , pb = (int16_t)lround(pitch / 180 * 32768), hb = (int16_t)lround(heading / 180 * 32768);
+    int16_t rb = (int16_t)lround(roll / 180 * 32768), pb = (int16_t)lround(pitch / 180 * 32768),
+            hb = (int16_t)lround(heading / 180 * 32768);
     if (roll >= 179.99) rb = 32767;
     if (heading >= 179.99) hb = 32767;
     int16_t r[9];
@@ -147,16 +155,16 @@ TEST(Attitude, DcmAndBodyToNed) {   // eqs. 11-12
   EXPECT_LE(worst, 3);
   int16_t r[9];
   sd_euler_to_dcm_q14(0, 0, 0, r);
-  EXPECT_NEAR(r[0], 16384, 1);   // cos(0) is 32767 in Q15
+  EXPECT_NEAR(r[0], 16384, 1);  // cos(0) is 32767 in Q15
   EXPECT_NEAR(r[4], 16384, 1);
   EXPECT_NEAR(r[8], 16384, 1);
   EXPECT_EQ(r[1], 0);
-  int16_t big[3] = {32767, 32767, 32767}, out[3];   // saturates, no wrap
+  int16_t big[3] = {32767, 32767, 32767}, out[3];  // saturates, no wrap
   sd_body_to_ned_mg(r, big, out);
   EXPECT_EQ(out[2], 32767);
 }
 
-TEST(Attitude, GyroDeadReckoningWraps) {   // eq. 2
+TEST(Attitude, GyroDeadReckoningWraps) {  // eq. 2
   int32_t a = sd_deg_to_bam32_ref(179.0);
   a = sd_gyro_integrate_bam32(a, sd_deg_to_bam32_ref(2.0));
   EXPECT_NEAR(deg(a), -179.0, 1e-6);
@@ -174,7 +182,7 @@ TEST(Attitude, SplitTiltEqualsFullTilt) {
   std::mt19937 g(4242);
   for (int i = 0; i < 20000; ++i) {
     int32_t f[3];
-    for (int k = 0; k < 3; ++k) f[k] = (int32_t)(g() % 524289u) - 262144;   // 16-tap sums
+    for (int k = 0; k < 3; ++k) f[k] = (int32_t)(g() % 524289u) - 262144;  // 16-tap sums
     sd_tilt_t full, split;
     sd_accel_tilt(f, &full);
     sd_accel_roll_pitch(f, &split);

@@ -8,18 +8,17 @@
 namespace {
 
 // Datasheet BST-BMP180-DS000-09 §3.5 worked example.
-static const uint8_t kDatasheetCalib[22] = {
-    0x01, 0x98,   // AC1 408
-    0xFF, 0xB8,   // AC2 -72
-    0xC7, 0xD1,   // AC3 -14383
-    0x7F, 0xE5,   // AC4 32741
-    0x7F, 0xF5,   // AC5 32757
-    0x5A, 0x71,   // AC6 23153
-    0x18, 0x2E,   // B1 6190
-    0x00, 0x04,   // B2 4
-    0x80, 0x00,   // MB -32768
-    0xDD, 0xF9,   // MC -8711
-    0x0B, 0x34};  // MD 2868
+static const uint8_t kDatasheetCalib[22] = {0x01, 0x98,   // AC1 408
+                                            0xFF, 0xB8,   // AC2 -72
+                                            0xC7, 0xD1,   // AC3 -14383
+                                            0x7F, 0xE5,   // AC4 32741
+                                            0x7F, 0xF5,   // AC5 32757
+                                            0x5A, 0x71,   // AC6 23153
+                                            0x18, 0x2E,   // B1 6190
+                                            0x00, 0x04,   // B2 4
+                                            0x80, 0x00,   // MB -32768
+                                            0xDD, 0xF9,   // MC -8711
+                                            0x0B, 0x34};  // MD 2868
 
 TEST(Bmp180, DatasheetWorkedExample) {
   sd_bmp180_calib_t c;
@@ -31,8 +30,8 @@ TEST(Bmp180, DatasheetWorkedExample) {
   int16_t t = 0;
   int32_t p = 0;
   sd_bmp180_compensate(&c, 27898, 23843, 0, &t, &p);
-  EXPECT_EQ(t, 150);      // 15.0 degC
-  EXPECT_EQ(p, 69964);    // Pa
+  EXPECT_EQ(t, 150);    // 15.0 degC
+  EXPECT_EQ(p, 69964);  // Pa
 }
 
 TEST(Bmp180, IntegerMatchesReferenceWithinBound) {
@@ -59,8 +58,8 @@ TEST(Bmp180, IntegerMatchesReferenceWithinBound) {
     }
   }
   EXPECT_GT(checked, 1000);
-  EXPECT_LE(max_dt, 0.1);   // 0.1 degC: one LSB of the integer output
-  EXPECT_LE(max_dp, 8.0);   // Pa: truncations of the datasheet integer algorithm
+  EXPECT_LE(max_dt, 0.1);  // 0.1 degC: one LSB of the integer output
+  EXPECT_LE(max_dp, 8.0);  // Pa: truncations of the datasheet integer algorithm
 }
 
 TEST(Bmp180, RejectsBlankCalibration) {

@@ -11,18 +11,22 @@
 TEST(Calib, UnitConversionsMatchReference) {
   for (int lsb = -32768; lsb < 32768; lsb += 13) {
     for (int r = 0; r < 4; ++r) {
-      EXPECT_NEAR(sd_gyro_mdps((int16_t)lsb, (uint8_t)r), sd_gyro_dps_ref(lsb, (uint8_t)r) * 1000.0, 0.5 + fabs(sd_gyro_dps_ref(lsb, (uint8_t)r)) * 1000.0 * 1e-6);
-      EXPECT_NEAR(sd_accel_mg((int16_t)lsb, (uint8_t)r), std::max(-32768.0, std::min(32767.0, sd_accel_g_ref(lsb, (uint8_t)r) * 1000.0)), 0.5);
+      EXPECT_NEAR(sd_gyro_mdps((int16_t)lsb, (uint8_t)r), sd_gyro_dps_ref(lsb, (uint8_t)r) * 1000.0,
+                  0.5 + fabs(sd_gyro_dps_ref(lsb, (uint8_t)r)) * 1000.0 * 1e-6);
+      EXPECT_NEAR(sd_accel_mg((int16_t)lsb, (uint8_t)r),
+                  std::max(-32768.0, std::min(32767.0, sd_accel_g_ref(lsb, (uint8_t)r) * 1000.0)), 0.5);
     }
     for (int g = 0; g < 8; ++g)
-      EXPECT_NEAR(sd_mag_ugauss((int16_t)lsb, SD_MAG_HMC5883L, (uint8_t)g), sd_mag_gauss_ref(lsb, SD_MAG_HMC5883L, (uint8_t)g) * 1e6, 0.5);
-    EXPECT_NEAR(sd_mag_ugauss((int16_t)lsb, SD_MAG_QMC5883L, 1), sd_mag_gauss_ref(lsb, SD_MAG_QMC5883L, 1) * 1e6, 0.5);
+      EXPECT_NEAR(sd_mag_ugauss((int16_t)lsb, SD_MAG_HMC5883L, (uint8_t)g),
+                  sd_mag_gauss_ref(lsb, SD_MAG_HMC5883L, (uint8_t)g) * 1e6, 0.5);
+    EXPECT_NEAR(sd_mag_ugauss((int16_t)lsb, SD_MAG_QMC5883L, 1),
+                sd_mag_gauss_ref(lsb, SD_MAG_QMC5883L, 1) * 1e6, 0.5);
   }
   EXPECT_EQ(sd_accel_mg(16384, SD_ACCEL_2G), 1000);
   EXPECT_EQ(sd_accel_mg(2048, SD_ACCEL_16G), 1000);
   EXPECT_EQ(sd_gyro_mdps(131, SD_GYRO_250DPS), 1000);
   EXPECT_EQ(sd_mag_ugauss(1370, SD_MAG_HMC5883L, 0), 1000000);
-  EXPECT_EQ(sd_mag_ugauss(-4096, SD_MAG_HMC5883L, 7), -17808696);   // -4096/230 G
+  EXPECT_EQ(sd_mag_ugauss(-4096, SD_MAG_HMC5883L, 7), -17808696);  // -4096/230 G
 }
 
 TEST(Calib, OffsetsSaturate) {
@@ -34,18 +38,21 @@ TEST(Calib, OffsetsSaturate) {
   std::mt19937 rng(7);
   for (int i = 0; i < 100000; ++i) {
     int16_t a[3], o[3], r[3];
-    for (int k = 0; k < 3; ++k) { a[k] = (int16_t)rng(); o[k] = (int16_t)rng(); }
+    for (int k = 0; k < 3; ++k) {
+      a[k] = (int16_t)rng();
+      o[k] = (int16_t)rng();
+    }
     sd_calib_offset3(a, o, r);
     for (int k = 0; k < 3; ++k) ASSERT_EQ(r[k], std::max(-32768, std::min(32767, (int)a[k] - o[k])));
   }
 }
 
-TEST(Calib, HardIronFromMinMax) {   // eq. 10
+TEST(Calib, HardIronFromMinMax) {  // eq. 10
   int16_t mn[3] = {-300, -1, -32768}, mx[3] = {500, 2, 32767}, out[3];
   sd_hard_iron_from_minmax(mn, mx, out);
   EXPECT_EQ(out[0], 100);
-  EXPECT_EQ(out[1], 1);      // 0.5 rounds up
-  EXPECT_EQ(out[2], 0);      // -0.5 rounds up
+  EXPECT_EQ(out[1], 1);  // 0.5 rounds up
+  EXPECT_EQ(out[2], 0);  // -0.5 rounds up
 }
 
 TEST(Calib, SoftIronMatchesReferenceAndSaturates) {
@@ -53,13 +60,21 @@ TEST(Calib, SoftIronMatchesReferenceAndSaturates) {
   for (int i = 0; i < 50000; ++i) {
     int16_t m[3], s[9], out[3];
     double md[3], sdd[9], ref[3];
-    for (int k = 0; k < 3; ++k) { m[k] = (int16_t)(rng() % 8192) - 4096; md[k] = m[k]; }
-    for (int k = 0; k < 9; ++k) { s[k] = (int16_t)((rng() % 16384) - 8192 + (k % 4 == 0 ? 16384 : 0)); sdd[k] = s[k] / 16384.0; }
+    for (int k = 0; k < 3; ++k) {
+      m[k] = (int16_t)(rng() % 8192) - 4096;
+      md[k] = m[k];
+    }
+    for (int k = 0; k < 9; ++k) {
+      s[k] = (int16_t)((rng() % 16384) - 8192 + (k % 4 == 0 ? 16384 : 0));
+      sdd[k] = s[k] / 16384.0;
+    }
     sd_calib_soft_iron(m, s, out);
     sd_calib_soft_iron_ref(md, sdd, ref);
-    for (int k = 0; k < 3; ++k) ASSERT_NEAR(out[k], std::max(-32768.0, std::min(32767.0, ref[k])), 0.5 + 1e-9);
+    for (int k = 0; k < 3; ++k)
+      ASSERT_NEAR(out[k], std::max(-32768.0, std::min(32767.0, ref[k])), 0.5 + 1e-9);
   }
-  int16_t big[3] = {32767, 32767, 32767}, s2[9] = {32767, 32767, 32767, -32768, -32768, -32768, 0, 0, 0}, o2[3];
+  int16_t big[3] = {32767, 32767, 32767}, s2[9] = {32767, 32767, 32767, -32768, -32768, -32768, 0, 0, 0},
+          o2[3];
   sd_calib_soft_iron(big, s2, o2);
   EXPECT_EQ(o2[0], 32767);
   EXPECT_EQ(o2[1], -32768);
@@ -109,7 +124,7 @@ TEST(StaticCal, GravityRemovedOnTheDownAxisOnly) {
   sd_calib_static(sum, n, 16384, bias, off);
   EXPECT_EQ(bias[0], 5);
   EXPECT_EQ(bias[1], -3);
-  EXPECT_EQ(bias[2], 1);     // 1.4 rounds to 1
+  EXPECT_EQ(bias[2], 1);  // 1.4 rounds to 1
   EXPECT_EQ(off[0], 40);
   EXPECT_EQ(off[1], -25);
   EXPECT_EQ(off[2], 30);
@@ -163,11 +178,13 @@ TEST(Calib, FusionNeverUsesAnOverflowedReading) {
         sd_fusion_init(&b, &s);
         sd_raw_sample_t in;
         memset(&in, 0, sizeof in);
-        in.accel_lsb[2] = 16384;                   // level, 1 g down
-        in.mag_lsb[0] = 300; in.mag_lsb[1] = -200; in.mag_lsb[2] = 400;
+        in.accel_lsb[2] = 16384;  // level, 1 g down
+        in.mag_lsb[0] = 300;
+        in.mag_lsb[1] = -200;
+        in.mag_lsb[2] = 400;
         in.mag_fresh = 1;
         sd_fused_t oa, ob;
-        for (int k = 0; k < 50; ++k) {             // both settle on the same valid field
+        for (int k = 0; k < 50; ++k) {  // both settle on the same valid field
           sd_fusion_step(&a, &in, &oa);
           sd_fusion_step(&b, &in, &ob);
         }
@@ -177,7 +194,8 @@ TEST(Calib, FusionNeverUsesAnOverflowedReading) {
         for (int k = 0; k < 50; ++k) {
           sd_fusion_step(&a, &bad, &oa);
           sd_fusion_step(&b, &stale, &ob);
-          ASSERT_EQ(0, memcmp(&oa, &ob, sizeof oa)) << "gain " << gain << " axis " << axis << " sign " << sign;
+          ASSERT_EQ(0, memcmp(&oa, &ob, sizeof oa))
+              << "gain " << gain << " axis " << axis << " sign " << sign;
         }
       }
     }

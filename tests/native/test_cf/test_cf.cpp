@@ -6,13 +6,13 @@
 #include "sd_cf.h"
 #include "sd_fixed.h"
 
-static const uint16_t kGain = 65536 - 62259;   // alpha 0.95 (paper)
+static const uint16_t kGain = 65536 - 62259;  // alpha 0.95 (paper)
 static double deg(int32_t b) { return sd_bam32_to_deg_ref(b); }
 
 TEST(Cf, ConvergesToMeasurementOnStaticInput) {
   int32_t a = sd_deg_to_bam32_ref(30.0);
   const int32_t z = sd_deg_to_bam32_ref(-12.5);
-  for (int i = 0; i < 1000; ++i) a = sd_cf_step_bam32(a, 0, z, kGain);   // 4 s at 250 Hz
+  for (int i = 0; i < 1000; ++i) a = sd_cf_step_bam32(a, 0, z, kGain);  // 4 s at 250 Hz
   EXPECT_NEAR(deg(a), -12.5, 1e-4);
 }
 
@@ -31,7 +31,7 @@ TEST(Cf, HeadingWrapsAcross180) {
     a = sd_cf_step_bam32(a, 0, sd_deg_to_bam32_ref(-179.0), kGain);
     ref = sd_cf_step_ref(ref, 0, -179.0, 62259 / 65536.0);
     double d = deg(a);
-    ASSERT_TRUE(fabs(d) > 178.9) << i << " " << d;   // never passes through 0
+    ASSERT_TRUE(fabs(d) > 178.9) << i << " " << d;  // never passes through 0
   }
   EXPECT_NEAR(deg(a), -179.0, 1e-4);
   EXPECT_NEAR(ref, -179.0, 1e-9);
@@ -47,7 +47,7 @@ TEST(Cf, FixedMatchesReferenceOnRandomInput) {
     ref = deg(a);
     double z = u(rng);
     for (int i = 0; i < 5000; ++i) {
-      if (i % 500 == 0) z = u(rng);                       // jumps of up to 360 deg
+      if (i % 500 == 0) z = u(rng);  // jumps of up to 360 deg
       double zn = sd_wrap_deg_ref(z + ud(rng));
       int32_t zb = sd_deg_to_bam32_ref(zn);
       int32_t db = sd_deg_to_bam32_ref(ud(rng));

@@ -14,9 +14,9 @@ TEST(Crc32, CheckValueOfTheStandard) {
 }
 
 TEST(Crc32, KnownZlibValues) {
-  EXPECT_EQ(sd_crc32(nullptr, 0), 0u);                    // zlib.crc32(b"") == 0
+  EXPECT_EQ(sd_crc32(nullptr, 0), 0u);  // zlib.crc32(b"") == 0
   const uint8_t zeros[512] = {0};
-  EXPECT_EQ(sd_crc32(zeros, 508), 0x0FBB6D54u);           // zlib.crc32(bytes(508))
+  EXPECT_EQ(sd_crc32(zeros, 508), 0x0FBB6D54u);  // zlib.crc32(bytes(508))
   const char *fox = "The quick brown fox jumps over the lazy dog";
   EXPECT_EQ(sd_crc32((const uint8_t *)fox, strlen(fox)), 0x414FA339u);
 }

@@ -98,7 +98,8 @@ struct Disk {
     return b;
   }
   void revert() {  // undo every write since the journal was started
-    for (size_t i = journal.size(); i-- > 0;) put((uint64_t)journal[i].first * 512, journal[i].second.data(), 512);
+    for (size_t i = journal.size(); i-- > 0;)
+      put((uint64_t)journal[i].first * 512, journal[i].second.data(), 512);
     journal.clear();
     calls = reads = writes = failed = 0;
   }
@@ -133,11 +134,10 @@ bool dev_write(void *ctx, uint32_t lba, const uint8_t *buf) {
   return d->put((uint64_t)lba * 512, buf, 512);
 }
 
-
 // mkfs.vfat -F <fat> -s <spc> on a fresh sparse image of `mib` MiB; with part_mib > 0 the
 // volume goes into partition 1 of an MBR (type 0x0C, LBA) starting at that offset.
-void make_disk(Disk &d, const std::string &name, unsigned mib, unsigned spc, int fat = 32, unsigned part_mib = 0,
-               const std::string &extra = "") {
+void make_disk(Disk &d, const std::string &name, unsigned mib, unsigned spc, int fat = 32,
+               unsigned part_mib = 0, const std::string &extra = "") {
   d.file = path(name + ".img");
   unlink(d.file.c_str());
   d.part_lba = part_mib * 2048u;
@@ -145,8 +145,8 @@ void make_disk(Disk &d, const std::string &name, unsigned mib, unsigned spc, int
   std::string cmd = "truncate -s " + std::to_string(mib) + "M '" + d.file + "' && mkfs.vfat -F " +
                     std::to_string(fat) + " -s " + std::to_string(spc) + " " + extra + " ";
   if (d.part_lba)
-    cmd += "--offset " + std::to_string(d.part_lba) + " -h " + std::to_string(d.part_lba) + " '" + d.file + "' " +
-           std::to_string(sectors / 2);
+    cmd += "--offset " + std::to_string(d.part_lba) + " -h " + std::to_string(d.part_lba) + " '" + d.file +
+           "' " + std::to_string(sectors / 2);
   else
     cmd += "'" + d.file + "'";
   int rc;
@@ -200,8 +200,8 @@ bool mcopy_out(const Disk &d, const std::string &name, std::vector<uint8_t> *dat
 
 // mkfs.vfat -F 32 below 65525 clusters makes fsck.fat warn (dosfstools accepts the volume)
 bool benign(const std::string &line) {
-  return line.rfind("Warning: Filesystem is FAT32 according", 0) == 0 || line.rfind("  but has only ", 0) == 0 ||
-         line.rfind("  This may lead to problems", 0) == 0;
+  return line.rfind("Warning: Filesystem is FAT32 according", 0) == 0 ||
+         line.rfind("  but has only ", 0) == 0 || line.rfind("  This may lead to problems", 0) == 0;
 }
 
 // fsck.fat -n on the volume (copied out of its partition when there is one). *clean =
@@ -301,7 +301,8 @@ TEST(Fat32, FreshVolumesAllClusterSizes) {
     Vol f;
     ASSERT_EQ(f.mount(d), SD_FAT32_OK);
     // the allocator works at every size; the logger refuses clusters below 8 KiB
-    EXPECT_EQ(sd_fat32_suits(&f.v), spc < (1u << SD_FAT32_MIN_CLUSTER_LOG2) ? SD_FAT32_E_SMALL_CLUSTERS : SD_FAT32_OK);
+    EXPECT_EQ(sd_fat32_suits(&f.v),
+              spc < (1u << SD_FAT32_MIN_CLUSTER_LOG2) ? SD_FAT32_E_SMALL_CLUSTERS : SD_FAT32_OK);
     ASSERT_EQ(f.create(8 * kMiB), SD_FAT32_OK);
     EXPECT_EQ(f.v.file_number, 1u);
     EXPECT_EQ(f.v.sectors, 8 * kMiB);
@@ -541,11 +542,11 @@ TEST(Fat32, NotFat32AndDamagedSectorZero) {
     int8_t expect;
   };
   const Case cases[] = {
-      {0, 0x00, 0, SD_FAT32_E_NO_PARTITION},         // MBR without partitions
-      {0, 0x07, 2048, SD_FAT32_E_NO_SIGNATURE},      // exFAT / NTFS partition holding junk
-      {0, 0x06, 2048, SD_FAT32_E_NO_SIGNATURE},      // FAT16 partition holding junk
-      {1, 0x0C, 8, SD_FAT32_E_NO_SIGNATURE},         // FAT32 entry -> junk without 0x55AA
-      {1, 0x0B, 0x40000000, SD_FAT32_E_READ},        // FAT32 entry beyond the card
+      {0, 0x00, 0, SD_FAT32_E_NO_PARTITION},     // MBR without partitions
+      {0, 0x07, 2048, SD_FAT32_E_NO_SIGNATURE},  // exFAT / NTFS partition holding junk
+      {0, 0x06, 2048, SD_FAT32_E_NO_SIGNATURE},  // FAT16 partition holding junk
+      {1, 0x0C, 8, SD_FAT32_E_NO_SIGNATURE},     // FAT32 entry -> junk without 0x55AA
+      {1, 0x0B, 0x40000000, SD_FAT32_E_READ},    // FAT32 entry beyond the card
   };
   for (const Case &c : cases) {
     uint8_t *e = &img[446 + 16 * c.entry];
@@ -582,7 +583,7 @@ TEST(Fat32, NotFat32AndDamagedSectorZero) {
   for (const Part &p : parts) {
     img.assign(2u << 20, 0);
     img[446 + 4] = (uint8_t)p.type;
-    img[446 + 9] = 2048 >> 8;                                  // LBA 2048
+    img[446 + 9] = 2048 >> 8;  // LBA 2048
     img[510] = img[2048 * 512 + 510] = 0x55;
     img[511] = img[2048 * 512 + 511] = 0xAA;
     memcpy(&img[2048 * 512], p.boot, p.n);
@@ -601,16 +602,16 @@ TEST(Fat32, NotFat32AndDamagedSectorZero) {
     int8_t expect;
   };
   const Patch patches[] = {
-      {13, 1, 3, SD_FAT32_E_GEOMETRY},     // sectors per cluster not 2^n
-      {13, 1, 0, SD_FAT32_E_GEOMETRY},     // 0 sectors per cluster
-      {44, 4, 0, SD_FAT32_E_GEOMETRY},     // root cluster 0
+      {13, 1, 3, SD_FAT32_E_GEOMETRY},          // sectors per cluster not 2^n
+      {13, 1, 0, SD_FAT32_E_GEOMETRY},          // 0 sectors per cluster
+      {44, 4, 0, SD_FAT32_E_GEOMETRY},          // root cluster 0
       {44, 4, 0x7FFFFFF, SD_FAT32_E_GEOMETRY},  // root cluster beyond the volume
-      {16, 1, 0, SD_FAT32_E_GEOMETRY},     // no FAT
-      {42, 2, 1, SD_FAT32_E_GEOMETRY},     // FSVer 0.1
-      {22, 2, 100, SD_FAT32_E_FAT16},      // BPB_FATSz16 set: FAT12/16
-      {17, 2, 512, SD_FAT32_E_FAT16},      // fixed root directory: FAT12/16
-      {36, 4, 0, SD_FAT32_E_NOT_FAT32},    // no FAT32 size
-      {32, 4, 100, SD_FAT32_E_GEOMETRY},   // total sectors inside the FATs
+      {16, 1, 0, SD_FAT32_E_GEOMETRY},          // no FAT
+      {42, 2, 1, SD_FAT32_E_GEOMETRY},          // FSVer 0.1
+      {22, 2, 100, SD_FAT32_E_FAT16},           // BPB_FATSz16 set: FAT12/16
+      {17, 2, 512, SD_FAT32_E_FAT16},           // fixed root directory: FAT12/16
+      {36, 4, 0, SD_FAT32_E_NOT_FAT32},         // no FAT32 size
+      {32, 4, 100, SD_FAT32_E_GEOMETRY},        // total sectors inside the FATs
   };
   for (const Patch &p : patches) {
     std::vector<uint8_t> b = good;
@@ -685,9 +686,18 @@ TEST(Fat32, EveryCallbackFailureIsReported) {
     std::istringstream in(o);
     std::string line;
     while (std::getline(in, line)) {
-      static const char *const allowed[] = {"fsck.fat ", " files, ", "Free cluster summary", "Auto-correcting",
-                                            "FATs differ", "Using first FAT", "unused clusters", "Leaving filesystem unchanged",
-                                            "runcat", "cluster chain length", "Reclaimed", "/LOG0000"};
+      static const char *const allowed[] = {"fsck.fat ",
+                                            " files, ",
+                                            "Free cluster summary",
+                                            "Auto-correcting",
+                                            "FATs differ",
+                                            "Using first FAT",
+                                            "unused clusters",
+                                            "Leaving filesystem unchanged",
+                                            "runcat",
+                                            "cluster chain length",
+                                            "Reclaimed",
+                                            "/LOG0000"};
       bool ok = line.empty() || benign(line);
       for (const char *a : allowed) ok = ok || line.find(a) != std::string::npos;
       EXPECT_TRUE(ok) << "call " << i << ": " << line << "\n" << o;

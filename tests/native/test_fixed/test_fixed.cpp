@@ -10,7 +10,7 @@
 static std::mt19937 rng(20211122);
 static int32_t r32() { return (int32_t)rng(); }
 
-static int64_t floor_div_pow2(int64_t x, int s) {   // floor(x / 2^s)
+static int64_t floor_div_pow2(int64_t x, int s) {  // floor(x / 2^s)
   return x >= 0 ? (x >> s) : -((-x + ((1ll << s) - 1)) >> s);
 }
 static int64_t round_half_up(int64_t x, int s) { return s ? floor_div_pow2(x + (1ll << (s - 1)), s) : x; }
@@ -34,8 +34,8 @@ TEST(Fixed, SaturatingAddSub) {
 }
 
 TEST(Fixed, RoundingRuleIsRoundHalfUp) {
-  EXPECT_EQ(sd_rshift_round32(3, 1), 2);     // 1.5 -> 2
-  EXPECT_EQ(sd_rshift_round32(-3, 1), -1);   // -1.5 -> -1 (half up)
+  EXPECT_EQ(sd_rshift_round32(3, 1), 2);    // 1.5 -> 2
+  EXPECT_EQ(sd_rshift_round32(-3, 1), -1);  // -1.5 -> -1 (half up)
   EXPECT_EQ(sd_rshift_round32(INT32_MAX, 1), 1 << 30);
   EXPECT_EQ(sd_rshift_round32(INT32_MIN, 31), -1);
   for (int i = 0; i < 200000; ++i) {
@@ -46,13 +46,15 @@ TEST(Fixed, RoundingRuleIsRoundHalfUp) {
 }
 
 TEST(Fixed, Bam16ConversionRule) {
-  EXPECT_EQ(sd_bam32_to_bam16(0x00008000), 1);          // half LSB rounds up
+  EXPECT_EQ(sd_bam32_to_bam16(0x00008000), 1);  // half LSB rounds up
   EXPECT_EQ(sd_bam32_to_bam16(0x00007FFF), 0);
-  EXPECT_EQ(sd_bam32_to_bam16((int32_t)0x7FFF8000), -32768);   // +180 wraps to -180
+  EXPECT_EQ(sd_bam32_to_bam16((int32_t)0x7FFF8000), -32768);  // +180 wraps to -180
   EXPECT_EQ(sd_bam32_to_bam16(INT32_MIN), -32768);
   EXPECT_EQ(sd_bam32_to_bam16(-0x8000), 0);
-  EXPECT_NEAR(sd_bam32_diff(sd_deg_to_bam32_ref(-179.0), sd_deg_to_bam32_ref(179.0)), sd_deg_to_bam32_ref(2.0), 1);
-  EXPECT_NEAR(sd_bam32_diff(sd_deg_to_bam32_ref(179.0), sd_deg_to_bam32_ref(-179.0)), sd_deg_to_bam32_ref(-2.0), 1);
+  EXPECT_NEAR(sd_bam32_diff(sd_deg_to_bam32_ref(-179.0), sd_deg_to_bam32_ref(179.0)),
+              sd_deg_to_bam32_ref(2.0), 1);
+  EXPECT_NEAR(sd_bam32_diff(sd_deg_to_bam32_ref(179.0), sd_deg_to_bam32_ref(-179.0)),
+              sd_deg_to_bam32_ref(-2.0), 1);
 }
 
 TEST(Fixed, MultipliesAreExact) {
@@ -60,20 +62,25 @@ TEST(Fixed, MultipliesAreExact) {
   EXPECT_EQ(sd_mul_q15(-32768, -32768), 32767);
   for (int a = -32768; a < 32768; a += 7)
     for (int b = -32768; b < 32768; b += 1031)
-      ASSERT_EQ(sd_mul_q15((int16_t)a, (int16_t)b), (int16_t)sat32(std::min<int64_t>(32767, round_half_up((int64_t)a * b, 15))));
-  const int32_t edge[] = {INT32_MIN, INT32_MIN + 1, -65536, -65535, -1, 0, 1, 65535, 65536, INT32_MAX - 1, INT32_MAX};
+      ASSERT_EQ(sd_mul_q15((int16_t)a, (int16_t)b),
+                (int16_t)sat32(std::min<int64_t>(32767, round_half_up((int64_t)a * b, 15))));
+  const int32_t edge[] = {INT32_MIN, INT32_MIN + 1, -65536, -65535,        -1,       0,
+                          1,         65535,         65536,  INT32_MAX - 1, INT32_MAX};
   const int32_t e16[] = {-32768, -32767, -1, 0, 1, 32767};
-  for (int32_t a : edge) for (int32_t b : e16) {
-    for (int s = 1; s <= 16; ++s) {
-      ASSERT_EQ(sd_mul_s32_s16(a, (int16_t)b, (uint8_t)s), sat32(round_half_up((int64_t)a * b, s)));
-      ASSERT_EQ(sd_mul_s32_u16(a, (uint16_t)(b & 0xFFFF), (uint8_t)s), sat32(round_half_up((int64_t)a * (b & 0xFFFF), s)));
+  for (int32_t a : edge)
+    for (int32_t b : e16) {
+      for (int s = 1; s <= 16; ++s) {
+        ASSERT_EQ(sd_mul_s32_s16(a, (int16_t)b, (uint8_t)s), sat32(round_half_up((int64_t)a * b, s)));
+        ASSERT_EQ(sd_mul_s32_u16(a, (uint16_t)(b & 0xFFFF), (uint8_t)s),
+                  sat32(round_half_up((int64_t)a * (b & 0xFFFF), s)));
+      }
+      ASSERT_EQ(sd_mul_s32_u16_q16(a, (uint16_t)(b & 0xFFFF)), round_half_up((int64_t)a * (b & 0xFFFF), 16));
     }
-    ASSERT_EQ(sd_mul_s32_u16_q16(a, (uint16_t)(b & 0xFFFF)), round_half_up((int64_t)a * (b & 0xFFFF), 16));
-  }
-  for (int32_t a : edge) for (int32_t b : edge) {
-    ASSERT_EQ(sd_mulhi_s32(a, b), round_half_up((int64_t)a * b, 32)) << a << " " << b;
-    ASSERT_EQ(sd_mul_q30(a, b), sat32(round_half_up((int64_t)a * b, 30))) << a << " " << b;
-  }
+  for (int32_t a : edge)
+    for (int32_t b : edge) {
+      ASSERT_EQ(sd_mulhi_s32(a, b), round_half_up((int64_t)a * b, 32)) << a << " " << b;
+      ASSERT_EQ(sd_mul_q30(a, b), sat32(round_half_up((int64_t)a * b, 30))) << a << " " << b;
+    }
   for (int i = 0; i < 300000; ++i) {
     int32_t a = r32(), b = r32();
     int s = 1 + (int)(rng() % 16);
@@ -82,7 +89,7 @@ TEST(Fixed, MultipliesAreExact) {
     ASSERT_EQ(sd_mul_s32_u16_q16(a, (uint16_t)b), round_half_up((int64_t)a * (uint16_t)b, 16));
     ASSERT_EQ(sd_mulhi_s32(a, b), round_half_up((int64_t)a * b, 32));
     ASSERT_EQ(sd_mul_q30(a, b), sat32(round_half_up((int64_t)a * b, 30)));
-    int32_t sa = a >> (rng() % 31), sb = b >> (rng() % 31);   // small magnitudes too
+    int32_t sa = a >> (rng() % 31), sb = b >> (rng() % 31);  // small magnitudes too
     ASSERT_EQ(sd_mul_q30(sa, sb), sat32(round_half_up((int64_t)sa * sb, 30)));
   }
 }
@@ -98,7 +105,7 @@ TEST(Fixed, ReciprocalExhaustive) {
   }
   printf("[bound] sd_recip_norm_q15: max |error| = %d LSB vs round(2^31/m), all 32768 inputs\n", worst);
   EXPECT_EQ(worst, 0);
-  EXPECT_EQ(sd_recip_norm_q15(100), 0xFFFF);   // not normalised: clamps
+  EXPECT_EQ(sd_recip_norm_q15(100), 0xFFFF);  // not normalised: clamps
 }
 
 TEST(Fixed, DivisionQ30) {
@@ -108,16 +115,21 @@ TEST(Fixed, DivisionQ30) {
     if (d == 0) continue;
     double q = (double)n / d * 1073741824.0;
     int32_t got = sd_div_q30(n, d);
-    if (fabs(q) >= 2147483647.0) { ASSERT_GE(fabs((double)got), 2147483647.0 * (1 - 1e-8)); ASSERT_EQ(got > 0, q > 0); continue; }
+    if (fabs(q) >= 2147483647.0) {
+      ASSERT_GE(fabs((double)got), 2147483647.0 * (1 - 1e-8));
+      ASSERT_EQ(got > 0, q > 0);
+      continue;
+    }
     if (fabs(q) > 1e6) worst = std::max(worst, fabs(got - q) / fabs(q));
     ASSERT_LE(fabs(got - q), fabs(q) * 1e-8 + 1.0) << n << "/" << d;
   }
-  printf("[bound] sd_div_q30: max relative error = %.3g for |q| > 1e6 LSB (<= 1 LSB + 1e-8 rel asserted)\n", worst);
+  printf("[bound] sd_div_q30: max relative error = %.3g for |q| > 1e6 LSB (<= 1 LSB + 1e-8 rel asserted)\n",
+         worst);
   EXPECT_EQ(sd_div_q30(5, 0), INT32_MAX);
   EXPECT_EQ(sd_div_q30(-5, 0), -INT32_MAX);
   EXPECT_EQ(sd_div_q30(0, 0), 0);
   EXPECT_EQ(sd_div_q30(1 << 30, 1 << 30), 1 << 30);
-  EXPECT_EQ(sd_div_q30(INT32_MIN, 1), -INT32_MAX);       // saturates, no overflow
+  EXPECT_EQ(sd_div_q30(INT32_MIN, 1), -INT32_MAX);  // saturates, no overflow
 }
 
 TEST(Fixed, IntegerSqrtExact) {
@@ -173,15 +185,17 @@ TEST(Fixed, Atan2FullRange) {
     worst = std::max(worst, atan2_err_deg(y, x));
   }
   const int32_t edge[] = {INT32_MIN, INT32_MIN + 1, -1, 0, 1, 32767, 65536, INT32_MAX};
-  for (int32_t y : edge) for (int32_t x : edge) if (x || y) worst = std::max(worst, atan2_err_deg(y, x));
+  for (int32_t y : edge)
+    for (int32_t x : edge)
+      if (x || y) worst = std::max(worst, atan2_err_deg(y, x));
   printf("[bound] sd_atan2_bam32: max |error| = %.5f deg over 1e6 random int32 pairs + edges\n", worst);
   EXPECT_LE(worst, 0.0025);
   EXPECT_EQ(sd_atan2_bam32(0, 0), 0);
   EXPECT_EQ(sd_atan2_bam32(0, 5), 0);
   EXPECT_EQ(sd_atan2_bam32(5, 0), 1 << 30);
   EXPECT_EQ(sd_atan2_bam32(-5, 0), -(1 << 30));
-  EXPECT_EQ(sd_atan2_bam32(0, -5), INT32_MIN);                  // 180 deg
-  EXPECT_EQ(sd_atan2_bam32(7, 7), 1 << 29);                     // 45 deg exactly
+  EXPECT_EQ(sd_atan2_bam32(0, -5), INT32_MIN);  // 180 deg
+  EXPECT_EQ(sd_atan2_bam32(7, 7), 1 << 29);     // 45 deg exactly
   EXPECT_EQ(sd_atan2_bam16(1, 1), 8192);
 }
 
@@ -203,8 +217,23 @@ int main(int argc, char **argv) {
 // rule: identical to sd_rshift_round32(x, 8) at the extremes, the half-way points and
 // over random inputs.
 TEST(Fixed, RoundingShiftBy8ByteForm) {
-  const int32_t edge[] = {0, 1, -1, 127, 128, -128, -129, 255, 256, -256, 383, 384, -384,
-                          INT32_MAX, INT32_MIN, INT32_MAX - 127, INT32_MIN + 128};
+  const int32_t edge[] = {0,
+                          1,
+                          -1,
+                          127,
+                          128,
+                          -128,
+                          -129,
+                          255,
+                          256,
+                          -256,
+                          383,
+                          384,
+                          -384,
+                          INT32_MAX,
+                          INT32_MIN,
+                          INT32_MAX - 127,
+                          INT32_MIN + 128};
   for (int32_t x : edge) EXPECT_EQ(sd_rshift8_round32(x), round_half_up(x, 8)) << x;
   std::mt19937 g(8);
   for (int i = 0; i < 200000; ++i) {

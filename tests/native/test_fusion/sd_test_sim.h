@@ -19,7 +19,9 @@ inline int16_t sat16(double v) {
 }
 
 // Earth field in NED (gauss): horizontal 0.2 G north, 0.3 G down (dip ~56 deg).
-struct Field { double n = 0.2, e = 0.0, d = 0.3; };
+struct Field {
+  double n = 0.2, e = 0.0, d = 0.3;
+};
 
 // Fill `s` with the sensor readings of a body at (roll, pitch, heading) deg with body
 // rates (p, q, r) dps, at rest otherwise. lsb scales from the settings; noise sigma in LSB.
@@ -36,9 +38,13 @@ inline void make_sample(const sd_fusion_settings_t &st, double roll, double pitc
     m[i] = r[i] * fld.n + r[3 + i] * fld.e + r[6 + i] * fld.d;
   }
   const double alsb = 16384 >> st.accel_range;
-  const double glsb = (st.gyro_range == 0 ? 131.0 : st.gyro_range == 1 ? 65.5 : st.gyro_range == 2 ? 32.8 : 16.4);
+  const double glsb = (st.gyro_range == 0   ? 131.0
+                       : st.gyro_range == 1 ? 65.5
+                       : st.gyro_range == 2 ? 32.8
+                                            : 16.4);
   static const double hmc[8] = {1370, 1090, 820, 660, 440, 390, 330, 230};
-  const double mlsb = st.mag_kind == SD_MAG_QMC5883L ? (st.mag_gain ? 3000.0 : 12000.0) : hmc[st.mag_gain & 7];
+  const double mlsb =
+      st.mag_kind == SD_MAG_QMC5883L ? (st.mag_gain ? 3000.0 : 12000.0) : hmc[st.mag_gain & 7];
   std::normal_distribution<double> nd(0.0, 1.0);
   auto n = [&]() { return (rng && noise_lsb > 0) ? noise_lsb * nd(*rng) : 0.0; };
   for (int i = 0; i < 3; ++i) {

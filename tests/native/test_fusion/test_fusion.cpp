@@ -59,7 +59,7 @@ TEST(Settings, PackUnpackRoundTrip) {
     uint8_t blob[SD_FUSION_SETTINGS_SIZE];
     memset(blob, 0xAA, sizeof(blob));
     sd_fusion_settings_pack(&s, blob);
-    for (int k = 92; k < SD_FUSION_SETTINGS_SIZE; ++k) ASSERT_EQ(blob[k], 0);   // reserved
+    for (int k = 92; k < SD_FUSION_SETTINGS_SIZE; ++k) ASSERT_EQ(blob[k], 0);  // reserved
     sd_fusion_settings_t t;
     memset(&t, 0x55, sizeof(t));
     ASSERT_EQ(sd_fusion_settings_unpack(&t, blob), 0);
@@ -81,7 +81,7 @@ TEST(Settings, LittleEndianLayout) {
   EXPECT_EQ(b[6], 10);
   EXPECT_EQ(b[8] | (b[9] << 8), 62259);
   EXPECT_EQ((uint32_t)(b[10] | (b[11] << 8) | (b[12] << 16) | ((uint32_t)b[13] << 24)), 30000u);
-  EXPECT_EQ((int16_t)(b[42] | (b[43] << 8)), 16384);   // soft iron identity
+  EXPECT_EQ((int16_t)(b[42] | (b[43] << 8)), 16384);  // soft iron identity
   uint8_t d[SD_FUSION_SETTINGS_SIZE];
   EXPECT_EQ(sd_settings_default_blob(d, sizeof(d)), SD_FUSION_SETTINGS_SIZE);
   EXPECT_EQ(memcmp(b, d, sizeof(d)), 0);
@@ -92,31 +92,41 @@ TEST(Settings, UnpackRejectsInvalidValues) {
   uint8_t good[SD_FUSION_SETTINGS_SIZE];
   sd_fusion_settings_t s = paper();
   sd_fusion_settings_pack(&s, good);
-  struct { int off; uint8_t val; int code; } bad[] = {
-      {0, 49, SD_FUSION_E_RATE}, {1, 0x04, SD_FUSION_E_RATE},    // 49 Hz; 1073 Hz
+  struct {
+    int off;
+    uint8_t val;
+    int code;
+  } bad[] = {
+      {0, 49, SD_FUSION_E_RATE},      {1, 0x04, SD_FUSION_E_RATE},  // 49 Hz; 1073 Hz
       {2, 4, SD_FUSION_E_GYRO_RANGE}, {3, 4, SD_FUSION_E_ACCEL_RANGE},
-      {4, 3, SD_FUSION_E_MAG}, {5, 8, SD_FUSION_E_MAG},          // unknown kind; HMC gain 8
-      {6, 0, SD_FUSION_E_TAPS}, {6, 17, SD_FUSION_E_TAPS}, {7, 2, SD_FUSION_E_FLAGS},
-      {10, 0, SD_FUSION_E_KF},                                   // R = 0x7500 -> ok? (see below)
+      {4, 3, SD_FUSION_E_MAG},        {5, 8, SD_FUSION_E_MAG},  // unknown kind; HMC gain 8
+      {6, 0, SD_FUSION_E_TAPS},       {6, 17, SD_FUSION_E_TAPS},
+      {7, 2, SD_FUSION_E_FLAGS},      {10, 0, SD_FUSION_E_KF},  // R = 0x7500 -> ok? (see below)
   };
   for (auto &c : bad) {
     uint8_t b[SD_FUSION_SETTINGS_SIZE];
     memcpy(b, good, sizeof(b));
-    if (c.off == 10) memset(b + 10, 0, 4);                       // R = 0
-    else b[c.off] = c.val;
+    if (c.off == 10)
+      memset(b + 10, 0, 4);  // R = 0
+    else
+      b[c.off] = c.val;
     sd_fusion_settings_t t = paper();
-    t.sample_rate_hz = 1234;                                     // marker: untouched on error
+    t.sample_rate_hz = 1234;  // marker: untouched on error
     EXPECT_EQ(sd_fusion_settings_unpack(&t, b), c.code) << "offset " << c.off;
     EXPECT_EQ(t.sample_rate_hz, 1234);
   }
   uint8_t b[SD_FUSION_SETTINGS_SIZE];
   memcpy(b, good, sizeof(b));
-  b[4] = SD_MAG_QMC5883L; b[5] = 2;
+  b[4] = SD_MAG_QMC5883L;
+  b[5] = 2;
   EXPECT_EQ(sd_fusion_settings_unpack(&s, b), SD_FUSION_E_MAG);
   memcpy(b, good, sizeof(b));
-  b[14] = 0xFF; b[15] = 0xFF; b[16] = 0xFF; b[17] = 0x00;          // Q_angle 16.7e6 > 1e6
+  b[14] = 0xFF;
+  b[15] = 0xFF;
+  b[16] = 0xFF;
+  b[17] = 0x00;  // Q_angle 16.7e6 > 1e6
   EXPECT_EQ(sd_fusion_settings_unpack(&s, b), SD_FUSION_E_KF);
-  memset(b, 0xFF, sizeof(b));                                      // erased EEPROM
+  memset(b, 0xFF, sizeof(b));  // erased EEPROM
   EXPECT_LT(sd_fusion_settings_unpack(&s, b), 0);
   EXPECT_EQ(sd_fusion_settings_unpack(nullptr, good), SD_FUSION_E_NULL);
   EXPECT_EQ(sd_fusion_settings_unpack(&s, nullptr), SD_FUSION_E_NULL);
@@ -136,7 +146,7 @@ TEST(Fusion, InvalidSettingsFallBackWithAFlag) {
 TEST(Fusion, ReinitInPlaceKeepsTheSettings) {
   sd_fusion_settings_t s = paper();
   s.movmean_taps = 4;
-  s.cf_alpha_q16 = 64880;           // 0.99
+  s.cf_alpha_q16 = 64880;  // 0.99
   sd_fusion_t f;
   sd_fusion_init(&f, &s);
   sd_fusion_init(&f, &f.settings);  // the firmware re-starts a run this way
@@ -147,8 +157,8 @@ TEST(Fusion, ReinitInPlaceKeepsTheSettings) {
 
 // Runs fixed + reference over a generated motion; returns max |fixed - ref| in deg.
 struct Motion {
-  double roll, pitch, heading;     // deg
-  double rate[3];                  // body rates, deg/s
+  double roll, pitch, heading;  // deg
+  double rate[3];               // body rates, deg/s
 };
 static double run_compare(const sd_fusion_settings_t &st, const std::vector<Motion> &m, int mag_every,
                           double noise, const double *bias, std::vector<sd_fused_t> *outs = nullptr,
@@ -182,7 +192,8 @@ static double run_compare(const sd_fusion_settings_t &st, const std::vector<Moti
 
 // a body turning smoothly; angles are the integral of the rates (Euler rates ~ body
 // rates for the per-axis filters, so amplitudes stay moderate)
-static std::vector<Motion> smooth_motion(int n, double fs, double amp_r, double amp_p, double yaw_rate, double h0) {
+static std::vector<Motion> smooth_motion(int n, double fs, double amp_r, double amp_p, double yaw_rate,
+                                         double h0) {
   std::vector<Motion> v(n);
   for (int i = 0; i < n; ++i) {
     double t = i / fs;
@@ -210,15 +221,17 @@ TEST(Fusion, FixedWithinBoundOfReferenceOnRandomisedRuns) {
     st.sample_rate_hz = (uint16_t)(run % 3 == 0 ? 250 : run % 3 == 1 ? 100 : 500);
     st.declination_bam16 = (int16_t)rng();
     std::uniform_real_distribution<double> u(-180, 180);
-    auto m = smooth_motion(st.sample_rate_hz * 30, st.sample_rate_hz, 25, 20, (run % 2 ? 12.0 : -7.0), u(rng));
+    auto m =
+        smooth_motion(st.sample_rate_hz * 30, st.sample_rate_hz, 25, 20, (run % 2 ? 12.0 : -7.0), u(rng));
     double bias[3] = {0.5, -0.3, 0.2};
     worst = std::max(worst, run_compare(st, m, 3, 4.0, bias));
   }
-  printf("[bound] sd_fusion fixed vs double reference (CF and KF, 24 randomised 30 s runs): %.4f deg\n", worst);
+  printf("[bound] sd_fusion fixed vs double reference (CF and KF, 24 randomised 30 s runs): %.4f deg\n",
+         worst);
   EXPECT_LE(worst, 0.05);
 }
 
-TEST(Fusion, FirstSampleInitialisesFromAccelAndMag) {   // paper §3.1.1
+TEST(Fusion, FirstSampleInitialisesFromAccelAndMag) {  // paper §3.1.1
   sd_fusion_settings_t st = paper();
   sd_fusion_t f;
   sd_fusion_init(&f, &st);
@@ -239,8 +252,15 @@ TEST(Fusion, StaticInputConvergesToAccelMagAngles) {
   sd_fusion_settings_t st = paper();
   // start from a wrong state: first sample level/north, then the body sits at (15, -25, -120)
   std::vector<Motion> m(250 * 40);
-  for (auto &x : m) { x.roll = 15; x.pitch = -25; x.heading = -120; x.rate[0] = x.rate[1] = x.rate[2] = 0; }
-  m[0].roll = 0; m[0].pitch = 0; m[0].heading = 0;
+  for (auto &x : m) {
+    x.roll = 15;
+    x.pitch = -25;
+    x.heading = -120;
+    x.rate[0] = x.rate[1] = x.rate[2] = 0;
+  }
+  m[0].roll = 0;
+  m[0].pitch = 0;
+  m[0].heading = 0;
   std::vector<sd_fused_t> outs;
   std::vector<sd_fused_ref_t> routs;
   run_compare(st, m, 3, 0.0, nullptr, &outs, &routs);
@@ -256,43 +276,52 @@ TEST(Fusion, HeadingWrapsAcross180) {
   // constant yaw rate through +-180: outputs stay continuous modulo 360 (no 360 jumps
   // that would appear as a spin through 0)
   sd_fusion_settings_t st = paper();
-  auto m = smooth_motion(250 * 20, 250, 0, 0, 30.0, 150.0);    // 150 -> 750 deg
+  auto m = smooth_motion(250 * 20, 250, 0, 0, 30.0, 150.0);  // 150 -> 750 deg
   std::vector<sd_fused_t> outs;
   std::vector<sd_fused_ref_t> routs;
   double worst = run_compare(st, m, 3, 2.0, nullptr, &outs, &routs);
   EXPECT_LE(worst, 0.05);
   double max_step_cf = 0, max_step_kf = 0, max_err = 0;
   for (size_t i = 1; i < outs.size(); ++i) {
-    max_step_cf = std::max(max_step_cf, fabs(wrapdiff(bam16_deg(outs[i].cf_bam16[2]), bam16_deg(outs[i - 1].cf_bam16[2]))));
-    max_step_kf = std::max(max_step_kf, fabs(wrapdiff(bam16_deg(outs[i].kf_bam16[2]), bam16_deg(outs[i - 1].kf_bam16[2]))));
-    if (i > 250 * 5) max_err = std::max(max_err, fabs(wrapdiff(bam16_deg(outs[i].kf_bam16[2]), m[i].heading)));
+    max_step_cf = std::max(
+        max_step_cf, fabs(wrapdiff(bam16_deg(outs[i].cf_bam16[2]), bam16_deg(outs[i - 1].cf_bam16[2]))));
+    max_step_kf = std::max(
+        max_step_kf, fabs(wrapdiff(bam16_deg(outs[i].kf_bam16[2]), bam16_deg(outs[i - 1].kf_bam16[2]))));
+    if (i > 250 * 5)
+      max_err = std::max(max_err, fabs(wrapdiff(bam16_deg(outs[i].kf_bam16[2]), m[i].heading)));
   }
   EXPECT_LT(max_step_cf, 1.0);
   EXPECT_LT(max_step_kf, 1.0);
-  EXPECT_LT(max_err, 3.0);   // KF lag at 30 deg/s with the paper's tuning
+  EXPECT_LT(max_err, 3.0);  // KF lag at 30 deg/s with the paper's tuning
 }
 
 TEST(Fusion, NoMagnetometerHeadingFromGyroOnly) {
   sd_fusion_settings_t st = paper();
   st.mag_kind = SD_MAG_NONE;
-  auto m = smooth_motion(250 * 10, 250, 5, 5, 9.0, 40.0);     // 90 deg of yaw in 10 s
+  auto m = smooth_motion(250 * 10, 250, 5, 5, 9.0, 40.0);  // 90 deg of yaw in 10 s
   std::vector<sd_fused_t> outs;
   std::vector<sd_fused_ref_t> routs;
   double worst = run_compare(st, m, 1, 0.0, nullptr, &outs, &routs);
   EXPECT_LE(worst, 0.05);
   // starts at 0 (no magnetometer), integrates the yaw rate: +90 deg after 10 s
   EXPECT_NEAR(bam16_deg(outs.front().cf_bam16[2]), 0.0, 1e-9);
-  EXPECT_NEAR(bam16_deg(outs.back().cf_bam16[2]), 90.0 - 9.0 * 4.5 / 250, 0.3);   // moving-mean lag 4.5 samples
+  EXPECT_NEAR(bam16_deg(outs.back().cf_bam16[2]), 90.0 - 9.0 * 4.5 / 250,
+              0.3);  // moving-mean lag 4.5 samples
   EXPECT_NEAR(bam16_deg(outs.back().kf_bam16[2]), bam16_deg(outs.back().cf_bam16[2]), 0.05);
 }
 
 TEST(Fusion, MagnetometerNotFreshHoldsHeadingMeasurement) {
   sd_fusion_settings_t st = paper();
   std::vector<Motion> m(250 * 20);
-  for (auto &x : m) { x.roll = 5; x.pitch = 5; x.heading = 60; x.rate[0] = x.rate[1] = x.rate[2] = 0; }
+  for (auto &x : m) {
+    x.roll = 5;
+    x.pitch = 5;
+    x.heading = 60;
+    x.rate[0] = x.rate[1] = x.rate[2] = 0;
+  }
   std::vector<sd_fused_t> outs;
   std::vector<sd_fused_ref_t> routs;
-  run_compare(st, m, 16, 0.0, nullptr, &outs, &routs);         // 15.6 Hz magnetometer
+  run_compare(st, m, 16, 0.0, nullptr, &outs, &routs);  // 15.6 Hz magnetometer
   EXPECT_NEAR(bam16_deg(outs.back().kf_bam16[2]), 60.0, 0.3);
   // magnetometer present but never fresh: heading stays at 0 and follows the gyro
   std::vector<sd_fused_t> outs2;
@@ -303,8 +332,13 @@ TEST(Fusion, MagnetometerNotFreshHoldsHeadingMeasurement) {
 TEST(Fusion, KalmanRemovesConstantGyroBias) {
   sd_fusion_settings_t st = paper();
   std::vector<Motion> m(250 * 60);
-  for (auto &x : m) { x.roll = -8; x.pitch = 12; x.heading = 100; x.rate[0] = x.rate[1] = x.rate[2] = 0; }
-  double bias[3] = {2.0, -1.0, 1.5};                            // uncalibrated gyro
+  for (auto &x : m) {
+    x.roll = -8;
+    x.pitch = 12;
+    x.heading = 100;
+    x.rate[0] = x.rate[1] = x.rate[2] = 0;
+  }
+  double bias[3] = {2.0, -1.0, 1.5};  // uncalibrated gyro
   sd_fusion_t f;
   sd_fusion_init(&f, &st);
   std::mt19937 rng(5);
@@ -315,7 +349,7 @@ TEST(Fusion, KalmanRemovesConstantGyroBias) {
     sd_raw_sample_t in;
     sdtest::make_sample(st, m[i].roll, m[i].pitch, m[i].heading, m[i].rate, &in, i % 3 == 0, &rng, 3.0, bias);
     sd_fusion_step(&f, &in, &o);
-    if (i >= m.size() / 2) {   // the estimate wanders with the heading noise: average 30 s
+    if (i >= m.size() / 2) {  // the estimate wanders with the heading noise: average 30 s
       for (int k = 0; k < 3; ++k) mean_bias[k] += sd_kf_bias_udps(&f.kf[k], 250) * 1e-6;
       ++nmean;
     }
@@ -378,20 +412,32 @@ TEST(Replay, BatchMatchesStepByStepAndValidates) {
   for (size_t i = 0; i < n; ++i) {
     sd_raw_sample_t in;
     sdtest::make_sample(st, m[i].roll, m[i].pitch, m[i].heading, m[i].rate, &in, i % 3 == 0, &rng, 3.0);
-    for (int k = 0; k < 3; ++k) { a[3 * i + k] = in.accel_lsb[k]; g[3 * i + k] = in.gyro_lsb[k]; mg[3 * i + k] = in.mag_lsb[k]; }
+    for (int k = 0; k < 3; ++k) {
+      a[3 * i + k] = in.accel_lsb[k];
+      g[3 * i + k] = in.gyro_lsb[k];
+      mg[3 * i + k] = in.mag_lsb[k];
+    }
     fr[i] = in.mag_fresh;
   }
   uint8_t blob[SD_FUSION_SETTINGS_SIZE];
   sd_fusion_settings_pack(&st, blob);
   std::vector<int16_t> cf(3 * n), kf(3 * n), q(4 * n);
-  ASSERT_EQ(sd_replay_fixed(blob, sizeof(blob), n, a.data(), g.data(), mg.data(), fr.data(), cf.data(), kf.data(), q.data()), 0);
+  ASSERT_EQ(sd_replay_fixed(blob, sizeof(blob), n, a.data(), g.data(), mg.data(), fr.data(), cf.data(),
+                            kf.data(), q.data()),
+            0);
   std::vector<double> cfd(3 * n), kfd(3 * n), qd(4 * n);
-  ASSERT_EQ(sd_replay_ref(blob, sizeof(blob), n, a.data(), g.data(), mg.data(), fr.data(), cfd.data(), kfd.data(), qd.data()), 0);
+  ASSERT_EQ(sd_replay_ref(blob, sizeof(blob), n, a.data(), g.data(), mg.data(), fr.data(), cfd.data(),
+                          kfd.data(), qd.data()),
+            0);
   sd_fusion_t f;
   sd_fusion_init(&f, &st);
   for (size_t i = 0; i < n; ++i) {
     sd_raw_sample_t in;
-    for (int k = 0; k < 3; ++k) { in.accel_lsb[k] = a[3 * i + k]; in.gyro_lsb[k] = g[3 * i + k]; in.mag_lsb[k] = mg[3 * i + k]; }
+    for (int k = 0; k < 3; ++k) {
+      in.accel_lsb[k] = a[3 * i + k];
+      in.gyro_lsb[k] = g[3 * i + k];
+      in.mag_lsb[k] = mg[3 * i + k];
+    }
     in.mag_fresh = fr[i];
     sd_fused_t o;
     sd_fusion_step(&f, &in, &o);
@@ -403,14 +449,24 @@ TEST(Replay, BatchMatchesStepByStepAndValidates) {
     for (int k = 0; k < 4; ++k) ASSERT_EQ(o.quat_q14[k], q[4 * i + k]);
   }
   // errors
-  EXPECT_EQ(sd_replay_fixed(blob, 10, n, a.data(), g.data(), mg.data(), fr.data(), cf.data(), kf.data(), q.data()), -10);
-  EXPECT_EQ(sd_replay_fixed(nullptr, sizeof(blob), n, a.data(), g.data(), mg.data(), fr.data(), cf.data(), kf.data(), q.data()), SD_FUSION_E_NULL);
-  EXPECT_EQ(sd_replay_fixed(blob, sizeof(blob), n, nullptr, g.data(), mg.data(), fr.data(), cf.data(), kf.data(), q.data()), SD_FUSION_E_NULL);
+  EXPECT_EQ(
+      sd_replay_fixed(blob, 10, n, a.data(), g.data(), mg.data(), fr.data(), cf.data(), kf.data(), q.data()),
+      -10);
+  EXPECT_EQ(sd_replay_fixed(nullptr, sizeof(blob), n, a.data(), g.data(), mg.data(), fr.data(), cf.data(),
+                            kf.data(), q.data()),
+            SD_FUSION_E_NULL);
+  EXPECT_EQ(sd_replay_fixed(blob, sizeof(blob), n, nullptr, g.data(), mg.data(), fr.data(), cf.data(),
+                            kf.data(), q.data()),
+            SD_FUSION_E_NULL);
   blob[6] = 0;
-  EXPECT_EQ(sd_replay_ref(blob, sizeof(blob), n, a.data(), g.data(), mg.data(), fr.data(), cfd.data(), kfd.data(), qd.data()), SD_FUSION_E_TAPS);
+  EXPECT_EQ(sd_replay_ref(blob, sizeof(blob), n, a.data(), g.data(), mg.data(), fr.data(), cfd.data(),
+                          kfd.data(), qd.data()),
+            SD_FUSION_E_TAPS);
   // mag == NULL: no magnetometer data at all
   blob[6] = 10;
-  EXPECT_EQ(sd_replay_fixed(blob, sizeof(blob), n, a.data(), g.data(), nullptr, nullptr, cf.data(), kf.data(), q.data()), 0);
+  EXPECT_EQ(sd_replay_fixed(blob, sizeof(blob), n, a.data(), g.data(), nullptr, nullptr, cf.data(), kf.data(),
+                            q.data()),
+            0);
 }
 
 int main(int argc, char **argv) {

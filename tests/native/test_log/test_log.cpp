@@ -19,7 +19,7 @@
 namespace {
 
 std::string data_dir() {
-  std::string f = __FILE__;                       // .../tests/native/test_log/test_log.cpp
+  std::string f = __FILE__;  // .../tests/native/test_log/test_log.cpp
   for (int i = 0; i < 3; ++i) f = f.substr(0, f.find_last_of('/'));
   return f + "/data/";
 }
@@ -31,10 +31,18 @@ uint32_t le32(const uint8_t *p) { return p[0] | (p[1] << 8) | (p[2] << 16) | ((u
 sd_fusion_settings_t golden_settings() {
   sd_fusion_settings_t s;
   memset(&s, 0, sizeof(s));
-  s.sample_rate_hz = 250; s.gyro_range = SD_GYRO_500DPS; s.accel_range = SD_ACCEL_4G;
-  s.mag_kind = SD_MAG_HMC5883L; s.mag_gain = 1; s.movmean_taps = 10; s.flags = SD_FUSION_FLAG_SOFT_IRON;
-  s.cf_alpha_q16 = 62259; s.kf_r_udeg2 = 30000; s.kf_q_angle_udeg2_per_s = 1000; s.kf_q_bias_udps2_per_s = 3000;
-  s.declination_bam16 = -3546;                    // -19.48 deg (paper: -0.34 rad)
+  s.sample_rate_hz = 250;
+  s.gyro_range = SD_GYRO_500DPS;
+  s.accel_range = SD_ACCEL_4G;
+  s.mag_kind = SD_MAG_HMC5883L;
+  s.mag_gain = 1;
+  s.movmean_taps = 10;
+  s.flags = SD_FUSION_FLAG_SOFT_IRON;
+  s.cf_alpha_q16 = 62259;
+  s.kf_r_udeg2 = 30000;
+  s.kf_q_angle_udeg2_per_s = 1000;
+  s.kf_q_bias_udps2_per_s = 3000;
+  s.declination_bam16 = -3546;  // -19.48 deg (paper: -0.34 rad)
   for (int i = 0; i < 3; ++i) {
     s.gyro_bias_lsb[i] = (int16_t)(-12 + 7 * i);
     s.accel_offset_lsb[i] = (int16_t)(150 - 100 * i);
@@ -48,18 +56,31 @@ sd_log_header_info_t golden_info(const sd_fusion_settings_t *s) {
   sd_log_header_info_t h;
   memset(&h, 0, sizeof(h));
   strncpy(h.firmware_version, "strapdown-1.0.0", SD_LOG_FW_VERSION_LEN);
-  h.run_number = 42; h.reset_cause = SD_RESET_WATCHDOG | SD_RESET_POWER_ON; h.storage_backend = SD_BACKEND_BOTH;
-  h.start_mcu_time_us = 4294900000UL; h.start_uptime_ms = 5123; h.sample_rate_hz = 250; h.smplrt_div = 3;
+  h.run_number = 42;
+  h.reset_cause = SD_RESET_WATCHDOG | SD_RESET_POWER_ON;
+  h.storage_backend = SD_BACKEND_BOTH;
+  h.start_mcu_time_us = 4294900000UL;
+  h.start_uptime_ms = 5123;
+  h.sample_rate_hz = 250;
+  h.smplrt_div = 3;
   // the header's scales from the one table (sd_sensor), as the firmware's logger fills them
-  h.dlpf_cfg = 2; h.gyro_lsb_per_kdps = (uint32_t)sd_gyro_lsb_per_dps_x10(s->gyro_range) * 100u;
+  h.dlpf_cfg = 2;
+  h.gyro_lsb_per_kdps = (uint32_t)sd_gyro_lsb_per_dps_x10(s->gyro_range) * 100u;
   h.accel_lsb_per_g = sd_accel_lsb_per_g(s->accel_range);
   h.mag_lsb_per_gauss = sd_mag_lsb_per_gauss(s->mag_kind, s->mag_gain);
-  h.temp_lsb_per_c100 = 34000; h.temp_offset_c100 = 3653; h.mpu_whoami = 0x70;
-  h.mag_id[0] = 'H'; h.mag_id[1] = '4'; h.mag_id[2] = '3';
-  h.baro_present = 1; h.baro_chip_id = 0x55; h.baro_oss = 3;
+  h.temp_lsb_per_c100 = 34000;
+  h.temp_offset_c100 = 3653;
+  h.mpu_whoami = 0x70;
+  h.mag_id[0] = 'H';
+  h.mag_id[1] = '4';
+  h.mag_id[2] = '3';
+  h.baro_present = 1;
+  h.baro_chip_id = 0x55;
+  h.baro_oss = 3;
   // BMP180 datasheet §3.5 example calibration values.
   const int32_t cal[11] = {408, -72, -14383, 32741, 32757, 23153, 6190, 4, -32768, -8711, 2868};
-  for (int i = 0; i < 11; ++i) h.bmp180_calib[i] = (uint16_t)(int16_t)(cal[i] > 32767 ? cal[i] - 65536 : cal[i]);
+  for (int i = 0; i < 11; ++i)
+    h.bmp180_calib[i] = (uint16_t)(int16_t)(cal[i] > 32767 ? cal[i] - 65536 : cal[i]);
   for (int i = 3; i < 6; ++i) h.bmp180_calib[i] = (uint16_t)cal[i];
   h.settings = s;
   return h;
@@ -84,14 +105,18 @@ sd_log_record_t golden_record(uint32_t k) {
     r.fused.cf_bam16[i] = (int16_t)(t * 1000 * (i + 1) - 20000);
     r.fused.kf_bam16[i] = (int16_t)(t * 999 * (i + 1) - 19000);
   }
-  if (k == 7) { r.raw.accel_lsb[0] = 32767; r.raw.mag_lsb[1] = -4096; }      // saturation / overflow
+  if (k == 7) {
+    r.raw.accel_lsb[0] = 32767;
+    r.raw.mag_lsb[1] = -4096;
+  }  // saturation / overflow
   for (int i = 0; i < 4; ++i) r.fused.quat_q14[i] = (int16_t)(16384 - 300 * t * (i + 1));
   r.raw.mag_fresh = (k % 3 == 0) ? 1 : 0;
   r.temp_lsb = (int16_t)(-1200 + t);
   r.baro_pa = 100000 + t * 3 - 40;
   r.baro_temp_c10 = (int16_t)(231 + t / 5);
-  r.flags = sd_log_sample_flags(&r.raw, SD_MAG_HMC5883L) | SD_REC_BARO_VALID | ((k % 20 == 0) ? SD_REC_BARO_FRESH : 0);
-  if (k == 7) r.flags |= SD_REC_ACCEL_SAT;          // x is not flipped: chip +32767
+  r.flags = sd_log_sample_flags(&r.raw, SD_MAG_HMC5883L) | SD_REC_BARO_VALID |
+            ((k % 20 == 0) ? SD_REC_BARO_FRESH : 0);
+  if (k == 7) r.flags |= SD_REC_ACCEL_SAT;  // x is not flipped: chip +32767
   return r;
 }
 
@@ -110,14 +135,21 @@ Golden make_golden() {
   uint8_t block[SD_LOG_BLOCK_SIZE];
   const uint32_t run_id = golden_header(block, &info);
   g.bytes.insert(g.bytes.end(), block, block + SD_LOG_BLOCK_SIZE);
-  struct Plan { uint32_t first; uint8_t n; uint8_t type; uint16_t status; uint32_t lost; uint16_t ovf; };
+  struct Plan {
+    uint32_t first;
+    uint8_t n;
+    uint8_t type;
+    uint16_t status;
+    uint32_t lost;
+    uint16_t ovf;
+  };
   // overflows 257 in the last block: the status byte holds the count modulo 256
   const Plan plan[3] = {{0, 10, SD_LOG_BLOCK_DATA, 0, 0, 0},
                         {15, 10, SD_LOG_BLOCK_DATA, SD_BLK_FIFO_OVERFLOW | SD_BLK_BARO_MISSING, 5, 1},
                         {25, 4, SD_LOG_BLOCK_END, 0, 5, 257}};
   uint32_t k = 0;
   for (uint32_t b = 0; b < 3; ++b) {
-    uint32_t t_us = info.start_mcu_time_us + plan[b].first * 4000u;      // 250 Hz, wraps in block 2
+    uint32_t t_us = info.start_mcu_time_us + plan[b].first * 4000u;  // 250 Hz, wraps in block 2
     sd_log_block_begin(block, b, plan[b].first, t_us, run_id);
     for (uint8_t i = 0; i < plan[b].n; ++i, ++k) {
       sd_log_record_t r = golden_record(k);
@@ -152,7 +184,7 @@ TEST(LogLayout, SizesAddUp) {
 
 TEST(LogBlock, BuildParseRoundTrip) {
   uint8_t block[SD_LOG_BLOCK_SIZE];
-  memset(block, 0xEE, sizeof block);                 // stale content must not leak
+  memset(block, 0xEE, sizeof block);  // stale content must not leak
   sd_log_block_begin(block, 7, 12345, 0xFFFFFF00u, 0xDEADBEEFu);
   EXPECT_EQ(sd_log_block_count(block), 0);
   for (uint32_t k = 0; k < 6; ++k) {
@@ -187,7 +219,7 @@ TEST(LogBlock, BuildParseRoundTrip) {
     EXPECT_EQ(0, memcmp(&in.fused, &out.fused, sizeof in.fused));
   }
   sd_log_record_t out;
-  EXPECT_EQ(sd_log_record_unpack(block, 6, &out), SD_LOG_ERR_FIELD);   // past the count
+  EXPECT_EQ(sd_log_record_unpack(block, 6, &out), SD_LOG_ERR_FIELD);  // past the count
   for (int i = SD_LOG_BLOCK_HEADER_SIZE + 6 * SD_LOG_RECORD_SIZE; i < SD_LOG_CRC_OFFSET; ++i)
     ASSERT_EQ(block[i], 0) << "unused record slots are zeroed";
 }
@@ -218,7 +250,7 @@ TEST(LogBlock, CheckRejectsDamage) {
   }
   uint8_t copy[SD_LOG_BLOCK_SIZE];
   memcpy(copy, block, sizeof copy);
-  copy[16] = 11;                                      // record count out of range, CRC fixed up
+  copy[16] = 11;  // record count out of range, CRC fixed up
   uint32_t c = sd_crc32(copy, SD_LOG_CRC_OFFSET);
   for (int i = 0; i < 4; ++i) copy[SD_LOG_CRC_OFFSET + i] = (uint8_t)(c >> (8 * i));
   EXPECT_EQ(sd_log_block_check(copy), SD_LOG_ERR_FIELD);
@@ -233,7 +265,7 @@ TEST(LogHeader, BuildParseRoundTripAndVersionCheck) {
   uint8_t block[SD_LOG_BLOCK_SIZE];
   ASSERT_EQ(sd_log_build_header(block, &in), SD_LOG_OK);
   EXPECT_EQ(le32(block + 196), 0u) << "built without an identity";
-  ASSERT_EQ(sd_log_parse_header(block, &in, nullptr), SD_LOG_OK);   // valid before the seal too
+  ASSERT_EQ(sd_log_parse_header(block, &in, nullptr), SD_LOG_OK);  // valid before the seal too
   in = golden_info(&s);
   // the seal: CRC-32 of the block with run_id 0, XOR the entropy; the header CRC rewritten
   uint8_t plain[SD_LOG_BLOCK_SIZE];
@@ -268,7 +300,7 @@ TEST(LogHeader, BuildParseRoundTripAndVersionCheck) {
   EXPECT_EQ(0, memcmp(a, b, sizeof a));
   EXPECT_EQ(0, memcmp(block + 96, a, sizeof a)) << "settings blob at offset 96";
 
-  block[4] = 2;                                      // unknown major version, CRC fixed up
+  block[4] = 2;  // unknown major version, CRC fixed up
   uint32_t c = sd_crc32(block, SD_LOG_CRC_OFFSET);
   for (int i = 0; i < 4; ++i) block[SD_LOG_CRC_OFFSET + i] = (uint8_t)(c >> (8 * i));
   EXPECT_EQ(sd_log_parse_header(block, &out, nullptr), SD_LOG_ERR_VERSION);
@@ -278,7 +310,7 @@ TEST(LogHeader, BuildParseRoundTripAndVersionCheck) {
   sd_log_block_begin(data, 0, 0, 0, 0);
   sd_log_block_finish(data, SD_LOG_BLOCK_DATA, 0, 0, 0);
   EXPECT_EQ(sd_log_parse_header(data, &out, nullptr), SD_LOG_ERR_MAGIC);
-  EXPECT_EQ(sd_log_block_check(data), SD_LOG_OK);    // an empty data block is valid
+  EXPECT_EQ(sd_log_block_check(data), SD_LOG_OK);  // an empty data block is valid
 }
 
 TEST(LogFlags, HmcOverflowOnEveryAxisAndSign) {
@@ -293,7 +325,7 @@ TEST(LogFlags, HmcOverflowOnEveryAxisAndSign) {
       raw.mag_lsb[axis] = (int16_t)(sign * 4096);
       EXPECT_EQ(sd_log_sample_flags(&raw, SD_MAG_HMC5883L), SD_REC_MAG_OVERFLOW) << axis << " " << sign;
       EXPECT_FALSE(sd_log_sample_flags(&raw, SD_MAG_QMC5883L) & SD_REC_MAG_OVERFLOW);  // valid on the QMC
-      raw.mag_lsb[axis] = (int16_t)(sign * 2047);                                   // ADC range edge
+      raw.mag_lsb[axis] = (int16_t)(sign * 2047);                                      // ADC range edge
       EXPECT_EQ(sd_log_sample_flags(&raw, SD_MAG_HMC5883L), 0) << axis << " " << sign;
     }
   }
@@ -323,9 +355,11 @@ TEST(LogFlags, SaturationOnTheChipValueEveryAxisBothSigns) {
       for (int sgn = 0; sgn < 2; ++sgn) {
         int16_t v[3] = {100, -200, 300};
         v[axis] = rails[sgn];
-        EXPECT_EQ(sd_log_chip_to_body(v), 1) << "range " << range << " axis " << axis << " rail " << rails[sgn];
+        EXPECT_EQ(sd_log_chip_to_body(v), 1)
+            << "range " << range << " axis " << axis << " rail " << rails[sgn];
         // the flip: x kept, y/z negated with saturation (-32768 -> +32767, +32767 -> -32767)
-        const int16_t want = axis == 0 ? rails[sgn] : (rails[sgn] == -32768 ? (int16_t)32767 : (int16_t)-32767);
+        const int16_t want =
+            axis == 0 ? rails[sgn] : (rails[sgn] == -32768 ? (int16_t)32767 : (int16_t)-32767);
         EXPECT_EQ(v[axis], want);
         int16_t w[3] = {0, 0, 0};
         w[axis] = inside[sgn];
@@ -355,13 +389,13 @@ TEST(LogRunId, DistinctPerBootRunAndStartTimeNeverZero) {
   }
   for (uint32_t k = 0; k < 300; ++k) {
     sd_log_build_header(block, &h);
-    ids.push_back(sd_log_header_seal(block, 6 + k, 0xABCDu));          // other boots
+    ids.push_back(sd_log_header_seal(block, 6 + k, 0xABCDu));  // other boots
     h.run_number = 1000 + k;
     sd_log_build_header(block, &h);
-    ids.push_back(sd_log_header_seal(block, 5, 0xABCDu));              // other run numbers
+    ids.push_back(sd_log_header_seal(block, 5, 0xABCDu));  // other run numbers
     h = golden_info(&s);
     sd_log_build_header(block, &h);
-    ids.push_back(sd_log_header_seal(block, 5, 0x10000u + k));         // erased EEPROM: entropy
+    ids.push_back(sd_log_header_seal(block, 5, 0x10000u + k));  // erased EEPROM: entropy
   }
   std::vector<uint32_t> sorted = ids;
   std::sort(sorted.begin(), sorted.end());
@@ -383,7 +417,7 @@ TEST(LogGolden, Format11FileStillValidates) {
   ASSERT_FALSE(bin.empty());
   sd_log_header_info_t h;
   ASSERT_EQ(sd_log_parse_header(bin.data(), &h, nullptr), SD_LOG_OK);
-  EXPECT_EQ(h.run_id, 0u);                        // minor 1: no identity
+  EXPECT_EQ(h.run_id, 0u);  // minor 1: no identity
   for (size_t o = SD_LOG_BLOCK_SIZE; o + SD_LOG_BLOCK_SIZE <= bin.size(); o += SD_LOG_BLOCK_SIZE)
     EXPECT_EQ(sd_log_block_check(&bin[o]), SD_LOG_OK);
 }

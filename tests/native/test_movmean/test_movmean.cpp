@@ -15,15 +15,19 @@ TEST(MovMean, RunningSumIsExactForEveryTapCount) {
     std::deque<int16_t> win[3];
     for (int i = 0; i < 20000; ++i) {
       int16_t in[3];
-      for (int k = 0; k < 3; ++k) in[k] = (int16_t)rng();     // full int16 range
+      for (int k = 0; k < 3; ++k) in[k] = (int16_t)rng();  // full int16 range
       if (i % 1000 == 5) in[0] = in[1] = in[2] = -32768;
       if (i % 1000 == 6) in[0] = in[1] = in[2] = 32767;
       sd_movmean3_push(&m, in);
       double din[3] = {(double)in[0], (double)in[1], (double)in[2]}, mean[3];
       sd_movmean3_ref_push(&r, din, mean);
       for (int k = 0; k < 3; ++k) {
-        if (i == 0) win[k].assign(taps, in[k]);             // window pre-filled with sample 1
-        else { win[k].push_back(in[k]); win[k].pop_front(); }
+        if (i == 0)
+          win[k].assign(taps, in[k]);  // window pre-filled with sample 1
+        else {
+          win[k].push_back(in[k]);
+          win[k].pop_front();
+        }
         int64_t sum = 0;
         for (int16_t v : win[k]) sum += v;
         ASSERT_EQ(m.sum[k], sum) << "taps " << taps << " i " << i;
@@ -36,8 +40,8 @@ TEST(MovMean, RunningSumIsExactForEveryTapCount) {
 }
 
 TEST(MovMean, RoundingAndClamping) {
-  EXPECT_EQ(sd_movmean_mean(15, 10), 2);     // 1.5 -> 2
-  EXPECT_EQ(sd_movmean_mean(-15, 10), -1);   // -1.5 -> -1 (half up)
+  EXPECT_EQ(sd_movmean_mean(15, 10), 2);    // 1.5 -> 2
+  EXPECT_EQ(sd_movmean_mean(-15, 10), -1);  // -1.5 -> -1 (half up)
   EXPECT_EQ(sd_movmean_mean(-16 * 32768, 16), -32768);
   sd_movmean3_t m;
   sd_movmean3_init(&m, 0);

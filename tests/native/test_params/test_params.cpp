@@ -40,8 +40,8 @@ TEST(Params, DefaultsAreValidAndThePapersValues) {
   sd_params_default(&p);
   EXPECT_EQ(sd_params_validate(&p), SD_PARAMS_OK);
   EXPECT_EQ(p.fusion.sample_rate_hz, 250);
-  EXPECT_EQ(p.fusion.cf_alpha_q16, 62259);            // 0.95
-  EXPECT_EQ(p.fusion.kf_r_udeg2, 30000u);             // 0.03
+  EXPECT_EQ(p.fusion.cf_alpha_q16, 62259);  // 0.95
+  EXPECT_EQ(p.fusion.kf_r_udeg2, 30000u);   // 0.03
   EXPECT_EQ(p.fusion.movmean_taps, 10);
   EXPECT_EQ(p.fw.sd_cs_pin, 10);
   EXPECT_EQ(p.fw.backend, SD_BACKEND_SD);
@@ -69,8 +69,26 @@ TEST(Params, ImageLayoutIsTheDocumentedOne) {
   EXPECT_EQ(0, memcmp(img, head, 8));
   sd_fusion_settings_pack(&p.fusion, blob);
   EXPECT_EQ(0, memcmp(img + 8, blob, SD_FUSION_SETTINGS_SIZE));
-  const uint8_t fw[20] = {SD_BACKEND_BOTH, 1, 30, 0, 9, 5, 0x34, 0x12, 0x40, 0x42, 0x0F, 0x00,   // 1000000 baud
-                          0, 0, 0, 0, 0, 0, 0, 0};
+  const uint8_t fw[20] = {SD_BACKEND_BOTH,
+                          1,
+                          30,
+                          0,
+                          9,
+                          5,
+                          0x34,
+                          0x12,
+                          0x40,
+                          0x42,
+                          0x0F,
+                          0x00,  // 1000000 baud
+                          0,
+                          0,
+                          0,
+                          0,
+                          0,
+                          0,
+                          0,
+                          0};
   EXPECT_EQ(0, memcmp(img + 104, fw, sizeof fw));
   const uint32_t crc = sd_crc32(img, SD_PARAMS_IMAGE_SIZE - 4);
   for (int i = 0; i < 4; ++i) EXPECT_EQ(img[124 + i], (uint8_t)(crc >> (8 * i))) << i;
@@ -85,7 +103,7 @@ TEST(Params, ReservedHeaderByteIsIgnoredOnLoad) {
   fix_crc(img);
   EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_OK);
   EXPECT_TRUE(same(p, q));
-  img[6] = 64;                                         // another image size: another version
+  img[6] = 64;  // another image size: another version
   fix_crc(img);
   EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_BAD_VERSION);
 }
@@ -105,7 +123,7 @@ TEST(Params, Version1ImagesLoadWithMaxDurationOff) {
   EXPECT_EQ(q.fw.max_duration_s, 0);
   ASSERT_EQ(sd_params_save(&q, again), SD_PARAMS_OK);
   EXPECT_EQ(again[4], 2);
-  img[4] = 0;                                           // versions other than 1 and 2: defaults
+  img[4] = 0;  // versions other than 1 and 2: defaults
   fix_crc(img);
   EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_BAD_VERSION);
 }
@@ -136,14 +154,14 @@ TEST(Params, ForeignVersionAndCorruptImagesGiveDefaultsWithAStatus) {
   EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_BAD_VERSION);
   EXPECT_TRUE(same(q, d));
 
-  for (int i = 8; i < SD_PARAMS_IMAGE_SIZE; ++i) {      // every single-byte corruption past the version
+  for (int i = 8; i < SD_PARAMS_IMAGE_SIZE; ++i) {  // every single-byte corruption past the version
     memcpy(img, good, sizeof img);
     img[i] ^= 0x04;
     EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_BAD_CRC) << i;
     EXPECT_TRUE(same(q, d));
   }
 
-  memcpy(img, good, sizeof img);                       // torn write: tail still erased
+  memcpy(img, good, sizeof img);  // torn write: tail still erased
   memset(img + 60, 0xFF, SD_PARAMS_IMAGE_SIZE - 60);
   EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_BAD_CRC);
 }
@@ -153,12 +171,12 @@ TEST(Params, InvalidValuesWithAGoodCrcAreRejected) {
   sd_params_default(&d);
   uint8_t img[SD_PARAMS_IMAGE_SIZE];
   ASSERT_EQ(sd_params_save(&p, img), SD_PARAMS_OK);
-  img[104] = 7;                                        // backend
+  img[104] = 7;  // backend
   fix_crc(img);
   EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_INVALID);
   EXPECT_TRUE(same(q, d));
   ASSERT_EQ(sd_params_save(&p, img), SD_PARAMS_OK);
-  img[8 + 6] = 0;                                      // movmean taps = 0 inside the blob
+  img[8 + 6] = 0;  // movmean taps = 0 inside the blob
   fix_crc(img);
   EXPECT_EQ(sd_params_load(&q, img), SD_PARAMS_INVALID);
 }
@@ -167,7 +185,9 @@ TEST(Params, SaveRefusesInvalidParamsAndLeavesImageUntouched) {
   uint8_t img[SD_PARAMS_IMAGE_SIZE];
   memset(img, 0xAB, sizeof img);
   sd_params_t p;
-  const struct { void (*mutate)(sd_params_t *); } cases[] = {
+  const struct {
+    void (*mutate)(sd_params_t *);
+  } cases[] = {
       {[](sd_params_t *q) { q->fusion.sample_rate_hz = 333; }},
       {[](sd_params_t *q) { q->fusion.gyro_range = 4; }},
       {[](sd_params_t *q) { q->fusion.movmean_taps = SD_MOVMEAN_MAX_TAPS + 1; }},
@@ -193,7 +213,7 @@ TEST(Params, PresetsChangeFiltersButKeepCalibrationAndFirmwareSettings) {
   EXPECT_EQ(sd_params_validate(&p), SD_PARAMS_OK);
   EXPECT_EQ(p.fusion.gyro_bias_lsb[1], -37);
   EXPECT_EQ(p.fusion.mag_hard_iron_lsb[2], 123);
-  EXPECT_EQ(p.fusion.declination_bam16, -3546);      // site property, not a filter choice
+  EXPECT_EQ(p.fusion.declination_bam16, -3546);  // site property, not a filter choice
   EXPECT_EQ(p.fw.autostart_s, 30);
   sd_params_preset_paper(&p);
   EXPECT_EQ(p.fusion.sample_rate_hz, 250);
@@ -207,11 +227,20 @@ TEST(Params, PresetResetsEveryFilterSettingAndKeepsEveryBoardSetting) {
   sd_params_default(&d);
   sd_params_default(&p);
   // filter settings away from the defaults ...
-  p.fusion.sample_rate_hz = 500; p.fusion.gyro_range = 3; p.fusion.accel_range = 2; p.fusion.mag_gain = 1;
-  p.fusion.movmean_taps = 3; p.fusion.cf_alpha_q16 = 1000; p.fusion.kf_r_udeg2 = 7;
-  p.fusion.kf_q_angle_udeg2_per_s = 8; p.fusion.kf_q_bias_udps2_per_s = 9; p.fusion.qf.enabled = !d.fusion.qf.enabled;
+  p.fusion.sample_rate_hz = 500;
+  p.fusion.gyro_range = 3;
+  p.fusion.accel_range = 2;
+  p.fusion.mag_gain = 1;
+  p.fusion.movmean_taps = 3;
+  p.fusion.cf_alpha_q16 = 1000;
+  p.fusion.kf_r_udeg2 = 7;
+  p.fusion.kf_q_angle_udeg2_per_s = 8;
+  p.fusion.kf_q_bias_udps2_per_s = 9;
+  p.fusion.qf.enabled = !d.fusion.qf.enabled;
   // ... and board / site settings
-  p.fusion.mag_kind = SD_MAG_QMC5883L; p.fusion.flags = SD_FUSION_FLAG_SOFT_IRON; p.fusion.declination_bam16 = -3546;
+  p.fusion.mag_kind = SD_MAG_QMC5883L;
+  p.fusion.flags = SD_FUSION_FLAG_SOFT_IRON;
+  p.fusion.declination_bam16 = -3546;
   for (int i = 0; i < 3; ++i) {
     p.fusion.gyro_bias_lsb[i] = (int16_t)(10 + i);
     p.fusion.accel_offset_lsb[i] = (int16_t)(20 + i);
@@ -221,7 +250,7 @@ TEST(Params, PresetResetsEveryFilterSettingAndKeepsEveryBoardSetting) {
   p.fw.autostart_s = 0;
   sd_params_t kept = p;
   sd_params_preset_paper(&p);
-  sd_fusion_settings_t want = d.fusion;                // the defaults with the board settings
+  sd_fusion_settings_t want = d.fusion;  // the defaults with the board settings
   want.mag_kind = kept.fusion.mag_kind;
   want.flags = kept.fusion.flags;
   want.declination_bam16 = kept.fusion.declination_bam16;
@@ -236,7 +265,7 @@ TEST(Params, PresetResetsEveryFilterSettingAndKeepsEveryBoardSetting) {
   EXPECT_EQ(p.fw.autostart_s, 0);
   EXPECT_EQ(sd_params_validate(&p), SD_PARAMS_OK);
   sd_params_preset_recommended(&p);
-  want.kf_q_angle_udeg2_per_s = 100000;                // Q_angle 0.1 dt (docs/tuning.md)
+  want.kf_q_angle_udeg2_per_s = 100000;  // Q_angle 0.1 dt (docs/tuning.md)
   sd_fusion_settings_pack(&p.fusion, a);
   sd_fusion_settings_pack(&want, b);
   EXPECT_EQ(0, memcmp(a, b, sizeof a));
@@ -247,7 +276,13 @@ TEST(Params, RandomImagesNeverLoadInvalidParams) {
   uint8_t img[SD_PARAMS_IMAGE_SIZE];
   for (int n = 0; n < 2000; ++n) {
     for (auto &b : img) b = (uint8_t)rng();
-    if (n % 2) { memcpy(img, SD_PARAMS_MAGIC, 4); img[4] = 1; img[6] = SD_PARAMS_IMAGE_SIZE; img[7] = 0; fix_crc(img); }
+    if (n % 2) {
+      memcpy(img, SD_PARAMS_MAGIC, 4);
+      img[4] = 1;
+      img[6] = SD_PARAMS_IMAGE_SIZE;
+      img[7] = 0;
+      fix_crc(img);
+    }
     sd_params_t p;
     int st = sd_params_load(&p, img);
     EXPECT_EQ(sd_params_validate(&p), SD_PARAMS_OK) << "status " << st;
@@ -257,13 +292,13 @@ TEST(Params, RandomImagesNeverLoadInvalidParams) {
 TEST(Params, PinRateAndBaudRules) {
   EXPECT_TRUE(sd_params_rate_ok(250));
   EXPECT_TRUE(sd_params_rate_ok(1000));
-  EXPECT_FALSE(sd_params_rate_ok(300));                 // 1 kHz / 300 is not an integer
+  EXPECT_FALSE(sd_params_rate_ok(300));  // 1 kHz / 300 is not an integer
   EXPECT_FALSE(sd_params_rate_ok(0));
   EXPECT_TRUE(sd_params_cs_pin_ok(10));
-  EXPECT_FALSE(sd_params_cs_pin_ok(13));                // SPI SCK
-  EXPECT_FALSE(sd_params_cs_pin_ok(2));                 // MPU INT
+  EXPECT_FALSE(sd_params_cs_pin_ok(13));  // SPI SCK
+  EXPECT_FALSE(sd_params_cs_pin_ok(2));   // MPU INT
   EXPECT_TRUE(sd_params_baud_ok(500000));
-  EXPECT_FALSE(sd_params_baud_ok(9600));                // too slow for 250 Hz blocks
+  EXPECT_FALSE(sd_params_baud_ok(9600));  // too slow for 250 Hz blocks
 }
 
 int main(int argc, char **argv) {

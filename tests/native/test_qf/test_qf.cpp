@@ -17,7 +17,9 @@ namespace {
 const double kPi = 3.14159265358979323846;
 const double kD2R = kPi / 180.0;
 
-struct Quat { double w, x, y, z; };
+struct Quat {
+  double w, x, y, z;
+};
 Quat qmul(const Quat &a, const Quat &b) {
   return {a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z, a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
           a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x, a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w};
@@ -30,9 +32,11 @@ Quat qnorm(Quat q) {
 void rot_inv(const Quat &q, const double v[3], double out[3]) {
   Quat p = {0, v[0], v[1], v[2]}, c = {q.w, -q.x, -q.y, -q.z};
   Quat r = qmul(qmul(c, p), q);
-  out[0] = r.x; out[1] = r.y; out[2] = r.z;
+  out[0] = r.x;
+  out[1] = r.y;
+  out[2] = r.z;
 }
-Quat euler_quat(double roll_deg, double pitch_deg, double yaw_deg) {   // ZYX
+Quat euler_quat(double roll_deg, double pitch_deg, double yaw_deg) {  // ZYX
   double r = roll_deg * kD2R / 2, p = pitch_deg * kD2R / 2, y = yaw_deg * kD2R / 2;
   Quat qz = {std::cos(y), 0, 0, std::sin(y)}, qy = {std::cos(p), 0, std::sin(p), 0},
        qx = {std::cos(r), std::sin(r), 0, 0};
@@ -44,7 +48,7 @@ double angle_deg(const Quat &a, const double b[4]) {
   double d = std::fabs(a.w * b[0] + a.x * b[1] + a.y * b[2] + a.z * b[3]) / n;
   return 2 * std::acos(d > 1 ? 1 : d) / kD2R;
 }
-double tilt_deg(const Quat &a, const double b[4]) {   // angle between the true and estimated down axes
+double tilt_deg(const Quat &a, const double b[4]) {  // angle between the true and estimated down axes
   Quat e = qnorm({b[0], b[1], b[2], b[3]});
   double dn[3] = {0, 0, 1}, zt[3], ze[3];
   rot_inv(a, dn, zt);
@@ -53,10 +57,13 @@ double tilt_deg(const Quat &a, const double b[4]) {   // angle between the true 
   return std::acos(c > 1 ? 1 : (c < -1 ? -1 : c)) / kD2R;
 }
 
-struct Rng {   // deterministic normal noise (LCG + Box-Muller)
+struct Rng {  // deterministic normal noise (LCG + Box-Muller)
   uint64_t s;
   explicit Rng(uint64_t seed) : s(seed * 2654435761u + 1) {}
-  double uni() { s = s * 6364136223846793005ull + 1442695040888963407ull; return ((s >> 11) + 0.5) / 9007199254740992.0; }
+  double uni() {
+    s = s * 6364136223846793005ull + 1442695040888963407ull;
+    return ((s >> 11) + 0.5) / 9007199254740992.0;
+  }
   double normal() { return std::sqrt(-2 * std::log(uni())) * std::cos(2 * kPi * uni()); }
 };
 
@@ -76,15 +83,15 @@ struct Motion {
   double amp_dps[3] = {0, 0, 0};
   double freq_hz[3] = {0.05, 0.07, 0.04};
   double gyro_bias_dps[3] = {0, 0, 0};
-  double gyro_bias_ramp_dps_per_s[3] = {0, 0, 0};   // temperature drift
+  double gyro_bias_ramp_dps_per_s[3] = {0, 0, 0};  // temperature drift
   double dist_start_s = -1, dist_len_s = 0, dist_gauss[3] = {0, 0, 0};
-  double tap_every_s = 0;                           // saturating accel taps (alternating sign)
-  double lin_start_s = -1, lin_end_s = 0;           // linear acceleration (NED x, y) in this window:
-  double lin_g[2] = {0, 0}, lin_hz[2] = {1.0, 0.75};//   lin_g cos(2 pi lin_hz (t - start)): back and
-                                                    //   forth, at rest again after whole periods
-  double rate_start_s = 0, rate_end_s = 1e9;        // the rotation is on in this window only
-  double bias_step_s = -1, bias_step_dps[3] = {0, 0, 0};   // gyro bias jumps by this at bias_step_s
-  double dist_ramp_s = 0;                           // disturbance ramps in / out over this time
+  double tap_every_s = 0;                                 // saturating accel taps (alternating sign)
+  double lin_start_s = -1, lin_end_s = 0;                 // linear acceleration (NED x, y) in this window:
+  double lin_g[2] = {0, 0}, lin_hz[2] = {1.0, 0.75};      //   lin_g cos(2 pi lin_hz (t - start)): back and
+                                                          //   forth, at rest again after whole periods
+  double rate_start_s = 0, rate_end_s = 1e9;              // the rotation is on in this window only
+  double bias_step_s = -1, bias_step_dps[3] = {0, 0, 0};  // gyro bias jumps by this at bias_step_s
+  double dist_ramp_s = 0;                                 // disturbance ramps in / out over this time
   uint64_t seed = 1;
 };
 const double kField[3] = {0.229 * std::cos(-37 * kD2R), 0.0, 0.229 * std::sin(-37 * kD2R)};
@@ -104,15 +111,16 @@ SimRun simulate(const Motion &m) {
     sd_raw_sample_t s;
     double g_ned[3] = {0, 0, -1}, f[3], mb[3], mn[3];
     if (t >= m.lin_start_s && t < m.lin_end_s)
-      for (int j = 0; j < 2; j++) g_ned[j] += m.lin_g[j] * std::cos(2 * kPi * m.lin_hz[j] * (t - m.lin_start_s));
-    rot_inv(q, g_ned, f);   // specific force = C^T (a - g), in g (NED, g = (0, 0, 1))
+      for (int j = 0; j < 2; j++)
+        g_ned[j] += m.lin_g[j] * std::cos(2 * kPi * m.lin_hz[j] * (t - m.lin_start_s));
+    rot_inv(q, g_ned, f);  // specific force = C^T (a - g), in g (NED, g = (0, 0, 1))
     for (int j = 0; j < 3; j++) {
       double bias = m.gyro_bias_dps[j] + m.gyro_bias_ramp_dps_per_s[j] * t;
       if (m.bias_step_s >= 0 && t >= m.bias_step_s) bias += m.bias_step_dps[j];
       s.gyro_lsb[j] = q16((w[j] + bias + 0.05 * rng.normal()) * 131.0, -32768, 32767);
       s.accel_lsb[j] = q16((f[j] + 0.004 * rng.normal()) * 16384.0, -32768, 32767);
     }
-    if (m.tap_every_s > 0 && std::fmod(t, m.tap_every_s) < 0.008) {   // knocks from alternating sides
+    if (m.tap_every_s > 0 && std::fmod(t, m.tap_every_s) < 0.008) {  // knocks from alternating sides
       int odd = (int)std::floor(t / m.tap_every_s) & 1;
       for (int j = 0; j < 3; j++) s.accel_lsb[j] = (int16_t)((j == 0) != (odd != 0) ? 32767 : -32768);
     }
@@ -122,7 +130,7 @@ SimRun simulate(const Motion &m) {
       for (int j = 0; j < 3; j++) mn[j] = kField[j];
       if (m.dist_start_s >= 0 && t >= m.dist_start_s && t < m.dist_start_s + m.dist_len_s) {
         double u = 1.0, r = m.dist_ramp_s, a = t - m.dist_start_s, b = m.dist_start_s + m.dist_len_s - t;
-        if (r > 0) u = std::fmin(1.0, std::fmin(a, b) / r);   // approaches and leaves slowly
+        if (r > 0) u = std::fmin(1.0, std::fmin(a, b) / r);  // approaches and leaves slowly
         for (int j = 0; j < 3; j++) mn[j] += u * m.dist_gauss[j];
       }
       rot_inv(q, mn, mb);
@@ -135,7 +143,8 @@ SimRun simulate(const Motion &m) {
     for (int i = 0; i < sub; i++) {
       double ts = t + (i + 0.5) / (fs * sub), wv[3];
       int on2 = ts >= m.rate_start_s && ts < m.rate_end_s;
-      for (int j = 0; j < 3; j++) wv[j] = on2 ? m.amp_dps[j] * std::sin(2 * kPi * m.freq_hz[j] * ts + j) * kD2R : 0.0;
+      for (int j = 0; j < 3; j++)
+        wv[j] = on2 ? m.amp_dps[j] * std::sin(2 * kPi * m.freq_hz[j] * ts + j) * kD2R : 0.0;
       double a = std::sqrt(wv[0] * wv[0] + wv[1] * wv[1] + wv[2] * wv[2]) / (fs * sub);
       if (a > 0) {
         double sa = std::sin(a / 2) / (a * fs * sub);
@@ -153,7 +162,7 @@ sd_fusion_settings_t settings(int16_t decl_bam16 = 0) {
   s.gyro_range = SD_GYRO_250DPS;
   s.accel_range = SD_ACCEL_2G;
   s.mag_kind = SD_MAG_HMC5883L;
-  s.mag_gain = 1;                 // 1090 LSB/G
+  s.mag_gain = 1;  // 1090 LSB/G
   s.declination_bam16 = decl_bam16;
   sd_qf_settings_default(&s.qf);
   return s;
@@ -215,8 +224,8 @@ TEST(Qf, SettingsPackUnpackRoundTrip) {
   a.mag_reject_max_s = 77;
   uint8_t blob[SD_QF_SETTINGS_SIZE];
   sd_qf_settings_pack(&a, blob);
-  EXPECT_EQ(blob[0], 1);               // enabled by default
-  EXPECT_EQ(blob[2], 0x34);            // little endian
+  EXPECT_EQ(blob[0], 1);     // enabled by default
+  EXPECT_EQ(blob[2], 0x34);  // little endian
   EXPECT_EQ(blob[3], 0x12);
   for (int i = 22; i < SD_QF_SETTINGS_SIZE; i++) EXPECT_EQ(blob[i], 0);
   sd_qf_settings_unpack(&b, blob);
@@ -224,7 +233,7 @@ TEST(Qf, SettingsPackUnpackRoundTrip) {
   EXPECT_EQ(b.mag_reject_max_s, 77);
   EXPECT_EQ(b.mag_tau_ms, a.mag_tau_ms);
   EXPECT_EQ(b.options, a.options);
-  EXPECT_LE(sizeof(sd_qf_t), 108u);     // UNO RAM target (AVR size is printed by make bench-qf)
+  EXPECT_LE(sizeof(sd_qf_t), 108u);  // UNO RAM target (AVR size is printed by make bench-qf)
 }
 
 TEST(Qf, DisabledAndBadConfigGiveZeroQuaternion) {
@@ -240,7 +249,7 @@ TEST(Qf, DisabledAndBadConfigGiveZeroQuaternion) {
   sd_qf_update(&fx, &s.qf, &sn, &run.raw[0], q14);
   for (int i = 0; i < 4; i++) EXPECT_EQ(q14[i], 0);
   s = settings();
-  s.sample_rate_hz = 10;               // out of range: flagged, output zero, no crash
+  s.sample_rate_hz = 10;  // out of range: flagged, output zero, no crash
   sn = sensor_of(s);
   sd_qf_init(&fx, &s.qf, &sn);
   EXPECT_TRUE(fx.status & SD_QF_ST_BAD_CONFIG);
@@ -266,31 +275,58 @@ TEST(Qf, StartsInAnyOrientation) {
         SimRun run = simulate(m);
         Result res = run_filters(run, settings());
         SCOPED_TRACE(testing::Message() << "roll " << r << " pitch " << p << " yaw " << y);
-        EXPECT_LT(vmax(res.fixed_err, 250), 1.0);       // within 1 deg after 1 s
+        EXPECT_LT(vmax(res.fixed_err, 250), 1.0);  // within 1 deg after 1 s
         EXPECT_LT(vmax(res.ref_err, 250), 1.0);
         EXPECT_TRUE(res.status.back() & SD_QF_ST_TILT_INIT);
         EXPECT_TRUE(res.status.back() & SD_QF_ST_HEAD_INIT);
       }
 }
 
-struct Case { const char *name; Motion m; double max_rms_deg; };
+struct Case {
+  const char *name;
+  Motion m;
+  double max_rms_deg;
+};
 
 TEST(Qf, FixedWithinTenthDegreeOfReferenceAndAccurate) {
   std::vector<Case> cases;
   Case slow = {"slow rotation", Motion(), 1.0};
-  slow.m.seconds = 60; slow.m.amp_dps[0] = 10; slow.m.amp_dps[1] = 8; slow.m.amp_dps[2] = 15;
+  slow.m.seconds = 60;
+  slow.m.amp_dps[0] = 10;
+  slow.m.amp_dps[1] = 8;
+  slow.m.amp_dps[2] = 15;
   slow.m.q0 = euler_quat(20, -10, 40);
   Case fast = {"fast rotation", Motion(), 1.5};
-  fast.m.seconds = 30; fast.m.amp_dps[0] = 150; fast.m.amp_dps[1] = 120; fast.m.amp_dps[2] = 200;
-  fast.m.freq_hz[0] = 0.7; fast.m.freq_hz[1] = 1.1; fast.m.freq_hz[2] = 0.5; fast.m.seed = 7;
+  fast.m.seconds = 30;
+  fast.m.amp_dps[0] = 150;
+  fast.m.amp_dps[1] = 120;
+  fast.m.amp_dps[2] = 200;
+  fast.m.freq_hz[0] = 0.7;
+  fast.m.freq_hz[1] = 1.1;
+  fast.m.freq_hz[2] = 0.5;
+  fast.m.seed = 7;
   Case mag = {"magnetic disturbance", Motion(), 1.0};
-  mag.m.seconds = 60; mag.m.amp_dps[0] = 10; mag.m.amp_dps[2] = 20;
-  mag.m.dist_start_s = 20; mag.m.dist_len_s = 10;
-  mag.m.dist_gauss[0] = 0.2; mag.m.dist_gauss[1] = -0.25; mag.m.dist_gauss[2] = 0.1; mag.m.seed = 3;
+  mag.m.seconds = 60;
+  mag.m.amp_dps[0] = 10;
+  mag.m.amp_dps[2] = 20;
+  mag.m.dist_start_s = 20;
+  mag.m.dist_len_s = 10;
+  mag.m.dist_gauss[0] = 0.2;
+  mag.m.dist_gauss[1] = -0.25;
+  mag.m.dist_gauss[2] = 0.1;
+  mag.m.seed = 3;
   Case taps = {"taps + bias drift", Motion(), 1.0};
-  taps.m.seconds = 40; taps.m.amp_dps[0] = 20; taps.m.amp_dps[1] = 15; taps.m.tap_every_s = 0.5;
-  taps.m.gyro_bias_ramp_dps_per_s[0] = 0.005; taps.m.gyro_bias_ramp_dps_per_s[2] = -0.005; taps.m.seed = 11;
-  cases.push_back(slow); cases.push_back(fast); cases.push_back(mag); cases.push_back(taps);
+  taps.m.seconds = 40;
+  taps.m.amp_dps[0] = 20;
+  taps.m.amp_dps[1] = 15;
+  taps.m.tap_every_s = 0.5;
+  taps.m.gyro_bias_ramp_dps_per_s[0] = 0.005;
+  taps.m.gyro_bias_ramp_dps_per_s[2] = -0.005;
+  taps.m.seed = 11;
+  cases.push_back(slow);
+  cases.push_back(fast);
+  cases.push_back(mag);
+  cases.push_back(taps);
   for (const Case &c : cases) {
     SCOPED_TRACE(c.name);
     SimRun run = simulate(c.m);
@@ -310,22 +346,25 @@ TEST(Qf, MagneticDisturbanceCannotTiltAndIsRejected) {
   Motion m;
   m.seconds = 40;
   m.q0 = euler_quat(5, -3, 60);
-  m.dist_start_s = 15; m.dist_len_s = 10;
-  m.dist_gauss[0] = 0.3; m.dist_gauss[1] = 0.3; m.dist_gauss[2] = -0.2;   // larger than the Earth field
+  m.dist_start_s = 15;
+  m.dist_len_s = 10;
+  m.dist_gauss[0] = 0.3;
+  m.dist_gauss[1] = 0.3;
+  m.dist_gauss[2] = -0.2;  // larger than the Earth field
   SimRun run = simulate(m);
   Result res = run_filters(run, settings());
   int flagged = 0;
   for (size_t k = 16 * 250; k < 25 * 250; k++) flagged += (res.status[k] & SD_QF_ST_MAG_DIST) != 0;
-  EXPECT_GT(flagged, 8 * 250);                     // detected almost all the time
-  EXPECT_LT(vmax(res.tilt_err, 5 * 250), 0.5);     // heading-only: tilt untouched
-  EXPECT_LT(vmax(res.fixed_err, 5 * 250), 1.0);    // heading held by the gyro meanwhile
+  EXPECT_GT(flagged, 8 * 250);                   // detected almost all the time
+  EXPECT_LT(vmax(res.tilt_err, 5 * 250), 0.5);   // heading-only: tilt untouched
+  EXPECT_LT(vmax(res.fixed_err, 5 * 250), 1.0);  // heading held by the gyro meanwhile
   EXPECT_FALSE(res.status.back() & SD_QF_ST_MAG_DIST);
   // without rejection the disturbance turns the heading far away (the test is meaningful)
   sd_fusion_settings_t s = settings();
   s.qf.options &= (uint8_t)~SD_QF_OPT_MAG_REJECT;
   Result raw = run_filters(run, s);
   EXPECT_GT(vmax(raw.fixed_err, 5 * 250), 10.0);
-  EXPECT_LT(vmax(raw.tilt_err, 5 * 250), 0.5);     // still no tilt
+  EXPECT_LT(vmax(raw.tilt_err, 5 * 250), 0.5);  // still no tilt
 }
 
 TEST(Qf, SaturatedAccelerometerSamplesAreFlaggedAndUsed) {
@@ -337,13 +376,14 @@ TEST(Qf, SaturatedAccelerometerSamplesAreFlaggedAndUsed) {
   Result res = run_filters(run, settings());
   int sat = 0;
   for (uint8_t st : res.status) sat += (st & SD_QF_ST_ACC_SAT) != 0;
-  EXPECT_GT(sat, 50);     // flagged on accelerometer turns (every 2nd sample)
-  EXPECT_LT(vmax(res.fixed_err, 250), 2.0);   // 2 saturated samples in 62, all axes at full scale
+  EXPECT_GT(sat, 50);                        // flagged on accelerometer turns (every 2nd sample)
+  EXPECT_LT(vmax(res.fixed_err, 250), 2.0);  // 2 saturated samples in 62, all axes at full scale
 }
 
 // The first sample from t_s on, and the fraction of samples in [from_s, to_s) with the flag.
 size_t first_with(const Result &r, uint8_t flag, double t_s) {
-  for (size_t k = (size_t)(t_s * 250); k < r.status.size(); k++) if (r.status[k] & flag) return k;
+  for (size_t k = (size_t)(t_s * 250); k < r.status.size(); k++)
+    if (r.status[k] & flag) return k;
   return r.status.size();
 }
 double fraction_with(const Result &r, uint8_t flag, double from_s, double to_s) {
@@ -356,13 +396,14 @@ TEST(Qf, LearnsGyroBiasAtRest) {
   // 0.3 deg/s bias on every axis (below the 0.5 deg/s rest threshold)
   Motion m;
   m.seconds = 30;
-  m.gyro_bias_dps[0] = 0.3; m.gyro_bias_dps[1] = -0.3; m.gyro_bias_dps[2] = 0.3;
+  m.gyro_bias_dps[0] = 0.3;
+  m.gyro_bias_dps[1] = -0.3;
+  m.gyro_bias_dps[2] = 0.3;
   SimRun run = simulate(m);
   Result res = run_filters(run, settings());
-  for (int j = 0; j < 3; j++)
-    EXPECT_NEAR(res.bias_q16[j] / 65536.0 / 131.0, m.gyro_bias_dps[j], 0.02);
+  for (int j = 0; j < 3; j++) EXPECT_NEAR(res.bias_q16[j] / 65536.0 / 131.0, m.gyro_bias_dps[j], 0.02);
   EXPECT_TRUE(res.status.back() & SD_QF_ST_REST);
-  EXPECT_LT(first_with(res, SD_QF_ST_REST, 0), 3u * 250);       // rest within 3 s of the start
+  EXPECT_LT(first_with(res, SD_QF_ST_REST, 0), 3u * 250);  // rest within 3 s of the start
   EXPECT_LT(vmax(res.fixed_err, 5 * 250), 1.5);
 }
 
@@ -373,21 +414,28 @@ TEST(Qf, LinearAccelerationDoesNotTiltTheEstimate) {
   Motion m;
   m.seconds = 60;
   m.q0 = euler_quat(10, -5, 30);
-  m.amp_dps[0] = 20; m.amp_dps[1] = 15; m.amp_dps[2] = 30;
-  m.rate_start_s = 8; m.rate_end_s = 48;
-  m.lin_start_s = 8; m.lin_end_s = 48; m.lin_g[0] = 1.5; m.lin_g[1] = 1.2;
+  m.amp_dps[0] = 20;
+  m.amp_dps[1] = 15;
+  m.amp_dps[2] = 30;
+  m.rate_start_s = 8;
+  m.rate_end_s = 48;
+  m.lin_start_s = 8;
+  m.lin_end_s = 48;
+  m.lin_g[0] = 1.5;
+  m.lin_g[1] = 1.2;
   m.seed = 5;
   SimRun run = simulate(m);
   Result res = run_filters(run, settings());
   int sat = 0;
   for (uint8_t st : res.status) sat += (st & SD_QF_ST_ACC_SAT) != 0;
-  EXPECT_GT(sat, 50);                                   // the accelerometer does saturate
+  EXPECT_GT(sat, 50);                                    // the accelerometer does saturate
   EXPECT_LT(vmax(res.tilt_err, 8 * 250), 2.5);           // measured 1.3 deg
   EXPECT_LT(rms(res.tilt_err, 8 * 250, 48 * 250), 1.2);  // measured 0.65 deg
   EXPECT_LT(rms(res.fixed_vs_ref, 5 * 250), 0.1);
-  EXPECT_LT(vmax(res.fixed_err, 52 * 250), 0.5);         // standing error after the motion
+  EXPECT_LT(vmax(res.fixed_err, 52 * 250), 0.5);  // standing error after the motion
   std::printf("[ linear acceleration    ] tilt RMS %.2f deg (max %.2f) during, error after %.2f deg\n",
-              rms(res.tilt_err, 8 * 250, 48 * 250), vmax(res.tilt_err, 8 * 250), vmax(res.fixed_err, 52 * 250));
+              rms(res.tilt_err, 8 * 250, 48 * 250), vmax(res.tilt_err, 8 * 250),
+              vmax(res.fixed_err, 52 * 250));
 }
 
 // Rest, 60 s of motion with linear acceleration during which the gyro bias changes by
@@ -396,23 +444,36 @@ TEST(Qf, LinearAccelerationDoesNotTiltTheEstimate) {
 TEST(Qf, RestDetectedAgainAndBiasReacquiredAfterMotion) {
   Motion m;
   m.seconds = 90;
-  m.gyro_bias_dps[0] = 0.2; m.gyro_bias_dps[1] = -0.1; m.gyro_bias_dps[2] = 0.15;
-  m.bias_step_s = 30; m.bias_step_dps[0] = 0.4; m.bias_step_dps[1] = -0.3; m.bias_step_dps[2] = 0.35;
-  m.amp_dps[0] = 40; m.amp_dps[1] = 30; m.amp_dps[2] = 60;
-  m.freq_hz[0] = 0.3; m.freq_hz[1] = 0.45; m.freq_hz[2] = 0.2;
-  m.rate_start_s = 10; m.rate_end_s = 70;
-  m.lin_start_s = 10; m.lin_end_s = 70; m.lin_g[0] = 1.0; m.lin_g[1] = 0.8;
+  m.gyro_bias_dps[0] = 0.2;
+  m.gyro_bias_dps[1] = -0.1;
+  m.gyro_bias_dps[2] = 0.15;
+  m.bias_step_s = 30;
+  m.bias_step_dps[0] = 0.4;
+  m.bias_step_dps[1] = -0.3;
+  m.bias_step_dps[2] = 0.35;
+  m.amp_dps[0] = 40;
+  m.amp_dps[1] = 30;
+  m.amp_dps[2] = 60;
+  m.freq_hz[0] = 0.3;
+  m.freq_hz[1] = 0.45;
+  m.freq_hz[2] = 0.2;
+  m.rate_start_s = 10;
+  m.rate_end_s = 70;
+  m.lin_start_s = 10;
+  m.lin_end_s = 70;
+  m.lin_g[0] = 1.0;
+  m.lin_g[1] = 0.8;
   m.seed = 9;
   SimRun run = simulate(m);
   Result res = run_filters(run, settings());
-  EXPECT_GT(fraction_with(res, SD_QF_ST_REST, 6, 10), 0.8);      // rest before the motion
-  EXPECT_LT(fraction_with(res, SD_QF_ST_REST, 11, 69), 0.02);     // not during it
+  EXPECT_GT(fraction_with(res, SD_QF_ST_REST, 6, 10), 0.8);    // rest before the motion
+  EXPECT_LT(fraction_with(res, SD_QF_ST_REST, 11, 69), 0.02);  // not during it
   size_t again = first_with(res, SD_QF_ST_REST, 70);
-  EXPECT_LT(again, 75u * 250);                                     // again within 5 s
+  EXPECT_LT(again, 75u * 250);  // again within 5 s
   EXPECT_GT(fraction_with(res, SD_QF_ST_REST, 76, 90), 0.95);
   for (int j = 0; j < 3; j++)
     EXPECT_NEAR(res.bias_q16[j] / 65536.0 / 131.0, m.gyro_bias_dps[j] + m.bias_step_dps[j], 0.03);
-  EXPECT_LT(vmax(res.fixed_err, 80 * 250), 3.0);                  // standing error at the end
+  EXPECT_LT(vmax(res.fixed_err, 80 * 250), 3.0);  // standing error at the end
   EXPECT_LT(rms(res.fixed_vs_ref, 5 * 250), 0.1);
   std::printf("[ after motion           ] rest again after %.2f s, error at the end %.2f deg, RMS %.2f deg\n",
               again / 250.0 - 70, vmax(res.fixed_err, 80 * 250), rms(res.fixed_err, 5 * 250));
@@ -424,14 +485,15 @@ TEST(Qf, RestDetectedAgainAndBiasReacquiredAfterMotion) {
 TEST(Qf, WrongBiasIsForgottenAtRest) {
   Motion m;
   m.seconds = 20;
-  m.gyro_bias_dps[0] = 2.0; m.gyro_bias_dps[1] = -1.5; m.gyro_bias_dps[2] = 1.2;
+  m.gyro_bias_dps[0] = 2.0;
+  m.gyro_bias_dps[1] = -1.5;
+  m.gyro_bias_dps[2] = 1.2;
   SimRun run = simulate(m);
   Result res = run_filters(run, settings());
   size_t first = first_with(res, SD_QF_ST_REST, 0);
-  EXPECT_GE(first, (size_t)(settings().qf.bias_forget_ms / 4) - 1);   // not before the forget time
+  EXPECT_GE(first, (size_t)(settings().qf.bias_forget_ms / 4) - 1);  // not before the forget time
   EXPECT_LT(first, 6u * 250);
-  for (int j = 0; j < 3; j++)
-    EXPECT_NEAR(res.bias_q16[j] / 65536.0 / 131.0, m.gyro_bias_dps[j], 0.02);
+  for (int j = 0; j < 3; j++) EXPECT_NEAR(res.bias_q16[j] / 65536.0 / 131.0, m.gyro_bias_dps[j], 0.02);
   EXPECT_LT(vmax(res.fixed_err, 18 * 250), 1.0);
   EXPECT_LT(rms(res.fixed_vs_ref, 5 * 250), 0.1);
 }
@@ -443,7 +505,7 @@ TEST(Qf, SlowTurnIsNotTakenForRest) {
   Motion m;
   m.seconds = 40;
   m.amp_dps[1] = 1.15;
-  m.freq_hz[1] = 0.004;        // body y: 1.15 sin(2 pi 0.004 t + 1) = 0.97..1.15 deg/s all the run
+  m.freq_hz[1] = 0.004;  // body y: 1.15 sin(2 pi 0.004 t + 1) = 0.97..1.15 deg/s all the run
   m.q0 = euler_quat(0, 0, 20);
   SimRun run = simulate(m);
   Result res = run_filters(run, settings());
@@ -459,9 +521,14 @@ TEST(Qf, SlowTurnIsNotTakenForRest) {
 TEST(Qf, MagnetApproachingAndStayingIsRejected) {
   Motion m;
   m.seconds = 70;
-  m.amp_dps[0] = 8; m.amp_dps[2] = 20;
-  m.dist_start_s = 12; m.dist_len_s = 46; m.dist_ramp_s = 8;
-  m.dist_gauss[0] = -0.25; m.dist_gauss[1] = 0.2; m.dist_gauss[2] = 0.15;
+  m.amp_dps[0] = 8;
+  m.amp_dps[2] = 20;
+  m.dist_start_s = 12;
+  m.dist_len_s = 46;
+  m.dist_ramp_s = 8;
+  m.dist_gauss[0] = -0.25;
+  m.dist_gauss[1] = 0.2;
+  m.dist_gauss[2] = 0.15;
   m.seed = 13;
   SimRun run = simulate(m);
   Result res = run_filters(run, settings());
@@ -472,7 +539,7 @@ TEST(Qf, MagnetApproachingAndStayingIsRejected) {
   sd_fusion_settings_t s = settings();
   s.qf.options &= (uint8_t)~SD_QF_OPT_MAG_REJECT;
   Result raw = run_filters(run, s);
-  EXPECT_GT(vmax(raw.fixed_err, 5 * 250), 10.0);   // without rejection the heading follows it
+  EXPECT_GT(vmax(raw.fixed_err, 5 * 250), 10.0);  // without rejection the heading follows it
   std::printf("[ magnet                 ] max error %.2f deg (without rejection %.1f deg)\n",
               vmax(res.fixed_err, 5 * 250), vmax(raw.fixed_err, 5 * 250));
 }
@@ -480,7 +547,7 @@ TEST(Qf, MagnetApproachingAndStayingIsRejected) {
 TEST(Qf, DeclinationRotatesHeading) {
   Motion m;
   m.seconds = 5;
-  SimRun run = simulate(m);   // the field has declination 0: with -20 deg set, truth is yawed by -20
+  SimRun run = simulate(m);  // the field has declination 0: with -20 deg set, truth is yawed by -20
   int16_t decl = (int16_t)std::lround(-20.0 / 180.0 * 32768);
   sd_fusion_settings_t s = settings(decl);
   sd_qf_t fx;
@@ -492,8 +559,8 @@ TEST(Qf, DeclinationRotatesHeading) {
   double qf[4] = {q14[0] / 16384.0, q14[1] / 16384.0, q14[2] / 16384.0, q14[3] / 16384.0};
   EXPECT_LT(angle_deg(want, qf), 0.5);
   double n = std::sqrt(qf[0] * qf[0] + qf[1] * qf[1] + qf[2] * qf[2] + qf[3] * qf[3]);
-  EXPECT_NEAR(n, 1.0, 5e-4);          // output is a unit quaternion in Q14
-  EXPECT_GE(q14[0], 0);               // canonical sign w >= 0
+  EXPECT_NEAR(n, 1.0, 5e-4);  // output is a unit quaternion in Q14
+  EXPECT_GE(q14[0], 0);       // canonical sign w >= 0
 }
 
 TEST(Qf, WithoutMagnetometerTiltStillConverges) {

@@ -42,8 +42,10 @@ class CmdAbuse : public ::testing::Test {
     sd_cmd_init(&g.cmd, &params, put, &fake, "test-0.0");
   }
   bool canaries_ok() const {
-    for (uint8_t b : g.before) if (b != 0x5A) return false;
-    for (uint8_t b : g.after) if (b != 0xA5) return false;
+    for (uint8_t b : g.before)
+      if (b != 0x5A) return false;
+    for (uint8_t b : g.after)
+      if (b != 0xA5) return false;
     return true;
   }
   // What the firmware does with hardware actions (fake: reply, save to the fake EEPROM).
@@ -99,20 +101,111 @@ class CmdAbuse : public ::testing::Test {
   Fake fake;
 };
 
-const char *const kWords[] = {
-    "help", "status", "start", "stop", "get", "set", "save", "defaults", "preset", "calibrate",
-    "version", "paper", "recommended", "static", "mag", "rate_hz", "gyro_range_dps",
-    "accel_range_g", "mag_gain", "alpha", "kf_r", "kf_q", "kf_q_bias", "declination_deg", "taps",
-    "soft_iron", "gyro_bias_x", "accel_offset_z", "mag_hard_iron_y", "mag_si_xx", "mag_si_zy",
-    "autostart_s", "backend", "stream", "sd_cs_pin", "dlpf", "baud", "sd", "serial", "both",
-    "on", "off", "SET", "Rate_Hz"};
-const char *const kValues[] = {
-    "0", "1", "-1", "250", "1000", "1001", "4", "3", "7", "8", "16", "17", "2000", "0.95",
-    "0.99999", "1.0", "1.00001", "-0.5", "0.03", "0.000001", "0.0000001", "-180", "180",
-    "180.001", "-19.5", "1.9999", "2", "-2", "32767", "32768", "-32768", "-32769", "3600", "3601",
-    "65535", "65536", "2147483647", "2147483648", "-2147483648", "-2147483649",
-    "99999999999999999999", "1e3", "0x10", "+", "-", ".", "..", "1.", ".5", "+5", "--5", "",
-    "115200", "500000", "1000000", "9600", "10", "14", "18", "nan", "inf"};
+const char *const kWords[] = {"help",
+                              "status",
+                              "start",
+                              "stop",
+                              "get",
+                              "set",
+                              "save",
+                              "defaults",
+                              "preset",
+                              "calibrate",
+                              "version",
+                              "paper",
+                              "recommended",
+                              "static",
+                              "mag",
+                              "rate_hz",
+                              "gyro_range_dps",
+                              "accel_range_g",
+                              "mag_gain",
+                              "alpha",
+                              "kf_r",
+                              "kf_q",
+                              "kf_q_bias",
+                              "declination_deg",
+                              "taps",
+                              "soft_iron",
+                              "gyro_bias_x",
+                              "accel_offset_z",
+                              "mag_hard_iron_y",
+                              "mag_si_xx",
+                              "mag_si_zy",
+                              "autostart_s",
+                              "backend",
+                              "stream",
+                              "sd_cs_pin",
+                              "dlpf",
+                              "baud",
+                              "sd",
+                              "serial",
+                              "both",
+                              "on",
+                              "off",
+                              "SET",
+                              "Rate_Hz"};
+const char *const kValues[] = {"0",
+                               "1",
+                               "-1",
+                               "250",
+                               "1000",
+                               "1001",
+                               "4",
+                               "3",
+                               "7",
+                               "8",
+                               "16",
+                               "17",
+                               "2000",
+                               "0.95",
+                               "0.99999",
+                               "1.0",
+                               "1.00001",
+                               "-0.5",
+                               "0.03",
+                               "0.000001",
+                               "0.0000001",
+                               "-180",
+                               "180",
+                               "180.001",
+                               "-19.5",
+                               "1.9999",
+                               "2",
+                               "-2",
+                               "32767",
+                               "32768",
+                               "-32768",
+                               "-32769",
+                               "3600",
+                               "3601",
+                               "65535",
+                               "65536",
+                               "2147483647",
+                               "2147483648",
+                               "-2147483648",
+                               "-2147483649",
+                               "99999999999999999999",
+                               "1e3",
+                               "0x10",
+                               "+",
+                               "-",
+                               ".",
+                               "..",
+                               "1.",
+                               ".5",
+                               "+5",
+                               "--5",
+                               "",
+                               "115200",
+                               "500000",
+                               "1000000",
+                               "9600",
+                               "10",
+                               "14",
+                               "18",
+                               "nan",
+                               "inf"};
 
 std::string random_line(std::mt19937 &rng) {
   std::string line;
@@ -204,19 +297,62 @@ TEST_F(CmdAbuse, OverLongLinesAreRejectedAndTheNextLineWorks) {
 }
 
 TEST_F(CmdAbuse, InvalidValuesGiveErrAndLeaveParamsUnchanged) {
-  const char *const bad[] = {
-      "set rate_hz 0", "set rate_hz 3", "set rate_hz 300", "set rate_hz 1001", "set rate_hz -250",
-      "set rate_hz 250.5", "set rate_hz 99999999999", "set rate_hz abc", "set gyro_range_dps 300",
-      "set accel_range_g 3", "set mag_gain 8", "set mag_gain -1", "set alpha 1", "set alpha 1.5",
-      "set alpha -0.1", "set alpha 0.123456", "set kf_r 0", "set kf_r -1", "set kf_r 0.0000001",
-      "set kf_q -0.001", "set declination_deg 181", "set declination_deg -180.5",
-      "set declination_deg 1.0001", "set taps 0", "set taps 17", "set soft_iron 2",
-      "set gyro_bias_x 32768", "set accel_offset_x -32769", "set mag_si_xx 2", "set mag_si_yy -2.5",
-      "set autostart_s 3601", "set autostart_s -1", "set backend none", "set backend 0",
-      "set stream 2", "set sd_cs_pin 11", "set sd_cs_pin 13", "set dlpf 0", "set dlpf 7",
-      "set baud 9600", "set baud 1000001", "set nosuch 1", "set rate_hz", "set", "set a b c",
-      "preset", "preset fast", "calibrate", "calibrate wobble", "get nosuch", "get a b",
-      "frobnicate", "status now", "save please", "version 2", "defaults x"};
+  const char *const bad[] = {"set rate_hz 0",
+                             "set rate_hz 3",
+                             "set rate_hz 300",
+                             "set rate_hz 1001",
+                             "set rate_hz -250",
+                             "set rate_hz 250.5",
+                             "set rate_hz 99999999999",
+                             "set rate_hz abc",
+                             "set gyro_range_dps 300",
+                             "set accel_range_g 3",
+                             "set mag_gain 8",
+                             "set mag_gain -1",
+                             "set alpha 1",
+                             "set alpha 1.5",
+                             "set alpha -0.1",
+                             "set alpha 0.123456",
+                             "set kf_r 0",
+                             "set kf_r -1",
+                             "set kf_r 0.0000001",
+                             "set kf_q -0.001",
+                             "set declination_deg 181",
+                             "set declination_deg -180.5",
+                             "set declination_deg 1.0001",
+                             "set taps 0",
+                             "set taps 17",
+                             "set soft_iron 2",
+                             "set gyro_bias_x 32768",
+                             "set accel_offset_x -32769",
+                             "set mag_si_xx 2",
+                             "set mag_si_yy -2.5",
+                             "set autostart_s 3601",
+                             "set autostart_s -1",
+                             "set backend none",
+                             "set backend 0",
+                             "set stream 2",
+                             "set sd_cs_pin 11",
+                             "set sd_cs_pin 13",
+                             "set dlpf 0",
+                             "set dlpf 7",
+                             "set baud 9600",
+                             "set baud 1000001",
+                             "set nosuch 1",
+                             "set rate_hz",
+                             "set",
+                             "set a b c",
+                             "preset",
+                             "preset fast",
+                             "calibrate",
+                             "calibrate wobble",
+                             "get nosuch",
+                             "get a b",
+                             "frobnicate",
+                             "status now",
+                             "save please",
+                             "version 2",
+                             "defaults x"};
   sd_params_t before = params;
   for (const char *line : bad) {
     fake.out.clear();
@@ -324,7 +460,8 @@ TEST_F(EepromCorruption, ValidCrcButInvalidValuesLoadAsDefaults) {
   uint8_t img43[SD_PARAMS_IMAGE_SIZE];
   ASSERT_EQ(sd_params_save(&next, img43), SD_PARAMS_OK);
   int at = -1;
-  for (int i = 0; i < SD_PARAMS_IMAGE_SIZE - 4 && at < 0; ++i) if (good[i] != img43[i]) at = i;
+  for (int i = 0; i < SD_PARAMS_IMAGE_SIZE - 4 && at < 0; ++i)
+    if (good[i] != img43[i]) at = i;
   ASSERT_GE(at, 0);
   auto forge = [&](uint16_t v) {
     memcpy(img, good, sizeof(img));

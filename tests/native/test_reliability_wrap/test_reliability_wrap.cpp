@@ -36,9 +36,7 @@ TEST(ReliabilityWrap, AbsentSensorIsRetriedEvery500msAcrossMicrosWrap) {
   for (uint32_t k = 0; k <= 2500; ++k) {
     const uint32_t now = t0 + k * 4000u;
     if (sd_acq_health_retry_due(&h, now)) {
-      if (retries) {
-        EXPECT_EQ(now - last, SD_ACQ_RETRY_US) << k;
-      }
+      if (retries) { EXPECT_EQ(now - last, SD_ACQ_RETRY_US) << k; }
       last = now;
       ++retries;
     }
@@ -51,14 +49,16 @@ TEST(ReliabilityWrap, SensorDroppedAndFoundAcrossMicrosWrap) {
   const uint32_t t0 = kWrapUs - 4000u;
   sd_acq_health_init(&h, 1, t0);
   uint8_t dropped = 0;
-  for (int k = 0; k < SD_ACQ_HEALTH_FAILS_TO_DROP; ++k) dropped |= sd_acq_health_result(&h, 0, t0 + k * 4000u);
+  for (int k = 0; k < SD_ACQ_HEALTH_FAILS_TO_DROP; ++k)
+    dropped |= sd_acq_health_result(&h, 0, t0 + k * 4000u);
   EXPECT_TRUE(dropped);
   EXPECT_FALSE(h.present);
   const uint32_t t_drop = t0 + (SD_ACQ_HEALTH_FAILS_TO_DROP - 1) * 4000u;
   EXPECT_FALSE(sd_acq_health_retry_due(&h, t_drop + 4000u));
   // the sensor returns: it must be retried (and picked up) within 1 s of the drop
   bool tried = false;
-  for (uint32_t dt = 4000; dt <= 1000000u && !tried; dt += 4000) tried = sd_acq_health_retry_due(&h, t_drop + dt);
+  for (uint32_t dt = 4000; dt <= 1000000u && !tried; dt += 4000)
+    tried = sd_acq_health_retry_due(&h, t_drop + dt);
   EXPECT_TRUE(tried);
   sd_acq_health_found(&h);
   EXPECT_TRUE(h.present);
@@ -143,11 +143,11 @@ TEST(ReliabilityWrap, LostSamplesCountedExactlyAcrossUint32Wrap) {
   // an SD stall longer than the FIFO: overflow, reset, 200 samples produced meanwhile
   ASSERT_EQ(sd_acq_on_fifo_count(&a, 1024, 1, produced + 100, 1), SD_ACQ_RESET_FIFO);
   sd_acq_fifo_was_reset(&a);
-  produced += 200;                       // crosses 2^32
+  produced += 200;  // crosses 2^32
   const uint32_t taken = drain(&a, 2, produced, &first);
   ASSERT_EQ(taken, 2u);
-  EXPECT_EQ(first, produced - 2);        // the index tracks the sensor clock after the wrap
-  EXPECT_EQ(a.lost_samples, 198u);       // exactly the samples never read
+  EXPECT_EQ(first, produced - 2);   // the index tracks the sensor clock after the wrap
+  EXPECT_EQ(a.lost_samples, 198u);  // exactly the samples never read
   EXPECT_NE(sd_acq_take_events(&a) & SD_ACQ_EV_LOST, 0);
 }
 
@@ -180,7 +180,8 @@ TEST(ReliabilityWrap, FifoOverflowCounterSaturates) {
 }
 
 TEST(ReliabilityWrap, RateDividerExactOverLongRuns) {
-  const uint16_t combos[][2] = {{75, 250}, {75, 1000}, {15, 250}, {30, 500}, {75, 200}, {1, 1000}, {999, 1000}};
+  const uint16_t combos[][2] = {{75, 250}, {75, 1000}, {15, 250},  {30, 500},
+                                {75, 200}, {1, 1000},  {999, 1000}};
   for (const auto &c : combos) {
     sd_acq_divider_t d;
     sd_acq_divider_init(&d, c[0], c[1]);
@@ -209,7 +210,7 @@ TEST(ReliabilityWrap, BlockHeaderCountersAtTheirLimitsRoundTrip) {
     EXPECT_EQ(h.mcu_time_us, kWrapUs - 3u);
     EXPECT_EQ(h.record_count, SD_LOG_RECORDS_PER_BLOCK);
     EXPECT_EQ(h.lost_samples, 0xFFFFFFFFu);
-    EXPECT_EQ(h.fifo_overflows, 0xFFu);              // the count modulo 256 (status bits 8..15)
+    EXPECT_EQ(h.fifo_overflows, 0xFFu);  // the count modulo 256 (status bits 8..15)
     EXPECT_EQ(h.status, 0xFF7Fu);
     EXPECT_EQ(h.run_id, 0xFFFFFFFFu);
   }

@@ -6,7 +6,10 @@
 #include <random>
 #include "sd_ring.h"
 
-struct Item { uint32_t index; int16_t v[5]; };
+struct Item {
+  uint32_t index;
+  int16_t v[5];
+};
 
 TEST(Ring, FifoOrderAndCounts) {
   Item storage[8];
@@ -14,10 +17,17 @@ TEST(Ring, FifoOrderAndCounts) {
   ASSERT_EQ(sd_ring_init(&r, storage, sizeof(Item), 8), 0);
   EXPECT_TRUE(sd_ring_empty(&r));
   EXPECT_EQ(sd_ring_capacity(&r), 8);
-  for (uint32_t i = 0; i < 5; ++i) { Item it = {i, {0}}; EXPECT_TRUE(sd_ring_push(&r, &it)); }
+  for (uint32_t i = 0; i < 5; ++i) {
+    Item it = {i, {0}};
+    EXPECT_TRUE(sd_ring_push(&r, &it));
+  }
   EXPECT_EQ(sd_ring_count(&r), 5);
   EXPECT_EQ(sd_ring_free(&r), 3);
-  for (uint32_t i = 0; i < 5; ++i) { Item it; ASSERT_TRUE(sd_ring_pop(&r, &it)); EXPECT_EQ(it.index, i); }
+  for (uint32_t i = 0; i < 5; ++i) {
+    Item it;
+    ASSERT_TRUE(sd_ring_pop(&r, &it));
+    EXPECT_EQ(it.index, i);
+  }
   Item it;
   EXPECT_FALSE(sd_ring_pop(&r, &it));
   EXPECT_EQ(r.overflows, 0);
@@ -27,11 +37,21 @@ TEST(Ring, FullRingRefusesAndCountsNeverOverwrites) {
   Item storage[4];
   sd_ring_t r;
   ASSERT_EQ(sd_ring_init(&r, storage, sizeof(Item), 4), 0);
-  for (uint32_t i = 0; i < 4; ++i) { Item it = {i, {0}}; ASSERT_TRUE(sd_ring_push(&r, &it)); }
-  for (uint32_t i = 0; i < 3; ++i) { Item it = {100 + i, {0}}; EXPECT_FALSE(sd_ring_push(&r, &it)); }
+  for (uint32_t i = 0; i < 4; ++i) {
+    Item it = {i, {0}};
+    ASSERT_TRUE(sd_ring_push(&r, &it));
+  }
+  for (uint32_t i = 0; i < 3; ++i) {
+    Item it = {100 + i, {0}};
+    EXPECT_FALSE(sd_ring_push(&r, &it));
+  }
   EXPECT_EQ(sd_ring_slot_write(&r), nullptr);
   EXPECT_EQ(r.overflows, 4);
-  for (uint32_t i = 0; i < 4; ++i) { Item it; ASSERT_TRUE(sd_ring_pop(&r, &it)); EXPECT_EQ(it.index, i); }
+  for (uint32_t i = 0; i < 4; ++i) {
+    Item it;
+    ASSERT_TRUE(sd_ring_pop(&r, &it));
+    EXPECT_EQ(it.index, i);
+  }
 }
 
 TEST(Ring, OverflowCounterSaturates) {
@@ -51,14 +71,14 @@ TEST(Ring, ZeroCopySlotsAndPeek) {
   Item *slot = (Item *)sd_ring_slot_write(&r);
   ASSERT_NE(slot, nullptr);
   slot->index = 42;
-  EXPECT_TRUE(sd_ring_empty(&r));            // not visible before commit
+  EXPECT_TRUE(sd_ring_empty(&r));  // not visible before commit
   sd_ring_commit(&r);
   const Item *head = (const Item *)sd_ring_peek(&r);
   ASSERT_NE(head, nullptr);
   EXPECT_EQ(head->index, 42u);
   sd_ring_drop(&r);
   EXPECT_EQ(sd_ring_peek(&r), nullptr);
-  sd_ring_drop(&r);                          // drop on empty is harmless
+  sd_ring_drop(&r);  // drop on empty is harmless
   EXPECT_EQ(sd_ring_count(&r), 0);
 }
 
@@ -73,13 +93,19 @@ TEST(Ring, RandomisedAgainstModelAcrossIndexWrap) {
     if (rng() % 2) {
       bool ok = sd_ring_push(&r, &next);
       EXPECT_EQ(ok, model.size() < 128);
-      if (ok) model.push_back(next); else ++refused;
+      if (ok)
+        model.push_back(next);
+      else
+        ++refused;
       ++next;
     } else {
       uint16_t v;
       bool ok = sd_ring_pop(&r, &v);
       ASSERT_EQ(ok, !model.empty());
-      if (ok) { EXPECT_EQ(v, model.front()); model.pop_front(); }
+      if (ok) {
+        EXPECT_EQ(v, model.front());
+        model.pop_front();
+      }
     }
     ASSERT_EQ(sd_ring_count(&r), model.size());
   }
@@ -90,13 +116,13 @@ TEST(Ring, InvalidInitIsRefusedAndRingStaysInert) {
   uint8_t storage[256];
   sd_ring_t r;
   EXPECT_EQ(sd_ring_init(&r, storage, 1, 0), -1);
-  EXPECT_EQ(sd_ring_init(&r, storage, 1, 3), -1);      // not a power of two
+  EXPECT_EQ(sd_ring_init(&r, storage, 1, 3), -1);  // not a power of two
   EXPECT_EQ(sd_ring_init(&r, storage, 1, 255), -1);
   EXPECT_EQ(sd_ring_init(&r, storage, 0, 4), -1);
   EXPECT_EQ(sd_ring_init(&r, nullptr, 1, 4), -1);
   EXPECT_EQ(sd_ring_init(nullptr, storage, 1, 4), -1);
   uint8_t b = 1;
-  EXPECT_FALSE(sd_ring_push(&r, &b));                  // inert after a failed init
+  EXPECT_FALSE(sd_ring_push(&r, &b));  // inert after a failed init
   EXPECT_FALSE(sd_ring_pop(&r, &b));
   EXPECT_EQ(sd_ring_init(&r, storage, 2, 128), 0);
 }

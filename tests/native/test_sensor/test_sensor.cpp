@@ -4,11 +4,11 @@
 #include "sd_sensor.h"
 
 TEST(Sensor, DatasheetScaleFactors) {
-  const double gyro[4] = {131, 65.5, 32.8, 16.4};                 // MPU-6050 FS_SEL 0..3
+  const double gyro[4] = {131, 65.5, 32.8, 16.4};  // MPU-6050 FS_SEL 0..3
   for (int r = 0; r < 4; ++r) EXPECT_DOUBLE_EQ(sd_gyro_lsb_per_dps_x10((uint8_t)r) / 10.0, gyro[r]);
-  const uint16_t accel[4] = {16384, 8192, 4096, 2048};            // AFS_SEL 0..3
+  const uint16_t accel[4] = {16384, 8192, 4096, 2048};  // AFS_SEL 0..3
   for (int r = 0; r < 4; ++r) EXPECT_EQ(sd_accel_lsb_per_g((uint8_t)r), accel[r]);
-  const uint16_t hmc[8] = {1370, 1090, 820, 660, 440, 390, 330, 230};   // HMC5883L Table 9
+  const uint16_t hmc[8] = {1370, 1090, 820, 660, 440, 390, 330, 230};  // HMC5883L Table 9
   for (int g = 0; g < 8; ++g) EXPECT_EQ(sd_mag_lsb_per_gauss(SD_MAG_HMC5883L, (uint8_t)g), hmc[g]);
   EXPECT_EQ(sd_mag_lsb_per_gauss(SD_MAG_QMC5883L, 0), 12000);
   EXPECT_EQ(sd_mag_lsb_per_gauss(SD_MAG_QMC5883L, 1), 3000);

@@ -23,6 +23,7 @@ Expected: every block whose 512 bytes arrived inside one connection is in the ou
 as lost (capture's count and the reader's sequence gaps; blocks missing before the first
 received one as a missing start), never silently.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -52,14 +53,22 @@ from .framework import FAIL, PASS, Row, Skip
 NAME = "capture"
 DESCRIPTION = "capture with garbage, gaps and disconnects loses no complete block"
 
-GARBAGE = (b"ok start\n", b"# sensor mag lost\n", b"err unknown command (try help)\n",
-           b"SDLD", b"SDLH\x01\x00", b"\x00" * 17, b"\xff" * 40, b"\r\n")
+GARBAGE = (
+    b"ok start\n",
+    b"# sensor mag lost\n",
+    b"err unknown command (try help)\n",
+    b"SDLD",
+    b"SDLH\x01\x00",
+    b"\x00" * 17,
+    b"\xff" * 40,
+    b"\r\n",
+)
 
 
 def _source_log(seed: int, n_samples: int):
     recs = logwriter.make_records(n_samples, seed=seed)
     data = logwriter.make_log(recs, end=True)
-    blocks = [data[i:i + 512] for i in range(0, len(data), 512)]
+    blocks = [data[i : i + 512] for i in range(0, len(data), 512)]
     return blocks, recs
 
 
@@ -75,21 +84,21 @@ def build_stream(rng, blocks):
                 cur += GARBAGE[int(rng.integers(0, len(GARBAGE)))]
         if r > 0.25 and r < 0.35:
             cur += rng.integers(0, 256, int(rng.integers(1, 200)), dtype=np.uint8).tobytes()
-        if k > 0 and rng.random() < 0.05:            # the firmware dropped a block (gap)
+        if k > 0 and rng.random() < 0.05:  # the firmware dropped a block (gap)
             omitted += 1
             continue
-        if k > 0 and rng.random() < 0.05:            # torn block: part of it, then garbage
-            cur += blk[:int(rng.integers(1, 511))]
+        if k > 0 and rng.random() < 0.05:  # torn block: part of it, then garbage
+            cur += blk[: int(rng.integers(1, 511))]
             cur += b"\n"
             continue
-        if k > 0 and rng.random() < 0.06:            # disconnect, maybe in the middle of this block
+        if k > 0 and rng.random() < 0.06:  # disconnect, maybe in the middle of this block
             if rng.random() < 0.5:
                 cut = int(rng.integers(1, 511))
                 cur += blk[:cut]
                 segments.append(bytes(cur))
                 cur = bytearray()
-                if rng.random() < 0.5:                # the rest of the torn block arrives after the
-                    cur += blk[cut:]                  # reconnect (buffered by the OS/USB bridge)
+                if rng.random() < 0.5:  # the rest of the torn block arrives after the
+                    cur += blk[cut:]  # reconnect (buffered by the OS/USB bridge)
                 continue
             segments.append(bytes(cur))
             cur = bytearray()
@@ -103,7 +112,7 @@ def _check_output(path, blocks, delivered):
     """(expected_samples, recovered_samples, foreign_blocks)."""
     with open(path, "rb") as fh:
         out = fh.read()
-    got = [out[i:i + 512] for i in range(0, len(out), 512)]
+    got = [out[i : i + 512] for i in range(0, len(out), 512)]
     want = [blocks[k] for k in sorted(delivered)]
     got_set = set(got)
     foreign = sum(1 for g in got if g not in set(blocks))
@@ -127,11 +136,11 @@ def stream_tries(ctx, tries: int) -> Row:
         path = os.path.join(wd, f"cap-{t % 4}.bin")
         cap = Capture(path)
         for seg in segs:
-            parser = StreamParser()                      # a reconnect: new parser
+            parser = StreamParser()  # a reconnect: new parser
             pos = 0
             while pos < len(seg):
                 n = int(rng.integers(1, 1500))
-                for kind, val in parser.feed(seg[pos:pos + n]):
+                for kind, val in parser.feed(seg[pos : pos + n]):
                     if kind == "block":
                         cap.block(val)
                 pos += n
@@ -164,26 +173,46 @@ def stream_tries(ctx, tries: int) -> Row:
         head_rd = integ.missing_first_blocks if integ is not None else 0
         if head_missing:
             head_tries += 1
-            if head_cap == head_missing and head_rd == head_missing and \
-                    any("FIRST DATA BLOCK MISSING" in w for w in cap.warnings()):
+            if (
+                head_cap == head_missing
+                and head_rd == head_missing
+                and any("FIRST DATA BLOCK MISSING" in w for w in cap.warnings())
+            ):
                 head_reported += 1
-        if rec != exp or foreign or cap.lost_blocks != not_delivered - tail_missing - head_missing \
-                or gaps != cap.lost_blocks or head_cap != head_missing or head_rd != head_missing:
+        if (
+            rec != exp
+            or foreign
+            or cap.lost_blocks != not_delivered - tail_missing - head_missing
+            or gaps != cap.lost_blocks
+            or head_cap != head_missing
+            or head_rd != head_missing
+        ):
             if len(fails) < 5:
-                fails.append(f"try {t}: expected {exp} recovered {rec} foreign {foreign} "
-                             f"capture lost {cap.lost_blocks} vs not delivered {not_delivered} "
-                             f"(tail {tail_missing}, head {head_missing}) reader gaps {gaps}; missing first "
-                             f"blocks: capture {head_cap}, reader {head_rd}")
+                fails.append(
+                    f"try {t}: expected {exp} recovered {rec} foreign {foreign} "
+                    f"capture lost {cap.lost_blocks} vs not delivered {not_delivered} "
+                    f"(tail {tail_missing}, head {head_missing}) reader gaps {gaps}; missing first "
+                    f"blocks: capture {head_cap}, reader {head_rd}"
+                )
     ok = not fails
-    return Row(campaign=NAME, fault="stream: garbage, text, torn blocks, gaps, disconnects (in process)",
-               tries=tries, samples_expected=exp_t, samples_recovered=rec_t, samples_lost=exp_t - rec_t,
-               lost_counted=None, recoveries=f"{tries}/{tries}" if ok else f"{tries - len(fails)}+/{tries}",
-               claim="no complete block lost; gaps and a missing first block counted", status=PASS if ok else FAIL,
-               note=(f"{omitted_t} blocks not delivered whole, capture counted {counted_t} lost between received "
-                     f"blocks (a missing final block cannot be seen as a gap); {foreign_t} foreign/bad blocks in "
-                     f"output; {head_tries} tries lost the first data block(s) (seq 0): capture and read_log "
-                     f"reported the exact number in {head_reported}"
-                     + ("; " + " | ".join(fails) if fails else "")))
+    return Row(
+        campaign=NAME,
+        fault="stream: garbage, text, torn blocks, gaps, disconnects (in process)",
+        tries=tries,
+        samples_expected=exp_t,
+        samples_recovered=rec_t,
+        samples_lost=exp_t - rec_t,
+        lost_counted=None,
+        recoveries=f"{tries}/{tries}" if ok else f"{tries - len(fails)}+/{tries}",
+        claim="no complete block lost; gaps and a missing first block counted",
+        status=PASS if ok else FAIL,
+        note=(
+            f"{omitted_t} blocks not delivered whole, capture counted {counted_t} lost between received "
+            f"blocks (a missing final block cannot be seen as a gap); {foreign_t} foreign/bad blocks in "
+            f"output; {head_tries} tries lost the first data block(s) (seq 0): capture and read_log "
+            f"reported the exact number in {head_reported}" + ("; " + " | ".join(fails) if fails else "")
+        ),
+    )
 
 
 def _feed_capture(path, data: bytes, rng=None):
@@ -193,7 +222,7 @@ def _feed_capture(path, data: bytes, rng=None):
     pos = 0
     while pos < len(data):
         n = int(rng.integers(1, 1500)) if rng is not None else len(data)
-        for kind, val in parser.feed(data[pos:pos + n]):
+        for kind, val in parser.feed(data[pos : pos + n]):
             if kind == "block":
                 cap.block(val)
         pos += n
@@ -233,7 +262,7 @@ def cut_start_case(rng, blocks, serial: bool):
         b = data_blocks[i]
         if i == damaged:
             b = bytearray(b)
-            b[int(rng.integers(28, 508))] ^= 0x40                 # CRC fails: the block is bad
+            b[int(rng.integers(28, 508))] ^= 0x40  # CRC fails: the block is bad
             b = bytes(b)
         parts.append(b + sep())
     data = b"".join(parts)
@@ -244,8 +273,8 @@ def cut_start_case(rng, blocks, serial: bool):
         starts = np.cumsum([0] + [len(p) for p in parts])
         data = data[o:]
         hdr_missing = True
-        first_whole = int(np.searchsorted(starts, o, side="left"))   # part index of the first whole block
-        head = max(first_whole - 1, 0)                                # parts[0] is the header
+        first_whole = int(np.searchsorted(starts, o, side="left"))  # part index of the first whole block
+        head = max(first_whole - 1, 0)  # parts[0] is the header
         intact = [i for i in keep if i + 1 >= first_whole]
     return data, hdr_missing, head, intact, kind
 
@@ -275,8 +304,7 @@ def cut_start_tries(ctx, tries: int) -> Row:
         rec = 0
         if log is not None:
             got_first = set(log.blocks["first_sample_index"].tolist())
-            rec = sum(int(b[16]) for b in want
-                      if int.from_bytes(b[8:12], "little") in got_first)
+            rec = sum(int(b[16]) for b in want if int.from_bytes(b[8:12], "little") in got_first)
             integ = log.integrity
             if integ.header_missing != hdr_missing:
                 why.append(f"reader header_missing {integ.header_missing}, expected {hdr_missing}")
@@ -286,12 +314,23 @@ def cut_start_tries(ctx, tries: int) -> Row:
                 why.append("reader says ok")
             rep = verify.verify_log(log, replay=False)
             c = {x["name"]: x for x in rep["checks"]}
-            if rep["ok"] or (head and (c["sequence"]["ok"] or c["sequence"]["missing_first_blocks"] != head
-                                       or "FIRST DATA BLOCK MISSING" not in c["sequence"]["detail"])) \
-                    or (hdr_missing and (c["header"]["ok"] or "MISSING" not in c["header"]["detail"])):
-                why.append(f"verify: ok {rep['ok']}, blocks {c['blocks']['detail'][:80]}, "
-                           f"sequence {c['sequence']['detail'][:80]}")
-            if t % 5 == 0:                            # the command itself, exit code and JSON
+            if (
+                rep["ok"]
+                or (
+                    head
+                    and (
+                        c["sequence"]["ok"]
+                        or c["sequence"]["missing_first_blocks"] != head
+                        or "FIRST DATA BLOCK MISSING" not in c["sequence"]["detail"]
+                    )
+                )
+                or (hdr_missing and (c["header"]["ok"] or "MISSING" not in c["header"]["detail"]))
+            ):
+                why.append(
+                    f"verify: ok {rep['ok']}, blocks {c['blocks']['detail'][:80]}, "
+                    f"sequence {c['sequence']['detail'][:80]}"
+                )
+            if t % 5 == 0:  # the command itself, exit code and JSON
                 rc, jrep = _verify_cli(path)
                 if rc != 1 or not jrep or jrep["ok"]:
                     why.append(f"`strapdown verify` exit {rc}")
@@ -310,14 +349,23 @@ def cut_start_tries(ctx, tries: int) -> Row:
         elif why:
             fails.append("")
     ok = not fails
-    return Row(campaign=NAME, fault="cut start: header and/or first data block(s) missing, damaged or cut at "
-                                    "any byte (read_log, verify, capture)",
-               tries=tries, samples_expected=exp_t, samples_recovered=rec_t, samples_lost=exp_t - rec_t,
-               recoveries=f"{tries - len(fails)}/{tries} flagged exactly",
-               claim="missing header and missing seq 0 flagged (exact count) by all three; intact blocks kept",
-               status=PASS if ok else FAIL,
-               note=("cases: " + ", ".join(f"{k} {v}" for k, v in sorted(kinds.items()))
-                     + (f"; {len(fails)} failing: " + " | ".join(f for f in fails if f) if fails else "")))
+    return Row(
+        campaign=NAME,
+        fault="cut start: header and/or first data block(s) missing, damaged or cut at "
+        "any byte (read_log, verify, capture)",
+        tries=tries,
+        samples_expected=exp_t,
+        samples_recovered=rec_t,
+        samples_lost=exp_t - rec_t,
+        recoveries=f"{tries - len(fails)}/{tries} flagged exactly",
+        claim="missing header and missing seq 0 flagged (exact count) by all three; intact blocks kept",
+        status=PASS if ok else FAIL,
+        note=(
+            "cases: "
+            + ", ".join(f"{k} {v}" for k, v in sorted(kinds.items()))
+            + (f"; {len(fails)} failing: " + " | ".join(f for f in fails if f) if fails else "")
+        ),
+    )
 
 
 def _raw(fd):
@@ -381,8 +429,22 @@ def pty_try(ctx, t: int, rng, wd):
     os.set_blocking(master, False)
     dev = os.ttyname(slave)
     os.symlink(dev, link)
-    cmd = [sys.executable, "-m", "strapdown.cli", "capture", "--port", link, "-o", out,
-           "--reconnect-s", "8", "--idle-s", "2", "--baud", "115200"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "strapdown.cli",
+        "capture",
+        "--port",
+        link,
+        "-o",
+        out,
+        "--reconnect-s",
+        "8",
+        "--idle-s",
+        "2",
+        "--baud",
+        "115200",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     delivered = set()
     n_disc = 0
@@ -396,12 +458,12 @@ def pty_try(ctx, t: int, rng, wd):
             if k % 7 == 3:
                 _write(master, b"# status line\n" + bytes(rng.integers(0, 256, 30, dtype=np.uint8)))
             if k in cut_at:
-                _write(master, blk[:200])                # the connection dies mid-block
+                _write(master, blk[:200])  # the connection dies mid-block
                 _wait_blocks(out, len(delivered), 5.0)
                 os.close(master)
                 os.close(slave)
                 time.sleep(0.3)
-                master, slave = pty.openpty()            # the board comes back (maybe elsewhere)
+                master, slave = pty.openpty()  # the board comes back (maybe elsewhere)
                 _raw(slave)
                 os.set_blocking(master, False)
                 dev = os.ttyname(slave)
@@ -409,7 +471,7 @@ def pty_try(ctx, t: int, rng, wd):
                 os.symlink(dev, link)
                 n_disc += 1
                 t0 = time.monotonic()
-                if not _wait_open(proc.pid, dev, 10.0):   # data sent before the port is open is
+                if not _wait_open(proc.pid, dev, 10.0):  # data sent before the port is open is
                     note = "capture did not reopen the port"  # flushed by the OS, as on a real port
                     break
                 got0 = _nblocks(out)
@@ -441,11 +503,26 @@ def pty_try(ctx, t: int, rng, wd):
     with open(out + ".stderr.txt", "wb") as fh:
         fh.write(se)
     if not os.path.exists(out):
-        return 0, 0, 0, 0, n_disc, t_reconnect, f"no output; {note}; capture said {se.decode(errors='replace')[-300:]}"
+        return (
+            0,
+            0,
+            0,
+            0,
+            n_disc,
+            t_reconnect,
+            f"no output; {note}; capture said {se.decode(errors='replace')[-300:]}",
+        )
     exp, rec, foreign, _ = _check_output(out, blocks, delivered)
     summary = (so.decode(errors="replace").strip().splitlines() or [""])[-1][:200]
-    return exp, rec, foreign, se.decode(errors="replace").count("reconnecting"), n_disc, t_reconnect, \
-        (note + "; " if note else "") + summary
+    return (
+        exp,
+        rec,
+        foreign,
+        se.decode(errors="replace").count("reconnecting"),
+        n_disc,
+        t_reconnect,
+        (note + "; " if note else "") + summary,
+    )
 
 
 def _nblocks(path):
@@ -479,11 +556,19 @@ def pty_tries(ctx, tries: int) -> Row:
         if note and len(notes) < 2:
             notes.append(note)
     ok = exp_t > 0 and rec_t == exp_t and foreign_t == 0 and seen_t == disc_t
-    return Row(campaign=NAME, fault="pty: real `strapdown capture`, 2 disconnects + replug per run, garbage",
-               tries=tries, samples_expected=exp_t, samples_recovered=rec_t, samples_lost=exp_t - rec_t,
-               recoveries=f"{seen_t}/{disc_t} reconnects", recover_ms_max=(max(tr) * 1000 if tr else None),
-               claim="no complete block lost; port reopened", status=PASS if ok else FAIL,
-               note=f"{foreign_t} foreign/bad blocks in output; capture summary: " + " | ".join(notes))
+    return Row(
+        campaign=NAME,
+        fault="pty: real `strapdown capture`, 2 disconnects + replug per run, garbage",
+        tries=tries,
+        samples_expected=exp_t,
+        samples_recovered=rec_t,
+        samples_lost=exp_t - rec_t,
+        recoveries=f"{seen_t}/{disc_t} reconnects",
+        recover_ms_max=(max(tr) * 1000 if tr else None),
+        claim="no complete block lost; port reopened",
+        status=PASS if ok else FAIL,
+        note=f"{foreign_t} foreign/bad blocks in output; capture summary: " + " | ".join(notes),
+    )
 
 
 def run(ctx) -> List[Row]:

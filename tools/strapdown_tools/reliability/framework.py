@@ -7,6 +7,7 @@ worst time to recover, and PASS/FAIL against the design claim (SKIP with a reaso
 a dependency is absent). Nothing here may hang: every subprocess has a wall timeout
 and every fuzz case works on a bounded input.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -32,13 +33,13 @@ class Row:
     samples_expected: Optional[int] = None
     samples_recovered: Optional[int] = None
     samples_lost: Optional[int] = None
-    lost_counted: Optional[int] = None   # by the firmware's own counters / flags
-    recoveries: Optional[str] = None      # e.g. "20/20"
+    lost_counted: Optional[int] = None  # by the firmware's own counters / flags
+    recoveries: Optional[str] = None  # e.g. "20/20"
     recover_ms_max: Optional[float] = None
     claim: str = ""
     status: str = SKIP
     note: str = ""
-    seconds: float = 0.0                  # wall time the row took
+    seconds: float = 0.0  # wall time the row took
 
     def to_dict(self):
         return dataclasses.asdict(self)
@@ -61,9 +62,9 @@ class Context:
     jobs: int = 1
     root: str = dataclasses.field(default_factory=repo_root)
     verbose: bool = False
-    log: object = None          # callable(str) for progress lines
-    firmware: Optional[str] = None       # --firmware ELF instead of build/firmware/strapdown.elf
-    firmware_sd: Optional[str] = None    # --firmware-sd ELF instead of build/firmware/strapdown-sd.elf
+    log: object = None  # callable(str) for progress lines
+    firmware: Optional[str] = None  # --firmware ELF instead of build/firmware/strapdown.elf
+    firmware_sd: Optional[str] = None  # --firmware-sd ELF instead of build/firmware/strapdown-sd.elf
     _snapshots: set = dataclasses.field(default_factory=set)
     firmware_used: dict = dataclasses.field(default_factory=dict)
 
@@ -116,8 +117,11 @@ class Context:
                 shutil.copyfile(fw, snap)
             self._snapshots.add(snap)
             with open(snap, "rb") as fh:
-                self.firmware_used[os.path.basename(snap)] = (fw, hashlib.sha1(fh.read()).hexdigest()[:12],
-                                                              os.path.getmtime(fw))
+                self.firmware_used[os.path.basename(snap)] = (
+                    fw,
+                    hashlib.sha1(fh.read()).hexdigest()[:12],
+                    os.path.getmtime(fw),
+                )
         return snap
 
 
@@ -128,8 +132,7 @@ def run_bounded(cmd: Sequence[str], timeout_s: float, cwd=None, input_bytes=None
     """
     t0 = time.monotonic()
     try:
-        p = subprocess.run(list(cmd), cwd=cwd, input=input_bytes, capture_output=True,
-                           timeout=timeout_s)
+        p = subprocess.run(list(cmd), cwd=cwd, input=input_bytes, capture_output=True, timeout=timeout_s)
         return p.returncode, p.stdout, p.stderr, time.monotonic() - t0
     except subprocess.TimeoutExpired as exc:
         return None, exc.stdout or b"", exc.stderr or b"", time.monotonic() - t0

@@ -16,6 +16,7 @@ mutate) and checks three oracles:
 A failing input is written to DIR/fuzz-failures/ for reproduction. Each case is bounded
 in size (mutate.MAX_GROWTH) and in time (SIGALRM, CASE_TIMEOUT_S).
 """
+
 from __future__ import annotations
 
 import json
@@ -49,7 +50,8 @@ class CaseTimeout(Exception):
     pass
 
 
-_U32 = 1 << 32   # the firmware's sample index and block sequence are uint32
+_U32 = 1 << 32  # the firmware's sample index and block sequence are uint32
+
 
 def _alarm(signum, frame):  # pragma: no cover - only on a hang
     raise CaseTimeout(f"case exceeded {CASE_TIMEOUT_S:g} s")
@@ -69,25 +71,32 @@ def logwriter_bases(logwriter, seed):
     available (so verify's bit-exact replay passes on the unmutated bases)."""
     out = []
     text_lines = (b"ok start\n", b"# mag lost, retrying\n", b"err unknown command (try help)\n")
-    specs = (("sd-preallocated", 127, dict(), 4, False),
-             ("serial-capture", 95, dict(), 0, True),
-             ("lost-samples", 80, dict(gap_at=35, gap=17), 0, False),
-             ("tiny", 3, dict(), 0, False),
-             ("near-wrap", 60, dict(first=0xFFFFFFFF - 25, t0_us=0xFFFFFFFF - 60_000), 0, False))
+    specs = (
+        ("sd-preallocated", 127, dict(), 4, False),
+        ("serial-capture", 95, dict(), 0, True),
+        ("lost-samples", 80, dict(gap_at=35, gap=17), 0, False),
+        ("tiny", 3, dict(), 0, False),
+        ("near-wrap", 60, dict(first=0xFFFFFFFF - 25, t0_us=0xFFFFFFFF - 60_000), 0, False),
+    )
     for k, (name, n, kw, erased, text) in enumerate(specs):
         recs = logwriter.make_records(n, seed=seed + k)
         _replay_into(recs, logwriter)
         idx = np.arange(n, dtype=np.int64) + kw.get("first", 0)
         lost = np.zeros(n, np.int64)
         if "gap_at" in kw:
-            idx[kw["gap_at"]:] += kw["gap"]
-            lost[kw["gap_at"]:] = kw["gap"]
-        data = logwriter.make_log(recs, sample_index=idx, t0_us=kw.get("t0_us", 1_000_000),
-                                  lost_samples=lost, end=(name != "serial-capture"))
+            idx[kw["gap_at"] :] += kw["gap"]
+            lost[kw["gap_at"] :] = kw["gap"]
+        data = logwriter.make_log(
+            recs,
+            sample_index=idx,
+            t0_us=kw.get("t0_us", 1_000_000),
+            lost_samples=lost,
+            end=(name != "serial-capture"),
+        )
         if erased:
             data += b"\xff" * (512 * erased)
         if text:
-            blocks = [data[i:i + 512] for i in range(0, len(data), 512)]
+            blocks = [data[i : i + 512] for i in range(0, len(data), 512)]
             data = b"".join(blk + text_lines[i % len(text_lines)] for i, blk in enumerate(blocks))
         out.append((name, data))
     return out
@@ -96,8 +105,10 @@ def logwriter_bases(logwriter, seed):
 def _replay_into(recs, logwriter):
     blob = logwriter.default_settings_blob()
     fresh = (recs["flags"] & 1).astype(np.uint8)
-    r = core.replay_fixed({"accel": recs["accel"], "gyro": recs["gyro"], "mag": recs["mag"],
-                           "mag_fresh": fresh}, settings_blob=blob)
+    r = core.replay_fixed(
+        {"accel": recs["accel"], "gyro": recs["gyro"], "mag": recs["mag"], "mag_fresh": fresh},
+        settings_blob=blob,
+    )
     recs["cf"], recs["kf"], recs["quat"] = r["cf_bam16"], r["kf_bam16"], r["quat_q14"]
 
 
@@ -120,11 +131,11 @@ class Base:
         # sample identity is the firmware's uint32 index (the reader unwraps it relative to
         # the first valid block, which a mutation may change): compare modulo 2^32
         self.index_of = {int(s) % _U32: i for i, s in enumerate(log.sample_index.tolist())}
-        self.header = bytes(data[log.integrity.header_offset:log.integrity.header_offset + mu.BLOCK])
+        self.header = bytes(data[log.integrity.header_offset : log.integrity.header_offset + mu.BLOCK])
         offs = log.blocks["offset"].tolist()
         counts = log.blocks["record_count"].tolist()
         first = log.blocks["first_sample_index"].tolist()
-        self.blocks = [bytes(data[o:o + mu.BLOCK]) for o in offs]
+        self.blocks = [bytes(data[o : o + mu.BLOCK]) for o in offs]
         self.block_samples = [[(int(f) + j) % _U32 for j in range(int(c))] for f, c in zip(first, counts)]
 
 
@@ -143,7 +154,7 @@ def check_decoder(base: Base, data: bytes, forged: bool) -> Dict:
         # touch everything a command would use
         rep = log.integrity
         rep.summary()
-        if len(data) % 7 == 0:                       # the JSON form too, on a sample of cases
+        if len(data) % 7 == 0:  # the JSON form too, on a sample of cases
             rep.to_dict()
         recs, sidx = log.records, log.sample_index
         if len(recs) != len(sidx):
@@ -168,8 +179,11 @@ def check_decoder(base: Base, data: bytes, forged: bool) -> Dict:
         res["unhandled"] = f"{type(exc).__name__}: {exc} | " + traceback.format_exc(limit=4)[-600:]
         res["expected"] = len(expected)
         return res
-    got = np.ascontiguousarray(recs).view(np.uint8).reshape(-1, base.rec_size) if len(recs) else \
-        np.zeros((0, base.rec_size), np.uint8)
+    got = (
+        np.ascontiguousarray(recs).view(np.uint8).reshape(-1, base.rec_size)
+        if len(recs)
+        else np.zeros((0, base.rec_size), np.uint8)
+    )
     sidx_l = (np.asarray(sidx, np.int64) % _U32).tolist()
     pos = np.fromiter((base.index_of.get(int(s), -1) for s in sidx_l), np.int64, len(sidx_l))
     known = pos >= 0
@@ -186,8 +200,14 @@ def check_decoder(base: Base, data: bytes, forged: bool) -> Dict:
 
 
 def check_verify(base: Base, data: bytes, forged: bool, replay: bool = True) -> Dict:
-    res = {"unhandled": None, "format_error": False, "corrupted": 0, "expected": 0, "recovered": 0,
-           "verify_ok": None}
+    res = {
+        "unhandled": None,
+        "format_error": False,
+        "corrupted": 0,
+        "expected": 0,
+        "recovered": 0,
+        "verify_ok": None,
+    }
     try:
         log = Log.from_bytes(data, name="fuzz") if data else None
         if log is None:
@@ -218,17 +238,32 @@ def _pin_core():
     core.library_path = lambda build=True: path
 
 
-def fuzz_chunk(target: str, seed: int, n_cases: int, fail_dir: str, time_budget_s: float = 0.0,
-               max_ops: int = 3) -> Dict:
+def fuzz_chunk(
+    target: str, seed: int, n_cases: int, fail_dir: str, time_budget_s: float = 0.0, max_ops: int = 3
+) -> Dict:
     """Runs n_cases (or until time_budget_s) seeded cases; returns the merged statistics."""
     _pin_core()
     bases = [Base(n, d) for n, d in base_logs(seed=6)]
     check = check_decoder if target == "decoder" else check_verify
     rng = np.random.default_rng(seed)
-    st = {"cases": 0, "unhandled": 0, "format_errors": 0, "corrupted": 0, "expected": 0,
-          "recovered": 0, "failures": [], "kinds": {}, "max_case_s": 0.0, "verify_fail": 0,
-          "verify_pass": 0, "timeouts": 0, "known": {}, "unknown": 0, "lost_cases": 0,
-          "lost_forged": 0}
+    st = {
+        "cases": 0,
+        "unhandled": 0,
+        "format_errors": 0,
+        "corrupted": 0,
+        "expected": 0,
+        "recovered": 0,
+        "failures": [],
+        "kinds": {},
+        "max_case_s": 0.0,
+        "verify_fail": 0,
+        "verify_pass": 0,
+        "timeouts": 0,
+        "known": {},
+        "unknown": 0,
+        "lost_cases": 0,
+        "lost_forged": 0,
+    }
     old = signal.signal(signal.SIGALRM, _alarm) if hasattr(signal, "SIGALRM") else None
     t_start = time.monotonic()
     try:
@@ -243,8 +278,13 @@ def fuzz_chunk(target: str, seed: int, n_cases: int, fail_dir: str, time_budget_
             try:
                 r = check(base, data, forged)
             except CaseTimeout as exc:
-                r = {"unhandled": f"hang: {exc}", "format_error": False, "corrupted": 0,
-                     "expected": 0, "recovered": 0}
+                r = {
+                    "unhandled": f"hang: {exc}",
+                    "format_error": False,
+                    "corrupted": 0,
+                    "expected": 0,
+                    "recovered": 0,
+                }
                 st["timeouts"] += 1
             finally:
                 if old is not None:
@@ -279,9 +319,17 @@ def fuzz_chunk(target: str, seed: int, n_cases: int, fail_dir: str, time_budget_
                     fn = os.path.join(fail_dir, f"{target}-{seed}-{k}-{base.name}.bin")
                     with open(fn, "wb") as fh:
                         fh.write(data)
-                    st["failures"].append({"file": fn, "kinds": kinds, "forged": forged, "known": known,
-                                           "unhandled": r["unhandled"], "corrupted": r["corrupted"],
-                                           "lost": lost_here})
+                    st["failures"].append(
+                        {
+                            "file": fn,
+                            "kinds": kinds,
+                            "forged": forged,
+                            "known": known,
+                            "unhandled": r["unhandled"],
+                            "corrupted": r["corrupted"],
+                            "lost": lost_here,
+                        }
+                    )
     finally:
         if old is not None:
             signal.signal(signal.SIGALRM, old)
@@ -289,13 +337,39 @@ def fuzz_chunk(target: str, seed: int, n_cases: int, fail_dir: str, time_budget_
 
 
 def _merge(stats: List[Dict]) -> Dict:
-    out = {"cases": 0, "unhandled": 0, "format_errors": 0, "corrupted": 0, "expected": 0,
-           "recovered": 0, "failures": [], "kinds": {}, "max_case_s": 0.0, "verify_fail": 0,
-           "verify_pass": 0, "timeouts": 0, "known": {}, "unknown": 0, "lost_cases": 0,
-           "lost_forged": 0}
+    out = {
+        "cases": 0,
+        "unhandled": 0,
+        "format_errors": 0,
+        "corrupted": 0,
+        "expected": 0,
+        "recovered": 0,
+        "failures": [],
+        "kinds": {},
+        "max_case_s": 0.0,
+        "verify_fail": 0,
+        "verify_pass": 0,
+        "timeouts": 0,
+        "known": {},
+        "unknown": 0,
+        "lost_cases": 0,
+        "lost_forged": 0,
+    }
     for s in stats:
-        for k in ("cases", "unhandled", "format_errors", "corrupted", "expected", "recovered",
-                  "verify_fail", "verify_pass", "timeouts", "unknown", "lost_cases", "lost_forged"):
+        for k in (
+            "cases",
+            "unhandled",
+            "format_errors",
+            "corrupted",
+            "expected",
+            "recovered",
+            "verify_fail",
+            "verify_pass",
+            "timeouts",
+            "unknown",
+            "lost_cases",
+            "lost_forged",
+        ):
             out[k] += s[k]
         for kd, v in s["known"].items():
             out["known"][kd] = out["known"].get(kd, 0) + v
@@ -310,8 +384,9 @@ def _chunk_entry(a):
     return fuzz_chunk(*a)
 
 
-def run_fuzz(target: str, n_cases: int, seed: int, fail_dir: str, jobs: int = 1,
-             time_budget_s: float = 0.0) -> Dict:
+def run_fuzz(
+    target: str, n_cases: int, seed: int, fail_dir: str, jobs: int = 1, time_budget_s: float = 0.0
+) -> Dict:
     if jobs <= 1 or n_cases < 2000:
         return _merge([fuzz_chunk(target, seed, n_cases, fail_dir, time_budget_s)])
     per = (n_cases + jobs - 1) // jobs
@@ -323,38 +398,58 @@ def run_fuzz(target: str, n_cases: int, seed: int, fail_dir: str, jobs: int = 1,
 def _row(name, target, st, claim, extra_note=""):
     lost = st["expected"] - st["recovered"] if target == "decoder" else None
     ok = st["unhandled"] == 0 and st["corrupted"] == 0 and (lost in (None, 0))
-    note = (f"{st['format_errors']} inputs rejected as not-a-log (allowed only when the header is "
-            f"destroyed); {st['corrupted']} corrupted samples accepted; max case "
-            f"{st['max_case_s'] * 1000:.0f} ms; mutations: "
-            + ", ".join(f"{k} {v}" for k, v in sorted(st["kinds"].items())))
+    note = (
+        f"{st['format_errors']} inputs rejected as not-a-log (allowed only when the header is "
+        f"destroyed); {st['corrupted']} corrupted samples accepted; max case "
+        f"{st['max_case_s'] * 1000:.0f} ms; mutations: "
+        + ", ".join(f"{k} {v}" for k, v in sorted(st["kinds"].items()))
+    )
     if target == "verify":
         note += f"; verify verdicts: {st['verify_pass']} ok, {st['verify_fail']} not ok"
     if st["known"]:
         note += "; failing cases explained by known reader issues: " + ", ".join(
-            f"{k} x{v} ({KNOWN_ISSUES[k]})" for k, v in sorted(st["known"].items()))
+            f"{k} x{v} ({KNOWN_ISSUES[k]})" for k, v in sorted(st["known"].items())
+        )
     note += f"; {st['unknown']} failing cases not explained by a known issue"
-    note += (f"; forged-CRC cases (exempt from the loss oracle: a forged block may legitimately "
-             f"shadow a real one) missed {st['lost_forged']} samples")
+    note += (
+        f"; forged-CRC cases (exempt from the loss oracle: a forged block may legitimately "
+        f"shadow a real one) missed {st['lost_forged']} samples"
+    )
     if st["failures"]:
         f0 = next((f for f in st["failures"] if not f.get("known")), st["failures"][0])
-        note += (f"; {len(st['failures'])} failing inputs saved, first {f0['file']} ({'+'.join(f0['kinds'])}): "
-                 f"{(f0['unhandled'] or '')[:300]} corrupted={f0['corrupted']} lost={f0['lost']}")
+        note += (
+            f"; {len(st['failures'])} failing inputs saved, first {f0['file']} ({'+'.join(f0['kinds'])}): "
+            f"{(f0['unhandled'] or '')[:300]} corrupted={f0['corrupted']} lost={f0['lost']}"
+        )
     if extra_note:
         note += "; " + extra_note
-    return Row(campaign=name, fault="mutated/truncated logs (bit flips, runs, cuts, erased tails, "
-                                    "garbage, deletions, duplicated/swapped/zeroed/forged blocks)",
-               tries=st["cases"], samples_expected=st["expected"] if target == "decoder" else None,
-               samples_recovered=st["recovered"] if target == "decoder" else None,
-               samples_lost=lost, lost_counted=None,
-               recoveries=f"{st['unhandled']} unhandled exceptions, {st['timeouts']} hangs",
-               claim=claim, status=PASS if ok else FAIL, note=note)
+    return Row(
+        campaign=name,
+        fault="mutated/truncated logs (bit flips, runs, cuts, erased tails, "
+        "garbage, deletions, duplicated/swapped/zeroed/forged blocks)",
+        tries=st["cases"],
+        samples_expected=st["expected"] if target == "decoder" else None,
+        samples_recovered=st["recovered"] if target == "decoder" else None,
+        samples_lost=lost,
+        lost_counted=None,
+        recoveries=f"{st['unhandled']} unhandled exceptions, {st['timeouts']} hangs",
+        claim=claim,
+        status=PASS if ok else FAIL,
+        note=note,
+    )
 
 
 def run_fuzz_decoder(ctx) -> List[Row]:
     n = ctx.pick(3000, 50_000, 1_000_000)
     st = run_fuzz("decoder", n, ctx.seed, os.path.join(ctx.out_dir, "fuzz-failures"), jobs=ctx.jobs)
-    return [_row("fuzz-decoder", "decoder", st,
-                 "0 unhandled exceptions; no corrupted sample accepted; every intact block recovered")]
+    return [
+        _row(
+            "fuzz-decoder",
+            "decoder",
+            st,
+            "0 unhandled exceptions; no corrupted sample accepted; every intact block recovered",
+        )
+    ]
 
 
 def run_fuzz_verify(ctx) -> List[Row]:
@@ -370,10 +465,10 @@ def run_fuzz_verify(ctx) -> List[Row]:
 
 KNOWN_ISSUES = {
     "damaged-header": "header block damaged: the reader trusts its run number / scale "
-                      "factors (intact data blocks dropped as 'another run', or a division by zero)",
+    "factors (intact data blocks dropped as 'another run', or a division by zero)",
     "tail-after-bad-slot": "an intact block that starts inside the last aligned slot and ends in "
-                           "the unaligned tail is not resynchronised when every other unexplained "
-                           "slot is a bad-CRC or erased slot",
+    "the unaligned tail is not resynchronised when every other unexplained "
+    "slot is a bad-CRC or erased slot",
 }
 
 

@@ -6,6 +6,7 @@ was never written by the firmware: the reader may accept it, so the "no corrupte
 sample" oracle only applies to the other blocks). Output length is bounded by
 MAX_GROWTH bytes over the input so no case can blow up.
 """
+
 from __future__ import annotations
 
 import struct
@@ -15,13 +16,20 @@ BLOCK = 512
 CRC_AT = 508
 MAX_GROWTH = 4 * BLOCK
 
-TEXT_LINES = (b"ok started\n", b"err unknown command\n", b"warn eeprom invalid, defaults\n",
-              b"# sensor mag lost\n", b"\n", b"\r\n", b"ok " + b"x" * 200 + b"\n")
+TEXT_LINES = (
+    b"ok started\n",
+    b"err unknown command\n",
+    b"warn eeprom invalid, defaults\n",
+    b"# sensor mag lost\n",
+    b"\n",
+    b"\r\n",
+    b"ok " + b"x" * 200 + b"\n",
+)
 
 
 def _crc_fix(buf: bytearray, off: int) -> None:
     if off + BLOCK <= len(buf):
-        struct.pack_into("<I", buf, off + CRC_AT, zlib.crc32(bytes(buf[off:off + CRC_AT])) & 0xFFFFFFFF)
+        struct.pack_into("<I", buf, off + CRC_AT, zlib.crc32(bytes(buf[off : off + CRC_AT])) & 0xFFFFFFFF)
 
 
 def m_bitflip(rng, d):
@@ -65,9 +73,9 @@ def m_erased_tail(rng, d):
     keep = int(rng.integers(1, nb + 1)) * BLOCK
     fill = bytes([int(rng.choice([0x00, 0xFF]))])
     tail = fill * (BLOCK * int(rng.integers(1, 4)))
-    if rng.random() < 0.5 and keep < len(d):   # a torn block: first part written, rest erased
+    if rng.random() < 0.5 and keep < len(d):  # a torn block: first part written, rest erased
         cut = int(rng.integers(1, BLOCK))
-        tail = d[keep:keep + cut] + fill * (BLOCK - cut) + tail
+        tail = d[keep : keep + cut] + fill * (BLOCK - cut) + tail
     return d[:keep] + tail, "erased-tail", False
 
 
@@ -80,7 +88,7 @@ def m_insert_garbage(rng, d):
         g = b"".join(TEXT_LINES[int(k)] for k in rng.integers(0, len(TEXT_LINES), int(rng.integers(1, 4))))
     elif r < 0.8 and len(d) >= BLOCK * 2:  # a fragment of a real block (partial magic + header)
         s = int(rng.integers(1, len(d) // BLOCK)) * BLOCK
-        g = d[s:s + int(rng.integers(4, BLOCK))]
+        g = d[s : s + int(rng.integers(4, BLOCK))]
     else:
         g = bytes([int(rng.choice([0x00, 0xFF]))]) * int(rng.integers(1, BLOCK))
     return d[:i] + g + d[i:], "insert-garbage", False
@@ -91,7 +99,7 @@ def m_delete(rng, d):
         return d, "delete", False
     i = int(rng.integers(0, len(d)))
     n = int(rng.integers(1, 2 * BLOCK))
-    return d[:i] + d[i + n:], "delete", False
+    return d[:i] + d[i + n :], "delete", False
 
 
 def m_duplicate_block(rng, d):
@@ -100,7 +108,7 @@ def m_duplicate_block(rng, d):
         return d, "duplicate-block", False
     s = int(rng.integers(1, nb)) * BLOCK
     at = int(rng.integers(1, nb + 1)) * BLOCK
-    return d[:at] + d[s:s + BLOCK] + d[at:], "duplicate-block", False
+    return d[:at] + d[s : s + BLOCK] + d[at:], "duplicate-block", False
 
 
 def m_swap_blocks(rng, d):
@@ -109,8 +117,8 @@ def m_swap_blocks(rng, d):
         return d, "swap-blocks", False
     i, j = sorted(int(x) for x in rng.choice(range(1, nb), 2, replace=False))
     b = bytearray(d)
-    bi, bj = bytes(b[i * BLOCK:(i + 1) * BLOCK]), bytes(b[j * BLOCK:(j + 1) * BLOCK])
-    b[i * BLOCK:(i + 1) * BLOCK], b[j * BLOCK:(j + 1) * BLOCK] = bj, bi
+    bi, bj = bytes(b[i * BLOCK : (i + 1) * BLOCK]), bytes(b[j * BLOCK : (j + 1) * BLOCK])
+    b[i * BLOCK : (i + 1) * BLOCK], b[j * BLOCK : (j + 1) * BLOCK] = bj, bi
     return bytes(b), "swap-blocks", False
 
 
@@ -120,7 +128,7 @@ def m_zero_block(rng, d):
         return d, "zero-block", False
     i = int(rng.integers(0, nb))
     fill = bytes([int(rng.choice([0x00, 0xFF]))]) * BLOCK
-    return d[:i * BLOCK] + fill + d[(i + 1) * BLOCK:], "zero-block", False
+    return d[: i * BLOCK] + fill + d[(i + 1) * BLOCK :], "zero-block", False
 
 
 def m_forge_field(rng, d):
@@ -133,9 +141,25 @@ def m_forge_field(rng, d):
     off = i * BLOCK + int(rng.integers(0, 40 if i else CRC_AT))
     width = int(rng.choice([1, 2, 4]))
     off = min(off, i * BLOCK + CRC_AT - width)
-    val = int(rng.choice([0, 1, 0x7F, 0x80, 0xFF, 0x7FFF, 0x8000, 0xFFFF, 0x7FFFFFFF,
-                          0x80000000, 0xFFFFFFFF, int(rng.integers(0, 2**32))]))
-    b[off:off + width] = (val & ((1 << (8 * width)) - 1)).to_bytes(width, "little")
+    val = int(
+        rng.choice(
+            [
+                0,
+                1,
+                0x7F,
+                0x80,
+                0xFF,
+                0x7FFF,
+                0x8000,
+                0xFFFF,
+                0x7FFFFFFF,
+                0x80000000,
+                0xFFFFFFFF,
+                int(rng.integers(0, 2**32)),
+            ]
+        )
+    )
+    b[off : off + width] = (val & ((1 << (8 * width)) - 1)).to_bytes(width, "little")
     _crc_fix(b, i * BLOCK)
     return bytes(b), "forge-field", True
 
@@ -149,14 +173,25 @@ def m_forge_random_block(rng, d):
     b = bytearray(d)
     rnd = rng.integers(0, 256, BLOCK, dtype="uint8").tobytes()
     keep = int(rng.integers(4, 28))  # keep magic and some header fields
-    b[i * BLOCK + keep:(i + 1) * BLOCK] = rnd[keep:]
+    b[i * BLOCK + keep : (i + 1) * BLOCK] = rnd[keep:]
     _crc_fix(b, i * BLOCK)
     return bytes(b), "forge-block", True
 
 
-MUTATORS = (m_bitflip, m_byterun, m_truncate, m_truncate_block, m_erased_tail,
-            m_insert_garbage, m_delete, m_duplicate_block, m_swap_blocks, m_zero_block,
-            m_forge_field, m_forge_random_block)
+MUTATORS = (
+    m_bitflip,
+    m_byterun,
+    m_truncate,
+    m_truncate_block,
+    m_erased_tail,
+    m_insert_garbage,
+    m_delete,
+    m_duplicate_block,
+    m_swap_blocks,
+    m_zero_block,
+    m_forge_field,
+    m_forge_random_block,
+)
 
 
 def mutate(rng, data: bytes, max_ops: int = 3):

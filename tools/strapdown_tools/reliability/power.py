@@ -11,6 +11,7 @@ baseline's SD log holding every block the card had completed (rig report
 `sd.blocks_written` minus the non-log writes counted in a cut just after the file was
 opened).
 """
+
 from __future__ import annotations
 
 import shutil
@@ -55,17 +56,23 @@ def _verify_recovered(data: bytes):
 def serial_cuts(ctx, tries: int) -> Row:
     fw = ctx.require_rig()
     ee = rigrun.provision_eeprom(ctx)
-    span = ctx.pick(2.0, 3.0, 4.0)                  # seconds of logging in the baseline
+    span = ctx.pick(2.0, 3.0, 4.0)  # seconds of logging in the baseline
     total = rigrun.AUTOSTART_S + 0.5 + span
     # the baseline runs exactly like the cut runs (same length, same input), only uncut
     base = rigrun.run(ctx, "power-serial-baseline", total + 0.5, eeprom=ee, firmware=fw)
     if not base.ok:
-        return Row(campaign=NAME, fault="serial capture", status=FAIL, note=f"baseline run failed: {base.error}")
+        return Row(
+            campaign=NAME, fault="serial capture", status=FAIL, note=f"baseline run failed: {base.error}"
+        )
     bblocks = _blocks(base.serial)
     _, base_recs, _, err = _verify_recovered(base.serial)
     if err or not base_recs:
-        return Row(campaign=NAME, fault="serial capture", status=FAIL,
-                   note=f"baseline has no decodable log ({err or 'no records'})")
+        return Row(
+            campaign=NAME,
+            fault="serial capture",
+            status=FAIL,
+            note=f"baseline has no decodable log ({err or 'no records'})",
+        )
     rng = np.random.default_rng(ctx.seed + 7)
     t_start = rigrun.AUTOSTART_S + 0.05
     cuts = np.sort(t_start + (total - t_start) * (np.arange(tries) + rng.random(tries)) / tries)
@@ -73,15 +80,16 @@ def serial_cuts(ctx, tries: int) -> Row:
     not_prefix = replay_bad = unhandled = 0
     notes = []
     for i, t in enumerate(cuts):
-        r = rigrun.run(ctx, f"power-serial-{i % 8}", total + 0.5, faults=[f"power-cut@{t:.6f}"],
-                       eeprom=ee, firmware=fw)
+        r = rigrun.run(
+            ctx, f"power-serial-{i % 8}", total + 0.5, faults=[f"power-cut@{t:.6f}"], eeprom=ee, firmware=fw
+        )
         if not r.ok:
             unhandled += 1
             if len(notes) < 3:
                 notes.append(f"cut {t:.4f} s: rig failed: {r.error[:160]}")
             continue
         s = r.serial
-        if base.serial[:len(s)] != s:
+        if base.serial[: len(s)] != s:
             not_prefix += 1
         expected_blocks = [b for off, b in bblocks if off + 512 <= len(s) and b[:4] == b"SDLD"]
         exp_idx = set()
@@ -100,16 +108,27 @@ def serial_cuts(ctx, tries: int) -> Row:
         rec_t += len(exp_idx & got)
         corrupt_t += corrupt
         if (exp_idx - got or corrupt) and len(notes) < 3:
-            notes.append(f"cut {t:.4f} s: expected {len(exp_idx)} got {len(exp_idx & got)} corrupted {corrupt}")
+            notes.append(
+                f"cut {t:.4f} s: expected {len(exp_idx)} got {len(exp_idx & got)} corrupted {corrupt}"
+            )
     ok = rec_t == exp_t and corrupt_t == 0 and not_prefix == 0 and replay_bad == 0 and unhandled == 0
-    return Row(campaign=NAME, fault=f"cut during serial logging (instants spread over {total - t_start:.1f} s)",
-               tries=len(cuts), samples_expected=exp_t, samples_recovered=rec_t, samples_lost=exp_t - rec_t,
-               lost_counted=None, recoveries=f"{len(cuts) - unhandled}/{len(cuts)} decoded",
-               claim="every sample of every completed block recovered; none corrupted",
-               status=PASS if ok else FAIL,
-               note=(f"{corrupt_t} corrupted samples accepted; {not_prefix} streams not a prefix of the "
-                     f"uncut run; {replay_bad} cuts where bit-exact replay of the recovered samples failed"
-                     + ("; " + " | ".join(notes) if notes else "")))
+    return Row(
+        campaign=NAME,
+        fault=f"cut during serial logging (instants spread over {total - t_start:.1f} s)",
+        tries=len(cuts),
+        samples_expected=exp_t,
+        samples_recovered=rec_t,
+        samples_lost=exp_t - rec_t,
+        lost_counted=None,
+        recoveries=f"{len(cuts) - unhandled}/{len(cuts)} decoded",
+        claim="every sample of every completed block recovered; none corrupted",
+        status=PASS if ok else FAIL,
+        note=(
+            f"{corrupt_t} corrupted samples accepted; {not_prefix} streams not a prefix of the "
+            f"uncut run; {replay_bad} cuts where bit-exact replay of the recovered samples failed"
+            + ("; " + " | ".join(notes) if notes else "")
+        ),
+    )
 
 
 def _mounts(image: str):
@@ -134,9 +153,13 @@ def _image_blocks(image: str, headers: bool = False):
     for _, data in sd_image_data(image):
         buf = np.frombuffer(data, np.uint8)
         n = len(buf) // 512
-        slots = buf[:n * 512].reshape(n, 512)
-        cand = np.flatnonzero((slots[:, 0] == 0x53) & (slots[:, 1] == 0x44) & (slots[:, 2] == 0x4C)
-                              & ((slots[:, 3] == 0x44) | (headers & (slots[:, 3] == 0x48))))
+        slots = buf[: n * 512].reshape(n, 512)
+        cand = np.flatnonzero(
+            (slots[:, 0] == 0x53)
+            & (slots[:, 1] == 0x44)
+            & (slots[:, 2] == 0x4C)
+            & ((slots[:, 3] == 0x44) | (headers & (slots[:, 3] == 0x48)))
+        )
         for i in cand.tolist():
             blk = bytes(slots[i])
             if zlib.crc32(blk[:508]) == int.from_bytes(blk[508:], "little"):
@@ -161,8 +184,12 @@ def sd_cuts(ctx, tries: int) -> Row:
     base = rigrun.run(ctx, "power-sd-baseline", total + 0.5, eeprom=ee, firmware=fw, sd_image=bimg)
     blog = _sd_log(bimg, base.out_dir) if base.ok else None
     if not blog:
-        return Row(campaign=NAME, fault="cut during SD logging (SdFat firmware)", status=FAIL,
-                   note=f"baseline SD run left no log file ({base.error or 'no LOG*.BIN on the image'})")
+        return Row(
+            campaign=NAME,
+            fault="cut during SD logging (SdFat firmware)",
+            status=FAIL,
+            note=f"baseline SD run left no log file ({base.error or 'no LOG*.BIN on the image'})",
+        )
     with open(blog, "rb") as fh:
         bdata = fh.read()
     _, base_recs, _, _ = _verify_recovered(bdata)
@@ -175,8 +202,15 @@ def sd_cuts(ctx, tries: int) -> Row:
     notes = []
     for i, t in enumerate(cuts):
         img = image_copy(ctx, f"power-cut-{i % 4}")
-        r = rigrun.run(ctx, f"power-sd-{i % 8}", total + 0.5, faults=[f"power-cut@{t:.6f}"], eeprom=ee,
-                       firmware=fw, sd_image=img)
+        r = rigrun.run(
+            ctx,
+            f"power-sd-{i % 8}",
+            total + 0.5,
+            faults=[f"power-cut@{t:.6f}"],
+            eeprom=ee,
+            firmware=fw,
+            sd_image=img,
+        )
         if not r.ok:
             failed += 1
             if len(notes) < 3:
@@ -200,21 +234,31 @@ def sd_cuts(ctx, tries: int) -> Row:
             if exp_idx <= raw_got:
                 raw_only += 1
             if len(notes) < 3:
-                notes.append(f"cut {t:.4f}: {len(exp_idx - got)} samples on the card but not in the file "
-                             f"({'recoverable from the raw image' if exp_idx <= raw_got else 'lost'})")
+                notes.append(
+                    f"cut {t:.4f}: {len(exp_idx - got)} samples on the card but not in the file "
+                    f"({'recoverable from the raw image' if exp_idx <= raw_got else 'lost'})"
+                )
         exp_t += len(exp_idx)
         rec_t += len(exp_idx & got)
         corrupt_t += corrupt
     ok = corrupt_t == 0 and unmount == 0 and failed == 0 and rec_t == exp_t
-    return Row(campaign=NAME, fault=f"cut during SD logging (SdFat firmware, instants over {total - t_start:.1f} s)",
-               tries=len(cuts), samples_expected=exp_t, samples_recovered=rec_t, samples_lost=exp_t - rec_t,
-               recoveries=f"{len(cuts) - unmount - failed}/{len(cuts)} images mount",
-               claim="image mounts; every block on the card recovered from the file; none corrupted",
-               status=PASS if ok else FAIL,
-               note=(f"expected = data blocks found on the raw card image after the cut; recovered = read "
-                     f"from LOG*.BIN copied with mtools; {corrupt_t} corrupted samples; {failed} rig failures; "
-                     f"{raw_only} cuts recoverable only from the raw image"
-                     + ("; " + " | ".join(notes) if notes else "")))
+    return Row(
+        campaign=NAME,
+        fault=f"cut during SD logging (SdFat firmware, instants over {total - t_start:.1f} s)",
+        tries=len(cuts),
+        samples_expected=exp_t,
+        samples_recovered=rec_t,
+        samples_lost=exp_t - rec_t,
+        recoveries=f"{len(cuts) - unmount - failed}/{len(cuts)} images mount",
+        claim="image mounts; every block on the card recovered from the file; none corrupted",
+        status=PASS if ok else FAIL,
+        note=(
+            f"expected = data blocks found on the raw card image after the cut; recovered = read "
+            f"from LOG*.BIN copied with mtools; {corrupt_t} corrupted samples; {failed} rig failures; "
+            f"{raw_only} cuts recoverable only from the raw image"
+            + ("; " + " | ".join(notes) if notes else "")
+        ),
+    )
 
 
 def run(ctx) -> List[Row]:
@@ -232,6 +276,12 @@ def run(ctx) -> List[Row]:
         except Skip as exc:
             sd_why = str(exc)
     if sd_why is not None:
-        rows.append(Row(campaign=NAME, fault="cut during SD logging (SdFat firmware)", status=SKIP,
-                        note=f"skipped: {sd_why}; the serial row carries all {n_serial} cut instants"))
+        rows.append(
+            Row(
+                campaign=NAME,
+                fault="cut during SD logging (SdFat firmware)",
+                status=SKIP,
+                note=f"skipped: {sd_why}; the serial row carries all {n_serial} cut instants",
+            )
+        )
     return rows

@@ -4,6 +4,7 @@ A run goes through `strapdown.sim.run` (the one runner: scenario -> .rigin -> ri
 serial.bin / log.bin / rig-report.json) with a wall timeout; nothing is built here (the
 Makefile's `reliability` target depends on `firmware` and `rig`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -14,13 +15,13 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from strapdown import sim
-from strapdown.log.scanner import StreamSplitter as StreamParser
 from strapdown.log import Log
+from strapdown.log.scanner import StreamSplitter as StreamParser
 
 from .framework import Context, Skip
 
 RATE_HZ = 250
-AUTOSTART_S = 1          # provisioned into the EEPROM image the campaigns boot with
+AUTOSTART_S = 1  # provisioned into the EEPROM image the campaigns boot with
 _SCEN_CACHE: Dict[tuple, object] = {}
 
 
@@ -33,20 +34,31 @@ def scenario(seconds: float, seed: int = 6, name: str = "static"):
 
 @dataclasses.dataclass
 class RunOut:
-    ok: bool                        # the rig ran and wrote its report
+    ok: bool  # the rig ran and wrote its report
     error: str
     out_dir: str
-    report: dict                    # rig-report.json
+    report: dict  # rig-report.json
     serial: bytes
     log_path: Optional[str]
     sim_s: float
     wall_s: float
 
 
-def run(ctx: Context, tag: str, seconds: float, faults: Sequence[str] = (), *, sd: bool = False,
-        eeprom: Optional[str] = None, uart_lines: Sequence[str] = (), timeout_s: Optional[float] = None,
-        scenario_name: str = "static", extra: Optional[dict] = None, firmware: Optional[str] = None,
-        sd_image: Optional[str] = None) -> RunOut:
+def run(
+    ctx: Context,
+    tag: str,
+    seconds: float,
+    faults: Sequence[str] = (),
+    *,
+    sd: bool = False,
+    eeprom: Optional[str] = None,
+    uart_lines: Sequence[str] = (),
+    timeout_s: Optional[float] = None,
+    scenario_name: str = "static",
+    extra: Optional[dict] = None,
+    firmware: Optional[str] = None,
+    sd_image: Optional[str] = None,
+) -> RunOut:
     fw = firmware or ctx.require_rig(sd=sd)
     out = ctx.workdir("runs", tag)
     for f in os.listdir(out):
@@ -66,16 +78,37 @@ def run(ctx: Context, tag: str, seconds: float, faults: Sequence[str] = (), *, s
     sc = scenario(min(max(seconds, 1.0), 60.0), seed=ctx.seed, name=scenario_name)
     timeout_s = timeout_s or max(60.0, 20.0 * seconds)
     try:
-        res = sim.run(sc, seed=ctx.seed, out_dir=out, firmware=fw, rig=ctx.rig_bin, build=False,
-                      faults=list(faults), sd=sd and not sd_image, sd_image=sd_image, eeprom=ee,
-                      uart_in=uart_in, rig_seconds=seconds, progress=False, timeout_s=timeout_s,
-                      **(extra or {}))
+        res = sim.run(
+            sc,
+            seed=ctx.seed,
+            out_dir=out,
+            firmware=fw,
+            rig=ctx.rig_bin,
+            build=False,
+            faults=list(faults),
+            sd=sd and not sd_image,
+            sd_image=sd_image,
+            eeprom=ee,
+            uart_in=uart_in,
+            rig_seconds=seconds,
+            progress=False,
+            timeout_s=timeout_s,
+            **(extra or {}),
+        )
     except Exception as exc:  # noqa: BLE001 - SimError, timeouts: reported as a failed run
         serial = _read(os.path.join(out, "serial.bin"))
         return RunOut(False, f"{type(exc).__name__}: {exc}", out, {}, serial, None, seconds, 0.0)
     rep = res.rig_report or {}
-    return RunOut(True, "", out, rep, _read(res.serial_path), res.log_path, float(rep.get("simulated_seconds", seconds)),
-                  float(rep.get("wall_seconds", 0.0)))
+    return RunOut(
+        True,
+        "",
+        out,
+        rep,
+        _read(res.serial_path),
+        res.log_path,
+        float(rep.get("simulated_seconds", seconds)),
+        float(rep.get("wall_seconds", 0.0)),
+    )
 
 
 def _read(path) -> bytes:
@@ -99,11 +132,15 @@ def provision_eeprom(ctx: Context, sd: bool = False) -> str:
     path = os.path.join(ctx.workdir("eeprom"), f"provisioned-{'sd' if sd else 'serial'}.bin")
     if os.path.exists(path):
         return path
-    lines = ["@0.2 stop", f"@0.3 set autostart_s {AUTOSTART_S}",
-             f"@0.35 set backend {'both' if sd else 'serial'}", "@0.4 save"]
+    lines = [
+        "@0.2 stop",
+        f"@0.3 set autostart_s {AUTOSTART_S}",
+        f"@0.35 set backend {'both' if sd else 'serial'}",
+        "@0.4 save",
+    ]
     blank = os.path.join(ctx.workdir("eeprom"), "blank.bin")
     with open(blank, "wb") as fh:
-        fh.write(b"\xff" * 1024)                       # ATmega328P EEPROM, erased
+        fh.write(b"\xff" * 1024)  # ATmega328P EEPROM, erased
     r = run(ctx, f"provision-{'sd' if sd else 'serial'}", 1.2, uart_lines=lines, sd=sd, eeprom=blank)
     ee = os.path.join(r.out_dir, "eeprom.bin") if r.ok else None
     if not r.ok or not ee or not os.path.exists(ee):
@@ -123,17 +160,17 @@ class LogStats:
     records: int = 0
     first_index: int = 0
     last_index: int = -1
-    expected: int = 0               # samples in [first, last] (the firmware indexes every sample)
-    recovered: int = 0              # distinct sample indices present
-    lost: int = 0                   # expected - recovered
-    lost_counted: int = 0           # firmware's cumulative lost counter (last block)
+    expected: int = 0  # samples in [first, last] (the firmware indexes every sample)
+    recovered: int = 0  # distinct sample indices present
+    lost: int = 0  # expected - recovered
+    lost_counted: int = 0  # firmware's cumulative lost counter (last block)
     overflows: int = 0
     status_flags: int = 0
     bad_blocks: int = 0
     header_ok: bool = False
-    t0_s: float = 0.0               # MCU time of the first record
+    t0_s: float = 0.0  # MCU time of the first record
     rate_hz: float = RATE_HZ
-    silent_lost: int = 0            # samples the MCU clock says passed but the index skipped silently
+    silent_lost: int = 0  # samples the MCU clock says passed but the index skipped silently
     log: object = None
 
 
@@ -186,7 +223,7 @@ def silent_loss(log, rate_hz: float) -> int:
     bl = log.blocks
     if len(bl) < 4:
         return 0
-    t = np.unwrap(bl["mcu_time_us"].astype(np.float64), period=2.0 ** 32) * 1e-6
+    t = np.unwrap(bl["mcu_time_us"].astype(np.float64), period=2.0**32) * 1e-6
     idx = bl["first_sample_index"].astype(np.float64)
     off = t * rate_hz - idx
     k = min(5, len(bl) // 2)
@@ -198,9 +235,11 @@ def record_times_s(log) -> np.ndarray:
     """MCU time of each record (s): its block's mcu_time_us + position / rate. The MCU
     clock starts with the simulation, so this is the rig's simulated time (to ~1 ms)."""
     bl = log.blocks
-    rate = float(log.header.sample_rate_hz) if log.header is not None and log.header.sample_rate_hz else RATE_HZ
+    rate = (
+        float(log.header.sample_rate_hz) if log.header is not None and log.header.sample_rate_hz else RATE_HZ
+    )
     counts = bl["record_count"].astype(np.int64)
-    t_blk = np.unwrap(bl["mcu_time_us"].astype(np.float64), period=2.0 ** 32) * 1e-6
+    t_blk = np.unwrap(bl["mcu_time_us"].astype(np.float64), period=2.0**32) * 1e-6
     pos = np.concatenate([np.arange(c) for c in counts]) if len(counts) else np.zeros(0)
     return np.repeat(t_blk, counts) + pos / rate
 

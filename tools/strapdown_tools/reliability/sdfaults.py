@@ -6,6 +6,7 @@ MPU-6050 FIFO holds 85 samples = 340 ms); beyond it, samples missing from the lo
 the firmware's lost counter exactly (never silent); the firmware keeps running (no
 crash, no watchdog reset) and keeps streaming on serial.
 """
+
 from __future__ import annotations
 
 import os
@@ -31,21 +32,33 @@ def ensure_sd_firmware(ctx) -> str:
     if ctx.firmware_sd:
         return ctx.require_rig(sd=True)
     if not ctx.sdfat_present:
-        raise Skip("SdFat absent (.pio/libdeps/uno/SdFat is git-ignored and not in CI): "
-                   "SD campaigns need `make firmware-sd`")
+        raise Skip(
+            "SdFat absent (.pio/libdeps/uno/SdFat is git-ignored and not in CI): "
+            "SD campaigns need `make firmware-sd`"
+        )
     elf = ctx.firmware_sd_elf
     src = [os.path.join(ctx.root, "firmware", d) for d in ("src", os.path.join("lib", "strapdown"))]
-    newest = max((os.path.getmtime(os.path.join(dp, f)) for d in src for dp, _, fs in os.walk(d) for f in fs),
-                 default=0)
-    if ctx.level == "short":                       # make test: use what `make firmware-sd` built
+    newest = max(
+        (os.path.getmtime(os.path.join(dp, f)) for d in src for dp, _, fs in os.walk(d) for f in fs),
+        default=0,
+    )
+    if ctx.level == "short":  # make test: use what `make firmware-sd` built
         if not os.path.exists(elf):
-            raise Skip(f"{os.path.relpath(elf, ctx.root)} not built (make firmware-sd); the short "
-                       "campaign never builds it")
+            raise Skip(
+                f"{os.path.relpath(elf, ctx.root)} not built (make firmware-sd); the short "
+                "campaign never builds it"
+            )
         return ctx.require_rig(sd=True)
     if not os.path.exists(elf) or os.path.getmtime(elf) < newest:
-        ctx.say(f"   {os.path.relpath(elf, ctx.root)} missing or older than its sources: running `make firmware-sd`")
-        p = subprocess.run(["make", "--no-print-directory", "-C", ctx.root, "firmware-sd"],
-                           stdout=sys.stderr, stderr=sys.stderr, timeout=900)
+        ctx.say(
+            f"   {os.path.relpath(elf, ctx.root)} missing or older than its sources: running `make firmware-sd`"
+        )
+        p = subprocess.run(
+            ["make", "--no-print-directory", "-C", ctx.root, "firmware-sd"],
+            stdout=sys.stderr,
+            stderr=sys.stderr,
+            timeout=900,
+        )
         if p.returncode != 0 or not os.path.exists(elf):
             raise Skip(f"`make firmware-sd` failed (exit {p.returncode})")
     return ctx.require_rig(sd=True)
@@ -70,10 +83,14 @@ def sd_log_stats(image, out_dir):
 
 def one(ctx, tag, seconds, faults, fw, ee, sd=True, image=True):
     img = image_copy(ctx, tag) if image else None
-    r = rigrun.run(ctx, tag, seconds, faults=faults, eeprom=ee, firmware=fw, sd=sd and not img,
-                   sd_image=img)
-    out = {"r": r, "why": [], "serial": rigrun.log_stats(r.serial) if r.ok else rigrun.LogStats(),
-           "sd": rigrun.LogStats(), "sd_path": None}
+    r = rigrun.run(ctx, tag, seconds, faults=faults, eeprom=ee, firmware=fw, sd=sd and not img, sd_image=img)
+    out = {
+        "r": r,
+        "why": [],
+        "serial": rigrun.log_stats(r.serial) if r.ok else rigrun.LogStats(),
+        "sd": rigrun.LogStats(),
+        "sd_path": None,
+    }
     if not r.ok:
         out["why"].append(f"rig: {r.error[:200]}")
         return out
@@ -89,7 +106,9 @@ def one(ctx, tag, seconds, faults, fw, ee, sd=True, image=True):
     if s.lost != s.lost_counted:
         out["why"].append(f"serial: {s.lost} missing, firmware counted {s.lost_counted} (silent)")
     if s.silent_lost:
-        out["why"].append(f"serial: ~{s.silent_lost} samples passed on the MCU clock without an index (silent)")
+        out["why"].append(
+            f"serial: ~{s.silent_lost} samples passed on the MCU clock without an index (silent)"
+        )
     d = out["sd"]
     if d.silent_lost:
         out["why"].append(f"sd: ~{d.silent_lost} samples passed on the MCU clock without an index (silent)")
@@ -104,9 +123,10 @@ def _first_log_lba(image: str):
         return None
     buf = np.memmap(image, np.uint8, "r")
     n = len(buf) // 512
-    slots = buf[:n * 512].reshape(n, 512)
-    hit = np.flatnonzero((slots[:, 0] == 0x53) & (slots[:, 1] == 0x44) & (slots[:, 2] == 0x4C)
-                         & (slots[:, 3] == 0x48))
+    slots = buf[: n * 512].reshape(n, 512)
+    hit = np.flatnonzero(
+        (slots[:, 0] == 0x53) & (slots[:, 1] == 0x44) & (slots[:, 2] == 0x4C) & (slots[:, 3] == 0x48)
+    )
     return int(hit[0]) if len(hit) else None
 
 
@@ -125,39 +145,75 @@ def run(ctx) -> List[Row]:
         why.append("no SD log")
     if d.lost or o["serial"].lost:
         why.append(f"{max(d.lost, o['serial'].lost)} samples lost without a fault")
-    rows.append(Row(campaign=NAME, fault="no fault (reference, SD + serial)", tries=1, samples_expected=d.expected,
-                    samples_recovered=d.recovered, samples_lost=d.lost, lost_counted=d.lost_counted,
-                    recoveries=None, claim="no loss on SD and serial", status=PASS if not why else FAIL,
-                    note=f"log file starts at card block {first_lba}; " + "; ".join(why)))
-    stalls = ctx.pick([100, 250, 500], [10, 50, 100, 200, 250, 300, 500, 1000],
-                      [10, 25, 50, 100, 150, 200, 250, 275, 300, 400, 500, 750, 1000])
+    rows.append(
+        Row(
+            campaign=NAME,
+            fault="no fault (reference, SD + serial)",
+            tries=1,
+            samples_expected=d.expected,
+            samples_recovered=d.recovered,
+            samples_lost=d.lost,
+            lost_counted=d.lost_counted,
+            recoveries=None,
+            claim="no loss on SD and serial",
+            status=PASS if not why else FAIL,
+            note=f"log file starts at card block {first_lba}; " + "; ".join(why),
+        )
+    )
+    stalls = ctx.pick(
+        [100, 250, 500],
+        [10, 50, 100, 200, 250, 300, 500, 1000],
+        [10, 25, 50, 100, 150, 200, 250, 275, 300, 400, 500, 750, 1000],
+    )
     reps = ctx.pick(1, 1, 3)
     for ms in stalls:
         agg = {"exp": 0, "rec": 0, "lost": 0, "cnt": 0, "ok": 0, "why": []}
         for i in range(reps):
-            o = one(ctx, f"sd-stall-{ms}-{i}", t_fault + ms / 1000 + 1.5,
-                    [f"sd-stall@{t_fault + 0.1 * i:.3f}+{ms}"], fw, ee)
+            o = one(
+                ctx,
+                f"sd-stall-{ms}-{i}",
+                t_fault + ms / 1000 + 1.5,
+                [f"sd-stall@{t_fault + 0.1 * i:.3f}+{ms}"],
+                fw,
+                ee,
+            )
             d = o["sd"]
             why = list(o["why"])
             if not d.records:
                 why.append("no SD log")
             if ms <= DESIGN_STALL_MS and (d.lost or o["serial"].lost):
-                why.append(f"{max(d.lost, o['serial'].lost)} samples lost at a {ms} ms stall (design: none up to "
-                           f"{DESIGN_STALL_MS} ms)")
+                why.append(
+                    f"{max(d.lost, o['serial'].lost)} samples lost at a {ms} ms stall (design: none up to "
+                    f"{DESIGN_STALL_MS} ms)"
+                )
             agg["exp"] += d.expected
             agg["rec"] += d.recovered
             agg["lost"] += d.lost
             agg["cnt"] += d.lost_counted
             agg["ok"] += not why
             agg["why"] += why
-        rows.append(Row(campaign=NAME, fault=f"SD write stall {ms} ms", tries=reps, samples_expected=agg["exp"],
-                        samples_recovered=agg["rec"], samples_lost=agg["lost"], lost_counted=agg["cnt"],
-                        recoveries=f"{agg['ok']}/{reps}",
-                        claim=("no loss" if ms <= DESIGN_STALL_MS else "loss counted exactly, serial goes on"),
-                        status=PASS if agg["ok"] == reps else FAIL, note="; ".join(dict.fromkeys(agg["why"]))[:400]))
+        rows.append(
+            Row(
+                campaign=NAME,
+                fault=f"SD write stall {ms} ms",
+                tries=reps,
+                samples_expected=agg["exp"],
+                samples_recovered=agg["rec"],
+                samples_lost=agg["lost"],
+                lost_counted=agg["cnt"],
+                recoveries=f"{agg['ok']}/{reps}",
+                claim=("no loss" if ms <= DESIGN_STALL_MS else "loss counted exactly, serial goes on"),
+                status=PASS if agg["ok"] == reps else FAIL,
+                note="; ".join(dict.fromkeys(agg["why"]))[:400],
+            )
+        )
     specials = [
         ("card absent at boot", ["sd-absent"], "serial logs, error reported"),
-        ("card removed mid-run", [f"sd-remove@{t_fault:.3f}"], "serial goes on; SD part up to removal intact"),
+        (
+            "card removed mid-run",
+            [f"sd-remove@{t_fault:.3f}"],
+            "serial goes on; SD part up to removal intact",
+        ),
         ("card full", ["sd-full:{full}"], "SD stops with error flag; serial goes on"),
         ("write errors x3", [f"sd-write-error@{t_fault:.3f}x3"], "flagged; serial goes on"),
     ]
@@ -178,12 +234,29 @@ def run(ctx) -> List[Row]:
                 why.append(f"{o['sd'].records} records on a card that holds 400")
             if s.records and s.last_index < o["sd"].last_index + 100:
                 why.append("serial did not go on after the card was full")
-        if label != "card absent at boot" and s.records and not (s.status_flags & (1 << 3)) and label != "card full":
+        if (
+            label != "card absent at boot"
+            and s.records
+            and not (s.status_flags & (1 << 3))
+            and label != "card full"
+        ):
             why.append("no STORAGE_ERROR block flag on serial")
-        rows.append(Row(campaign=NAME, fault=label, tries=1, samples_expected=s.expected,
-                        samples_recovered=s.recovered, samples_lost=s.lost, lost_counted=s.lost_counted,
-                        recoveries="1/1" if not why else "0/1", claim=claim,
-                        status=PASS if not why else FAIL,
-                        note=(f"serial stream: {s.records} records; SD log: {o['sd'].records} records; "
-                              + "; ".join(why))[:500]))
+        rows.append(
+            Row(
+                campaign=NAME,
+                fault=label,
+                tries=1,
+                samples_expected=s.expected,
+                samples_recovered=s.recovered,
+                samples_lost=s.lost,
+                lost_counted=s.lost_counted,
+                recoveries="1/1" if not why else "0/1",
+                claim=claim,
+                status=PASS if not why else FAIL,
+                note=(
+                    f"serial stream: {s.records} records; SD log: {o['sd'].records} records; "
+                    + "; ".join(why)
+                )[:500],
+            )
+        )
     return rows

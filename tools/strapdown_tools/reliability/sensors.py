@@ -9,6 +9,7 @@ the magnetometer / barometer keep delivering fresh readings); a record flag or b
 status names the failing sensor; the sensor is back (fresh, error flag clear) within
 1 s after the fault ends.
 """
+
 from __future__ import annotations
 
 from typing import List, Optional
@@ -19,9 +20,11 @@ from . import rigrun
 from .framework import FAIL, PASS, Row
 
 NAME = "sensor-faults"
-DESCRIPTION = "NACKs, absent/unplugged sensors, SDA stuck low, wrong chips: loop never hangs, flags, back within 1 s"
+DESCRIPTION = (
+    "NACKs, absent/unplugged sensors, SDA stuck low, wrong chips: loop never hangs, flags, back within 1 s"
+)
 
-T_FAULT = rigrun.AUTOSTART_S + 0.7      # fault instant (s): logging runs since ~AUTOSTART_S
+T_FAULT = rigrun.AUTOSTART_S + 0.7  # fault instant (s): logging runs since ~AUTOSTART_S
 BACK_WITHIN_S = 1.0
 
 # (label, faults, rig options, sensor, fault end (s) or None for permanent, run seconds)
@@ -42,13 +45,17 @@ CASES = [
     ("clone MPU WHO_AM_I 0x72", [], {"mpu_whoami": "0x72"}, "chip-mpu", None),
     ("clone MPU WHO_AM_I 0x98", [], {"mpu_whoami": "0x98"}, "chip-mpu", None),
 ]
-SHORT = ("NACK burst mag 200 ms", "mpu unplugged 0.5 s, replugged", "SDA held low 50 ms",
-         "QMC5883L instead of HMC5883L")
+SHORT = (
+    "NACK burst mag 200 ms",
+    "mpu unplugged 0.5 s, replugged",
+    "SDA held low 50 ms",
+    "QMC5883L instead of HMC5883L",
+)
 
-FLAG = {"mag": 1 << 4, "baro": 1 << 5, "mpu": 1 << 3}          # REC_*_ERROR (strapdown.log.format)
+FLAG = {"mag": 1 << 4, "baro": 1 << 5, "mpu": 1 << 3}  # REC_*_ERROR (strapdown.log.format)
 FRESH = {"mag": 1 << 0, "baro": 1 << 2}
 AFTER_GAP = 1 << 8
-MISSING = {"mpu": 1 << 0, "mag": 1 << 1, "baro": 1 << 2}       # BLK_*_MISSING
+MISSING = {"mpu": 1 << 0, "mag": 1 << 1, "baro": 1 << 2}  # BLK_*_MISSING
 
 
 def _recovery_s(log, times, sensor, t_end) -> Optional[float]:
@@ -64,14 +71,22 @@ def _recovery_s(log, times, sensor, t_end) -> Optional[float]:
 
 
 def one_case(ctx, label, faults, opts, sensor, dur, seed_off, ee, fw):
-    t = T_FAULT + 0.037 * (seed_off % 5)                      # vary the instant a little per try
+    t = T_FAULT + 0.037 * (seed_off % 5)  # vary the instant a little per try
     t2 = t + (dur if isinstance(dur, float) else 0)
     specs = [f.format(t=f"{t:.3f}", t2=f"{t2:.3f}") for f in faults]
     # long enough to see the sensor back: fault end + 1 s + margin
     seconds = t2 + BACK_WITHIN_S + 0.4 if isinstance(dur, float) else T_FAULT + 1.5
     r = rigrun.run(ctx, f"sensor-{seed_off}", seconds, faults=specs, eeprom=ee, firmware=fw, extra=opts)
-    res = {"ok": False, "why": [], "expected": 0, "recovered": 0, "lost": 0, "counted": 0,
-           "recovery_s": None, "recovered_flag": None}
+    res = {
+        "ok": False,
+        "why": [],
+        "expected": 0,
+        "recovered": 0,
+        "lost": 0,
+        "counted": 0,
+        "recovery_s": None,
+        "recovered_flag": None,
+    }
     if not r.ok:
         res["why"].append(f"rig: {r.error[:200]}")
         return res
@@ -86,10 +101,14 @@ def one_case(ctx, label, faults, opts, sensor, dur, seed_off, ee, fw):
     st = rigrun.log_stats(r.serial)
     res.update(expected=st.expected, recovered=st.recovered, lost=st.lost, counted=st.lost_counted)
     if st.lost != st.lost_counted:
-        res["why"].append(f"{st.lost} samples missing but the firmware counted {st.lost_counted} (silent loss)")
+        res["why"].append(
+            f"{st.lost} samples missing but the firmware counted {st.lost_counted} (silent loss)"
+        )
     if st.silent_lost:
-        res["why"].append(f"~{st.silent_lost} samples passed on the MCU clock without a sample index "
-                          f"(silent loss, not in the lost counter)")
+        res["why"].append(
+            f"~{st.silent_lost} samples passed on the MCU clock without a sample index "
+            f"(silent loss, not in the lost counter)"
+        )
         res["lost"] += st.silent_lost
         res["expected"] += st.silent_lost
     log = st.log
@@ -109,7 +128,7 @@ def one_case(ctx, label, faults, opts, sensor, dur, seed_off, ee, fw):
     bst = int(np.bitwise_or.reduce(log.blocks["status"].astype(np.int64))) if len(log.blocks) else 0
     if sensor in ("mag", "baro", "mpu"):
         flagged = bool(np.any(fl & FLAG[sensor])) or bool(bst & MISSING[sensor])
-        if sensor == "mpu":                                   # a sample gap is the MPU's own flag
+        if sensor == "mpu":  # a sample gap is the MPU's own flag
             flagged = flagged or bool(np.any(fl & AFTER_GAP))
         res["recovered_flag"] = flagged
         if not flagged:
@@ -137,7 +156,9 @@ def one_case(ctx, label, faults, opts, sensor, dur, seed_off, ee, fw):
         mg = _recovery_s(log, times, "mag", t2)
         if mg is None or mg > BACK_WITHIN_S:
             res["why"].append(f"mag not back within {BACK_WITHIN_S:g} s after the bus fault (got {mg})")
-        res["recovery_s"] = max(x for x in (rs, mg) if x is not None) if (rs is not None or mg is not None) else None
+        res["recovery_s"] = (
+            max(x for x in (rs, mg) if x is not None) if (rs is not None or mg is not None) else None
+        )
     elif sensor == "chip-mag":
         h = log.header
         if h is None or "qmc" not in str(h.mag_kind).lower():
@@ -186,9 +207,20 @@ def run(ctx) -> List[Row]:
             claim = "detected and logged, nothing lost"
         else:
             claim = "errors flagged, never silent, nothing else lost"
-        rows.append(Row(campaign=NAME, fault=label, tries=tries, samples_expected=agg["exp"],
-                        samples_recovered=agg["rec"], samples_lost=agg["lost"], lost_counted=agg["cnt"],
-                        recoveries=f"{agg['ok']}/{tries}", recover_ms_max=(max(agg["rs"]) * 1000 if agg["rs"] else None),
-                        claim=claim, status=PASS if agg["ok"] == tries else FAIL,
-                        note="; ".join(dict.fromkeys(agg["why"]))[:600]))
+        rows.append(
+            Row(
+                campaign=NAME,
+                fault=label,
+                tries=tries,
+                samples_expected=agg["exp"],
+                samples_recovered=agg["rec"],
+                samples_lost=agg["lost"],
+                lost_counted=agg["cnt"],
+                recoveries=f"{agg['ok']}/{tries}",
+                recover_ms_max=(max(agg["rs"]) * 1000 if agg["rs"] else None),
+                claim=claim,
+                status=PASS if agg["ok"] == tries else FAIL,
+                note="; ".join(dict.fromkeys(agg["why"]))[:600],
+            )
+        )
     return rows

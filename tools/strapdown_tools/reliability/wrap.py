@@ -23,6 +23,7 @@ them elsewhere (and seq 0 marks the first block), so their wrap is covered in th
 (gtest: sd_acq/sd_log arithmetic across 2^32) and in the host reader (logs built with the
 counters near 2^32), not on the rig. The FIFO-overflow counter saturates (gtest).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -48,16 +49,16 @@ from .framework import FAIL, PASS, SKIP, Row, Skip, run_bounded
 NAME = "counter-wrap"
 DESCRIPTION = "32-bit us clock, sample index and every other counter started near their wrap"
 
-WRAP_S = 2 ** 32 / 1e6            # 4294.967296 s = 71.58 min
+WRAP_S = 2**32 / 1e6  # 4294.967296 s = 71.58 min
 #: clock-preset variant: micros() starts this long before its 2^32 us wrap
 PRESET_BEFORE_WRAP_US = 5_000_000
-PRESET_START_US = (1 << 32) - PRESET_BEFORE_WRAP_US          # 0xFFB3B4C0
-PRESET_MPU_PPM = 100.0            # MPU sample clock 100 ppm fast: the intervals must show it
-PRESET_RUN_NUMBER = 0xFFFFFFFF    # boot counter preset: run number at its uint32 maximum
-EEPROM_BOOT_COUNT_ADDR = 1020     # firmware/src/main.cpp SD_EEPROM_BOOT_COUNT_ADDR (uint32 LE)
-INTERVAL_TOL_US = 16.0            # per-block interval vs 10 MPU periods: 4 us clock resolution
-                                  # + interrupt latency of the data-ready edge
-SHIFT_TOL_US = 200                # preset run vs the normal firmware's run, beyond the preset
+PRESET_START_US = (1 << 32) - PRESET_BEFORE_WRAP_US  # 0xFFB3B4C0
+PRESET_MPU_PPM = 100.0  # MPU sample clock 100 ppm fast: the intervals must show it
+PRESET_RUN_NUMBER = 0xFFFFFFFF  # boot counter preset: run number at its uint32 maximum
+EEPROM_BOOT_COUNT_ADDR = 1020  # firmware/src/main.cpp SD_EEPROM_BOOT_COUNT_ADDR (uint32 LE)
+INTERVAL_TOL_US = 16.0  # per-block interval vs 10 MPU periods: 4 us clock resolution
+# + interrupt latency of the data-ready edge
+SHIFT_TOL_US = 200  # preset run vs the normal firmware's run, beyond the preset
 
 
 def _core_dir(ctx):
@@ -78,8 +79,12 @@ def gtest_binary(ctx, name):
     out = os.path.join(ctx.workdir("gtest"), name)
     if os.path.exists(out) and os.path.getmtime(out) >= newest:
         return out, ""
-    cmd = ["g++", "-std=gnu++11", "-O1", "-fno-exceptions", "-I", _core_dir(ctx)] + srcs + core + \
-          ["-lgtest", "-lpthread", "-o", out]
+    cmd = (
+        ["g++", "-std=gnu++11", "-O1", "-fno-exceptions", "-I", _core_dir(ctx)]
+        + srcs
+        + core
+        + ["-lgtest", "-lpthread", "-o", out]
+    )
     rc, so, se, _ = run_bounded(cmd, 300)
     if rc != 0:
         return None, f"compile failed: {se.decode(errors='replace')[-400:]}"
@@ -89,17 +94,28 @@ def gtest_binary(ctx, name):
 def run_gtest(ctx, name, campaign, fault, claim) -> Row:
     exe, why = gtest_binary(ctx, name)
     if not exe:
-        return Row(campaign=campaign, fault=fault, status=FAIL if "compile" in why else SKIP, note=why, claim=claim)
+        return Row(
+            campaign=campaign, fault=fault, status=FAIL if "compile" in why else SKIP, note=why, claim=claim
+        )
     rc, so, se, dt = run_bounded([exe, "--gtest_brief=1"], 120)
     text = so.decode(errors="replace")
     m = re.search(r"(\d+) tests? from \d+ test suites? ran", text)
     n = int(m.group(1)) if m else 0
     failed = re.findall(r"\[  FAILED  \] (\S+)", text)
     ok = rc == 0 and n > 0
-    return Row(campaign=campaign, fault=fault, tries=n, recoveries=f"{n - len(set(failed))}/{n} tests pass",
-               claim=claim, status=PASS if ok else FAIL,
-               note=(f"{exe}" + (f"; failed: {', '.join(sorted(set(failed)))}" if failed else "")
-                     + ("; timed out" if rc is None else "")))
+    return Row(
+        campaign=campaign,
+        fault=fault,
+        tries=n,
+        recoveries=f"{n - len(set(failed))}/{n} tests pass",
+        claim=claim,
+        status=PASS if ok else FAIL,
+        note=(
+            f"{exe}"
+            + (f"; failed: {', '.join(sorted(set(failed)))}" if failed else "")
+            + ("; timed out" if rc is None else "")
+        ),
+    )
 
 
 def host_wrap(ctx) -> List[Row]:
@@ -107,10 +123,12 @@ def host_wrap(ctx) -> List[Row]:
     n = 400
     recs = logwriter.make_records(n, seed=ctx.seed)
     cases = {
-        "MCU us clock wraps inside the log (71.6 min)": [dict(first=0, t0_us=(1 << 32) - int(k * 4000) - 777)
-                                                         for k in range(0, 100, 7)],
-        "sample index wraps at 2^32 inside the log": [dict(first=(1 << 32) - k, t0_us=123456) for k in
-                                                      (1, 5, 10, 11, 37, 200)],
+        "MCU us clock wraps inside the log (71.6 min)": [
+            dict(first=0, t0_us=(1 << 32) - int(k * 4000) - 777) for k in range(0, 100, 7)
+        ],
+        "sample index wraps at 2^32 inside the log": [
+            dict(first=(1 << 32) - k, t0_us=123456) for k in (1, 5, 10, 11, 37, 200)
+        ],
     }
     for label, variants in cases.items():
         exp = rec = 0
@@ -123,8 +141,10 @@ def host_wrap(ctx) -> List[Row]:
             t = log.time_s
             dt = np.diff(t)
             if not (np.all(dt > 0) and np.allclose(dt, 1 / 250.0, rtol=1e-3)):
-                why.append(f"time axis not continuous (first {v['first']}, t0 {v['t0_us']}): "
-                           f"min step {dt.min():.6g} s")
+                why.append(
+                    f"time axis not continuous (first {v['first']}, t0 {v['t0_us']}): "
+                    f"min step {dt.min():.6g} s"
+                )
             di = np.diff(log.sample_index)
             if not np.all(di == 1):
                 why.append(f"sample index not continuous across the wrap (jump {int(di.min())})")
@@ -132,27 +152,48 @@ def host_wrap(ctx) -> List[Row]:
             bad = [c["name"] for c in rep["checks"] if c.get("ok") is False]
             if bad:
                 why.append(f"verify fails {bad}")
-        rows.append(Row(campaign=NAME, fault=f"host: {label}", tries=len(variants), samples_expected=exp,
-                        samples_recovered=rec, samples_lost=exp - rec, recoveries=None,
-                        claim="read_log/verify: continuous index and time, no false gap",
-                        status=PASS if not why else FAIL,
-                        note="; ".join(dict.fromkeys(why))[:500] + (
-                            " (2^32 samples = 198 days at 250 Hz, 49.7 days at 1 kHz)" if "index" in label and why else "")))
+        rows.append(
+            Row(
+                campaign=NAME,
+                fault=f"host: {label}",
+                tries=len(variants),
+                samples_expected=exp,
+                samples_recovered=rec,
+                samples_lost=exp - rec,
+                recoveries=None,
+                claim="read_log/verify: continuous index and time, no false gap",
+                status=PASS if not why else FAIL,
+                note="; ".join(dict.fromkeys(why))[:500]
+                + (
+                    " (2^32 samples = 198 days at 250 Hz, 49.7 days at 1 kHz)"
+                    if "index" in label and why
+                    else ""
+                ),
+            )
+        )
     # the data-block sequence number (uint32) wrapping: blocks built one by one
     exp = rec = 0
     why = []
     for start in ((1 << 32) - 1, (1 << 32) - 3, (1 << 32) - 20):
         blocks = [logwriter.header_block()]
         for k in range(40):
-            blocks.append(logwriter.data_block(recs[10 * k:10 * k + 10], seq=(start + k) & 0xFFFFFFFF,
-                                               first_sample_index=10 * k, mcu_time_us=1000 + 40000 * k,
-                                               block_type=lf.BLOCK_END if k == 39 else lf.BLOCK_DATA))
+            blocks.append(
+                logwriter.data_block(
+                    recs[10 * k : 10 * k + 10],
+                    seq=(start + k) & 0xFFFFFFFF,
+                    first_sample_index=10 * k,
+                    mcu_time_us=1000 + 40000 * k,
+                    block_type=lf.BLOCK_END if k == 39 else lf.BLOCK_DATA,
+                )
+            )
         log = Log.from_bytes(b"".join(blocks))
         exp += 400
         rec += len(np.unique(log.sample_index))
         integ = log.integrity
         if integ.sequence_gaps or integ.sequence_reorders or integ.duplicate_blocks:
-            why.append(f"seq from {start}: gaps {integ.sequence_gaps[:2]} reorders {integ.sequence_reorders[:2]}")
+            why.append(
+                f"seq from {start}: gaps {integ.sequence_gaps[:2]} reorders {integ.sequence_reorders[:2]}"
+            )
         # a log starting at seq != 0 lacks the run's first blocks: that (and only that) must be flagged
         if integ.missing_first_blocks != start:
             why.append(f"seq from {start}: reader reports {integ.missing_first_blocks} missing first blocks")
@@ -161,11 +202,20 @@ def host_wrap(ctx) -> List[Row]:
         seq_c = [c for c in rep["checks"] if c["name"] == "sequence"][0]
         if bad != ["sequence"] or seq_c.get("sequence_gaps") or seq_c.get("missing_first_blocks") != start:
             why.append(f"verify fails {bad} (expected only `sequence`, for the missing start)")
-    rows.append(Row(campaign=NAME, fault="host: block sequence number wraps at 2^32 inside the log", tries=3,
-                    samples_expected=exp, samples_recovered=rec, samples_lost=exp - rec,
-                    claim="no false gap / reorder; the missing start (seq != 0) flagged",
-                    status=PASS if not why else FAIL,
-                    note="; ".join(dict.fromkeys(why))[:400] + (" (2^32 blocks = 5.4 years at 250 Hz)" if why else "")))
+    rows.append(
+        Row(
+            campaign=NAME,
+            fault="host: block sequence number wraps at 2^32 inside the log",
+            tries=3,
+            samples_expected=exp,
+            samples_recovered=rec,
+            samples_lost=exp - rec,
+            claim="no false gap / reorder; the missing start (seq != 0) flagged",
+            status=PASS if not why else FAIL,
+            note="; ".join(dict.fromkeys(why))[:400]
+            + (" (2^32 blocks = 5.4 years at 250 Hz)" if why else ""),
+        )
+    )
     return rows
 
 
@@ -178,13 +228,20 @@ def rig_wrap(ctx) -> Row:
     speed = float(probe.report.get("speed_ratio") or 0.0) if probe.ok else 0.0
     budget_s = 45 * 60
     if speed <= 0 or seconds / speed > budget_s:
-        raise Skip(f"needs {seconds:.0f} s of simulated time: {seconds / max(speed, 1e-9) / 60:.0f} min at the "
-                   f"rig speed measured now ({speed:.2f} sim s per wall s), over the {budget_s // 60} min budget; "
-                   "the clock-preset row (-DSD_CLOCK_START_US) covers the wrap in seconds")
+        raise Skip(
+            f"needs {seconds:.0f} s of simulated time: {seconds / max(speed, 1e-9) / 60:.0f} min at the "
+            f"rig speed measured now ({speed:.2f} sim s per wall s), over the {budget_s // 60} min budget; "
+            "the clock-preset row (-DSD_CLOCK_START_US) covers the wrap in seconds"
+        )
     r = rigrun.run(ctx, "micros-wrap", seconds, eeprom=ee, firmware=fw, timeout_s=3 * 3600)
     if not r.ok:
-        return Row(campaign=NAME, fault="rig: firmware logs across its micros() wrap (71.6 min run)",
-                   tries=1, status=FAIL, note=f"rig: {r.error[:300]}")
+        return Row(
+            campaign=NAME,
+            fault="rig: firmware logs across its micros() wrap (71.6 min run)",
+            tries=1,
+            status=FAIL,
+            note=f"rig: {r.error[:300]}",
+        )
     st = rigrun.log_stats(r.log_path or r.serial)
     why = []
     if st.lost or st.lost_counted or st.silent_lost:
@@ -203,11 +260,19 @@ def rig_wrap(ctx) -> Row:
         why.append("no log")
     if r.report.get("resets"):
         why.append(f"{r.report['resets']} resets")
-    return Row(campaign=NAME, fault="rig: firmware logs across its micros() wrap (71.6 min run)", tries=1,
-               samples_expected=st.expected, samples_recovered=st.recovered, samples_lost=st.lost,
-               lost_counted=st.lost_counted, recoveries=None, claim="no loss, sensors keep updating",
-               status=PASS if not why else FAIL,
-               note=f"{r.sim_s:.0f} s simulated in {r.wall_s:.0f} s; " + "; ".join(why))
+    return Row(
+        campaign=NAME,
+        fault="rig: firmware logs across its micros() wrap (71.6 min run)",
+        tries=1,
+        samples_expected=st.expected,
+        samples_recovered=st.recovered,
+        samples_lost=st.lost,
+        lost_counted=st.lost_counted,
+        recoveries=None,
+        claim="no loss, sensors keep updating",
+        status=PASS if not why else FAIL,
+        note=f"{r.sim_s:.0f} s simulated in {r.wall_s:.0f} s; " + "; ".join(why),
+    )
 
 
 def build_wrap_firmware(ctx, start_us: int = PRESET_START_US) -> str:
@@ -220,15 +285,24 @@ def build_wrap_firmware(ctx, start_us: int = PRESET_START_US) -> str:
     elf = os.path.join(out, "strapdown.elf")
     # the ELF target, not `firmware`: no flash-size gate for a test-only variant (it is a
     # few bytes larger than the shipped image; the rig's ATmega328P has the full 32 KB)
-    cmd = ["make", "-C", ctx.root, "--no-print-directory", f"FW_OUT={out}",
-           f"FW_EXTRA_DEFS=-DSD_CLOCK_START_US={start_us:#x}UL", elf]
+    cmd = [
+        "make",
+        "-C",
+        ctx.root,
+        "--no-print-directory",
+        f"FW_OUT={out}",
+        f"FW_EXTRA_DEFS=-DSD_CLOCK_START_US={start_us:#x}UL",
+        elf,
+    ]
     stamp = os.path.join(out, "clock-start-us.txt")
     if os.path.exists(stamp) and open(stamp).read().strip() != f"{start_us:#x}":
-        shutil.rmtree(out, ignore_errors=True)            # other start value: rebuild everything
+        shutil.rmtree(out, ignore_errors=True)  # other start value: rebuild everything
     rc, so, se, _ = run_bounded(cmd, 600)
     if rc != 0 or not os.path.exists(elf):
-        raise RuntimeError(f"building the clock-preset firmware failed ({' '.join(cmd)}): "
-                           f"{(se or so).decode(errors='replace')[-400:]}")
+        raise RuntimeError(
+            f"building the clock-preset firmware failed ({' '.join(cmd)}): "
+            f"{(se or so).decode(errors='replace')[-400:]}"
+        )
     os.makedirs(out, exist_ok=True)
     with open(stamp, "w") as fh:
         fh.write(f"{start_us:#x}\n")
@@ -241,14 +315,24 @@ def _preset_eeprom(ctx, run_number: int) -> str:
     src = rigrun.provision_eeprom(ctx)
     dst = os.path.join(ctx.workdir("eeprom"), f"provisioned-run-{run_number:08x}.bin")
     data = bytearray(open(src, "rb").read())
-    data[EEPROM_BOOT_COUNT_ADDR:EEPROM_BOOT_COUNT_ADDR + 4] = struct.pack("<I", (run_number - 1) & 0xFFFFFFFF)
+    data[EEPROM_BOOT_COUNT_ADDR : EEPROM_BOOT_COUNT_ADDR + 4] = struct.pack(
+        "<I", (run_number - 1) & 0xFFFFFFFF
+    )
     with open(dst, "wb") as fh:
         fh.write(data)
     return dst
 
 
-def check_wrap_run(log, report: dict, start_us: int, mpu_ppm: float, rate_hz: float = 250.0,
-                   baseline=None, replay: bool = True, run_number: int = PRESET_RUN_NUMBER) -> dict:
+def check_wrap_run(
+    log,
+    report: dict,
+    start_us: int,
+    mpu_ppm: float,
+    rate_hz: float = 250.0,
+    baseline=None,
+    replay: bool = True,
+    run_number: int = PRESET_RUN_NUMBER,
+) -> dict:
     """Oracles of the clock-preset run: returns {"why": [...], figures...} (no reason = PASS)."""
     why = []
     fig = {}
@@ -269,11 +353,13 @@ def check_wrap_run(log, report: dict, start_us: int, mpu_ppm: float, rate_hz: fl
     t_raw = bl["mcu_time_us"].astype(np.int64)
     crossed = bool(np.any(np.diff(t_raw) < 0))
     if not crossed or ts.get("wraps") != 1:
-        why.append(f"the log does not cross the 2^32 us wrap once (first {int(t_raw[0])}, last {int(t_raw[-1])}, "
-                   f"verify counted {ts.get('wraps')} wraps)")
+        why.append(
+            f"the log does not cross the 2^32 us wrap once (first {int(t_raw[0])}, last {int(t_raw[-1])}, "
+            f"verify counted {ts.get('wraps')} wraps)"
+        )
     # intervals: block to block, per sample, against the MPU clock (rig --mpu-ppm)
     t = t_raw.astype(np.float64)
-    t_un = t[0] + np.r_[0, np.cumsum((np.diff(t_raw) + 2 ** 31) % 2 ** 32 - 2 ** 31)]
+    t_un = t[0] + np.r_[0, np.cumsum((np.diff(t_raw) + 2**31) % 2**32 - 2**31)]
     idx = bl["first_sample_index"].astype(np.float64)
     period_us = 1e6 / (rate_hz * (1 + mpu_ppm * 1e-6))
     dev = np.diff(t_un) - np.diff(idx) * period_us
@@ -283,8 +369,10 @@ def check_wrap_run(log, report: dict, start_us: int, mpu_ppm: float, rate_hz: fl
     if np.any(np.diff(t_un) <= 0):
         why.append("block timestamps not monotonic after unwrapping")
     if fig["interval_dev_max_us"] > INTERVAL_TOL_US:
-        why.append(f"a block interval is {fig['interval_dev_max_us']:.1f} us off its samples x "
-                   f"{period_us:.4f} us (tolerance {INTERVAL_TOL_US:g})")
+        why.append(
+            f"a block interval is {fig['interval_dev_max_us']:.1f} us off its samples x "
+            f"{period_us:.4f} us (tolerance {INTERVAL_TOL_US:g})"
+        )
     fit = ts.get("rate_hz") or float("nan")
     fig["rate_hz"] = fit
     fig["rate_ppm"] = (fit / rate_hz - 1) * 1e6
@@ -301,17 +389,21 @@ def check_wrap_run(log, report: dict, start_us: int, mpu_ppm: float, rate_hz: fl
     # not yet in a complete block at the end: the open block (<= 9 records), the block the
     # run's end cut on the wire (10) and the FIFO backlog (a few): the firmware tests' 24
     if pulses is not None and not (0 <= pulses - n <= 24):
-        why.append(f"{n} records logged but the MPU signalled {pulses} samples (at most the open block, "
-                   "the block on the wire and the FIFO backlog may differ)")
+        why.append(
+            f"{n} records logged but the MPU signalled {pulses} samples (at most the open block, "
+            "the block on the wire and the FIFO backlog may differ)"
+        )
     lost = int(log.integrity.lost_samples)
     fig["lost_counted"] = lost
     if log.integrity.missing_samples or lost or log.integrity.fifo_overflows:
-        why.append(f"{log.integrity.missing_samples} samples missing, firmware counted {lost} lost, "
-                   f"{log.integrity.fifo_overflows} FIFO overflows")
+        why.append(
+            f"{log.integrity.missing_samples} samples missing, firmware counted {lost} lost, "
+            f"{log.integrity.fifo_overflows} FIFO overflows"
+        )
     if log.header is not None and log.header.run_number != run_number:
         why.append(f"run number {log.header.run_number:#x}, expected {run_number:#x} (EEPROM preset)")
     if log.header is not None:
-        d0 = (int(log.header.start_mcu_time_us) - start_us) % 2 ** 32
+        d0 = (int(log.header.start_mcu_time_us) - start_us) % 2**32
         fig["header_us_after_start"] = d0
     fresh_after = None
     if crossed:
@@ -330,17 +422,22 @@ def check_wrap_run(log, report: dict, start_us: int, mpu_ppm: float, rate_hz: fl
         # Records are not compared bit for bit: the slow sensors (mag, baro) are read on a
         # schedule whose phase moves with the firmware's few-cycle timing differences.
         bb = baseline.blocks
-        same = len(bb) == len(bl) and all(np.array_equal(bb[k], bl[k]) for k in
-                                          ("seq", "first_sample_index", "record_count"))
+        same = len(bb) == len(bl) and all(
+            np.array_equal(bb[k], bl[k]) for k in ("seq", "first_sample_index", "record_count")
+        )
         if len(baseline.records) != n or not same:
-            why.append(f"sample/block structure differs from the normal firmware's run "
-                       f"({len(baseline.records)} vs {n} records, {len(bb)} vs {len(bl)} blocks)")
+            why.append(
+                f"sample/block structure differs from the normal firmware's run "
+                f"({len(baseline.records)} vs {n} records, {len(bb)} vs {len(bl)} blocks)"
+            )
         else:
-            sh = (bl["mcu_time_us"].astype(np.int64) - bb["mcu_time_us"].astype(np.int64)) % 2 ** 32 - start_us
+            sh = (bl["mcu_time_us"].astype(np.int64) - bb["mcu_time_us"].astype(np.int64)) % 2**32 - start_us
             fig["shift_vs_baseline_us"] = [int(sh.min()), int(sh.max())]
             if sh.min() < -SHIFT_TOL_US or sh.max() > SHIFT_TOL_US:
-                why.append(f"timestamps vs the normal firmware: shift {fig['shift_vs_baseline_us']} us after the "
-                           f"preset (must stay within {SHIFT_TOL_US:g} us)")
+                why.append(
+                    f"timestamps vs the normal firmware: shift {fig['shift_vs_baseline_us']} us after the "
+                    f"preset (must stay within {SHIFT_TOL_US:g} us)"
+                )
     return {"why": why, **fig}
 
 
@@ -352,8 +449,10 @@ def _verify_command(path) -> int:
 
 def rig_wrap_preset(ctx) -> Row:
     seconds = ctx.pick(10.3, 20.3, 60.3)
-    fault = (f"rig: firmware with micros() preset 5 s before its 2^32 us wrap, {seconds - 0.3:.0f} s of serial "
-             "logging at 250 Hz across it")
+    fault = (
+        f"rig: firmware with micros() preset 5 s before its 2^32 us wrap, {seconds - 0.3:.0f} s of serial "
+        "logging at 250 Hz across it"
+    )
     claim = "monotonic time, 4 ms intervals within the MPU ppm, no loss, count = rate x duration"
     fw_base = ctx.require_rig()
     try:
@@ -364,19 +463,26 @@ def rig_wrap_preset(ctx) -> Row:
     snap = os.path.join(ctx.workdir("firmware"), "strapdown-wrap.elf")
     shutil.copyfile(elf, snap)
     with open(snap, "rb") as fh:
-        ctx.firmware_used["strapdown-wrap.elf"] = (elf, hashlib.sha1(fh.read()).hexdigest()[:12],
-                                                   os.path.getmtime(elf))
+        ctx.firmware_used["strapdown-wrap.elf"] = (
+            elf,
+            hashlib.sha1(fh.read()).hexdigest()[:12],
+            os.path.getmtime(elf),
+        )
     elf_used, elf = elf, snap
     ee = _preset_eeprom(ctx, PRESET_RUN_NUMBER)
     extra = {"mpu_ppm": PRESET_MPU_PPM}
     r = rigrun.run(ctx, "micros-wrap-preset", seconds, eeprom=ee, firmware=elf, extra=extra)
     b = rigrun.run(ctx, "micros-wrap-baseline", seconds, eeprom=ee, firmware=fw_base, extra=extra)
     if not r.ok:
-        return Row(campaign=NAME, fault=fault, tries=1, status=FAIL, claim=claim, note=f"rig: {r.error[:300]}")
+        return Row(
+            campaign=NAME, fault=fault, tries=1, status=FAIL, claim=claim, note=f"rig: {r.error[:300]}"
+        )
     st = rigrun.log_stats(r.serial)
     base = rigrun.log_stats(b.serial).log if b.ok else None
     if st.log is None:
-        return Row(campaign=NAME, fault=fault, tries=1, status=FAIL, claim=claim, note="no log in the serial stream")
+        return Row(
+            campaign=NAME, fault=fault, tries=1, status=FAIL, claim=claim, note="no log in the serial stream"
+        )
     # The simulation ends wherever the UART is: a block it cut in half is the harness's, not
     # the firmware's (verify would report it as a torn tail). Check and verify the capture up
     # to its last complete block.
@@ -388,7 +494,7 @@ def rig_wrap_preset(ctx) -> Row:
             data = fh.read()
         cap = os.path.join(r.out_dir, "serial-whole-blocks.bin")
         with open(cap, "wb") as fh:
-            fh.write(data[:len(data) - torn])
+            fh.write(data[: len(data) - torn])
         log = Log.open(cap)
     res = check_wrap_run(log, r.report, PRESET_START_US, PRESET_MPU_PPM, baseline=base)
     why = res["why"]
@@ -400,29 +506,47 @@ def rig_wrap_preset(ctx) -> Row:
         why.append(f"rig: resets {r.report.get('resets')}, crashed {r.report.get('crashed')}")
     if base is None:
         why.append(f"baseline run of the normal firmware failed: {b.error[:200]}")
-    note = (f"{res.get('records')} records over {res.get('duration_s', 0):.3f} s (MCU clock, across the wrap), "
-            f"MPU {res.get('mpu_pulses')} data-ready pulses; rate {res.get('rate_hz', 0):.5f} Hz "
-            f"({res.get('rate_ppm', 0):+.1f} ppm, MPU set {PRESET_MPU_PPM:+g} ppm); block intervals within "
-            f"{res.get('interval_dev_max_us', float('nan')):.1f} us of samples x period "
-            f"(the one across the wrap {res.get('interval_dev_at_wrap_us') or float('nan'):+.1f} us); "
-            f"jitter max {res.get('jitter_max_us') or float('nan'):.1f} us; "
-            f"{res.get('wraps')} wrap(s) seen by verify (`strapdown verify serial.bin` exit {rc_cli}); "
-            f"run number {PRESET_RUN_NUMBER:#x}; "
-            f"fresh after the wrap {res.get('fresh_after_wrap')}; timestamp shift vs the normal firmware's run "
-            f"{res.get('shift_vs_baseline_us')} us after the preset; "
-            f"firmware {os.path.relpath(elf_used, ctx.root)} (-DSD_CLOCK_START_US={PRESET_START_US:#x}UL)")
+    note = (
+        f"{res.get('records')} records over {res.get('duration_s', 0):.3f} s (MCU clock, across the wrap), "
+        f"MPU {res.get('mpu_pulses')} data-ready pulses; rate {res.get('rate_hz', 0):.5f} Hz "
+        f"({res.get('rate_ppm', 0):+.1f} ppm, MPU set {PRESET_MPU_PPM:+g} ppm); block intervals within "
+        f"{res.get('interval_dev_max_us', float('nan')):.1f} us of samples x period "
+        f"(the one across the wrap {res.get('interval_dev_at_wrap_us') or float('nan'):+.1f} us); "
+        f"jitter max {res.get('jitter_max_us') or float('nan'):.1f} us; "
+        f"{res.get('wraps')} wrap(s) seen by verify (`strapdown verify serial.bin` exit {rc_cli}); "
+        f"run number {PRESET_RUN_NUMBER:#x}; "
+        f"fresh after the wrap {res.get('fresh_after_wrap')}; timestamp shift vs the normal firmware's run "
+        f"{res.get('shift_vs_baseline_us')} us after the preset; "
+        f"firmware {os.path.relpath(elf_used, ctx.root)} (-DSD_CLOCK_START_US={PRESET_START_US:#x}UL)"
+    )
     if why:
         note = "; ".join(why)[:600] + " | " + note
-    return Row(campaign=NAME, fault=fault, tries=1, samples_expected=st.expected, samples_recovered=st.recovered,
-               samples_lost=st.lost, lost_counted=st.lost_counted, recoveries=None, claim=claim,
-               status=PASS if not why else FAIL, note=note)
+    return Row(
+        campaign=NAME,
+        fault=fault,
+        tries=1,
+        samples_expected=st.expected,
+        samples_recovered=st.recovered,
+        samples_lost=st.lost,
+        lost_counted=st.lost_counted,
+        recoveries=None,
+        claim=claim,
+        status=PASS if not why else FAIL,
+        note=note,
+    )
 
 
 def run(ctx) -> List[Row]:
-    rows = [run_gtest(ctx, "test_reliability_wrap", NAME,
-                      "core: micros() deadlines, sensor retry, BMP180 sequencer, sample index/lost counter "
-                      "across 2^32 and 2^31, uint16 counters saturating (gtest)",
-                      "no stall, exact counts, saturation instead of wrap")]
+    rows = [
+        run_gtest(
+            ctx,
+            "test_reliability_wrap",
+            NAME,
+            "core: micros() deadlines, sensor retry, BMP180 sequencer, sample index/lost counter "
+            "across 2^32 and 2^31, uint16 counters saturating (gtest)",
+            "no stall, exact counts, saturation instead of wrap",
+        )
+    ]
     try:
         rows += host_wrap(ctx)
     except ImportError as exc:
@@ -430,18 +554,36 @@ def run(ctx) -> List[Row]:
     try:
         rows.append(rig_wrap_preset(ctx))
     except Skip as exc:
-        rows.append(Row(campaign=NAME, fault="rig: firmware with micros() preset before its 2^32 us wrap",
-                        status=SKIP, note=str(exc)))
+        rows.append(
+            Row(
+                campaign=NAME,
+                fault="rig: firmware with micros() preset before its 2^32 us wrap",
+                status=SKIP,
+                note=str(exc),
+            )
+        )
     if ctx.level == "long":
         try:
             rows.append(rig_wrap(ctx))
         except Exception as exc:  # noqa: BLE001
             if not isinstance(exc, Skip):
                 raise
-            rows.append(Row(campaign=NAME, fault="rig: firmware logs across its micros() wrap", status=SKIP,
-                            note=str(exc)))
+            rows.append(
+                Row(
+                    campaign=NAME,
+                    fault="rig: firmware logs across its micros() wrap",
+                    status=SKIP,
+                    note=str(exc),
+                )
+            )
     else:
-        rows.append(Row(campaign=NAME, fault="rig: firmware logs across its micros() wrap (71.6 min run)",
-                        status=SKIP, note="long campaign only (a 4315 s simulation); the clock-preset row "
-                                          "above takes the same firmware across the same wrap in seconds"))
+        rows.append(
+            Row(
+                campaign=NAME,
+                fault="rig: firmware logs across its micros() wrap (71.6 min run)",
+                status=SKIP,
+                note="long campaign only (a 4315 s simulation); the clock-preset row "
+                "above takes the same firmware across the same wrap in seconds",
+            )
+        )
     return rows
