@@ -7,39 +7,13 @@ import os
 import numpy as np
 
 from ..errors import UserError
+from ..log.reader import COLUMNS
 from ._common import check_output, open_log, warn_if_not_clean, writing
 
 NAME = "export"
 HELP = "export a log to CSV (the paper's columns), NPZ or HDF5"
 
-CSV_COLUMNS = [
-    "time_s",
-    "sample_index",
-    "ax_mps2",
-    "ay_mps2",
-    "az_mps2",
-    "gx_dps",
-    "gy_dps",
-    "gz_dps",
-    "mx_gauss",
-    "my_gauss",
-    "mz_gauss",
-    "temp_c",
-    "baro_pa",
-    "cf_roll_deg",
-    "cf_pitch_deg",
-    "cf_heading_deg",
-    "kf_roll_deg",
-    "kf_pitch_deg",
-    "kf_heading_deg",
-    "qw",
-    "qx",
-    "qy",
-    "qz",
-    "flags",
-    "block_status",
-    "valid",
-]
+CSV_COLUMNS = COLUMNS  # the order of Log.columns()
 
 
 def add_arguments(p):

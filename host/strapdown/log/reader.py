@@ -63,6 +63,17 @@ def unwrap_u32(values) -> np.ndarray:
 # BMP180 datasheet §3 (operating conditions): 300..1100 hPa, -40..+85 degC. A value logged
 # as compensated (minor 0) outside them is no reading of the part (raw UP / UT taken as
 # compensated values): NaN. From minor 1 the core's own compensation gives the values.
+# The per-sample columns of `Log.columns()` (and of `strapdown export`), in file order.
+PHYSICAL_COLUMNS = tuple(
+    [f"{pre}{ax}_{unit}" for pre, unit in (("a", "mps2"), ("g", "dps"), ("m", "gauss")) for ax in "xyz"]
+    + ["temp_c", "baro_pa"]
+)
+COLUMNS = (
+    ("time_s", "sample_index")
+    + PHYSICAL_COLUMNS
+    + tuple(f"{f}_{a}_deg" for f in ("cf", "kf") for a in ("roll", "pitch", "heading"))
+    + ("qw", "qx", "qy", "qz", "flags", "block_status", "valid")
+)
 BARO_PA_RANGE = (30000.0, 110000.0)
 BARO_TEMP_C_RANGE = (-40.0, 85.0)
 

@@ -36,6 +36,7 @@ import numpy as np
 from strapdown.errors import LogFormatError, UserError
 from strapdown.log import Log, writer
 from strapdown.log import format as lf
+from strapdown.log.reader import PHYSICAL_COLUMNS
 from strapdown.log.verify import verify_log
 
 from .framework import FAIL, PASS, Row
@@ -108,19 +109,7 @@ class Original:
         self.n = len(log.records)
 
 
-PHYS = (
-    "ax_mps2",
-    "ay_mps2",
-    "az_mps2",
-    "gx_dps",
-    "gy_dps",
-    "gz_dps",
-    "mx_gauss",
-    "my_gauss",
-    "mz_gauss",
-    "temp_c",
-    "baro_pa",
-)
+PHYS = PHYSICAL_COLUMNS
 
 
 def check(orig: Original, data: bytes, must_not_be_clean: bool) -> Dict:
