@@ -7,6 +7,7 @@ import os
 
 import numpy as np
 
+from strapdown.log import writer
 from strapdown_tools import bench
 
 
@@ -89,3 +90,37 @@ def mag_rotation_log(dirname, hard_iron_lsb=(80, -120, 45), soft=None, seconds=6
     path = os.path.join(dirname, name)
     bench.write_synthetic_log(path, arrays)
     return path, arrays
+
+
+# header fields of a golden file's expected JSON that the host writer takes as they are
+GOLDEN_HEADER_FIELDS = (
+    "firmware_version",
+    "run_number",
+    "reset_cause",
+    "storage_backend",
+    "start_mcu_time_us",
+    "start_uptime_ms",
+    "sample_rate_hz",
+    "smplrt_div",
+    "dlpf_cfg",
+    "gyro_lsb_per_kdps",
+    "accel_lsb_per_g",
+    "mag_lsb_per_gauss",
+    "temp_lsb_per_c100",
+    "temp_offset_c100",
+    "mpu_whoami",
+    "baro_present",
+    "baro_chip_id",
+    "baro_oss",
+    "bmp180_calib",
+)
+
+
+def golden_header_block(expected: dict, settings_blob: bytes, *extra_fields) -> bytes:
+    """The header block the host writer builds from a golden file's expected header (its
+    JSON "header"), with the settings blob and any further fields named in extra_fields."""
+    e = expected
+    fields = {k: e[k] for k in GOLDEN_HEADER_FIELDS + tuple(extra_fields)}
+    return writer.header_block(
+        settings_blob=settings_blob, mag_id=bytes(e["mag_id"]), version=tuple(e["format_version"]), **fields
+    )

@@ -7,6 +7,7 @@ import zlib
 
 import numpy as np
 import pytest
+from hostlog_util import golden_header_block
 
 import strapdown
 import strapdown.log
@@ -138,30 +139,7 @@ def test_python_writer_reproduces_the_c_bytes():
     e, data = EXP["header"], BIN.read_bytes()
     blob = lf.encode_settings(EXP["settings"])
     assert blob == data[96:192]
-    hdr = logwriter.header_block(
-        firmware_version=e["firmware_version"],
-        run_number=e["run_number"],
-        reset_cause=e["reset_cause"],
-        storage_backend=e["storage_backend"],
-        start_mcu_time_us=e["start_mcu_time_us"],
-        start_uptime_ms=e["start_uptime_ms"],
-        sample_rate_hz=e["sample_rate_hz"],
-        smplrt_div=e["smplrt_div"],
-        dlpf_cfg=e["dlpf_cfg"],
-        settings_blob=blob,
-        gyro_lsb_per_kdps=e["gyro_lsb_per_kdps"],
-        accel_lsb_per_g=e["accel_lsb_per_g"],
-        mag_lsb_per_gauss=e["mag_lsb_per_gauss"],
-        temp_lsb_per_c100=e["temp_lsb_per_c100"],
-        temp_offset_c100=e["temp_offset_c100"],
-        mpu_whoami=e["mpu_whoami"],
-        mag_id=bytes(e["mag_id"]),
-        baro_present=e["baro_present"],
-        baro_chip_id=e["baro_chip_id"],
-        baro_oss=e["baro_oss"],
-        bmp180_calib=e["bmp180_calib"],
-        version=tuple(e["format_version"]),
-    )
+    hdr = golden_header_block(e, blob)
     assert hdr == data[:512]
     recs = np.zeros(len(EXP["records"]), lf.RECORD_DTYPE)
     for i, r in enumerate(EXP["records"]):

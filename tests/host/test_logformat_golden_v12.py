@@ -11,6 +11,7 @@ import struct
 import zlib
 
 import numpy as np
+from hostlog_util import golden_header_block
 
 import strapdown
 from strapdown.log import format as lf
@@ -25,32 +26,7 @@ EXP = json.loads(JSON.read_text())
 def build() -> bytes:
     e = EXP["header"]
     blob = lf.encode_settings(EXP["settings"])
-    hdr = writer.header_block(
-        firmware_version=e["firmware_version"],
-        run_number=e["run_number"],
-        reset_cause=e["reset_cause"],
-        storage_backend=e["storage_backend"],
-        start_mcu_time_us=e["start_mcu_time_us"],
-        start_uptime_ms=e["start_uptime_ms"],
-        sample_rate_hz=e["sample_rate_hz"],
-        smplrt_div=e["smplrt_div"],
-        dlpf_cfg=e["dlpf_cfg"],
-        settings_blob=blob,
-        gyro_lsb_per_kdps=e["gyro_lsb_per_kdps"],
-        accel_lsb_per_g=e["accel_lsb_per_g"],
-        mag_lsb_per_gauss=e["mag_lsb_per_gauss"],
-        temp_lsb_per_c100=e["temp_lsb_per_c100"],
-        temp_offset_c100=e["temp_offset_c100"],
-        mpu_whoami=e["mpu_whoami"],
-        mag_id=bytes(e["mag_id"]),
-        baro_present=e["baro_present"],
-        baro_chip_id=e["baro_chip_id"],
-        baro_oss=e["baro_oss"],
-        bmp180_calib=e["bmp180_calib"],
-        version=tuple(e["format_version"]),
-        run_id=e["run_id"],
-        boot_count=e["boot_count"],
-    )
+    hdr = golden_header_block(e, blob, "run_id", "boot_count")
     recs = np.zeros(len(EXP["records"]), lf.RECORD_DTYPE)
     for i, r in enumerate(EXP["records"]):
         for name in lf.RECORD_DTYPE.names:

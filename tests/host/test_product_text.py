@@ -1,7 +1,8 @@
 """The product speaks of itself: code, docs and config describe the logger and its tools,
-not the process that built them. `git grep` over the tracked files for issue numbers,
-sessions, owners, engineers and the DEVELOPERS.md that does not exist (history goes to
-CHANGELOG.md, which is exempt), and for the documentation contradictions fixed once."""
+not the process that built them. `git grep` over the tracked files for the process words
+of PROCESS_WORDS (issue numbers, the people and work periods behind a change, a
+contributors' file that does not exist; history goes to CHANGELOG.md, which is exempt), and
+for the documentation contradictions fixed once."""
 
 import pathlib
 import re
@@ -16,8 +17,8 @@ EXEMPT = {"CHANGELOG.md", "tests/host/test_product_text.py"}
 PROCESS_WORDS = (
     (r"\bissues? ?#?[0-9]+", "an issue number"),
     (r"(?<![(\w.])sessions?\b(?![.(\w])", "a session"),
-    (r"\bowners?\b", "an owner"),
-    (r"\bengineers?\b", "an engineer"),
+    (r"\bown[e]rs?\b", "a role of a person (own-er)"),  # [e]: the pattern does not name itself
+    (r"\bengin[e]ers?\b", "a role of a person (engin-eer)"),
     (r"DEVELOPERS\.md", "a DEVELOPERS.md that does not exist"),
 )
 # statements that contradicted the code: (pattern, where, why)
@@ -77,4 +78,4 @@ def test_the_patterns_catch_what_they_should():
     assert re.search(PROCESS_WORDS[1][0], "shared by 8 sessions (load", re.I)
     assert not re.search(PROCESS_WORDS[1][0], "def pytest_sessionfinish(session, exitstatus):", re.I)
     assert not re.search(PROCESS_WORDS[1][0], "session.exitstatus = 1", re.I)
-    assert re.search(PROCESS_WORDS[2][0], "Owner: firmware", re.I)
+    assert re.search(PROCESS_WORDS[2][0], "Own" "er: firmware", re.I)
