@@ -20,12 +20,15 @@ import numpy as np
 
 from . import analysis, methods, sim
 from .errors import UserError
+from .evaluate import preset_constants
 
-# Constants recommended from the sweep on the rig's `paper` and `random` scenarios
-# (docs/tuning.md has the tables and the command that produced them).
-RECOMMENDED = dict(
-    alpha=0.995, r_deg2=0.03, q_angle_per_s=0.1, q_bias_per_s=0.003, movmean_taps=10, kinematic=True
-)
+
+def recommended_params() -> dict:
+    """The float CF/KF constants of the firmware's `preset recommended` (read from the core,
+    sd_params.cpp; docs/tuning.md has the riser sweep behind them), eq. 2 prediction as on board."""
+    alpha, r_deg2, q_angle = preset_constants(True)
+    return dict(methods.PAPER, alpha=alpha, r_deg2=r_deg2, q_angle_per_s=q_angle)
+
 
 SWEEP_ALPHA = (0.8, 0.9, 0.95, 0.98, 0.99, 0.995)
 SWEEP_KF = (
@@ -131,7 +134,7 @@ def params_for(log, preset):
     if preset == "paper":
         return dict(methods.PAPER)
     if preset == "recommended":
-        return dict(RECOMMENDED)
+        return recommended_params()
     p = dict(methods.PAPER)
     p.update(filter_params(log))
     return p

@@ -142,6 +142,7 @@ def _signatures() -> dict:
         "sd_replay_ref": ([blob, c_size, c_size, i16p, i16p, i16p, u8p, f64p, f64p, f64p], c_int),
         "sd_settings_blob_size": ([], c_int),
         "sd_settings_default_blob": ([ctypes.c_char_p, c_size], c_int),
+        "sd_settings_recommended_blob": ([ctypes.c_char_p, c_size], c_int),
         "sd_bmp180_batch": ([u16p, c_u8, c_size, i32p, i32p, i16p, i32p], c_int),
         "sd_qf_batch": (
             [
@@ -216,15 +217,24 @@ def settings_blob_size() -> int:
     return int(_load().sd_settings_blob_size())
 
 
-def default_settings_blob() -> bytes:
-    """The core's default (paper) fusion settings, packed as in the log header."""
+def _settings_blob(fn_name: str) -> bytes:
     lib = _load()
     n = lib.sd_settings_blob_size()
     buf = ctypes.create_string_buffer(n)
-    got = lib.sd_settings_default_blob(buf, n)
+    got = getattr(lib, fn_name)(buf, n)
     if got != n:
-        raise CoreError(f"sd_settings_default_blob returned {got}, expected {n}")
+        raise CoreError(f"{fn_name} returned {got}, expected {n}")
     return buf.raw
+
+
+def default_settings_blob() -> bytes:
+    """The core's default (paper) fusion settings, packed as in the log header."""
+    return _settings_blob("sd_settings_default_blob")
+
+
+def recommended_settings_blob() -> bytes:
+    """The fusion settings of the firmware's `preset recommended` (sd_params.cpp), packed."""
+    return _settings_blob("sd_settings_recommended_blob")
 
 
 def _scale(value: int, what: str) -> int:

@@ -44,7 +44,6 @@ REST_ACC_G = 0.05  # ... and the accelerometer within this of 1 g
 REST_ACC_STD_G = 0.01  # ... and still (0.5 s moving standard deviation of its magnitude)
 REST_GYRO_STD_DPS = 0.5  # ... and the gyro still (0.5 s moving standard deviation per axis)
 STAND_MIN_S = 1.0  # the standing error: the last true rest of at least this long
-RECOMMENDED_KF_Q = 0.1  # `preset recommended` (docs/commands.md §3): kf_q 0.1, else the paper's
 CMD_T0_S, CMD_DT_S = Q.ONBOARD_CMD_T0_S, Q.ONBOARD_CMD_DT_S
 ACCEL_RANGE_CODE = {2: 0, 4: 1, 8: 2, 16: 3}  # `set accel_range_g` -> sd_accel_range_t
 GYRO_RANGE_CODE = {250: 0, 500: 1, 1000: 2, 2000: 3}  # `set gyro_range_dps` -> sd_gyro_range_t
@@ -341,10 +340,30 @@ def _method_quats(raw: dict, log=None) -> Dict[str, np.ndarray]:
     return out
 
 
+PRESET_FILTER_FIELDS = ("cf_alpha_q16", "kf_r_udeg2", "kf_q_angle_udeg2_per_s")
+
+
+def recommended_filter_settings() -> dict:
+    """The CF / KF constants of the firmware's `preset recommended` (sd_params.cpp), read from
+    the core library: {cf_alpha_q16, kf_r_udeg2, kf_q_angle_udeg2_per_s}."""
+    st = lf.decode_settings(core.recommended_settings_blob())
+    return {k: st[k] for k in PRESET_FILTER_FIELDS}
+
+
+def preset_constants(recommended: bool) -> tuple:
+    """(alpha, R deg^2, Q_angle per s) of `preset paper` or `preset recommended`, from the core."""
+    st = recommended_filter_settings() if recommended else lf.decode_settings(core.default_settings_blob())
+    return (
+        round(st["cf_alpha_q16"] / 65536.0, 5),
+        round(st["kf_r_udeg2"] * 1e-6, 6),
+        round(st["kf_q_angle_udeg2_per_s"] * 1e-6, 6),
+    )
+
+
 def paper_filters(raw: dict, log=None, recommended: bool = False):
     """The firmware's fixed-point CF and KF (roll, pitch, heading in deg) through the core's
     replay (strapdown.core, bit-exact with the UNO), with the paper preset or with `preset
-    recommended` (sd_params.cpp: the paper's values but kf_q = RECOMMENDED_KF_Q). From a log:
+    recommended` (its filter constants read from the core: recommended_filter_settings). From a log:
     its raw records and settings; without: the host-sampled raw data (already calibrated)
     with the firmware's defaults at the raw data's ranges."""
     if log is not None:
@@ -369,7 +388,7 @@ def paper_filters(raw: dict, log=None, recommended: bool = False):
             "mag_fresh": raw["mag_fresh"],
         }
     if recommended:
-        st["kf_q_angle_udeg2_per_s"] = int(round(RECOMMENDED_KF_Q * 1e6))
+        st.update(recommended_filter_settings())
     blob = lf.encode_settings(st)
     out = core.replay_fixed(src, blob)
     return core.bam16_to_deg(out["cf_bam16"]), core.bam16_to_deg(out["kf_bam16"])
@@ -507,7 +526,7 @@ def evaluate_recording(
 
 
 SWEEP_ALPHA = (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999)
-# (R deg^2, Q_angle per s): the paper's (0.03, 0.001), recommended (0.03, 0.1); R <= 1 deg^2 (sd_fusion.cpp)
+# (R deg^2, Q_angle per s), both presets' among them (preset_constants); R <= 1 deg^2 (sd_fusion.cpp)
 SWEEP_KF = (
     (0.03, 0.001),
     (0.3, 0.001),
@@ -562,14 +581,18 @@ def sweep_markdown(sw: dict, title: str) -> str:
         "| filter | constants | mean | max |",
         "|---|---|---:|---:|",
     ]
+    pa, pr, pq = preset_constants(False)
+    ra, rr_, rq = preset_constants(True)
+
+    def tag(paper, rec):
+        names = [n for n, hit in (("paper", paper), ("recommended", rec)) if hit]
+        return f" ({', '.join(names)})" if names else ""
+
     for a, v in sw["cf"].items():
-        tag = " (paper, recommended)" if a == 0.95 else ""
-        lines.append(f"| CF | alpha {a}{tag} | {_f(np.mean(v))} | {_f(np.max(v))} |")
+        lines.append(f"| CF | alpha {a}{tag(a == pa, a == ra)} | {_f(np.mean(v))} | {_f(np.max(v))} |")
     for (rr, qa), v in sw["kf"].items():
-        tag = (
-            " (paper)" if (rr, qa) == (0.03, 0.001) else (" (recommended)" if (rr, qa) == (0.03, 0.1) else "")
-        )
-        lines.append(f"| KF | R {rr}, Q {qa} dt{tag} | {_f(np.mean(v))} | {_f(np.max(v))} |")
+        t = tag((rr, qa) == (pr, pq), (rr, qa) == (rr_, rq))
+        lines.append(f"| KF | R {rr}, Q {qa} dt{t} | {_f(np.mean(v))} | {_f(np.max(v))} |")
     return "\n".join(lines)
 
 

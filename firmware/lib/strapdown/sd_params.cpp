@@ -53,10 +53,14 @@ void filter_preset(sd_fusion_settings_t *s, bool recommended) {
                                  sizeof(s->mag_soft_iron_q14),
                 "the kept fields are one block (a field added between them would be kept too)");
   memcpy((uint8_t *)&d + from, (const uint8_t *)s + from, to - from);
-  // Recommended (docs/tuning.md, measured over the rig scenarios with truth): the paper's
-  // CF (alpha 0.95 is the best single value for the eq. 2 prediction in general motion) and
-  // the KF with Q_angle = 0.1 dt instead of 0.001 dt (mean error 3.89 vs 4.54 deg).
-  if (recommended) d.kf_q_angle_udeg2_per_s = 100000ul;
+  // Recommended for the riser case (small tilts under heave and sway; docs/tuning.md, the
+  // firmware's CF/KF replayed over the riser family): a 2 s accelerometer time constant,
+  // CF alpha 0.998 (eq. 2; 2.0 deg mean vs 15.8) and KF R 1 deg^2, Q_angle 0.0003 dt (4.6 vs 11.0).
+  if (recommended) {
+    d.cf_alpha_q16 = 65405u;  // round(0.998 * 65536)
+    d.kf_r_udeg2 = 1000000ul;
+    d.kf_q_angle_udeg2_per_s = 300ul;
+  }
   *s = d;
 }
 }  // namespace

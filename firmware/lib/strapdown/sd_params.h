@@ -47,8 +47,9 @@ int sd_params_validate(const sd_params_t *p);
 int sd_params_validate_fw(const sd_fw_settings_t *fw);
 int sd_params_validate_fusion(const sd_fusion_settings_t *s);
 // Presets change the filter parameters, rate and ranges; calibration and firmware settings stay.
-void sd_params_preset_paper(sd_params_t *p);        // paper §3-4: alpha 0.95, R 0.03, Q 0.001*dt, 10 taps
-void sd_params_preset_recommended(sd_params_t *p);  // team recommendation (docs/commands.md)
+void sd_params_preset_paper(sd_params_t *p);  // paper §3-4: alpha 0.95, R 0.03, Q 0.001*dt, 10 taps
+// riser case (docs/tuning.md): alpha 0.998, R 1, Q 0.0003*dt
+void sd_params_preset_recommended(sd_params_t *p);
 
 bool sd_params_rate_ok(uint16_t rate_hz);  // divides the MPU's 1 kHz gyro output rate, 50..1000 Hz
 bool sd_params_cs_pin_ok(uint8_t pin);

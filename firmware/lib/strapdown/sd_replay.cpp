@@ -3,6 +3,7 @@
 #include "sd_bmp180.h"
 #include "sd_fat32.h"
 #include "sd_fusion.h"
+#include "sd_params.h"
 #include "sd_qf.h"
 #include "sd_qf_ref.h"
 #include "sd_sensor.h"
@@ -78,6 +79,15 @@ extern "C" int sd_settings_default_blob(uint8_t *out, size_t len) {
   sd_fusion_settings_t s;
   sd_fusion_settings_default(&s);
   sd_fusion_settings_pack(&s, out);
+  return SD_FUSION_SETTINGS_SIZE;
+}
+
+extern "C" int sd_settings_recommended_blob(uint8_t *out, size_t len) {
+  if (!out || len < SD_FUSION_SETTINGS_SIZE) return -10;
+  sd_params_t p;
+  sd_params_default(&p);
+  sd_params_preset_recommended(&p);
+  sd_fusion_settings_pack(&p.fusion, out);
   return SD_FUSION_SETTINGS_SIZE;
 }
 

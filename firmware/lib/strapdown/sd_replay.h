@@ -25,6 +25,8 @@ int sd_bmp180_batch(const uint16_t *calib11, uint8_t oss, size_t n, const int32_
                     int16_t *temp_c10, int32_t *pressure_pa);
 // Writes the default (paper) settings blob; returns its size.
 int sd_settings_default_blob(uint8_t *out, size_t len);
+// Writes the settings of `preset recommended` (sd_params_preset_recommended); returns its size.
+int sd_settings_recommended_blob(uint8_t *out, size_t len);
 
 // The core's one scale table (sd_sensor.h; MPU-6050 and HMC5883L/QMC5883L datasheets):
 // gyro LSB per 0.1 deg/s by FS_SEL (1310, 655, 328, 164), accel LSB per g by AFS_SEL

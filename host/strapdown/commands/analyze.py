@@ -16,8 +16,9 @@ gives them, else the header rate and an offset estimated from |gyro| vs the true
 The analysis runs over the longest gap-free segment.
 
 --preset log|paper|recommended chooses the constants of the float CF/KF (log: the values
-stored in the log header; paper: alpha 0.95, R 0.03, Q 0.001 dt; recommended: see
-docs/tuning.md). --sweep adds an RMSE table over a small grid of alpha and KF R/Q.
+stored in the log header; paper: alpha 0.95, R 0.03, Q 0.001 dt; recommended: the
+firmware's `preset recommended`, alpha 0.998, R 1.0, Q 0.0003 dt, docs/tuning.md).
+--sweep adds an RMSE table over a small grid of alpha and KF R/Q.
 """
 
 from __future__ import annotations

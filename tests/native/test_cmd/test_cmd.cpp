@@ -186,6 +186,10 @@ TEST_F(Cmd, PresetsAndDefaults) {
   EXPECT_EQ(params.fusion.gyro_bias_lsb[0], 12);  // calibration kept
   EXPECT_EQ(reply("preset recommended"), "ok preset recommended\n");
   EXPECT_EQ(sd_params_validate(&params), SD_PARAMS_OK);
+  EXPECT_EQ(reply("get alpha"), "ok alpha 0.99800\n");  // the riser case (docs/tuning.md)
+  EXPECT_EQ(reply("get kf_r"), "ok kf_r 1.000000\n");
+  EXPECT_EQ(reply("get kf_q"), "ok kf_q 0.000300\n");
+  EXPECT_EQ(params.fusion.gyro_bias_lsb[0], 12);
   EXPECT_EQ(reply("defaults"), "ok defaults (not saved)\n");
   EXPECT_EQ(params.fusion.gyro_bias_lsb[0], 0);
 }

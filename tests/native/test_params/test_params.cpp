@@ -265,7 +265,10 @@ TEST(Params, PresetResetsEveryFilterSettingAndKeepsEveryBoardSetting) {
   EXPECT_EQ(p.fw.autostart_s, 0);
   EXPECT_EQ(sd_params_validate(&p), SD_PARAMS_OK);
   sd_params_preset_recommended(&p);
-  want.kf_q_angle_udeg2_per_s = 100000;  // Q_angle 0.1 dt (docs/tuning.md)
+  // the riser case (docs/tuning.md): alpha 0.998, R 1 deg^2, Q_angle 0.0003 dt
+  want.cf_alpha_q16 = 65405;
+  want.kf_r_udeg2 = 1000000;
+  want.kf_q_angle_udeg2_per_s = 300;
   sd_fusion_settings_pack(&p.fusion, a);
   sd_fusion_settings_pack(&want, b);
   EXPECT_EQ(0, memcmp(a, b, sizeof a));
