@@ -7,6 +7,7 @@ import os
 
 import numpy as np
 
+from strapdown.log import format as lf
 from strapdown.log import writer
 from strapdown_tools import bench
 
@@ -124,3 +125,12 @@ def golden_header_block(expected: dict, settings_blob: bytes, *extra_fields) -> 
     return writer.header_block(
         settings_blob=settings_blob, mag_id=bytes(e["mag_id"]), version=tuple(e["format_version"]), **fields
     )
+
+
+def golden_records(expected_records: list) -> np.ndarray:
+    """The records of a golden file's expected JSON ("records") as the reader's dtype."""
+    recs = np.zeros(len(expected_records), lf.RECORD_DTYPE)
+    for i, r in enumerate(expected_records):
+        for name in lf.RECORD_DTYPE.names:
+            recs[name][i] = r[name]
+    return recs

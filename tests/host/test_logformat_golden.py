@@ -7,7 +7,7 @@ import zlib
 
 import numpy as np
 import pytest
-from hostlog_util import golden_header_block
+from hostlog_util import golden_header_block, golden_records
 
 import strapdown
 import strapdown.log
@@ -141,10 +141,7 @@ def test_python_writer_reproduces_the_c_bytes():
     assert blob == data[96:192]
     hdr = golden_header_block(e, blob)
     assert hdr == data[:512]
-    recs = np.zeros(len(EXP["records"]), lf.RECORD_DTYPE)
-    for i, r in enumerate(EXP["records"]):
-        for name in lf.RECORD_DTYPE.names:
-            recs[name][i] = r[name]
+    recs = golden_records(EXP["records"])
     out, k = [hdr], 0
     for b in EXP["blocks"]:
         n = b["record_count"]

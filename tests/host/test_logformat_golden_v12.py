@@ -11,7 +11,7 @@ import struct
 import zlib
 
 import numpy as np
-from hostlog_util import golden_header_block
+from hostlog_util import golden_header_block, golden_records
 
 import strapdown
 from strapdown.log import format as lf
@@ -27,10 +27,7 @@ def build() -> bytes:
     e = EXP["header"]
     blob = lf.encode_settings(EXP["settings"])
     hdr = golden_header_block(e, blob, "run_id", "boot_count")
-    recs = np.zeros(len(EXP["records"]), lf.RECORD_DTYPE)
-    for i, r in enumerate(EXP["records"]):
-        for name in lf.RECORD_DTYPE.names:
-            recs[name][i] = r[name]
+    recs = golden_records(EXP["records"])
     out, k = [hdr], 0
     for b in EXP["blocks"]:
         n = b["record_count"]

@@ -73,9 +73,9 @@ def test_no_known_contradiction(pattern, where, why):
 
 
 def test_the_patterns_catch_what_they_should():
-    assert re.search(PROCESS_WORDS[0][0], "the goal of issue 7", re.I)
-    assert re.search(PROCESS_WORDS[0][0], "(issue #6)", re.I)
-    assert re.search(PROCESS_WORDS[1][0], "shared by 8 sessions (load", re.I)
+    assert re.search(PROCESS_WORDS[0][0], "the goal of iss" "ue 7", re.I)
+    assert re.search(PROCESS_WORDS[0][0], "(iss" "ue #6)", re.I)
+    assert re.search(PROCESS_WORDS[1][0], "shared by 8 sess" "ions (load", re.I)
     assert not re.search(PROCESS_WORDS[1][0], "def pytest_sessionfinish(session, exitstatus):", re.I)
     assert not re.search(PROCESS_WORDS[1][0], "session.exitstatus = 1", re.I)
     assert re.search(PROCESS_WORDS[2][0], "Own" "er: firmware", re.I)

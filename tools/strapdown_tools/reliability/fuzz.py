@@ -238,15 +238,9 @@ def _pin_core():
     core.library_path = lambda build=True: path
 
 
-def fuzz_chunk(
-    target: str, seed: int, n_cases: int, fail_dir: str, time_budget_s: float = 0.0, max_ops: int = 3
-) -> Dict:
-    """Runs n_cases (or until time_budget_s) seeded cases; returns the merged statistics."""
-    _pin_core()
-    bases = [Base(n, d) for n, d in base_logs(seed=6)]
-    check = check_decoder if target == "decoder" else check_verify
-    rng = np.random.default_rng(seed)
-    st = {
+def _new_stats() -> Dict:
+    """The counters of one fuzz run (fuzz_chunk), or of several merged (_merge)."""
+    return {
         "cases": 0,
         "unhandled": 0,
         "format_errors": 0,
@@ -264,6 +258,17 @@ def fuzz_chunk(
         "lost_cases": 0,
         "lost_forged": 0,
     }
+
+
+def fuzz_chunk(
+    target: str, seed: int, n_cases: int, fail_dir: str, time_budget_s: float = 0.0, max_ops: int = 3
+) -> Dict:
+    """Runs n_cases (or until time_budget_s) seeded cases; returns the merged statistics."""
+    _pin_core()
+    bases = [Base(n, d) for n, d in base_logs(seed=6)]
+    check = check_decoder if target == "decoder" else check_verify
+    rng = np.random.default_rng(seed)
+    st = _new_stats()
     old = signal.signal(signal.SIGALRM, _alarm) if hasattr(signal, "SIGALRM") else None
     t_start = time.monotonic()
     try:
@@ -337,24 +342,7 @@ def fuzz_chunk(
 
 
 def _merge(stats: List[Dict]) -> Dict:
-    out = {
-        "cases": 0,
-        "unhandled": 0,
-        "format_errors": 0,
-        "corrupted": 0,
-        "expected": 0,
-        "recovered": 0,
-        "failures": [],
-        "kinds": {},
-        "max_case_s": 0.0,
-        "verify_fail": 0,
-        "verify_pass": 0,
-        "timeouts": 0,
-        "known": {},
-        "unknown": 0,
-        "lost_cases": 0,
-        "lost_forged": 0,
-    }
+    out = _new_stats()
     for s in stats:
         for k in (
             "cases",
