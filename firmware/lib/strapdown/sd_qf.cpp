@@ -136,12 +136,14 @@ int16_t sd_qf_rest_th_lsb(uint16_t mdps, uint16_t s10) {
   return (int16_t)(t < 1 ? 1 : (t > 16384u ? 16384u : t));
 }
 
-// Start-up: during the first 255 samples after tilt initialisation the low-pass gains
-// are raised to 2^-floor(log2(n + 1)) (a running mean, as VQF initialises its filters),
-// the heading gain to at least 2^-max(that, 4).
-uint8_t sd_qf_boost_shift(uint8_t n) {
+// Start-up: after tilt initialisation a low-pass gain 2^-sh is raised to
+// 2^-floor(log2 n) (1 for n = 0) while that is larger: about a running mean over the first
+// 2^sh updates (1/n rounded up to a power of two), as VQF initialises its filters;
+// n = accelerometer turns for the inclination, samples for the heading, whose gain stays
+// at most 2^-4.
+uint8_t sd_qf_boost_shift(uint16_t n) {
   uint8_t l = 0;
-  for (uint16_t x = (uint16_t)(n + 1u); x > 1; x >>= 1) l++;  // floor(log2(n + 1)) <= 8
+  while (n >>= 1) l++;
   return l;
 }
 
@@ -238,15 +240,11 @@ static QF_CALL void qf_attitude(sd_qf_t *qf, qf_work_t *w, uint8_t renorm) {
   }
 }
 
-// During the first 255 samples after tilt initialisation the low-pass shift sh is lowered
-// to max(floor, sd_qf_boost_shift(n)) (running mean start, see sd_qf_boost_shift).
-static QF_CALL uint8_t qf_gain_shift(const sd_qf_t *qf, uint8_t sh, uint8_t floor_sh) {
-  if (qf->init_count < 255) {
-    uint8_t b = sd_qf_boost_shift(qf->init_count);
-    if (b < floor_sh) b = floor_sh;
-    if (b < sh) sh = b;
-  }
-  return sh;
+// The low-pass shift sh lowered to max(floor, sd_qf_boost_shift(n)) (running mean start).
+static QF_CALL uint8_t qf_gain_shift(uint16_t n, uint8_t sh, uint8_t floor_sh) {
+  uint8_t b = sd_qf_boost_shift(n);
+  if (b < floor_sh) b = floor_sh;
+  return b < sh ? b : sh;
 }
 
 void sd_qf_init(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn) {
@@ -281,14 +279,20 @@ void sd_qf_init(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *s
 // Every sample is used, whatever |a| (VQF): linear acceleration averages out in the low-pass
 // (its integral is a bounded velocity change); rejecting samples by |a| would bias the mean.
 // Saturated axes (|a_i| >= 32000: taps, > 2 g) are flagged and used clipped, except while the
-// low-pass starts (first 255 samples, raised gains: one tap would set the tilt).
+// low-pass starts (raised gains, second stage bypassed: one tap would set the tilt).
 static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_log2, uint8_t st,
                                    qf_work_t *w) {
   uint8_t sat = 0;
   for (uint8_t i = 0; i < 3; i++)
     if ((uint16_t)(a[i] + 31999) >= 63999u) sat = SD_QF_ST_ACC_SAT;
   st |= sat;
-  if (sat && qf->init_count < 255) return st;
+  // gain 1 (shift 0) before the tilt is initialised: acc1 = acc2 = a_w
+  // while the first stage starts (a running mean, raised gain) the second is bypassed
+  // (acc2 = acc1): the tilt follows one running mean, as VQF starts its filter; two cascaded
+  // means would weight the first samples and converge only as log(n)
+  uint8_t sh = (st & SD_QF_ST_TILT_INIT) ? qf_gain_shift(qf->init_count >> 1, qf->sh_acc, 0) : 0;
+  uint8_t sh2 = sh < qf->sh_acc ? 0 : sh;
+  if (sat && !sh2) return st;
   if (!(st & SD_QF_ST_TILT_INIT)) {
     // the first tilt is set exactly from one sample: only from one within 0.75..1.25 g
     // (|a|^2 in g^2 / 256, 1 g = 2^g_log2 LSB: [144, 400))
@@ -298,11 +302,9 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
   int32_t *s1 = qf->acc1_q14, *s2 = qf->acc2_q14;
   int32_t aw[3];
   qf_rot(w->R, a, aw);
-  // gain 1 (shift 0) before the tilt is initialised: acc1 = acc2 = a_w
-  uint8_t sh = (st & SD_QF_ST_TILT_INIT) ? qf_gain_shift(qf, qf->sh_acc, 0) : 0;
   for (uint8_t i = 0; i < 3; i++) {
     s1[i] = qf_lp(s1[i], aw[i], sh);
-    s2[i] = qf_lp(s2[i], s1[i], sh);
+    s2[i] = qf_lp(s2[i], s1[i], sh2);
   }
   int16_t v16[3];
   qf_narrow(v16, s2, 3, g_log2, 0);  // 1 g -> 2^14
@@ -415,7 +417,7 @@ static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, cons
   }
   // theta = -k age e: half-angle Q30 = -age e16 pi 2^(14 - shm), pi ~ 201 / 64 (0.03 %); a
   // late reading counts for at most 16 samples (|e16 * 201 * age| < 2^27: no overflow)
-  uint8_t shm = qf_gain_shift(qf, qf->sh_mag, 4);
+  uint8_t shm = qf_gain_shift(qf->init_count, qf->sh_mag, 4);
   if (age > 16) age = 16;
   w->d[2] = qf_shl(qf_mul16(sd_bam32_to_bam16(e), (int16_t)(-201 * age)), (int8_t)(8 - shm));
   return st;
@@ -530,7 +532,7 @@ void sd_qf_update(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t 
   if (acc_turn) st = qf_rest_step(qf, qs, sn, c, st, opt);
   st = qf_gyro_step(qf, qs, sn, c->gyro_lsb, st, &w);
   if (st & SD_QF_ST_TILT_INIT) {
-    if (qf->init_count < 255) qf->init_count++;
+    if (qf->init_count != 65535u) qf->init_count++;
     st ^= SD_QF_ST_PHASE;
   }
   qf->status = st;

@@ -97,11 +97,11 @@ struct sd_qf_t {
   uint16_t rest_count;                 // consecutive samples that look like rest
   uint16_t mag_dist_count;             // samples disturbed (rejection budget: -2 per undisturbed sample)
   uint16_t mag_undist_count;           // samples undisturbed since the last disturbance (saturates)
+  uint16_t init_count;                 // samples since tilt initialisation (saturates at 65535)
   int8_t gyro_k_exp;
   uint8_t sh_acc, sh_mag, sh_rest, sh_mag_ref;  // low-pass gains 2^-sh
   uint8_t mag_shift;                            // magnetometer LSB << mag_shift = scaled units (1 G ~ 2^14)
   uint8_t mag_age;     // samples since the last used mag reading; bit 7: one is pending
-  uint8_t init_count;  // samples since tilt initialisation (saturates at 255)
   uint8_t mag_ref_ok;  // the reference was undisturbed for SD_QF_MAG_CONFIRM_S
   uint8_t status;      // SD_QF_ST_*
 };
@@ -124,5 +124,5 @@ uint16_t sd_qf_norm_th_q8(uint8_t pct);                    // disturbance: norm 
 uint16_t sd_qf_dip2_q16(uint8_t deg);                      // disturbance: dip^2, rad^2 2^16
 uint32_t sd_qf_bias_max_q16(uint16_t mdps, uint16_t s10);  // bias clamp, gyro LSB 2^16
 int16_t sd_qf_rest_th_lsb(uint16_t mdps, uint16_t s10);    // rest threshold, gyro LSB, 1..2^14
-uint8_t sd_qf_boost_shift(uint8_t n);                      // start-up gain shift
+uint8_t sd_qf_boost_shift(uint16_t n);                     // start-up gain shift
 #endif

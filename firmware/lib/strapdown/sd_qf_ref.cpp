@@ -14,7 +14,8 @@ void sd_qf_ref_init(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_sens
   const uint16_t s10 = sn->gyro_lsb_per_dps_x10;
   double sens = s10 / 10.0;
   f->gyro_k = M_PI / (360.0 * fs * sens);
-  f->k_acc = ldexp(1.0, -sd_qf_tau_shift(qs->acc_tau_ms, fs / 2));
+  f->sh_acc = sd_qf_tau_shift(qs->acc_tau_ms, fs / 2);
+  f->k_acc = ldexp(1.0, -f->sh_acc);
   f->k_mag = ldexp(1.0, -sd_qf_tau_shift(qs->mag_tau_ms, fs));
   f->k_rest = ldexp(1.0, -sd_qf_tau_shift(qs->rest_tau_ms, fs));
   f->k_mag_ref = ldexp(1.0, -sd_qf_tau_shift((uint32_t)qs->mag_ref_tau_s * 1000u, fs));
@@ -86,18 +87,21 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
     double a2 =
         ((double)a[0] * a[0] + (double)a[1] * a[1] + (double)a[2] * a[2]) / (f->lsb_per_g * f->lsb_per_g);
     int first_ok = (st & SD_QF_ST_TILT_INIT) || (a2 >= 0.5625 && a2 < 1.5625);  // 0.75..1.25 g
-    if ((!sat || f->init_count >= 255) && first_ok) {
+    // gain shifts as the fixed point: start = running mean (first stage), second bypassed;
+    // saturated samples are skipped while the second stage is bypassed
+    int sha = f->sh_acc, b = sd_qf_boost_shift((uint16_t)(f->init_count >> 1));
+    int sh = (st & SD_QF_ST_TILT_INIT) ? (b < sha ? b : sha) : 0, sh2 = sh < sha ? 0 : sh;
+    if ((!sat || sh2) && first_ok) {
       double aw[3], *s1 = f->acc1, *s2 = f->acc2;
       for (int i = 0; i < 3; i++)
         aw[i] = (R[3 * i] * a[0] + R[3 * i + 1] * a[1] + R[3 * i + 2] * a[2]) / f->lsb_per_g;
       if (!(st & SD_QF_ST_TILT_INIT)) {
         for (int i = 0; i < 3; i++) s1[i] = s2[i] = aw[i];
       } else {
-        double k = f->k_acc;
-        if (f->init_count < 255) k = fmax(k, ldexp(1.0, -sd_qf_boost_shift((uint8_t)f->init_count)));
+        double k = ldexp(1.0, -sh), k2 = ldexp(1.0, -sh2);
         for (int i = 0; i < 3; i++) {
           s1[i] += k * (aw[i] - s1[i]);
-          s2[i] += k * (s1[i] - s2[i]);
+          s2[i] += k2 * (s1[i] - s2[i]);
         }
       }
       double h2 = s2[0] * s2[0] + s2[1] * s2[1], z2 = s2[2] * s2[2];
@@ -218,10 +222,8 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
             double e = atan2(sin_e, cos_e);
             double k = f->k_mag;
             if (age > 16) age = 16;  // a late reading: at most 16 samples
-            if (f->init_count < 255) {
-              uint8_t b = sd_qf_boost_shift((uint8_t)f->init_count);
-              k = fmax(k, ldexp(1.0, -(b < 4 ? 4 : b)));
-            }
+            uint8_t b = sd_qf_boost_shift((uint16_t)f->init_count);
+            k = fmax(k, ldexp(1.0, -(b < 4 ? 4 : b)));
             d[2] = -e * age * k / 2;
           }
         }
@@ -286,7 +288,7 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
   }
   double n = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
   for (int i = 0; i < 4; i++) q[i] /= n;
-  if ((st & SD_QF_ST_TILT_INIT) && f->init_count < 255) f->init_count++;
+  if ((st & SD_QF_ST_TILT_INIT) && f->init_count < 65535) f->init_count++;
   if (st & SD_QF_ST_TILT_INIT) st ^= SD_QF_ST_PHASE;
   f->status = st;
   double sign = q[0] < 0 ? -1.0 : 1.0;

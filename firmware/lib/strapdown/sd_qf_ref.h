@@ -20,7 +20,7 @@ struct sd_qf_ref_t {
   double lsb_per_g, mag_norm_th, mag_dip_th;
   uint32_t rest_count, mag_dist_count, mag_undist_count, mag_reject_max, mag_age, init_count, mag_pending;
   uint32_t mag_ref_ok;
-  uint8_t status, options;
+  uint8_t status, options, sh_acc;  // sh_acc: k_acc = 2^-sh_acc (start-up rule, as sd_qf)
 };
 
 void sd_qf_ref_init(sd_qf_ref_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *sn);
