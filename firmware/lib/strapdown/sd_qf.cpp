@@ -286,13 +286,15 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
   for (uint8_t i = 0; i < 3; i++)
     if ((uint16_t)(a[i] + 31999) >= 63999u) sat = SD_QF_ST_ACC_SAT;
   st |= sat;
-  // gain 1 (shift 0) before the tilt is initialised: acc1 = acc2 = a_w
-  // while the first stage starts (a running mean, raised gain) the second is bypassed
-  // (acc2 = acc1): the tilt follows one running mean, as VQF starts its filter; two cascaded
-  // means would weight the first samples and converge only as log(n)
+  // gain 1 (shift 0) before the tilt is initialised: acc1 = acc2 = a_w. While the first
+  // stage starts (a running mean, raised gain) the second is bypassed (acc2 = acc1): the
+  // tilt follows one running mean, as VQF starts its filter (two cascaded means would weight
+  // the first samples and converge only as log n). Then the second stage runs at twice the
+  // gain of the first (acc_tau, acc_tau / 2).
   uint8_t sh = (st & SD_QF_ST_TILT_INIT) ? qf_gain_shift(qf->init_count >> 1, qf->sh_acc, 0) : 0;
-  uint8_t sh2 = sh < qf->sh_acc ? 0 : sh;
-  if (sat && !sh2) return st;
+  uint8_t start = sh < qf->sh_acc;
+  uint8_t sh2 = start || !sh ? 0 : (uint8_t)(sh - 1);
+  if (sat && start) return st;
   if (!(st & SD_QF_ST_TILT_INIT)) {
     // the first tilt is set exactly from one sample: only from one within 0.75..1.25 g
     // (|a|^2 in g^2 / 256, 1 g = 2^g_log2 LSB: [144, 400))

@@ -90,8 +90,9 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
     // gain shifts as the fixed point: start = running mean (first stage), second bypassed;
     // saturated samples are skipped while the second stage is bypassed
     int sha = f->sh_acc, b = sd_qf_boost_shift((uint16_t)(f->init_count >> 1));
-    int sh = (st & SD_QF_ST_TILT_INIT) ? (b < sha ? b : sha) : 0, sh2 = sh < sha ? 0 : sh;
-    if ((!sat || sh2) && first_ok) {
+    int sh = (st & SD_QF_ST_TILT_INIT) ? (b < sha ? b : sha) : 0, start = sh < sha;
+    int sh2 = start || !sh ? 0 : sh - 1;
+    if ((!sat || !start) && first_ok) {
       double aw[3], *s1 = f->acc1, *s2 = f->acc2;
       for (int i = 0; i < 3; i++)
         aw[i] = (R[3 * i] * a[0] + R[3 * i + 1] * a[1] + R[3 * i + 2] * a[2]) / f->lsb_per_g;
