@@ -343,6 +343,23 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
   return (uint8_t)(st | SD_QF_ST_TILT_INIT);
 }
 
+// Magnetic disturbance test against the learned reference (n2 = |m|^2 / 4, mz = vertical
+// component, scaled units): |m|^2 / ref outside [(1 - p)^2, (1 + p)^2] (Q8; n2 < 2^30, so
+// n2 / 2^14 fits 16 bits) or the dip moved by more than dip_th, i.e. the vertical component by
+// more than dip_th |h_ref| (d dip = d m_z / |h| at a constant norm; |h_ref|^2 / 4 =
+// ref_n2 - ref_z^2 / 4; VQF compares the dip angles).
+static QF_CALL uint8_t qf_mag_disturbed(const sd_qf_t *qf, const sd_qf_settings_t *qs, int32_t n2, int16_t mz) {
+  uint16_t r14 = (uint16_t)(qf->mag_ref_n2 >> 14);
+  uint16_t z14 = (uint16_t)((uint32_t)qf_mul16(qf->mag_ref_z, qf->mag_ref_z) >> 16);
+  uint16_t h14 = r14 > z14 ? (uint16_t)(r14 - z14) : 0;  // (a vertical field: every change is one)
+  uint32_t n_q8 = (uint32_t)(uint16_t)(n2 >> 14) << 8;
+  uint16_t p = sd_qf_norm_th_q8(qs->mag_norm_th_pct);
+  int16_t dz = qf_sat16((int32_t)mz - qf->mag_ref_z);
+  return n_q8 < qf_mulu16(r14, (uint16_t)(qf_mulu16(256 - p, 256 - p) >> 8)) ||
+         n_q8 > qf_mulu16(r14, (uint16_t)(qf_mulu16(256 + p, 256 + p) >> 8)) ||
+         (uint32_t)qf_mul16(dz, dz) > qf_mulu16(h14, sd_qf_dip2_q16(qs->mag_dip_th_deg));
+}
+
 // 2. heading (magnetometer turn, `age` samples since the last reading): disturbance test
 // against the learned reference, then the exact first heading or the heading-only
 // correction d_z. Returns the new status.
@@ -361,15 +378,7 @@ static QF_CALL uint8_t qf_mag_step(sd_qf_t *qf, const sd_qf_settings_t *qs, cons
   // tilt, hence the dip, is still converging)
   uint8_t fresh_ref = !(st & SD_QF_ST_HEAD_INIT);
   if (!fresh_ref && (qs->options & SD_QF_OPT_MAG_REJECT)) {
-    // disturbed: |m|^2 / ref outside [(1 - p)^2, (1 + p)^2] (Q8; n2 < 2^30, so n2 / 2^14
-    // fits 16 bits) or the vertical component moved by more than dip_th |m|
-    uint16_t r14 = (uint16_t)(qf->mag_ref_n2 >> 14);
-    uint32_t n_q8 = (uint32_t)(uint16_t)(n2 >> 14) << 8;
-    uint16_t p = sd_qf_norm_th_q8(qs->mag_norm_th_pct);
-    int16_t dz = qf_sat16((int32_t)mw[2] - qf->mag_ref_z);
-    uint8_t dist = n_q8 < qf_mulu16(r14, (uint16_t)(qf_mulu16(256 - p, 256 - p) >> 8)) ||
-                   n_q8 > qf_mulu16(r14, (uint16_t)(qf_mulu16(256 + p, 256 + p) >> 8)) ||
-                   (uint32_t)qf_mul16(dz, dz) > qf_mulu16(r14, sd_qf_dip2_q16(qs->mag_dip_th_deg));
+    uint8_t dist = qf_mag_disturbed(qf, qs, n2, mw[2]);
     st &= (uint8_t)~SD_QF_ST_MAG_DIST;
     if (!dist) {
       // the rejection budget comes back at twice the rate it is spent (VQF); the field is
