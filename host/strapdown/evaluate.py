@@ -6,7 +6,10 @@ as `strapdown.sim.recordings` and `strapdown sim` write them), running each thro
 firmware image on the virtual rig (or, without the rig, sampling the rows on the host the
 way the rig's parts do), and the figures per method: total orientation RMSE (angle of
 q_est^-1 q_true), inclination RMSE, the standing error after the last motion, and the
-fraction of true rest in which the qf detects rest.
+fraction of true rest in which the qf detects rest. Two floors that no filter can beat on a
+recording: the attitude of the sensors themselves over the last rest (accelerometer and
+magnetometer averaged, eqs. 7-9) against the reference, and the NED acceleration error with
+the reference attitude (what the accelerometer's own errors leave).
 
 Methods (the same logged / sampled raw data for all): the on-board qf (the logged
 quaternion; without the rig the fixed-point core through its ctypes binding, which is
@@ -265,6 +268,25 @@ def inclination_err_deg(q_est, q_true):
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1, 1)))
 
 
+def sensors_end_standing_deg(raw: dict, rest, after) -> float:
+    """The floor of the standing error: the attitude of the sensors themselves over the last
+    true rest after the motion (mean accelerometer and magnetometer, eqs. 7-9, as a filter
+    converged on them would hold) against the reference there; NaN when the recording does
+    not end at rest. Above the goal, no filter that trusts its sensors at rest can meet it."""
+    idx = np.flatnonzero(after)
+    if not len(idx):
+        return float("nan")
+    fresh = np.asarray(raw["mag_fresh"], bool)[idx]
+    if not fresh.any():
+        return float("nan")
+    _, acc, mag = Q.physical(raw)
+    e0 = M.accel_mag_euler_deg(acc[idx].mean(0)[None], mag[idx][fresh].mean(0)[None], raw["declination_deg"])
+    q = np.repeat(M.euler_to_quat(e0), len(idx), axis=0)
+    qt = np.asarray(raw["truth_quat"], float)[idx]
+    ok = np.all(np.isfinite(qt), 1)
+    return float(np.mean(Q.angle_err_deg(q[ok], qt[ok]))) if ok.any() else float("nan")
+
+
 def figures(q_est, q_true, t_s, rest, skip_s: float = SKIP_S) -> dict:
     """RMSE (total, inclination), the standing error after the last motion (mean total error
     over the last true rest that follows motion; NaN when the recording does not end at rest)."""
@@ -432,6 +454,12 @@ def evaluate_raw(raw: dict, log=None, skip_s: float = SKIP_S) -> dict:
         last_move = np.flatnonzero(~rest)[-1]
         after[last_move + 1 :] = rest[last_move + 1 :]
     res["qf_rest_detected_after_motion"] = float(rest_det[after].mean()) if after.any() else float("nan")
+    res["sensors_end_standing_deg"] = sensors_end_standing_deg(raw, rest, after)
+    if ned_true is not None:
+        v = analysis.vibration_check(
+            M.accel_to_ned(acc, quat=np.asarray(qt, float))[keep], np.asarray(ned_true)[keep], raw["rate_hz"]
+        )
+        res["ned_floor_rms_error_mps2"] = v["rms_error_mps2"]
     res["qf_accel_ignored_moving_fraction"] = (
         float(((st & 16) != 0)[~rest].mean()) if (~rest).any() else float("nan")
     )
@@ -666,6 +694,9 @@ def mean_table(results: dict) -> dict:
         if np.isfinite(r["qf_rest_detected_fraction"])
     ]
     out["qf_rest_detected_fraction"] = float(np.mean(v)) if v else float("nan")
+    v = [r.get("sensors_end_standing_deg", float("nan")) for r in results.values()]
+    v = [x for x in v if np.isfinite(x)]
+    out["sensors_end_standing_deg"] = float(np.mean(v)) if v else float("nan")
     return out
 
 
@@ -703,9 +734,9 @@ def markdown(ev: dict) -> str:
         "",
         "Inclination RMSE (deg), standing error after the last motion (deg), rest detection:",
         "",
-        "| recording | qf incl | VQF incl | qf end | VQF end | Madgwick end | true rest | qf rest detected |"
-        " qf rest after motion | qf accel ignored (moving) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| recording | qf incl | VQF incl | qf end | VQF end | Madgwick end | sensors end | true rest |"
+        " qf rest detected | qf rest after motion | qf accel ignored (moving) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for name, r in ev["recordings"].items():
         m = r["methods"]
@@ -713,15 +744,22 @@ def markdown(ev: dict) -> str:
         lines.append(
             f"| {name} | {_f(g('qf_onboard', 'incl_rmse_deg'))} | {_f(g('vqf', 'incl_rmse_deg'))} | "
             f"{_f(g('qf_onboard', 'end_standing_deg'))} | {_f(g('vqf', 'end_standing_deg'))} | "
-            f"{_f(g('madgwick', 'end_standing_deg'))} | {_f(r['rest_true_fraction'])} | "
+            f"{_f(g('madgwick', 'end_standing_deg'))} | {_f(r.get('sensors_end_standing_deg'))} | "
+            f"{_f(r['rest_true_fraction'])} | "
             f"{_f(r['qf_rest_detected_fraction'])} | {_f(r.get('qf_rest_detected_after_motion'))} | "
             f"{_f(r.get('qf_accel_ignored_moving_fraction'))} |"
         )
     lines.append(
         f"| **mean** | {_f(mean['qf_onboard']['incl_rmse_deg'])} | {_f(mean.get('vqf', {}).get('incl_rmse_deg'))} | "
         f"{_f(mean['qf_onboard']['end_standing_deg'])} | {_f(mean.get('vqf', {}).get('end_standing_deg'))} | "
-        f"{_f(mean.get('madgwick', {}).get('end_standing_deg'))} | | {_f(mean['qf_rest_detected_fraction'])} | | |"
+        f"{_f(mean.get('madgwick', {}).get('end_standing_deg'))} | {_f(mean.get('sensors_end_standing_deg'))} | | "
+        f"{_f(mean['qf_rest_detected_fraction'])} | | |"
     )
+    lines += [
+        "",
+        "sensors end: the attitude of the accelerometer and magnetometer themselves over the last rest "
+        "(eqs. 7-9) against the reference, the floor of every filter's standing error.",
+    ]
     return "\n".join(lines)
 
 
@@ -737,14 +775,19 @@ def ned_markdown(ev: dict) -> str:
         return ""
     lines = [
         "NED acceleration error (m/s^2, rms over the north, east, down rms) and true vibration "
-        "frequencies found (y/n):",
+        "frequencies found (y/n); reference attitude: the error with the reference's attitude "
+        "(the accelerometer's own errors, the floor of every method):",
         "",
-        "| recording | " + " | ".join(LABELS[c] for c in cols) + " |",
-        "|---|" + "---:|" * len(cols),
+        "| recording | reference attitude | " + " | ".join(LABELS[c] for c in cols) + " |",
+        "|---|---:|" + "---:|" * len(cols),
     ]
     mean = {c: [] for c in cols}
+    floor = []
     for name, r in ev["recordings"].items():
-        cells = []
+        fl = r.get("ned_floor_rms_error_mps2")
+        if fl is not None:
+            floor.append(float(np.sqrt(np.mean(np.square(fl)))))
+        cells = [f"{floor[-1]:.3f}" if fl is not None else "-"]
         for c in cols:
             m = r["methods"].get(c, {})
             e = m.get("ned_rms_error_mps2")
@@ -757,7 +800,9 @@ def ned_markdown(ev: dict) -> str:
             cells.append(f"{tot:.3f} {f}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append(
-        "| **mean** | " + " | ".join(f"**{np.mean(mean[c]):.3f}**" if mean[c] else "-" for c in cols) + " |"
+        (f"| **mean** | {np.mean(floor):.3f} | " if floor else "| **mean** | - | ")
+        + " | ".join(f"**{np.mean(mean[c]):.3f}**" if mean[c] else "-" for c in cols)
+        + " |"
     )
     return "\n".join(lines)
 
