@@ -44,8 +44,7 @@ static void kv(const char *name_P, uint32_t v) {
 }
 #define KV(name, v) kv(PSTR(name), (v))
 
-static const char k_mpu_missing[] PROGMEM = " mpu missing\n";  // shared reply tail
-static const char k_err_cal[] PROGMEM = "err calibrate:";      // shared line starts
+static const char k_mpu_missing[] PROGMEM = "mpu missing";  // shared reply tail
 static const char k_autostart[] PROGMEM = "# autostart";
 static const char k_reset_cause[] PROGMEM = "reset_cause";
 
@@ -116,8 +115,7 @@ static void status_report() {
 // ---------------------------------------------------------------- calibration
 static void cal_begin(uint8_t kind) {
   if (!acq::st.acquiring && !acq::start(logger::block)) {
-    say_P(k_err_cal);
-    say_P(k_mpu_missing);
+    sd_cmd_reply(&g_cmd, SD_CMD_CAL_STATIC, k_mpu_missing);  // "err calibrate: ..."
     return;
   }
   acq::cal_sums_t &c = acq::cal;
@@ -151,8 +149,7 @@ static void cal_end(bool abort) {
   c.kind = acq::CAL_NONE;
   if (!logger::st.logging) acq::stop();
   if (abort || c.n == 0) {
-    say_P(k_err_cal);
-    SAY(" aborted\n");
+    sd_cmd_reply(&g_cmd, SD_CMD_CAL_STATIC, PSTR("aborted"));
     return;
   }
   sd_fusion_settings_t &s = *opaque(&settings::params.fusion);
@@ -163,10 +160,9 @@ static void cal_end(bool abort) {
   // applied from the next run start on (a run keeps the settings its header records)
   SAY("# samples ");
   say_u32(c.n);
-  if (kind == acq::CAL_STATIC)
-    SAY("\nok calibrate static\n");
-  else
-    SAY("\nok calibrate mag\n");
+  uart::println();
+  static_assert(SD_CMD_CAL_MAG - SD_CMD_CAL_STATIC == acq::CAL_MAG - acq::CAL_STATIC, "kinds in step");
+  sd_cmd_reply(&g_cmd, SD_CMD_CAL_STATIC + (kind - acq::CAL_STATIC), 0);  // "ok calibrate static|mag"
 }
 
 // ---------------------------------------------------------------- commands
@@ -199,42 +195,29 @@ void console::poll_commands() {
     } else {
       act = sd_cmd_feed(&g_cmd, (uint8_t)c);
     }
+    const char *why = 0;  // a failed action's reason ("err start: mpu missing")
     switch (act) {
-      case SD_CMD_STATUS:
-        status_report();
-        SAY("ok status\n");
-        break;
+      case SD_CMD_STATUS: status_report(); break;
       case SD_CMD_START:
-        if (start_run())
-          SAY("ok start\n");
-        else {
-          SAY("err start:");
-          say_P(k_mpu_missing);
-        }
+        if (!start_run()) why = k_mpu_missing;
         break;
-      case SD_CMD_STOP:
-        stop_run();
-        SAY("ok stop\n");
-        break;
+      case SD_CMD_STOP: stop_run(); break;
       case SD_CMD_SAVE:
         logger::wait_idle();  // the EEPROM image is staged in the block buffer
-        if (settings::save(logger::block))
-          SAY("ok save\n");
-        else
-          SAY("err save: invalid\n");
+        if (!settings::save(logger::block)) why = PSTR("invalid");
         break;
-      case SD_CMD_CAL_STATIC: cal_begin(acq::CAL_STATIC); break;
-      case SD_CMD_CAL_MAG: cal_begin(acq::CAL_MAG); break;
+      case SD_CMD_CAL_STATIC: cal_begin(acq::CAL_STATIC); continue;  // cal_end replies
+      case SD_CMD_CAL_MAG: cal_begin(acq::CAL_MAG); continue;
       case SD_CMD_CAL_STOP:
-        if (acq::cal.kind)
+        if (acq::cal.kind) {
           cal_end(false);
-        else {
-          say_P(k_err_cal);
-          SAY(" idle\n");
+          continue;
         }
+        why = PSTR("idle");
         break;
-      default: break;
+      default: continue;  // no action (a reply of sd_cmd's own, or none)
     }
+    sd_cmd_reply(&g_cmd, act, why);
   }
 }
 
@@ -278,12 +261,11 @@ void console::poll_timers(uint32_t now) {
     if (!logger::st.logging) {
       const bool ok = start_run();
       say_P(k_autostart);
-      if (ok)
-        uart::println();
-      else {
-        uart::put(':');
+      if (!ok) {
+        SAY(": ");
         say_P(k_mpu_missing);
       }
+      uart::println();
     }
   }
 }

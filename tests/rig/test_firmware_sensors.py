@@ -69,10 +69,22 @@ def test_boot_with_sensor_combination(tmp_path, mag, whoami, baro):
 
 
 def test_no_mpu_is_reported_and_start_refused(tmp_path):
-    res = run(tmp_path, "nompu", "static", seconds=1.0, mpu_whoami="none")
+    uart = tmp_path / "uart-in.txt"
+    uart.write_text("@0.3 start\n@0.5 calibrate static\n@0.7 calibrate stop\n")
+    res = run(tmp_path, "nompu", "static", seconds=1.0, mpu_whoami="none", uart_in=str(uart))
     lines = text_lines(res)
     assert any(l.startswith("# sensors mpu 0x00") for l in lines), lines
-    assert any(l.startswith("err start") for l in lines), lines
+    # the final lines of the refused actions (docs/commands.md §2: "err <command>: <why>")
+    for reply in ("err start: mpu missing", "err calibrate: mpu missing", "err calibrate: idle"):
+        assert reply in lines, lines
+
+
+def test_no_mpu_autostart_says_why(tmp_path):
+    uart = tmp_path / "uart-in.txt"
+    uart.write_text("@5.6 version\n")  # after the autostart (autostart_s 5, docs/commands.md)
+    res = run(tmp_path, "nompu_auto", "static", seconds=5.8, mpu_whoami="none", uart_in=str(uart))
+    lines = text_lines(res)
+    assert "# autostart: mpu missing" in lines and lines[-1].startswith("ok version"), lines
 
 
 def test_unplugged_magnetometer_is_flagged_and_picked_up_again(tmp_path):

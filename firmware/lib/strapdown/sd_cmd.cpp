@@ -85,6 +85,7 @@ const char k_version_tail[] SD_FLASH = " log " SD_CMD_STR(SD_LOG_VERSION_MAJOR) 
     SD_LOG_VERSION_MINOR) " params " SD_CMD_STR(SD_PARAMS_VERSION) "\n";
 const char k_err[] SD_FLASH = "err ";
 const char k_ok[] SD_FLASH = "ok ";
+const char k_why[] SD_FLASH = ": ";  // "err <command>: <why>" (sd_cmd_reply)
 const char k_hash[] SD_FLASH = "# ";
 const char k_e_unknown_cmd[] SD_FLASH = "unknown command (try help)";
 const char k_e_unknown_par[] SD_FLASH = "unknown parameter";
@@ -472,6 +473,21 @@ void sd_cmd_write_i32(sd_cmd_t *c, int32_t v) { sd_cmd_write_fixed(c, v, 0); }
 void sd_cmd_write_fixed(sd_cmd_t *c, int32_t v, uint8_t decimals) {
   if (v < 0) putc_(c, '-');
   write_digits(c, v < 0 ? (uint32_t)0 - (uint32_t)v : (uint32_t)v, decimals > 9 ? 9 : decimals);
+}
+
+void sd_cmd_reply(sd_cmd_t *c, int action, const char *flash_why) {
+  const uint8_t a = (uint8_t)action;
+  const bool cal = a >= SD_CMD_CAL_STATIC;  // the three SD_CMD_CAL_* are `calibrate ...`
+  write_flash(c, flash_why ? k_err : k_ok);
+  write_word(c, k_commands, cal ? (uint8_t)C_CALIBRATE : (uint8_t)(a + (C_STATUS - SD_CMD_STATUS)));
+  if (flash_why) {
+    write_flash(c, k_why);
+    write_flash(c, flash_why);
+  } else if (cal) {
+    putc_(c, ' ');
+    write_word(c, k_cal, (uint8_t)(a - SD_CMD_CAL_STATIC));
+  }
+  end_line(c);
 }
 
 int sd_cmd_parse_decimal(const char *s, uint8_t decimals, int32_t *out) {

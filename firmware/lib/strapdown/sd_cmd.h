@@ -52,6 +52,13 @@ void sd_cmd_write_u32(sd_cmd_t *c, uint32_t v);
 // Writes v / 10^decimals with exactly `decimals` digits after the point.
 void sd_cmd_write_fixed(sd_cmd_t *c, int32_t v, uint8_t decimals);
 
+// The final line of an action (SD_CMD_STATUS .. SD_CMD_CAL_STOP) the caller carried out.
+// flash_why 0: "ok status", "ok start", "ok stop", "ok save", "ok calibrate static",
+// "ok calibrate mag" (`calibrate stop` replies with the kind it ended: SD_CMD_CAL_STATIC or
+// SD_CMD_CAL_MAG). Otherwise "err start: <why>", "err calibrate: <why>", ... (flash_why:
+// an SD_FLASH string, sd_flash.h).
+void sd_cmd_reply(sd_cmd_t *c, int action, const char *flash_why);
+
 // Decimal fixed-point parsing (exposed for tests): "[+-]digits[.digits]" with at most
 // `decimals` digits after the point; *out = value * 10^decimals. Returns 0, or -1 for
 // bad syntax, too many decimals or a value outside int32.

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <random>
 #include <string>
+#include <utility>
 #include "sd_cmd.h"
 #include "sd_log.h"
 
@@ -162,6 +163,30 @@ TEST_F(Cmd, HardwareActionsAreReturnedToTheCaller) {
   EXPECT_TRUE(out.empty()) << "the caller writes the reply of an action";
   EXPECT_EQ(run("  "), SD_CMD_NONE);  // blank line: no reply
   EXPECT_TRUE(out.empty());
+}
+
+TEST_F(Cmd, TheCallersFinalLinesOfItsActions) {
+  // docs/commands.md §2: "ok <command>" / "err <command>: <why>" (written by sd_cmd_reply)
+  const std::pair<int, const char *> ok[] = {{SD_CMD_STATUS, "ok status\n"},
+                                             {SD_CMD_START, "ok start\n"},
+                                             {SD_CMD_STOP, "ok stop\n"},
+                                             {SD_CMD_SAVE, "ok save\n"},
+                                             {SD_CMD_CAL_STATIC, "ok calibrate static\n"},
+                                             {SD_CMD_CAL_MAG, "ok calibrate mag\n"}};
+  for (const auto &a : ok) {
+    out.clear();
+    sd_cmd_reply(&cmd, a.first, 0);
+    EXPECT_EQ(out, a.second);
+  }
+  const std::pair<int, const char *> err[] = {{SD_CMD_START, "err start: mpu missing\n"},
+                                              {SD_CMD_SAVE, "err save: mpu missing\n"},
+                                              {SD_CMD_CAL_STATIC, "err calibrate: mpu missing\n"},
+                                              {SD_CMD_CAL_STOP, "err calibrate: mpu missing\n"}};
+  for (const auto &a : err) {
+    out.clear();
+    sd_cmd_reply(&cmd, a.first, "mpu missing");
+    EXPECT_EQ(out, a.second);
+  }
 }
 
 TEST_F(Cmd, WhileLoggingSettingsAreLocked) {
