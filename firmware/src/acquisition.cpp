@@ -157,7 +157,7 @@ void acq::sensors_retry() {
 }
 
 // ---------------------------------------------------------------- start / stop
-bool acq::start(uint8_t *scratch) {
+bool acq::start() {
   if (!sensors.mpu_h.present) return false;
   // configured and read back: the chip holds what the header will say, or there is no
   // run ("err start: mpu missing": a part that does not take its settings is not used)
@@ -169,14 +169,13 @@ bool acq::start(uint8_t *scratch) {
   // mode (read back by mag::detect_and_configure). The BMP180 holds none: its OSS goes with
   // every pressure conversion command (bmp180::start_pressure, SD_BARO_OSS).
   mag_setup(clock::micros());
-  // The settings of the run, staged in the (idle) block buffer: sd_fusion_init must not be
-  // given its own f->settings (it clears the state first), and a copy on the stack would
-  // cost 96 bytes of it.
-  sd_fusion_settings_t *run = reinterpret_cast<sd_fusion_settings_t *>(scratch);
-  *run = settings::params.fusion;
-  run->mag_kind = sensors.mag_kind;  // the detected part decides the mag scale
-  run->sample_rate_hz = sensors.mpu_cfg.rate_hz;
-  sd_fusion_init(&fusion, run);
+  // The settings of the run, set up in place (sd_fusion_init takes its own f->settings: it
+  // clears only the state behind them; a copy on the stack would cost 92 bytes of it).
+  sd_fusion_settings_t &run = fusion.settings;
+  run = settings::params.fusion;
+  run.mag_kind = sensors.mag_kind;  // the detected part decides the mag scale
+  run.sample_rate_hz = sensors.mpu_cfg.rate_hz;
+  sd_fusion_init(&fusion, &run);
   sd_acq_init(&fifo);
   st.period_us = (uint16_t)(1000000UL / sensors.mpu_cfg.rate_hz);
   sd_acq_divider_init(&st.mag_div, mag::poll_hz(sensors.mag_kind), sensors.mpu_cfg.rate_hz);

@@ -79,9 +79,8 @@ extern sd_fusion_t fusion;
 void sensors_setup();  // boot: MPU, then the magnetometer behind its bypass, BMP180
 void sensors_retry();  // absent sensors looked for again (sd_acq_health)
 // (Re)configures the MPU from the parameters, initialises the fusion and starts the FIFO;
-// sample index 0 is the first sample after this FIFO reset. scratch: the idle block
-// buffer (the run's fusion settings are staged there).
-bool start(uint8_t *scratch);
+// sample index 0 is the first sample after this FIFO reset.
+bool start();
 void stop();
 void poll();  // one pass: what the FIFO holds, up to the end of the current block
 

@@ -114,7 +114,7 @@ static void status_report() {
 
 // ---------------------------------------------------------------- calibration
 static void cal_begin(uint8_t kind) {
-  if (!acq::st.acquiring && !acq::start(logger::block)) {
+  if (!acq::st.acquiring && !acq::start()) {
     sd_cmd_reply(&g_cmd, SD_CMD_CAL_STATIC, k_mpu_missing);  // "err calibrate: ..."
     return;
   }

@@ -131,7 +131,7 @@ bool logger::start() {
   // initialised again, so one inserted (or replaced) after boot is used
   storage::begin(settings::params.fw.backend, settings::params.fw.sd_cs_pin, block);
   st.run_number = storage::start_run(settings::boot_count);
-  if (!acq::start(block)) {
+  if (!acq::start()) {
     storage::stop_run();  // an empty file; the preallocation freed
     return false;
   }

@@ -10,7 +10,7 @@
 
 namespace logger {
 // The one block buffer, built in place. Idle (not logging, storage ready) it is lent as
-// scratch: the EEPROM image (settings), the run's fusion settings (acq::start).
+// scratch: the EEPROM image (settings::load, settings::save).
 extern uint8_t block[SD_LOG_BLOCK_SIZE];
 
 struct state_t {
