@@ -1,17 +1,9 @@
 // sd_acq: acquisition bookkeeping (see sd_acq.h, docs/firmware.md).
 #include "sd_acq.h"
+#include <string.h>
 #include "sd_flash.h"
 
-void sd_acq_init(sd_acq_t *a) {
-  a->next_index = 0;
-  a->lost_samples = 0;
-  a->overflows = 0;
-  a->pending = 0;
-  a->reset_packets = 0;
-  a->synced = 0;
-  a->started = 0;
-  a->events = 0;
-}
+void sd_acq_init(sd_acq_t *a) { memset(a, 0, sizeof(*a)); }  // index 0, nothing lost, not synced
 
 __attribute__((noinline)) static void acq_lose(sd_acq_t *a, uint32_t n, uint8_t ev) {
   a->lost_samples += n;
