@@ -121,7 +121,8 @@ uint8_t sd_acq_divider_tick(sd_acq_divider_t *d) {
   return 0;
 }
 
-void sd_acq_health_init(sd_acq_health_t *h, uint8_t present, uint32_t now_us) {
+// Not inlined: the firmware sets up three sensors' health (~30 B of flash each inline).
+__attribute__((noinline)) void sd_acq_health_init(sd_acq_health_t *h, uint8_t present, uint32_t now_us) {
   h->present = present;
   h->fails = 0;
   h->errors = 0;
