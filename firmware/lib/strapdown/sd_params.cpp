@@ -20,11 +20,12 @@ const uint32_t k_version1_size = 1u | (uint32_t)SD_PARAMS_IMAGE_SIZE << 16;
 static_assert(SD_PARAMS_MAGIC[0] == 'S' && SD_PARAMS_MAGIC[1] == 'D' && SD_PARAMS_MAGIC[2] == 'P' &&
                   SD_PARAMS_MAGIC[3] == 'M',
               "k_magic");
-// bytes 104..111 of the image are sd_fw_settings_t's first eight bytes as they lie in RAM
+// bytes 104..115 of the image are sd_fw_settings_t as it lies in RAM (no padding)
 static_assert(offsetof(sd_fw_settings_t, stream) == 1 && offsetof(sd_fw_settings_t, autostart_s) == 2 &&
                   offsetof(sd_fw_settings_t, sd_cs_pin) == 4 && offsetof(sd_fw_settings_t, dlpf_cfg) == 5 &&
-                  offsetof(sd_fw_settings_t, max_duration_s) == 6 && P_BAUD - P_FW == 8,
-              "image bytes 104..111");
+                  offsetof(sd_fw_settings_t, max_duration_s) == 6 &&
+                  offsetof(sd_fw_settings_t, serial_baud) == P_BAUD - P_FW && sizeof(sd_fw_settings_t) == 12,
+              "image bytes 104..115");
 uint32_t get32(const uint8_t *p) {
   uint32_t v;
   memcpy(&v, p, 4);
@@ -125,8 +126,7 @@ int sd_params_load(sd_params_t *p, const uint8_t *img) {
   if (get32(img + P_CRC) != sd_crc32(img, P_CRC)) return SD_PARAMS_BAD_CRC;
   // unpack leaves the defaults on error; any invalid value: defaults again
   if (sd_fusion_settings_unpack(&p->fusion, img + P_BLOB) == 0) {
-    memcpy(&p->fw, img + P_FW, 8);
-    memcpy(&p->fw.serial_baud, img + P_BAUD, 4);
+    memcpy(&p->fw, img + P_FW, sizeof(p->fw));
     if (sd_params_validate(p) == SD_PARAMS_OK) return SD_PARAMS_OK;
   }
   sd_params_default(p);
@@ -139,8 +139,7 @@ int sd_params_save(const sd_params_t *p, uint8_t *img) {
   memcpy(img + P_MAGIC, &k_magic, 4);
   memcpy(img + P_VERSION, &k_version_size, 4);
   sd_fusion_settings_pack(&p->fusion, img + P_BLOB);
-  memcpy(img + P_FW, &p->fw, 8);
-  memcpy(img + P_BAUD, &p->fw.serial_baud, 4);
+  memcpy(img + P_FW, &p->fw, sizeof(p->fw));
   const uint32_t crc = sd_crc32(img, P_CRC);
   memcpy(img + P_CRC, &crc, 4);
   return SD_PARAMS_OK;
