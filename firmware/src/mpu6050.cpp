@@ -103,23 +103,21 @@ bool fifo_reset() { return write_seq(7, 2); }
 bool fifo_start() { return write_seq(6, 5); }
 bool fifo_stop() { return write_seq(5, 3); }
 
-bool read_fifo_count(uint16_t *bytes) {
+// A 16-bit register pair, MSB first (FIFO_COUNTH/L, TEMP_OUT_H/L).
+static bool read_be16(uint8_t reg, uint16_t *v) {
   uint8_t b[2];
-  if (!i2c::read_regs(kAddr, FIFO_COUNTH, b, 2)) return false;
-  *bytes = (uint16_t)(((uint16_t)b[0] << 8) | b[1]);
+  if (!i2c::read_regs(kAddr, reg, b, 2)) return false;
+  *v = (uint16_t)(((uint16_t)b[0] << 8) | b[1]);
   return true;
 }
+
+bool read_fifo_count(uint16_t *bytes) { return read_be16(FIFO_COUNTH, bytes); }
 
 bool read_fifo(uint8_t *out, uint8_t n_packets) {
   return i2c::read_regs(kAddr, FIFO_R_W, out, (uint8_t)(n_packets * SD_ACQ_PACKET_BYTES));
 }
 
-bool read_temp(int16_t *temp_lsb) {
-  uint8_t b[2];
-  if (!i2c::read_regs(kAddr, TEMP_OUT_H, b, 2)) return false;
-  *temp_lsb = (int16_t)(((uint16_t)b[0] << 8) | b[1]);
-  return true;
-}
+bool read_temp(int16_t *temp_lsb) { return read_be16(TEMP_OUT_H, reinterpret_cast<uint16_t *>(temp_lsb)); }
 
 uint16_t unpack(const uint8_t *p, int16_t accel[3], int16_t gyro[3]) {
   for (uint8_t i = 0; i < 3; i++) {
