@@ -14,19 +14,17 @@
 
 // ---- settings -----------------------------------------------------------------------
 void sd_fusion_settings_default(sd_fusion_settings_t *s) {
+  // zero: gyro_range SD_GYRO_250DPS and accel_range SD_ACCEL_2G (paper Table 1), mag_gain 0
+  // (1370 LSB/gauss, the factor the paper used, §4.1), flags, declination, calibration
   memset(s, 0, sizeof(*s));
-  s->sample_rate_hz = 250;         // paper §4.1
-  s->gyro_range = SD_GYRO_250DPS;  // paper Table 1
-  s->accel_range = SD_ACCEL_2G;
+  static_assert(SD_GYRO_250DPS == 0 && SD_ACCEL_2G == 0, "the paper's ranges are code 0");
+  s->sample_rate_hz = 250;  // paper §4.1
   s->mag_kind = SD_MAG_HMC5883L;
-  s->mag_gain = 0;       // 1370 LSB/gauss, the factor the paper used (§4.1)
-  s->movmean_taps = 10;  // paper §3.1
-  s->flags = 0;
+  s->movmean_taps = 10;              // paper §3.1
   s->cf_alpha_q16 = 62259;           // 0.95 (paper §3.1.3, §4.2.1)
   s->kf_r_udeg2 = 30000;             // R = 0.03 deg^2 (§4.2.1)
   s->kf_q_angle_udeg2_per_s = 1000;  // Q_angle = 0.001 * dt (§4.2.1)
   s->kf_q_bias_udps2_per_s = 3000;   // Q_bias = 0.003 * dt (our choice, docs/filters.md)
-  s->declination_bam16 = 0;
   for (int i = 0; i < 3; ++i) s->mag_soft_iron_q14[4 * i] = 16384;  // identity
   sd_qf_settings_default(&s->qf);
 }
