@@ -49,7 +49,7 @@ static void block_flush(uint8_t type) {
   st.blocks_out++;
   acq::st.block_events = 0;
   st.blk_open = 0;
-  if ((st.blocks_out & 31u) == 0) {
+  if (((uint8_t)st.blocks_out & 31u) == 0) {  // every 32nd block (the low byte suffices)
     const uint16_t u = sysinfo::stack_untouched();
     if (u < st.stack_min) st.stack_min = u;
   }
