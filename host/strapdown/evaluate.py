@@ -9,7 +9,8 @@ q_est^-1 q_true), inclination RMSE, the standing error after the last motion, an
 fraction of true rest in which the qf detects rest. Two floors that no filter can beat on a
 recording: the attitude of the sensors themselves over the last rest (accelerometer and
 magnetometer averaged, eqs. 7-9) against the reference, and the NED acceleration error with
-the reference attitude (what the accelerometer's own errors leave).
+the reference attitude (what the accelerometer's own errors leave; an estimate that levels a
+biased accelerometer can come out slightly below it).
 
 Methods (the same logged / sampled raw data for all): the on-board qf (the logged
 quaternion; without the rig the fixed-point core through its ctypes binding, which is
@@ -776,7 +777,8 @@ def ned_markdown(ev: dict) -> str:
     lines = [
         "NED acceleration error (m/s^2, rms over the north, east, down rms) and true vibration "
         "frequencies found (y/n); reference attitude: the error with the reference's attitude "
-        "(the accelerometer's own errors, the floor of every method):",
+        "(what the accelerometer's own errors leave; a filter that levels the biased "
+        "accelerometer can come out a little below it):",
         "",
         "| recording | reference attitude | " + " | ".join(LABELS[c] for c in cols) + " |",
         "|---|---:|" + "---:|" * len(cols),

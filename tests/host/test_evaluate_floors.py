@@ -3,7 +3,7 @@
 reference (the floor of every filter's standing error) and the NED acceleration error with the
 reference's attitude (the floor of the vibration quantity). Both must follow the reference: a
 reference turned by a known angle moves the first by that angle, and the second is what the
-accelerometer's own errors leave."""
+accelerometer's own errors leave (error-free sensors: only quantisation)."""
 
 import numpy as np
 import pytest
