@@ -42,9 +42,7 @@ def test_sensors_end_floor_follows_the_reference(static_raw):
     after = moved & (np.arange(len(rest)) > len(rest) // 4)
     exact = E.sensors_end_standing_deg(raw, moved, after)
     assert exact < 0.3, exact  # error-free sensors agree with the reference
-    turn = M.euler_to_quat(np.array([[0.0, 0.0, 5.0]]))[
-        0
-    ]  # the reference turned by 5 deg of heading
+    turn = M.euler_to_quat(np.array([[0.0, 0.0, 5.0]]))[0]  # the reference turned by 5 deg of heading
     raw["truth_quat"] = M.quat_mul(turn[None], np.asarray(raw["truth_quat"], float))
     turned = E.sensors_end_standing_deg(raw, moved, after)
     assert abs(turned - 5.0) < 0.5, turned
@@ -52,9 +50,7 @@ def test_sensors_end_floor_follows_the_reference(static_raw):
 
 def test_sensors_end_floor_is_nan_without_a_final_rest(static_raw):
     rest = _rest(static_raw)
-    assert np.isnan(
-        E.sensors_end_standing_deg(static_raw, rest, np.zeros(len(rest), bool))
-    )
+    assert np.isnan(E.sensors_end_standing_deg(static_raw, rest, np.zeros(len(rest), bool)))
 
 
 def test_ned_floor_is_the_accelerometers_own_error(static_raw):

@@ -33,9 +33,7 @@ FIXED_VS_REF_MAX_DEG = {
     "shocks": 0.1,
     "long-motion": 0.36,
 }
-SENSORS_END_MAX_DEG = (
-    1.0  # the sensors' own attitude at the final rest (measured 0.66-0.82)
-)
+SENSORS_END_MAX_DEG = 1.0  # the sensors' own attitude at the final rest (measured 0.66-0.82)
 QF_VS_VQF_MAX = 1.25  # the goal: total RMSE <= 1.25 x VQF on the same samples
 STANDING_MAX_DEG = 3.0  # the goal: no standing error above 3 deg after the motion
 REST_AFTER_MOTION_MIN = 0.5  # measured 0.65-0.77 of the rest after the motion
@@ -109,9 +107,7 @@ def test_standing_error_and_rest_after_the_motion(run):
     name, r = run
     bound = HARD[name][3]
     if bound is None:
-        assert r["rest_true_fraction"] < 0.02, r[
-            "rest_true_fraction"
-        ]  # long-motion: no rest at all
+        assert r["rest_true_fraction"] < 0.02, r["rest_true_fraction"]  # long-motion: no rest at all
         return
     end = r["methods"]["qf_onboard"]["end_standing_deg"]
     assert end < min(bound, STANDING_MAX_DEG), (name, r["methods"]["qf_onboard"])

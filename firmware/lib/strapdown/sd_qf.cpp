@@ -348,7 +348,8 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
 // n2 / 2^14 fits 16 bits) or the dip moved by more than dip_th, i.e. the vertical component by
 // more than dip_th |h_ref| (d dip = d m_z / |h| at a constant norm; |h_ref|^2 / 4 =
 // ref_n2 - ref_z^2 / 4; VQF compares the dip angles).
-static QF_CALL uint8_t qf_mag_disturbed(const sd_qf_t *qf, const sd_qf_settings_t *qs, int32_t n2, int16_t mz) {
+static QF_CALL uint8_t qf_mag_disturbed(const sd_qf_t *qf, const sd_qf_settings_t *qs, int32_t n2,
+                                        int16_t mz) {
   uint16_t r14 = (uint16_t)(qf->mag_ref_n2 >> 14);
   uint16_t z14 = (uint16_t)((uint32_t)qf_mul16(qf->mag_ref_z, qf->mag_ref_z) >> 16);
   uint16_t h14 = r14 > z14 ? (uint16_t)(r14 - z14) : 0;  // (a vertical field: every change is one)

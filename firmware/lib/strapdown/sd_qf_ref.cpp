@@ -160,7 +160,8 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
         } else if (f->options & SD_QF_OPT_MAG_REJECT) {
           double ratio = n2 / f->mag_ref_n2, p1 = 1 - f->mag_norm_th, p2 = 1 + f->mag_norm_th;
           double dz = ref_clamp(mw[2] - f->mag_ref_z, 32767);
-          int dist = ratio < p1 * p1 || ratio > p2 * p2 || dz * dz > (4 * f->mag_ref_n2 - f->mag_ref_z * f->mag_ref_z) * f->mag_dip_th;
+          int dist = ratio < p1 * p1 || ratio > p2 * p2 ||
+                     dz * dz > (4 * f->mag_ref_n2 - f->mag_ref_z * f->mag_ref_z) * f->mag_dip_th;
           if (!dist) {
             f->mag_dist_count = f->mag_dist_count > 2 * age ? f->mag_dist_count - 2 * age : 0;
             f->mag_undist_count = f->mag_undist_count + age > 65535ul ? 65535ul : f->mag_undist_count + age;
