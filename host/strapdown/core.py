@@ -123,6 +123,17 @@ CARD_READ_FN = ctypes.CFUNCTYPE(
 )
 
 
+def _or_null(ndp):
+    """An ndpointer argument type that also takes None (a null pointer: an optional output)."""
+
+    class _OrNull(ndp):
+        @classmethod
+        def from_param(cls, obj):
+            return None if obj is None else ndp.from_param(obj)
+
+    return _OrNull
+
+
 def _signatures() -> dict:
     i16p = np.ctypeslib.ndpointer(dtype=np.int16, flags="C_CONTIGUOUS")
     u8p = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
@@ -163,6 +174,7 @@ def _signatures() -> dict:
                 i16p,
                 f64p,
                 u8p,
+                _or_null(f64p),
             ],
             c_int,
         ),
@@ -385,12 +397,13 @@ def qf_default_blob() -> bytes:
     return buf.raw[:n]
 
 
-def qf_batch(raw: dict, fixed: bool = True, blob: bytes = None) -> tuple:
+def qf_batch(raw: dict, fixed: bool = True, blob: bytes = None, gyro_bias: bool = False) -> tuple:
     """Run the core's quaternion filter (sd_qf_batch) from a fresh start over raw LSB arrays:
     raw has accel_lsb, gyro_lsb, mag_lsb (n x 3), mag_fresh (n), rate_hz and optionally
     gyro_range, accel_range, mag_kind, mag_gain, declination_bam16. fixed: fixed point
     (bit-exact with the UNO), else the double reference. Returns (quat (n x 4) float,
-    status (n) uint8, quat_q14 (n x 4) int16, zero for the reference)."""
+    status (n) uint8, quat_q14 (n x 4) int16, zero for the reference); with gyro_bias also
+    the filter's gyro-bias estimate after each sample (n x 3, deg/s, body axes)."""
     lib = _load()
     blob = qf_default_blob() if blob is None else bytes(blob)
     acc = np.ascontiguousarray(raw["accel_lsb"], dtype=np.int16)
@@ -406,12 +419,13 @@ def qf_batch(raw: dict, fixed: bool = True, blob: bytes = None) -> tuple:
     q14 = np.zeros((n, 4), dtype=np.int16)
     qd = np.zeros((n, 4), dtype=np.float64)
     st = np.zeros(n, dtype=np.uint8)
+    bias = np.zeros((n, 3), dtype=np.float64) if gyro_bias else None
     rc = lib.sd_qf_batch(
         1 if fixed else 0, blob, len(blob), int(raw["rate_hz"]), int(raw.get("gyro_range", 0)),
         int(raw.get("accel_range", 0)), int(raw.get("mag_kind", 1)), int(raw.get("mag_gain", 1)),
-        int(raw.get("declination_bam16", 0)), n, acc, gyr, mag, fresh, q14, qd, st,
+        int(raw.get("declination_bam16", 0)), n, acc, gyr, mag, fresh, q14, qd, st, bias,
     )  # fmt: skip
     if rc != 0:
         raise CoreError(f"sd_qf_batch rejected its input (error {rc}: bad settings blob?)")
     q = q14.astype(np.float64) / 16384.0 if fixed else qd
-    return q, st, q14
+    return (q, st, q14, bias) if gyro_bias else (q, st, q14)

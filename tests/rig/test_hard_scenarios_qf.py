@@ -120,3 +120,76 @@ def test_standing_error_and_rest_after_the_motion(run):
         name,
         r["qf_rest_detected_after_motion"],
     )
+
+
+# Bias re-acquired after motion: `translation` while the board warms by 0.2 C/s (10 C over
+# the run), so the gyro bias moves by tempco x 10 C = 0.2 deg/s per axis during the motion,
+# where the filter does not learn it; after the motion the filter must detect rest and
+# learn the new bias. The logged quaternion is replayed bit for bit by the core, which also
+# gives the filter's bias estimate after every sample (strapdown.core.qf_batch).
+WARM_C_PER_S = 0.2
+BIAS_STALE_MIN_DPS = 0.1  # at the end of the motion the estimate is this far off (measured 0.15-0.17)
+BIAS_END_MAX_DPS = 0.03  # at the end of the final rest it is within this (measured 0.017-0.019)
+# measured: qf RMSE 1.39 deg, standing error 1.88 deg; VQF 1.42 / 1.91 (its bias estimate in
+# motion does no better here)
+
+
+@pytest.fixture(scope="module")
+def warming(qf_image, tmp_path_factory):  # noqa: F811
+    from strapdown import evaluate as E
+    from strapdown import sim
+    from strapdown.log import read_log
+    from strapdown.sim import make_scenario
+
+    d = tmp_path_factory.mktemp("warm")
+    sc = make_scenario(
+        "translation", seconds=50.0, seed=0, environment={"temperature_slope_c_per_s": WARM_C_PER_S}
+    )
+    sc.write(str(d / "warm"))
+    r = E.evaluate_recording(str(d / "warm"), True, str(d / "out"), str(QF_ELF), str(RIG_BIN))
+    out = d / "out"
+    log = read_log(str(out / "log.bin"))
+    tr = sim.truth_at(log, str(out / "truth.npz"), str(out / "rig-report.json"))
+    return sc.meta, r, log, tr
+
+
+def test_bias_reacquired_after_motion_while_warming(warming):
+    import numpy as np
+
+    from strapdown import compare as Q
+    from strapdown import core
+
+    meta, r, log, tr = warming
+    raw = Q.raw_from_log(log, tr["quat_wxyz"])
+    raw["truth_rate_dps"] = tr["rate_dps"]
+    _, st, q14, bias = core.qf_batch(raw, True, raw.get("qf_blob"), gyro_bias=True)
+    np.testing.assert_array_equal(q14, log.records["quat"])  # the on-board filter's estimate
+    chip = meta["true_errors_chip"]
+    m = np.asarray(meta["mount_body_to_chip"], float)  # body -> chip; vectors back with m.T
+    tempco_body = m.T @ np.asarray(chip["gyro_tempco_dps_per_c"], float)
+    # the firmware was given the turn-on bias (at temp_ref): what is left is the temperature part
+    true_left = (np.asarray(tr["temp_c"], float) - chip["temp_ref_c"])[:, None] * tempco_body[None, :]
+    # (+ the bias instability, a Gauss-Markov walk of ~0.02 deg/s: its final value at the end)
+    true_left[-1] += m.T @ np.asarray(meta["gyro_bias_drift_dps_final"], float)
+    rest = _true_rest(raw)
+    last_move = np.flatnonzero(~rest)[-1]
+    stale = np.abs(bias[last_move] - true_left[last_move])
+    assert stale.max() > BIAS_STALE_MIN_DPS, stale  # the motion left the estimate behind
+    end = np.abs(bias[-1] - true_left[-1])
+    assert end.max() < BIAS_END_MAX_DPS, (end, bias[-1], true_left[-1])
+    after = np.arange(len(rest)) > last_move
+    assert ((st[after] & 4) != 0).mean() > REST_AFTER_MOTION_MIN  # SD_QF_ST_REST
+    qf = r["methods"]["qf_onboard"]
+    assert qf["end_standing_deg"] < STANDING_MAX_DEG, qf
+    assert qf["rmse_deg"] <= QF_VS_VQF_MAX * r["methods"]["vqf"]["rmse_deg"], (qf, r["methods"]["vqf"])
+
+
+def _true_rest(raw):
+    from strapdown import evaluate as E
+
+    return E.rest_mask(
+        raw["t_s"],
+        raw["truth_rate_dps"],
+        raw["accel_lsb"].astype(float) / raw["lsb_per_g"],
+        raw["gyro_lsb"].astype(float) / raw["lsb_per_dps"],
+    )

@@ -289,11 +289,14 @@ static QF_CALL uint8_t qf_acc_step(sd_qf_t *qf, const int16_t a[3], uint8_t g_lo
   // gain 1 (shift 0) before the tilt is initialised: acc1 = acc2 = a_w. While the first
   // stage starts (a running mean, raised gain) the second is bypassed (acc2 = acc1): the
   // tilt follows one running mean, as VQF starts its filter (two cascaded means would weight
-  // the first samples and converge only as log n). Then the second stage runs at twice the
-  // gain of the first (acc_tau, acc_tau / 2).
+  // the first samples and converge only as log n). For the next 2^sh turns (settling) the
+  // second stage runs at twice the first's gain: what the running mean left (a start in
+  // motion) is taken out sooner, while in steady state sustained linear acceleration meets the
+  // full cascade.
   uint8_t sh = (st & SD_QF_ST_TILT_INIT) ? qf_gain_shift(qf->init_count >> 1, qf->sh_acc, 0) : 0;
   uint8_t start = sh < qf->sh_acc;
-  uint8_t sh2 = start || !sh ? 0 : (uint8_t)(sh - 1);
+  uint8_t sh2 = start ? 0 : sh;
+  if (!start && sh && sd_qf_boost_shift(qf->init_count >> 1) == qf->sh_acc) sh2--;
   if (sat && start) return st;
   if (!(st & SD_QF_ST_TILT_INIT)) {
     // the first tilt is set exactly from one sample: only from one within 0.75..1.25 g

@@ -91,7 +91,8 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
     // saturated samples are skipped while the second stage is bypassed
     int sha = f->sh_acc, b = sd_qf_boost_shift((uint16_t)(f->init_count >> 1));
     int sh = (st & SD_QF_ST_TILT_INIT) ? (b < sha ? b : sha) : 0, start = sh < sha;
-    int sh2 = start || !sh ? 0 : sh - 1;
+    int sh2 = start ? 0 : sh;
+    if (!start && sh && b == sha) sh2--;  // settling: second stage at twice the gain
     if ((!sat || !start) && first_ok) {
       double aw[3], *s1 = f->acc1, *s2 = f->acc2;
       for (int i = 0; i < 3; i++)

@@ -135,7 +135,7 @@ extern "C" int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, u
                            uint8_t gyro_range, uint8_t accel_range, uint8_t mag_kind, uint8_t mag_gain,
                            int16_t declination_bam16, size_t n, const int16_t *accel_lsb,
                            const int16_t *gyro_lsb, const int16_t *mag_lsb, const uint8_t *mag_fresh,
-                           int16_t *quat_q14, double *quat, uint8_t *status) {
+                           int16_t *quat_q14, double *quat, uint8_t *status, double *gyro_bias_dps) {
   if (!qf_blob || blob_len != SD_QF_SETTINGS_SIZE ||
       (n && (!accel_lsb || !gyro_lsb || !mag_lsb || !mag_fresh)))
     return -1;
@@ -151,6 +151,7 @@ extern "C" int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, u
   sd_qf_settings_unpack(&s.qf, qf_blob);
   sd_qf_sensor_t sn;
   sd_fusion_qf_sensor(&s, &sn);
+  const double lsb_per_dps = sn.gyro_lsb_per_dps_x10 / 10.0;
   sd_qf_t fx;
   sd_qf_ref_t fr;
   if (fixed)
@@ -168,9 +169,13 @@ extern "C" int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, u
     if (fixed) {
       sd_qf_update(&fx, &s.qf, &sn, &c, quat_q14 + 4 * k);
       if (status) status[k] = fx.status;
+      if (gyro_bias_dps && lsb_per_dps > 0)
+        for (int i = 0; i < 3; i++) gyro_bias_dps[3 * k + i] = fx.bias_q16[i] / 65536.0 / lsb_per_dps;
     } else {
       sd_qf_ref_update(&fr, &s.qf, &sn, &c, quat + 4 * k);
       if (status) status[k] = fr.status;
+      if (gyro_bias_dps && lsb_per_dps > 0)
+        for (int i = 0; i < 3; i++) gyro_bias_dps[3 * k + i] = fr.bias_lsb[i] / lsb_per_dps;
     }
   }
   return 0;

@@ -40,12 +40,14 @@ int sd_scale_mag_lsb_per_gauss(int mag_kind, int mag_gain);
 // Host/test batch entry (ctypes): runs the filter over n samples with a settings blob of
 // SD_QF_SETTINGS_SIZE bytes and the sensor configuration given explicitly.
 // fixed != 0: fixed point, writes quat_q14 (n x 4); fixed == 0: reference, writes quat (n x 4).
-// status (n, may be null) receives the status byte. Returns 0, or -1 on null pointers / bad blob size.
+// status (n, may be null) receives the status byte, gyro_bias_dps (n x 3, may be null) the
+// filter's gyro-bias estimate after each sample in deg/s (body axes). Returns 0, or -1 on
+// null pointers / bad blob size.
 int sd_qf_batch(int fixed, const uint8_t *qf_blob, size_t blob_len, uint16_t sample_rate_hz,
                 uint8_t gyro_range, uint8_t accel_range, uint8_t mag_kind, uint8_t mag_gain,
                 int16_t declination_bam16, size_t n, const int16_t *accel_lsb, const int16_t *gyro_lsb,
                 const int16_t *mag_lsb, const uint8_t *mag_fresh, int16_t *quat_q14, double *quat,
-                uint8_t *status);
+                uint8_t *status, double *gyro_bias_dps);
 int sd_qf_default_blob(uint8_t *out, size_t len);
 int sd_qf_state_size(void);
 
