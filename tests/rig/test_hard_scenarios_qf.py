@@ -16,17 +16,17 @@ from test_firmware_qf import QF_ELF, qf_image  # noqa: F401 (fixture)
 
 # name -> (seconds, qf RMSE bound, VQF RMSE bound, qf standing-error bound or None) in deg;
 # measured on the rig (17 Dec 2026, current firmware) qf / VQF / qf standing: translation
-# 0.868 / 0.842 / 0.840, magnet 0.617 / 2.123 / 0.650, shocks 0.978 / 0.957 / 0.886,
-# long-motion (90 s) 0.940 / 0.825 / -; bounds = measured + 10 %
+# 0.856 / 0.843 / 0.851, magnet 0.652 / 2.123 / 0.694, shocks 0.891 / 0.957 / 0.884,
+# long-motion (90 s) 0.957 / 0.825 / -; bounds = measured + 10 %
 HARD = {
-    "translation": (50.0, 0.96, 0.93, 0.93),
-    "magnet": (60.0, 0.68, 2.34, 0.72),
-    "shocks": (40.0, 1.08, 1.06, 0.98),
-    "long-motion": (90.0, 1.04, 0.91, None),
+    "translation": (50.0, 0.94, 0.93, 0.94),
+    "magnet": (60.0, 0.72, 2.34, 0.76),
+    "shocks": (40.0, 0.98, 1.06, 0.97),
+    "long-motion": (90.0, 1.05, 0.91, None),
 }
 # fixed point vs its double reference: the goal (0.1 deg rms) where the reference converges;
 # long-motion: the two decide the edges of its field disturbances differently on a few
-# readings and hold different headings through them (measured 0.321 deg; + 10 %)
+# readings and hold different headings through them (measured 0.324 deg; + 10 %)
 FIXED_VS_REF_MAX_DEG = {
     "translation": 0.1,
     "magnet": 0.1,

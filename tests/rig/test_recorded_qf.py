@@ -7,9 +7,9 @@ Per recording: lossless logging, the host replays the logged quaternion bit for 
 point stays near its double reference, VQF on the logged raw data is as accurate as on the
 host (the conversion and the truth alignment hold on the rig), and the on-board qf's total
 RMSE stays under its regression bound: the rig figures plus 10 % (measured 17 Dec 2026: qf
-5.53, 5.76, 5.06, 3.99 deg; VQF 5.99, 6.96, 5.91, 2.59). The goal, <= 1.25 x VQF, is met and
-asserted on V1000_Sequencia3 (0.92 x), V1000_Sequencia4 (0.83 x) and V_300_Sequencia1
-(0.86 x). Not met: eV50p_Sequencia2 (1.54 x; slow linear moves in the disturbed field near the
+5.43, 5.79, 5.07, 3.96 deg; VQF 5.99, 6.94, 5.91, 2.59). The goal, <= 1.25 x VQF, is met and
+asserted on V1000_Sequencia3 (0.91 x), V1000_Sequencia4 (0.83 x) and V_300_Sequencia1
+(0.86 x). Not met: eV50p_Sequencia2 (1.53 x; slow linear moves in the disturbed field near the
 robot); docs/quaternion-filter.md.
 """
 
@@ -21,7 +21,7 @@ from test_firmware_qf import QF_ELF, qf_image  # noqa: F401 (fixture)
 
 EXCERPTS = ROOT / "tests" / "data" / "recordings"
 QF_BOUND_DEG = {
-    "V1000_Sequencia3": 6.1,
+    "V1000_Sequencia3": 6.0,
     "V1000_Sequencia4": 6.4,
     "V_300_Sequencia1": 5.6,
     "eV50p_Sequencia2": 4.4,
@@ -39,7 +39,7 @@ VQF_BOUND_DEG = {
     "eV50p_Sequencia2": 2.9,
 }
 # the goal: fixed point within 0.1 deg rms of its double reference (measured 0.008 / 0.013 /
-# 0.069 / 0.009 deg; V_300_Sequencia1: the two decide a magnetometer disturbance differently
+# 0.051 / 0.009 deg; V_300_Sequencia1: the two decide a magnetometer disturbance differently
 # on a few readings)
 FIXED_VS_REF_MAX_DEG = 0.1
 
