@@ -111,6 +111,16 @@ uint8_t sd_qf_tau_shift(uint32_t tau_ms, uint16_t fs_hz) {
   return (uint8_t)((l + 1) >> 1);
 }
 
+// The inclination and heading gains: tau_shift clamped so that the start-up ends (sd_qf.h).
+uint8_t sd_qf_incl_shift(uint16_t acc_tau_ms, uint16_t fs_hz) {
+  uint8_t sh = sd_qf_tau_shift(acc_tau_ms, fs_hz / 2);
+  return sh < SD_QF_ACC_SH_MAX ? sh : SD_QF_ACC_SH_MAX;
+}
+uint8_t sd_qf_heading_shift(uint16_t mag_tau_ms, uint16_t fs_hz) {
+  uint8_t sh = sd_qf_tau_shift(mag_tau_ms, fs_hz);
+  return sh < SD_QF_MAG_SH_MAX ? sh : SD_QF_MAG_SH_MAX;
+}
+
 // Magnetometer scaling 2^mag_shift so that 1 G is 12000..24000 units (0.2..1.3 G fit int16).
 uint8_t sd_qf_mag_shift(uint16_t lsb_per_gauss) {
   uint8_t sh = 0;
@@ -262,8 +272,8 @@ void sd_qf_init(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t *s
   uint32_t fs_s10 = qf_mulu16(fs, s10);
   qf_mant_exp(sd_div_q30((int32_t)355 << 13, (int32_t)(fs_s10 * 1017u)), -27 + 16, &qf->gyro_k_mant,
               &qf->gyro_k_exp);
-  qf->sh_acc = sd_qf_tau_shift(qs->acc_tau_ms, fs / 2);  // updated every 2nd sample
-  qf->sh_mag = sd_qf_tau_shift(qs->mag_tau_ms, fs);
+  qf->sh_acc = sd_qf_incl_shift(qs->acc_tau_ms, fs);  // updated every 2nd sample
+  qf->sh_mag = sd_qf_heading_shift(qs->mag_tau_ms, fs);
   qf->sh_rest = sd_qf_tau_shift(qs->rest_tau_ms, fs);
   qf->sh_mag_ref = sd_qf_tau_shift((uint32_t)qs->mag_ref_tau_s * 1000u, fs);
   qf->rest_th_lsb = sd_qf_rest_th_lsb(qs->rest_th_mdps, s10);

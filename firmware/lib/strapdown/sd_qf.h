@@ -52,6 +52,12 @@ enum {
 // tilt was still wrong would otherwise reject the true field for a minute.
 #define SD_QF_MAG_CONFIRM_S   4
 #define SD_QF_MAG_NEW_FIRST_S 5
+// Longest inclination / heading time constants (gain shifts), so that the start-up (gain
+// about 1/n, n counted to 65535 samples: 2^14 accelerometer turns, 2^15 samples) always ends
+// and the settling turn range [2^sh, 2^(sh+1)) lies below the count's limit: 2^13 turns
+// (65 s at 250 Hz, 16 s at 1000 Hz), 2^15 samples (131 s at 250 Hz, 33 s at 1000 Hz).
+#define SD_QF_ACC_SH_MAX 13
+#define SD_QF_MAG_SH_MAX 15
 
 // Packed little-endian in this order (32 bytes; unused bytes are zero).
 struct sd_qf_settings_t {
@@ -117,12 +123,14 @@ void sd_qf_update(sd_qf_t *qf, const sd_qf_settings_t *qs, const sd_qf_sensor_t 
 
 // The rules that turn the settings into gains and thresholds, shared by the fixed point
 // and the reference (one rule, two number types).
-int sd_qf_sensor_ok(const sd_qf_sensor_t *sn);             // rate and scales supported
-uint8_t sd_qf_tau_shift(uint32_t tau_ms, uint16_t fs_hz);  // gain 2^-sh, 2^sh ~ tau fs
-uint8_t sd_qf_mag_shift(uint16_t lsb_per_gauss);           // mag LSB << sh: 1 G ~ 2^14
-uint16_t sd_qf_norm_th_q8(uint8_t pct);                    // disturbance: norm fraction, Q8
-uint16_t sd_qf_dip2_q16(uint8_t deg);                      // disturbance: dip^2, rad^2 2^16
-uint32_t sd_qf_bias_max_q16(uint16_t mdps, uint16_t s10);  // bias clamp, gyro LSB 2^16
-int16_t sd_qf_rest_th_lsb(uint16_t mdps, uint16_t s10);    // rest threshold, gyro LSB, 1..2^14
-uint8_t sd_qf_boost_shift(uint16_t n);                     // start-up gain shift
+int sd_qf_sensor_ok(const sd_qf_sensor_t *sn);                     // rate and scales supported
+uint8_t sd_qf_tau_shift(uint32_t tau_ms, uint16_t fs_hz);          // gain 2^-sh, 2^sh ~ tau fs
+uint8_t sd_qf_incl_shift(uint16_t acc_tau_ms, uint16_t fs_hz);     // per accel turn, <= SD_QF_ACC_SH_MAX
+uint8_t sd_qf_heading_shift(uint16_t mag_tau_ms, uint16_t fs_hz);  // per sample, <= SD_QF_MAG_SH_MAX
+uint8_t sd_qf_mag_shift(uint16_t lsb_per_gauss);                   // mag LSB << sh: 1 G ~ 2^14
+uint16_t sd_qf_norm_th_q8(uint8_t pct);                            // disturbance: norm fraction, Q8
+uint16_t sd_qf_dip2_q16(uint8_t deg);                              // disturbance: dip^2, rad^2 2^16
+uint32_t sd_qf_bias_max_q16(uint16_t mdps, uint16_t s10);          // bias clamp, gyro LSB 2^16
+int16_t sd_qf_rest_th_lsb(uint16_t mdps, uint16_t s10);            // rest threshold, gyro LSB, 1..2^14
+uint8_t sd_qf_boost_shift(uint16_t n);                             // start-up gain shift
 #endif

@@ -14,9 +14,9 @@ void sd_qf_ref_init(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_sens
   const uint16_t s10 = sn->gyro_lsb_per_dps_x10;
   double sens = s10 / 10.0;
   f->gyro_k = M_PI / (360.0 * fs * sens);
-  f->sh_acc = sd_qf_tau_shift(qs->acc_tau_ms, fs / 2);
+  f->sh_acc = sd_qf_incl_shift(qs->acc_tau_ms, fs);
   f->k_acc = ldexp(1.0, -f->sh_acc);
-  f->k_mag = ldexp(1.0, -sd_qf_tau_shift(qs->mag_tau_ms, fs));
+  f->k_mag = ldexp(1.0, -sd_qf_heading_shift(qs->mag_tau_ms, fs));
   f->k_rest = ldexp(1.0, -sd_qf_tau_shift(qs->rest_tau_ms, fs));
   f->k_mag_ref = ldexp(1.0, -sd_qf_tau_shift((uint32_t)qs->mag_ref_tau_s * 1000u, fs));
   f->rest_th_lsb = sd_qf_rest_th_lsb(qs->rest_th_mdps, s10);

@@ -217,6 +217,22 @@ double vmax(const std::vector<double> &v, size_t from = 0) {
 
 }  // namespace
 
+// The start-up gain (about 1/n) counts n to 65535 samples; the inclination and heading time
+// constants are clamped so that it always ends (2^13 accelerometer turns, 2^15 samples), and
+// the defaults are not touched by the clamp.
+TEST(Qf, GainShiftsAreClampedSoThatTheStartUpEnds) {
+  EXPECT_EQ(sd_qf_incl_shift(2000, 250), sd_qf_tau_shift(2000, 125));
+  EXPECT_EQ(sd_qf_incl_shift(2000, 250), 8);
+  EXPECT_EQ(sd_qf_heading_shift(9000, 250), sd_qf_tau_shift(9000, 250));
+  EXPECT_EQ(sd_qf_incl_shift(65535, 1000), SD_QF_ACC_SH_MAX);
+  EXPECT_EQ(sd_qf_heading_shift(65535, 1000), SD_QF_MAG_SH_MAX);
+  EXPECT_GT(sd_qf_tau_shift(65535, 500), SD_QF_ACC_SH_MAX);  // what the clamp is for
+  EXPECT_GT(sd_qf_tau_shift(65535, 1000), SD_QF_MAG_SH_MAX);
+  // the start-up shift reaches both limits before the sample count saturates
+  EXPECT_GT(sd_qf_boost_shift(65535 >> 1), SD_QF_ACC_SH_MAX);
+  EXPECT_GE(sd_qf_boost_shift(65535), SD_QF_MAG_SH_MAX);
+}
+
 TEST(Qf, SettingsPackUnpackRoundTrip) {
   sd_qf_settings_t a, b;
   sd_qf_settings_default(&a);
