@@ -139,6 +139,27 @@ def test_qf_batch_is_deterministic_and_checks_shapes():
         core.qf_batch(dict(raw, gyro_lsb=np.zeros((n, 2))))
 
 
+def test_qf_batch_gives_the_bias_it_learns_at_rest():
+    # still board, a 0.3 deg/s gyro offset on every axis (below rest_th): the filter detects rest
+    # and learns it, fixed point and double reference alike; the estimate is per sample, deg/s
+    n = 250 * 12
+    lsb_per_dps = core.gyro_lsb_per_dps(0)
+    raw = {
+        "rate_hz": 250,
+        "accel_lsb": np.tile([0, 0, -16384], (n, 1)),
+        "gyro_lsb": np.tile(np.round(np.array([0.3, -0.3, 0.3]) * lsb_per_dps), (n, 1)),
+        "mag_lsb": np.tile([250, 0, -190], (n, 1)),
+        "mag_fresh": np.ones(n),
+    }
+    _, st, q14, bias = core.qf_batch(raw, gyro_bias=True)
+    assert bias.shape == (n, 3) and np.all(bias[0] == 0)
+    np.testing.assert_array_equal(q14, core.qf_batch(raw)[2])  # the same run
+    assert (st[-1] & 4) != 0  # SD_QF_ST_REST
+    np.testing.assert_allclose(bias[-1], [0.3, -0.3, 0.3], atol=0.01)
+    _, _, _, bias_ref = core.qf_batch(raw, fixed=False, gyro_bias=True)
+    np.testing.assert_allclose(bias_ref[-1], bias[-1], atol=0.005)
+
+
 def test_the_wheel_smoke_expectations_are_current():
     """tests/data/golden_v1.replay.json (what every platform's wheel must reproduce) is what
     this core computes; regenerate with `python .ci/wheel_smoke.py --write ...`."""
