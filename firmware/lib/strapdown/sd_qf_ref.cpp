@@ -50,6 +50,19 @@ static void ref_left_large(double q[4], double dw, const double d[3]) {
   for (int i = 0; i < 4; i++) q[i] = dw * p[i];
   ref_left_small(q, p, d);
 }
+// Exact alignment: q <- (cos a/2, sin a/2 u) (x) q for the angle a with cos a = c about the
+// world-frame axis u, given as s = sin a u: half-angle (r, s / 2r), r = sqrt((1 + c) / 2);
+// near 180 deg (r ~ 0, s ~ 0) the turn is about world axis `fallback`, as the fixed point.
+static void ref_turn(double q[4], double c, const double s[3], int fallback) {
+  double W = (1 + c) / 2, dw = 0, dl[3] = {0, 0, 0};
+  if (W < 1024.0 / 1073741824.0) {
+    dl[fallback] = 1;
+  } else {
+    dw = sqrt(W);
+    for (int i = 0; i < 3; i++) dl[i] = s[i] / (2 * dw);
+  }
+  ref_left_large(q, dw, dl);
+}
 static void ref_dcm(const double q[4], double R[9]) {
   double xx = q[1] * q[1], yy = q[2] * q[2], zz = q[3] * q[3], xy = q[1] * q[2], xz = q[1] * q[3];
   double yz = q[2] * q[3], wx = q[0] * q[1], wy = q[0] * q[2], wz = q[0] * q[3];
@@ -117,17 +130,8 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
         s1[2] += 2 * (d[0] * y - d[1] * x);
       } else if (h2 + z2 > 0) {
         double n = sqrt(h2 + z2), vx = s2[0] / n, vy = s2[1] / n, vz = s2[2] / n;
-        double W = (1 - vz) / 2, dw, dl[3] = {0, 0, 0};
-        if (W < 1024.0 / 1073741824.0) {
-          dw = 0;
-          dl[0] = 1;
-        } else {
-          double r = sqrt(W);
-          dw = r;
-          dl[0] = -vy / (2 * r);
-          dl[1] = vx / (2 * r);
-        }
-        ref_left_large(q, dw, dl);
+        const double s[3] = {-vy, vx, 0};  // the shortest arc from acc2 to (0, 0, -1)
+        ref_turn(q, -vz, s, 0);
         s1[0] = s1[1] = s2[0] = s2[1] = 0;
         s1[2] = s2[2] = -1;
         st |= SD_QF_ST_TILT_INIT;
@@ -209,16 +213,8 @@ void sd_qf_ref_update(sd_qf_ref_t *f, const sd_qf_settings_t *qs, const sd_qf_se
               cos_e = -cos_e;
               sin_e = -sin_e;
             }
-            double W = (1 + cos_e) / 2, dw, dl[3] = {0, 0, 0};
-            if (W < 1024.0 / 1073741824.0) {
-              dw = 0;
-              dl[2] = 1;
-            } else {
-              double r = sqrt(W);
-              dw = r;
-              dl[2] = -sin_e / (2 * r);
-            }
-            ref_left_large(q, dw, dl);
+            const double s[3] = {0, 0, -sin_e};  // by -e about the vertical
+            ref_turn(q, cos_e, s, 2);
             st |= SD_QF_ST_HEAD_INIT;
             large = 1;
           } else {
