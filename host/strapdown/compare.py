@@ -378,3 +378,11 @@ def evaluate_log(log, truth_quat, skip_s: float = 5.0, others: bool = True) -> d
 
 # rig command timing of the on-board runs: after boot (the MPU set-up blocks the RX ring), paced
 ONBOARD_CMD_T0_S, ONBOARD_CMD_DT_S = 0.30, 0.01
+
+
+def write_command_schedule(path, cmds) -> str:
+    """The rig's UART input (rig/README.md: `@<seconds> <line>`) that sends the console
+    commands `cmds` one after the other from ONBOARD_CMD_T0_S, ONBOARD_CMD_DT_S apart."""
+    with open(path, "w") as fh:
+        fh.write("".join(f"@{ONBOARD_CMD_T0_S + ONBOARD_CMD_DT_S * i:.2f} {c}\n" for i, c in enumerate(cmds)))
+    return str(path)

@@ -48,7 +48,6 @@ REST_ACC_G = 0.05  # ... and the accelerometer within this of 1 g
 REST_ACC_STD_G = 0.01  # ... and still (0.5 s moving standard deviation of its magnitude)
 REST_GYRO_STD_DPS = 0.5  # ... and the gyro still (0.5 s moving standard deviation per axis)
 STAND_MIN_S = 1.0  # the standing error: the last true rest of at least this long
-CMD_T0_S, CMD_DT_S = Q.ONBOARD_CMD_T0_S, Q.ONBOARD_CMD_DT_S
 ACCEL_RANGE_CODE = {2: 0, 4: 1, 8: 2, 16: 3}  # `set accel_range_g` -> sd_accel_range_t
 GYRO_RANGE_CODE = {250: 0, 500: 1, 1000: 2, 2000: 3}  # `set gyro_range_dps` -> sd_gyro_range_t
 METHODS = (
@@ -499,10 +498,7 @@ def evaluate_recording(
     else:
         out_dir = str(out_dir or os.path.join("build", "evaluate", sc.name))
         os.makedirs(out_dir, exist_ok=True)
-        uart = os.path.join(out_dir, "uart-in.txt")
-        lines = cmds + ["start"]
-        with open(uart, "w") as fh:
-            fh.write("".join(f"@{CMD_T0_S + CMD_DT_S * i:.2f} {c}\n" for i, c in enumerate(lines)))
+        uart = Q.write_command_schedule(os.path.join(out_dir, "uart-in.txt"), cmds + ["start"])
         root = repo_root()
         if (not firmware or not rig_bin) and root is None:
             raise EvaluateError(

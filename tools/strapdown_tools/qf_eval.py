@@ -28,12 +28,11 @@ import numpy as np
 import strapdown
 from strapdown import sim
 from strapdown.compare import (
-    ONBOARD_CMD_DT_S,
-    ONBOARD_CMD_T0_S,
     calibration_commands,
     evaluate,
     evaluate_log,
     scenario_raw,
+    write_command_schedule,
 )
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
@@ -88,9 +87,7 @@ def onboard_run(
     os.makedirs(out_dir, exist_ok=True)
     sc = sim.make_scenario(name, seconds=seconds, seed=seed)
     cmds = calibration_commands(sc.meta) + ["start"]
-    uart = os.path.join(out_dir, "uart-in.txt")
-    with open(uart, "w") as fh:
-        fh.write("".join(f"@{ONBOARD_CMD_T0_S + ONBOARD_CMD_DT_S * i:.2f} {c}\n" for i, c in enumerate(cmds)))
+    uart = write_command_schedule(os.path.join(out_dir, "uart-in.txt"), cmds)
     firmware = firmware or os.path.join(_REPO, "build", "firmware-qf", "strapdown.elf")
     rig = rig or os.path.join(_REPO, "build", "rig", "strapdown-rig")
     res = sim.run(
