@@ -134,3 +134,28 @@ def golden_records(expected_records: list) -> np.ndarray:
         for name in lf.RECORD_DTYPE.names:
             recs[name][i] = r[name]
     return recs
+
+
+def golden_data_blocks(expected_blocks: list, recs: np.ndarray, status_key: str, *extra_fields) -> list:
+    """The data blocks of a golden file, built by the host writer from its expected JSON
+    ("blocks", each with record_count, seq, first_sample_index, mcu_time_us, block_type,
+    lost_samples, fifo_overflows and the status under `status_key`; `extra_fields` are passed
+    through by name, e.g. run_number or run_id) over `recs` in order."""
+    out, k = [], 0
+    for b in expected_blocks:
+        n = b["record_count"]
+        out.append(
+            writer.data_block(
+                recs[k : k + n],
+                seq=b["seq"],
+                first_sample_index=b["first_sample_index"],
+                mcu_time_us=b["mcu_time_us"],
+                block_type=b["block_type"],
+                status=b[status_key],
+                lost_samples=b["lost_samples"],
+                fifo_overflows=b["fifo_overflows"],
+                **{f: b[f] for f in extra_fields},
+            )
+        )
+        k += n
+    return out

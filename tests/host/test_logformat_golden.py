@@ -7,7 +7,7 @@ import zlib
 
 import numpy as np
 import pytest
-from hostlog_util import golden_header_block, golden_records
+from hostlog_util import golden_data_blocks, golden_header_block, golden_records
 
 import strapdown
 import strapdown.log
@@ -142,23 +142,7 @@ def test_python_writer_reproduces_the_c_bytes():
     hdr = golden_header_block(e, blob)
     assert hdr == data[:512]
     recs = golden_records(EXP["records"])
-    out, k = [hdr], 0
-    for b in EXP["blocks"]:
-        n = b["record_count"]
-        out.append(
-            logwriter.data_block(
-                recs[k : k + n],
-                seq=b["seq"],
-                first_sample_index=b["first_sample_index"],
-                mcu_time_us=b["mcu_time_us"],
-                run_number=b["run_number"],
-                block_type=b["block_type"],
-                status=b["status"],
-                lost_samples=b["lost_samples"],
-                fifo_overflows=b["fifo_overflows"],
-            )
-        )
-        k += n
+    out = [hdr] + golden_data_blocks(EXP["blocks"], recs, "status", "run_number")
     assert b"".join(out) == data
     # make_log splits at the gap exactly like the firmware.
     idx = [r["sample_index"] for r in EXP["records"]]

@@ -11,7 +11,7 @@ import struct
 import zlib
 
 import numpy as np
-from hostlog_util import golden_header_block, golden_records
+from hostlog_util import golden_data_blocks, golden_header_block, golden_records
 
 import strapdown
 from strapdown.log import format as lf
@@ -28,24 +28,7 @@ def build() -> bytes:
     blob = lf.encode_settings(EXP["settings"])
     hdr = golden_header_block(e, blob, "run_id", "boot_count")
     recs = golden_records(EXP["records"])
-    out, k = [hdr], 0
-    for b in EXP["blocks"]:
-        n = b["record_count"]
-        out.append(
-            writer.data_block(
-                recs[k : k + n],
-                seq=b["seq"],
-                first_sample_index=b["first_sample_index"],
-                mcu_time_us=b["mcu_time_us"],
-                block_type=b["block_type"],
-                status=b["status_flags"],
-                lost_samples=b["lost_samples"],
-                fifo_overflows=b["fifo_overflows"],
-                run_id=b["run_id"],
-            )
-        )
-        k += n
-    return b"".join(out)
+    return b"".join([hdr] + golden_data_blocks(EXP["blocks"], recs, "status_flags", "run_id"))
 
 
 def test_golden_v12_is_what_the_writer_builds():
