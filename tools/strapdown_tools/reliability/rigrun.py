@@ -170,6 +170,16 @@ class LogStats:
     header_ok: bool = False
     t0_s: float = 0.0  # MCU time of the first record
     rate_hz: float = RATE_HZ
+
+    def row_counts(self) -> dict:
+        """The sample columns of a report row (framework.Row) from this log."""
+        return dict(
+            samples_expected=self.expected,
+            samples_recovered=self.recovered,
+            samples_lost=self.lost,
+            lost_counted=self.lost_counted,
+        )
+
     silent_lost: int = 0  # samples the MCU clock says passed but the index skipped silently
     log: object = None
 
